@@ -1,0 +1,15 @@
+//! Surge core: the scene model and its validation, solver parameters and grid geometry.
+//!
+//! This crate has no GPU code, so the CPU backend, the file tools and the tests build anywhere.
+//! Units are SI throughout (metres, seconds, kilograms) and y is up.
+
+pub mod grid;
+pub mod scene;
+pub mod scene_file;
+
+pub use grid::Grid;
+pub use scene::{
+    Domain, FluidBox, Kernel, Physics, PressureSolver, Problem, Scene, SolverSettings,
+    TimeSettings, Transfer,
+};
+pub use scene_file::{SceneError, SceneFileError, load_scene, parse_scene};
