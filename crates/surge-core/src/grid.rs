@@ -97,3 +97,17 @@ mod tests {
         assert_eq!(g.face_index(1, 0, 1, 0), 13);
     }
 }
+
+/// What a cell holds (ALGORITHMS.md, "Cells and forces"). Stored as one byte per cell; the numeric
+/// values are the ones the shaders use.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
+#[repr(u8)]
+pub enum CellType {
+    /// No liquid: pressure 0 (free surface).
+    #[default]
+    Air = 0,
+    /// Holds at least one particle: a pressure unknown.
+    Fluid = 1,
+    /// Obstacle; the domain walls outside the grid count as solid too.
+    Solid = 2,
+}

@@ -6,10 +6,12 @@
 pub mod grid;
 pub mod scene;
 pub mod scene_file;
+pub mod stats;
 
-pub use grid::Grid;
+pub use grid::{CellType, Grid};
 pub use scene::{
     Domain, FluidBox, Kernel, Physics, PressureSolver, Problem, Scene, SolverSettings,
     TimeSettings, Transfer,
 };
 pub use scene_file::{SceneError, SceneFileError, load_scene, parse_scene};
+pub use stats::FrameStats;

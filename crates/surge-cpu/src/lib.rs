@@ -1,1 +1,25 @@
-//! placeholder
+//! Surge's CPU backend: every pass of the PIC/FLIP step (DESIGN.md §1) as plain Rust, parallel with
+//! rayon where it pays and independent of the thread count.
+//!
+//! Each pass is a free function in its own module with explicit inputs and outputs, so that it reads
+//! next to its WGSL twin and serves as the reference the GPU backend is tested against.
+//! [`CpuSimulation`] strings them together into substeps and frames.
+
+pub mod advect;
+pub mod bin;
+pub mod boundary;
+pub mod classify;
+pub mod divergence;
+pub mod extrapolate;
+pub mod field;
+pub mod forces;
+pub mod g2p;
+pub mod interp;
+pub mod kernel;
+pub mod p2g;
+pub mod pressure;
+pub mod project;
+pub mod seed;
+mod sim;
+
+pub use sim::{CpuError, CpuSimulation, PASSES, ParticleBuffers, SubstepStats};

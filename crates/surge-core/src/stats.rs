@@ -1,0 +1,26 @@
+//! Per-frame statistics, the rows of `stats.jsonl` (DESIGN.md §4), produced by every backend.
+
+/// What one frame cost and how the solver did in it.
+#[derive(Clone, Debug, PartialEq, Default)]
+pub struct FrameStats {
+    /// Frame number; frame 0 is the initial state.
+    pub frame: u32,
+    /// Simulated time at the end of the frame, seconds (exactly `frame / fps`).
+    pub time: f64,
+    /// Substeps taken to reach this frame from the previous one.
+    pub substeps: u32,
+    /// Particles alive at the end of the frame.
+    pub particles: u64,
+    /// Largest particle speed at the end of the frame, m/s.
+    pub max_speed: f64,
+    /// Largest |∇·u| over fluid cells after projection, over the frame's substeps, 1/s.
+    pub max_divergence: f64,
+    /// Pressure iterations summed over the frame's substeps.
+    pub pressure_iterations: u64,
+    /// Largest final relative pressure residual over the frame's substeps.
+    pub pressure_residual: f64,
+    /// Wall-clock time spent simulating the frame, milliseconds.
+    pub wall_ms: f64,
+    /// Wall-clock milliseconds per pass, summed over the frame's substeps, in step order.
+    pub pass_ms: Vec<(&'static str, f64)>,
+}

@@ -1,0 +1,27 @@
+//! Pass 1: move particles through the divergence-free grid velocity with the midpoint rule (RK2),
+//! then clamp them into the domain (walls are solid; obstacles and their push-out come later).
+
+use glam::Vec3;
+use rayon::prelude::*;
+use surge_core::Grid;
+
+use crate::field::FaceArrays;
+use crate::interp::sample_velocity;
+
+/// Fraction of a cell that keeps clamped particles off the walls, so every particle lies strictly
+/// inside the domain.
+pub const WALL_MARGIN: f32 = 1e-3;
+
+/// Advances `positions` (world metres) by `dt` seconds through `velocity` (m/s), RK2 midpoint.
+pub fn advect_particles(grid: &Grid, velocity: &FaceArrays, dt: f32, positions: &mut [Vec3]) {
+    let margin = WALL_MARGIN * grid.dx;
+    let ext = grid.extent();
+    let lo = Vec3::splat(margin);
+    let hi = Vec3::new(ext[0], ext[1], ext[2]) - Vec3::splat(margin);
+    positions.par_iter_mut().for_each(|x| {
+        let v1 = sample_velocity(grid, velocity, *x);
+        let mid = (*x + v1 * (0.5 * dt)).clamp(lo, hi);
+        let v2 = sample_velocity(grid, velocity, mid);
+        *x = (*x + v2 * dt).clamp(lo, hi);
+    });
+}

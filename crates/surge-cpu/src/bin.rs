@@ -1,0 +1,98 @@
+//! Pass 2: bin particles by cell with a stable counting sort (DESIGN.md §1).
+//!
+//! Stability matters: P2G gathers each face's sum over the bins in bin order, so the order inside a
+//! bin must not depend on scheduling, or the float sums would change from run to run.
+
+use glam::Vec3;
+use rayon::prelude::*;
+use surge_core::Grid;
+
+/// Particle indices grouped by the cell that holds them.
+#[derive(Clone, Debug, Default)]
+pub struct CellBins {
+    /// `offsets[c]..offsets[c+1]` is cell c's range in `indices`; `cell_count + 1` entries.
+    pub offsets: Vec<u32>,
+    /// Particle indices, ascending within each cell.
+    pub indices: Vec<u32>,
+    /// Cell of each particle (scratch of the sort).
+    pub cell_of: Vec<u32>,
+}
+
+impl CellBins {
+    /// Particle indices held by cell `c`.
+    #[inline]
+    pub fn cell(&self, c: usize) -> &[u32] {
+        &self.indices[self.offsets[c] as usize..self.offsets[c + 1] as usize]
+    }
+
+    /// Number of particles in cell `c`.
+    #[inline]
+    pub fn count(&self, c: usize) -> u32 {
+        self.offsets[c + 1] - self.offsets[c]
+    }
+}
+
+/// The cell holding world position `x` (clamped into the grid).
+#[inline]
+pub fn cell_of(grid: &Grid, x: Vec3) -> usize {
+    let inv = 1.0 / grid.dx;
+    let c = |a: usize, v: f32| ((v * inv).floor().max(0.0) as usize).min(grid.dims[a] - 1);
+    grid.cell_index(c(0, x.x), c(1, x.y), c(2, x.z))
+}
+
+/// Bins `positions` (world metres) into `bins`, reusing its storage.
+pub fn bin_particles(grid: &Grid, positions: &[Vec3], bins: &mut CellBins) {
+    let cells = grid.cell_count();
+    bins.cell_of.resize(positions.len(), 0);
+    bins.cell_of
+        .par_iter_mut()
+        .zip(positions.par_iter())
+        .for_each(|(c, &x)| *c = cell_of(grid, x) as u32);
+    bins.offsets.clear();
+    bins.offsets.resize(cells + 1, 0);
+    for &c in &bins.cell_of {
+        bins.offsets[c as usize + 1] += 1;
+    }
+    for c in 0..cells {
+        bins.offsets[c + 1] += bins.offsets[c];
+    }
+    bins.indices.resize(positions.len(), 0);
+    // Scatter in particle order, with a moving cursor per cell: stable.
+    let mut cursor: Vec<u32> = bins.offsets[..cells].to_vec();
+    for (p, &c) in bins.cell_of.iter().enumerate() {
+        let slot = &mut cursor[c as usize];
+        bins.indices[*slot as usize] = p as u32;
+        *slot += 1;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bins_are_stable_and_complete() {
+        let grid = Grid::new([5, 4, 3], 0.5);
+        let positions: Vec<Vec3> = (0..200)
+            .map(|n| {
+                let f = |m: u32| ((n * 7919 + m * 104729) % 1000) as f32 / 1000.0;
+                Vec3::new(f(1) * 2.5, f(2) * 2.0, f(3) * 1.5)
+            })
+            .collect();
+        let mut bins = CellBins::default();
+        bin_particles(&grid, &positions, &mut bins);
+        let mut seen = vec![false; positions.len()];
+        for c in 0..grid.cell_count() {
+            let members = bins.cell(c);
+            assert!(
+                members.windows(2).all(|w| w[0] < w[1]),
+                "stable order in cell {c}"
+            );
+            for &p in members {
+                assert_eq!(cell_of(&grid, positions[p as usize]), c);
+                seen[p as usize] = true;
+            }
+        }
+        assert!(seen.iter().all(|&s| s));
+    }
+}

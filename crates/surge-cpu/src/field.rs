@@ -1,0 +1,62 @@
+//! The field and scratch variable sets of the CPU backend (DESIGN.md §2).
+
+use surge_core::{CellType, Grid};
+
+use crate::bin::CellBins;
+use crate::pressure::{PoissonSystem, SolverWorkspace};
+
+/// Face velocities of a MAC grid, one array per component (`[0]` = u, `[1]` = v, `[2]` = w), m/s.
+pub type FaceArrays = [Vec<f32>; 3];
+
+/// Allocates zeroed face arrays for `grid`.
+pub fn face_arrays(grid: &Grid) -> FaceArrays {
+    [0, 1, 2].map(|a| vec![0.0; grid.face_count(a)])
+}
+
+/// Field variables: what the grid knows about the liquid.
+#[derive(Clone, Debug)]
+pub struct FieldBuffers {
+    /// Face velocities, m/s.
+    pub velocity: FaceArrays,
+    /// Face velocities saved after P2G, before forces (what FLIP subtracts), m/s.
+    pub velocity_old: FaceArrays,
+    /// P2G kernel weight sums per face; > 0 marks a face that particles informed.
+    pub weight: FaceArrays,
+    /// Per face: 1 where the velocity is known (set by projection or a wall), else 0.
+    pub valid: [Vec<u8>; 3],
+    /// Cell types.
+    pub cell_type: Vec<CellType>,
+    /// Pressure at cell centres, Pa (0 outside the liquid).
+    pub pressure: Vec<f64>,
+}
+
+impl FieldBuffers {
+    /// Zeroed field of `grid`.
+    pub fn new(grid: &Grid) -> Self {
+        Self {
+            velocity: face_arrays(grid),
+            velocity_old: face_arrays(grid),
+            weight: face_arrays(grid),
+            valid: [0, 1, 2].map(|a| vec![0; grid.face_count(a)]),
+            cell_type: vec![CellType::Air; grid.cell_count()],
+            pressure: vec![0.0; grid.cell_count()],
+        }
+    }
+}
+
+/// Scratch variables: work in flight within one substep.
+#[derive(Clone, Debug, Default)]
+pub struct ScratchBuffers {
+    /// Particles binned by cell.
+    pub bins: CellBins,
+    /// Right-hand side of the pressure system, scaled so the solution is in Pa.
+    pub rhs: Vec<f64>,
+    /// The pressure system.
+    pub system: PoissonSystem,
+    /// Pressure solver work vectors.
+    pub solver: SolverWorkspace,
+    /// Second buffers for layer-by-layer extrapolation.
+    pub extrapolate_values: Vec<f32>,
+    /// Second validity mask for extrapolation.
+    pub extrapolate_valid: Vec<u8>,
+}

@@ -1,0 +1,103 @@
+//! Pass 12: grid to particles (G2P), ALGORITHMS.md "Transfers".
+//!
+//! PIC: `u_p = I(u_new)`. FLIP blend: `u_p ← α(u_p + I(u_new − u_old)) + (1 − α) I(u_new)`,
+//! α = `flip_ratio`. APIC (Jiang et al. 2015) on the MAC grid: `u_p = I(u_new)` and one affine vector
+//! per component, `c = Σ_f ∇w_pf u_f` for the linear kernel and `c = D⁻¹ Σ_f w_pf u_f (x_f − x_p)`,
+//! D = Δx²/4, for the quadratic B-spline.
+
+use glam::Vec3;
+use rayon::prelude::*;
+use surge_core::{Grid, Kernel, Transfer};
+
+use crate::field::FaceArrays;
+use crate::interp::for_each_node;
+
+/// Transfer settings of G2P.
+#[derive(Clone, Copy, Debug)]
+pub struct G2pSettings {
+    /// Scheme.
+    pub transfer: Transfer,
+    /// FLIP share (used by [`Transfer::Flip`]).
+    pub flip_ratio: f32,
+    /// Kernel.
+    pub kernel: Kernel,
+}
+
+/// Updates particle velocities (and APIC affine vectors when `affine` is given) from the grid.
+pub fn grid_to_particles(
+    grid: &Grid,
+    settings: G2pSettings,
+    velocity: &FaceArrays,
+    velocity_old: &FaceArrays,
+    positions: &[Vec3],
+    velocities: &mut [Vec3],
+    affine: Option<&mut [Vec<Vec3>; 3]>,
+) {
+    let inv_dx = 1.0 / grid.dx;
+    let alpha = match settings.transfer {
+        Transfer::Flip => settings.flip_ratio,
+        Transfer::Pic | Transfer::Apic => 0.0,
+    };
+    let kernel = settings.kernel;
+    let update = |axis: usize, x: Vec3, v: &mut f32, c: Option<&mut Vec3>| {
+        let mut pic = 0.0f32;
+        let mut delta = 0.0f32;
+        let mut affine = Vec3::ZERO;
+        for_each_node(grid, kernel, axis, x, |f, w, grad, node| {
+            let un = velocity[axis][f];
+            pic += w * un;
+            if alpha > 0.0 {
+                delta += w * (un - velocity_old[axis][f]);
+            }
+            if c.is_some() {
+                affine += match kernel {
+                    // ∇w in 1/m: the stencil's derivative is per cell.
+                    Kernel::Linear => grad * (un * inv_dx),
+                    Kernel::Quadratic => {
+                        let o = Grid::face_offset(axis);
+                        let xf = Vec3::new(
+                            node[0] as f32 + o[0],
+                            node[1] as f32 + o[1],
+                            node[2] as f32 + o[2],
+                        ) * grid.dx;
+                        (xf - x) * (w * un * 4.0 * inv_dx * inv_dx)
+                    }
+                };
+            }
+        });
+        *v = if alpha > 0.0 {
+            alpha * (*v + delta) + (1.0 - alpha) * pic
+        } else {
+            pic
+        };
+        if let Some(c) = c {
+            *c = affine;
+        }
+    };
+    match affine {
+        Some(c) => {
+            let [cu, cv, cw] = c;
+            velocities
+                .par_iter_mut()
+                .zip(positions.par_iter())
+                .zip(
+                    cu.par_iter_mut()
+                        .zip(cv.par_iter_mut())
+                        .zip(cw.par_iter_mut()),
+                )
+                .for_each(|((v, &x), ((cu, cv), cw))| {
+                    update(0, x, &mut v.x, Some(cu));
+                    update(1, x, &mut v.y, Some(cv));
+                    update(2, x, &mut v.z, Some(cw));
+                });
+        }
+        None => velocities
+            .par_iter_mut()
+            .zip(positions.par_iter())
+            .for_each(|(v, &x)| {
+                update(0, x, &mut v.x, None);
+                update(1, x, &mut v.y, None);
+                update(2, x, &mut v.z, None);
+            }),
+    }
+}

@@ -1,0 +1,466 @@
+//! The simulation driver: the three variable sets, the substep as one straight-line function, and
+//! CFL-limited substepping that lands every frame exactly on `k / fps`.
+
+use std::time::Instant;
+
+use glam::Vec3;
+use rayon::prelude::*;
+use surge_core::{CellType, FrameStats, Grid, Scene, Transfer};
+
+use crate::advect::advect_particles;
+use crate::bin::bin_particles;
+use crate::boundary::enforce_solid_boundary;
+use crate::classify::classify_cells;
+use crate::divergence::{max_divergence, pressure_rhs};
+use crate::extrapolate::extrapolate_velocity;
+use crate::field::{FieldBuffers, ScratchBuffers};
+use crate::forces::apply_gravity;
+use crate::g2p::{G2pSettings, grid_to_particles};
+use crate::p2g::{P2gParticles, particles_to_grid};
+use crate::pressure::{SolveParams, solve};
+use crate::project::subtract_pressure_gradient;
+use crate::seed::seed_particles;
+
+/// Errors of the CPU backend.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum CpuError {
+    /// The scene did not validate.
+    #[error("invalid scene: {0}")]
+    InvalidScene(String),
+    /// The simulation blew up: a NaN/Inf appeared.
+    #[error("simulation unstable at frame {frame}, substep {substep}, after pass `{pass}`: {what}")]
+    Unstable {
+        /// Frame being computed.
+        frame: u32,
+        /// Substep within that frame (0-based).
+        substep: u32,
+        /// The pass after which it was detected.
+        pass: &'static str,
+        /// What was seen.
+        what: String,
+    },
+}
+
+/// Figures of one substep.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct SubstepStats {
+    /// Time step, seconds.
+    pub dt: f64,
+    /// Pressure iterations.
+    pub pressure_iterations: u32,
+    /// Final relative pressure residual.
+    pub pressure_residual: f64,
+    /// Largest |∇·u| over fluid cells before projection, 1/s.
+    pub divergence_before: f64,
+    /// Largest |∇·u| over fluid cells after projection, 1/s.
+    pub max_divergence: f64,
+}
+
+/// Names of the timed passes, in step order (DESIGN.md §1; binning is pass 2, classification 4 …).
+pub const PASSES: [&str; 12] = [
+    "advect",
+    "bin",
+    "p2g",
+    "classify",
+    "save",
+    "gravity",
+    "boundary",
+    "divergence",
+    "pressure",
+    "project",
+    "extrapolate",
+    "g2p",
+];
+
+/// Particle variables: positions in world metres, velocities in m/s, APIC affine vectors in 1/s.
+#[derive(Clone, Debug, Default)]
+pub struct ParticleBuffers {
+    /// Positions, world metres.
+    pub positions: Vec<Vec3>,
+    /// Velocities, m/s.
+    pub velocities: Vec<Vec3>,
+    /// APIC affine vectors, one per velocity component (empty unless the transfer is APIC).
+    pub affine: [Vec<Vec3>; 3],
+}
+
+/// A running simulation on the CPU.
+pub struct CpuSimulation {
+    scene: Scene,
+    grid: Grid,
+    particles: ParticleBuffers,
+    field: FieldBuffers,
+    scratch: ScratchBuffers,
+    frame: u32,
+    time: f64,
+    substeps_total: u64,
+    pass_ms: [f64; PASSES.len()],
+}
+
+impl CpuSimulation {
+    /// Seeds the scene's liquid at rest and prepares the grid.
+    pub fn new(scene: &Scene) -> Result<Self, CpuError> {
+        let positions = {
+            Self::check(scene)?;
+            seed_particles(scene)
+        };
+        let velocities = vec![Vec3::ZERO; positions.len()];
+        Self::from_particles(scene, positions, velocities)
+    }
+
+    /// Starts from given particles (world metres, m/s): for tests and tools that set an initial
+    /// velocity field or a shape other than boxes. Positions are clamped into the domain.
+    pub fn from_particles(
+        scene: &Scene,
+        mut positions: Vec<Vec3>,
+        velocities: Vec<Vec3>,
+    ) -> Result<Self, CpuError> {
+        let problems = scene.validate(None);
+        if let Some(p) = problems.first() {
+            return Err(CpuError::InvalidScene(p.to_string()));
+        }
+        if positions.len() != velocities.len() {
+            return Err(CpuError::InvalidScene(format!(
+                "{} positions but {} velocities",
+                positions.len(),
+                velocities.len()
+            )));
+        }
+        let grid = scene.grid();
+        let margin = crate::advect::WALL_MARGIN * grid.dx;
+        let ext = grid.extent();
+        let hi = Vec3::new(ext[0], ext[1], ext[2]) - Vec3::splat(margin);
+        for x in &mut positions {
+            *x = x.clamp(Vec3::splat(margin), hi);
+        }
+        let n = positions.len();
+        let affine = if scene.solver.transfer == Transfer::Apic {
+            [0, 1, 2].map(|_| vec![Vec3::ZERO; n])
+        } else {
+            Default::default()
+        };
+        let mut sim = Self {
+            scene: scene.clone(),
+            grid,
+            particles: ParticleBuffers {
+                positions,
+                velocities,
+                affine,
+            },
+            field: FieldBuffers::new(&grid),
+            scratch: ScratchBuffers::default(),
+            frame: 0,
+            time: 0.0,
+            substeps_total: 0,
+            pass_ms: [0.0; PASSES.len()],
+        };
+        sim.prime_grid();
+        Ok(sim)
+    }
+
+    fn check(scene: &Scene) -> Result<(), CpuError> {
+        match scene.validate(None).first() {
+            Some(p) => Err(CpuError::InvalidScene(p.to_string())),
+            None => Ok(()),
+        }
+    }
+
+    /// Fills the grid from the initial particles (P2G, classification, extrapolation) so that the
+    /// first substep's advection moves particles that start with a velocity.
+    fn prime_grid(&mut self) {
+        let g = self.grid;
+        bin_particles(&g, &self.particles.positions, &mut self.scratch.bins);
+        self.p2g();
+        classify_cells(&self.scratch.bins, &mut self.field.cell_type);
+        for a in 0..3 {
+            for (ok, &w) in self.field.valid[a].iter_mut().zip(&self.field.weight[a]) {
+                *ok = u8::from(w > 0.0);
+            }
+        }
+        enforce_solid_boundary(&g, &self.field.cell_type, &mut self.field.velocity);
+        self.extrapolate();
+    }
+
+    fn p2g(&mut self) {
+        let affine =
+            (self.scene.solver.transfer == Transfer::Apic).then_some(&self.particles.affine);
+        particles_to_grid(
+            &self.grid,
+            self.scene.solver.kernel,
+            P2gParticles {
+                positions: &self.particles.positions,
+                velocities: &self.particles.velocities,
+                affine,
+            },
+            &self.scratch.bins,
+            &mut self.field.velocity,
+            &mut self.field.weight,
+        );
+    }
+
+    fn extrapolate(&mut self) {
+        let layers = self.scene.time.cfl.ceil() as u32 + 2;
+        extrapolate_velocity(
+            &self.grid,
+            layers,
+            &mut self.field.velocity,
+            &mut self.field.valid,
+            &mut self.scratch.extrapolate_values,
+            &mut self.scratch.extrapolate_valid,
+        );
+    }
+
+    /// The CFL time step, `cfl·Δx / (max|u_p| + √(5Δx|g|))` (ALGORITHMS.md "Time step"), seconds.
+    pub fn cfl_dt(&self) -> f64 {
+        let dx = f64::from(self.grid.dx);
+        let g = self.scene.physics.gravity;
+        let gmag = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
+        let speed = self.max_speed() + (5.0 * dx * gmag).sqrt();
+        if speed > 0.0 {
+            self.scene.time.cfl * dx / speed
+        } else {
+            f64::INFINITY
+        }
+    }
+
+    /// Largest particle speed, m/s.
+    pub fn max_speed(&self) -> f64 {
+        f64::from(
+            self.particles
+                .velocities
+                .par_iter()
+                .map(|v| v.length())
+                .reduce(|| 0.0, f32::max),
+        )
+    }
+
+    /// Statistics row of the current state without stepping (frame 0, the initial state).
+    pub fn initial_stats(&self) -> FrameStats {
+        FrameStats {
+            frame: self.frame,
+            time: self.time,
+            particles: self.particles.positions.len() as u64,
+            max_speed: self.max_speed(),
+            ..Default::default()
+        }
+    }
+
+    /// Runs substeps until the next frame time `(frame + 1) / fps`, landing on it exactly: each
+    /// substep re-splits the rest of the frame into equal CFL-limited parts.
+    pub fn advance_frame(&mut self) -> Result<FrameStats, CpuError> {
+        let start = Instant::now();
+        let pass_before = self.pass_ms;
+        let target = f64::from(self.frame + 1) / self.scene.time.fps;
+        let mut stats = FrameStats {
+            frame: self.frame + 1,
+            ..Default::default()
+        };
+        let mut substep = 0u32;
+        loop {
+            let remaining = target - self.time;
+            let n = (remaining / self.cfl_dt()).ceil().max(1.0);
+            let dt = remaining / n;
+            let s = self.step_inner(dt, substep)?;
+            substep += 1;
+            stats.pressure_iterations += u64::from(s.pressure_iterations);
+            stats.pressure_residual = stats.pressure_residual.max(s.pressure_residual);
+            stats.max_divergence = stats.max_divergence.max(s.max_divergence);
+            if n <= 1.0 {
+                self.time = target;
+                break;
+            }
+            self.time += dt;
+        }
+        self.frame += 1;
+        stats.time = self.time;
+        stats.substeps = substep;
+        stats.particles = self.particles.positions.len() as u64;
+        stats.max_speed = self.max_speed();
+        stats.wall_ms = start.elapsed().as_secs_f64() * 1e3;
+        stats.pass_ms = PASSES
+            .iter()
+            .zip(self.pass_ms.iter().zip(pass_before))
+            .map(|(&name, (&now, before))| (name, now - before))
+            .collect();
+        Ok(stats)
+    }
+
+    /// Runs one substep of `dt` seconds outside the frame clock (for tests of single steps); the
+    /// simulated time advances by `dt`.
+    pub fn step(&mut self, dt: f64) -> Result<SubstepStats, CpuError> {
+        let s = self.step_inner(dt, 0)?;
+        self.time += dt;
+        Ok(s)
+    }
+
+    /// One substep, every pass of DESIGN.md §1 in order. The only reductions are the CFL speed (before
+    /// the step), the pressure solver's norms and the divergence/NaN checks.
+    fn step_inner(&mut self, dt: f64, substep: u32) -> Result<SubstepStats, CpuError> {
+        let g = self.grid;
+        let dtf = dt as f32;
+        let mut clock = Instant::now();
+        let mut lap = |pass_ms: &mut [f64; PASSES.len()], pass: usize| {
+            let now = Instant::now();
+            pass_ms[pass] += (now - clock).as_secs_f64() * 1e3;
+            clock = now;
+        };
+        let mut stats = SubstepStats {
+            dt,
+            ..Default::default()
+        };
+
+        advect_particles(&g, &self.field.velocity, dtf, &mut self.particles.positions);
+        lap(&mut self.pass_ms, 0);
+        bin_particles(&g, &self.particles.positions, &mut self.scratch.bins);
+        lap(&mut self.pass_ms, 1);
+        self.p2g();
+        lap(&mut self.pass_ms, 2);
+        classify_cells(&self.scratch.bins, &mut self.field.cell_type);
+        lap(&mut self.pass_ms, 3);
+        for a in 0..3 {
+            self.field.velocity_old[a].clone_from(&self.field.velocity[a]);
+        }
+        lap(&mut self.pass_ms, 4);
+        let gravity = self.scene.physics.gravity.map(|x| x as f32);
+        apply_gravity(gravity, dtf, &self.field.weight, &mut self.field.velocity);
+        lap(&mut self.pass_ms, 5);
+        enforce_solid_boundary(&g, &self.field.cell_type, &mut self.field.velocity);
+        lap(&mut self.pass_ms, 6);
+        let density = self.scene.physics.density;
+        stats.divergence_before = pressure_rhs(
+            &g,
+            &self.field.velocity,
+            &self.field.cell_type,
+            density,
+            dt,
+            &mut self.scratch.rhs,
+        );
+        lap(&mut self.pass_ms, 7);
+        self.scratch.system.rebuild(&g, &self.field.cell_type);
+        let s = self.scene.solver.clone();
+        let report = solve(
+            &self.scratch.system,
+            &self.scratch.rhs,
+            &mut self.field.pressure,
+            &SolveParams {
+                method: s.pressure,
+                tolerance: s.tolerance,
+                max_iterations: s.max_iterations,
+                sor_omega: s.sor_omega,
+            },
+            &mut self.scratch.solver,
+        );
+        stats.pressure_iterations = report.iterations;
+        stats.pressure_residual = report.residual;
+        if !report.residual.is_finite() {
+            return Err(self.unstable(
+                substep,
+                "pressure",
+                "the pressure solve diverged (NaN)".into(),
+            ));
+        }
+        lap(&mut self.pass_ms, 8);
+        subtract_pressure_gradient(
+            &g,
+            &self.field.cell_type,
+            &self.field.pressure,
+            dt,
+            density,
+            &mut self.field.velocity,
+            &mut self.field.valid,
+        );
+        stats.max_divergence = max_divergence(&g, &self.field.velocity, &self.field.cell_type);
+        lap(&mut self.pass_ms, 9);
+        self.extrapolate();
+        lap(&mut self.pass_ms, 10);
+        let affine = (s.transfer == Transfer::Apic).then_some(&mut self.particles.affine);
+        grid_to_particles(
+            &g,
+            G2pSettings {
+                transfer: s.transfer,
+                flip_ratio: s.flip_ratio as f32,
+                kernel: s.kernel,
+            },
+            &self.field.velocity,
+            &self.field.velocity_old,
+            &self.particles.positions,
+            &mut self.particles.velocities,
+            affine,
+        );
+        lap(&mut self.pass_ms, 11);
+        self.substeps_total += 1;
+        if let Some(p) = self
+            .particles
+            .velocities
+            .par_iter()
+            .position_any(|v| !v.is_finite())
+        {
+            let v = self.particles.velocities[p];
+            return Err(self.unstable(substep, "g2p", format!("particle {p} has velocity {v}")));
+        }
+        Ok(stats)
+    }
+
+    fn unstable(&self, substep: u32, pass: &'static str, what: String) -> CpuError {
+        CpuError::Unstable {
+            frame: self.frame + 1,
+            substep,
+            pass,
+            what,
+        }
+    }
+
+    /// Particle positions, world metres.
+    pub fn positions(&self) -> &[Vec3] {
+        &self.particles.positions
+    }
+
+    /// Particle velocities, m/s.
+    pub fn velocities(&self) -> &[Vec3] {
+        &self.particles.velocities
+    }
+
+    /// All particle variables.
+    pub fn particles(&self) -> &ParticleBuffers {
+        &self.particles
+    }
+
+    /// The field variables (face velocities, cell types, pressure in Pa).
+    pub fn field(&self) -> &FieldBuffers {
+        &self.field
+    }
+
+    /// Number of fluid cells.
+    pub fn fluid_cells(&self) -> usize {
+        self.field
+            .cell_type
+            .iter()
+            .filter(|&&t| t == CellType::Fluid)
+            .count()
+    }
+
+    /// Frames completed (0 before the first `advance_frame`).
+    pub fn frame(&self) -> u32 {
+        self.frame
+    }
+
+    /// Simulated time, seconds.
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// Substeps run since the start.
+    pub fn substeps(&self) -> u64 {
+        self.substeps_total
+    }
+
+    /// The grid.
+    pub fn grid(&self) -> Grid {
+        self.grid
+    }
+
+    /// The scene being simulated.
+    pub fn scene(&self) -> &Scene {
+        &self.scene
+    }
+}
