@@ -10,7 +10,7 @@ use rayon::prelude::*;
 use surge_core::{Grid, Kernel, Transfer};
 
 use crate::field::FaceArrays;
-use crate::interp::for_each_node;
+use crate::interp::{Trilinear, for_each_node};
 
 /// Transfer settings of G2P.
 #[derive(Clone, Copy, Debug)]
@@ -40,6 +40,18 @@ pub fn grid_to_particles(
     };
     let kernel = settings.kernel;
     let update = |axis: usize, x: Vec3, v: &mut f32, c: Option<&mut Vec3>| {
+        if kernel == Kernel::Linear && c.is_none() {
+            // Fast path: the same trilinear weights for the new and the saved field.
+            let st = Trilinear::new(grid, axis, x);
+            let pic = st.sample(&velocity[axis]);
+            *v = if alpha > 0.0 {
+                let old = st.sample(&velocity_old[axis]);
+                alpha * (*v + pic - old) + (1.0 - alpha) * pic
+            } else {
+                pic
+            };
+            return;
+        }
         let mut pic = 0.0f32;
         let mut delta = 0.0f32;
         let mut affine = Vec3::ZERO;

@@ -64,12 +64,99 @@ pub fn sample(grid: &Grid, kernel: Kernel, axis: usize, values: &[f32], x: Vec3)
     sum
 }
 
+/// The eight nodes and weights of trilinear interpolation of component `axis` at world position `x`:
+/// the linear-kernel stencil with the lattice coordinate clamped into the lattice, which gives the
+/// same constant extension at the walls as [`clamp_node`] (the fast path of advection and G2P).
+#[derive(Clone, Copy, Debug)]
+pub struct Trilinear {
+    /// Flat face indices.
+    pub index: [usize; 8],
+    /// Weights, summing to one.
+    pub weight: [f32; 8],
+}
+
+impl Trilinear {
+    /// Stencil of component `axis` at `x` (world metres).
+    #[inline]
+    pub fn new(grid: &Grid, axis: usize, x: Vec3) -> Self {
+        let fd = grid.face_dims(axis);
+        let o = Grid::face_offset(axis);
+        let inv = 1.0 / grid.dx;
+        let mut base = [0usize; 3];
+        let mut step = [0usize; 3];
+        let mut t = [0.0f32; 3];
+        let stride = [1, fd[0], fd[0] * fd[1]];
+        for d in 0..3 {
+            let n = fd[d];
+            let q = (x[d] * inv - o[d]).clamp(0.0, (n - 1) as f32);
+            let i0 = (q as usize).min(n.saturating_sub(2));
+            base[d] = i0;
+            t[d] = q - i0 as f32;
+            step[d] = if n > 1 { stride[d] } else { 0 };
+        }
+        let b = base[0] + fd[0] * (base[1] + fd[1] * base[2]);
+        let mut index = [0; 8];
+        let mut weight = [0.0; 8];
+        for c in 0..8 {
+            let (a, bb, cc) = (c & 1, (c >> 1) & 1, c >> 2);
+            index[c] = b + a * step[0] + bb * step[1] + cc * step[2];
+            let wx = if a == 1 { t[0] } else { 1.0 - t[0] };
+            let wy = if bb == 1 { t[1] } else { 1.0 - t[1] };
+            let wz = if cc == 1 { t[2] } else { 1.0 - t[2] };
+            weight[c] = wx * wy * wz;
+        }
+        Self { index, weight }
+    }
+
+    /// Interpolated value of `values`.
+    #[inline]
+    pub fn sample(&self, values: &[f32]) -> f32 {
+        let mut s = 0.0;
+        for c in 0..8 {
+            s += self.weight[c] * values[self.index[c]];
+        }
+        s
+    }
+}
+
 /// Velocity of the three face arrays at world position `x`, trilinear (used by advection).
 #[inline]
 pub fn sample_velocity(grid: &Grid, velocity: &[Vec<f32>; 3], x: Vec3) -> Vec3 {
     Vec3::new(
-        sample(grid, Kernel::Linear, 0, &velocity[0], x),
-        sample(grid, Kernel::Linear, 1, &velocity[1], x),
-        sample(grid, Kernel::Linear, 2, &velocity[2], x),
+        Trilinear::new(grid, 0, x).sample(&velocity[0]),
+        Trilinear::new(grid, 1, x).sample(&velocity[1]),
+        Trilinear::new(grid, 2, x).sample(&velocity[2]),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn trilinear_fast_path_matches_the_kernel_stencil() {
+        let grid = Grid::new([13, 7, 1], 0.1);
+        let values: Vec<Vec<f32>> = (0..3)
+            .map(|a| {
+                (0..grid.face_count(a))
+                    .map(|f| (f as f32 * 0.37).sin())
+                    .collect()
+            })
+            .collect();
+        for n in 0..500 {
+            let x = Vec3::new(
+                (n as f32 * 0.618).fract() * 1.3,
+                (n as f32 * 0.414).fract() * 0.7,
+                (n as f32 * 0.732).fract() * 0.1,
+            );
+            for a in 0..3 {
+                let fast = Trilinear::new(&grid, a, x).sample(&values[a]);
+                let slow = sample(&grid, Kernel::Linear, a, &values[a], x);
+                assert!(
+                    (fast - slow).abs() < 1e-5,
+                    "axis {a} at {x}: {fast} vs {slow}"
+                );
+            }
+        }
+    }
 }

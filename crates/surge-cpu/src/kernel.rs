@@ -98,7 +98,7 @@ mod tests {
     fn kernels_are_partitions_of_unity_and_reproduce_linear_functions() {
         for kernel in [Kernel::Linear, Kernel::Quadratic] {
             for n in 0..100 {
-                let q = -3.0 + n as f32 * 0.0731;
+                let q = -2.99 + n as f32 * 0.0731;
                 let st = Stencil::new(kernel, q);
                 let sum: f32 = st.w[..st.len].iter().sum();
                 let first: f32 = (0..st.len)

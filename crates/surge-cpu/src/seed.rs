@@ -63,7 +63,10 @@ pub fn seed_particles(scene: &Scene) -> Vec<Vec3> {
                     let index = grid.cell_index(i, j, k) as u64;
                     for s in 0..ppc {
                         let p: [f64; 3] = std::array::from_fn(|a| {
-                            let r = f64::from(jitter(scene.solver.seed, index, s, a as u32));
+                            // Kept 1 % off the sub-cell faces so that f32 rounding of the position
+                            // never moves a particle into the neighbouring cell.
+                            let r = 0.01
+                                + 0.98 * f64::from(jitter(scene.solver.seed, index, s, a as u32));
                             let frac = if stratified {
                                 let sub = [s % m, (s / m) % m, s / (m * m)][a];
                                 (f64::from(sub) + r) / f64::from(m)
