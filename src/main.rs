@@ -1,1 +1,388 @@
-fn main() {}
+//! The `surge` command line (DESIGN.md §4): `run`, `check` and `info`.
+//!
+//! Exit codes: 0 success; 2 bad usage or an invalid scene (clap's own usage errors exit 2 too);
+//! 1 a failure while running. User errors are reported as messages, never as panics.
+
+use std::io::Write;
+use std::num::NonZeroUsize;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+use anyhow::Context;
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use surge_core::{Scene, load_scene};
+use surge_cpu::{CpuError, CpuSimulation};
+use surge_io::OutputDir;
+
+/// Where `surge run` writes when `--out` is not given.
+const DEFAULT_OUT: &str = "out/";
+
+#[derive(Parser)]
+#[command(
+    name = "surge",
+    version,
+    about = "PIC/FLIP liquid simulator: bakes a scene into PLY point frames and stats.jsonl",
+    after_help = "Without a subcommand, `surge` runs the built-in dam break into out/."
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Simulate a scene, writing frame_000000.ply … and stats.jsonl into the output directory.
+    Run(RunArgs),
+    /// Validate a scene file without running it.
+    Check {
+        /// The scene file (TOML).
+        scene: PathBuf,
+    },
+    /// List the GPU adapters wgpu finds (honours WGPU_BACKEND), with the limits that bound scenes.
+    Info,
+}
+
+#[derive(Args)]
+struct RunArgs {
+    /// The scene file (TOML); without it the built-in dam break runs.
+    scene: Option<PathBuf>,
+    /// Output directory, created if needed; files already there are replaced frame by frame.
+    #[arg(long, default_value = DEFAULT_OUT)]
+    out: PathBuf,
+    /// Simulation backend. `auto` picks the GPU when one can be used, else the CPU.
+    #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
+    backend: BackendChoice,
+    /// Frames to simulate after frame 0 (overrides the scene's `time.frames`).
+    #[arg(long)]
+    frames: Option<u32>,
+    /// Worker threads of the CPU backend (default: one per core).
+    #[arg(long)]
+    threads: Option<NonZeroUsize>,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+impl Default for RunArgs {
+    fn default() -> Self {
+        Self {
+            scene: None,
+            out: PathBuf::from(DEFAULT_OUT),
+            backend: BackendChoice::Auto,
+            frames: None,
+            threads: None,
+            quiet: false,
+        }
+    }
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum BackendChoice {
+    /// The GPU backend when an adapter exists, else the CPU backend.
+    Auto,
+    /// The wgpu backend.
+    Gpu,
+    /// The CPU reference backend.
+    Cpu,
+}
+
+/// How a command failed, which decides the exit code.
+enum Failure {
+    /// Bad usage or an invalid scene: the message is printed as is, exit code 2.
+    Usage(String),
+    /// A failure while running: printed after `error: `, exit code 1.
+    Run(anyhow::Error),
+}
+
+impl From<anyhow::Error> for Failure {
+    fn from(e: anyhow::Error) -> Self {
+        Self::Run(e)
+    }
+}
+
+impl From<surge_io::IoError> for Failure {
+    fn from(e: surge_io::IoError) -> Self {
+        // The message already ends with its I/O cause; `{:#}` would print that cause twice.
+        Self::Run(anyhow::anyhow!("{e}"))
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        None => run(RunArgs::default()),
+        Some(Command::Run(args)) => run(args),
+        Some(Command::Check { scene }) => check(&scene),
+        Some(Command::Info) => info(),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(Failure::Usage(message)) => {
+            eprintln!("{message}");
+            ExitCode::from(2)
+        }
+        Err(Failure::Run(e)) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+/// Prints a line to stdout, ignoring a closed pipe (`surge info | head -1` must not panic).
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        let _ = writeln!(std::io::stdout().lock(), $($arg)*);
+    }};
+}
+
+/// The host memory a scene may use: MemAvailable of /proc/meminfo, where it can be read.
+fn memory_budget() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let mut words = line.split_whitespace().skip(1);
+    let value: u64 = words.next()?.parse().ok()?;
+    match words.next() {
+        Some("kB") => value.checked_mul(1024),
+        _ => None,
+    }
+}
+
+/// Loads and validates the scene, or the built-in dam break when `path` is `None`.
+fn load(path: Option<&Path>) -> Result<Scene, Failure> {
+    let budget = memory_budget();
+    match path {
+        Some(p) => load_scene(p, budget).map_err(|e| Failure::Usage(e.to_string())),
+        None => {
+            let scene = Scene::dam_break();
+            let problems = scene.validate(budget);
+            if problems.is_empty() {
+                Ok(scene)
+            } else {
+                let lines: Vec<String> = problems
+                    .iter()
+                    .map(|p| format!("built-in dam break scene: {p}"))
+                    .collect();
+                Err(Failure::Usage(lines.join("\n")))
+            }
+        }
+    }
+}
+
+fn check(path: &Path) -> Result<(), Failure> {
+    let scene = load(Some(path))?;
+    let [nx, ny, nz] = scene.cells();
+    // The exact count is known only after seeding; the estimate is an upper bound.
+    say!(
+        "{}: ok ({nx}x{ny}x{nz} cells, up to {} particles, {} frames)",
+        path.display(),
+        scene.estimated_particles(),
+        scene.time.frames
+    );
+    Ok(())
+}
+
+fn run(args: RunArgs) -> Result<(), Failure> {
+    let mut scene = load(args.scene.as_deref())?;
+    if let Some(frames) = args.frames {
+        scene.time.frames = frames;
+    }
+    match args.backend {
+        BackendChoice::Gpu => {
+            return Err(anyhow::anyhow!(
+                "the GPU backend is not implemented in this build yet; use --backend cpu (or auto)"
+            )
+            .into());
+        }
+        BackendChoice::Auto => eprintln!("backend: cpu (GPU backend not available in this build)"),
+        BackendChoice::Cpu => {}
+    }
+    if let Some(n) = args.threads {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n.get())
+            .build_global()
+            .with_context(|| format!("cannot start {n} worker threads"))?;
+    }
+    // Before any simulating, so that an unwritable --out costs nothing.
+    let out = OutputDir::create(&args.out)?;
+
+    let started = Instant::now();
+    let mut sim = CpuSimulation::new(&scene).map_err(|e| match e {
+        CpuError::InvalidScene(_) => Failure::Usage(e.to_string()),
+        e => Failure::Run(e.into()),
+    })?;
+    let frames = scene.time.frames;
+    let mut stats_file = out.stats_writer();
+    let write = |sim: &CpuSimulation, frame: u32, time: f64| {
+        let comment = format!(
+            "surge {} frame {frame} time {time} s\nx y z in metres, vx vy vz in m/s, y up",
+            env!("CARGO_PKG_VERSION")
+        );
+        out.write_frame(frame, sim.positions(), sim.velocities(), &comment)
+    };
+    let initial = sim.initial_stats();
+    write(&sim, 0, initial.time)?;
+    stats_file.push(&initial)?;
+
+    let bar = progress_bar(u64::from(frames), args.quiet);
+    bar.set_message("| simulating frame 1");
+    let mut substeps = 0u64;
+    let mut simulating_ms = 0.0;
+    for frame in 1..=frames {
+        let t0 = Instant::now();
+        let mut stats = match sim.advance_frame() {
+            Ok(s) => s,
+            Err(e) => {
+                bar.abandon();
+                // The frames written so far are complete files (atomic writes); say where.
+                return Err(anyhow::anyhow!(
+                    "{e}\nframes 0 to {} were written to {}",
+                    frame - 1,
+                    out.path().display()
+                )
+                .into());
+            }
+        };
+        let measured_ms = t0.elapsed().as_secs_f64() * 1e3;
+        if stats.wall_ms <= 0.0 {
+            stats.wall_ms = measured_ms;
+        }
+        substeps += u64::from(stats.substeps);
+        simulating_ms += stats.wall_ms;
+        write(&sim, frame, stats.time)?;
+        stats_file.push(&stats)?;
+
+        let rate = stats.particles as f64 * f64::from(stats.substeps) / (stats.wall_ms * 1e-3);
+        bar.set_position(u64::from(frame));
+        bar.set_message(format!(
+            "| {} substeps | {} particles/s",
+            stats.substeps,
+            si(rate)
+        ));
+    }
+    bar.finish_and_clear();
+
+    let wall = started.elapsed().as_secs_f64();
+    let sim_s = simulating_ms * 1e-3;
+    let particles = sim.positions().len();
+    let (sps, pps) = if substeps > 0 && sim_s > 0.0 {
+        (
+            substeps as f64 / sim_s,
+            particles as f64 * substeps as f64 / sim_s,
+        )
+    } else {
+        (0.0, 0.0)
+    };
+    say!(
+        "done: {frames} frames, {substeps} substeps, {particles} particles, {wall:.2} s wall ({sim_s:.2} s simulating), {sps:.1} substeps/s, {} particle·substeps/s, output in {}",
+        si(pps),
+        out.path().display()
+    );
+    Ok(())
+}
+
+fn progress_bar(frames: u64, quiet: bool) -> ProgressBar {
+    if quiet {
+        return ProgressBar::hidden();
+    }
+    // indicatif hides the bar by itself when stderr is not a terminal.
+    let bar = ProgressBar::with_draw_target(Some(frames), ProgressDrawTarget::stderr());
+    let style = ProgressStyle::with_template("{bar:30} frame {pos}/{len} {msg} | ETA {eta}")
+        .unwrap_or_else(|_| ProgressStyle::default_bar());
+    bar.set_style(style);
+    bar
+}
+
+/// Three significant digits with an SI prefix: `12345678.0` → `12.3 M`.
+fn si(x: f64) -> String {
+    if !x.is_finite() {
+        return "-".into();
+    }
+    let (v, prefix) = match x.abs() {
+        a if a >= 1e9 => (x / 1e9, " G"),
+        a if a >= 1e6 => (x / 1e6, " M"),
+        a if a >= 1e3 => (x / 1e3, " k"),
+        _ => (x, ""),
+    };
+    let digits = match v.abs() {
+        a if a >= 100.0 => 0,
+        a if a >= 10.0 => 1,
+        _ => 2,
+    };
+    format!("{v:.digits$}{prefix}")
+}
+
+fn info() -> Result<(), Failure> {
+    let desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+    let backends = desc.backends;
+    let instance = wgpu::Instance::new(desc);
+    let adapters = pollster::block_on(instance.enumerate_adapters(backends));
+    if adapters.is_empty() {
+        say!("no GPU adapter found");
+        return Ok(());
+    }
+    let preferred = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
+        power_preference: wgpu::PowerPreference::HighPerformance,
+        force_fallback_adapter: false,
+        compatible_surface: None,
+        ..Default::default()
+    }))
+    .ok()
+    .map(|a| a.get_info());
+    for (i, adapter) in adapters.iter().enumerate() {
+        let info = adapter.get_info();
+        let l = adapter.limits();
+        let mark = if preferred.as_ref() == Some(&info) {
+            " [auto]"
+        } else {
+            ""
+        };
+        say!("adapter {i}{mark}");
+        say!("  backend: {:?}", info.backend);
+        say!("  device type: {:?}", info.device_type);
+        say!("  name: {}", info.name);
+        say!("  driver: {}", info.driver);
+        say!("  driver_info: {}", info.driver_info);
+        say!(
+            "  max_storage_buffer_binding_size: {} ({})",
+            l.max_storage_buffer_binding_size,
+            bytes(l.max_storage_buffer_binding_size)
+        );
+        say!(
+            "  max_buffer_size: {} ({})",
+            l.max_buffer_size,
+            bytes(l.max_buffer_size)
+        );
+        say!(
+            "  max_compute_workgroups_per_dimension: {}",
+            l.max_compute_workgroups_per_dimension
+        );
+        say!(
+            "  max_storage_buffers_per_shader_stage: {}",
+            l.max_storage_buffers_per_shader_stage
+        );
+    }
+    if preferred.is_some() {
+        say!(
+            "[auto]: the adapter `--backend auto` will pick first (this build runs on the CPU backend)"
+        );
+    }
+    Ok(())
+}
+
+/// `134217728` → `128 MiB`.
+fn bytes(n: u64) -> String {
+    const UNITS: [&str; 5] = ["B", "KiB", "MiB", "GiB", "TiB"];
+    let mut v = n as f64;
+    let mut u = 0;
+    while v >= 1024.0 && u + 1 < UNITS.len() {
+        v /= 1024.0;
+        u += 1;
+    }
+    if v.fract() == 0.0 {
+        format!("{v:.0} {}", UNITS[u])
+    } else {
+        format!("{v:.1} {}", UNITS[u])
+    }
+}

@@ -121,10 +121,13 @@ pub fn parse_scene(
     let mut located: Vec<SceneError> = problems
         .into_iter()
         .map(|Problem { key, message }| {
-            let span = spans.get(&key).cloned().or_else(|| {
-                // `fluid` has no span of its own; point at the table where it would go.
-                key.split('.').next().and_then(|t| spans.get(t).cloned())
-            });
+            let span = spans
+                .get(&key)
+                .cloned()
+                .or_else(|| key.split('.').next().and_then(|t| spans.get(t).cloned()))
+                // A missing table (`[[fluid]]`) has no span: point at the end of the file,
+                // where it would go.
+                .or(Some(text.len()..text.len()));
             let (line, column) = match span {
                 Some(s) => {
                     let (l, c) = line_col(text, s.start);
@@ -421,6 +424,14 @@ mod tests {
         let e = errors(&text);
         assert_eq!(e[0].key, "time.fps", "{e:?}");
         assert_eq!(e[0].line, Some(8));
+    }
+
+    #[test]
+    fn missing_fluid_points_at_the_end_of_the_file() {
+        let text = GOOD.split("[[fluid]]").next().expect("header").to_owned();
+        let e = errors(&text);
+        assert_eq!(e[0].key, "fluid");
+        assert_eq!(e[0].line, Some(4));
     }
 
     #[test]

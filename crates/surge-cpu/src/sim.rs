@@ -57,6 +57,10 @@ pub struct SubstepStats {
     pub max_divergence: f64,
 }
 
+/// Most substeps one frame may take. A CFL step that would need more means runaway speeds (or an
+/// absurd gravity): the run stops as unstable rather than grinding on.
+pub const MAX_SUBSTEPS_PER_FRAME: u32 = 10_000;
+
 /// Names of the timed passes, in step order (DESIGN.md §1; binning is pass 2, classification 4 …).
 pub const PASSES: [&str; 12] = [
     "advect",
@@ -259,6 +263,17 @@ impl CpuSimulation {
         loop {
             let remaining = target - self.time;
             let n = (remaining / self.cfl_dt()).ceil().max(1.0);
+            if f64::from(substep) + n > f64::from(MAX_SUBSTEPS_PER_FRAME) {
+                return Err(self.unstable(
+                    substep,
+                    "cfl",
+                    format!(
+                        "the CFL limit (max speed {:.3e} m/s) asks for {n:.0} more substeps in this frame, \
+                         beyond the cap of {MAX_SUBSTEPS_PER_FRAME}",
+                        self.max_speed()
+                    ),
+                ));
+            }
             let dt = remaining / n;
             let s = self.step_inner(dt, substep)?;
             substep += 1;

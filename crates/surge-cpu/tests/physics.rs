@@ -331,3 +331,15 @@ fn results_do_not_depend_on_thread_count() {
     assert!(one == run(2), "1 vs 2 threads differ");
     assert!(one == run(2), "two runs on 2 threads differ");
 }
+
+/// A run whose CFL limit asks for absurdly many substeps stops with an error naming frame and pass,
+/// instead of grinding on.
+#[test]
+fn runaway_time_step_is_reported_as_unstable() {
+    let mut scene = tank_scene([0.16, 0.08, 0.04], 0.01, [0.08, 0.04, 0.04]);
+    scene.physics.gravity = [0.0, -1e30, 0.0];
+    let mut sim = CpuSimulation::new(&scene).expect("valid scene");
+    let err = sim.advance_frame().expect_err("must stop");
+    let msg = err.to_string();
+    assert!(msg.contains("frame 1") && msg.contains("cfl"), "{msg}");
+}

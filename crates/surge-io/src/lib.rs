@@ -1,1 +1,49 @@
-//! placeholder
+//! Surge's output side (DESIGN.md §4, "Output directory"): PLY point frames, `stats.jsonl`, and the
+//! atomic writes behind both.
+//!
+//! Every file is built in memory and replaces its final name atomically ([`write_atomic`]), so an
+//! interrupted run never leaves a torn frame. Positions are world metres and velocities m/s.
+
+mod atomic;
+mod error;
+mod output;
+mod ply;
+mod stats;
+
+pub use atomic::write_atomic;
+pub use error::IoError;
+pub use output::{OutputDir, STATS_FILE};
+pub use ply::{PLY_BYTES_PER_PARTICLE, PlyPoints, decode_ply, encode_ply, read_ply, write_ply};
+pub use stats::{StatsWriter, stats_row};
+
+/// A scratch directory for unit tests, removed on drop (no `tempfile` dependency needed for this).
+#[cfg(test)]
+mod test_dir {
+    use std::path::{Path, PathBuf};
+    use std::sync::atomic::{AtomicU32, Ordering};
+
+    static NEXT: AtomicU32 = AtomicU32::new(0);
+
+    pub(crate) struct TestDir(PathBuf);
+
+    impl TestDir {
+        pub(crate) fn new(name: &str) -> Self {
+            let n = NEXT.fetch_add(1, Ordering::Relaxed);
+            let path = std::env::temp_dir()
+                .join(format!("surge-io-test-{}-{n}-{name}", std::process::id()));
+            let _ = std::fs::remove_dir_all(&path);
+            std::fs::create_dir_all(&path).expect("create test directory");
+            Self(path)
+        }
+
+        pub(crate) fn path(&self) -> &Path {
+            &self.0
+        }
+    }
+
+    impl Drop for TestDir {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+}

@@ -1,0 +1,184 @@
+//! `stats.jsonl`: one JSON object per frame (DESIGN.md §4), rewritten atomically after every frame.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Serialize, Serializer};
+use surge_core::FrameStats;
+
+use crate::{IoError, write_atomic};
+
+/// One row as written: the [`FrameStats`] fields under the same names, `pass_ms` as an object
+/// `{pass: ms}` in step order. Non-finite numbers are written as `null` (serde_json's rule).
+#[derive(Serialize)]
+struct Row<'a> {
+    frame: u32,
+    time: f64,
+    substeps: u32,
+    particles: u64,
+    max_speed: f64,
+    max_divergence: f64,
+    pressure_iterations: u64,
+    pressure_residual: f64,
+    wall_ms: f64,
+    #[serde(serialize_with = "ordered_map")]
+    pass_ms: &'a [(&'static str, f64)],
+}
+
+/// Serializes pairs as a JSON object keeping their order (a map type would sort them).
+fn ordered_map<S: Serializer>(pairs: &&[(&'static str, f64)], s: S) -> Result<S::Ok, S::Error> {
+    s.collect_map(pairs.iter().map(|(k, v)| (k, v)))
+}
+
+/// The JSON text of one `stats.jsonl` row, without the newline.
+pub fn stats_row(stats: &FrameStats) -> Result<String, serde_json::Error> {
+    serde_json::to_string(&Row {
+        frame: stats.frame,
+        time: stats.time,
+        substeps: stats.substeps,
+        particles: stats.particles,
+        max_speed: stats.max_speed,
+        max_divergence: stats.max_divergence,
+        pressure_iterations: stats.pressure_iterations,
+        pressure_residual: stats.pressure_residual,
+        wall_ms: stats.wall_ms,
+        pass_ms: &stats.pass_ms,
+    })
+}
+
+/// Writes `stats.jsonl`: keeps the rows so far and, after each new row, replaces the whole file
+/// atomically, so a reader never sees a torn line even if the run is killed mid-write.
+///
+/// Rewriting costs O(rows) per frame; at a few hundred bytes a row that stays far below the cost
+/// of the frame's PLY file for any practical frame count.
+#[derive(Debug)]
+pub struct StatsWriter {
+    path: PathBuf,
+    text: String,
+    rows: usize,
+}
+
+impl StatsWriter {
+    /// A writer for `path` with no rows; nothing is written until the first [`push`](Self::push).
+    pub fn new(path: impl Into<PathBuf>) -> Self {
+        Self {
+            path: path.into(),
+            text: String::new(),
+            rows: 0,
+        }
+    }
+
+    /// The file written.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Rows written so far.
+    pub fn rows(&self) -> usize {
+        self.rows
+    }
+
+    /// Appends a row and rewrites the file. On error the row is dropped again, so the rows kept
+    /// always equal the file's last good contents plus nothing.
+    pub fn push(&mut self, stats: &FrameStats) -> Result<(), IoError> {
+        let row = stats_row(stats).map_err(|source| IoError::Json {
+            path: self.path.clone(),
+            source,
+        })?;
+        let old_len = self.text.len();
+        self.text.push_str(&row);
+        self.text.push('\n');
+        match write_atomic(&self.path, self.text.as_bytes()) {
+            Ok(()) => {
+                self.rows += 1;
+                Ok(())
+            }
+            Err(e) => {
+                self.text.truncate(old_len);
+                Err(e)
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::test_dir::TestDir;
+
+    fn stats(frame: u32) -> FrameStats {
+        FrameStats {
+            frame,
+            time: f64::from(frame) / 60.0,
+            substeps: 4 * frame,
+            particles: 1536,
+            max_speed: 0.25 * f64::from(frame),
+            max_divergence: 1e-6,
+            pressure_iterations: 17,
+            pressure_residual: 9e-6,
+            wall_ms: 3.5,
+            pass_ms: vec![("advect", 0.5), ("p2g", 1.0), ("pressure", 2.0)],
+        }
+    }
+
+    #[test]
+    fn file_holds_one_json_object_per_frame() {
+        let dir = TestDir::new("stats");
+        let mut w = StatsWriter::new(dir.path().join("stats.jsonl"));
+        for f in 0..4 {
+            w.push(&stats(f)).expect("push");
+        }
+        assert_eq!(w.rows(), 4);
+        let text = std::fs::read_to_string(w.path()).expect("read");
+        let rows: Vec<serde_json::Value> = text
+            .lines()
+            .map(|l| serde_json::from_str(l).expect("a JSON object per line"))
+            .collect();
+        assert_eq!(rows.len(), 4);
+        for (f, r) in rows.iter().enumerate() {
+            assert_eq!(r["frame"], f as u64);
+            for key in [
+                "time",
+                "substeps",
+                "particles",
+                "max_speed",
+                "max_divergence",
+                "pressure_iterations",
+                "pressure_residual",
+                "wall_ms",
+            ] {
+                assert!(r[key].is_number(), "{key} in {r}");
+            }
+            assert_eq!(r["pass_ms"]["p2g"], 1.0);
+        }
+        // The passes keep step order, not alphabetical order.
+        let first = text.lines().next().expect("row");
+        let (a, p, s) = (
+            first.find("advect"),
+            first.find("p2g"),
+            first.find("pressure\""),
+        );
+        assert!(a < p && p < s, "{first}");
+    }
+
+    #[test]
+    fn non_finite_values_become_null() {
+        let mut s = stats(1);
+        s.max_speed = f64::NAN;
+        let row: serde_json::Value =
+            serde_json::from_str(&stats_row(&s).expect("encode")).expect("parse");
+        assert!(row["max_speed"].is_null());
+    }
+
+    #[test]
+    fn a_failed_write_keeps_the_old_rows() {
+        let dir = TestDir::new("stats-fail");
+        let mut w = StatsWriter::new(dir.path().join("missing").join("stats.jsonl"));
+        let e = w.push(&stats(0)).expect_err("no such directory");
+        assert!(e.to_string().contains("stats.jsonl"), "{e}");
+        assert_eq!(w.rows(), 0);
+        std::fs::create_dir(dir.path().join("missing")).expect("mkdir");
+        w.push(&stats(1)).expect("push");
+        let text = std::fs::read_to_string(w.path()).expect("read");
+        assert_eq!(text.lines().count(), 1);
+    }
+}

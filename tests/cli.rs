@@ -1,0 +1,465 @@
+//! The `surge` binary against its contract (DESIGN.md §4): exit codes, messages, output files.
+
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::atomic::{AtomicU32, Ordering};
+
+use surge_core::{Scene, load_scene};
+
+/// A scratch directory removed on drop.
+struct TestDir(PathBuf);
+
+impl TestDir {
+    fn new(name: &str) -> Self {
+        static NEXT: AtomicU32 = AtomicU32::new(0);
+        let n = NEXT.fetch_add(1, Ordering::Relaxed);
+        let path =
+            std::env::temp_dir().join(format!("surge-cli-test-{}-{n}-{name}", std::process::id()));
+        let _ = fs::remove_dir_all(&path);
+        fs::create_dir_all(&path).expect("create test directory");
+        Self(path)
+    }
+
+    fn path(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for TestDir {
+    fn drop(&mut self) {
+        // A read-only directory made by a test must be writable again to be removed.
+        let _ = Command::new("chmod")
+            .arg("-R")
+            .arg("u+w")
+            .arg(&self.0)
+            .status();
+        let _ = fs::remove_dir_all(&self.0);
+    }
+}
+
+fn surge(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_surge"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("run the surge binary")
+}
+
+fn text(bytes: &[u8]) -> String {
+    String::from_utf8_lossy(bytes).into_owned()
+}
+
+fn describe(o: &Output) -> String {
+    format!(
+        "status {:?}\n--- stdout\n{}\n--- stderr\n{}",
+        o.status.code(),
+        text(&o.stdout),
+        text(&o.stderr)
+    )
+}
+
+/// A small valid scene: 16 × 8 × 4 cells, 6 × 6 × 4 of them liquid, 3 frames. Line numbers matter:
+/// the bad-input cases below point at them.
+const TINY: &str = "\
+[domain]
+size = [0.16, 0.08, 0.04]
+cell_size = 0.01
+[time]
+fps = 30
+frames = 3
+cfl = 1.0
+[physics]
+gravity = [0.0, -9.81, 0.0]
+[solver]
+transfer = \"flip\"
+flip_ratio = 0.97
+kernel = \"linear\"
+[[fluid]]
+min = [0.0, 0.0, 0.0]
+max = [0.06, 0.06, 0.04]
+";
+
+/// `TINY` with line `line` (1-based) replaced by `with` (which may be empty).
+fn tiny_with(line: usize, with: &str) -> String {
+    TINY.lines()
+        .enumerate()
+        .map(|(i, l)| if i + 1 == line { with } else { l })
+        .fold(String::new(), |s, l| s + l + "\n")
+}
+
+fn write_scene(dir: &TestDir, name: &str, contents: &str) -> PathBuf {
+    let path = dir.path().join(name);
+    fs::write(&path, contents).expect("write scene");
+    path
+}
+
+struct Bad {
+    name: &'static str,
+    scene: String,
+    key: &'static str,
+    line: usize,
+}
+
+fn bad_scenes() -> Vec<Bad> {
+    let bad = |name, line, with: &str, key, at| Bad {
+        name,
+        scene: tiny_with(line, with),
+        key,
+        line: at,
+    };
+    vec![
+        bad(
+            "syntax error",
+            12,
+            "flip_ratio = 0.97 0.5",
+            "solver.flip_ratio",
+            12,
+        ),
+        bad("unknown key", 12, "flip_rato = 0.97", "flip_rato", 12),
+        bad("wrong type", 5, "fps = \"thirty\"", "time.fps", 5),
+        bad(
+            "negative size",
+            2,
+            "size = [-0.16, 0.08, 0.04]",
+            "domain.size",
+            2,
+        ),
+        bad(
+            "zero cell size",
+            3,
+            "cell_size = 0.0",
+            "domain.cell_size",
+            3,
+        ),
+        bad(
+            "non-whole cell count",
+            3,
+            "cell_size = 0.03",
+            "domain.size",
+            2,
+        ),
+        bad(
+            "fluid outside the domain",
+            16,
+            "max = [0.5, 0.06, 0.04]",
+            "fluid[0].max",
+            16,
+        ),
+        Bad {
+            name: "no fluid",
+            scene: TINY
+                .lines()
+                .take(13)
+                .fold(String::new(), |s, l| s + l + "\n"),
+            key: "fluid",
+            line: 0, // any line: there is no key to point at
+        },
+        bad("NaN", 7, "cfl = nan", "time.cfl", 7),
+        bad(
+            "flip_ratio 2",
+            12,
+            "flip_ratio = 2.0",
+            "solver.flip_ratio",
+            12,
+        ),
+        bad(
+            "unknown transfer",
+            11,
+            "transfer = \"flop\"",
+            "solver.transfer",
+            11,
+        ),
+        bad(
+            "unknown kernel",
+            13,
+            "kernel = \"cubic\"",
+            "solver.kernel",
+            13,
+        ),
+    ]
+}
+
+/// Whether `stderr` holds `path:LINE` (any line when `line` is 0).
+fn names_file_and_line(stderr: &str, path: &Path, line: usize) -> bool {
+    let file = path.display().to_string();
+    if line > 0 {
+        return stderr.contains(&format!("{file}:{line}:"));
+    }
+    stderr.match_indices(&format!("{file}:")).any(|(i, m)| {
+        stderr[i + m.len()..]
+            .chars()
+            .next()
+            .is_some_and(|c| c.is_ascii_digit())
+    })
+}
+
+#[test]
+fn bad_scenes_exit_2_naming_file_key_and_line() {
+    let dir = TestDir::new("bad");
+    let mut failures = Vec::new();
+    for (n, case) in bad_scenes().iter().enumerate() {
+        let path = write_scene(&dir, &format!("bad{n}.toml"), &case.scene);
+        let out = dir.path().join(format!("out{n}"));
+        let scene = path.to_str().expect("utf-8 path");
+        let out_arg = out.to_str().expect("utf-8 path");
+        for args in [
+            vec!["check", scene],
+            vec!["run", scene, "--out", out_arg, "--quiet"],
+        ] {
+            let o = surge(&args);
+            let stderr = text(&o.stderr);
+            let ok = o.status.code() == Some(2)
+                && stderr.contains(case.key)
+                && names_file_and_line(&stderr, &path, case.line)
+                && !stderr.contains("panicked")
+                && !out.exists();
+            if !ok {
+                failures.push(format!(
+                    "{} (surge {}): expected exit 2 naming `{}` and {}:{}\n{}",
+                    case.name,
+                    args[0],
+                    case.key,
+                    path.display(),
+                    case.line,
+                    describe(&o)
+                ));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n\n"));
+}
+
+#[test]
+fn missing_scene_file_exits_2_naming_it() {
+    let o = surge(&["check", "no/such/scene.toml"]);
+    assert_eq!(o.status.code(), Some(2), "{}", describe(&o));
+    assert!(
+        text(&o.stderr).contains("no/such/scene.toml"),
+        "{}",
+        describe(&o)
+    );
+}
+
+#[test]
+fn bad_usage_exits_2() {
+    for args in [
+        &["run", "--frames", "many"][..],
+        &["run", "--backend", "tpu"],
+        &["run", "--threads", "0"],
+        &["frobnicate"],
+        &["check"],
+    ] {
+        let o = surge(args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", describe(&o));
+        assert!(!text(&o.stderr).contains("panicked"), "{}", describe(&o));
+    }
+}
+
+#[test]
+fn shipped_dam_break_checks_ok_and_equals_the_built_in_scene() {
+    let o = surge(&["check", "examples/scenes/dam_break.toml"]);
+    assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
+    let stdout = text(&o.stdout);
+    assert!(
+        stdout.starts_with("examples/scenes/dam_break.toml: ok (80x40x20 cells, ")
+            && stdout.contains(" 60 frames)"),
+        "{stdout}"
+    );
+
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/scenes/dam_break.toml");
+    let scene = load_scene(&path, None).expect("the shipped scene loads");
+    assert_eq!(scene, Scene::dam_break());
+}
+
+#[test]
+fn unwritable_output_directory_exits_1_naming_it() {
+    let dir = TestDir::new("unwritable");
+    let scene = write_scene(&dir, "tiny.toml", TINY);
+    let file = dir.path().join("plain-file");
+    fs::write(&file, b"not a directory").expect("write");
+    let mut outs = vec![file.clone(), file.join("sub")];
+
+    // A read-only directory stops everyone but root, who may write anywhere: use it only when a
+    // write into it really fails for this user.
+    let ro = dir.path().join("read-only");
+    fs::create_dir(&ro).expect("mkdir");
+    let chmod = Command::new("chmod").arg("0555").arg(&ro).status();
+    if chmod.is_ok_and(|s| s.success()) && fs::write(ro.join("probe"), b"x").is_err() {
+        outs.push(ro.join("out"));
+        outs.push(ro.clone());
+    }
+
+    for out in outs {
+        let o = surge(&[
+            "run",
+            scene.to_str().expect("utf-8"),
+            "--out",
+            out.to_str().expect("utf-8"),
+            "--quiet",
+        ]);
+        let stderr = text(&o.stderr);
+        assert_eq!(
+            o.status.code(),
+            Some(1),
+            "{}: {}",
+            out.display(),
+            describe(&o)
+        );
+        assert!(
+            stderr.contains(&format!(
+                "error: cannot write to output directory {}",
+                out.display()
+            )),
+            "{}",
+            describe(&o)
+        );
+        assert!(!stderr.contains("panicked"), "{}", describe(&o));
+    }
+}
+
+#[test]
+fn gpu_backend_is_refused_with_exit_1() {
+    let dir = TestDir::new("gpu");
+    let scene = write_scene(&dir, "tiny.toml", TINY);
+    let out = dir.path().join("out");
+    let o = surge(&[
+        "run",
+        scene.to_str().expect("utf-8"),
+        "--backend",
+        "gpu",
+        "--out",
+        out.to_str().expect("utf-8"),
+    ]);
+    assert_eq!(o.status.code(), Some(1), "{}", describe(&o));
+    assert!(
+        text(&o.stderr).contains("GPU backend is not implemented in this build"),
+        "{}",
+        describe(&o)
+    );
+    assert!(!out.exists(), "nothing is written before the refusal");
+}
+
+#[test]
+fn info_lists_adapters_or_says_there_are_none() {
+    let o = surge(&["info"]);
+    assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
+    let stdout = text(&o.stdout);
+    assert!(
+        stdout.trim() == "no GPU adapter found"
+            || (stdout.starts_with("adapter 0")
+                && stdout.contains("  backend: ")
+                && stdout.contains("  max_storage_buffer_binding_size: ")),
+        "{}",
+        describe(&o)
+    );
+}
+
+/// Runs the tiny scene into a new directory under `dir` and returns that directory.
+fn run_tiny(dir: &TestDir, name: &str, extra: &[&str]) -> PathBuf {
+    let scene = write_scene(dir, "tiny.toml", TINY);
+    let out = dir.path().join(name);
+    let mut args = vec![
+        "run",
+        scene.to_str().expect("utf-8"),
+        "--out",
+        out.to_str().expect("utf-8"),
+        "--quiet",
+    ];
+    args.extend_from_slice(extra);
+    let o = surge(&args);
+    assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
+    assert!(text(&o.stdout).contains("done: "), "{}", describe(&o));
+    out
+}
+
+fn frame_name(frame: u32) -> String {
+    format!("frame_{frame:06}.ply")
+}
+
+#[test]
+fn tiny_run_writes_every_frame_and_stats_row() {
+    let dir = TestDir::new("tiny");
+    let out = run_tiny(&dir, "out", &[]);
+    let mut count = None;
+    for frame in 0..=3 {
+        let path = out.join(frame_name(frame));
+        let ply = surge_io::read_ply(&path).expect("frame reads back");
+        let n = ply.positions.len();
+        assert!(n > 0, "{}: no particles", path.display());
+        assert_eq!(ply.velocities.as_ref().map(Vec::len), Some(n));
+        assert_eq!(*count.get_or_insert(n), n, "particle count changed");
+        for p in &ply.positions {
+            assert!(
+                p.is_finite() && p.cmpge(glam::Vec3::ZERO).all(),
+                "{}: {p}",
+                path.display()
+            );
+        }
+    }
+    assert!(!out.join(frame_name(4)).exists());
+
+    let stats = fs::read_to_string(out.join("stats.jsonl")).expect("stats.jsonl");
+    let rows: Vec<serde_json::Value> = stats
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("one JSON object per line"))
+        .collect();
+    assert_eq!(rows.len(), 4, "{stats}");
+    for (frame, row) in rows.iter().enumerate() {
+        assert_eq!(row["frame"], frame as u64, "{row}");
+        assert_eq!(row["particles"], count.unwrap_or(0) as u64, "{row}");
+        for key in [
+            "time",
+            "substeps",
+            "max_speed",
+            "max_divergence",
+            "pressure_iterations",
+            "pressure_residual",
+            "wall_ms",
+        ] {
+            assert!(row[key].is_number(), "{key} in {row}");
+        }
+        assert!(row["pass_ms"].is_object(), "{row}");
+    }
+
+    let leftovers: Vec<_> = fs::read_dir(&out)
+        .expect("list")
+        .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".tmp"))
+        .collect();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
+}
+
+#[test]
+fn frames_flag_overrides_the_scene() {
+    let dir = TestDir::new("frames");
+    let out = run_tiny(&dir, "out", &["--frames", "1"]);
+    assert!(out.join(frame_name(1)).exists());
+    assert!(!out.join(frame_name(2)).exists());
+    let stats = fs::read_to_string(out.join("stats.jsonl")).expect("stats.jsonl");
+    assert_eq!(stats.lines().count(), 2);
+}
+
+#[test]
+fn frames_are_byte_identical_across_runs_and_thread_counts() {
+    let dir = TestDir::new("determinism");
+    let runs = [
+        run_tiny(&dir, "a", &[]),
+        run_tiny(&dir, "b", &[]),
+        run_tiny(&dir, "t1", &["--threads", "1"]),
+        run_tiny(&dir, "t2", &["--threads", "2"]),
+    ];
+    for frame in 0..=3 {
+        let name = frame_name(frame);
+        let first = fs::read(runs[0].join(&name)).expect("frame");
+        for other in &runs[1..] {
+            let bytes = fs::read(other.join(&name)).expect("frame");
+            assert!(
+                bytes == first,
+                "{name} differs between {} and {}",
+                runs[0].display(),
+                other.display()
+            );
+        }
+    }
+}
