@@ -3,6 +3,7 @@
 //! This crate has no GPU code, so the CPU backend, the file tools and the tests build anywhere.
 //! Units are SI throughout (metres, seconds, kilograms) and y is up.
 
+pub mod gpu;
 pub mod grid;
 pub mod scene;
 pub mod scene_file;

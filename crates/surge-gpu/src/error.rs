@@ -1,0 +1,41 @@
+//! Errors of the GPU backend.
+
+/// What can go wrong on the GPU side.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum GpuError {
+    /// No adapter could be found.
+    #[error(
+        "no GPU adapter found: install a Vulkan driver (Debian/Ubuntu: apt-get install mesa-vulkan-drivers libvulkan1), or use --backend cpu"
+    )]
+    NoAdapter,
+    /// The adapter refused to create a device.
+    #[error("cannot create a device on {adapter}: {reason}")]
+    Device {
+        /// Adapter name.
+        adapter: String,
+        /// wgpu's message.
+        reason: String,
+    },
+    /// The scene needs more than the device allows.
+    #[error("the scene needs {need} but the device allows {limit} ({what})")]
+    Limit {
+        /// Which limit.
+        what: &'static str,
+        /// The scene's need, with units.
+        need: String,
+        /// The device's limit, with units.
+        limit: String,
+    },
+    /// The device was lost or a submission failed.
+    #[error("GPU device lost or failed: {0}")]
+    DeviceLost(String),
+    /// Mapping a buffer for readback failed.
+    #[error("reading back `{buffer}` failed: {reason}")]
+    Readback {
+        /// Buffer label.
+        buffer: String,
+        /// wgpu's message.
+        reason: String,
+    },
+}

@@ -1,0 +1,138 @@
+//! One compute pipeline with its bind group layout, declared once as a short list of bindings in
+//! `@binding` order (STYLE.md 6), and the 1D/2D dispatch every pass uses.
+
+use surge_core::gpu::{ROW_GROUPS, WORKGROUP_SIZE};
+
+/// What a binding of group 0 holds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Binding {
+    /// `var<uniform>`.
+    Uniform,
+    /// `var<storage, read>`.
+    ReadOnly,
+    /// `var<storage, read_write>`.
+    ReadWrite,
+}
+
+/// A compute pipeline and the layout of its single bind group.
+#[derive(Debug)]
+pub struct ComputeKernel {
+    /// Label, `surge.<pass>.<entry>`.
+    pub label: String,
+    /// The pipeline.
+    pub pipeline: wgpu::ComputePipeline,
+    /// Layout of bind group 0.
+    pub layout: wgpu::BindGroupLayout,
+}
+
+impl ComputeKernel {
+    /// Builds entry point `entry` of `module` with group 0 laid out as `bindings` (binding i = entry i).
+    pub fn new(
+        device: &wgpu::Device,
+        module: &wgpu::ShaderModule,
+        pass: &str,
+        entry: &str,
+        bindings: &[Binding],
+    ) -> Self {
+        let label = format!("surge.{pass}.{entry}");
+        let entries: Vec<wgpu::BindGroupLayoutEntry> = bindings
+            .iter()
+            .enumerate()
+            .map(|(i, b)| wgpu::BindGroupLayoutEntry {
+                binding: i as u32,
+                visibility: wgpu::ShaderStages::COMPUTE,
+                ty: wgpu::BindingType::Buffer {
+                    ty: match b {
+                        Binding::Uniform => wgpu::BufferBindingType::Uniform,
+                        Binding::ReadOnly => wgpu::BufferBindingType::Storage { read_only: true },
+                        Binding::ReadWrite => wgpu::BufferBindingType::Storage { read_only: false },
+                    },
+                    has_dynamic_offset: false,
+                    min_binding_size: None,
+                },
+                count: None,
+            })
+            .collect();
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some(&label),
+            entries: &entries,
+        });
+        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some(&label),
+            bind_group_layouts: &[Some(&layout)],
+            immediate_size: 0,
+        });
+        let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some(&label),
+            layout: Some(&pipeline_layout),
+            module,
+            entry_point: Some(entry),
+            compilation_options: Default::default(),
+            cache: None,
+        });
+        Self {
+            label,
+            pipeline,
+            layout,
+        }
+    }
+
+    /// A bind group with `buffers[i]` (whole) at binding i.
+    pub fn bind(&self, device: &wgpu::Device, buffers: &[&wgpu::Buffer]) -> wgpu::BindGroup {
+        let entries: Vec<wgpu::BindGroupEntry<'_>> = buffers
+            .iter()
+            .enumerate()
+            .map(|(i, b)| wgpu::BindGroupEntry {
+                binding: i as u32,
+                resource: b.as_entire_binding(),
+            })
+            .collect();
+        device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some(&self.label),
+            layout: &self.layout,
+            entries: &entries,
+        })
+    }
+
+    /// Dispatches enough workgroups for `threads` threads (1D, or rows of [`ROW_GROUPS`] workgroups
+    /// beyond 65535 · 256); shaders bound-check `thread_index(gid) < n` themselves.
+    pub fn dispatch(
+        &self,
+        pass: &mut wgpu::ComputePass<'_>,
+        bind_group: &wgpu::BindGroup,
+        threads: u32,
+    ) {
+        if threads == 0 {
+            return;
+        }
+        let (x, y) = workgroups(threads);
+        pass.set_pipeline(&self.pipeline);
+        pass.set_bind_group(0, bind_group, &[]);
+        pass.dispatch_workgroups(x, y, 1);
+    }
+
+    /// Records this kernel as its own labelled compute pass (one pass per dispatch keeps wgpu's
+    /// barriers between dependent dispatches explicit and gives per-pass labels to debuggers).
+    pub fn record(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        bind_group: &wgpu::BindGroup,
+        threads: u32,
+    ) {
+        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+            label: Some(&self.label),
+            timestamp_writes: None,
+        });
+        self.dispatch(&mut pass, bind_group, threads);
+    }
+}
+
+/// Workgroup counts (x, y) covering `threads` threads.
+pub fn workgroups(threads: u32) -> (u32, u32) {
+    let groups = threads.div_ceil(WORKGROUP_SIZE);
+    if groups <= 65535 {
+        (groups, 1)
+    } else {
+        (ROW_GROUPS, groups.div_ceil(ROW_GROUPS))
+    }
+}

@@ -1,0 +1,20 @@
+//! Surge's GPU backend: every pass of the PIC/FLIP step (DESIGN.md §1) as a WGSL compute shader from
+//! `shaders/`, run through wgpu on Vulkan, Metal, DX12 and lavapipe alike.
+//!
+//! The library borrows the caller's `Device` and `Queue` and never owns them; [`GpuContext::headless`]
+//! creates a device of its own for the CLI and the tests. Buffers live in three sets
+//! ([`buffers::ParticleBuffers`], [`buffers::FieldBuffers`], [`buffers::ScratchBuffers`]); each pass
+//! is a small struct holding only its pipelines ([`kernel::ComputeKernel`]), in [`passes`].
+
+pub mod buffers;
+mod context;
+mod error;
+pub mod kernel;
+mod params;
+pub mod passes;
+pub mod shader;
+pub mod testing;
+
+pub use context::GpuContext;
+pub use error::GpuError;
+pub use params::gpu_params;

@@ -1,0 +1,46 @@
+//! Pass 6: gravity on every informed face (`shaders/gravity.wgsl`; CPU twin `surge_cpu::forces`).
+
+use crate::kernel::{Binding, ComputeKernel};
+use crate::{shader, shader_source};
+
+/// Pipelines of the gravity pass.
+#[derive(Debug)]
+pub struct GravityPass {
+    kernel: ComputeKernel,
+}
+
+impl GravityPass {
+    /// Compiles the pass.
+    pub fn new(device: &wgpu::Device) -> Self {
+        let module = shader::module(device, "gravity", shader_source!("gravity.wgsl"));
+        let kernel = ComputeKernel::new(
+            device,
+            &module,
+            "gravity",
+            "main",
+            &[Binding::Uniform, Binding::ReadOnly, Binding::ReadWrite],
+        );
+        Self { kernel }
+    }
+
+    /// Binds params, face weights (read) and face velocities (read-write).
+    pub fn bind(
+        &self,
+        device: &wgpu::Device,
+        params: &wgpu::Buffer,
+        weight: &wgpu::Buffer,
+        velocity: &wgpu::Buffer,
+    ) -> wgpu::BindGroup {
+        self.kernel.bind(device, &[params, weight, velocity])
+    }
+
+    /// Records the pass over `faces` faces.
+    pub fn record(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        bind_group: &wgpu::BindGroup,
+        faces: u32,
+    ) {
+        self.kernel.record(encoder, bind_group, faces);
+    }
+}

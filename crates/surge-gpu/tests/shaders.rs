@@ -1,0 +1,113 @@
+//! Every WGSL file in `shaders/` parses and validates with naga (prelude prepended), and every Rust
+//! struct shared with WGSL matches naga's reflected size and member offsets (STYLE.md 3, 4).
+
+use std::path::{Path, PathBuf};
+
+use surge_core::gpu::GpuParams;
+use surge_gpu::shader::with_prelude;
+
+fn shader_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shaders")
+}
+
+fn wgsl_files(dir: &Path, out: &mut Vec<PathBuf>) {
+    let entries = std::fs::read_dir(dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
+    for entry in entries {
+        let path = entry.expect("dir entry").path();
+        if path.is_dir() {
+            wgsl_files(&path, out);
+        } else if path.extension().is_some_and(|e| e == "wgsl") {
+            out.push(path);
+        }
+    }
+}
+
+fn validate(name: &str, source: &str) -> Result<naga::Module, String> {
+    let module = naga::front::wgsl::parse_str(source).map_err(|e| e.emit_to_string(source))?;
+    naga::valid::Validator::new(
+        naga::valid::ValidationFlags::all(),
+        naga::valid::Capabilities::empty(),
+    )
+    .validate(&module)
+    .map_err(|e| format!("{name}: {}", e.emit_to_string(source)))?;
+    Ok(module)
+}
+
+#[test]
+fn every_shader_parses_and_validates() {
+    let mut files = Vec::new();
+    wgsl_files(&shader_dir(), &mut files);
+    files.sort();
+    let passes: Vec<_> = files
+        .iter()
+        .filter(|p| !p.starts_with(shader_dir().join("shared")))
+        .collect();
+    assert!(
+        !passes.is_empty(),
+        "no pass shaders found under {}",
+        shader_dir().display()
+    );
+    let mut failures = Vec::new();
+    for path in &files {
+        let body = std::fs::read_to_string(path).expect("readable shader");
+        let first = body.lines().next().unwrap_or("");
+        if !first.starts_with("//") {
+            failures.push(format!(
+                "{}: must open with a one-line comment saying what it computes",
+                path.display()
+            ));
+        }
+        // The prelude validates on its own; passes validate with it prepended, as the host builds them.
+        let source = if path.starts_with(shader_dir().join("shared")) {
+            body
+        } else {
+            with_prelude(&body)
+        };
+        if let Err(e) = validate(&path.display().to_string(), &source) {
+            failures.push(e);
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n\n"));
+    eprintln!("validated {} shaders", files.len());
+}
+
+#[test]
+fn params_struct_matches_wgsl_layout() {
+    let module = validate("common.wgsl", surge_gpu::shader::COMMON).expect("prelude validates");
+    let (handle, ty) = module
+        .types
+        .iter()
+        .find(|(_, t)| t.name.as_deref() == Some("Params"))
+        .expect("struct Params in the prelude");
+    let mut layouter = naga::proc::Layouter::default();
+    layouter.update(module.to_ctx()).expect("layout");
+    let naga::TypeInner::Struct { members, span } = &ty.inner else {
+        panic!("Params is not a struct")
+    };
+    assert_eq!(*span as usize, std::mem::size_of::<GpuParams>(), "size");
+    assert_eq!(
+        layouter[handle].size as usize,
+        std::mem::size_of::<GpuParams>()
+    );
+    let rust = [
+        ("dims", std::mem::offset_of!(GpuParams, dims)),
+        ("face_counts", std::mem::offset_of!(GpuParams, face_counts)),
+        ("gravity_dt", std::mem::offset_of!(GpuParams, gravity_dt)),
+        ("dx", std::mem::offset_of!(GpuParams, dx)),
+        ("inv_dx", std::mem::offset_of!(GpuParams, inv_dx)),
+        ("flip_ratio", std::mem::offset_of!(GpuParams, flip_ratio)),
+        ("density", std::mem::offset_of!(GpuParams, density)),
+        (
+            "particle_count",
+            std::mem::offset_of!(GpuParams, particle_count),
+        ),
+        ("kernel", std::mem::offset_of!(GpuParams, kernel)),
+        ("transfer", std::mem::offset_of!(GpuParams, transfer)),
+        ("reserved", std::mem::offset_of!(GpuParams, reserved)),
+    ];
+    assert_eq!(members.len(), rust.len(), "member count");
+    for (m, (name, offset)) in members.iter().zip(&rust) {
+        assert_eq!(m.name.as_deref(), Some(*name));
+        assert_eq!(m.offset as usize, *offset, "offset of {name}");
+    }
+}

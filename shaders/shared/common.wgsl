@@ -1,0 +1,104 @@
+// Shared prelude of every Surge shader: the parameter block, grid indexing and the transfer kernels.
+// The host prepends this file to each pass; it mirrors crates/surge-core/src/gpu.rs and grid.rs.
+
+struct Params {
+    dims: vec4<u32>,        // nx, ny, nz, cell count
+    face_counts: vec4<u32>, // faces of u, v, w, total (face buffers hold u, then v, then w)
+    gravity_dt: vec4<f32>,  // gravity m/s^2 (xyz), substep dt s (w)
+    dx: f32,                // cell edge, m
+    inv_dx: f32,            // 1/m
+    flip_ratio: f32,
+    density: f32,           // kg/m^3
+    particle_count: u32,
+    kernel: u32,            // 0 linear, 1 quadratic B-spline
+    transfer: u32,          // 0 PIC, 1 FLIP, 2 APIC
+    reserved: u32,
+}
+
+const WG: u32 = 256u;         // threads per workgroup (surge_core::gpu::WORKGROUP_SIZE)
+const ROW_GROUPS: u32 = 32768u; // workgroups per row of a 2D dispatch (surge_core::gpu::ROW_GROUPS)
+const KERNEL_LINEAR: u32 = 0u;
+const KERNEL_QUADRATIC: u32 = 1u;
+const TRANSFER_PIC: u32 = 0u;
+const TRANSFER_FLIP: u32 = 1u;
+const TRANSFER_APIC: u32 = 2u;
+const CELL_AIR: u32 = 0u;
+const CELL_FLUID: u32 = 1u;
+const CELL_SOLID: u32 = 2u;
+
+// Flat thread index of a 1D-or-2D dispatch (see ComputeKernel::dispatch on the host).
+fn thread_index(gid: vec3<u32>) -> u32 {
+    return gid.x + gid.y * (ROW_GROUPS * WG);
+}
+
+fn cell_index(dims: vec4<u32>, c: vec3<u32>) -> u32 {
+    return c.x + dims.x * (c.y + dims.y * c.z);
+}
+
+fn cell_coords(dims: vec4<u32>, index: u32) -> vec3<u32> {
+    return vec3<u32>(index % dims.x, (index / dims.x) % dims.y, index / (dims.x * dims.y));
+}
+
+// Dimensions of the face lattice of component `axis`: one more along its own axis.
+fn face_dims(dims: vec4<u32>, axis: u32) -> vec3<u32> {
+    var d = dims.xyz;
+    d[axis] = d[axis] + 1u;
+    return d;
+}
+
+// Start of component `axis` in a face buffer (u, then v, then w).
+fn face_base(counts: vec4<u32>, axis: u32) -> u32 {
+    if axis == 0u { return 0u; }
+    if axis == 1u { return counts.x; }
+    return counts.x + counts.y;
+}
+
+// Offset, in cells, of component `axis`'s samples from integer grid coordinates.
+fn face_offset(axis: u32) -> vec3<f32> {
+    var o = vec3<f32>(0.5, 0.5, 0.5);
+    o[axis] = 0.0;
+    return o;
+}
+
+// 1D kernel value N(s), s in cells (ALGORITHMS.md "Transfers").
+fn kernel_weight(kernel: u32, s: f32) -> f32 {
+    let a = abs(s);
+    if kernel == KERNEL_LINEAR {
+        return max(0.0, 1.0 - a);
+    }
+    if a < 0.5 {
+        return 0.75 - a * a;
+    }
+    if a < 1.5 {
+        return 0.5 * (1.5 - a) * (1.5 - a);
+    }
+    return 0.0;
+}
+
+// Derivative dN/ds.
+fn kernel_derivative(kernel: u32, s: f32) -> f32 {
+    let a = abs(s);
+    let sgn = select(1.0, -1.0, s < 0.0);
+    if kernel == KERNEL_LINEAR {
+        return select(0.0, -sgn, a < 1.0);
+    }
+    if a < 0.5 {
+        return -2.0 * s;
+    }
+    if a < 1.5 {
+        return -sgn * (1.5 - a);
+    }
+    return 0.0;
+}
+
+// First node of the stencil at lattice coordinate q: floor(q) (linear) or floor(q - 0.5) (quadratic).
+fn stencil_base(kernel: u32, q: f32) -> i32 {
+    if kernel == KERNEL_LINEAR {
+        return i32(floor(q));
+    }
+    return i32(floor(q - 0.5));
+}
+
+fn stencil_len(kernel: u32) -> i32 {
+    return select(3, 2, kernel == KERNEL_LINEAR);
+}
