@@ -102,3 +102,16 @@ fn stencil_base(kernel: u32, q: f32) -> i32 {
 fn stencil_len(kernel: u32) -> i32 {
     return select(3, 2, kernel == KERNEL_LINEAR);
 }
+
+// Words of the status block (ScratchBuffers::status), set with atomicOr/atomicMax by any pass and
+// read back once per frame by the host, which turns them into typed errors.
+const STATUS_NAN_VELOCITY: u32 = 0u;  // a particle velocity or position became NaN/Inf (advect, g2p)
+const STATUS_NAN_PRESSURE: u32 = 1u;  // the pressure solve produced NaN/Inf
+const STATUS_FIRST_BAD_PARTICLE: u32 = 2u; // atomicMin of the first bad particle index (init 0xffffffff)
+
+// Words of the solver scalar block (ScratchBuffers::scalars) that the host reads after a solve.
+const SCALAR_ITERATIONS: u32 = 0u;    // u32: iterations actually performed
+const SCALAR_RESIDUAL: u32 = 1u;      // f32: final relative residual ||r||inf / ||b||inf
+const SCALAR_CONVERGED: u32 = 2u;     // u32: 1 once the residual met the tolerance
+const SCALAR_MAX_DIVERGENCE: u32 = 3u; // f32: max |div u| over fluid cells after projection, 1/s
+// Words 4.. belong to the pressure solvers (alpha, beta, rho ...).

@@ -1,4 +1,14 @@
 //! One small struct per pass, holding only its pipelines (STYLE.md 5). Each records into the
 //! caller's encoder; bind groups are built once by the caller and reused.
 
+pub mod advect;
+pub mod bin;
+pub mod boundary;
+pub mod classify;
+pub mod divergence;
+pub mod extrapolate;
+pub mod g2p;
 pub mod gravity;
+pub mod p2g;
+pub mod pressure;
+pub mod project;

@@ -1,0 +1,1 @@
+//! Pass module `advect` (being written).

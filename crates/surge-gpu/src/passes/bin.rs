@@ -1,0 +1,1 @@
+//! Pass module `bin` (being written).

@@ -1,0 +1,1 @@
+//! Pass module `boundary` (being written).

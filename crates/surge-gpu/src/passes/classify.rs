@@ -1,0 +1,1 @@
+//! Pass module `classify` (being written).

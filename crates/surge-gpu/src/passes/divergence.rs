@@ -1,0 +1,1 @@
+//! Pass module `divergence` (being written).

@@ -1,0 +1,1 @@
+//! Pass module `extrapolate` (being written).

@@ -1,0 +1,1 @@
+//! Pass module `g2p` (being written).

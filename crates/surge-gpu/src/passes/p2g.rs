@@ -1,0 +1,1 @@
+//! Pass module `p2g` (being written).

@@ -1,0 +1,1 @@
+//! Pass module `pressure` (being written).

@@ -1,0 +1,1 @@
+//! Pass module `project` (being written).
