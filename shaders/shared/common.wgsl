@@ -108,6 +108,8 @@ fn stencil_len(kernel: u32) -> i32 {
 const STATUS_NAN_VELOCITY: u32 = 0u;  // a particle velocity or position became NaN/Inf (advect, g2p)
 const STATUS_NAN_PRESSURE: u32 = 1u;  // the pressure solve produced NaN/Inf
 const STATUS_FIRST_BAD_PARTICLE: u32 = 2u; // atomicMin of the first bad particle index (init 0xffffffff)
+const STATUS_MAX_SPEED: u32 = 3u;     // atomicMax of the f32 bits of the largest particle speed, m/s
+                                      // (bits of non-negative floats order like the floats)
 
 // Words of the solver scalar block (ScratchBuffers::scalars) that the host reads after a solve.
 const SCALAR_ITERATIONS: u32 = 0u;    // u32: iterations actually performed

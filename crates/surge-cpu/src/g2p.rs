@@ -46,7 +46,7 @@ pub fn grid_to_particles(
             let pic = st.sample(&velocity[axis]);
             *v = if alpha > 0.0 {
                 let old = st.sample(&velocity_old[axis]);
-                alpha * (*v + pic - old) + (1.0 - alpha) * pic
+                alpha * (*v + (pic - old)) + (1.0 - alpha) * pic
             } else {
                 pic
             };

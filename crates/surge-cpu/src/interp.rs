@@ -149,9 +149,9 @@ mod tests {
                 (n as f32 * 0.414).fract() * 0.7,
                 (n as f32 * 0.732).fract() * 0.1,
             );
-            for a in 0..3 {
-                let fast = Trilinear::new(&grid, a, x).sample(&values[a]);
-                let slow = sample(&grid, Kernel::Linear, a, &values[a], x);
+            for (a, values) in values.iter().enumerate() {
+                let fast = Trilinear::new(&grid, a, x).sample(values);
+                let slow = sample(&grid, Kernel::Linear, a, values, x);
                 assert!(
                     (fast - slow).abs() < 1e-5,
                     "axis {a} at {x}: {fast} vs {slow}"

@@ -127,12 +127,12 @@ fn g2p_interpolates_affine_fields_and_their_gradients() {
                 "{kernel:?} p{p}: {} vs {exact}",
                 v[p]
             );
-            for axis in 0..3 {
-                let err = (c[axis][p] - b.row(axis)).abs().max_element();
+            for (axis, c) in c.iter().enumerate() {
+                let err = (c[p] - b.row(axis)).abs().max_element();
                 assert!(
                     err < 2e-3,
                     "{kernel:?} p{p} axis {axis}: {} vs {}",
-                    c[axis][p],
+                    c[p],
                     b.row(axis)
                 );
             }

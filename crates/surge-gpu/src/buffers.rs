@@ -83,7 +83,7 @@ impl Sizes {
     /// and the need.
     pub fn check(&self, limits: &wgpu::Limits) -> Result<(), GpuError> {
         let largest = self.largest_buffer();
-        let binding = u64::from(limits.max_storage_buffer_binding_size);
+        let binding = limits.max_storage_buffer_binding_size;
         if largest > binding {
             return Err(GpuError::Limit {
                 what: "max_storage_buffer_binding_size",

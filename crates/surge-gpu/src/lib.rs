@@ -12,6 +12,7 @@ mod error;
 pub mod kernel;
 mod params;
 pub mod passes;
+pub mod readback;
 pub mod shader;
 pub mod testing;
 

@@ -72,4 +72,7 @@ pub enum IoError {
         /// The encoder's error.
         source: serde_json::Error,
     },
+    /// The frame writer thread died unexpectedly (a bug, not a user error).
+    #[error("the frame writer thread stopped unexpectedly")]
+    WriterPanicked,
 }

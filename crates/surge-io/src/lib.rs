@@ -9,12 +9,14 @@ mod error;
 mod output;
 mod ply;
 mod stats;
+mod writer;
 
 pub use atomic::write_atomic;
 pub use error::IoError;
 pub use output::{OutputDir, STATS_FILE};
 pub use ply::{PLY_BYTES_PER_PARTICLE, PlyPoints, decode_ply, encode_ply, read_ply, write_ply};
 pub use stats::{StatsWriter, stats_row};
+pub use writer::{FrameRecord, FrameWriter};
 
 /// A scratch directory for unit tests, removed on drop (no `tempfile` dependency needed for this).
 #[cfg(test)]

@@ -9,6 +9,7 @@ pub mod divergence;
 pub mod extrapolate;
 pub mod g2p;
 pub mod gravity;
+pub mod max_speed;
 pub mod p2g;
 pub mod pressure;
 pub mod project;
