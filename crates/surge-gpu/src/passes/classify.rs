@@ -1,1 +1,50 @@
-//! Pass module `classify` (being written).
+//! Pass 4: classify cells as fluid (non-empty bin) or air (`shaders/classify.wgsl`; CPU twin
+//! `surge_cpu::classify::classify_cells`).
+
+use crate::buffers::{FieldBuffers, ScratchBuffers};
+use crate::kernel::{Binding, ComputeKernel};
+use crate::{shader, shader_source};
+
+/// Pipelines of the classify pass.
+#[derive(Debug)]
+pub struct ClassifyPass {
+    kernel: ComputeKernel,
+}
+
+impl ClassifyPass {
+    /// Compiles the pass.
+    pub fn new(device: &wgpu::Device) -> Self {
+        let module = shader::module(device, "classify", shader_source!("classify.wgsl"));
+        let kernel = ComputeKernel::new(
+            device,
+            &module,
+            "classify",
+            "main",
+            &[Binding::Uniform, Binding::ReadOnly, Binding::ReadWrite],
+        );
+        Self { kernel }
+    }
+
+    /// Binds params, `scratch.cell_count` (read: particles per cell, filled by binning) and
+    /// `field.cell_type` (written).
+    pub fn bind(
+        &self,
+        device: &wgpu::Device,
+        params: &wgpu::Buffer,
+        scratch: &ScratchBuffers,
+        field: &FieldBuffers,
+    ) -> wgpu::BindGroup {
+        self.kernel
+            .bind(device, &[params, &scratch.cell_count, &field.cell_type])
+    }
+
+    /// Records the pass over `cells` cells: every cell type is overwritten (AIR or FLUID).
+    pub fn record(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        bind_group: &wgpu::BindGroup,
+        cells: u32,
+    ) {
+        self.kernel.record(encoder, bind_group, cells);
+    }
+}

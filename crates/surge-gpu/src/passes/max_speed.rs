@@ -37,7 +37,7 @@ impl MaxSpeedPass {
             .bind(device, &[params, &particles.velocities, &scratch.status])
     }
 
-    /// Records the reduction over `particles` particles; status[STATUS_MAX_SPEED] must hold 0
+    /// Records the reduction over `particles` particles; `status[STATUS_MAX_SPEED]` must hold 0
     /// (or a smaller speed's bits) before.
     pub fn record(
         &self,

@@ -1,1 +1,64 @@
-//! Pass module `project` (being written).
+//! Pass 10: subtract the pressure gradient and mark known faces (`shaders/project.wgsl`; CPU twin
+//! `surge_cpu::project::subtract_pressure_gradient`).
+
+use crate::buffers::FieldBuffers;
+use crate::kernel::{Binding, ComputeKernel};
+use crate::{shader, shader_source};
+
+/// Pipelines of the projection update.
+#[derive(Debug)]
+pub struct ProjectPass {
+    kernel: ComputeKernel,
+}
+
+impl ProjectPass {
+    /// Compiles the pass.
+    pub fn new(device: &wgpu::Device) -> Self {
+        let module = shader::module(device, "project", shader_source!("project.wgsl"));
+        let kernel = ComputeKernel::new(
+            device,
+            &module,
+            "project",
+            "main",
+            &[
+                Binding::Uniform,
+                Binding::ReadOnly,
+                Binding::ReadOnly,
+                Binding::ReadWrite,
+                Binding::ReadWrite,
+            ],
+        );
+        Self { kernel }
+    }
+
+    /// Binds params (Δt, ρ, Δx), `field.cell_type` and `field.pressure` (read, Pa), and
+    /// `field.velocity` (read-write, m/s) and `field.valid` (written).
+    pub fn bind(
+        &self,
+        device: &wgpu::Device,
+        params: &wgpu::Buffer,
+        field: &FieldBuffers,
+    ) -> wgpu::BindGroup {
+        self.kernel.bind(
+            device,
+            &[
+                params,
+                &field.cell_type,
+                &field.pressure,
+                &field.velocity,
+                &field.valid,
+            ],
+        )
+    }
+
+    /// Records the pass over `faces` faces (u + v + w). Every `valid` word is written: 1 on solid
+    /// faces (velocity set to 0) and on faces next to a fluid cell (gradient subtracted), else 0.
+    pub fn record(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        bind_group: &wgpu::BindGroup,
+        faces: u32,
+    ) {
+        self.kernel.record(encoder, bind_group, faces);
+    }
+}
