@@ -1,1 +1,227 @@
-//! Pass module `bin` (being written).
+//! Pass 2: bin particles by cell with a stable counting sort (`shaders/bin_count.wgsl`,
+//! `bin_scan.wgsl`, `bin_scatter.wgsl`, `bin_sort.wgsl`; CPU twin `surge_cpu::bin::bin_particles`).
+//!
+//! Count (integer atomics) → multi-level exclusive scan into `cell_offset` → scatter with atomic
+//! per-cell cursors → per-cell insertion sort by particle index. The scatter alone is not stable (its
+//! slots come in scheduling order); the sort makes `particles.sorted` equal the CPU's `indices`
+//! exactly, so every float sum that gathers over the bins is reproducible.
+
+use surge_core::gpu::WORKGROUP_SIZE;
+
+use crate::buffers::{ParticleBuffers, ScratchBuffers};
+use crate::kernel::{Binding, ComputeKernel};
+use crate::{shader, shader_source};
+
+/// Scan levels the pass supports: level l scans ⌈cells / 256^l⌉ elements, and four levels cover
+/// any `u32` cell count (256⁴ = 2³²).
+pub const MAX_SCAN_LEVELS: usize = 4;
+
+/// Pipelines of the binning pass.
+#[derive(Debug)]
+pub struct BinPass {
+    count: ComputeKernel,
+    /// `scan` at level 0 ..= 3 (`LEVEL` override), all on one bind group layout.
+    scan: Vec<ComputeKernel>,
+    /// `add` at level 1 ..= 3 (index l − 1), same layout as `scan`.
+    add: Vec<ComputeKernel>,
+    scatter: ComputeKernel,
+    sort: ComputeKernel,
+}
+
+/// The bind groups of [`BinPass`] for one buffer set, and the counters it clears.
+#[derive(Debug)]
+pub struct BinBindings {
+    count: wgpu::BindGroup,
+    scan: wgpu::BindGroup,
+    scatter: wgpu::BindGroup,
+    sort: wgpu::BindGroup,
+    cell_count: wgpu::Buffer,
+    cell_cursor: wgpu::Buffer,
+}
+
+/// The pipeline of `entry` at scan level `level`, sharing `base`'s bind group layout so that one
+/// bind group serves every level.
+fn level_kernel(
+    device: &wgpu::Device,
+    module: &wgpu::ShaderModule,
+    base: &ComputeKernel,
+    entry: &str,
+    level: usize,
+) -> ComputeKernel {
+    let label = format!("surge.bin.{entry}.level{level}");
+    let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+        label: Some(&label),
+        bind_group_layouts: &[Some(&base.layout)],
+        immediate_size: 0,
+    });
+    let constants = [("LEVEL", level as f64)];
+    let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+        label: Some(&label),
+        layout: Some(&pipeline_layout),
+        module,
+        entry_point: Some(entry),
+        compilation_options: wgpu::PipelineCompilationOptions {
+            constants: &constants,
+            ..Default::default()
+        },
+        cache: None,
+    });
+    ComputeKernel {
+        label,
+        pipeline,
+        layout: base.layout.clone(),
+    }
+}
+
+/// Element counts of the scan levels of `cells` cells: n₀ = cells, n_(l+1) = ⌈n_l / 256⌉, up to
+/// and including the first level that fits one workgroup.
+pub fn scan_levels(cells: u32) -> Vec<u32> {
+    let mut levels = vec![cells];
+    let mut n = cells;
+    while n > WORKGROUP_SIZE {
+        n = n.div_ceil(WORKGROUP_SIZE);
+        levels.push(n);
+    }
+    levels
+}
+
+impl BinPass {
+    /// Compiles the pass (its five shaders, the scan at every level).
+    pub fn new(device: &wgpu::Device) -> Self {
+        use Binding::{ReadOnly, ReadWrite, Uniform};
+        let count_module = shader::module(device, "bin_count", shader_source!("bin_count.wgsl"));
+        let count = ComputeKernel::new(
+            device,
+            &count_module,
+            "bin_count",
+            "main",
+            &[Uniform, ReadOnly, ReadWrite, ReadWrite],
+        );
+        let scan_module = shader::module(device, "bin_scan", shader_source!("bin_scan.wgsl"));
+        let scan0 = ComputeKernel::new(
+            device,
+            &scan_module,
+            "bin_scan",
+            "scan",
+            &[Uniform, ReadOnly, ReadWrite, ReadWrite],
+        );
+        let add = (1..MAX_SCAN_LEVELS)
+            .map(|l| level_kernel(device, &scan_module, &scan0, "add", l))
+            .collect();
+        let upper: Vec<ComputeKernel> = (1..MAX_SCAN_LEVELS)
+            .map(|l| level_kernel(device, &scan_module, &scan0, "scan", l))
+            .collect();
+        let scan = std::iter::once(scan0).chain(upper).collect();
+        let scatter_module =
+            shader::module(device, "bin_scatter", shader_source!("bin_scatter.wgsl"));
+        let scatter = ComputeKernel::new(
+            device,
+            &scatter_module,
+            "bin_scatter",
+            "main",
+            &[Uniform, ReadOnly, ReadOnly, ReadWrite, ReadWrite],
+        );
+        let sort_module = shader::module(device, "bin_sort", shader_source!("bin_sort.wgsl"));
+        let sort = ComputeKernel::new(
+            device,
+            &sort_module,
+            "bin_sort",
+            "main",
+            &[Uniform, ReadOnly, ReadWrite],
+        );
+        Self {
+            count,
+            scan,
+            add,
+            scatter,
+            sort,
+        }
+    }
+
+    /// Binds params (`dims`, `inv_dx`, `particle_count`), `particles.positions` (read, world metres),
+    /// and writes `particles.cell_of`, `particles.sorted`, `scratch.cell_offset` (cells + 1 entries:
+    /// bin starts, then the particle count), using `scratch.cell_count`, `scratch.cell_cursor` and
+    /// `scratch.scan_partials` as work space. Nothing needs clearing first: [`Self::record`] clears
+    /// the counters itself.
+    pub fn bind(
+        &self,
+        device: &wgpu::Device,
+        params: &wgpu::Buffer,
+        particles: &ParticleBuffers,
+        scratch: &ScratchBuffers,
+    ) -> BinBindings {
+        BinBindings {
+            count: self.count.bind(
+                device,
+                &[
+                    params,
+                    &particles.positions,
+                    &particles.cell_of,
+                    &scratch.cell_count,
+                ],
+            ),
+            scan: self.scan[0].bind(
+                device,
+                &[
+                    params,
+                    &scratch.cell_count,
+                    &scratch.cell_offset,
+                    &scratch.scan_partials,
+                ],
+            ),
+            scatter: self.scatter.bind(
+                device,
+                &[
+                    params,
+                    &particles.cell_of,
+                    &scratch.cell_offset,
+                    &scratch.cell_cursor,
+                    &particles.sorted,
+                ],
+            ),
+            sort: self
+                .sort
+                .bind(device, &[params, &scratch.cell_offset, &particles.sorted]),
+            cell_count: scratch.cell_count.clone(),
+            cell_cursor: scratch.cell_cursor.clone(),
+        }
+    }
+
+    /// Records the whole sort for `particles` particles on `cells` cells (`params.particle_count`,
+    /// `params.dims.w`): clears the counters, counts, scans level by level up and back down,
+    /// scatters, sorts each bin.
+    pub fn record(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        bindings: &BinBindings,
+        particles: u32,
+        cells: u32,
+    ) {
+        encoder.clear_buffer(&bindings.cell_count, 0, None);
+        encoder.clear_buffer(&bindings.cell_cursor, 0, None);
+        self.count.record(encoder, &bindings.count, particles);
+        let levels = scan_levels(cells);
+        let used = levels.len().min(MAX_SCAN_LEVELS);
+        for (l, &n) in levels.iter().enumerate().take(used) {
+            self.scan[l].record(encoder, &bindings.scan, n);
+        }
+        for l in (1..used).rev() {
+            self.add[l - 1].record(encoder, &bindings.scan, levels[l - 1]);
+        }
+        self.scatter.record(encoder, &bindings.scatter, particles);
+        self.record_sort(encoder, bindings, cells);
+    }
+
+    /// Records only the last stage: sorts each bin segment of `particles.sorted` (as delimited by
+    /// `scratch.cell_offset`) by particle index. [`Self::record`] ends with it; on its own it serves
+    /// tests (the atomic scatter happens to come out in order on some adapters) and callers that
+    /// fill the bins by other means.
+    pub fn record_sort(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        bindings: &BinBindings,
+        cells: u32,
+    ) {
+        self.sort.record(encoder, &bindings.sort, cells);
+    }
+}
