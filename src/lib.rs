@@ -5,6 +5,7 @@
 //!
 //! - [`core`]: the scene model, its validation and the scene file (`surge_core`);
 //! - [`cpu`]: the CPU backend, [`cpu::CpuSimulation`] (`surge_cpu`);
+//! - [`gpu`]: the wgpu backend, [`gpu::GpuSimulation`] (`surge_gpu`);
 //! - [`io`]: PLY frames, `stats.jsonl` and atomic output (`surge_io`).
 //!
 //! ```no_run
@@ -28,4 +29,5 @@
 // here uses it, and `::core` (what macros expand to) is unaffected.
 pub use surge_core as core;
 pub use surge_cpu as cpu;
+pub use surge_gpu as gpu;
 pub use surge_io as io;

@@ -12,9 +12,13 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use surge_core::{Scene, load_scene};
+use std::collections::VecDeque;
+
+use surge_core::{FrameStats, Scene, load_scene};
 use surge_cpu::{CpuError, CpuSimulation};
-use surge_io::OutputDir;
+use surge_gpu::readback::{FrameData, FrameRing};
+use surge_gpu::{GpuContext, GpuError, GpuSimulation};
+use surge_io::{FrameRecord, FrameWriter, OutputDir};
 
 /// Where `surge run` writes when `--out` is not given.
 const DEFAULT_OUT: &str = "out/";
@@ -183,20 +187,156 @@ fn check(path: &Path) -> Result<(), Failure> {
     Ok(())
 }
 
+/// The simulation a run drives.
+enum Backend {
+    Cpu(Box<CpuSimulation>),
+    Gpu {
+        ctx: Box<GpuContext>,
+        sim: Box<GpuSimulation>,
+        ring: FrameRing,
+        /// Statistics of frames whose particles are still in the staging ring.
+        waiting: VecDeque<FrameStats>,
+    },
+}
+
+/// Picks the backend. `auto` takes a hardware adapter (discrete, integrated or virtual GPU) and
+/// otherwise the CPU backend: a software adapter such as lavapipe runs the same kernels several times
+/// slower than the CPU backend, so it is used only when asked for with `--backend gpu`.
+fn start_backend(choice: BackendChoice, scene: &Scene) -> Result<Backend, Failure> {
+    let cpu = |why: &str| -> Result<Backend, Failure> {
+        eprintln!("backend: cpu{why}");
+        let sim = CpuSimulation::new(scene).map_err(|e| match e {
+            CpuError::InvalidScene(_) => Failure::Usage(e.to_string()),
+            e => Failure::Run(e.into()),
+        })?;
+        Ok(Backend::Cpu(Box::new(sim)))
+    };
+    let ctx = match choice {
+        BackendChoice::Cpu => return cpu(""),
+        BackendChoice::Gpu => GpuContext::headless().map_err(|e| Failure::Run(e.into()))?,
+        BackendChoice::Auto => match GpuContext::headless() {
+            Ok(ctx) if ctx.adapter.get_info().device_type != wgpu::DeviceType::Cpu => ctx,
+            Ok(ctx) => {
+                return cpu(&format!(
+                    " (auto: the only adapter, {}, is a software rasterizer; use --backend gpu to run on it)",
+                    ctx.describe()
+                ));
+            }
+            Err(_) => return cpu(" (auto: no GPU adapter found)"),
+        },
+    };
+    eprintln!("backend: gpu on {}", ctx.describe());
+    let sim = GpuSimulation::new(&ctx.device, &ctx.queue, scene).map_err(|e| match e {
+        GpuError::InvalidScene(_) | GpuError::Limit { .. } => Failure::Usage(e.to_string()),
+        e => Failure::Run(e.into()),
+    })?;
+    let ring = FrameRing::new(&ctx.device, u64::from(sim.particle_count()), RING_SLOTS);
+    Ok(Backend::Gpu {
+        ctx: Box::new(ctx),
+        sim: Box::new(sim),
+        ring,
+        waiting: VecDeque::new(),
+    })
+}
+
+/// Staging buffers of the GPU frame ring.
+const RING_SLOTS: usize = 3;
+
+impl Backend {
+    fn initial(&self) -> Result<FrameRecord, Failure> {
+        Ok(match self {
+            Backend::Cpu(sim) => FrameRecord {
+                positions: sim.positions().to_vec(),
+                velocities: sim.velocities().to_vec(),
+                stats: sim.initial_stats(),
+            },
+            Backend::Gpu { ctx, sim, .. } => {
+                let (positions, velocities) = sim
+                    .read_particles(&ctx.device, &ctx.queue)
+                    .map_err(|e| Failure::Run(e.into()))?;
+                FrameRecord {
+                    positions,
+                    velocities,
+                    stats: sim.initial_stats(),
+                }
+            }
+        })
+    }
+
+    /// Simulates the next frame; returns its statistics and every frame now ready for the writer.
+    fn advance(&mut self) -> Result<(FrameStats, Vec<FrameRecord>), anyhow::Error> {
+        match self {
+            Backend::Cpu(sim) => {
+                let stats = sim.advance_frame()?;
+                let record = FrameRecord {
+                    positions: sim.positions().to_vec(),
+                    velocities: sim.velocities().to_vec(),
+                    stats: stats.clone(),
+                };
+                Ok((stats, vec![record]))
+            }
+            Backend::Gpu {
+                ctx,
+                sim,
+                ring,
+                waiting,
+            } => {
+                if ring.is_full() {
+                    let ready = ring.finish(&ctx.device)?;
+                    return Err(anyhow::anyhow!(
+                        "internal: frame ring full with {} frames in flight",
+                        ready.len()
+                    ));
+                }
+                let stats = sim.frame(&ctx.device, &ctx.queue, Some(ring))?;
+                waiting.push_back(stats.clone());
+                let ready = ring.collect(&ctx.device)?;
+                Ok((stats, pair(ready, waiting)))
+            }
+        }
+    }
+
+    /// Frames still in flight (GPU ring), waited for.
+    fn drain(&mut self) -> Result<Vec<FrameRecord>, anyhow::Error> {
+        match self {
+            Backend::Cpu(_) => Ok(Vec::new()),
+            Backend::Gpu {
+                ctx, ring, waiting, ..
+            } => {
+                let ready = ring.finish(&ctx.device)?;
+                Ok(pair(ready, waiting))
+            }
+        }
+    }
+
+    fn particles(&self) -> u64 {
+        match self {
+            Backend::Cpu(sim) => sim.positions().len() as u64,
+            Backend::Gpu { sim, .. } => u64::from(sim.particle_count()),
+        }
+    }
+}
+
+/// Joins mapped GPU frames with their statistics rows (both in frame order).
+fn pair(ready: Vec<FrameData>, waiting: &mut VecDeque<FrameStats>) -> Vec<FrameRecord> {
+    ready
+        .into_iter()
+        .filter_map(|d| {
+            let stats = waiting.pop_front()?;
+            debug_assert_eq!(stats.frame, d.frame);
+            Some(FrameRecord {
+                positions: d.positions,
+                velocities: d.velocities,
+                stats,
+            })
+        })
+        .collect()
+}
+
 fn run(args: RunArgs) -> Result<(), Failure> {
     let mut scene = load(args.scene.as_deref())?;
     if let Some(frames) = args.frames {
         scene.time.frames = frames;
-    }
-    match args.backend {
-        BackendChoice::Gpu => {
-            return Err(anyhow::anyhow!(
-                "the GPU backend is not implemented in this build yet; use --backend cpu (or auto)"
-            )
-            .into());
-        }
-        BackendChoice::Auto => eprintln!("backend: cpu (GPU backend not available in this build)"),
-        BackendChoice::Cpu => {}
     }
     if let Some(n) = args.threads {
         rayon::ThreadPoolBuilder::new()
@@ -206,24 +346,22 @@ fn run(args: RunArgs) -> Result<(), Failure> {
     }
     // Before any simulating, so that an unwritable --out costs nothing.
     let out = OutputDir::create(&args.out)?;
+    let out_path = out.path().to_owned();
 
     let started = Instant::now();
-    let mut sim = CpuSimulation::new(&scene).map_err(|e| match e {
-        CpuError::InvalidScene(_) => Failure::Usage(e.to_string()),
-        e => Failure::Run(e.into()),
-    })?;
+    let mut backend = start_backend(args.backend, &scene)?;
     let frames = scene.time.frames;
-    let mut stats_file = out.stats_writer();
-    let write = |sim: &CpuSimulation, frame: u32, time: f64| {
-        let comment = format!(
+    // The simulation never waits on disk: a writer thread writes each frame (PLY, then stats).
+    let writer = FrameWriter::spawn(out, |frame, time| {
+        format!(
             "surge {} frame {frame} time {time} s\nx y z in metres, vx vy vz in m/s, y up",
             env!("CARGO_PKG_VERSION")
-        );
-        out.write_frame(frame, sim.positions(), sim.velocities(), &comment)
-    };
-    let initial = sim.initial_stats();
-    write(&sim, 0, initial.time)?;
-    stats_file.push(&initial)?;
+        )
+    });
+    let submit = |writer: &FrameWriter, record: FrameRecord| -> bool { writer.submit(record) };
+    if !submit(&writer, backend.initial()?) {
+        return Err(writer_failure(writer, &out_path));
+    }
 
     let bar = progress_bar(u64::from(frames), args.quiet);
     bar.set_message("| simulating frame 1");
@@ -231,28 +369,38 @@ fn run(args: RunArgs) -> Result<(), Failure> {
     let mut simulating_ms = 0.0;
     for frame in 1..=frames {
         let t0 = Instant::now();
-        let mut stats = match sim.advance_frame() {
-            Ok(s) => s,
+        let (mut stats, ready) = match backend.advance() {
+            Ok(r) => r,
             Err(e) => {
                 bar.abandon();
-                // The frames written so far are complete files (atomic writes); say where.
+                // Every frame handed to the writer is finished before saying so: the frames written
+                // so far are complete files (atomic writes).
+                let pending = backend.drain().unwrap_or_default();
+                for record in pending {
+                    writer.submit(record);
+                }
+                let written = writer
+                    .finish()
+                    .map_err(|w| anyhow::anyhow!("{e}\nwriting frames also failed: {w}"))?;
                 return Err(anyhow::anyhow!(
                     "{e}\nframes 0 to {} were written to {}",
-                    frame - 1,
-                    out.path().display()
+                    written.saturating_sub(1),
+                    out_path.display()
                 )
                 .into());
             }
         };
-        let measured_ms = t0.elapsed().as_secs_f64() * 1e3;
         if stats.wall_ms <= 0.0 {
-            stats.wall_ms = measured_ms;
+            stats.wall_ms = t0.elapsed().as_secs_f64() * 1e3;
         }
         substeps += u64::from(stats.substeps);
         simulating_ms += stats.wall_ms;
-        write(&sim, frame, stats.time)?;
-        stats_file.push(&stats)?;
-
+        for record in ready {
+            if !submit(&writer, record) {
+                bar.abandon();
+                return Err(writer_failure(writer, &out_path));
+            }
+        }
         let rate = stats.particles as f64 * f64::from(stats.substeps) / (stats.wall_ms * 1e-3);
         bar.set_position(u64::from(frame));
         bar.set_message(format!(
@@ -261,11 +409,18 @@ fn run(args: RunArgs) -> Result<(), Failure> {
             si(rate)
         ));
     }
+    for record in backend.drain().map_err(Failure::Run)? {
+        if !submit(&writer, record) {
+            bar.abandon();
+            return Err(writer_failure(writer, &out_path));
+        }
+    }
+    writer.finish()?;
     bar.finish_and_clear();
 
     let wall = started.elapsed().as_secs_f64();
     let sim_s = simulating_ms * 1e-3;
-    let particles = sim.positions().len();
+    let particles = backend.particles();
     let (sps, pps) = if substeps > 0 && sim_s > 0.0 {
         (
             substeps as f64 / sim_s,
@@ -277,9 +432,20 @@ fn run(args: RunArgs) -> Result<(), Failure> {
     say!(
         "done: {frames} frames, {substeps} substeps, {particles} particles, {wall:.2} s wall ({sim_s:.2} s simulating), {sps:.1} substeps/s, {} particle·substeps/s, output in {}",
         si(pps),
-        out.path().display()
+        out_path.display()
     );
     Ok(())
+}
+
+/// The writer thread stopped: its error says which file failed.
+fn writer_failure(writer: FrameWriter, out: &Path) -> Failure {
+    match writer.finish() {
+        Err(e) => Failure::from(e),
+        Ok(n) => Failure::Run(anyhow::anyhow!(
+            "the frame writer stopped after {n} frames in {}",
+            out.display()
+        )),
+    }
 }
 
 fn progress_bar(frames: u64, quiet: bool) -> ProgressBar {
@@ -363,10 +529,14 @@ fn info() -> Result<(), Failure> {
             l.max_storage_buffers_per_shader_stage
         );
     }
-    if preferred.is_some() {
-        say!(
-            "[auto]: the adapter `--backend auto` will pick first (this build runs on the CPU backend)"
-        );
+    if let Some(p) = &preferred {
+        if p.device_type == wgpu::DeviceType::Cpu {
+            say!(
+                "[auto]: the adapter wgpu prefers; it is a software rasterizer, so `--backend auto` runs on the CPU backend (use --backend gpu to run on it)"
+            );
+        } else {
+            say!("[auto]: the adapter `--backend auto` runs on");
+        }
     }
     Ok(())
 }

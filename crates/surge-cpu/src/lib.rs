@@ -22,4 +22,6 @@ pub mod project;
 pub mod seed;
 mod sim;
 
-pub use sim::{CpuError, CpuSimulation, PASSES, ParticleBuffers, SubstepStats};
+pub use sim::{
+    CpuError, CpuSimulation, MAX_SUBSTEPS_PER_FRAME, PASSES, ParticleBuffers, SubstepStats,
+};

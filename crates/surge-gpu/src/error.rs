@@ -38,4 +38,17 @@ pub enum GpuError {
         /// wgpu's message.
         reason: String,
     },
+    /// The scene is invalid.
+    #[error("invalid scene: {0}")]
+    InvalidScene(String),
+    /// The simulation became unstable (NaN/Inf, runaway time step).
+    #[error("simulation unstable at frame {frame}, substep {substep}: {what}")]
+    Unstable {
+        /// Frame being computed.
+        frame: u32,
+        /// Substep within the frame.
+        substep: u32,
+        /// What was seen.
+        what: String,
+    },
 }

@@ -14,8 +14,10 @@ mod params;
 pub mod passes;
 pub mod readback;
 pub mod shader;
+mod sim;
 pub mod testing;
 
 pub use context::GpuContext;
 pub use error::GpuError;
 pub use params::gpu_params;
+pub use sim::{GpuSimulation, MAX_SUBSTEPS_PER_FRAME, Pipelines};

@@ -1,0 +1,530 @@
+//! The GPU simulation: the buffer sets, the pipelines, and the step as one straight-line function
+//! recording every pass of DESIGN.md §1 into the caller's encoder.
+//!
+//! Sync points (the paper's loop diagram):
+//! - inside a substep: none. Every pass reads what the previous one wrote on the GPU; the pressure
+//!   solver decides convergence on the GPU and idles once converged.
+//! - once per frame: the host reads back one small block — per substep the solver's iterations,
+//!   residual and max divergence plus the status flags, and the frame's max particle speed — which
+//!   gives the frame's statistics, detects NaNs, and sets the next frame's time step.
+//! - frame output: particles are copied into a staging ring and mapped asynchronously
+//!   ([`crate::readback::FrameRing`]) while the next frame simulates.
+//!
+//! Time stepping: the host splits each frame into n equal substeps, n = ceil(frame / Δt_cfl), with
+//! Δt_cfl from the last frame's max speed plus what gravity can add during the frame
+//! (`v + |g|/fps`): the same CFL rule as the CPU, bounded per frame instead of re-evaluated per
+//! substep, so every frame lands exactly on k/fps without a per-substep round trip.
+
+use std::time::Instant;
+
+use glam::Vec3;
+use surge_core::gpu::GpuParams;
+use surge_core::{FrameStats, Grid, PressureSolver, Scene};
+
+use crate::GpuError;
+use crate::buffers::{
+    FieldBuffers, ParticleBuffers, STATUS_WORDS, ScratchBuffers, Sizes, params_buffer,
+};
+use crate::passes::advect::AdvectPass;
+use crate::passes::bin::{BinBindings, BinPass};
+use crate::passes::boundary::BoundaryPass;
+use crate::passes::classify::ClassifyPass;
+use crate::passes::divergence::DivergencePass;
+use crate::passes::extrapolate::{ExtrapolateBindings, ExtrapolatePass};
+use crate::passes::g2p::G2pPass;
+use crate::passes::gravity::GravityPass;
+use crate::passes::max_speed::MaxSpeedPass;
+use crate::passes::p2g::P2gPass;
+use crate::passes::pressure::{PressureBindings, PressurePass, default_omega};
+use crate::passes::project::ProjectPass;
+
+/// Most substeps one frame may take (as on the CPU backend): more means runaway speeds.
+pub const MAX_SUBSTEPS_PER_FRAME: u32 = surge_cpu::MAX_SUBSTEPS_PER_FRAME;
+
+/// Bytes of one per-substep row of the frame block: scalars[0..4] then status[0..4].
+const ROW: u64 = 32;
+/// Status words reset at the start of a frame: no NaN, no bad particle (u32::MAX), speed 0.
+const STATUS_INIT: [u32; 4] = [0, 0, u32::MAX, 0];
+
+/// Every pipeline of the step: one small struct per pass.
+#[derive(Debug)]
+pub struct Pipelines {
+    advect: AdvectPass,
+    bin: BinPass,
+    p2g: P2gPass,
+    classify: ClassifyPass,
+    gravity: GravityPass,
+    boundary: BoundaryPass,
+    divergence: DivergencePass,
+    pressure: PressurePass,
+    project: ProjectPass,
+    extrapolate: ExtrapolatePass,
+    g2p: G2pPass,
+    max_speed: MaxSpeedPass,
+}
+
+impl Pipelines {
+    /// Compiles every pass.
+    pub fn new(device: &wgpu::Device) -> Self {
+        Self {
+            advect: AdvectPass::new(device),
+            bin: BinPass::new(device),
+            p2g: P2gPass::new(device),
+            classify: ClassifyPass::new(device),
+            gravity: GravityPass::new(device),
+            boundary: BoundaryPass::new(device),
+            divergence: DivergencePass::new(device),
+            pressure: PressurePass::new(device),
+            project: ProjectPass::new(device),
+            extrapolate: ExtrapolatePass::new(device),
+            g2p: G2pPass::new(device),
+            max_speed: MaxSpeedPass::new(device),
+        }
+    }
+}
+
+/// Bind groups, built once.
+struct BindGroups {
+    advect: wgpu::BindGroup,
+    bin: BinBindings,
+    p2g: wgpu::BindGroup,
+    classify: wgpu::BindGroup,
+    gravity: wgpu::BindGroup,
+    boundary: wgpu::BindGroup,
+    divergence: wgpu::BindGroup,
+    pressure: PressureBindings,
+    project: wgpu::BindGroup,
+    extrapolate: ExtrapolateBindings,
+    g2p: wgpu::BindGroup,
+    max_speed: wgpu::BindGroup,
+}
+
+/// A liquid simulation on a caller's device. It borrows the device and queue for each call and
+/// never owns them; positions and velocities stay in [`Self::particles`] for drawing.
+pub struct GpuSimulation {
+    scene: Scene,
+    grid: Grid,
+    sizes: Sizes,
+    params_buffer: wgpu::Buffer,
+    params: GpuParams,
+    particles: ParticleBuffers,
+    field: FieldBuffers,
+    scratch: ScratchBuffers,
+    pipelines: Pipelines,
+    bind: BindGroups,
+    /// Per-substep rows of the frame block, then the status words.
+    frame_rows: wgpu::Buffer,
+    frame_staging: wgpu::Buffer,
+    particle_count: u32,
+    frame: u32,
+    time: f64,
+    /// Substeps of the current frame and how many were recorded.
+    substeps_planned: u32,
+    substeps_recorded: u32,
+    max_speed: f64,
+    layers: u32,
+}
+
+impl GpuSimulation {
+    /// Seeds the scene's liquid (the same particles as the CPU backend) and uploads it.
+    pub fn new(
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        scene: &Scene,
+    ) -> Result<Self, GpuError> {
+        if let Some(p) = scene.validate(None).first() {
+            return Err(GpuError::InvalidScene(p.to_string()));
+        }
+        let positions = surge_cpu::seed::seed_particles(scene);
+        let velocities = vec![Vec3::ZERO; positions.len()];
+        Self::from_particles(device, queue, scene, &positions, &velocities)
+    }
+
+    /// Starts from given particles (world metres, m/s), clamped into the domain like the CPU backend.
+    pub fn from_particles(
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        scene: &Scene,
+        positions: &[Vec3],
+        velocities: &[Vec3],
+    ) -> Result<Self, GpuError> {
+        // The CPU backend validates and clamps; its initial state is the GPU's too.
+        let cpu = surge_cpu::CpuSimulation::from_particles(
+            scene,
+            positions.to_vec(),
+            velocities.to_vec(),
+        )
+        .map_err(|e| GpuError::InvalidScene(e.to_string()))?;
+        let grid = scene.grid();
+        let count = u32::try_from(positions.len()).map_err(|_| GpuError::Limit {
+            what: "particle count",
+            need: format!("{} particles", positions.len()),
+            limit: format!("{}", u32::MAX),
+        })?;
+        let sizes = Sizes::new(&grid, u64::from(count));
+        sizes.check(&device.limits())?;
+
+        let particles = ParticleBuffers::new(device, sizes.particles);
+        let field = FieldBuffers::new(device, &sizes);
+        let scratch = ScratchBuffers::new(device, &sizes);
+        let params_buffer = params_buffer(device);
+        let pipelines = Pipelines::new(device);
+        let pb = &params_buffer;
+        let bind = BindGroups {
+            advect: pipelines
+                .advect
+                .bind(device, pb, &particles, &field, &scratch),
+            bin: pipelines.bin.bind(device, pb, &particles, &scratch),
+            p2g: pipelines.p2g.bind(device, pb, &particles, &field, &scratch),
+            classify: pipelines.classify.bind(device, pb, &scratch, &field),
+            gravity: pipelines
+                .gravity
+                .bind(device, pb, &field.weight, &field.velocity),
+            boundary: pipelines.boundary.bind(device, pb, &field),
+            divergence: pipelines.divergence.bind(device, pb, &field, &scratch),
+            pressure: pipelines.pressure.bind(device, pb, &field, &scratch),
+            project: pipelines.project.bind(device, pb, &field),
+            extrapolate: pipelines.extrapolate.bind(device, pb, &field, &scratch),
+            g2p: pipelines.g2p.bind(device, pb, &particles, &field, &scratch),
+            max_speed: pipelines.max_speed.bind(device, pb, &particles, &scratch),
+        };
+        let rows_bytes = u64::from(MAX_SUBSTEPS_PER_FRAME) * ROW + STATUS_WORDS * 4;
+        let frame_rows = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("surge.frame_rows"),
+            size: rows_bytes,
+            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::COPY_SRC,
+            mapped_at_creation: false,
+        });
+        let frame_staging = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("surge.frame_rows_staging"),
+            size: rows_bytes,
+            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+            mapped_at_creation: false,
+        });
+
+        let to4 = |v: &[Vec3], w: f32| -> Vec<[f32; 4]> {
+            v.iter().map(|x| [x.x, x.y, x.z, w]).collect()
+        };
+        queue.write_buffer(
+            &particles.positions,
+            0,
+            bytemuck::cast_slice(&to4(cpu.positions(), 1.0)),
+        );
+        queue.write_buffer(
+            &particles.velocities,
+            0,
+            bytemuck::cast_slice(&to4(cpu.velocities(), 0.0)),
+        );
+        // The CPU backend primed its grid from the particles (P2G, extrapolation): start from it.
+        let f = cpu.field();
+        queue.write_buffer(
+            &field.velocity,
+            0,
+            bytemuck::cast_slice(&f.velocity.concat()),
+        );
+        let pressure: Vec<f32> = f.pressure.iter().map(|&p| p as f32).collect();
+        queue.write_buffer(&field.pressure, 0, bytemuck::cast_slice(&pressure));
+
+        let s = &scene.solver;
+        pipelines.pressure.set_solver(
+            queue,
+            s.pressure,
+            s.tolerance as f32,
+            s.sor_omega
+                .map_or_else(|| default_omega(grid.dims), |w| w as f32),
+        );
+        let max_speed = cpu.max_speed();
+        let params = crate::gpu_params(scene, &grid, count, 0.0);
+        Ok(Self {
+            scene: scene.clone(),
+            grid,
+            sizes,
+            params_buffer,
+            params,
+            particles,
+            field,
+            scratch,
+            pipelines,
+            bind,
+            frame_rows,
+            frame_staging,
+            particle_count: count,
+            frame: 0,
+            time: 0.0,
+            substeps_planned: 0,
+            substeps_recorded: 0,
+            max_speed,
+            layers: scene.time.cfl.ceil() as u32 + 2,
+        })
+    }
+
+    /// Plans the next frame: its substep count and Δt from the CFL rule, written into the parameter
+    /// block, and the status flags reset. Returns the substep count; record that many [`Self::step`]s,
+    /// then [`Self::end_frame`], submit, and [`Self::finish_frame`].
+    pub fn begin_frame(&mut self, queue: &wgpu::Queue) -> Result<u32, GpuError> {
+        let frame_time = 1.0 / self.scene.time.fps;
+        let g = self.scene.physics.gravity;
+        let gmag = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
+        let dx = f64::from(self.grid.dx);
+        let speed = self.max_speed + gmag * frame_time + (5.0 * dx * gmag).sqrt();
+        let n = if speed > 0.0 {
+            (frame_time * speed / (self.scene.time.cfl * dx))
+                .ceil()
+                .max(1.0)
+        } else {
+            1.0
+        };
+        if n > f64::from(MAX_SUBSTEPS_PER_FRAME) {
+            return Err(GpuError::Unstable {
+                frame: self.frame + 1,
+                substep: 0,
+                what: format!(
+                    "the CFL limit (max speed {:.3e} m/s) asks for {n:.0} substeps in this frame, beyond the cap of {MAX_SUBSTEPS_PER_FRAME}",
+                    self.max_speed
+                ),
+            });
+        }
+        let n = n as u32;
+        self.params.gravity_dt[3] = (frame_time / f64::from(n)) as f32;
+        queue.write_buffer(&self.params_buffer, 0, bytemuck::bytes_of(&self.params));
+        queue.write_buffer(&self.scratch.status, 0, bytemuck::cast_slice(&STATUS_INIT));
+        self.substeps_planned = n;
+        self.substeps_recorded = 0;
+        Ok(n)
+    }
+
+    /// Records one substep, every pass of DESIGN.md §1 in order, into `encoder`.
+    pub fn step(&mut self, encoder: &mut wgpu::CommandEncoder) {
+        let (p, b) = (&self.pipelines, &self.bind);
+        let n = self.particle_count;
+        let cells = self.sizes.cells as u32;
+        let faces = self.sizes.faces as u32;
+        p.advect.record(encoder, &b.advect, n);
+        p.bin.record(encoder, &b.bin, n, cells);
+        p.p2g.record(encoder, &b.p2g, faces);
+        p.classify.record(encoder, &b.classify, cells);
+        encoder.copy_buffer_to_buffer(
+            &self.field.velocity,
+            0,
+            &self.field.velocity_old,
+            0,
+            self.sizes.faces * 4,
+        );
+        p.gravity.record(encoder, &b.gravity, faces);
+        p.boundary.record(encoder, &b.boundary, faces);
+        p.divergence.record(encoder, &b.divergence, cells);
+        p.pressure.record(
+            encoder,
+            &b.pressure,
+            self.scene.solver.max_iterations,
+            cells,
+        );
+        p.project.record(encoder, &b.project, faces);
+        p.divergence
+            .record_max_divergence(encoder, &b.divergence, cells);
+        p.extrapolate
+            .record(encoder, &b.extrapolate, faces, self.layers);
+        p.g2p.record(encoder, &b.g2p, n);
+        let row = u64::from(self.substeps_recorded.min(MAX_SUBSTEPS_PER_FRAME - 1)) * ROW;
+        encoder.copy_buffer_to_buffer(&self.scratch.scalars, 0, &self.frame_rows, row, 16);
+        encoder.copy_buffer_to_buffer(&self.scratch.status, 0, &self.frame_rows, row + 16, 16);
+        self.substeps_recorded += 1;
+    }
+
+    /// Records the end of a frame: the max-speed reduction and the copy of the frame block into its
+    /// staging buffer.
+    pub fn end_frame(&mut self, encoder: &mut wgpu::CommandEncoder) {
+        self.pipelines
+            .max_speed
+            .record(encoder, &self.bind.max_speed, self.particle_count);
+        let tail = u64::from(MAX_SUBSTEPS_PER_FRAME) * ROW;
+        encoder.copy_buffer_to_buffer(
+            &self.scratch.status,
+            0,
+            &self.frame_rows,
+            tail,
+            STATUS_WORDS * 4,
+        );
+        let rows = u64::from(self.substeps_recorded.min(MAX_SUBSTEPS_PER_FRAME)) * ROW;
+        if rows > 0 {
+            encoder.copy_buffer_to_buffer(&self.frame_rows, 0, &self.frame_staging, 0, rows);
+        }
+        encoder.copy_buffer_to_buffer(
+            &self.frame_rows,
+            tail,
+            &self.frame_staging,
+            tail,
+            STATUS_WORDS * 4,
+        );
+    }
+
+    /// The once-per-frame sync point: waits for the frame's small block, turns the status flags into
+    /// errors, and returns the frame's statistics (`wall_ms` is left for the caller).
+    pub fn finish_frame(&mut self, device: &wgpu::Device) -> Result<FrameStats, GpuError> {
+        let (tx, rx) = std::sync::mpsc::channel();
+        let slice = self.frame_staging.slice(..);
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| GpuError::DeviceLost(e.to_string()))?;
+        let fail = |reason: String| GpuError::Readback {
+            buffer: "surge.frame_rows_staging".into(),
+            reason,
+        };
+        rx.recv()
+            .map_err(|e| fail(e.to_string()))?
+            .map_err(|e| fail(e.to_string()))?;
+        let words: Vec<u32> = {
+            let view = slice.get_mapped_range().map_err(|e| fail(e.to_string()))?;
+            bytemuck::cast_slice(&view).to_vec()
+        };
+        self.frame_staging.unmap();
+
+        let frame = self.frame + 1;
+        let tail = (u64::from(MAX_SUBSTEPS_PER_FRAME) * ROW / 4) as usize;
+        let status = &words[tail..tail + STATUS_WORDS as usize];
+        let mut stats = FrameStats {
+            frame,
+            substeps: self.substeps_recorded,
+            ..Default::default()
+        };
+        for s in 0..self.substeps_recorded.min(MAX_SUBSTEPS_PER_FRAME) as usize {
+            let row = &words[s * (ROW / 4) as usize..][..(ROW / 4) as usize];
+            let residual = f64::from(f32::from_bits(row[1]));
+            if row[4] != 0 {
+                let p = row[6];
+                return Err(GpuError::Unstable {
+                    frame,
+                    substep: s as u32,
+                    what: format!("particle {p} has a NaN/Inf position or velocity (advect/g2p)"),
+                });
+            }
+            if !residual.is_finite() || row[5] != 0 {
+                return Err(GpuError::Unstable {
+                    frame,
+                    substep: s as u32,
+                    what: "the pressure solve diverged (NaN residual)".into(),
+                });
+            }
+            stats.pressure_iterations += u64::from(row[0]);
+            stats.pressure_residual = stats.pressure_residual.max(residual);
+            stats.max_divergence = stats.max_divergence.max(f64::from(f32::from_bits(row[3])));
+        }
+        if status[0] != 0 {
+            return Err(GpuError::Unstable {
+                frame,
+                substep: self.substeps_recorded.saturating_sub(1),
+                what: format!("particle {} has a NaN/Inf velocity", status[2]),
+            });
+        }
+        self.max_speed = f64::from(f32::from_bits(status[3]));
+        self.frame = frame;
+        self.time = f64::from(frame) / self.scene.time.fps;
+        stats.time = self.time;
+        stats.particles = u64::from(self.particle_count);
+        stats.max_speed = self.max_speed;
+        Ok(stats)
+    }
+
+    /// Simulates the next frame on `device`: plan, record every substep into one encoder, submit,
+    /// wait once. When `ring` is given, the frame's particles are copied into it and mapped
+    /// asynchronously; collect them with [`crate::readback::FrameRing::collect`].
+    pub fn frame(
+        &mut self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        ring: Option<&mut crate::readback::FrameRing>,
+    ) -> Result<FrameStats, GpuError> {
+        let start = Instant::now();
+        let n = self.begin_frame(queue)?;
+        let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+            label: Some("surge.frame"),
+        });
+        for _ in 0..n {
+            self.step(&mut encoder);
+        }
+        self.end_frame(&mut encoder);
+        let mut ring = ring;
+        if let Some(r) = ring.as_deref_mut() {
+            r.record_copy(
+                &mut encoder,
+                &self.particles,
+                u64::from(self.particle_count),
+                self.frame + 1,
+            );
+        }
+        queue.submit([encoder.finish()]);
+        if let Some(r) = ring {
+            r.map();
+        }
+        let mut stats = self.finish_frame(device)?;
+        stats.wall_ms = start.elapsed().as_secs_f64() * 1e3;
+        Ok(stats)
+    }
+
+    /// Statistics of the initial state (frame 0).
+    pub fn initial_stats(&self) -> FrameStats {
+        FrameStats {
+            frame: 0,
+            time: 0.0,
+            particles: u64::from(self.particle_count),
+            max_speed: self.max_speed,
+            ..Default::default()
+        }
+    }
+
+    /// Copies the particles to the host (blocking; for tests and tools — frame output uses the ring).
+    pub fn read_particles(
+        &self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+    ) -> Result<(Vec<Vec3>, Vec<Vec3>), GpuError> {
+        let n = self.particle_count as usize;
+        let p: Vec<[f32; 4]> = crate::testing::read(device, queue, &self.particles.positions, n)?;
+        let v: Vec<[f32; 4]> = crate::testing::read(device, queue, &self.particles.velocities, n)?;
+        let to3 = |w: &[f32; 4]| Vec3::new(w[0], w[1], w[2]);
+        Ok((p.iter().map(to3).collect(), v.iter().map(to3).collect()))
+    }
+
+    /// Particle buffers (positions and velocities bind as vertex or storage buffers for drawing).
+    pub fn particles(&self) -> &ParticleBuffers {
+        &self.particles
+    }
+
+    /// Field buffers.
+    pub fn field(&self) -> &FieldBuffers {
+        &self.field
+    }
+
+    /// Live particles.
+    pub fn particle_count(&self) -> u32 {
+        self.particle_count
+    }
+
+    /// Frames completed.
+    pub fn frame_index(&self) -> u32 {
+        self.frame
+    }
+
+    /// Simulated time, seconds.
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// The grid.
+    pub fn grid(&self) -> Grid {
+        self.grid
+    }
+
+    /// The scene.
+    pub fn scene(&self) -> &Scene {
+        &self.scene
+    }
+
+    /// The pressure solver in use.
+    pub fn pressure_solver(&self) -> PressureSolver {
+        self.scene.solver.pressure
+    }
+}

@@ -1,0 +1,429 @@
+// Pass 9, pressure solve: the control shared by Jacobi, RBGS and PCG: setup, true residual, convergence checks, report.
+//
+// The system (ALGORITHMS.md "Pressure projection", twin surge_cpu::pressure): one unknown per fluid cell that has a
+// non-solid neighbour; row c reads Σ_{open n} (p_c − p_n) = b_c, air neighbours holding p_n = 0, solid neighbours
+// and the domain walls (outside the grid) dropping out. It is applied on the fly from the cell types; b is
+// scratch.rhs (already scaled so that p is in Pa). Stopping rule: ‖b − A·p‖∞ ≤ tolerance·‖b‖∞ over the unknowns.
+//
+// Words of ScratchBuffers::scalars (0..3 in the prelude; 4.. are the solvers', mirrored in passes/pressure.rs).
+// Every access here is atomic because the setup counts with atomics (integer adds and ORs are order-free).
+
+struct Solver {
+    tolerance: f32, // relative residual to reach
+    omega: f32,     // SOR factor of RBGS
+    method: u32,    // METHOD_*
+    reserved: u32,
+}
+
+const METHOD_PCG: u32 = 2u;
+const SCALAR_DONE: u32 = 4u;        // u32: 1 once the iteration stopped (converged, breakdown, NaN, or b = 0)
+const SCALAR_BNORM: u32 = 5u;       // f32: ‖b − mean‖∞ over the unknowns
+const SCALAR_B_MEAN: u32 = 6u;      // f32: mean of b over the unknowns when the system is singular, else 0
+const SCALAR_OPEN: u32 = 10u;       // u32: 1 when some unknown has an air neighbour (a Dirichlet row)
+const SCALAR_UNKNOWNS: u32 = 11u;   // u32: number of unknowns
+const SCALAR_SINGULAR: u32 = 12u;   // u32: 1 for PCG on a system without Dirichlet rows (mean projected out)
+const SCALAR_X_MEAN: u32 = 13u;     // f32: mean of the solution removed at the end of a singular solve
+const NON_FINITE: u32 = 0x7f800000u; // bits of +inf; |x| bits at or above it are inf or NaN
+
+@group(0) @binding(0) var<uniform> params: Params;
+@group(0) @binding(1) var<uniform> solver: Solver;
+@group(0) @binding(2) var<storage, read> cell_type: array<u32>;
+@group(0) @binding(3) var<storage, read> rhs: array<f32>;
+@group(0) @binding(4) var<storage, read> x: array<f32>;
+@group(0) @binding(5) var<storage, read_write> partials: array<u32>;
+@group(0) @binding(6) var<storage, read_write> scalars: array<atomic<u32>>;
+@group(0) @binding(7) var<storage, read_write> y: array<f32>;
+@group(0) @binding(8) var<storage, read_write> status: array<atomic<u32>>;
+
+var<workgroup> tree: array<u32, WG>;
+var<workgroup> wg_flag: u32;
+var<workgroup> wg_unknowns: atomic<u32>;
+var<workgroup> wg_open: atomic<u32>;
+
+// Bits of |v|: non-negative floats order like their bits, NaN above +inf.
+fn abs_bits(v: f32) -> u32 {
+    return bitcast<u32>(v) & 0x7fffffffu;
+}
+
+fn scalar_f32(word: u32) -> f32 {
+    return bitcast<f32>(atomicLoad(&scalars[word]));
+}
+
+// One neighbour's term of (A·x)_c in difference form, and its share of the diagonal: fluid → (x_c − x_n, 1),
+// air → (x_c, 1) (p = 0 there), solid → nothing.
+fn term(n: u32, xc: f32) -> vec2<f32> {
+    let t = cell_type[n];
+    if t == CELL_FLUID {
+        return vec2<f32>(xc - x[n], 1.0);
+    }
+    if t == CELL_AIR {
+        return vec2<f32>(xc, 1.0);
+    }
+    return vec2<f32>(0.0, 0.0);
+}
+
+// ((A·x)_c, diag_c) of fluid cell c, neighbours in the CPU's order +x, −x, +y, −y, +z, −z. The difference form
+// Σ (x_c − x_n) equals diag·x_c − Σ x_n, but a difference of close neighbours is exact in f32 (Sterbenz), so the
+// residual stays accurate where p ≫ b (a deep tank), which diag·x_c − Σ x_n would lose to rounding.
+fn stencil(c: u32) -> vec2<f32> {
+    let d = params.dims;
+    let q = cell_coords(d, c);
+    let xc = x[c];
+    var a = vec2<f32>(0.0, 0.0);
+    if q.x + 1u < d.x { a += term(c + 1u, xc); }
+    if q.x > 0u { a += term(c - 1u, xc); }
+    if q.y + 1u < d.y { a += term(c + d.x, xc); }
+    if q.y > 0u { a += term(c - d.x, xc); }
+    if q.z + 1u < d.z { a += term(c + d.x * d.y, xc); }
+    if q.z > 0u { a += term(c - d.x * d.y, xc); }
+    return a;
+}
+
+// (non-solid neighbours, air neighbours) of cell c.
+fn open_air(c: u32) -> vec2<u32> {
+    let d = params.dims;
+    let q = cell_coords(d, c);
+    var n = array<u32, 6>(NO_CELL, NO_CELL, NO_CELL, NO_CELL, NO_CELL, NO_CELL);
+    if q.x + 1u < d.x { n[0] = c + 1u; }
+    if q.x > 0u { n[1] = c - 1u; }
+    if q.y + 1u < d.y { n[2] = c + d.x; }
+    if q.y > 0u { n[3] = c - d.x; }
+    if q.z + 1u < d.z { n[4] = c + d.x * d.y; }
+    if q.z > 0u { n[5] = c - d.x * d.y; }
+    var open = 0u;
+    var air = 0u;
+    for (var i = 0u; i < 6u; i++) {
+        if n[i] != NO_CELL {
+            let t = cell_type[n[i]];
+            open += select(0u, 1u, t != CELL_SOLID);
+            air += select(0u, 1u, t == CELL_AIR);
+        }
+    }
+    return vec2<u32>(open, air);
+}
+
+const NO_CELL: u32 = 0xffffffffu;
+
+// Whether cell c is an unknown: fluid with at least one non-solid neighbour (else diag = 0, p = 0).
+fn is_unknown(c: u32) -> bool {
+    return cell_type[c] == CELL_FLUID && open_air(c).x > 0u;
+}
+
+// Workgroup sum (fixed pairing); every thread gets the total.
+fn tree_sum(lid: u32, v: f32) -> f32 {
+    tree[lid] = bitcast<u32>(v);
+    workgroupBarrier();
+    for (var s = WG / 2u; s > 0u; s = s / 2u) {
+        if lid < s {
+            tree[lid] = bitcast<u32>(bitcast<f32>(tree[lid]) + bitcast<f32>(tree[lid + s]));
+        }
+        workgroupBarrier();
+    }
+    return bitcast<f32>(tree[0]);
+}
+
+// Workgroup max of u32 bits; every thread gets it.
+fn tree_max(lid: u32, v: u32) -> u32 {
+    tree[lid] = v;
+    workgroupBarrier();
+    for (var s = WG / 2u; s > 0u; s = s / 2u) {
+        if lid < s {
+            tree[lid] = max(tree[lid], tree[lid + s]);
+        }
+        workgroupBarrier();
+    }
+    return tree[0];
+}
+
+// (offset, size) of the last level of a reduction over `cells` values: the first level of at most WG words
+// (reduce.wgsl's layout: level 1 at 0, each next level after it).
+fn top_span(cells: u32) -> vec2<u32> {
+    var size = (cells + WG - 1u) / WG;
+    var offset = 0u;
+    while size > WG {
+        offset += size;
+        size = (size + WG - 1u) / WG;
+    }
+    return vec2<u32>(offset, size);
+}
+
+// Level-1 partial of workgroup `wid` (ignored beyond the level: the last row of a 2D dispatch is padded).
+fn write_partial(lid: u32, wid: vec3<u32>, v: u32) {
+    let g = wid.x + wid.y * ROW_GROUPS;
+    if lid == 0u && g < (params.dims.w + WG - 1u) / WG {
+        partials[g] = v;
+    }
+}
+
+// The whole workgroup leaves together when scalars[word] != 0 (uniform, so barriers may follow).
+fn flag_set(lid: u32, word: u32) -> bool {
+    if lid == 0u {
+        wg_flag = atomicLoad(&scalars[word]);
+    }
+    return workgroupUniformLoad(&wg_flag) != 0u;
+}
+
+fn stop_non_finite(bits: u32) {
+    atomicStore(&scalars[SCALAR_DONE], 1u);
+    atomicStore(&scalars[SCALAR_RESIDUAL], bits);
+    atomicOr(&status[STATUS_NAN_PRESSURE], 1u);
+}
+
+// Setup, per cell: zero p where it is not an unknown (y = pressure); level-1 partials of Σ b over the unknowns;
+// count the unknowns and note a Dirichlet row (atomics into words the host cleared).
+@compute @workgroup_size(WG)
+fn prepare(
+    @builtin(global_invocation_id) gid: vec3<u32>,
+    @builtin(local_invocation_index) lid: u32,
+    @builtin(workgroup_id) wid: vec3<u32>,
+) {
+    let c = thread_index(gid);
+    var b = 0.0;
+    if c < params.dims.w {
+        var unknown = false;
+        if cell_type[c] == CELL_FLUID {
+            let oa = open_air(c);
+            unknown = oa.x > 0u;
+            if oa.y > 0u {
+                atomicOr(&wg_open, 1u);
+            }
+        }
+        if unknown {
+            b = rhs[c];
+            atomicAdd(&wg_unknowns, 1u);
+        } else {
+            y[c] = 0.0;
+        }
+    }
+    let total = tree_sum(lid, b);
+    write_partial(lid, wid, bitcast<u32>(total));
+    if lid == 0u {
+        let u = atomicLoad(&wg_unknowns);
+        if u > 0u {
+            atomicAdd(&scalars[SCALAR_UNKNOWNS], u);
+        }
+        if atomicLoad(&wg_open) != 0u {
+            atomicOr(&scalars[SCALAR_OPEN], 1u);
+        }
+    }
+}
+
+// Single workgroup: the mean of b, projected out when PCG meets a system with no Dirichlet row (all-fluid closed
+// box: singular, solvable only for the zero-mean part of b, as in surge_cpu's pcg).
+@compute @workgroup_size(WG)
+fn begin_mean(@builtin(local_invocation_index) lid: u32) {
+    let top = top_span(params.dims.w);
+    var v = 0.0;
+    if lid < top.y {
+        v = bitcast<f32>(partials[top.x + lid]);
+    }
+    let total = tree_sum(lid, v);
+    if lid == 0u {
+        let unknowns = atomicLoad(&scalars[SCALAR_UNKNOWNS]);
+        let singular = solver.method == METHOD_PCG && unknowns > 0u
+            && atomicLoad(&scalars[SCALAR_OPEN]) == 0u;
+        var mean = 0.0;
+        if singular {
+            mean = total / f32(unknowns);
+            atomicStore(&scalars[SCALAR_SINGULAR], 1u);
+        }
+        atomicStore(&scalars[SCALAR_B_MEAN], bitcast<u32>(mean));
+    }
+}
+
+// Level-1 partials of max |b − mean| over the unknowns.
+@compute @workgroup_size(WG)
+fn rhs_norm(
+    @builtin(global_invocation_id) gid: vec3<u32>,
+    @builtin(local_invocation_index) lid: u32,
+    @builtin(workgroup_id) wid: vec3<u32>,
+) {
+    let c = thread_index(gid);
+    let mean = scalar_f32(SCALAR_B_MEAN);
+    var v = 0u;
+    if c < params.dims.w && is_unknown(c) {
+        v = abs_bits(rhs[c] - mean);
+    }
+    write_partial(lid, wid, tree_max(lid, v));
+}
+
+// Single workgroup: ‖b‖∞. b = 0 on the unknowns means p = 0 exactly: done, converged after 0 iterations
+// (finalize zeroes p). A NaN or inf in b stops the solve and raises STATUS_NAN_PRESSURE.
+@compute @workgroup_size(WG)
+fn begin(@builtin(local_invocation_index) lid: u32) {
+    let top = top_span(params.dims.w);
+    var v = 0u;
+    if lid < top.y {
+        v = partials[top.x + lid];
+    }
+    let m = tree_max(lid, v);
+    if lid == 0u {
+        atomicStore(&scalars[SCALAR_BNORM], m);
+        if m == 0u {
+            atomicStore(&scalars[SCALAR_DONE], 1u);
+            atomicStore(&scalars[SCALAR_CONVERGED], 1u);
+        } else if m >= NON_FINITE {
+            stop_non_finite(m);
+        }
+    }
+}
+
+// r = (b − mean) − A·x on the unknowns (0 elsewhere), written to y when `replace`, and level-1 partials of ‖r‖∞.
+// Skipped once converged (not merely done: after a breakdown the final report still needs the true residual).
+fn residual_pass(gid: vec3<u32>, lid: u32, wid: vec3<u32>, replace: bool) {
+    if flag_set(lid, SCALAR_CONVERGED) {
+        return;
+    }
+    let c = thread_index(gid);
+    let mean = scalar_f32(SCALAR_B_MEAN);
+    var v = 0u;
+    if c < params.dims.w {
+        var r = 0.0;
+        if cell_type[c] == CELL_FLUID {
+            let a = stencil(c);
+            if a.y > 0.0 {
+                r = (rhs[c] - mean) - a.x;
+                v = abs_bits(r);
+            }
+        }
+        if replace {
+            y[c] = r;
+        }
+    }
+    write_partial(lid, wid, tree_max(lid, v));
+}
+
+// The true residual's norm of x (Jacobi, RBGS checks; final reports).
+@compute @workgroup_size(WG)
+fn residual_norm(
+    @builtin(global_invocation_id) gid: vec3<u32>,
+    @builtin(local_invocation_index) lid: u32,
+    @builtin(workgroup_id) wid: vec3<u32>,
+) {
+    residual_pass(gid, lid, wid, false);
+}
+
+// The true residual of x into y (PCG's residual replacement at each check) and its norm.
+@compute @workgroup_size(WG)
+fn residual_replace(
+    @builtin(global_invocation_id) gid: vec3<u32>,
+    @builtin(local_invocation_index) lid: u32,
+    @builtin(workgroup_id) wid: vec3<u32>,
+) {
+    residual_pass(gid, lid, wid, true);
+}
+
+// Single workgroup: the convergence check every K iterations. Reads the residual pass's partials, stores the
+// relative residual, and stops the iteration when it meets the tolerance (or is not finite).
+@compute @workgroup_size(WG)
+fn check(@builtin(local_invocation_index) lid: u32) {
+    if flag_set(lid, SCALAR_DONE) {
+        return;
+    }
+    let top = top_span(params.dims.w);
+    var v = 0u;
+    if lid < top.y {
+        v = partials[top.x + lid];
+    }
+    let m = tree_max(lid, v);
+    if lid == 0u {
+        let rel = bitcast<f32>(m) / scalar_f32(SCALAR_BNORM);
+        if abs_bits(rel) >= NON_FINITE {
+            stop_non_finite(abs_bits(rel));
+        } else {
+            atomicStore(&scalars[SCALAR_RESIDUAL], bitcast<u32>(rel));
+            if rel <= solver.tolerance {
+                atomicStore(&scalars[SCALAR_CONVERGED], 1u);
+                atomicStore(&scalars[SCALAR_DONE], 1u);
+            }
+        }
+    }
+}
+
+// Single workgroup: the final report of a solve that did not converge at a check (iteration cap, breakdown):
+// the relative residual of what is returned, and whether it meets the tolerance after all.
+@compute @workgroup_size(WG)
+fn finish(@builtin(local_invocation_index) lid: u32) {
+    if flag_set(lid, SCALAR_CONVERGED) {
+        return;
+    }
+    let top = top_span(params.dims.w);
+    var v = 0u;
+    if lid < top.y {
+        v = partials[top.x + lid];
+    }
+    let m = tree_max(lid, v);
+    if lid == 0u {
+        let rel = bitcast<f32>(m) / scalar_f32(SCALAR_BNORM);
+        if abs_bits(rel) >= NON_FINITE {
+            stop_non_finite(abs_bits(rel));
+        } else {
+            atomicStore(&scalars[SCALAR_RESIDUAL], bitcast<u32>(rel));
+            atomicStore(&scalars[SCALAR_CONVERGED], select(0u, 1u, rel <= solver.tolerance));
+            atomicStore(&scalars[SCALAR_DONE], 1u);
+        }
+    }
+}
+
+// Jacobi after an odd number of sweeps: the last iterate is in x (the ping-pong vector); copy it into y = p
+// unless the iteration stopped at a check (then p already holds the accepted iterate).
+@compute @workgroup_size(WG)
+fn finalize_copy(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let c = thread_index(gid);
+    if c >= params.dims.w || atomicLoad(&scalars[SCALAR_DONE]) != 0u {
+        return;
+    }
+    y[c] = x[c];
+}
+
+// Last touch on y = p: 0 everywhere when b = 0 (the answer); minus the solution's mean for a singular PCG solve.
+@compute @workgroup_size(WG)
+fn finalize(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let c = thread_index(gid);
+    if c >= params.dims.w {
+        return;
+    }
+    if atomicLoad(&scalars[SCALAR_BNORM]) == 0u {
+        y[c] = 0.0;
+        return;
+    }
+    if atomicLoad(&scalars[SCALAR_SINGULAR]) != 0u && is_unknown(c) {
+        y[c] = y[c] - scalar_f32(SCALAR_X_MEAN);
+    }
+}
+
+// Singular PCG only: level-1 partials of Σ x over the unknowns.
+@compute @workgroup_size(WG)
+fn x_sum(
+    @builtin(global_invocation_id) gid: vec3<u32>,
+    @builtin(local_invocation_index) lid: u32,
+    @builtin(workgroup_id) wid: vec3<u32>,
+) {
+    if !flag_set(lid, SCALAR_SINGULAR) {
+        return;
+    }
+    let c = thread_index(gid);
+    var v = 0.0;
+    if c < params.dims.w && is_unknown(c) {
+        v = x[c];
+    }
+    write_partial(lid, wid, bitcast<u32>(tree_sum(lid, v)));
+}
+
+// Single workgroup, singular PCG only: the mean of x over the unknowns, which finalize removes.
+@compute @workgroup_size(WG)
+fn x_mean(@builtin(local_invocation_index) lid: u32) {
+    if !flag_set(lid, SCALAR_SINGULAR) {
+        return;
+    }
+    let top = top_span(params.dims.w);
+    var v = 0.0;
+    if lid < top.y {
+        v = bitcast<f32>(partials[top.x + lid]);
+    }
+    let total = tree_sum(lid, v);
+    if lid == 0u {
+        let mean = total / f32(atomicLoad(&scalars[SCALAR_UNKNOWNS]));
+        atomicStore(&scalars[SCALAR_X_MEAN], bitcast<u32>(mean));
+    }
+}

@@ -1,0 +1,277 @@
+// Pass 9, pressure solve by conjugate gradient with the Jacobi (diagonal) preconditioner: vector kernels and the α, β steps.
+//
+// Twin: surge_cpu::pressure::pcg, which preconditions with MIC(0) instead: its triangular solves are sequential
+// by nature, so MIC(0) stays on the CPU and the GPU uses M = diag(A), z = D⁻¹r (Bridson 2015, §5.4 for PCG).
+// Vectors: x = field.pressure, r = scratch.residual, s = scratch.search, q = scratch.product (A·s),
+// inv_diag = scratch.precond (1/diag on the unknowns, 0 elsewhere, which also marks the unknowns); z is never
+// stored (z = inv_diag·r). Dot products: workgroup tree partials → reduce.wgsl levels → the last level inside
+// the single-workgroup α/β kernels, which also compute the step on the GPU. Every kernel leaves at once when
+// scalars[SCALAR_DONE] is set; alpha counts the iterations actually done. pressure_control.wgsl recomputes the
+// true residual r = b − A·x every K iterations (residual replacement, which keeps f32 CG converging to the
+// tolerance) and checks it.
+
+const SCALAR_DONE: u32 = 4u;   // u32: 1 once the iteration stopped
+const SCALAR_RHO: u32 = 7u;    // f32: ρ = z·r of the current residual
+const SCALAR_ALPHA: u32 = 8u;  // f32: α = ρ / (s·A·s)
+const SCALAR_BETA: u32 = 9u;   // f32: β = ρ_new / ρ (0 on a restart)
+const NON_FINITE: u32 = 0x7f800000u;
+
+@group(0) @binding(0) var<uniform> params: Params;
+@group(0) @binding(1) var<storage, read> cell_type: array<u32>;
+@group(0) @binding(2) var<storage, read_write> x: array<f32>;
+@group(0) @binding(3) var<storage, read_write> r: array<f32>;
+@group(0) @binding(4) var<storage, read_write> s: array<f32>;
+@group(0) @binding(5) var<storage, read_write> q: array<f32>;
+@group(0) @binding(6) var<storage, read_write> inv_diag: array<f32>;
+@group(0) @binding(7) var<storage, read_write> partials: array<u32>;
+@group(0) @binding(8) var<storage, read_write> scalars: array<u32>;
+
+var<workgroup> tree: array<f32, WG>;
+var<workgroup> wg_flag: u32;
+
+fn scalar_f32(word: u32) -> f32 {
+    return bitcast<f32>(scalars[word]);
+}
+
+// One neighbour's term of (A·s)_c in difference form (see pressure_control.wgsl) and its share of the diagonal.
+fn term(n: u32, vc: f32) -> vec2<f32> {
+    let t = cell_type[n];
+    if t == CELL_FLUID {
+        return vec2<f32>(vc - s[n], 1.0);
+    }
+    if t == CELL_AIR {
+        return vec2<f32>(vc, 1.0);
+    }
+    return vec2<f32>(0.0, 0.0);
+}
+
+// ((A·s)_c, diag_c), neighbours in the order +x, −x, +y, −y, +z, −z.
+fn stencil(c: u32, vc: f32) -> vec2<f32> {
+    let d = params.dims;
+    let p = cell_coords(d, c);
+    var a = vec2<f32>(0.0, 0.0);
+    if p.x + 1u < d.x { a += term(c + 1u, vc); }
+    if p.x > 0u { a += term(c - 1u, vc); }
+    if p.y + 1u < d.y { a += term(c + d.x, vc); }
+    if p.y > 0u { a += term(c - d.x, vc); }
+    if p.z + 1u < d.z { a += term(c + d.x * d.y, vc); }
+    if p.z > 0u { a += term(c - d.x * d.y, vc); }
+    return a;
+}
+
+// Workgroup sum (fixed pairing); every thread gets the total.
+fn tree_sum(lid: u32, v: f32) -> f32 {
+    tree[lid] = v;
+    workgroupBarrier();
+    for (var h = WG / 2u; h > 0u; h = h / 2u) {
+        if lid < h {
+            tree[lid] = tree[lid] + tree[lid + h];
+        }
+        workgroupBarrier();
+    }
+    return tree[0];
+}
+
+// Level-1 partial of workgroup `wid` (ignored beyond the level: the last row of a 2D dispatch is padded).
+fn write_partial(lid: u32, wid: vec3<u32>, v: f32) {
+    let g = wid.x + wid.y * ROW_GROUPS;
+    if lid == 0u && g < (params.dims.w + WG - 1u) / WG {
+        partials[g] = bitcast<u32>(v);
+    }
+}
+
+// Sum of the last level (at most WG words, layout of reduce.wgsl) of a reduction over the cells.
+fn top_sum(lid: u32) -> f32 {
+    var size = (params.dims.w + WG - 1u) / WG;
+    var offset = 0u;
+    while size > WG {
+        offset += size;
+        size = (size + WG - 1u) / WG;
+    }
+    var v = 0.0;
+    if lid < size {
+        v = bitcast<f32>(partials[offset + lid]);
+    }
+    return tree_sum(lid, v);
+}
+
+// The whole workgroup leaves together once the iteration has stopped (uniform, so barriers may follow).
+fn stopped(lid: u32) -> bool {
+    if lid == 0u {
+        wg_flag = scalars[SCALAR_DONE];
+    }
+    return workgroupUniformLoad(&wg_flag) != 0u;
+}
+
+fn non_finite(v: f32) -> bool {
+    return (bitcast<u32>(v) & 0x7fffffffu) >= NON_FINITE;
+}
+
+// Once per solve: the preconditioner D⁻¹ (the diagonal counts the non-solid neighbours).
+@compute @workgroup_size(WG)
+fn diagonal(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let c = thread_index(gid);
+    if c >= params.dims.w {
+        return;
+    }
+    var inv = 0.0;
+    if cell_type[c] == CELL_FLUID {
+        let a = stencil(c, 0.0);
+        if a.y > 0.0 {
+            inv = 1.0 / a.y;
+        }
+    }
+    inv_diag[c] = inv;
+}
+
+// Level-1 partials of ρ = z·r = Σ r²/diag (after the true residual replaced r).
+@compute @workgroup_size(WG)
+fn rho(
+    @builtin(global_invocation_id) gid: vec3<u32>,
+    @builtin(local_invocation_index) lid: u32,
+    @builtin(workgroup_id) wid: vec3<u32>,
+) {
+    if stopped(lid) {
+        return;
+    }
+    let c = thread_index(gid);
+    var v = 0.0;
+    if c < params.dims.w {
+        let rc = r[c];
+        v = rc * rc * inv_diag[c];
+    }
+    write_partial(lid, wid, tree_sum(lid, v));
+}
+
+// Single workgroup: ρ of a fresh residual, β = 0 (first direction s = z).
+@compute @workgroup_size(WG)
+fn restart(@builtin(local_invocation_index) lid: u32) {
+    if stopped(lid) {
+        return;
+    }
+    let total = top_sum(lid);
+    if lid == 0u {
+        scalars[SCALAR_RHO] = bitcast<u32>(total);
+        scalars[SCALAR_BETA] = 0u;
+    }
+}
+
+// Single workgroup: β = ρ_new/ρ, ρ ← ρ_new. A non-finite ρ stops the iteration (the final report then finds the
+// NaN in the true residual).
+@compute @workgroup_size(WG)
+fn beta(@builtin(local_invocation_index) lid: u32) {
+    if stopped(lid) {
+        return;
+    }
+    let total = top_sum(lid);
+    if lid == 0u {
+        let old = scalar_f32(SCALAR_RHO);
+        if non_finite(total) {
+            scalars[SCALAR_DONE] = 1u;
+        } else {
+            var b = 0.0;
+            if old > 0.0 {
+                b = total / old;
+            }
+            scalars[SCALAR_BETA] = bitcast<u32>(b);
+            scalars[SCALAR_RHO] = bitcast<u32>(total);
+        }
+    }
+}
+
+// s = z + β·s on the unknowns (s = z when β = 0, so a stale s cannot leak in through 0·NaN).
+@compute @workgroup_size(WG)
+fn direction(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let c = thread_index(gid);
+    if c >= params.dims.w || scalars[SCALAR_DONE] != 0u {
+        return;
+    }
+    let inv = inv_diag[c];
+    if inv == 0.0 {
+        return;
+    }
+    let z = inv * r[c];
+    let b = scalar_f32(SCALAR_BETA);
+    if b == 0.0 {
+        s[c] = z;
+    } else {
+        s[c] = z + b * s[c];
+    }
+}
+
+// q = A·s on the unknowns and level-1 partials of s·q.
+@compute @workgroup_size(WG)
+fn matvec(
+    @builtin(global_invocation_id) gid: vec3<u32>,
+    @builtin(local_invocation_index) lid: u32,
+    @builtin(workgroup_id) wid: vec3<u32>,
+) {
+    if stopped(lid) {
+        return;
+    }
+    let c = thread_index(gid);
+    var v = 0.0;
+    if c < params.dims.w && inv_diag[c] != 0.0 {
+        let sc = s[c];
+        let a = stencil(c, sc).x;
+        q[c] = a;
+        v = sc * a;
+    }
+    write_partial(lid, wid, tree_sum(lid, v));
+}
+
+// Single workgroup: α = ρ/(s·q) and count the iteration; s·q ≤ 0 or not finite is a breakdown (A not positive
+// definite on s, or a NaN) and stops the iteration, as the CPU twin does.
+@compute @workgroup_size(WG)
+fn alpha(@builtin(local_invocation_index) lid: u32) {
+    if stopped(lid) {
+        return;
+    }
+    let sq = top_sum(lid);
+    if lid == 0u {
+        let rho = scalar_f32(SCALAR_RHO);
+        if sq > 0.0 && !non_finite(sq) && !non_finite(rho) {
+            scalars[SCALAR_ALPHA] = bitcast<u32>(rho / sq);
+            scalars[SCALAR_ITERATIONS] = scalars[SCALAR_ITERATIONS] + 1u;
+        } else {
+            scalars[SCALAR_DONE] = 1u;
+        }
+    }
+}
+
+// x += α·s, r −= α·q on the unknowns, and level-1 partials of the next ρ = Σ r²/diag.
+@compute @workgroup_size(WG)
+fn update(
+    @builtin(global_invocation_id) gid: vec3<u32>,
+    @builtin(local_invocation_index) lid: u32,
+    @builtin(workgroup_id) wid: vec3<u32>,
+) {
+    if stopped(lid) {
+        return;
+    }
+    let c = thread_index(gid);
+    var v = 0.0;
+    if c < params.dims.w {
+        let inv = inv_diag[c];
+        if inv != 0.0 {
+            let a = scalar_f32(SCALAR_ALPHA);
+            x[c] = x[c] + a * s[c];
+            let rc = r[c] - a * q[c];
+            r[c] = rc;
+            v = rc * rc * inv;
+        }
+    }
+    write_partial(lid, wid, tree_sum(lid, v));
+}
+
+// x += α·s only: on a check iteration r is recomputed from x right after, and on the last one the report does.
+@compute @workgroup_size(WG)
+fn update_x(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let c = thread_index(gid);
+    if c >= params.dims.w || scalars[SCALAR_DONE] != 0u {
+        return;
+    }
+    if inv_diag[c] != 0.0 {
+        x[c] = x[c] + scalar_f32(SCALAR_ALPHA) * s[c];
+    }
+}
