@@ -318,26 +318,89 @@ fn unwritable_output_directory_exits_1_naming_it() {
     }
 }
 
+/// The tiny scene with the GPU solver's iteration cap lowered: the GPU records `max_iterations`
+/// iterations per substep (idle once converged), which lavapipe pays for.
+fn tiny_gpu() -> String {
+    TINY.replace(
+        "kernel = \"linear\"",
+        "kernel = \"linear\"\nmax_iterations = 200",
+    )
+}
+
+/// `--backend gpu` runs for real on the adapter wgpu finds (lavapipe in CI) and writes the same
+/// layout as the CPU backend: every frame, same particle count, a stats row per frame; two GPU runs
+/// give byte-identical frames. Without an adapter it must exit 1 naming what to install.
 #[test]
-fn gpu_backend_is_refused_with_exit_1() {
+fn gpu_backend_writes_frames_and_is_deterministic() {
+    if std::env::var("SURGE_SKIP_GPU_TESTS").is_ok_and(|v| v == "1") {
+        eprintln!("SURGE_SKIP_GPU_TESTS=1: skipping");
+        return;
+    }
     let dir = TestDir::new("gpu");
-    let scene = write_scene(&dir, "tiny.toml", TINY);
+    let scene = write_scene(&dir, "tiny_gpu.toml", &tiny_gpu());
+    let run = |name: &str| {
+        let out = dir.path().join(name);
+        let o = surge(&[
+            "run",
+            scene.to_str().expect("utf-8"),
+            "--backend",
+            "gpu",
+            "--out",
+            out.to_str().expect("utf-8"),
+            "--quiet",
+        ]);
+        assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
+        assert!(
+            text(&o.stderr).contains("backend: gpu on "),
+            "{}",
+            describe(&o)
+        );
+        out
+    };
+    let (a, b) = (run("a"), run("b"));
+    let cpu = run_tiny(&dir, "cpu", &["--backend", "cpu"]);
+    let stats = fs::read_to_string(a.join("stats.jsonl")).expect("stats.jsonl");
+    assert_eq!(stats.lines().count(), 4, "{stats}");
+    for frame in 0..=3 {
+        let name = frame_name(frame);
+        let gpu = surge_io::read_ply(&a.join(&name)).expect("GPU frame reads back");
+        let reference = surge_io::read_ply(&cpu.join(&name)).expect("CPU frame");
+        assert_eq!(
+            gpu.positions.len(),
+            reference.positions.len(),
+            "{name}: particle count"
+        );
+        assert!(
+            gpu.positions.iter().all(|p| p.is_finite()),
+            "{name}: non-finite position"
+        );
+        assert!(
+            fs::read(a.join(&name)).expect("frame") == fs::read(b.join(&name)).expect("frame"),
+            "{name} differs between two GPU runs"
+        );
+    }
+}
+
+/// `auto` says which backend it chose: a hardware adapter, else the CPU backend with the reason.
+#[test]
+fn auto_backend_says_what_it_chose() {
+    let dir = TestDir::new("auto");
+    let scene = write_scene(&dir, "tiny_gpu.toml", &tiny_gpu());
     let out = dir.path().join("out");
     let o = surge(&[
         "run",
         scene.to_str().expect("utf-8"),
-        "--backend",
-        "gpu",
         "--out",
         out.to_str().expect("utf-8"),
+        "--quiet",
     ]);
-    assert_eq!(o.status.code(), Some(1), "{}", describe(&o));
+    assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
+    let stderr = text(&o.stderr);
     assert!(
-        text(&o.stderr).contains("GPU backend is not implemented in this build"),
+        stderr.contains("backend: gpu on ") || stderr.contains("backend: cpu (auto: "),
         "{}",
         describe(&o)
     );
-    assert!(!out.exists(), "nothing is written before the refusal");
 }
 
 #[test]

@@ -8,6 +8,7 @@ pub mod grid;
 pub mod scene;
 pub mod scene_file;
 pub mod stats;
+pub mod timestep;
 
 pub use grid::{CellType, Grid};
 pub use scene::{

@@ -249,8 +249,8 @@ impl CpuSimulation {
         }
     }
 
-    /// Runs substeps until the next frame time `(frame + 1) / fps`, landing on it exactly: each
-    /// substep re-splits the rest of the frame into equal CFL-limited parts.
+    /// Runs the next frame: n equal substeps planned by [`surge_core::timestep::frame_substeps`]
+    /// (the rule the GPU backend uses too), landing exactly on `(frame + 1) / fps`.
     pub fn advance_frame(&mut self) -> Result<FrameStats, CpuError> {
         let start = Instant::now();
         let pass_before = self.pass_ms;
@@ -259,33 +259,30 @@ impl CpuSimulation {
             frame: self.frame + 1,
             ..Default::default()
         };
-        let mut substep = 0u32;
-        loop {
-            let remaining = target - self.time;
-            let n = (remaining / self.cfl_dt()).ceil().max(1.0);
-            if f64::from(substep) + n > f64::from(MAX_SUBSTEPS_PER_FRAME) {
-                return Err(self.unstable(
-                    substep,
-                    "cfl",
-                    format!(
-                        "the CFL limit (max speed {:.3e} m/s) asks for {n:.0} more substeps in this frame, \
-                         beyond the cap of {MAX_SUBSTEPS_PER_FRAME}",
-                        self.max_speed()
-                    ),
-                ));
-            }
-            let dt = remaining / n;
+        let n = surge_core::timestep::frame_substeps(&self.scene, self.max_speed());
+        if !(n <= f64::from(MAX_SUBSTEPS_PER_FRAME)) {
+            return Err(self.unstable(
+                0,
+                "cfl",
+                format!(
+                    "the CFL limit (max speed {:.3e} m/s) asks for {n:.0} substeps in this frame, \
+                     beyond the cap of {MAX_SUBSTEPS_PER_FRAME}",
+                    self.max_speed()
+                ),
+            ));
+        }
+        let n = n as u32;
+        let dt = (target - self.time) / f64::from(n);
+        for substep in 0..n {
             let s = self.step_inner(dt, substep)?;
-            substep += 1;
             stats.pressure_iterations += u64::from(s.pressure_iterations);
             stats.pressure_residual = stats.pressure_residual.max(s.pressure_residual);
             stats.max_divergence = stats.max_divergence.max(s.max_divergence);
-            if n <= 1.0 {
-                self.time = target;
-                break;
-            }
             self.time += dt;
         }
+        // Land exactly on k / fps, whatever the rounding of the sum.
+        self.time = target;
+        let substep = n;
         self.frame += 1;
         stats.time = self.time;
         stats.substeps = substep;

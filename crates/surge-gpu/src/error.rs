@@ -9,6 +9,9 @@ pub enum GpuError {
         "no GPU adapter found: install a Vulkan driver (Debian/Ubuntu: apt-get install mesa-vulkan-drivers libvulkan1), or use --backend cpu"
     )]
     NoAdapter,
+    /// `WGPU_ADAPTER_NAME` names no adapter.
+    #[error("no GPU adapter's name contains WGPU_ADAPTER_NAME={0:?} (`surge info` lists them)")]
+    NoMatchingAdapter(String),
     /// The adapter refused to create a device.
     #[error("cannot create a device on {adapter}: {reason}")]
     Device {
@@ -51,4 +54,7 @@ pub enum GpuError {
         /// What was seen.
         what: String,
     },
+    /// wgpu rejected a call (shader, pipeline or command validation).
+    #[error("GPU validation error: {0}")]
+    Validation(String),
 }

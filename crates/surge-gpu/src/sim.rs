@@ -10,10 +10,9 @@
 //! - frame output: particles are copied into a staging ring and mapped asynchronously
 //!   ([`crate::readback::FrameRing`]) while the next frame simulates.
 //!
-//! Time stepping: the host splits each frame into n equal substeps, n = ceil(frame / Δt_cfl), with
-//! Δt_cfl from the last frame's max speed plus what gravity can add during the frame
-//! (`v + |g|/fps`): the same CFL rule as the CPU, bounded per frame instead of re-evaluated per
-//! substep, so every frame lands exactly on k/fps without a per-substep round trip.
+//! Time stepping: the host splits each frame into n equal substeps with
+//! [`surge_core::timestep::frame_substeps`] from the last frame's max speed — the rule the CPU
+//! backend uses too — so every frame lands exactly on k/fps without a per-substep round trip.
 
 use std::time::Instant;
 
@@ -40,6 +39,24 @@ use crate::passes::project::ProjectPass;
 
 /// Most substeps one frame may take (as on the CPU backend): more means runaway speeds.
 pub const MAX_SUBSTEPS_PER_FRAME: u32 = surge_cpu::MAX_SUBSTEPS_PER_FRAME;
+
+/// Passes of a GPU substep, in recording order (DESIGN.md §1; the last is the bookkeeping copy of
+/// the solver report and status flags).
+pub const GPU_PASSES: [&str; 13] = [
+    "advect",
+    "bin",
+    "p2g",
+    "classify",
+    "save",
+    "gravity",
+    "boundary",
+    "divergence",
+    "pressure",
+    "project",
+    "extrapolate",
+    "g2p",
+    "report",
+];
 
 /// Bytes of one per-substep row of the frame block: scalars[0..4] then status[0..4].
 const ROW: u64 = 32;
@@ -164,6 +181,8 @@ impl GpuSimulation {
         let sizes = Sizes::new(&grid, u64::from(count));
         sizes.check(&device.limits())?;
 
+        // Validation errors (a driver refusing a shader, say) become typed errors, not panics.
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let particles = ParticleBuffers::new(device, sizes.particles);
         let field = FieldBuffers::new(device, &sizes);
         let scratch = ScratchBuffers::new(device, &sizes);
@@ -233,6 +252,9 @@ impl GpuSimulation {
             s.sor_omega
                 .map_or_else(|| default_omega(grid.dims), |w| w as f32),
         );
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(GpuError::Validation(e.to_string()));
+        }
         let max_speed = cpu.max_speed();
         let params = crate::gpu_params(scene, &grid, count, 0.0);
         Ok(Self {
@@ -263,18 +285,8 @@ impl GpuSimulation {
     /// then [`Self::end_frame`], submit, and [`Self::finish_frame`].
     pub fn begin_frame(&mut self, queue: &wgpu::Queue) -> Result<u32, GpuError> {
         let frame_time = 1.0 / self.scene.time.fps;
-        let g = self.scene.physics.gravity;
-        let gmag = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
-        let dx = f64::from(self.grid.dx);
-        let speed = self.max_speed + gmag * frame_time + (5.0 * dx * gmag).sqrt();
-        let n = if speed > 0.0 {
-            (frame_time * speed / (self.scene.time.cfl * dx))
-                .ceil()
-                .max(1.0)
-        } else {
-            1.0
-        };
-        if n > f64::from(MAX_SUBSTEPS_PER_FRAME) {
+        let n = surge_core::timestep::frame_substeps(&self.scene, self.max_speed);
+        if !(n <= f64::from(MAX_SUBSTEPS_PER_FRAME)) {
             return Err(GpuError::Unstable {
                 frame: self.frame + 1,
                 substep: 0,
@@ -295,40 +307,98 @@ impl GpuSimulation {
 
     /// Records one substep, every pass of DESIGN.md §1 in order, into `encoder`.
     pub fn step(&mut self, encoder: &mut wgpu::CommandEncoder) {
+        for pass in 0..GPU_PASSES.len() {
+            self.record_pass(encoder, pass);
+        }
+        self.substeps_recorded += 1;
+    }
+
+    /// Records pass `pass` of the substep (an index into [`GPU_PASSES`]).
+    fn record_pass(&self, encoder: &mut wgpu::CommandEncoder, pass: usize) {
         let (p, b) = (&self.pipelines, &self.bind);
         let n = self.particle_count;
         let cells = self.sizes.cells as u32;
         let faces = self.sizes.faces as u32;
-        p.advect.record(encoder, &b.advect, n);
-        p.bin.record(encoder, &b.bin, n, cells);
-        p.p2g.record(encoder, &b.p2g, faces);
-        p.classify.record(encoder, &b.classify, cells);
-        encoder.copy_buffer_to_buffer(
-            &self.field.velocity,
-            0,
-            &self.field.velocity_old,
-            0,
-            self.sizes.faces * 4,
-        );
-        p.gravity.record(encoder, &b.gravity, faces);
-        p.boundary.record(encoder, &b.boundary, faces);
-        p.divergence.record(encoder, &b.divergence, cells);
-        p.pressure.record(
-            encoder,
-            &b.pressure,
-            self.scene.solver.max_iterations,
-            cells,
-        );
-        p.project.record(encoder, &b.project, faces);
-        p.divergence
-            .record_max_divergence(encoder, &b.divergence, cells);
-        p.extrapolate
-            .record(encoder, &b.extrapolate, faces, self.layers);
-        p.g2p.record(encoder, &b.g2p, n);
-        let row = u64::from(self.substeps_recorded.min(MAX_SUBSTEPS_PER_FRAME - 1)) * ROW;
-        encoder.copy_buffer_to_buffer(&self.scratch.scalars, 0, &self.frame_rows, row, 16);
-        encoder.copy_buffer_to_buffer(&self.scratch.status, 0, &self.frame_rows, row + 16, 16);
-        self.substeps_recorded += 1;
+        match pass {
+            0 => p.advect.record(encoder, &b.advect, n),
+            1 => p.bin.record(encoder, &b.bin, n, cells),
+            2 => p.p2g.record(encoder, &b.p2g, faces),
+            3 => p.classify.record(encoder, &b.classify, cells),
+            4 => encoder.copy_buffer_to_buffer(
+                &self.field.velocity,
+                0,
+                &self.field.velocity_old,
+                0,
+                self.sizes.faces * 4,
+            ),
+            5 => p.gravity.record(encoder, &b.gravity, faces),
+            6 => p.boundary.record(encoder, &b.boundary, faces),
+            7 => p.divergence.record(encoder, &b.divergence, cells),
+            8 => p.pressure.record(
+                encoder,
+                &b.pressure,
+                self.scene.solver.max_iterations,
+                cells,
+            ),
+            9 => {
+                p.project.record(encoder, &b.project, faces);
+                p.divergence
+                    .record_max_divergence(encoder, &b.divergence, cells);
+            }
+            10 => p
+                .extrapolate
+                .record(encoder, &b.extrapolate, faces, self.layers),
+            11 => p.g2p.record(encoder, &b.g2p, n),
+            _ => {
+                // The substep's row of the frame block: solver report and status flags.
+                let row = u64::from(self.substeps_recorded.min(MAX_SUBSTEPS_PER_FRAME - 1)) * ROW;
+                encoder.copy_buffer_to_buffer(&self.scratch.scalars, 0, &self.frame_rows, row, 16);
+                encoder.copy_buffer_to_buffer(
+                    &self.scratch.status,
+                    0,
+                    &self.frame_rows,
+                    row + 16,
+                    16,
+                );
+            }
+        }
+    }
+
+    /// Simulates the next frame with every pass of every substep in its own submission, waiting
+    /// for each: the frame's statistics with `pass_ms` (wall-clock ms per pass, summed over the
+    /// substeps), for profiling on adapters without timestamp queries. Each pass then includes one
+    /// submit-and-wait round trip; use [`Self::frame`] for production stepping.
+    pub fn profile_frame(
+        &mut self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+    ) -> Result<FrameStats, GpuError> {
+        let start = Instant::now();
+        let substeps = self.begin_frame(queue)?;
+        let mut ms = [0.0f64; GPU_PASSES.len()];
+        for _ in 0..substeps {
+            for (pass, total) in ms.iter_mut().enumerate() {
+                let t0 = Instant::now();
+                let mut encoder = device.create_command_encoder(&Default::default());
+                self.record_pass(&mut encoder, pass);
+                let index = queue.submit([encoder.finish()]);
+                device
+                    .poll(wgpu::PollType::Wait {
+                        submission_index: Some(index),
+                        timeout: None,
+                    })
+                    .map_err(|e| GpuError::DeviceLost(e.to_string()))?;
+                *total += t0.elapsed().as_secs_f64() * 1e3;
+            }
+            self.substeps_recorded += 1;
+        }
+        let mut encoder = device.create_command_encoder(&Default::default());
+        self.end_frame(&mut encoder);
+        queue.submit([encoder.finish()]);
+        let mut stats = self.finish_frame(device)?;
+        stats.wall_ms = start.elapsed().as_secs_f64() * 1e3;
+        stats.pass_ms = GPU_PASSES.iter().copied().zip(ms).collect();
+        Ok(stats)
     }
 
     /// Records the end of a frame: the max-speed reduction and the copy of the frame block into its
@@ -438,6 +508,7 @@ impl GpuSimulation {
         ring: Option<&mut crate::readback::FrameRing>,
     ) -> Result<FrameStats, GpuError> {
         let start = Instant::now();
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let n = self.begin_frame(queue)?;
         let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
             label: Some("surge.frame"),
@@ -458,6 +529,9 @@ impl GpuSimulation {
         queue.submit([encoder.finish()]);
         if let Some(r) = ring {
             r.map();
+        }
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(GpuError::Validation(e.to_string()));
         }
         let mut stats = self.finish_frame(device)?;
         stats.wall_ms = start.elapsed().as_secs_f64() * 1e3;
