@@ -5,6 +5,13 @@
 // and the domain walls (outside the grid) dropping out. It is applied on the fly from the cell types; b is
 // scratch.rhs (already scaled so that p is in Pa). Stopping rule: ‖b − A·p‖∞ ≤ tolerance·‖b‖∞ over the unknowns.
 //
+// Every solver carries its iterate as an unevaluated sum hi + lo of two f32 (double-float): hi is field.pressure
+// (what is returned), lo = scratch.precond holds the rounding error of each update (|lo| ≤ ulp(hi)/2). Plain
+// f32 updates p += δ lose δ's low bits every iteration, and that noise, not the f32 representation of p, is what
+// held the residual an order of magnitude above the f32 floor (PCG, hydrostatic column 64 deep: 6.0e-5 against
+// 5.0e-6). With lo the iterates follow the f64 CPU twin's to within an ulp, hi tends to the f32 nearest the exact
+// solution (PCG on that column: 5.0e-6), and the checks test the residual of hi: exactly what the host gets.
+//
 // Words of ScratchBuffers::scalars (0..3 in the prelude; 4.. are the solvers', mirrored in passes/pressure.rs).
 // Every access here is atomic because the setup counts with atomics (integer adds and ORs are order-free).
 
@@ -12,7 +19,7 @@ struct Solver {
     tolerance: f32, // relative residual to reach
     omega: f32,     // SOR factor of RBGS
     method: u32,    // METHOD_*
-    reserved: u32,
+    zero: u32,      // always 0, opaque to the compiler (see `opaque`)
 }
 
 const METHOD_PCG: u32 = 2u;
@@ -23,6 +30,10 @@ const SCALAR_OPEN: u32 = 10u;       // u32: 1 when some unknown has an air neigh
 const SCALAR_UNKNOWNS: u32 = 11u;   // u32: number of unknowns
 const SCALAR_SINGULAR: u32 = 12u;   // u32: 1 for PCG on a system without Dirichlet rows (mean projected out)
 const SCALAR_X_MEAN: u32 = 13u;     // f32: mean of the solution removed at the end of a singular solve
+const SCALAR_BEST: u32 = 14u;       // f32: smallest relative residual of any check so far
+const SCALAR_STALE: u32 = 15u;      // u32: checks since the last new smallest residual
+// Checks without a new smallest residual after which the iteration is declared stalled (see `check`).
+const STALL_CHECKS: u32 = 16u;
 const NON_FINITE: u32 = 0x7f800000u; // bits of +inf; |x| bits at or above it are inf or NaN
 
 @group(0) @binding(0) var<uniform> params: Params;
@@ -34,6 +45,7 @@ const NON_FINITE: u32 = 0x7f800000u; // bits of +inf; |x| bits at or above it ar
 @group(0) @binding(6) var<storage, read_write> scalars: array<atomic<u32>>;
 @group(0) @binding(7) var<storage, read_write> y: array<f32>;
 @group(0) @binding(8) var<storage, read_write> status: array<atomic<u32>>;
+@group(0) @binding(9) var<storage, read_write> lo: array<f32>;
 
 var<workgroup> tree: array<u32, WG>;
 var<workgroup> wg_flag: u32;
@@ -77,6 +89,29 @@ fn stencil(c: u32) -> vec2<f32> {
     if q.z + 1u < d.z { a += term(c + d.x * d.y, xc); }
     if q.z > 0u { a += term(c - d.x * d.y, xc); }
     return a;
+}
+
+// (A·lo)_c in difference form (fluid cell c): the low part's share of the residual of hi + lo.
+fn stencil_lo(c: u32) -> f32 {
+    let d = params.dims;
+    let q = cell_coords(d, c);
+    let lc = lo[c];
+    var a = 0.0;
+    if q.x + 1u < d.x { a += term_lo(c + 1u, lc); }
+    if q.x > 0u { a += term_lo(c - 1u, lc); }
+    if q.y + 1u < d.y { a += term_lo(c + d.x, lc); }
+    if q.y > 0u { a += term_lo(c - d.x, lc); }
+    if q.z + 1u < d.z { a += term_lo(c + d.x * d.y, lc); }
+    if q.z > 0u { a += term_lo(c - d.x * d.y, lc); }
+    return a;
+}
+
+fn term_lo(n: u32, lc: f32) -> f32 {
+    let t = cell_type[n];
+    if t == CELL_FLUID {
+        return lc - lo[n];
+    }
+    return select(0.0, lc, t == CELL_AIR);
 }
 
 // (non-solid neighbours, air neighbours) of cell c.
@@ -169,8 +204,9 @@ fn stop_non_finite(bits: u32) {
     atomicOr(&status[STATUS_NAN_PRESSURE], 1u);
 }
 
-// Setup, per cell: zero p where it is not an unknown (y = pressure); level-1 partials of Σ b over the unknowns;
-// count the unknowns and note a Dirichlet row (atomics into words the host cleared).
+// Setup, per cell: zero p where it is not an unknown (y = pressure) and the low part lo everywhere; level-1
+// partials of Σ b over the unknowns; count the unknowns and note a Dirichlet row (atomics into words the host
+// cleared).
 @compute @workgroup_size(WG)
 fn prepare(
     @builtin(global_invocation_id) gid: vec3<u32>,
@@ -180,6 +216,7 @@ fn prepare(
     let c = thread_index(gid);
     var b = 0.0;
     if c < params.dims.w {
+        lo[c] = 0.0;
         var unknown = false;
         if cell_type[c] == CELL_FLUID {
             let oa = open_air(c);
@@ -259,6 +296,7 @@ fn begin(@builtin(local_invocation_index) lid: u32) {
     let m = tree_max(lid, v);
     if lid == 0u {
         atomicStore(&scalars[SCALAR_BNORM], m);
+        atomicStore(&scalars[SCALAR_BEST], NON_FINITE);
         if m == 0u {
             atomicStore(&scalars[SCALAR_DONE], 1u);
             atomicStore(&scalars[SCALAR_CONVERGED], 1u);
@@ -268,7 +306,8 @@ fn begin(@builtin(local_invocation_index) lid: u32) {
     }
 }
 
-// r = (b − mean) − A·x on the unknowns (0 elsewhere), written to y when `replace`, and level-1 partials of ‖r‖∞.
+// Level-1 partials of ‖(b − mean) − A·x‖∞ over the unknowns (x = hi, the solution as returned). With `replace`,
+// also the residual of the whole iterate hi + lo into y (PCG's residual replacement; 0 off the unknowns).
 // Skipped once converged (not merely done: after a breakdown the final report still needs the true residual).
 fn residual_pass(gid: vec3<u32>, lid: u32, wid: vec3<u32>, replace: bool) {
     if flag_set(lid, SCALAR_CONVERGED) {
@@ -284,6 +323,9 @@ fn residual_pass(gid: vec3<u32>, lid: u32, wid: vec3<u32>, replace: bool) {
             if a.y > 0.0 {
                 r = (rhs[c] - mean) - a.x;
                 v = abs_bits(r);
+                if replace {
+                    r = r - stencil_lo(c);
+                }
             }
         }
         if replace {
@@ -314,7 +356,12 @@ fn residual_replace(
 }
 
 // Single workgroup: the convergence check every K iterations. Reads the residual pass's partials, stores the
-// relative residual, and stops the iteration when it meets the tolerance (or is not finite).
+// relative residual (of hi, the f32 solution), and stops the iteration when it meets the tolerance (or is not
+// finite), or when it has stalled: no check set a new smallest residual for STALL_CHECKS checks. Rounding the
+// exact solution to f32 leaves a residual of about ulp(max|p|)/‖b‖∞, which in a deep tank (max|p| ≫ ‖b‖∞) can
+// lie above the tolerance; the report then says not converged, with the residual reached, and the rest of the
+// recorded iterations are skipped instead of burnt. (hi alone standing still says nothing: the progress may be
+// in lo.)
 @compute @workgroup_size(WG)
 fn check(@builtin(local_invocation_index) lid: u32) {
     if flag_set(lid, SCALAR_DONE) {
@@ -328,12 +375,21 @@ fn check(@builtin(local_invocation_index) lid: u32) {
     let m = tree_max(lid, v);
     if lid == 0u {
         let rel = bitcast<f32>(m) / scalar_f32(SCALAR_BNORM);
-        if abs_bits(rel) >= NON_FINITE {
-            stop_non_finite(abs_bits(rel));
+        let bits = abs_bits(rel);
+        if bits >= NON_FINITE {
+            stop_non_finite(bits);
         } else {
-            atomicStore(&scalars[SCALAR_RESIDUAL], bitcast<u32>(rel));
+            atomicStore(&scalars[SCALAR_RESIDUAL], bits);
             if rel <= solver.tolerance {
                 atomicStore(&scalars[SCALAR_CONVERGED], 1u);
+                atomicStore(&scalars[SCALAR_DONE], 1u);
+                return;
+            }
+            // Non-negative floats order like their bits.
+            if bits < atomicLoad(&scalars[SCALAR_BEST]) {
+                atomicStore(&scalars[SCALAR_BEST], bits);
+                atomicStore(&scalars[SCALAR_STALE], 0u);
+            } else if atomicAdd(&scalars[SCALAR_STALE], 1u) + 1u >= STALL_CHECKS {
                 atomicStore(&scalars[SCALAR_DONE], 1u);
             }
         }

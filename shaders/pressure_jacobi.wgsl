@@ -1,42 +1,77 @@
 // Pass 9, pressure solve by Jacobi: one sweep dst = src + D⁻¹(b − A·src) over the unknowns (twin surge_cpu::pressure::jacobi).
 //
-// Every cell reads only src, so the sweep is order-free; the host ping-pongs p (field.pressure) and
-// scratch.residual, and pressure_control.wgsl checks the true residual every K sweeps. A sweep leaves at once when
-// the iteration has stopped (scalars[SCALAR_DONE]); thread 0 counts the sweeps actually done.
+// Every cell reads only src, so the sweep is order-free; the host ping-pongs the iterate between
+// (field.pressure, scratch.precond) and (scratch.residual, scratch.search), each pair the hi and lo parts of a
+// double-float value (see pressure_control.wgsl), and pressure_control.wgsl checks the residual of hi every K
+// sweeps. A sweep leaves at once when the iteration has stopped (scalars[SCALAR_DONE]); thread 0 counts the
+// sweeps actually done.
 
 const SCALAR_DONE: u32 = 4u;
+
+struct Solver {
+    tolerance: f32, // relative residual to reach
+    omega: f32,     // SOR factor of RBGS
+    method: u32,    // METHOD_*
+    zero: u32,      // always 0, opaque to the compiler (see `opaque`)
+}
 
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> cell_type: array<u32>;
 @group(0) @binding(2) var<storage, read> rhs: array<f32>;
 @group(0) @binding(3) var<storage, read> src: array<f32>;
-@group(0) @binding(4) var<storage, read_write> dst: array<f32>;
-@group(0) @binding(5) var<storage, read_write> scalars: array<u32>;
+@group(0) @binding(4) var<storage, read> src_lo: array<f32>;
+@group(0) @binding(5) var<storage, read_write> dst: array<f32>;
+@group(0) @binding(6) var<storage, read_write> dst_lo: array<f32>;
+@group(0) @binding(7) var<storage, read_write> scalars: array<u32>;
+@group(0) @binding(8) var<uniform> solver: Solver;
 
-// One neighbour's term of (A·src)_c in difference form and its share of the diagonal (see pressure_control.wgsl).
-fn term(n: u32, vc: f32) -> vec2<f32> {
+// One neighbour's term of (A·src)_c in difference form, hi and lo parts each (see pressure_control.wgsl), and
+// its share of the diagonal.
+fn term(n: u32, v: vec2<f32>) -> vec2<f32> {
     let t = cell_type[n];
     if t == CELL_FLUID {
-        return vec2<f32>(vc - src[n], 1.0);
+        return vec2<f32>((v.x - src[n]) + (v.y - src_lo[n]), 1.0);
     }
     if t == CELL_AIR {
-        return vec2<f32>(vc, 1.0);
+        return vec2<f32>(v.x + v.y, 1.0);
     }
     return vec2<f32>(0.0, 0.0);
 }
 
-// ((A·src)_c, diag_c), neighbours in the order +x, −x, +y, −y, +z, −z.
-fn stencil(c: u32, vc: f32) -> vec2<f32> {
+// ((A·src)_c, diag_c) for src_c = v (hi, lo), neighbours in the order +x, −x, +y, −y, +z, −z.
+fn stencil(c: u32, v: vec2<f32>) -> vec2<f32> {
     let d = params.dims;
     let q = cell_coords(d, c);
     var a = vec2<f32>(0.0, 0.0);
-    if q.x + 1u < d.x { a += term(c + 1u, vc); }
-    if q.x > 0u { a += term(c - 1u, vc); }
-    if q.y + 1u < d.y { a += term(c + d.x, vc); }
-    if q.y > 0u { a += term(c - d.x, vc); }
-    if q.z + 1u < d.z { a += term(c + d.x * d.y, vc); }
-    if q.z > 0u { a += term(c - d.x * d.y, vc); }
+    if q.x + 1u < d.x { a += term(c + 1u, v); }
+    if q.x > 0u { a += term(c - 1u, v); }
+    if q.y + 1u < d.y { a += term(c + d.x, v); }
+    if q.y > 0u { a += term(c - d.x, v); }
+    if q.z + 1u < d.z { a += term(c + d.x * d.y, v); }
+    if q.z > 0u { a += term(c - d.x * d.y, v); }
     return a;
+}
+
+// x, unchanged, in a form the compiler cannot see through: OR-ing the bits with a uniform that is always 0 keeps
+// it from simplifying the error-free transformation below ((a + b) − a → b, which some drivers' optimisers,
+// Mesa's among them, apply to float ops not marked exact, and which would silently zero the error term).
+fn opaque(x: f32) -> f32 {
+    return bitcast<f32>(bitcast<u32>(x) | solver.zero);
+}
+
+// Error-free sum (Knuth's TwoSum): a + b = s + e exactly, (s, e) returned.
+fn two_sum(a: f32, b: f32) -> vec2<f32> {
+    let t = opaque(a + b);
+    let bb = opaque(t - a);
+    return vec2<f32>(t, (a - (t - bb)) + (b - bb));
+}
+
+// (hi, lo) + d as a double-float, renormalised so that |lo| ≤ ulp(hi)/2 (hi stays the f32 nearest hi + lo).
+fn df_add(x: vec2<f32>, d: f32) -> vec2<f32> {
+    let t = two_sum(x.x, d);
+    let lo = t.y + x.y;
+    let hi = opaque(t.x + lo);
+    return vec2<f32>(hi, lo - (hi - t.x));
 }
 
 @compute @workgroup_size(WG)
@@ -48,13 +83,14 @@ fn sweep(@builtin(global_invocation_id) gid: vec3<u32>) {
     if c == 0u {
         scalars[SCALAR_ITERATIONS] = scalars[SCALAR_ITERATIONS] + 1u;
     }
-    var p = 0.0;
+    var p = vec2<f32>(0.0, 0.0);
     if cell_type[c] == CELL_FLUID {
-        let vc = src[c];
-        let a = stencil(c, vc);
+        let v = vec2<f32>(src[c], src_lo[c]);
+        let a = stencil(c, v);
         if a.y > 0.0 {
-            p = vc + (rhs[c] - a.x) / a.y;
+            p = df_add(v, (rhs[c] - a.x) / a.y);
         }
     }
-    dst[c] = p;
+    dst[c] = p.x;
+    dst_lo[c] = p.y;
 }

@@ -2,13 +2,13 @@
 //
 // Twin: surge_cpu::pressure::pcg, which preconditions with MIC(0) instead: its triangular solves are sequential
 // by nature, so MIC(0) stays on the CPU and the GPU uses M = diag(A), z = D⁻¹r (Bridson 2015, §5.4 for PCG).
-// Vectors: x = field.pressure, r = scratch.residual, s = scratch.search, q = scratch.product (A·s),
-// inv_diag = scratch.precond (1/diag on the unknowns, 0 elsewhere, which also marks the unknowns); z is never
-// stored (z = inv_diag·r). Dot products: workgroup tree partials → reduce.wgsl levels → the last level inside
-// the single-workgroup α/β kernels, which also compute the step on the GPU. Every kernel leaves at once when
-// scalars[SCALAR_DONE] is set; alpha counts the iterations actually done. pressure_control.wgsl recomputes the
-// true residual r = b − A·x every K iterations (residual replacement, which keeps f32 CG converging to the
-// tolerance) and checks it.
+// Vectors: x = field.pressure + scratch.precond (the iterate as an unevaluated f32 sum hi + lo, see
+// pressure_control.wgsl; the solution returned is hi), r = scratch.residual, s = scratch.search,
+// q = scratch.product (A·s); z = D⁻¹r is never stored and D is counted from the cell types where needed.
+// Dot products: workgroup tree partials → reduce.wgsl levels → the last level inside the single-workgroup α/β
+// kernels, which also compute the step on the GPU. Every kernel leaves at once when scalars[SCALAR_DONE] is set;
+// alpha counts the iterations actually done. pressure_control.wgsl recomputes the true residual r = b − A·x
+// every K iterations (residual replacement) and checks the residual of the f32 solution.
 
 const SCALAR_DONE: u32 = 4u;   // u32: 1 once the iteration stopped
 const SCALAR_RHO: u32 = 7u;    // f32: ρ = z·r of the current residual
@@ -16,15 +16,23 @@ const SCALAR_ALPHA: u32 = 8u;  // f32: α = ρ / (s·A·s)
 const SCALAR_BETA: u32 = 9u;   // f32: β = ρ_new / ρ (0 on a restart)
 const NON_FINITE: u32 = 0x7f800000u;
 
+struct Solver {
+    tolerance: f32, // relative residual to reach
+    omega: f32,     // SOR factor of RBGS
+    method: u32,    // METHOD_*
+    zero: u32,      // always 0, opaque to the compiler (see `opaque`)
+}
+
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> cell_type: array<u32>;
 @group(0) @binding(2) var<storage, read_write> x: array<f32>;
-@group(0) @binding(3) var<storage, read_write> r: array<f32>;
-@group(0) @binding(4) var<storage, read_write> s: array<f32>;
-@group(0) @binding(5) var<storage, read_write> q: array<f32>;
-@group(0) @binding(6) var<storage, read_write> inv_diag: array<f32>;
+@group(0) @binding(3) var<storage, read_write> x_lo: array<f32>;
+@group(0) @binding(4) var<storage, read_write> r: array<f32>;
+@group(0) @binding(5) var<storage, read_write> s: array<f32>;
+@group(0) @binding(6) var<storage, read_write> q: array<f32>;
 @group(0) @binding(7) var<storage, read_write> partials: array<u32>;
 @group(0) @binding(8) var<storage, read_write> scalars: array<u32>;
+@group(0) @binding(9) var<uniform> solver: Solver;
 
 var<workgroup> tree: array<f32, WG>;
 var<workgroup> wg_flag: u32;
@@ -107,21 +115,50 @@ fn non_finite(v: f32) -> bool {
     return (bitcast<u32>(v) & 0x7fffffffu) >= NON_FINITE;
 }
 
-// Once per solve: the preconditioner D⁻¹ (the diagonal counts the non-solid neighbours).
-@compute @workgroup_size(WG)
-fn diagonal(@builtin(global_invocation_id) gid: vec3<u32>) {
-    let c = thread_index(gid);
-    if c >= params.dims.w {
-        return;
+// The preconditioner D⁻¹ at cell c: 1/(non-solid neighbours) on the unknowns, 0 elsewhere (which marks them).
+fn inv_diag(c: u32) -> f32 {
+    if cell_type[c] != CELL_FLUID {
+        return 0.0;
     }
-    var inv = 0.0;
-    if cell_type[c] == CELL_FLUID {
-        let a = stencil(c, 0.0);
-        if a.y > 0.0 {
-            inv = 1.0 / a.y;
-        }
-    }
-    inv_diag[c] = inv;
+    let d = params.dims;
+    let p = cell_coords(d, c);
+    var open = 0u;
+    if p.x + 1u < d.x { open += select(0u, 1u, cell_type[c + 1u] != CELL_SOLID); }
+    if p.x > 0u { open += select(0u, 1u, cell_type[c - 1u] != CELL_SOLID); }
+    if p.y + 1u < d.y { open += select(0u, 1u, cell_type[c + d.x] != CELL_SOLID); }
+    if p.y > 0u { open += select(0u, 1u, cell_type[c - d.x] != CELL_SOLID); }
+    if p.z + 1u < d.z { open += select(0u, 1u, cell_type[c + d.x * d.y] != CELL_SOLID); }
+    if p.z > 0u { open += select(0u, 1u, cell_type[c - d.x * d.y] != CELL_SOLID); }
+    return select(0.0, 1.0 / f32(open), open > 0u);
+}
+
+// x, unchanged, in a form the compiler cannot see through: OR-ing the bits with a uniform that is always 0 keeps
+// it from simplifying the error-free transformation below ((a + b) − a → b, which some drivers' optimisers,
+// Mesa's among them, apply to float ops not marked exact, and which would silently zero the error term).
+fn opaque(x: f32) -> f32 {
+    return bitcast<f32>(bitcast<u32>(x) | solver.zero);
+}
+
+// Error-free sum (Knuth's TwoSum): a + b = s + e exactly, (s, e) returned.
+fn two_sum(a: f32, b: f32) -> vec2<f32> {
+    let t = opaque(a + b);
+    let bb = opaque(t - a);
+    return vec2<f32>(t, (a - (t - bb)) + (b - bb));
+}
+
+// (hi, lo) + d as a double-float, renormalised so that |lo| ≤ ulp(hi)/2 (hi stays the f32 nearest hi + lo).
+fn df_add(x: vec2<f32>, d: f32) -> vec2<f32> {
+    let t = two_sum(x.x, d);
+    let lo = t.y + x.y;
+    let hi = opaque(t.x + lo);
+    return vec2<f32>(hi, lo - (hi - t.x));
+}
+
+// x_c += d as a double-float (x, x_lo).
+fn add_to_x(c: u32, d: f32) {
+    let v = df_add(vec2<f32>(x[c], x_lo[c]), d);
+    x[c] = v.x;
+    x_lo[c] = v.y;
 }
 
 // Level-1 partials of ρ = z·r = Σ r²/diag (after the true residual replaced r).
@@ -138,7 +175,7 @@ fn rho(
     var v = 0.0;
     if c < params.dims.w {
         let rc = r[c];
-        v = rc * rc * inv_diag[c];
+        v = rc * rc * inv_diag(c);
     }
     write_partial(lid, wid, tree_sum(lid, v));
 }
@@ -186,7 +223,7 @@ fn direction(@builtin(global_invocation_id) gid: vec3<u32>) {
     if c >= params.dims.w || scalars[SCALAR_DONE] != 0u {
         return;
     }
-    let inv = inv_diag[c];
+    let inv = inv_diag(c);
     if inv == 0.0 {
         return;
     }
@@ -211,11 +248,13 @@ fn matvec(
     }
     let c = thread_index(gid);
     var v = 0.0;
-    if c < params.dims.w && inv_diag[c] != 0.0 {
+    if c < params.dims.w && cell_type[c] == CELL_FLUID {
         let sc = s[c];
-        let a = stencil(c, sc).x;
-        q[c] = a;
-        v = sc * a;
+        let a = stencil(c, sc);
+        if a.y > 0.0 {
+            q[c] = a.x;
+            v = sc * a.x;
+        }
     }
     write_partial(lid, wid, tree_sum(lid, v));
 }
@@ -239,7 +278,7 @@ fn alpha(@builtin(local_invocation_index) lid: u32) {
     }
 }
 
-// x += α·s, r −= α·q on the unknowns, and level-1 partials of the next ρ = Σ r²/diag.
+// x += α·s (double-float), r −= α·q on the unknowns, and level-1 partials of the next ρ = Σ r²/diag.
 @compute @workgroup_size(WG)
 fn update(
     @builtin(global_invocation_id) gid: vec3<u32>,
@@ -252,10 +291,10 @@ fn update(
     let c = thread_index(gid);
     var v = 0.0;
     if c < params.dims.w {
-        let inv = inv_diag[c];
+        let inv = inv_diag(c);
         if inv != 0.0 {
             let a = scalar_f32(SCALAR_ALPHA);
-            x[c] = x[c] + a * s[c];
+            add_to_x(c, a * s[c]);
             let rc = r[c] - a * q[c];
             r[c] = rc;
             v = rc * rc * inv;
@@ -271,7 +310,7 @@ fn update_x(@builtin(global_invocation_id) gid: vec3<u32>) {
     if c >= params.dims.w || scalars[SCALAR_DONE] != 0u {
         return;
     }
-    if inv_diag[c] != 0.0 {
-        x[c] = x[c] + scalar_f32(SCALAR_ALPHA) * s[c];
+    if inv_diag(c) != 0.0 {
+        add_to_x(c, scalar_f32(SCALAR_ALPHA) * s[c]);
     }
 }

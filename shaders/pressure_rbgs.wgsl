@@ -3,14 +3,15 @@
 // Twin surge_cpu::pressure::rbgs. Red cells have i + j + k even. The 7-point stencil couples a colour only to the
 // other one, so a half-sweep reads only cells it does not write and can update field.pressure in place, with the
 // result of a sequential Gauss–Seidel sweep in red-then-black order. Threads map to the cells of one colour
-// row by row: thread t → row t / ceil(nx/2), i = 2·(t mod ceil(nx/2)) + parity. A half-sweep leaves at once when
-// the iteration has stopped (scalars[SCALAR_DONE]); the black half counts the iterations actually done.
+// row by row: thread t → row t / ceil(nx/2), i = 2·(t mod ceil(nx/2)) + parity. The iterate is the double-float
+// hi + lo of field.pressure and scratch.precond (see pressure_control.wgsl). A half-sweep leaves at once when the
+// iteration has stopped (scalars[SCALAR_DONE]); the black half counts the iterations actually done.
 
 struct Solver {
     tolerance: f32, // relative residual to reach
-    omega: f32,     // SOR factor
-    method: u32,
-    reserved: u32,
+    omega: f32,     // SOR factor of RBGS
+    method: u32,    // METHOD_*
+    zero: u32,      // always 0, opaque to the compiler (see `opaque`)
 }
 
 const SCALAR_DONE: u32 = 4u;
@@ -20,22 +21,46 @@ const SCALAR_DONE: u32 = 4u;
 @group(0) @binding(2) var<storage, read> cell_type: array<u32>;
 @group(0) @binding(3) var<storage, read> rhs: array<f32>;
 @group(0) @binding(4) var<storage, read_write> pressure: array<f32>;
-@group(0) @binding(5) var<storage, read_write> scalars: array<u32>;
+@group(0) @binding(5) var<storage, read_write> lo: array<f32>;
+@group(0) @binding(6) var<storage, read_write> scalars: array<u32>;
 
-// One neighbour's term of (A·p)_c in difference form and its share of the diagonal (see pressure_control.wgsl).
-fn term(n: u32, vc: f32) -> vec2<f32> {
+// One neighbour's term of (A·p)_c in difference form, hi and lo parts each (see pressure_control.wgsl), and
+// its share of the diagonal.
+fn term(n: u32, v: vec2<f32>) -> vec2<f32> {
     let t = cell_type[n];
     if t == CELL_FLUID {
-        return vec2<f32>(vc - pressure[n], 1.0);
+        return vec2<f32>((v.x - pressure[n]) + (v.y - lo[n]), 1.0);
     }
     if t == CELL_AIR {
-        return vec2<f32>(vc, 1.0);
+        return vec2<f32>(v.x + v.y, 1.0);
     }
     return vec2<f32>(0.0, 0.0);
 }
 
-// ((A·p)_c, diag_c), neighbours in the order +x, −x, +y, −y, +z, −z.
-fn stencil(c: u32, vc: f32) -> vec2<f32> {
+// x, unchanged, in a form the compiler cannot see through: OR-ing the bits with a uniform that is always 0 keeps
+// it from simplifying the error-free transformation below ((a + b) − a → b, which some drivers' optimisers,
+// Mesa's among them, apply to float ops not marked exact, and which would silently zero the error term).
+fn opaque(x: f32) -> f32 {
+    return bitcast<f32>(bitcast<u32>(x) | solver.zero);
+}
+
+// Error-free sum (Knuth's TwoSum): a + b = s + e exactly, (s, e) returned.
+fn two_sum(a: f32, b: f32) -> vec2<f32> {
+    let t = opaque(a + b);
+    let bb = opaque(t - a);
+    return vec2<f32>(t, (a - (t - bb)) + (b - bb));
+}
+
+// (hi, lo) + d as a double-float, renormalised so that |lo| ≤ ulp(hi)/2 (hi stays the f32 nearest hi + lo).
+fn df_add(x: vec2<f32>, d: f32) -> vec2<f32> {
+    let t = two_sum(x.x, d);
+    let lo = t.y + x.y;
+    let hi = opaque(t.x + lo);
+    return vec2<f32>(hi, lo - (hi - t.x));
+}
+
+// ((A·p)_c, diag_c) for p_c = v (hi, lo), neighbours in the order +x, −x, +y, −y, +z, −z.
+fn stencil(c: u32, vc: vec2<f32>) -> vec2<f32> {
     let d = params.dims;
     let q = cell_coords(d, c);
     var a = vec2<f32>(0.0, 0.0);
@@ -70,10 +95,12 @@ fn half_sweep(gid: vec3<u32>, colour: u32) {
     if cell_type[c] != CELL_FLUID {
         return;
     }
-    let vc = pressure[c];
-    let a = stencil(c, vc);
+    let v = vec2<f32>(pressure[c], lo[c]);
+    let a = stencil(c, v);
     if a.y > 0.0 {
-        pressure[c] = vc + solver.omega * (rhs[c] - a.x) / a.y;
+        let p = df_add(v, solver.omega * (rhs[c] - a.x) / a.y);
+        pressure[c] = p.x;
+        lo[c] = p.y;
     }
 }
 

@@ -10,7 +10,7 @@ use crate::Scene;
 /// adds during the frame, so the plan holds to the frame's end without re-reading speeds inside it
 /// (the GPU backend plans once per frame, without a round trip per substep); `√(5Δx|g|)` keeps the
 /// first step of a fluid at rest finite. Returned as a float so that absurd counts can be reported
-/// rather than overflow; at least 1.
+/// rather than overflow (infinite for a non-finite speed, never NaN); at least 1.
 pub fn frame_substeps(scene: &Scene, max_speed: f64) -> f64 {
     let frame_time = 1.0 / scene.time.fps;
     let g = scene.physics.gravity;

@@ -260,7 +260,7 @@ impl CpuSimulation {
             ..Default::default()
         };
         let n = surge_core::timestep::frame_substeps(&self.scene, self.max_speed());
-        if !(n <= f64::from(MAX_SUBSTEPS_PER_FRAME)) {
+        if n > f64::from(MAX_SUBSTEPS_PER_FRAME) {
             return Err(self.unstable(
                 0,
                 "cfl",

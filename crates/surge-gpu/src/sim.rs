@@ -34,7 +34,7 @@ use crate::passes::g2p::G2pPass;
 use crate::passes::gravity::GravityPass;
 use crate::passes::max_speed::MaxSpeedPass;
 use crate::passes::p2g::P2gPass;
-use crate::passes::pressure::{PressureBindings, PressurePass, default_omega};
+use crate::passes::pressure::{CHECK_INTERVAL, PressureBindings, PressurePass, default_omega};
 use crate::passes::project::ProjectPass;
 
 /// Most substeps one frame may take (as on the CPU backend): more means runaway speeds.
@@ -140,6 +140,8 @@ pub struct GpuSimulation {
     substeps_recorded: u32,
     max_speed: f64,
     layers: u32,
+    /// Pressure iterations recorded per substep this frame (see [`Self::begin_frame`]).
+    recorded_iterations: u32,
 }
 
 impl GpuSimulation {
@@ -277,6 +279,7 @@ impl GpuSimulation {
             substeps_recorded: 0,
             max_speed,
             layers: scene.time.cfl.ceil() as u32 + 2,
+            recorded_iterations: scene.solver.max_iterations,
         })
     }
 
@@ -286,7 +289,7 @@ impl GpuSimulation {
     pub fn begin_frame(&mut self, queue: &wgpu::Queue) -> Result<u32, GpuError> {
         let frame_time = 1.0 / self.scene.time.fps;
         let n = surge_core::timestep::frame_substeps(&self.scene, self.max_speed);
-        if !(n <= f64::from(MAX_SUBSTEPS_PER_FRAME)) {
+        if n > f64::from(MAX_SUBSTEPS_PER_FRAME) {
             return Err(GpuError::Unstable {
                 frame: self.frame + 1,
                 substep: 0,
@@ -334,12 +337,9 @@ impl GpuSimulation {
             5 => p.gravity.record(encoder, &b.gravity, faces),
             6 => p.boundary.record(encoder, &b.boundary, faces),
             7 => p.divergence.record(encoder, &b.divergence, cells),
-            8 => p.pressure.record(
-                encoder,
-                &b.pressure,
-                self.scene.solver.max_iterations,
-                cells,
-            ),
+            8 => p
+                .pressure
+                .record(encoder, &b.pressure, self.recorded_iterations, cells),
             9 => {
                 p.project.record(encoder, &b.project, faces);
                 p.divergence
@@ -482,6 +482,7 @@ impl GpuSimulation {
             stats.pressure_residual = stats.pressure_residual.max(residual);
             stats.max_divergence = stats.max_divergence.max(f64::from(f32::from_bits(row[3])));
         }
+        self.plan_iterations(&words);
         if status[0] != 0 {
             return Err(GpuError::Unstable {
                 frame,
@@ -496,6 +497,28 @@ impl GpuSimulation {
         stats.particles = u64::from(self.particle_count);
         stats.max_speed = self.max_speed;
         Ok(stats)
+    }
+
+    /// Sets how many pressure iterations the next frame records per substep. The GPU cannot end a
+    /// recorded loop early (iterations after convergence return at once but are still dispatched),
+    /// so the host records what recent solves needed: twice the last frame's largest count plus 16,
+    /// never more than `max_iterations`; a solve that used up its recorded iterations without
+    /// converging sends the next frame back to the full `max_iterations`. Solves still stop at the
+    /// tolerance; only the idle tail is trimmed.
+    fn plan_iterations(&mut self, words: &[u32]) {
+        let cap = self.scene.solver.max_iterations;
+        let mut largest = 0;
+        let mut starved = false;
+        for s in 0..self.substeps_recorded.min(MAX_SUBSTEPS_PER_FRAME) as usize {
+            let row = &words[s * (ROW / 4) as usize..][..(ROW / 4) as usize];
+            largest = largest.max(row[0]);
+            starved |= row[2] == 0 && row[0] >= self.recorded_iterations;
+        }
+        self.recorded_iterations = if starved {
+            cap
+        } else {
+            (2 * largest + 16).next_multiple_of(CHECK_INTERVAL).min(cap)
+        };
     }
 
     /// Simulates the next frame on `device`: plan, record every substep into one encoder, submit,

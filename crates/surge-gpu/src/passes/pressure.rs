@@ -12,33 +12,67 @@
 //! Pa); the solution is `field.pressure` (f32, Pa; 0 on every cell that is not an unknown), which
 //! also holds the warm start. Stopping rule (ALGORITHMS.md): `‖b − A·p‖∞ ≤ tolerance·‖b‖∞` over the
 //! unknowns. The residual is evaluated in the difference form `Σ (p_c − p_n)`, whose terms are
-//! exact in f32 where neighbours are close (Sterbenz), so the f32 solve reaches 1e-5 even in deep
-//! tanks where p ≫ b.
+//! exact in f32 where neighbours are close (Sterbenz): evaluating `diag·p_c − Σ p_n` instead would
+//! add rounding of order ε·diag·max|p|, which in a deep tank (max|p| ≫ ‖b‖∞) is above 1e-5·‖b‖∞.
+//!
+//! # Precision: a double-float iterate, the f32 floor, and stalling
+//! The returned p is f32, and rounding even the exact solution to f32 leaves a relative residual
+//! of about `ulp(max|p|)/‖b‖∞` (the *f32 floor*), which grows with `max|p|/‖b‖∞`: linearly with
+//! the depth for hydrostatic pressure (b = ρgΔx in the bottom row): 6.2e-7, 1.2e-6, 2.5e-6 and
+//! 5.0e-6 for columns 8, 16, 32 and 64 cells deep. Plain f32 updates `p += δ` lose δ's low bits
+//! every iteration and stall an order of magnitude above that floor (PCG on the 64-deep column:
+//! 6.0e-5). So every method carries its iterate as an unevaluated sum hi + lo of two f32
+//! (hi = `field.pressure`, lo = `scratch.precond`; Jacobi's second copy is `scratch.residual` +
+//! `scratch.search`), updated with error-free sums (TwoSum), with residuals in difference form.
+//! The iterates then follow the f64 CPU twin's to within an ulp, hi tends to the f32 nearest the
+//! exact solution, and the checks test the residual of hi, which is what the host gets.
+//! Measured (lavapipe), PCG on those columns: converged in 32, 48, 80 and 136 iterations, the last
+//! at the floor (4.98e-6); RBGS converged in about the CPU's iterations up to 32 deep, and lags
+//! at 64 (the residual of hi needs the iterate well below the floor).
+//!
+//! Error-free sums only work if the compiler keeps `(a + b) − a` as written; Mesa's optimiser
+//! (and others') simplify float ops not marked exact, which WGSL cannot mark. The shaders therefore
+//! OR a uniform zero ([`SolverUniform::zero`]) into the bits of the intermediate sums, which no
+//! compiler can see through. If a compiler defeated even that, the result would be that of plain
+//! f32 updates, not wrong.
+//!
+//! Where the floor exceeds the tolerance (hydrostatic columns deeper than about 128 cells at 1e-5),
+//! the rule cannot be met in f32. Rather than burn the remaining iterations, a check declares the
+//! solve stalled when no check set a new smallest residual for [`STALL_CHECKS`] checks: the
+//! iteration stops, and the report says not converged, with the residual reached.
 //!
 //! # Methods
-//! - **Jacobi**: `p ← p + D⁻¹(b − A·p)`, ping-ponging `field.pressure` and `scratch.residual`.
+//! - **Jacobi**: `p ← p + D⁻¹(b − A·p)`, ping-ponging (`field.pressure`, `scratch.precond`) and
+//!   (`scratch.residual`, `scratch.search`).
 //! - **RBGS**: red (`i + j + k` even) then black half-sweeps with SOR factor ω, in place (a colour
 //!   reads only the other colour).
 //! - **PCG**: CG preconditioned by the diagonal (Jacobi). The CPU's MIC(0) preconditioner needs
 //!   two sequential triangular solves per iteration and stays on the CPU. Vectors:
 //!   `scratch.residual` (r), `scratch.search` (s), `scratch.product` (A·s), `scratch.precond`
-//!   (D⁻¹). At every check the true residual `b − A·p` replaces the recursive one (residual
-//!   replacement), so f32 rounding cannot make CG stagnate above the tolerance or stop on a
-//!   recursive residual that lies. A system with no Dirichlet row at all (a closed all-fluid box)
+//!   (the iterate's lo part; D⁻¹ is counted from the cell types where needed). At every check the
+//!   true residual `b − A·(hi + lo)` replaces the recursive one (residual replacement), so CG never
+//!   stops on a recursive residual that has drifted from the true one. A system with no Dirichlet row at all (a closed all-fluid box)
 //!   is singular: as on the CPU, the mean of b over the unknowns is projected out and the returned
 //!   p has zero mean. Unlike the CPU, the preconditioned residual is not re-projected every
 //!   iteration (CG converges on a consistent singular system with any SPD preconditioner,
 //!   Kaasschieter 1988); only b and the result are.
 //!
-//! # No CPU round trip
+//! # No CPU round trip (sync points: none inside the solve)
 //! [`PressurePass::record`] records a fixed number of iterations. Every [`CHECK_INTERVAL`]
 //! iterations the true residual's ∞-norm is reduced on the GPU and compared with the tolerance;
-//! once it passes, `scalars[SCALAR_DONE]` is set and every later kernel returns at once, so the
-//! rest of the recorded iterations cost only their (empty) dispatches. α and β are computed on the
-//! GPU by single-workgroup kernels that also finish the reductions. The outcome is left in
-//! `scratch.scalars` words 0..3 (`SCALAR_ITERATIONS`, `SCALAR_RESIDUAL`, `SCALAR_CONVERGED` of
-//! `common.wgsl`) for the host to read once, asynchronously with the frame or with
-//! [`read_report`] (a blocking readback, the only sync point, and not part of the solve).
+//! once it passes (or the solve stalls), `scalars[SCALAR_DONE]` is set and every later kernel
+//! returns at once, so the rest of the recorded iterations cost only their (empty) dispatches. α
+//! and β are computed on the GPU by single-workgroup kernels that also finish the reductions. The
+//! outcome is left in `scratch.scalars` words 0..=2 (`SCALAR_ITERATIONS`, `SCALAR_RESIDUAL`,
+//! `SCALAR_CONVERGED` of `common.wgsl`) for the host to read once, asynchronously with the frame,
+//! or with [`read_report`]: a blocking readback for tests and tools, the only sync point this
+//! module has, and outside the solve.
+//!
+//! The empty dispatches are not free (about 1 µs of CPU each to record and validate, and a
+//! dispatch's launch on the GPU), so the host should record a cap near what the solves need
+//! (e.g. twice the last frame's largest count, raised when a solve hits it) rather than a
+//! scene's `max_iterations` of 1000 every substep. PCG records 5 dispatches per iteration (plus
+//! one reduction level per dot product beyond 65536 cells), RBGS 2, Jacobi 1, and each check 3.
 //!
 //! Iteration counts are those actually performed: a solve stops at the first check that passes, so
 //! the count is a multiple of [`CHECK_INTERVAL`] (or the cap), up to K − 1 more than the CPU twin,
@@ -53,7 +87,7 @@
 //! setup use u32 atomics (order-free). Results are bit-identical run to run on one adapter.
 //!
 //! # Solver scalars (`scratch.scalars`, u32/f32 words)
-//! 0..=2 as in `common.wgsl`; word 3 (max divergence) is left alone; words 4..16 are this pass's,
+//! 0..=2 as in `common.wgsl`; word 3 (max divergence) is left alone; words 4..=15 are this pass's,
 //! see the `SCALAR_*` constants below.
 
 use std::sync::atomic::{AtomicU32, Ordering};
@@ -99,6 +133,13 @@ pub const SCALAR_UNKNOWNS: u32 = 11;
 pub const SCALAR_SINGULAR: u32 = 12;
 /// Scalar word: f32, the mean removed from the solution of a singular solve.
 pub const SCALAR_X_MEAN: u32 = 13;
+/// Scalar word: f32, the smallest relative residual of any check so far.
+pub const SCALAR_BEST: u32 = 14;
+/// Scalar word: u32, checks since the last new smallest residual.
+pub const SCALAR_STALE: u32 = 15;
+/// Checks without a new smallest residual after which a solve is declared stalled
+/// (`STALL_CHECKS` in `pressure_control.wgsl`).
+pub const STALL_CHECKS: u32 = 16;
 /// Words 4.. of `scratch.scalars` this pass owns (cleared at the start of every solve).
 const OWN_WORDS: u64 = 12;
 
@@ -113,8 +154,10 @@ pub struct SolverUniform {
     pub omega: f32,
     /// [`METHOD_JACOBI`], [`METHOD_RBGS`] or [`METHOD_PCG`].
     pub method: u32,
-    /// Unused; keeps the block 16 bytes.
-    pub reserved: u32,
+    /// Always 0. The shaders OR it into the bits of intermediate sums, which keeps every compiler
+    /// from simplifying the error-free sums of the double-float iterate away (see
+    /// `pressure_control.wgsl`); [`PressurePass::set_solver`] writes 0.
+    pub zero: u32,
 }
 
 impl Default for SolverUniform {
@@ -124,7 +167,7 @@ impl Default for SolverUniform {
             tolerance: 1e-5,
             omega: 1.0,
             method: METHOD_PCG,
-            reserved: 0,
+            zero: 0,
         }
     }
 }
@@ -151,38 +194,44 @@ pub struct PressureReport {
 /// Bindings of `reduce.wgsl`: level uniform, params, partials.
 const REDUCE: [Binding; 3] = [Binding::Uniform, Binding::Uniform, Binding::ReadWrite];
 /// Bindings of `pressure_control.wgsl`: params, solver, cell type, rhs, x (read), partials,
-/// scalars, y (written), status.
-const CONTROL: [Binding; 9] = [
+/// scalars, y (written), status, lo (the iterate's low part).
+const CONTROL: [Binding; 10] = [
     Binding::Uniform,
     Binding::Uniform,
     Binding::ReadOnly,
     Binding::ReadOnly,
     Binding::ReadOnly,
+    Binding::ReadWrite,
     Binding::ReadWrite,
     Binding::ReadWrite,
     Binding::ReadWrite,
     Binding::ReadWrite,
 ];
-/// Bindings of `pressure_jacobi.wgsl`: params, cell type, rhs, src, dst, scalars.
-const JACOBI: [Binding; 6] = [
+/// Bindings of `pressure_jacobi.wgsl`: params, cell type, rhs, src, src_lo, dst, dst_lo, scalars,
+/// solver.
+const JACOBI: [Binding; 9] = [
     Binding::Uniform,
     Binding::ReadOnly,
     Binding::ReadOnly,
     Binding::ReadOnly,
+    Binding::ReadOnly,
+    Binding::ReadWrite,
+    Binding::ReadWrite,
+    Binding::ReadWrite,
+    Binding::Uniform,
+];
+/// Bindings of `pressure_rbgs.wgsl`: params, solver, cell type, rhs, pressure, lo, scalars.
+const RBGS: [Binding; 7] = [
+    Binding::Uniform,
+    Binding::Uniform,
+    Binding::ReadOnly,
+    Binding::ReadOnly,
+    Binding::ReadWrite,
     Binding::ReadWrite,
     Binding::ReadWrite,
 ];
-/// Bindings of `pressure_rbgs.wgsl`: params, solver, cell type, rhs, pressure, scalars.
-const RBGS: [Binding; 6] = [
-    Binding::Uniform,
-    Binding::Uniform,
-    Binding::ReadOnly,
-    Binding::ReadOnly,
-    Binding::ReadWrite,
-    Binding::ReadWrite,
-];
-/// Bindings of `pressure_pcg.wgsl`: params, cell type, x, r, s, q, D⁻¹, partials, scalars.
-const PCG: [Binding; 9] = [
+/// Bindings of `pressure_pcg.wgsl`: params, cell type, x, x_lo, r, s, q, partials, scalars, solver.
+const PCG: [Binding; 10] = [
     Binding::Uniform,
     Binding::ReadOnly,
     Binding::ReadWrite,
@@ -192,6 +241,7 @@ const PCG: [Binding; 9] = [
     Binding::ReadWrite,
     Binding::ReadWrite,
     Binding::ReadWrite,
+    Binding::Uniform,
 ];
 
 /// Levels of `reduce.wgsl` a reduction may need beyond the first: level 1 has ceil(cells/256)
@@ -225,7 +275,6 @@ struct Control {
 /// Pipelines of `pressure_pcg.wgsl`.
 #[derive(Debug)]
 struct Pcg {
-    diagonal: ComputeKernel,
     rho: ComputeKernel,
     restart: ComputeKernel,
     beta: ComputeKernel,
@@ -266,7 +315,7 @@ pub struct PressureBindings {
     control_read_p: wgpu::BindGroup,
     /// x = scratch.residual (read), y = pressure (written): setup, Jacobi's copy, clean-up.
     control_write_p: wgpu::BindGroup,
-    /// Jacobi: pressure → residual, then residual → pressure.
+    /// Jacobi: (pressure, precond) → (residual, search), then back.
     jacobi: [wgpu::BindGroup; 2],
     rbgs: wgpu::BindGroup,
     pcg: wgpu::BindGroup,
@@ -291,7 +340,7 @@ impl PressurePass {
                 PressureSolver::Rbgs => METHOD_RBGS,
                 PressureSolver::Pcg => METHOD_PCG,
             },
-            reserved: 0,
+            zero: 0,
         };
         self.method.store(settings.method, Ordering::Relaxed);
         self.tolerance.store(tolerance.to_bits(), Ordering::Relaxed);
@@ -305,7 +354,7 @@ impl PressurePass {
             tolerance: f32::from_bits(self.tolerance.load(Ordering::Relaxed)),
             omega: f32::from_bits(self.omega.load(Ordering::Relaxed)),
             method: self.method.load(Ordering::Relaxed),
-            reserved: 0,
+            zero: 0,
         }
     }
 
@@ -363,7 +412,6 @@ impl PressurePass {
             rbgs_red: ComputeKernel::new(device, &rbgs, "pressure_rbgs", "red", &RBGS),
             rbgs_black: ComputeKernel::new(device, &rbgs, "pressure_rbgs", "black", &RBGS),
             pcg: Pcg {
-                diagonal: p("diagonal"),
                 rho: p("rho"),
                 restart: p("restart"),
                 beta: p("beta"),
@@ -378,7 +426,7 @@ impl PressurePass {
 
     /// Binds the params uniform (dims), `field.cell_type` (read), `field.pressure` (warm start in,
     /// solution out), `scratch.rhs` (read) and the solver work buffers `scratch.residual`,
-    /// `search`, `product`, `precond`, `reduce_partials`, `scalars` (words 0..=2 and 4..16) and
+    /// `search`, `product`, `precond`, `reduce_partials`, `scalars` (words 0..=2 and 4..=15) and
     /// `status` (`STATUS_NAN_PRESSURE`), and the pass's solver uniform. Nothing needs clearing
     /// first.
     pub fn bind(
@@ -414,28 +462,33 @@ impl PressurePass {
                     &scratch.scalars,
                     y,
                     &scratch.status,
+                    &scratch.precond,
                 ],
             )
         };
         let control_read_p = control(&field.pressure, &scratch.residual);
         let control_write_p = control(&scratch.residual, &field.pressure);
-        let jacobi = |src: &wgpu::Buffer, dst: &wgpu::Buffer| {
+        let jacobi = |src: [&wgpu::Buffer; 2], dst: [&wgpu::Buffer; 2]| {
             self.jacobi.bind(
                 device,
                 &[
                     params,
                     &field.cell_type,
                     &scratch.rhs,
-                    src,
-                    dst,
+                    src[0],
+                    src[1],
+                    dst[0],
+                    dst[1],
                     &scratch.scalars,
+                    solver,
                 ],
             )
         };
-        let jacobi = [
-            jacobi(&field.pressure, &scratch.residual),
-            jacobi(&scratch.residual, &field.pressure),
-        ];
+        let (even, odd) = (
+            [&field.pressure, &scratch.precond],
+            [&scratch.residual, &scratch.search],
+        );
+        let jacobi = [jacobi(even, odd), jacobi(odd, even)];
         let rbgs = self.rbgs_red.bind(
             device,
             &[
@@ -444,6 +497,7 @@ impl PressurePass {
                 &field.cell_type,
                 &scratch.rhs,
                 &field.pressure,
+                &scratch.precond,
                 &scratch.scalars,
             ],
         );
@@ -453,12 +507,13 @@ impl PressurePass {
                 params,
                 &field.cell_type,
                 &field.pressure,
+                &scratch.precond,
                 &scratch.residual,
                 &scratch.search,
                 &scratch.product,
-                &scratch.precond,
                 &scratch.reduce_partials,
                 &scratch.scalars,
+                solver,
             ],
         );
         PressureBindings {
@@ -472,14 +527,20 @@ impl PressurePass {
         }
     }
 
-    /// Records a whole solve of the method last set with [`Self::set_solver`] into
-    /// `encoder`: setup, `max_iterations` iterations (checked on the GPU every
-    /// [`CHECK_INTERVAL`], idle once converged), and the final report into `scratch.scalars`
-    /// (read it with [`read_report`], or asynchronously with the frame). `cells` must be the cell
-    /// count of the params block. No CPU round trip: nothing here waits for the GPU.
+    /// Records a whole solve of the method last set with [`Self::set_solver`] into `encoder`:
+    /// setup, `max_iterations` iterations (checked on the GPU every [`CHECK_INTERVAL`], idle once
+    /// converged or stalled), and the final report into `scratch.scalars` (read it with
+    /// [`read_report`], or asynchronously with the frame). `cells` must be the cell count of the
+    /// params block. No CPU round trip: nothing here waits for the GPU.
+    ///
+    /// Two buffer clears (the scalar words), then one compute pass labelled
+    /// `surge.pressure.<method>` holding every dispatch: wgpu synchronises the dispatches of a pass
+    /// one after another, and one pass instead of one per dispatch keeps the CPU cost of
+    /// recording and validating a solve of hundreds of iterations (5 dispatches each for PCG) to
+    /// about a microsecond per dispatch.
     ///
     /// Writes `field.pressure` (the solution; 0 where not an unknown), the solver work buffers and
-    /// scalar words 0..=2 and 4..16; ORs `STATUS_NAN_PRESSURE` into `scratch.status` when the
+    /// scalar words 0..=2 and 4..=15; ORs `STATUS_NAN_PRESSURE` into `scratch.status` when the
     /// solve produced a NaN or inf. Reads `scratch.rhs` and `field.cell_type` only.
     pub fn record(
         &self,
@@ -488,162 +549,161 @@ impl PressurePass {
         max_iterations: u32,
         cells: u32,
     ) {
-        self.record_setup(encoder, bindings, cells);
-        match self.method.load(Ordering::Relaxed) {
-            METHOD_JACOBI => self.record_jacobi(encoder, bindings, max_iterations, cells),
-            METHOD_RBGS => self.record_rbgs(encoder, bindings, max_iterations, cells),
-            _ => self.record_pcg(encoder, bindings, max_iterations, cells),
+        // Words 0..=2 (report) and this pass's words; word 3 belongs to the projection.
+        encoder.clear_buffer(&bindings.scalars, 0, Some(12));
+        encoder.clear_buffer(&bindings.scalars, 16, Some(OWN_WORDS * 4));
+        let method = self.method.load(Ordering::Relaxed);
+        let label = match method {
+            METHOD_JACOBI => "surge.pressure.jacobi",
+            METHOD_RBGS => "surge.pressure.rbgs",
+            _ => "surge.pressure.pcg",
+        };
+        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+            label: Some(label),
+            timestamp_writes: None,
+        });
+        let mut run = Recorder {
+            pass: &mut pass,
+            b: bindings,
+            reduce: &self.reduce,
+            cells,
+        };
+        self.record_setup(&mut run);
+        match method {
+            METHOD_JACOBI => self.record_jacobi(&mut run, max_iterations),
+            METHOD_RBGS => self.record_rbgs(&mut run, max_iterations),
+            _ => self.record_pcg(&mut run, max_iterations),
         }
     }
 
-    /// Clears the scalars, zeroes p off the unknowns, detects a singular system, and computes
-    /// `‖b − mean‖∞` (b = 0 ends the solve right there).
-    fn record_setup(&self, encoder: &mut wgpu::CommandEncoder, b: &PressureBindings, cells: u32) {
-        // Words 0..=2 (report) and this pass's words; word 3 belongs to the projection.
-        encoder.clear_buffer(&b.scalars, 0, Some(12));
-        encoder.clear_buffer(&b.scalars, 16, Some(OWN_WORDS * 4));
+    /// Zeroes p off the unknowns, detects a singular system, and computes `‖b − mean‖∞` (b = 0
+    /// ends the solve right there).
+    fn record_setup(&self, run: &mut Recorder<'_, '_>) {
         let c = &self.control;
-        c.prepare.record(encoder, &b.control_write_p, cells);
-        self.record_levels(encoder, b, false, cells);
-        c.begin_mean
-            .record(encoder, &b.control_read_p, WORKGROUP_SIZE);
-        c.rhs_norm.record(encoder, &b.control_read_p, cells);
-        self.record_levels(encoder, b, true, cells);
-        c.begin.record(encoder, &b.control_read_p, WORKGROUP_SIZE);
+        let (read_p, write_p) = (&run.b.control_read_p, &run.b.control_write_p);
+        run.cells(&c.prepare, write_p);
+        run.levels(false);
+        run.one(&c.begin_mean, read_p);
+        run.cells(&c.rhs_norm, read_p);
+        run.levels(true);
+        run.one(&c.begin, read_p);
     }
 
-    /// The middle levels of a tree reduction over `cells` values (none up to 65536 cells).
-    fn record_levels(
-        &self,
-        encoder: &mut wgpu::CommandEncoder,
-        b: &PressureBindings,
-        max: bool,
-        cells: u32,
-    ) {
+    /// The true residual of p, its norm reduced, and `then` (check or finish) reading it.
+    fn record_residual(&self, run: &mut Recorder<'_, '_>, then: &ComputeKernel) {
+        let read_p = &run.b.control_read_p;
+        run.cells(&self.control.residual_norm, read_p);
+        run.levels(true);
+        run.one(then, read_p);
+    }
+
+    fn record_jacobi(&self, run: &mut Recorder<'_, '_>, max_iterations: u32) {
+        let b = run.b;
+        for t in 0..max_iterations {
+            // Iterate t is in `pressure` for even t (CHECK_INTERVAL is even).
+            if t % CHECK_INTERVAL == 0 {
+                self.record_residual(run, &self.control.check);
+            }
+            run.cells(&self.jacobi, &b.jacobi[(t % 2) as usize]);
+        }
+        if max_iterations % 2 == 1 {
+            run.cells(&self.control.finalize_copy, &b.control_write_p);
+        }
+        self.record_finish(run);
+    }
+
+    fn record_rbgs(&self, run: &mut Recorder<'_, '_>, max_iterations: u32) {
+        let b = run.b;
+        for t in 0..max_iterations {
+            if t % CHECK_INTERVAL == 0 {
+                self.record_residual(run, &self.control.check);
+            }
+            // One colour needs ny·nz·ceil(nx/2) ≤ cells threads; the rest return at once.
+            run.cells(&self.rbgs_red, &b.rbgs);
+            run.cells(&self.rbgs_black, &b.rbgs);
+        }
+        self.record_finish(run);
+    }
+
+    fn record_pcg(&self, run: &mut Recorder<'_, '_>, max_iterations: u32) {
+        let (c, p, b) = (&self.control, &self.pcg, run.b);
+        // Start (and every check): r = b − A·x, its norm checked, then ρ = z·r.
+        let fresh_residual = |run: &mut Recorder<'_, '_>| {
+            run.cells(&c.residual_replace, &b.control_read_p);
+            run.levels(true);
+            run.one(&c.check, &b.control_read_p);
+            run.cells(&p.rho, &b.pcg);
+            run.levels(false);
+        };
+        fresh_residual(run);
+        run.one(&p.restart, &b.pcg);
+        run.cells(&p.direction, &b.pcg);
+        for t in 1..=max_iterations {
+            run.cells(&p.matvec, &b.pcg);
+            run.levels(false);
+            run.one(&p.alpha, &b.pcg);
+            if t == max_iterations {
+                // The final report computes the true residual of x.
+                run.cells(&p.update_x, &b.pcg);
+                break;
+            }
+            if t % CHECK_INTERVAL == 0 {
+                run.cells(&p.update_x, &b.pcg);
+                fresh_residual(run);
+            } else {
+                run.cells(&p.update, &b.pcg);
+                run.levels(false);
+            }
+            run.one(&p.beta, &b.pcg);
+            run.cells(&p.direction, &b.pcg);
+        }
+        run.cells(&c.x_sum, &b.control_read_p);
+        run.levels(false);
+        run.one(&c.x_mean, &b.control_read_p);
+        self.record_finish(run);
+    }
+
+    /// Clean-up of p (b = 0, singular mean) and, unless a check already accepted it, the true
+    /// residual of the result into the report.
+    fn record_finish(&self, run: &mut Recorder<'_, '_>) {
+        run.cells(&self.control.finalize, &run.b.control_write_p);
+        self.record_residual(run, &self.control.finish);
+    }
+}
+
+/// The compute pass a solve is recorded into, with what every dispatch needs.
+struct Recorder<'p, 'e> {
+    pass: &'p mut wgpu::ComputePass<'e>,
+    b: &'p PressureBindings,
+    reduce: &'p Reduce,
+    cells: u32,
+}
+
+impl Recorder<'_, '_> {
+    /// `kernel` over every cell.
+    fn cells(&mut self, kernel: &ComputeKernel, bind_group: &wgpu::BindGroup) {
+        kernel.dispatch(self.pass, bind_group, self.cells);
+    }
+
+    /// `kernel` as one workgroup (the single-workgroup scalar steps).
+    fn one(&mut self, kernel: &ComputeKernel, bind_group: &wgpu::BindGroup) {
+        kernel.dispatch(self.pass, bind_group, WORKGROUP_SIZE);
+    }
+
+    /// The middle levels of a tree reduction over the cells (none up to 65536 cells).
+    fn levels(&mut self, max: bool) {
         let kernel = if max {
             &self.reduce.max
         } else {
             &self.reduce.sum
         };
-        let mut size = cells.div_ceil(WORKGROUP_SIZE);
+        let mut size = self.cells.div_ceil(WORKGROUP_SIZE);
         let mut level = 0;
-        while size > WORKGROUP_SIZE && level < b.reduce.len() {
-            kernel.record(encoder, &b.reduce[level], size);
+        while size > WORKGROUP_SIZE && level < self.b.reduce.len() {
+            kernel.dispatch(self.pass, &self.b.reduce[level], size);
             size = size.div_ceil(WORKGROUP_SIZE);
             level += 1;
         }
-    }
-
-    /// The true residual of p, its norm reduced, and `kernel` (check or finish) reading it.
-    fn record_residual(
-        &self,
-        encoder: &mut wgpu::CommandEncoder,
-        b: &PressureBindings,
-        then: &ComputeKernel,
-        cells: u32,
-    ) {
-        self.control
-            .residual_norm
-            .record(encoder, &b.control_read_p, cells);
-        self.record_levels(encoder, b, true, cells);
-        then.record(encoder, &b.control_read_p, WORKGROUP_SIZE);
-    }
-
-    fn record_jacobi(
-        &self,
-        encoder: &mut wgpu::CommandEncoder,
-        b: &PressureBindings,
-        max_iterations: u32,
-        cells: u32,
-    ) {
-        for t in 0..max_iterations {
-            // Iterate t is in `pressure` for even t (CHECK_INTERVAL is even).
-            if t % CHECK_INTERVAL == 0 {
-                self.record_residual(encoder, b, &self.control.check, cells);
-            }
-            self.jacobi
-                .record(encoder, &b.jacobi[(t % 2) as usize], cells);
-        }
-        if max_iterations % 2 == 1 {
-            self.control
-                .finalize_copy
-                .record(encoder, &b.control_write_p, cells);
-        }
-        self.record_finish(encoder, b, cells);
-    }
-
-    fn record_rbgs(
-        &self,
-        encoder: &mut wgpu::CommandEncoder,
-        b: &PressureBindings,
-        max_iterations: u32,
-        cells: u32,
-    ) {
-        for t in 0..max_iterations {
-            if t % CHECK_INTERVAL == 0 {
-                self.record_residual(encoder, b, &self.control.check, cells);
-            }
-            // One colour needs ny·nz·ceil(nx/2) ≤ cells threads; the rest return at once.
-            self.rbgs_red.record(encoder, &b.rbgs, cells);
-            self.rbgs_black.record(encoder, &b.rbgs, cells);
-        }
-        self.record_finish(encoder, b, cells);
-    }
-
-    fn record_pcg(
-        &self,
-        encoder: &mut wgpu::CommandEncoder,
-        b: &PressureBindings,
-        max_iterations: u32,
-        cells: u32,
-    ) {
-        let (c, p) = (&self.control, &self.pcg);
-        let one = WORKGROUP_SIZE;
-        p.diagonal.record(encoder, &b.pcg, cells);
-        // Start (and every check): r = b − A·x, its norm checked; ρ = z·r; s = z (after a start)
-        // or z + β·s.
-        let fresh_residual = |encoder: &mut wgpu::CommandEncoder| {
-            c.residual_replace.record(encoder, &b.control_read_p, cells);
-            self.record_levels(encoder, b, true, cells);
-            c.check.record(encoder, &b.control_read_p, one);
-            p.rho.record(encoder, &b.pcg, cells);
-            self.record_levels(encoder, b, false, cells);
-        };
-        fresh_residual(encoder);
-        p.restart.record(encoder, &b.pcg, one);
-        p.direction.record(encoder, &b.pcg, cells);
-        for t in 1..=max_iterations {
-            p.matvec.record(encoder, &b.pcg, cells);
-            self.record_levels(encoder, b, false, cells);
-            p.alpha.record(encoder, &b.pcg, one);
-            if t == max_iterations {
-                // The final report computes the true residual of x.
-                p.update_x.record(encoder, &b.pcg, cells);
-                break;
-            }
-            if t % CHECK_INTERVAL == 0 {
-                p.update_x.record(encoder, &b.pcg, cells);
-                fresh_residual(encoder);
-            } else {
-                p.update.record(encoder, &b.pcg, cells);
-                self.record_levels(encoder, b, false, cells);
-            }
-            p.beta.record(encoder, &b.pcg, one);
-            p.direction.record(encoder, &b.pcg, cells);
-        }
-        c.x_sum.record(encoder, &b.control_read_p, cells);
-        self.record_levels(encoder, b, false, cells);
-        c.x_mean.record(encoder, &b.control_read_p, one);
-        self.record_finish(encoder, b, cells);
-    }
-
-    /// Clean-up of p (b = 0, singular mean) and, unless a check already accepted it, the true
-    /// residual of the result into the report.
-    fn record_finish(&self, encoder: &mut wgpu::CommandEncoder, b: &PressureBindings, cells: u32) {
-        self.control
-            .finalize
-            .record(encoder, &b.control_write_p, cells);
-        self.record_residual(encoder, b, &self.control.finish, cells);
     }
 }
 
