@@ -67,6 +67,9 @@ struct RunArgs {
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
+    /// Write only stats.jsonl, no PLY frames (to measure the simulation without frame output).
+    #[arg(long)]
+    no_frames: bool,
 }
 
 impl Default for RunArgs {
@@ -78,6 +81,7 @@ impl Default for RunArgs {
             frames: None,
             threads: None,
             quiet: false,
+            no_frames: false,
         }
     }
 }
@@ -193,7 +197,8 @@ enum Backend {
     Gpu {
         ctx: Box<GpuContext>,
         sim: Box<GpuSimulation>,
-        ring: FrameRing,
+        /// The staging ring; `None` with `--no-frames`.
+        ring: Option<FrameRing>,
         /// Statistics of frames whose particles are still in the staging ring.
         waiting: VecDeque<FrameStats>,
     },
@@ -202,7 +207,7 @@ enum Backend {
 /// Picks the backend. `auto` takes a hardware adapter (discrete, integrated or virtual GPU) and
 /// otherwise the CPU backend: a software adapter such as lavapipe runs the same kernels several times
 /// slower than the CPU backend, so it is used only when asked for with `--backend gpu`.
-fn start_backend(choice: BackendChoice, scene: &Scene) -> Result<Backend, Failure> {
+fn start_backend(choice: BackendChoice, scene: &Scene, frames: bool) -> Result<Backend, Failure> {
     let cpu = |why: &str| -> Result<Backend, Failure> {
         eprintln!("backend: cpu{why}");
         let sim = CpuSimulation::new(scene).map_err(|e| match e {
@@ -230,7 +235,8 @@ fn start_backend(choice: BackendChoice, scene: &Scene) -> Result<Backend, Failur
         GpuError::InvalidScene(_) | GpuError::Limit { .. } => Failure::Usage(e.to_string()),
         e => Failure::Run(e.into()),
     })?;
-    let ring = FrameRing::new(&ctx.device, u64::from(sim.particle_count()), RING_SLOTS);
+    let ring =
+        frames.then(|| FrameRing::new(&ctx.device, u64::from(sim.particle_count()), RING_SLOTS));
     Ok(Backend::Gpu {
         ctx: Box::new(ctx),
         sim: Box::new(sim),
@@ -281,16 +287,24 @@ impl Backend {
                 ring,
                 waiting,
             } => {
-                if ring.is_full() {
-                    let ready = ring.finish(&ctx.device)?;
-                    return Err(anyhow::anyhow!(
-                        "internal: frame ring full with {} frames in flight",
-                        ready.len()
-                    ));
-                }
+                let Some(ring) = ring else {
+                    let stats = sim.frame(&ctx.device, &ctx.queue, None)?;
+                    let record = FrameRecord {
+                        positions: Vec::new(),
+                        velocities: Vec::new(),
+                        stats: stats.clone(),
+                    };
+                    return Ok((stats, vec![record]));
+                };
+                // A full ring (the writer fell behind) waits for its oldest frames first.
+                let mut ready = if ring.is_full() {
+                    ring.finish(&ctx.device)?
+                } else {
+                    Vec::new()
+                };
                 let stats = sim.frame(&ctx.device, &ctx.queue, Some(ring))?;
                 waiting.push_back(stats.clone());
-                let ready = ring.collect(&ctx.device)?;
+                ready.extend(ring.collect(&ctx.device)?);
                 Ok((stats, pair(ready, waiting)))
             }
         }
@@ -302,10 +316,10 @@ impl Backend {
             Backend::Cpu(_) => Ok(Vec::new()),
             Backend::Gpu {
                 ctx, ring, waiting, ..
-            } => {
-                let ready = ring.finish(&ctx.device)?;
-                Ok(pair(ready, waiting))
-            }
+            } => match ring {
+                Some(ring) => Ok(pair(ring.finish(&ctx.device)?, waiting)),
+                None => Ok(Vec::new()),
+            },
         }
     }
 
@@ -349,10 +363,10 @@ fn run(args: RunArgs) -> Result<(), Failure> {
     let out_path = out.path().to_owned();
 
     let started = Instant::now();
-    let mut backend = start_backend(args.backend, &scene)?;
+    let mut backend = start_backend(args.backend, &scene, !args.no_frames)?;
     let frames = scene.time.frames;
     // The simulation never waits on disk: a writer thread writes each frame (PLY, then stats).
-    let writer = FrameWriter::spawn(out, |frame, time| {
+    let writer = FrameWriter::spawn_with(out, !args.no_frames, |frame, time| {
         format!(
             "surge {} frame {frame} time {time} s\nx y z in metres, vx vy vz in m/s, y up",
             env!("CARGO_PKG_VERSION")

@@ -35,10 +35,20 @@ const QUEUE: usize = 2;
 impl FrameWriter {
     /// Starts the thread. `comment(frame, time)` is the PLY header comment of each frame.
     pub fn spawn(out: OutputDir, comment: impl Fn(u32, f64) -> String + Send + 'static) -> Self {
+        Self::spawn_with(out, true, comment)
+    }
+
+    /// Like [`Self::spawn`]; with `frames` false only `stats.jsonl` is written (no PLY files), for
+    /// runs that measure the simulation without frame output.
+    pub fn spawn_with(
+        out: OutputDir,
+        frames: bool,
+        comment: impl Fn(u32, f64) -> String + Send + 'static,
+    ) -> Self {
         let (tx, rx) = sync_channel::<FrameRecord>(QUEUE);
         let handle = std::thread::Builder::new()
             .name("surge-writer".into())
-            .spawn(move || write_loop(&out, &rx, &comment))
+            .spawn(move || write_loop(&out, frames, &rx, &comment))
             .ok();
         Self {
             tx: Some(tx),
@@ -73,6 +83,7 @@ impl Drop for FrameWriter {
 
 fn write_loop(
     out: &OutputDir,
+    frames: bool,
     rx: &Receiver<FrameRecord>,
     comment: &dyn Fn(u32, f64) -> String,
 ) -> Result<u32, IoError> {
@@ -80,12 +91,10 @@ fn write_loop(
     let mut written = 0;
     for record in rx {
         let s = &record.stats;
-        out.write_frame(
-            s.frame,
-            &record.positions,
-            &record.velocities,
-            &comment(s.frame, s.time),
-        )?;
+        if frames {
+            let comment = comment(s.frame, s.time);
+            out.write_frame(s.frame, &record.positions, &record.velocities, &comment)?;
+        }
         stats.push(s)?;
         written += 1;
     }
