@@ -33,6 +33,8 @@ pub struct Sizes {
     pub faces: u64,
     /// Particle capacity.
     pub particles: u64,
+    /// Whether the APIC affine vectors are stored (3 × 16 bytes a particle, the largest buffer).
+    pub affine: bool,
 }
 
 impl Sizes {
@@ -43,7 +45,20 @@ impl Sizes {
             cells: grid.cell_count() as u64,
             faces,
             particles: particles.max(1),
+            affine: true,
         }
+    }
+
+    /// The same sizes with (`true`, the default) or without the APIC affine buffer: only APIC needs
+    /// it, and without it the largest particle buffer is a third as big.
+    pub fn with_affine(mut self, affine: bool) -> Self {
+        self.affine = affine;
+        self
+    }
+
+    /// Particles the affine buffer holds room for (0 without it).
+    pub fn affine_particles(&self) -> u64 {
+        if self.affine { self.particles } else { 0 }
     }
 
     /// Words needed by a multi-level scan or reduction over `n` elements, 256 per workgroup.
@@ -63,14 +78,15 @@ impl Sizes {
 
     /// The largest single buffer, bytes (what `max_storage_buffer_binding_size` must allow).
     pub fn largest_buffer(&self) -> u64 {
-        (3 * self.particles * VEC4)
+        (3 * self.affine_particles() * VEC4)
+            .max(self.particles * VEC4)
             .max(self.faces * WORD)
             .max((self.cells + 1) * WORD)
     }
 
     /// Device memory of all three sets, bytes.
     pub fn total_bytes(&self) -> u64 {
-        let particles = self.particles * (5 * VEC4 + 2 * WORD);
+        let particles = self.particles * (2 * VEC4 + 2 * WORD) + 3 * self.affine_particles() * VEC4;
         let field = self.faces * 4 * WORD + self.cells * 2 * WORD;
         let scratch = self.cells * 8 * WORD
             + 2 * Self::partial_words(self.cells) * WORD
@@ -137,14 +153,21 @@ pub struct ParticleBuffers {
 }
 
 impl ParticleBuffers {
-    /// Allocates room for `capacity` particles.
+    /// Allocates room for `capacity` particles, with the APIC affine buffer.
     pub fn new(device: &wgpu::Device, capacity: u64) -> Self {
+        Self::with_affine(device, capacity, true)
+    }
+
+    /// Allocates room for `capacity` particles; the affine buffer only when `affine` (a 16-byte
+    /// stand-in otherwise, never read: only APIC reads or writes it).
+    pub fn with_affine(device: &wgpu::Device, capacity: u64, affine: bool) -> Self {
+        let affine_particles = if affine { capacity } else { 0 };
         let vertex = wgpu::BufferUsages::VERTEX;
         let none = wgpu::BufferUsages::empty();
         Self {
             positions: storage(device, "particle_positions", capacity * VEC4, vertex),
             velocities: storage(device, "particle_velocities", capacity * VEC4, vertex),
-            affine: storage(device, "particle_affine", 3 * capacity * VEC4, none),
+            affine: storage(device, "particle_affine", 3 * affine_particles * VEC4, none),
             cell_of: storage(device, "particle_cell", capacity * WORD, none),
             sorted: storage(device, "particle_sorted", capacity * WORD, none),
             capacity,

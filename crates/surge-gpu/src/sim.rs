@@ -180,12 +180,13 @@ impl GpuSimulation {
             need: format!("{} particles", positions.len()),
             limit: format!("{}", u32::MAX),
         })?;
-        let sizes = Sizes::new(&grid, u64::from(count));
+        let apic = scene.solver.transfer == surge_core::Transfer::Apic;
+        let sizes = Sizes::new(&grid, u64::from(count)).with_affine(apic);
         sizes.check(&device.limits())?;
 
         // Validation errors (a driver refusing a shader, say) become typed errors, not panics.
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let particles = ParticleBuffers::new(device, sizes.particles);
+        let particles = ParticleBuffers::with_affine(device, sizes.particles, apic);
         let field = FieldBuffers::new(device, &sizes);
         let scratch = ScratchBuffers::new(device, &sizes);
         let params_buffer = params_buffer(device);
@@ -436,9 +437,10 @@ impl GpuSimulation {
         slice.map_async(wgpu::MapMode::Read, move |r| {
             let _ = tx.send(r);
         });
+        let frame = self.frame + 1;
         device
             .poll(wgpu::PollType::wait_indefinitely())
-            .map_err(|e| GpuError::DeviceLost(e.to_string()))?;
+            .map_err(|e| GpuError::DeviceLost(format!("while waiting for frame {frame}: {e}")))?;
         let fail = |reason: String| GpuError::Readback {
             buffer: "surge.frame_rows_staging".into(),
             reason,
@@ -452,7 +454,6 @@ impl GpuSimulation {
         };
         self.frame_staging.unmap();
 
-        let frame = self.frame + 1;
         let tail = (u64::from(MAX_SUBSTEPS_PER_FRAME) * ROW / 4) as usize;
         let status = &words[tail..tail + STATUS_WORDS as usize];
         let mut stats = FrameStats {
