@@ -526,3 +526,76 @@ fn frames_are_byte_identical_across_runs_and_thread_counts() {
         }
     }
 }
+
+/// `--backend gpu` with no adapter matching `WGPU_ADAPTER_NAME` exits 1 naming it, writing nothing.
+#[test]
+fn gpu_backend_without_a_matching_adapter_exits_1() {
+    let dir = TestDir::new("no-adapter");
+    let scene = write_scene(&dir, "tiny.toml", TINY);
+    let out = dir.path().join("out");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_surge"))
+        .args([
+            "run",
+            scene.to_str().expect("utf-8"),
+            "--backend",
+            "gpu",
+            "--out",
+        ])
+        .arg(&out)
+        .env("WGPU_ADAPTER_NAME", "no-such-adapter-anywhere")
+        .output()
+        .expect("surge runs");
+    assert_eq!(o.status.code(), Some(1), "{}", describe(&o));
+    let stderr = text(&o.stderr);
+    assert!(
+        stderr.contains("no-such-adapter-anywhere"),
+        "{}",
+        describe(&o)
+    );
+    assert!(!stderr.contains("panicked"), "{}", describe(&o));
+    assert!(
+        !out.join(frame_name(0)).exists(),
+        "nothing is written before the refusal"
+    );
+}
+
+/// A run that goes unstable stops with exit 1 naming the frame, and the frames written before it
+/// stay complete (here frame 0), on both backends.
+#[test]
+fn unstable_run_exits_1_and_keeps_written_frames() {
+    let dir = TestDir::new("unstable");
+    let scene = write_scene(
+        &dir,
+        "wild.toml",
+        &TINY.replace("gravity = [0.0, -9.81, 0.0]", "gravity = [0.0, -1e30, 0.0]"),
+    );
+    let gpu = !std::env::var("SURGE_SKIP_GPU_TESTS").is_ok_and(|v| v == "1");
+    for backend in ["cpu", "gpu"].into_iter().filter(|b| gpu || *b == "cpu") {
+        let out = dir.path().join(backend);
+        let o = surge(&[
+            "run",
+            scene.to_str().expect("utf-8"),
+            "--backend",
+            backend,
+            "--out",
+            out.to_str().expect("utf-8"),
+            "--quiet",
+        ]);
+        assert_eq!(o.status.code(), Some(1), "{backend}: {}", describe(&o));
+        let stderr = text(&o.stderr);
+        assert!(
+            stderr.contains("unstable at frame 1"),
+            "{backend}: {}",
+            describe(&o)
+        );
+        assert!(
+            stderr.contains("frames 0 to 0 were written"),
+            "{backend}: {}",
+            describe(&o)
+        );
+        assert!(!stderr.contains("panicked"), "{backend}: {}", describe(&o));
+        let first = surge_io::read_ply(&out.join(frame_name(0))).expect("frame 0 is complete");
+        assert!(!first.positions.is_empty());
+        assert!(!out.join(frame_name(1)).exists());
+    }
+}
