@@ -51,13 +51,6 @@ fn sample_velocity(x: vec3<f32>) -> vec3<f32> {
     return vec3<f32>(sample_axis(0u, x), sample_axis(1u, x), sample_axis(2u, x));
 }
 
-// True when any component is NaN or ±Inf (exponent bits all set); a bit test, because compilers may
-// fold `x != x` away under fast-math assumptions.
-fn non_finite(v: vec3<f32>) -> bool {
-    let e = bitcast<vec3<u32>>(v) & vec3<u32>(0x7f800000u);
-    return any(e == vec3<u32>(0x7f800000u));
-}
-
 @compute @workgroup_size(WG)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let p = thread_index(gid);
@@ -75,7 +68,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let mid = clamp(x.xyz + v1 * (0.5 * dt), lo, hi);
     let v2 = sample_velocity(mid);
     let moved = x.xyz + v2 * dt;
-    if non_finite(moved) {
+    if any_non_finite(moved) {
         atomicOr(&status[STATUS_NAN_VELOCITY], 1u);
         atomicMin(&status[STATUS_FIRST_BAD_PARTICLE], p);
     }

@@ -16,17 +16,6 @@
 @group(0) @binding(3) var<storage, read_write> dst_velocity: array<f32>;
 @group(0) @binding(4) var<storage, read_write> dst_valid: array<u32>;
 
-// Component (0 u, 1 v, 2 w) of face `f` of the concatenated face buffer.
-fn face_axis(f: u32) -> u32 {
-    if f < params.face_counts.x {
-        return 0u;
-    }
-    if f < params.face_counts.x + params.face_counts.y {
-        return 1u;
-    }
-    return 2u;
-}
-
 // sum / n, correctly rounded (what the CPU's f32 division gives), for n in 1..=6.
 // Vulkan only bounds f32 division to 2.5 ulp, so q0 = sum / n may be off by a few ulp. The remainder
 // r = sum - n·q0 is computed exactly: q0 is split into hi (12 significant bits) and lo (the rest), so
@@ -68,7 +57,7 @@ fn step(gid: vec3<u32>, extrapolate: bool, zero_unknown: bool) {
     var value = src_velocity[f];
     var known = 0u;
     if extrapolate {
-        let axis = face_axis(f);
+        let axis = face_axis_of(params.face_counts, f);
         let base = face_base(params.face_counts, axis);
         let fd = face_dims(params.dims, axis);
         let l = f - base;

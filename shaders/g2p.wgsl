@@ -123,11 +123,6 @@ fn stencil(axis: u32, x: vec3<f32>, v: f32, alpha: f32, apic: bool) -> Component
     return out;
 }
 
-fn non_finite(v: vec3<f32>) -> bool {
-    let e = bitcast<vec3<u32>>(v) & vec3<u32>(0x7f800000u);
-    return any(e == vec3<u32>(0x7f800000u));
-}
-
 @compute @workgroup_size(WG)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let p = thread_index(gid);
@@ -151,11 +146,11 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
             v[axis] = r.v;
             if apic {
                 affine[axis * capacity + p] = vec4<f32>(r.c, 0.0);
-                bad = bad || non_finite(r.c);
+                bad = bad || any_non_finite(r.c);
             }
         }
     }
-    bad = bad || non_finite(v);
+    bad = bad || any_non_finite(v);
     if bad {
         atomicOr(&status[STATUS_NAN_VELOCITY], 1u);
         atomicMin(&status[STATUS_FIRST_BAD_PARTICLE], p);

@@ -10,12 +10,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     if f >= params.face_counts.w {
         return;
     }
-    var axis = 2u;
-    if f < params.face_counts.x {
-        axis = 0u;
-    } else if f < params.face_counts.x + params.face_counts.y {
-        axis = 1u;
-    }
+    let axis = face_axis_of(params.face_counts, f);
     if weight[f] > 0.0 {
         velocity[f] = velocity[f] + params.gravity_dt[axis] * params.gravity_dt.w;
     }

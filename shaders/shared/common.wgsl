@@ -53,6 +53,30 @@ fn face_base(counts: vec4<u32>, axis: u32) -> u32 {
     return counts.x + counts.y;
 }
 
+// Which component a flat face index of a face buffer (u, then v, then w) belongs to.
+fn face_axis_of(counts: vec4<u32>, f: u32) -> u32 {
+    if f < counts.x {
+        return 0u;
+    }
+    if f < counts.x + counts.y {
+        return 1u;
+    }
+    return 2u;
+}
+
+// Lattice coordinates of flat face index `f` of component `axis`.
+fn face_coords_of(dims: vec4<u32>, counts: vec4<u32>, f: u32, axis: u32) -> vec3<u32> {
+    let l = f - face_base(counts, axis);
+    let fd = face_dims(dims, axis);
+    return vec3<u32>(l % fd.x, (l / fd.x) % fd.y, l / (fd.x * fd.y));
+}
+
+// NaN or ±Inf, tested on the exponent bits so that no compiler can fold it away (x != x can be).
+fn any_non_finite(v: vec3<f32>) -> bool {
+    let e = bitcast<vec3<u32>>(v) & vec3<u32>(0x7f800000u);
+    return any(e == vec3<u32>(0x7f800000u));
+}
+
 // Offset, in cells, of component `axis`'s samples from integer grid coordinates.
 fn face_offset(axis: u32) -> vec3<f32> {
     var o = vec3<f32>(0.5, 0.5, 0.5);
