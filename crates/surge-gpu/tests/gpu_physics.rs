@@ -536,3 +536,70 @@ fn storage_binding_limit_is_checked_before_allocation() {
     // And GpuSimulation itself runs the check on the normal scene without complaint.
     GpuSimulation::new(&ctx.device, &ctx.queue, &scene).expect("a normal scene is accepted");
 }
+
+/// REFERENCE.md §3 on the GPU, the CPU test's case (`surge-cpu/tests/physics.rs`): 0.1 m tank,
+/// 0.05 m deep, surface η = a cos(kx) with a = 5 mm on 96 cells across, released from rest; the
+/// period of the centre of mass x must be within 3 % of linear theory, T = 0.37372 s.
+#[test]
+fn sloshing_first_mode_period_matches_linear_theory() {
+    let Some(ctx) = test_context() else { return };
+    let t0 = Instant::now();
+    let (l, h, a) = (0.1f64, 0.05f64, 0.005f64);
+    let n = 96;
+    let dx = l / n as f64;
+    let mut scene = tank_scene([l, 0.075, 2.0 * dx], dx, [l, h, 2.0 * dx]);
+    scene.time.fps = 400.0;
+    let k = std::f64::consts::PI / l;
+    let [nx, ny, nz] = scene.cells();
+    let mut positions = Vec::new();
+    for kz in 0..nz {
+        for j in 0..ny {
+            for i in 0..nx {
+                for s in 0..8 {
+                    let c = |cell: usize, sub: usize| (cell as f64 + 0.25 + 0.5 * sub as f64) * dx;
+                    let (x, y, z) = (c(i, s % 2), c(j, (s / 2) % 2), c(kz, s / 4));
+                    if y < h + a * (k * x).cos() {
+                        positions.push(Vec3::new(x as f32, y as f32, z as f32));
+                    }
+                }
+            }
+        }
+    }
+    let velocities = vec![Vec3::ZERO; positions.len()];
+    let mut sim =
+        GpuSimulation::from_particles(&ctx.device, &ctx.queue, &scene, &positions, &velocities)
+            .expect("valid scene");
+    let com = |p: &[Vec3]| p.iter().map(|x| f64::from(x.x)).sum::<f64>() / p.len() as f64 - l / 2.0;
+    let mut samples = vec![(0.0, com(&positions))];
+    // Four zero crossings (at T/4, 3T/4, 5T/4, 7T/4 ≈ 0.67 s) are enough for the period; lavapipe
+    // takes about a second per substep here, so the run stops there.
+    while sim.time() < 0.72 {
+        sim.frame(&ctx.device, &ctx.queue, None).expect("stable");
+        let (p, _) = sim
+            .read_particles(&ctx.device, &ctx.queue)
+            .expect("readback");
+        samples.push((sim.time(), com(&p)));
+    }
+    let mut crossings = Vec::new();
+    for w in samples.windows(2) {
+        let ((t0, x0), (t1, x1)) = (w[0], w[1]);
+        if x0 != 0.0 && x0.signum() != x1.signum() {
+            crossings.push(t0 + (t1 - t0) * x0 / (x0 - x1));
+        }
+    }
+    assert!(crossings.len() >= 4, "too few crossings: {crossings:?}");
+    let period =
+        2.0 * (crossings[crossings.len() - 1] - crossings[0]) / (crossings.len() - 1) as f64;
+    let theory = 2.0 * std::f64::consts::PI / (G * k * (k * h).tanh()).sqrt();
+    let err = (period - theory).abs() / theory;
+    eprintln!(
+        "GPU sloshing: period {period:.5} s, theory {theory:.5} s, error {:.2} % ({:.1} s)",
+        err * 100.0,
+        t0.elapsed().as_secs_f64()
+    );
+    assert!(
+        err < 0.03,
+        "period {period} s vs {theory} s ({:.2} %)",
+        err * 100.0
+    );
+}
