@@ -23,52 +23,56 @@ pub fn extrapolate_velocity(
         let fd = grid.face_dims(axis);
         let vel = &mut velocity[axis];
         let ok = &mut valid[axis];
+        tmp_values.resize(vel.len(), 0.0);
+        tmp_valid.resize(ok.len(), 0);
         for _ in 0..layers {
-            tmp_values.clone_from(vel);
-            tmp_valid.clone_from(ok);
-            let (src_v, src_ok) = (&*tmp_values, &*tmp_valid);
-            let changed = vel
+            // Each layer reads (vel, ok) and writes every face of (tmp_values, tmp_valid), then the
+            // pairs swap: no per-layer copy of the arrays.
+            let (src_v, src_ok) = (&*vel, &*ok);
+            let changed = tmp_values
                 .par_chunks_mut(fd[0] * fd[1])
-                .zip(ok.par_chunks_mut(fd[0] * fd[1]))
+                .zip(tmp_valid.par_chunks_mut(fd[0] * fd[1]))
                 .enumerate()
-                .map(|(k, (vel, ok))| {
+                .map(|(k, (dst_v, dst_ok))| {
                     let mut changed = false;
                     for j in 0..fd[1] {
                         for i in 0..fd[0] {
                             let f = i + fd[0] * j;
-                            if ok[f] != 0 {
+                            let g0 = f + fd[0] * fd[1] * k;
+                            dst_v[f] = src_v[g0];
+                            dst_ok[f] = src_ok[g0];
+                            if src_ok[g0] != 0 {
                                 continue;
                             }
                             let mut sum = 0.0f32;
                             let mut n = 0u32;
-                            let mut visit = |ii: usize, jj: usize, kk: usize| {
-                                let g = ii + fd[0] * (jj + fd[1] * kk);
+                            let mut visit = |g: usize| {
                                 if src_ok[g] != 0 {
                                     sum += src_v[g];
                                     n += 1;
                                 }
                             };
                             if i > 0 {
-                                visit(i - 1, j, k);
+                                visit(g0 - 1);
                             }
                             if i + 1 < fd[0] {
-                                visit(i + 1, j, k);
+                                visit(g0 + 1);
                             }
                             if j > 0 {
-                                visit(i, j - 1, k);
+                                visit(g0 - fd[0]);
                             }
                             if j + 1 < fd[1] {
-                                visit(i, j + 1, k);
+                                visit(g0 + fd[0]);
                             }
                             if k > 0 {
-                                visit(i, j, k - 1);
+                                visit(g0 - fd[0] * fd[1]);
                             }
                             if k + 1 < fd[2] {
-                                visit(i, j, k + 1);
+                                visit(g0 + fd[0] * fd[1]);
                             }
                             if n > 0 {
-                                vel[f] = sum / n as f32;
-                                ok[f] = 1;
+                                dst_v[f] = sum / n as f32;
+                                dst_ok[f] = 1;
                                 changed = true;
                             }
                         }
@@ -76,6 +80,8 @@ pub fn extrapolate_velocity(
                     changed
                 })
                 .reduce(|| false, |a, b| a || b);
+            std::mem::swap(vel, tmp_values);
+            std::mem::swap(ok, tmp_valid);
             if !changed {
                 break;
             }
