@@ -5,6 +5,7 @@
 
 pub mod gpu;
 pub mod grid;
+pub mod reference;
 pub mod scene;
 pub mod scene_file;
 pub mod stats;

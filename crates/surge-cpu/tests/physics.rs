@@ -3,21 +3,11 @@
 //! correctness targets of DESIGN.md §5 (divergence after projection, domain containment, determinism).
 
 use glam::Vec3;
-use surge_core::{CellType, FluidBox, Kernel, PressureSolver, Scene, Transfer};
+use surge_core::reference::{
+    BoxMode, G, Sloshing, kinetic_energy, period_from_zero_crossings, tank as tank_scene,
+};
+use surge_core::{CellType, Kernel, PressureSolver, Transfer};
 use surge_cpu::CpuSimulation;
-
-const G: f64 = 9.81;
-
-fn tank_scene(size: [f64; 3], dx: f64, fluid_max: [f64; 3]) -> Scene {
-    let mut s = Scene::dam_break();
-    s.domain.size = size;
-    s.domain.cell_size = dx;
-    s.fluid = vec![FluidBox {
-        min: [0.0; 3],
-        max: fluid_max,
-    }];
-    s
-}
 
 /// REFERENCE.md §2 with p = 0 at the centre of the first air cell (the treatment this solver uses):
 /// the liquid stays at rest and the pressure in every fluid cell is ρg(H − y) + ρgΔx/2.
@@ -167,11 +157,6 @@ fn dam_break_divergence_and_containment_apic_quadratic() {
     );
 }
 
-/// Centre of mass x of the liquid.
-fn com_x(positions: &[Vec3]) -> f64 {
-    positions.iter().map(|x| f64::from(x.x)).sum::<f64>() / positions.len() as f64
-}
-
 /// REFERENCE.md §3: the first sloshing mode of a 0.1 m tank filled 0.05 m deep. A small-amplitude
 /// surface η = a cos(kx) released from rest oscillates with the linear-theory period
 /// T = 2π/√(g k tanh(k h)) = 0.37372 s (third-order theory at a = 0.005: 0.37462 s); the centre of
@@ -182,50 +167,17 @@ fn sloshing_first_mode_period_matches_linear_theory() {
     // force of a wave is resolved only as particles cross cells: the period error grows as the
     // amplitude shrinks in cells (measured: a = 1 cell 25 %, 2.4 cells 4.3 %, 4.8 cells 1.9 %).
     // a = 0.005 m (a/h = 0.1, REFERENCE.md's small-amplitude case) on 96 cells is 4.8 cells.
-    let (l, h, a) = (0.1f64, 0.05f64, 0.005f64);
-    let n = 96;
-    let dx = l / n as f64;
-    let mut scene = tank_scene([l, 0.075, 2.0 * dx], dx, [l, h, 2.0 * dx]);
-    scene.time.fps = 400.0;
-    let k = std::f64::consts::PI / l;
-    let mut positions = Vec::new();
-    let [nx, ny, nz] = scene.cells();
-    for kz in 0..nz {
-        for j in 0..ny {
-            for i in 0..nx {
-                for s in 0..8 {
-                    let sub = [s % 2, (s / 2) % 2, s / 4];
-                    let p = [i, j, kz].map(|c| c as f64);
-                    let x = (p[0] + 0.25 + 0.5 * sub[0] as f64) * dx;
-                    let y = (p[1] + 0.25 + 0.5 * sub[1] as f64) * dx;
-                    let z = (p[2] + 0.25 + 0.5 * sub[2] as f64) * dx;
-                    if y < h + a * (k * x).cos() {
-                        positions.push(Vec3::new(x as f32, y as f32, z as f32));
-                    }
-                }
-            }
-        }
-    }
-    let velocities = vec![Vec3::ZERO; positions.len()];
-    let mut sim = CpuSimulation::from_particles(&scene, positions, velocities).expect("valid");
-    let mean = l / 2.0;
-    let mut samples = vec![(0.0, com_x(sim.positions()) - mean)];
+    let case = Sloshing::new(96, 0.005);
+    let velocities = vec![Vec3::ZERO; case.positions.len()];
+    let mut sim = CpuSimulation::from_particles(&case.scene, case.positions.clone(), velocities)
+        .expect("valid");
+    let mut samples = vec![(0.0, case.signal(sim.positions()))];
     while sim.time() < 0.85 {
         sim.advance_frame().expect("stable");
-        samples.push((sim.time(), com_x(sim.positions()) - mean));
+        samples.push((sim.time(), case.signal(sim.positions())));
     }
-    // Downward zero crossings and upward ones alternate every half period.
-    let mut crossings = Vec::new();
-    for w in samples.windows(2) {
-        let ((t0, x0), (t1, x1)) = (w[0], w[1]);
-        if x0 != 0.0 && x0.signum() != x1.signum() {
-            crossings.push(t0 + (t1 - t0) * x0 / (x0 - x1));
-        }
-    }
-    assert!(crossings.len() >= 4, "too few crossings: {crossings:?}");
-    let half_periods = (crossings.len() - 1) as f64;
-    let period = 2.0 * (crossings[crossings.len() - 1] - crossings[0]) / half_periods;
-    let theory = 2.0 * std::f64::consts::PI / (G * k * (k * h).tanh()).sqrt();
+    let period = period_from_zero_crossings(&samples).expect("at least four zero crossings");
+    let theory = case.linear_period();
     assert!((theory - 0.37372).abs() < 1e-4);
     let err = (period - theory).abs() / theory;
     eprintln!(
@@ -239,41 +191,19 @@ fn sloshing_first_mode_period_matches_linear_theory() {
     );
 }
 
-/// Kinetic energy of the particles, per unit mass.
-fn kinetic_energy(v: &[Vec3]) -> f64 {
-    v.iter().map(|v| 0.5 * f64::from(v.length_squared())).sum()
-}
-
-/// Runs 100 steps of the 2D box mode u = sin(kx)cos(ky), v = −cos(kx)sin(ky), k = π/L, on 32×32 cells
-/// (one cell deep) without gravity, and returns the kinetic energy left.
+/// Runs the REFERENCE.md §5 box mode ([`BoxMode`]) for its 100 steps and returns the kinetic energy
+/// left.
 fn box_mode_energy_left(transfer: Transfer, flip_ratio: f64) -> f64 {
-    let n = 32;
-    let l = 1.0;
-    let dx = l / n as f64;
-    let mut scene = tank_scene([l, l, dx], dx, [l, l, dx]);
-    scene.physics.gravity = [0.0; 3];
+    let case = BoxMode::new();
+    let mut scene = case.scene.clone();
     scene.solver.transfer = transfer;
     scene.solver.flip_ratio = flip_ratio;
-    scene.solver.tolerance = 1e-8;
     let positions = surge_cpu::seed::seed_particles(&scene);
-    let k = std::f32::consts::PI / l as f32;
-    let u = 0.01f32;
-    let velocities: Vec<Vec3> = positions
-        .iter()
-        .map(|x| {
-            Vec3::new(
-                u * (k * x.x).sin() * (k * x.y).cos(),
-                -u * (k * x.x).cos() * (k * x.y).sin(),
-                0.0,
-            )
-        })
-        .collect();
+    let velocities: Vec<Vec3> = positions.iter().map(|&x| case.velocity(x)).collect();
     let e0 = kinetic_energy(&velocities);
     let mut sim = CpuSimulation::from_particles(&scene, positions, velocities).expect("valid");
-    // 0.1 cell of motion per step at the peak speed.
-    let dt = 0.1 * dx / f64::from(u);
-    for _ in 0..100 {
-        sim.step(dt).expect("stable");
+    for _ in 0..BoxMode::STEPS {
+        sim.step(case.dt).expect("stable");
     }
     kinetic_energy(sim.velocities()) / e0
 }
@@ -286,23 +216,7 @@ fn transfer_damping_matches_prediction() {
     let flip = box_mode_energy_left(Transfer::Flip, 0.97);
     let apic = box_mode_energy_left(Transfer::Apic, 0.0);
     eprintln!("energy left after 100 steps: PIC {pic:.4}, FLIP 0.97 {flip:.4}, APIC {apic:.4}");
-    let predicted: f64 = 0.526;
-    // The rate: ln(E/E0) over 100 steps, within 10 %.
-    let rate_err = (pic.ln() / predicted.ln() - 1.0).abs();
-    assert!(
-        rate_err < 0.10,
-        "PIC kept {pic}, predicted {predicted} (rate off by {:.1} %)",
-        rate_err * 100.0
-    );
-    assert!(
-        1.0 - flip < 0.2 * (1.0 - pic),
-        "FLIP kept only {flip} (PIC {pic})"
-    );
-    assert!(flip > 0.95 && flip < 1.0 + 1e-3, "FLIP energy {flip}");
-    assert!(
-        1.0 - apic < 0.2 * (1.0 - pic),
-        "APIC kept only {apic} (PIC {pic})"
-    );
+    BoxMode::check(pic, flip, apic).unwrap_or_else(|e| panic!("{e}"));
 }
 
 /// Determinism: the same scene on one and on two rayon threads gives bit-identical particles.

@@ -9,25 +9,14 @@
 use std::time::Instant;
 
 use glam::Vec3;
-use surge_core::{CellType, FluidBox, Kernel, PressureSolver, Scene, Transfer};
+use surge_core::reference::{
+    BoxMode, G, Sloshing, kinetic_energy, period_from_zero_crossings, tank as tank_scene,
+};
+use surge_core::{CellType, Kernel, PressureSolver, Scene, Transfer};
 use surge_cpu::CpuSimulation;
 use surge_gpu::buffers::Sizes;
 use surge_gpu::testing::{read, test_context};
 use surge_gpu::{GpuError, GpuSimulation};
-
-const G: f64 = 9.81;
-
-/// The CPU tests' tank: a box domain with one liquid box in its lower corner.
-fn tank_scene(size: [f64; 3], dx: f64, fluid_max: [f64; 3]) -> Scene {
-    let mut s = Scene::dam_break();
-    s.domain.size = size;
-    s.domain.cell_size = dx;
-    s.fluid = vec![FluidBox {
-        min: [0.0; 3],
-        max: fluid_max,
-    }];
-    s
-}
 
 /// Liquid front (largest x, m) and centre of mass (x, y; m) of a particle set.
 fn front_and_com(positions: &[Vec3]) -> (f64, f64, f64) {
@@ -315,11 +304,6 @@ fn dam_break_gpu_agrees_with_cpu_over_the_run() {
 // 4. Transfer damping (REFERENCE.md §5)
 // ---------------------------------------------------------------------------------------------
 
-/// Kinetic energy of the particles, per unit mass.
-fn kinetic_energy(v: &[Vec3]) -> f64 {
-    v.iter().map(|v| 0.5 * f64::from(v.length_squared())).sum()
-}
-
 /// The CPU test's box mode u = sin(kx)cos(ky), v = −cos(kx)sin(ky), k = π/L, on 32×32×1 cells
 /// without gravity, 100 steps of Δt = 0.1·Δx/U; returns the kinetic energy left.
 ///
@@ -332,41 +316,27 @@ fn gpu_box_mode_energy_left(
     transfer: Transfer,
     flip_ratio: f64,
 ) -> f64 {
-    let n = 32;
-    let l = 1.0;
-    let dx = l / n as f64;
-    let mut scene = tank_scene([l, l, dx], dx, [l, l, dx]);
-    scene.physics.gravity = [0.0; 3];
+    let case = BoxMode::new();
+    let mut scene = case.scene.clone();
     scene.solver.transfer = transfer;
     scene.solver.flip_ratio = flip_ratio;
-    // The CPU test's tolerance, below what an f32 solve reaches: every GPU solve runs to the cap.
-    scene.solver.tolerance = 1e-8;
-    // Cap of recorded iterations (see the hydrostatic test). Measured: Jacobi-PCG on these 1024
-    // cells reaches its f32 floor (relative residual 1.5e-6 PIC, 1.1e-5 APIC) within 100; a cap
-    // of 200 changes neither the residual nor the energies' fourth digit, and takes twice as long.
+    // The case's tolerance (1e-8, as on the CPU) is below what an f32 solve reaches: every GPU
+    // solve runs to the cap of recorded iterations (see the hydrostatic test). Measured:
+    // Jacobi-PCG on these 1024 cells reaches its f32 floor (relative residual 1.5e-6 PIC, 1.1e-5
+    // APIC) within 100; a cap of 200 changes neither the residual nor the energies' fourth digit,
+    // and takes twice as long.
     scene.solver.max_iterations = 100;
-    let u = 0.01f32;
-    let dt = 0.1 * dx / f64::from(u);
+    let dt = case.dt;
     scene.time.fps = 1.0 / dt;
     scene.time.cfl = 1.0;
     let positions = surge_cpu::seed::seed_particles(&scene);
-    let k = std::f32::consts::PI / l as f32;
-    let velocities: Vec<Vec3> = positions
-        .iter()
-        .map(|x| {
-            Vec3::new(
-                u * (k * x.x).sin() * (k * x.y).cos(),
-                -u * (k * x.x).cos() * (k * x.y).sin(),
-                0.0,
-            )
-        })
-        .collect();
+    let velocities: Vec<Vec3> = positions.iter().map(|&x| case.velocity(x)).collect();
     let e0 = kinetic_energy(&velocities);
     let (device, queue) = (&ctx.device, &ctx.queue);
     let mut sim = GpuSimulation::from_particles(device, queue, &scene, &positions, &velocities)
         .expect("valid");
     let (mut iterations, mut most, mut residual) = (0, 0, 0.0f64);
-    for frame in 1..=100 {
+    for frame in 1..=BoxMode::STEPS {
         let s = sim.frame(device, queue, None).expect("stable");
         assert_eq!(
             s.substeps, 1,
@@ -395,28 +365,11 @@ fn transfer_damping_matches_prediction() {
     let pic = gpu_box_mode_energy_left(&ctx, Transfer::Pic, 0.0);
     let flip = gpu_box_mode_energy_left(&ctx, Transfer::Flip, 0.97);
     let apic = gpu_box_mode_energy_left(&ctx, Transfer::Apic, 0.0);
-    let predicted: f64 = 0.526;
-    let rate_err = (pic.ln() / predicted.ln() - 1.0).abs();
     eprintln!(
-        "gpu energy left after 100 steps: PIC {pic:.4} (rate off by {:.2} %), FLIP 0.97 {flip:.4}, \
-         APIC {apic:.4}; {:.2} s",
-        rate_err * 100.0,
+        "gpu energy left after 100 steps: PIC {pic:.4}, FLIP 0.97 {flip:.4}, APIC {apic:.4}; {:.2} s",
         start.elapsed().as_secs_f64()
     );
-    assert!(
-        rate_err < 0.10,
-        "PIC kept {pic}, predicted {predicted} (rate off by {:.1} %)",
-        rate_err * 100.0
-    );
-    assert!(
-        1.0 - flip < 0.2 * (1.0 - pic),
-        "FLIP kept only {flip} (PIC {pic})"
-    );
-    assert!(flip > 0.95 && flip < 1.0 + 1e-3, "FLIP energy {flip}");
-    assert!(
-        1.0 - apic < 0.2 * (1.0 - pic),
-        "APIC kept only {apic} (PIC {pic})"
-    );
+    BoxMode::check(pic, flip, apic).unwrap_or_else(|e| panic!("{e}"));
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -544,33 +497,17 @@ fn storage_binding_limit_is_checked_before_allocation() {
 fn sloshing_first_mode_period_matches_linear_theory() {
     let Some(ctx) = test_context() else { return };
     let t0 = Instant::now();
-    let (l, h, a) = (0.1f64, 0.05f64, 0.005f64);
-    let n = 96;
-    let dx = l / n as f64;
-    let mut scene = tank_scene([l, 0.075, 2.0 * dx], dx, [l, h, 2.0 * dx]);
-    scene.time.fps = 400.0;
-    let k = std::f64::consts::PI / l;
-    let [nx, ny, nz] = scene.cells();
-    let mut positions = Vec::new();
-    for kz in 0..nz {
-        for j in 0..ny {
-            for i in 0..nx {
-                for s in 0..8 {
-                    let c = |cell: usize, sub: usize| (cell as f64 + 0.25 + 0.5 * sub as f64) * dx;
-                    let (x, y, z) = (c(i, s % 2), c(j, (s / 2) % 2), c(kz, s / 4));
-                    if y < h + a * (k * x).cos() {
-                        positions.push(Vec3::new(x as f32, y as f32, z as f32));
-                    }
-                }
-            }
-        }
-    }
-    let velocities = vec![Vec3::ZERO; positions.len()];
-    let mut sim =
-        GpuSimulation::from_particles(&ctx.device, &ctx.queue, &scene, &positions, &velocities)
-            .expect("valid scene");
-    let com = |p: &[Vec3]| p.iter().map(|x| f64::from(x.x)).sum::<f64>() / p.len() as f64 - l / 2.0;
-    let mut samples = vec![(0.0, com(&positions))];
+    let case = Sloshing::new(96, 0.005);
+    let velocities = vec![Vec3::ZERO; case.positions.len()];
+    let mut sim = GpuSimulation::from_particles(
+        &ctx.device,
+        &ctx.queue,
+        &case.scene,
+        &case.positions,
+        &velocities,
+    )
+    .expect("valid scene");
+    let mut samples = vec![(0.0, case.signal(&case.positions))];
     // Four zero crossings (at T/4, 3T/4, 5T/4, 7T/4 ≈ 0.67 s) are enough for the period; lavapipe
     // takes about a second per substep here, so the run stops there.
     while sim.time() < 0.72 {
@@ -578,19 +515,10 @@ fn sloshing_first_mode_period_matches_linear_theory() {
         let (p, _) = sim
             .read_particles(&ctx.device, &ctx.queue)
             .expect("readback");
-        samples.push((sim.time(), com(&p)));
+        samples.push((sim.time(), case.signal(&p)));
     }
-    let mut crossings = Vec::new();
-    for w in samples.windows(2) {
-        let ((t0, x0), (t1, x1)) = (w[0], w[1]);
-        if x0 != 0.0 && x0.signum() != x1.signum() {
-            crossings.push(t0 + (t1 - t0) * x0 / (x0 - x1));
-        }
-    }
-    assert!(crossings.len() >= 4, "too few crossings: {crossings:?}");
-    let period =
-        2.0 * (crossings[crossings.len() - 1] - crossings[0]) / (crossings.len() - 1) as f64;
-    let theory = 2.0 * std::f64::consts::PI / (G * k * (k * h).tanh()).sqrt();
+    let period = period_from_zero_crossings(&samples).expect("at least four zero crossings");
+    let theory = case.linear_period();
     let err = (period - theory).abs() / theory;
     eprintln!(
         "GPU sloshing: period {period:.5} s, theory {theory:.5} s, error {:.2} % ({:.1} s)",
