@@ -77,6 +77,13 @@ impl ComputeKernel {
         }
     }
 
+    /// Compiles the pass shader `source` (prelude prepended, see [`crate::shader::module`]) and
+    /// builds its single entry point `main`: what every one-kernel pass needs.
+    pub fn single(device: &wgpu::Device, pass: &str, source: &str, bindings: &[Binding]) -> Self {
+        let module = crate::shader::module(device, pass, source);
+        Self::new(device, &module, pass, "main", bindings)
+    }
+
     /// A bind group with `buffers[i]` (whole) at binding i.
     pub fn bind(&self, device: &wgpu::Device, buffers: &[&wgpu::Buffer]) -> wgpu::BindGroup {
         let entries: Vec<wgpu::BindGroupEntry<'_>> = buffers

@@ -3,7 +3,7 @@
 
 use crate::buffers::{FieldBuffers, ParticleBuffers, ScratchBuffers};
 use crate::kernel::{Binding, ComputeKernel};
-use crate::{shader, shader_source};
+use crate::shader_source;
 
 /// Pipelines of the advection pass.
 #[derive(Debug)]
@@ -14,12 +14,10 @@ pub struct AdvectPass {
 impl AdvectPass {
     /// Compiles the pass.
     pub fn new(device: &wgpu::Device) -> Self {
-        let module = shader::module(device, "advect", shader_source!("advect.wgsl"));
-        let kernel = ComputeKernel::new(
+        let kernel = ComputeKernel::single(
             device,
-            &module,
             "advect",
-            "main",
+            shader_source!("advect.wgsl"),
             &[
                 Binding::Uniform,
                 Binding::ReadOnly,

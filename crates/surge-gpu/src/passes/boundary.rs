@@ -3,7 +3,7 @@
 
 use crate::buffers::FieldBuffers;
 use crate::kernel::{Binding, ComputeKernel};
-use crate::{shader, shader_source};
+use crate::shader_source;
 
 /// Pipelines of the boundary pass.
 #[derive(Debug)]
@@ -14,12 +14,10 @@ pub struct BoundaryPass {
 impl BoundaryPass {
     /// Compiles the pass.
     pub fn new(device: &wgpu::Device) -> Self {
-        let module = shader::module(device, "boundary", shader_source!("boundary.wgsl"));
-        let kernel = ComputeKernel::new(
+        let kernel = ComputeKernel::single(
             device,
-            &module,
             "boundary",
-            "main",
+            shader_source!("boundary.wgsl"),
             &[Binding::Uniform, Binding::ReadOnly, Binding::ReadWrite],
         );
         Self { kernel }

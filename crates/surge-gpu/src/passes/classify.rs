@@ -3,7 +3,7 @@
 
 use crate::buffers::{FieldBuffers, ScratchBuffers};
 use crate::kernel::{Binding, ComputeKernel};
-use crate::{shader, shader_source};
+use crate::shader_source;
 
 /// Pipelines of the classify pass.
 #[derive(Debug)]
@@ -14,12 +14,10 @@ pub struct ClassifyPass {
 impl ClassifyPass {
     /// Compiles the pass.
     pub fn new(device: &wgpu::Device) -> Self {
-        let module = shader::module(device, "classify", shader_source!("classify.wgsl"));
-        let kernel = ComputeKernel::new(
+        let kernel = ComputeKernel::single(
             device,
-            &module,
             "classify",
-            "main",
+            shader_source!("classify.wgsl"),
             &[Binding::Uniform, Binding::ReadOnly, Binding::ReadWrite],
         );
         Self { kernel }

@@ -3,7 +3,7 @@
 
 use crate::buffers::{FieldBuffers, ParticleBuffers, ScratchBuffers};
 use crate::kernel::{Binding, ComputeKernel};
-use crate::{shader, shader_source};
+use crate::shader_source;
 
 /// Pipelines of the G2P pass.
 #[derive(Debug)]
@@ -14,12 +14,10 @@ pub struct G2pPass {
 impl G2pPass {
     /// Compiles the pass.
     pub fn new(device: &wgpu::Device) -> Self {
-        let module = shader::module(device, "g2p", shader_source!("g2p.wgsl"));
-        let kernel = ComputeKernel::new(
+        let kernel = ComputeKernel::single(
             device,
-            &module,
             "g2p",
-            "main",
+            shader_source!("g2p.wgsl"),
             &[
                 Binding::Uniform,
                 Binding::ReadOnly,

@@ -1,7 +1,7 @@
 //! Pass 6: gravity on every informed face (`shaders/gravity.wgsl`; CPU twin `surge_cpu::forces`).
 
 use crate::kernel::{Binding, ComputeKernel};
-use crate::{shader, shader_source};
+use crate::shader_source;
 
 /// Pipelines of the gravity pass.
 #[derive(Debug)]
@@ -12,12 +12,10 @@ pub struct GravityPass {
 impl GravityPass {
     /// Compiles the pass.
     pub fn new(device: &wgpu::Device) -> Self {
-        let module = shader::module(device, "gravity", shader_source!("gravity.wgsl"));
-        let kernel = ComputeKernel::new(
+        let kernel = ComputeKernel::single(
             device,
-            &module,
             "gravity",
-            "main",
+            shader_source!("gravity.wgsl"),
             &[Binding::Uniform, Binding::ReadOnly, Binding::ReadWrite],
         );
         Self { kernel }

@@ -3,7 +3,7 @@
 
 use crate::buffers::{ParticleBuffers, ScratchBuffers};
 use crate::kernel::{Binding, ComputeKernel};
-use crate::{shader, shader_source};
+use crate::shader_source;
 
 /// Pipeline of the max-speed reduction.
 #[derive(Debug)]
@@ -14,12 +14,10 @@ pub struct MaxSpeedPass {
 impl MaxSpeedPass {
     /// Compiles the pass.
     pub fn new(device: &wgpu::Device) -> Self {
-        let module = shader::module(device, "max_speed", shader_source!("max_speed.wgsl"));
-        let kernel = ComputeKernel::new(
+        let kernel = ComputeKernel::single(
             device,
-            &module,
             "max_speed",
-            "main",
+            shader_source!("max_speed.wgsl"),
             &[Binding::Uniform, Binding::ReadOnly, Binding::ReadWrite],
         );
         Self { kernel }

@@ -3,7 +3,7 @@
 
 use crate::buffers::{FieldBuffers, ParticleBuffers, ScratchBuffers};
 use crate::kernel::{Binding, ComputeKernel};
-use crate::{shader, shader_source};
+use crate::shader_source;
 
 /// Pipelines of the P2G pass.
 #[derive(Debug)]
@@ -14,12 +14,10 @@ pub struct P2gPass {
 impl P2gPass {
     /// Compiles the pass.
     pub fn new(device: &wgpu::Device) -> Self {
-        let module = shader::module(device, "p2g", shader_source!("p2g.wgsl"));
-        let kernel = ComputeKernel::new(
+        let kernel = ComputeKernel::single(
             device,
-            &module,
             "p2g",
-            "main",
+            shader_source!("p2g.wgsl"),
             &[
                 Binding::Uniform,
                 Binding::ReadOnly,

@@ -3,7 +3,7 @@
 
 use crate::buffers::FieldBuffers;
 use crate::kernel::{Binding, ComputeKernel};
-use crate::{shader, shader_source};
+use crate::shader_source;
 
 /// Pipelines of the projection update.
 #[derive(Debug)]
@@ -14,12 +14,10 @@ pub struct ProjectPass {
 impl ProjectPass {
     /// Compiles the pass.
     pub fn new(device: &wgpu::Device) -> Self {
-        let module = shader::module(device, "project", shader_source!("project.wgsl"));
-        let kernel = ComputeKernel::new(
+        let kernel = ComputeKernel::single(
             device,
-            &module,
             "project",
-            "main",
+            shader_source!("project.wgsl"),
             &[
                 Binding::Uniform,
                 Binding::ReadOnly,
