@@ -3,6 +3,7 @@
 use surge_core::{CellType, Grid};
 
 use crate::bin::CellBins;
+use crate::extrapolate::ExtrapolateScratch;
 use crate::pressure::{PoissonSystem, SolverWorkspace};
 
 /// Face velocities of a MAC grid, one array per component (`[0]` = u, `[1]` = v, `[2]` = w), m/s.
@@ -55,8 +56,6 @@ pub struct ScratchBuffers {
     pub system: PoissonSystem,
     /// Pressure solver work vectors.
     pub solver: SolverWorkspace,
-    /// Second buffers for layer-by-layer extrapolation.
-    pub extrapolate_values: Vec<f32>,
-    /// Second validity mask for extrapolation.
-    pub extrapolate_valid: Vec<u8>,
+    /// Work arrays of the layer-by-layer extrapolation.
+    pub extrapolate: ExtrapolateScratch,
 }

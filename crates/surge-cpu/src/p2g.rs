@@ -15,7 +15,6 @@ use surge_core::{Grid, Kernel};
 
 use crate::bin::CellBins;
 use crate::field::FaceArrays;
-use crate::kernel::Stencil;
 
 /// Particle inputs of P2G.
 #[derive(Clone, Copy)]
@@ -70,8 +69,7 @@ pub fn particles_to_grid(
         Kernel::Linear => 3,
         Kernel::Quadratic => 4,
     };
-    let [nx, ny, nz] = grid.dims;
-    let inv = 1.0 / grid.dx;
+    let nz = grid.dims[2];
     for a in 0..3 {
         velocity[a].fill(0.0);
         weight_sum[a].fill(0.0);
@@ -97,60 +95,9 @@ pub fn particles_to_grid(
                 task.push(pair);
             }
         }
-        tasks.par_iter_mut().for_each(|(k, comps)| {
-            for j in 0..ny {
-                for i in 0..nx {
-                    for &p in bins.cell(grid.cell_index(i, j, *k)) {
-                        let p = p as usize;
-                        let xp = particles.positions[p];
-                        for (axis, (vel, wts)) in comps.iter_mut().enumerate() {
-                            let o = Grid::face_offset(axis);
-                            let d = fd[axis];
-                            let st = [0, 1, 2].map(|c| Stencil::new(kernel, xp[c] * inv - o[c]));
-                            let up = particles.velocities[p][axis];
-                            let c = particles.affine.map(|c| c[axis][p]);
-                            for mz in 0..st[2].len {
-                                let nk = st[2].base + mz as i32;
-                                if nk < 0 || nk as usize >= d[2] {
-                                    continue;
-                                }
-                                let layer = nk as usize - vel.first;
-                                for my in 0..st[1].len {
-                                    let nj = st[1].base + my as i32;
-                                    if nj < 0 || nj as usize >= d[1] {
-                                        continue;
-                                    }
-                                    let wyz = st[1].w[my] * st[2].w[mz];
-                                    for mx in 0..st[0].len {
-                                        let ni = st[0].base + mx as i32;
-                                        if ni < 0 || ni as usize >= d[0] {
-                                            continue;
-                                        }
-                                        let w = st[0].w[mx] * wyz;
-                                        if w <= 0.0 {
-                                            continue;
-                                        }
-                                        let value = match c {
-                                            Some(c) => {
-                                                let xf = Vec3::new(
-                                                    ni as f32 + o[0],
-                                                    nj as f32 + o[1],
-                                                    nk as f32 + o[2],
-                                                ) * grid.dx;
-                                                up + c.dot(xf - xp)
-                                            }
-                                            None => up,
-                                        };
-                                        let f = ni as usize + d[0] * nj as usize;
-                                        vel.layers[layer][f] += w * value;
-                                        wts.layers[layer][f] += w;
-                                    }
-                                }
-                            }
-                        }
-                    }
-                }
-            }
+        tasks.par_iter_mut().for_each(|(k, comps)| match kernel {
+            Kernel::Linear => scatter_layer::<2>(grid, &fd, particles, bins, *k, comps),
+            Kernel::Quadratic => scatter_layer::<3>(grid, &fd, particles, bins, *k, comps),
         });
     }
     for a in 0..3 {
@@ -160,5 +107,122 @@ pub fn particles_to_grid(
             .for_each(|(u, &w)| {
                 *u = if w > 0.0 { *u / w } else { 0.0 };
             });
+    }
+}
+
+/// `q.floor()` for |q| < 2³¹ without the libm call that baseline x86-64 (no SSE4.1) makes for it.
+#[inline(always)]
+fn floor(q: f32) -> f32 {
+    let t = q as i32 as f32;
+    if t > q { t - 1.0 } else { t }
+}
+
+/// 1-D kernel taps of a point at lattice coordinate `q` (cells): the first node and the `W` weights
+/// (`W` = 2 linear, 3 quadratic B-spline), the same values as [`crate::kernel::Stencil`] up to
+/// rounding.
+#[inline(always)]
+fn taps<const W: usize>(q: f32) -> (i32, [f32; W]) {
+    let mut w = [0.0; W];
+    if W == 2 {
+        let b = floor(q);
+        let t = q - b;
+        w[0] = 1.0 - t;
+        w[1] = t;
+        (b as i32, w)
+    } else {
+        let b = floor(q - 0.5);
+        let s = q - b; // in [0.5, 1.5)
+        let (a0, a2) = (1.5 - s, s - 0.5);
+        let a1 = s - 1.0;
+        w[0] = 0.5 * a0 * a0;
+        w[1] = 0.75 - a1 * a1;
+        w[2] = 0.5 * a2 * a2;
+        (b as i32, w)
+    }
+}
+
+/// Scatters the particles of cell layer `k` (bin order, cell by cell) into the face windows of
+/// `comps` (one (velocity, weight) pair per component): the inner loop of [`particles_to_grid`].
+/// A particle's taps are computed once per dimension and alignment (face nodes at integer lattice
+/// coordinates along the component's own axis, at half-integers along the other two); taps falling
+/// outside the lattice are dropped, with a check-free path for particles whose taps all lie inside.
+/// The APIC term `c·(x_f − x_p)` is split per dimension (`(t_x + t_y) + t_z`, the order of
+/// `Vec3::dot`) so that each factor is computed once per tap rather than once per face.
+fn scatter_layer<const W: usize>(
+    grid: &Grid,
+    fd: &[[usize; 3]; 3],
+    particles: P2gParticles<'_>,
+    bins: &CellBins,
+    k: usize,
+    comps: &mut [(Window<'_>, Window<'_>)],
+) {
+    let [nx, ny, _] = grid.dims;
+    let inv = 1.0 / grid.dx;
+    let dx = grid.dx;
+    for j in 0..ny {
+        for i in 0..nx {
+            for &p in bins.cell(grid.cell_index(i, j, k)) {
+                let p = p as usize;
+                let xp = particles.positions[p];
+                let g = [xp.x * inv, xp.y * inv, xp.z * inv];
+                // [alignment][dimension]: 0 = node-aligned (own axis), 1 = half-cell offset.
+                let t = [g.map(taps::<W>), g.map(|q| taps::<W>(q - 0.5))];
+                for (axis, (vel, wts)) in comps.iter_mut().enumerate() {
+                    let d = fd[axis];
+                    let stencil = [0, 1, 2].map(|dim| t[usize::from(axis != dim)][dim]);
+                    let base = stencil.map(|s| s.0);
+                    let up = particles.velocities[p][axis];
+                    // Per dimension and tap: c_d·(x_f,d − x_p,d) (zero without APIC).
+                    let mut lin = [[0.0f32; W]; 3];
+                    if let Some(c) = particles.affine.map(|c| c[axis][p]) {
+                        let o = Grid::face_offset(axis);
+                        for dim in 0..3 {
+                            for (m, l) in lin[dim].iter_mut().enumerate() {
+                                let xf = (base[dim] + m as i32) as f32 + o[dim];
+                                *l = c[dim] * (xf * dx - xp[dim]);
+                            }
+                        }
+                    }
+                    let apic = particles.affine.is_some();
+                    let inside =
+                        (0..3).all(|dim| base[dim] >= 0 && base[dim] as usize + W <= d[dim]);
+                    let [(bx, wx), (by, wy), (bz, wz)] = stencil;
+                    for (mz, &wzm) in wz.iter().enumerate() {
+                        let nk = bz + mz as i32;
+                        if !inside && (nk < 0 || nk as usize >= d[2]) {
+                            continue;
+                        }
+                        let layer_v = &mut vel.layers[nk as usize - vel.first];
+                        let layer_w = &mut wts.layers[nk as usize - wts.first];
+                        for (my, &wym) in wy.iter().enumerate() {
+                            let nj = by + my as i32;
+                            if !inside && (nj < 0 || nj as usize >= d[1]) {
+                                continue;
+                            }
+                            let wyz = wym * wzm;
+                            let row = d[0] * nj as usize;
+                            for (mx, &wxm) in wx.iter().enumerate() {
+                                let ni = bx + mx as i32;
+                                if !inside && (ni < 0 || ni as usize >= d[0]) {
+                                    continue;
+                                }
+                                let w = wxm * wyz;
+                                if w <= 0.0 {
+                                    continue;
+                                }
+                                let value = if apic {
+                                    up + ((lin[0][mx] + lin[1][my]) + lin[2][mz])
+                                } else {
+                                    up
+                                };
+                                let f = ni as usize + row;
+                                layer_v[f] += w * value;
+                                layer_w[f] += w;
+                            }
+                        }
+                    }
+                }
+            }
+        }
     }
 }

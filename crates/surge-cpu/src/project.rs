@@ -5,7 +5,6 @@
 use rayon::prelude::*;
 use surge_core::{CellType, Grid};
 
-use crate::boundary::is_solid_face;
 use crate::field::FaceArrays;
 
 /// Applies the pressure gradient (`pressure` in Pa, `dt` s, `density` kg/m³) and fills `valid`.
@@ -28,28 +27,84 @@ pub fn subtract_pressure_gradient(
             .enumerate()
             .for_each(|(k, (vel, ok))| {
                 for j in 0..fd[1] {
-                    for i in 0..fd[0] {
-                        let f = i + fd[0] * j;
-                        let ijk = [i, j, k];
-                        if is_solid_face(grid, cell_type, axis, ijk) {
-                            vel[f] = 0.0;
-                            ok[f] = 1;
-                            continue;
-                        }
-                        let mut lo = ijk;
-                        lo[axis] -= 1;
-                        let c_hi = grid.cell_index(i, j, k);
-                        let c_lo = grid.cell_index(lo[0], lo[1], lo[2]);
-                        if cell_type[c_hi] == CellType::Fluid || cell_type[c_lo] == CellType::Fluid
-                        {
-                            let dp = pressure[c_hi] - pressure[c_lo];
-                            vel[f] = (f64::from(vel[f]) - scale * dp) as f32;
-                            ok[f] = 1;
-                        } else {
-                            ok[f] = 0;
-                        }
-                    }
+                    let row = j * fd[0]..(j + 1) * fd[0];
+                    project_row(
+                        grid,
+                        cell_type,
+                        pressure,
+                        scale,
+                        axis,
+                        [j, k],
+                        &mut vel[row.clone()],
+                        &mut ok[row],
+                    );
                 }
             });
+    }
+}
+
+/// One row (`j`, `k`) of the face lattice of component `axis`: the faces between the cell rows
+/// below and above each face along `axis` (contiguous slices of the cell arrays, so the loop runs
+/// without per-face index arithmetic). Wall faces (the first and last face layer along `axis`) are
+/// solid.
+#[allow(clippy::too_many_arguments)]
+fn project_row(
+    grid: &Grid,
+    cell_type: &[CellType],
+    pressure: &[f64],
+    scale: f64,
+    axis: usize,
+    [j, k]: [usize; 2],
+    vel: &mut [f32],
+    ok: &mut [u8],
+) {
+    let [nx, ny, nz] = grid.dims;
+    let wall = |vel: &mut [f32], ok: &mut [u8]| {
+        vel.fill(0.0);
+        ok.fill(1);
+    };
+    // Cell rows on the low and high side of the row's faces, and the faces that have both.
+    let (lo, hi, faces) = match axis {
+        0 => {
+            let c = grid.cell_index(0, j, k);
+            // Faces 1 ..= nx − 1 lie between cells i − 1 and i of the same row.
+            vel[0] = 0.0;
+            ok[0] = 1;
+            vel[nx] = 0.0;
+            ok[nx] = 1;
+            (c..c + nx - 1, c + 1..c + nx, 1..nx)
+        }
+        1 => {
+            if j == 0 || j == ny {
+                return wall(vel, ok);
+            }
+            let hi = grid.cell_index(0, j, k);
+            let lo = grid.cell_index(0, j - 1, k);
+            (lo..lo + nx, hi..hi + nx, 0..nx)
+        }
+        _ => {
+            if k == 0 || k == nz {
+                return wall(vel, ok);
+            }
+            let hi = grid.cell_index(0, j, k);
+            let lo = grid.cell_index(0, j, k - 1);
+            (lo..lo + nx, hi..hi + nx, 0..nx)
+        }
+    };
+    let (t_lo, t_hi) = (&cell_type[lo.clone()], &cell_type[hi.clone()]);
+    let (p_lo, p_hi) = (&pressure[lo], &pressure[hi]);
+    let (vel, ok) = (&mut vel[faces.clone()], &mut ok[faces]);
+    for n in 0..vel.len() {
+        let (a, b) = (t_lo[n], t_hi[n]);
+        if a == CellType::Solid || b == CellType::Solid {
+            vel[n] = 0.0;
+            ok[n] = 1;
+        } else if a == CellType::Fluid || b == CellType::Fluid {
+            let dp = p_hi[n] - p_lo[n];
+            vel[n] = (f64::from(vel[n]) - scale * dp) as f32;
+            ok[n] = 1;
+        } else {
+            ok[n] = 0;
+        }
     }
 }

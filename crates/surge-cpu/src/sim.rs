@@ -209,8 +209,7 @@ impl CpuSimulation {
             layers,
             &mut self.field.velocity,
             &mut self.field.valid,
-            &mut self.scratch.extrapolate_values,
-            &mut self.scratch.extrapolate_valid,
+            &mut self.scratch.extrapolate,
         );
     }
 

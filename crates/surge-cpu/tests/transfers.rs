@@ -178,8 +178,8 @@ fn extrapolation_spreads_known_values_layer_by_layer() {
             }
         }
     }
-    let (mut tv, mut tm) = (Vec::new(), Vec::new());
-    surge_cpu::extrapolate::extrapolate_velocity(&grid, 3, &mut vel, &mut valid, &mut tv, &mut tm);
+    let mut scratch = surge_cpu::extrapolate::ExtrapolateScratch::default();
+    surge_cpu::extrapolate::extrapolate_velocity(&grid, 3, &mut vel, &mut valid, &mut scratch);
     for axis in 0..3 {
         let d = grid.face_dims(axis);
         for f in 0..grid.face_count(axis) {

@@ -485,8 +485,7 @@ fn extrapolate_matches_cpu_twin() {
                 layers,
                 &mut cpu_v,
                 &mut cpu_ok,
-                &mut Vec::new(),
-                &mut Vec::new(),
+                &mut Default::default(),
             );
             let cpu_ok: Vec<u32> = cpu_ok.concat().iter().map(|&o| u32::from(o)).collect();
             assert_eq!(gpu_ok, cpu_ok, "{what}: valid differs from the CPU twin");
