@@ -14,12 +14,52 @@ pub fn net_outflow(grid: &Grid, velocity: &FaceArrays, [i, j, k]: [usize; 3]) ->
         + (u(2, i, j, k + 1) - u(2, i, j, k))
 }
 
+/// Calls `f(i, outflow)` for every cell `i` of row (`j`, `k`) with its [`net_outflow`] (the same
+/// sum in the same order), reading the row's faces as contiguous slices.
+#[inline]
+fn row_outflow(
+    grid: &Grid,
+    velocity: &FaceArrays,
+    [j, k]: [usize; 2],
+    mut f: impl FnMut(usize, f32),
+) {
+    let [nx, ny, _] = grid.dims;
+    let u0 = grid.face_index(0, 0, j, k);
+    let u = &velocity[0][u0..u0 + nx + 1];
+    let v0 = grid.face_index(1, 0, j, k);
+    let (v_lo, v_hi) = (
+        &velocity[1][v0..v0 + nx],
+        &velocity[1][v0 + nx..v0 + 2 * nx],
+    );
+    let w0 = grid.face_index(2, 0, j, k);
+    let slab = nx * ny;
+    let (w_lo, w_hi) = (
+        &velocity[2][w0..w0 + nx],
+        &velocity[2][w0 + slab..w0 + slab + nx],
+    );
+    for i in 0..nx {
+        f(
+            i,
+            (u[i + 1] - u[i]) + (v_hi[i] - v_lo[i]) + (w_hi[i] - w_lo[i]),
+        );
+    }
+}
+
 /// Largest `|∇·u|` over fluid cells, 1/s.
 pub fn max_divergence(grid: &Grid, velocity: &FaceArrays, cell_type: &[CellType]) -> f64 {
-    (0..grid.cell_count())
-        .into_par_iter()
-        .filter(|&c| cell_type[c] == CellType::Fluid)
-        .map(|c| f64::from(net_outflow(grid, velocity, grid.cell_coords(c)).abs()))
+    let [nx, ny, _] = grid.dims;
+    cell_type
+        .par_chunks(nx)
+        .enumerate()
+        .map(|(row, types)| {
+            let mut max = 0.0f64;
+            row_outflow(grid, velocity, [row % ny, row / ny], |i, d| {
+                if types[i] == CellType::Fluid {
+                    max = max.max(f64::from(d.abs()));
+                }
+            });
+            max
+        })
         .reduce(|| 0.0, f64::max)
         / f64::from(grid.dx)
 }
@@ -35,14 +75,24 @@ pub fn pressure_rhs(
     dt: f64,
     rhs: &mut Vec<f64>,
 ) -> f64 {
+    let [nx, ny, _] = grid.dims;
     rhs.resize(grid.cell_count(), 0.0);
     let scale = -density * f64::from(grid.dx) / dt;
-    rhs.par_iter_mut().enumerate().for_each(|(c, b)| {
-        *b = if cell_type[c] == CellType::Fluid {
-            scale * f64::from(net_outflow(grid, velocity, grid.cell_coords(c)))
-        } else {
-            0.0
-        };
-    });
-    rhs.par_iter().map(|b| b.abs()).reduce(|| 0.0, f64::max) / (scale.abs() * f64::from(grid.dx))
+    rhs.par_chunks_mut(nx)
+        .zip(cell_type.par_chunks(nx))
+        .enumerate()
+        .map(|(row, (b, types))| {
+            let mut max = 0.0f64;
+            row_outflow(grid, velocity, [row % ny, row / ny], |i, d| {
+                b[i] = if types[i] == CellType::Fluid {
+                    scale * f64::from(d)
+                } else {
+                    0.0
+                };
+                max = max.max(b[i].abs());
+            });
+            max
+        })
+        .reduce(|| 0.0, f64::max)
+        / (scale.abs() * f64::from(grid.dx))
 }

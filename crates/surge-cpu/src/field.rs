@@ -58,4 +58,8 @@ pub struct ScratchBuffers {
     pub solver: SolverWorkspace,
     /// Work arrays of the layer-by-layer extrapolation.
     pub extrapolate: ExtrapolateScratch,
+    /// Trilinear grid velocity at each particle, left by G2P for the next advection's first stage.
+    pub sampled: Vec<glam::Vec3>,
+    /// Whether `sampled` matches the current field and positions (set by G2P, cleared by advection).
+    pub sampled_valid: bool,
 }

@@ -23,6 +23,12 @@ pub struct G2pSettings {
     pub kernel: Kernel,
 }
 
+/// Whether G2P with `settings` (and APIC affine vectors or not) samples the new field with
+/// [`Trilinear`], so that [`grid_to_particles`] can report that sample for the next advection.
+pub fn samples_trilinear(settings: G2pSettings) -> bool {
+    settings.kernel == Kernel::Linear && settings.transfer != Transfer::Apic
+}
+
 /// Updates particle velocities (and APIC affine vectors when `affine` is given) from the grid.
 pub fn grid_to_particles(
     grid: &Grid,
@@ -33,6 +39,32 @@ pub fn grid_to_particles(
     velocities: &mut [Vec3],
     affine: Option<&mut [Vec<Vec3>; 3]>,
 ) {
+    grid_to_particles_sampling(
+        grid,
+        settings,
+        velocity,
+        velocity_old,
+        positions,
+        velocities,
+        affine,
+        None,
+    );
+}
+
+/// [`grid_to_particles`], where `sampled`, when given (only where [`samples_trilinear`] holds),
+/// receives the trilinear sample of `velocity` at each particle: the first stage of the next
+/// substep's advection ([`crate::advect::advect_particles_from`]).
+#[allow(clippy::too_many_arguments)]
+pub fn grid_to_particles_sampling(
+    grid: &Grid,
+    settings: G2pSettings,
+    velocity: &FaceArrays,
+    velocity_old: &FaceArrays,
+    positions: &[Vec3],
+    velocities: &mut [Vec3],
+    affine: Option<&mut [Vec<Vec3>; 3]>,
+    sampled: Option<&mut [Vec3]>,
+) {
     let inv_dx = 1.0 / grid.dx;
     let alpha = match settings.transfer {
         Transfer::Flip => settings.flip_ratio,
@@ -40,18 +72,6 @@ pub fn grid_to_particles(
     };
     let kernel = settings.kernel;
     let update = |axis: usize, x: Vec3, v: &mut f32, c: Option<&mut Vec3>| {
-        if kernel == Kernel::Linear && c.is_none() {
-            // Fast path: the same trilinear weights for the new and the saved field.
-            let st = Trilinear::new(grid, axis, x);
-            let pic = st.sample(&velocity[axis]);
-            *v = if alpha > 0.0 {
-                let old = st.sample(&velocity_old[axis]);
-                alpha * (*v + (pic - old)) + (1.0 - alpha) * pic
-            } else {
-                pic
-            };
-            return;
-        }
         let mut pic = 0.0f32;
         let mut delta = 0.0f32;
         let mut affine = Vec3::ZERO;
@@ -102,6 +122,38 @@ pub fn grid_to_particles(
                     update(1, x, &mut v.y, Some(cv));
                     update(2, x, &mut v.z, Some(cw));
                 });
+        }
+        None if kernel == Kernel::Linear => {
+            // Fast path: one set of trilinear taps per particle for all three components, the
+            // same weights for the new and the saved field.
+            let blend = |x: Vec3, v: &mut Vec3| -> Vec3 {
+                let st = Trilinear::all(grid, x);
+                let mut pic = Vec3::ZERO;
+                for axis in 0..3 {
+                    let p = st[axis].sample(&velocity[axis]);
+                    pic[axis] = p;
+                    v[axis] = if alpha > 0.0 {
+                        let old = st[axis].sample(&velocity_old[axis]);
+                        alpha * (v[axis] + (p - old)) + (1.0 - alpha) * p
+                    } else {
+                        p
+                    };
+                }
+                pic
+            };
+            match sampled {
+                Some(sampled) => velocities
+                    .par_iter_mut()
+                    .zip(positions.par_iter())
+                    .zip(sampled.par_iter_mut())
+                    .for_each(|((v, &x), s)| *s = blend(x, v)),
+                None => velocities
+                    .par_iter_mut()
+                    .zip(positions.par_iter())
+                    .for_each(|(v, &x)| {
+                        blend(x, v);
+                    }),
+            }
         }
         None => velocities
             .par_iter_mut()

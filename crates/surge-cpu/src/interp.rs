@@ -75,6 +75,30 @@ pub struct Trilinear {
     pub weight: [f32; 8],
 }
 
+/// One dimension of a trilinear stencil: first node, fraction towards the next, and the flat-index
+/// step to that next node (0 on a one-node lattice).
+#[derive(Clone, Copy, Debug)]
+struct Tap {
+    base: usize,
+    t: f32,
+    step: usize,
+}
+
+impl Tap {
+    /// Tap at lattice coordinate `x·inv − o` on a lattice of `n` nodes and index stride `stride`,
+    /// the coordinate clamped into the lattice (constant extension at the walls).
+    #[inline(always)]
+    fn new(x: f32, inv: f32, o: f32, n: usize, stride: usize) -> Self {
+        let q = (x * inv - o).clamp(0.0, (n - 1) as f32);
+        let base = (q as usize).min(n.saturating_sub(2));
+        Self {
+            base,
+            t: q - base as f32,
+            step: if n > 1 { stride } else { 0 },
+        }
+    }
+}
+
 impl Trilinear {
     /// Stencil of component `axis` at `x` (world metres).
     #[inline]
@@ -82,24 +106,45 @@ impl Trilinear {
         let fd = grid.face_dims(axis);
         let o = Grid::face_offset(axis);
         let inv = 1.0 / grid.dx;
-        let mut base = [0usize; 3];
-        let mut step = [0usize; 3];
-        let mut t = [0.0f32; 3];
         let stride = [1, fd[0], fd[0] * fd[1]];
-        for d in 0..3 {
-            let n = fd[d];
-            let q = (x[d] * inv - o[d]).clamp(0.0, (n - 1) as f32);
-            let i0 = (q as usize).min(n.saturating_sub(2));
-            base[d] = i0;
-            t[d] = q - i0 as f32;
-            step[d] = if n > 1 { stride[d] } else { 0 };
-        }
-        let b = base[0] + fd[0] * (base[1] + fd[1] * base[2]);
+        Self::from_taps(
+            fd,
+            [0, 1, 2].map(|d| Tap::new(x[d], inv, o[d], fd[d], stride[d])),
+        )
+    }
+
+    /// The stencils of all three components at `x`: each dimension's taps are computed once per
+    /// alignment (the component's own axis uses the node-aligned one, the other two the half-cell
+    /// one) and shared, the same values as three calls of [`Self::new`].
+    #[inline(always)]
+    pub fn all(grid: &Grid, x: Vec3) -> [Self; 3] {
+        let inv = 1.0 / grid.dx;
+        let [nx, ny, nz] = grid.dims;
+        // Strides depend on the component's lattice: (nx + 1, ny, nz) for u and so on.
+        let node_x = Tap::new(x.x, inv, 0.0, nx + 1, 1);
+        let node_y = Tap::new(x.y, inv, 0.0, ny + 1, nx);
+        let node_z = Tap::new(x.z, inv, 0.0, nz + 1, nx * ny);
+        let half_x = Tap::new(x.x, inv, 0.5, nx, 1);
+        let half_y = |row: usize| Tap::new(x.y, inv, 0.5, ny, row);
+        let half_z = |slab: usize| Tap::new(x.z, inv, 0.5, nz, slab);
+        let u = Self::from_taps(
+            [nx + 1, ny, nz],
+            [node_x, half_y(nx + 1), half_z((nx + 1) * ny)],
+        );
+        let v = Self::from_taps([nx, ny + 1, nz], [half_x, node_y, half_z(nx * (ny + 1))]);
+        let w = Self::from_taps([nx, ny, nz + 1], [half_x, half_y(nx), node_z]);
+        [u, v, w]
+    }
+
+    #[inline(always)]
+    fn from_taps(fd: [usize; 3], taps: [Tap; 3]) -> Self {
+        let b = taps[0].base + fd[0] * (taps[1].base + fd[1] * taps[2].base);
+        let t = taps.map(|tap| tap.t);
         let mut index = [0; 8];
         let mut weight = [0.0; 8];
         for c in 0..8 {
             let (a, bb, cc) = (c & 1, (c >> 1) & 1, c >> 2);
-            index[c] = b + a * step[0] + bb * step[1] + cc * step[2];
+            index[c] = b + a * taps[0].step + bb * taps[1].step + cc * taps[2].step;
             let wx = if a == 1 { t[0] } else { 1.0 - t[0] };
             let wy = if bb == 1 { t[1] } else { 1.0 - t[1] };
             let wz = if cc == 1 { t[2] } else { 1.0 - t[2] };
@@ -122,10 +167,11 @@ impl Trilinear {
 /// Velocity of the three face arrays at world position `x`, trilinear (used by advection).
 #[inline]
 pub fn sample_velocity(grid: &Grid, velocity: &[Vec<f32>; 3], x: Vec3) -> Vec3 {
+    let [u, v, w] = Trilinear::all(grid, x);
     Vec3::new(
-        Trilinear::new(grid, 0, x).sample(&velocity[0]),
-        Trilinear::new(grid, 1, x).sample(&velocity[1]),
-        Trilinear::new(grid, 2, x).sample(&velocity[2]),
+        u.sample(&velocity[0]),
+        v.sample(&velocity[1]),
+        w.sample(&velocity[2]),
     )
 }
 

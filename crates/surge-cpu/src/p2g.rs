@@ -95,10 +95,23 @@ pub fn particles_to_grid(
                 task.push(pair);
             }
         }
-        tasks.par_iter_mut().for_each(|(k, comps)| match kernel {
-            Kernel::Linear => scatter_layer::<2>(grid, &fd, particles, bins, *k, comps),
-            Kernel::Quadratic => scatter_layer::<3>(grid, &fd, particles, bins, *k, comps),
-        });
+        let apic = particles.affine.is_some();
+        tasks
+            .par_iter_mut()
+            .for_each(|(k, comps)| match (kernel, apic) {
+                (Kernel::Linear, false) => {
+                    scatter_layer::<2, false>(grid, &fd, particles, bins, *k, comps)
+                }
+                (Kernel::Linear, true) => {
+                    scatter_layer::<2, true>(grid, &fd, particles, bins, *k, comps)
+                }
+                (Kernel::Quadratic, false) => {
+                    scatter_layer::<3, false>(grid, &fd, particles, bins, *k, comps)
+                }
+                (Kernel::Quadratic, true) => {
+                    scatter_layer::<3, true>(grid, &fd, particles, bins, *k, comps)
+                }
+            });
     }
     for a in 0..3 {
         velocity[a]
@@ -146,9 +159,9 @@ fn taps<const W: usize>(q: f32) -> (i32, [f32; W]) {
 /// A particle's taps are computed once per dimension and alignment (face nodes at integer lattice
 /// coordinates along the component's own axis, at half-integers along the other two); taps falling
 /// outside the lattice are dropped, with a check-free path for particles whose taps all lie inside.
-/// The APIC term `c·(x_f − x_p)` is split per dimension (`(t_x + t_y) + t_z`, the order of
+/// `APIC` says whether `particles.affine` is given. The APIC term `c·(x_f − x_p)` is split per dimension (`(t_x + t_y) + t_z`, the order of
 /// `Vec3::dot`) so that each factor is computed once per tap rather than once per face.
-fn scatter_layer<const W: usize>(
+fn scatter_layer<const W: usize, const APIC: bool>(
     grid: &Grid,
     fd: &[[usize; 3]; 3],
     particles: P2gParticles<'_>,
@@ -174,7 +187,7 @@ fn scatter_layer<const W: usize>(
                     let up = particles.velocities[p][axis];
                     // Per dimension and tap: c_d·(x_f,d − x_p,d) (zero without APIC).
                     let mut lin = [[0.0f32; W]; 3];
-                    if let Some(c) = particles.affine.map(|c| c[axis][p]) {
+                    if let (true, Some(c)) = (APIC, particles.affine.map(|c| c[axis][p])) {
                         let o = Grid::face_offset(axis);
                         for dim in 0..3 {
                             for (m, l) in lin[dim].iter_mut().enumerate() {
@@ -183,7 +196,6 @@ fn scatter_layer<const W: usize>(
                             }
                         }
                     }
-                    let apic = particles.affine.is_some();
                     let inside =
                         (0..3).all(|dim| base[dim] >= 0 && base[dim] as usize + W <= d[dim]);
                     let [(bx, wx), (by, wy), (bz, wz)] = stencil;
@@ -210,7 +222,7 @@ fn scatter_layer<const W: usize>(
                                 if w <= 0.0 {
                                     continue;
                                 }
-                                let value = if apic {
+                                let value = if APIC {
                                     up + ((lin[0][mx] + lin[1][my]) + lin[2][mz])
                                 } else {
                                     up

@@ -7,7 +7,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 use surge_core::{CellType, FrameStats, Grid, Scene, Transfer};
 
-use crate::advect::advect_particles;
+use crate::advect::advect_particles_from;
 use crate::bin::bin_particles;
 use crate::boundary::enforce_solid_boundary;
 use crate::classify::classify_cells;
@@ -15,7 +15,7 @@ use crate::divergence::{max_divergence, pressure_rhs};
 use crate::extrapolate::extrapolate_velocity;
 use crate::field::{FieldBuffers, ScratchBuffers};
 use crate::forces::apply_gravity;
-use crate::g2p::{G2pSettings, grid_to_particles};
+use crate::g2p::{G2pSettings, grid_to_particles_sampling, samples_trilinear};
 use crate::p2g::{P2gParticles, particles_to_grid};
 use crate::pressure::{SolveParams, solve};
 use crate::project::subtract_pressure_gradient;
@@ -320,7 +320,20 @@ impl CpuSimulation {
             ..Default::default()
         };
 
-        advect_particles(&g, &self.field.velocity, dtf, &mut self.particles.positions);
+        // The first RK2 stage is the last G2P's trilinear sample of this same field at these same
+        // positions when that G2P took the trilinear path (then bit-identical to sampling again).
+        let start = self
+            .scratch
+            .sampled_valid
+            .then_some(&self.scratch.sampled[..]);
+        advect_particles_from(
+            &g,
+            &self.field.velocity,
+            dtf,
+            &mut self.particles.positions,
+            start,
+        );
+        self.scratch.sampled_valid = false;
         lap(&mut self.pass_ms, 0);
         bin_particles(&g, &self.particles.positions, &mut self.scratch.bins);
         lap(&mut self.pass_ms, 1);
@@ -385,19 +398,27 @@ impl CpuSimulation {
         self.extrapolate();
         lap(&mut self.pass_ms, 10);
         let affine = (s.transfer == Transfer::Apic).then_some(&mut self.particles.affine);
-        grid_to_particles(
+        let settings = G2pSettings {
+            transfer: s.transfer,
+            flip_ratio: s.flip_ratio as f32,
+            kernel: s.kernel,
+        };
+        let sampled = &mut self.scratch.sampled;
+        let keep = samples_trilinear(settings);
+        if keep {
+            sampled.resize(self.particles.positions.len(), Vec3::ZERO);
+        }
+        grid_to_particles_sampling(
             &g,
-            G2pSettings {
-                transfer: s.transfer,
-                flip_ratio: s.flip_ratio as f32,
-                kernel: s.kernel,
-            },
+            settings,
             &self.field.velocity,
             &self.field.velocity_old,
             &self.particles.positions,
             &mut self.particles.velocities,
             affine,
+            keep.then_some(&mut sampled[..]),
         );
+        self.scratch.sampled_valid = keep;
         lap(&mut self.pass_ms, 11);
         self.substeps_total += 1;
         if let Some(p) = self

@@ -250,3 +250,71 @@ fn projection_removes_divergence_on_random_patterns() {
         );
     }
 }
+
+/// G2P's trilinear fast path hands advection its first RK2 stage: the velocities it reports are the
+/// field's trilinear samples at the particles, so advecting from them moves every particle to the
+/// same bits as advecting from scratch (FLIP and PIC; the fast path covers the linear kernel only).
+#[test]
+fn g2p_sample_is_advections_first_stage_bit_for_bit() {
+    use surge_cpu::advect::{advect_particles, advect_particles_from};
+    use surge_cpu::g2p::{grid_to_particles_sampling, samples_trilinear};
+    let scene = scene_13x7x5();
+    let grid = scene.grid();
+    // Particles everywhere, a few just inside the walls where the stencil clamps.
+    let mut positions = surge_cpu::seed::seed_particles(&scene);
+    positions.push(Vec3::new(1e-4, 1e-4, 1e-4));
+    positions.push(Vec3::new(1.3 - 1e-4, 0.7 - 1e-4, 0.5 - 1e-4));
+    let field: [Vec<f32>; 3] = [0, 1, 2].map(|a| {
+        (0..grid.face_count(a))
+            .map(|f| ((f * 7 + a * 3) as f32 * 0.61).sin())
+            .collect()
+    });
+    let old: [Vec<f32>; 3] = [0, 1, 2].map(|a| field[a].iter().map(|v| 0.5 * v).collect());
+    for transfer in [Transfer::Flip, Transfer::Pic] {
+        let settings = G2pSettings {
+            transfer,
+            flip_ratio: 0.95,
+            kernel: Kernel::Linear,
+        };
+        assert!(samples_trilinear(settings));
+        let mut velocities = vec![Vec3::new(0.1, -0.2, 0.3); positions.len()];
+        let mut sampled = vec![Vec3::NAN; positions.len()];
+        grid_to_particles_sampling(
+            &grid,
+            settings,
+            &field,
+            &old,
+            &positions,
+            &mut velocities,
+            None,
+            Some(&mut sampled),
+        );
+        let (mut a, mut b) = (positions.clone(), positions.clone());
+        advect_particles(&grid, &field, 0.05, &mut a);
+        advect_particles_from(&grid, &field, 0.05, &mut b, Some(&sampled));
+        let bits = |x: &[Vec3]| {
+            x.iter()
+                .map(|v| v.to_array().map(f32::to_bits))
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(
+            bits(&a),
+            bits(&b),
+            "{transfer:?}: reused first stage differs"
+        );
+        assert!(
+            a.iter().zip(&positions).any(|(a, p)| a != p),
+            "particles moved"
+        );
+    }
+    assert!(!samples_trilinear(G2pSettings {
+        transfer: Transfer::Apic,
+        flip_ratio: 0.0,
+        kernel: Kernel::Linear,
+    }));
+    assert!(!samples_trilinear(G2pSettings {
+        transfer: Transfer::Flip,
+        flip_ratio: 0.95,
+        kernel: Kernel::Quadratic,
+    }));
+}
