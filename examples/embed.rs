@@ -1,7 +1,7 @@
 //! Embedding Surge in an existing wgpu application: the app owns its device and queue, Surge
 //! records its substeps into the app's own command encoder, and the app draws the particles straight
-//! from Surge's position and velocity buffers (bound as instance vertex buffers) into an offscreen
-//! texture, saved as a PNG.
+//! from Surge's position and velocity buffers (bound as instance vertex buffers, one draw per
+//! particle chunk) into an offscreen texture, saved as a PNG.
 //!
 //! `cargo run --release --example embed -- [OUT.png]` (default `embed.png`). The test
 //! `tests/embed.rs` runs it headless with small settings.
@@ -210,9 +210,13 @@ pub fn run(out: &Path, frames: u32) -> anyhow::Result<u32> {
             });
             pass.set_pipeline(&pipeline);
             pass.set_bind_group(0, &bind, &[]);
-            pass.set_vertex_buffer(0, sim.particles().positions.slice(..));
-            pass.set_vertex_buffer(1, sim.particles().velocities.slice(..));
-            pass.draw(0..6, 0..sim.particle_count());
+            // One instanced draw per particle chunk (one chunk unless the scene outgrows the
+            // device's buffer limits).
+            for chunk in sim.particles() {
+                pass.set_vertex_buffer(0, chunk.positions.slice(..));
+                pass.set_vertex_buffer(1, chunk.velocities.slice(..));
+                pass.draw(0..6, 0..chunk.count);
+            }
         }
         if frame == frames {
             encoder.copy_texture_to_buffer(

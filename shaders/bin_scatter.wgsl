@@ -3,6 +3,8 @@
 // The slots within a cell come in scheduling order, so the segments are NOT yet ordered: bin_sort.wgsl
 // sorts each segment afterwards, which makes the result the CPU's stable order
 // (surge_cpu::bin::bin_particles). cell_cursor must be zero on entry (BinPass::record clears it).
+// It reads only the unsplit cell_of (global indices), so it runs once over all particles whatever
+// the particle chunks.
 
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> cell_of: array<u32>;

@@ -6,15 +6,18 @@
 // metres; stencils in cells (x·inv_dx). Nodes outside the lattice are clamped onto it (constant
 // extension), exactly like surge_cpu::interp::for_each_node; the linear non-APIC path uses the
 // clamped-coordinate trilinear stencil of surge_cpu::interp::Trilinear, as the CPU does.
+// One dispatch per particle chunk: positions, velocities and affine are the chunk's (local index);
+// the status names a bad particle by its global index.
 
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> velocity: array<f32>;          // u, v, w faces (m/s)
 @group(0) @binding(2) var<storage, read> velocity_old: array<f32>;      // saved after P2G (m/s)
 @group(0) @binding(3) var<storage, read> positions: array<vec4<f32>>;   // world metres
 @group(0) @binding(4) var<storage, read_write> velocities: array<vec4<f32>>; // m/s
-// APIC vectors (1/s): c_u of every particle, then c_v, then c_w, each block `capacity` long.
+// APIC vectors (1/s): c_u of the chunk's particles, then c_v, then c_w, each block chunk.count long.
 @group(0) @binding(5) var<storage, read_write> affine: array<vec4<f32>>;
 @group(0) @binding(6) var<storage, read_write> status: array<atomic<u32>>;
+@group(0) @binding(7) var<uniform> chunk: Chunk;
 
 // What one component's update produces.
 struct Component {
@@ -126,7 +129,7 @@ fn stencil(axis: u32, x: vec3<f32>, v: f32, alpha: f32, apic: bool) -> Component
 @compute @workgroup_size(WG)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let p = thread_index(gid);
-    if p >= params.particle_count {
+    if p >= chunk.count {
         return;
     }
     let x = positions[p].xyz;
@@ -140,12 +143,11 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
             v[axis] = trilinear(axis, x, old[axis], alpha);
         }
     } else {
-        let capacity = arrayLength(&affine) / 3u;
         for (var axis = 0u; axis < 3u; axis++) {
             let r = stencil(axis, x, old[axis], alpha, apic);
             v[axis] = r.v;
             if apic {
-                affine[axis * capacity + p] = vec4<f32>(r.c, 0.0);
+                affine[axis * chunk.count + p] = vec4<f32>(r.c, 0.0);
                 bad = bad || any_non_finite(r.c);
             }
         }
@@ -153,7 +155,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     bad = bad || any_non_finite(v);
     if bad {
         atomicOr(&status[STATUS_NAN_VELOCITY], 1u);
-        atomicMin(&status[STATUS_FIRST_BAD_PARTICLE], p);
+        atomicMin(&status[STATUS_FIRST_BAD_PARTICLE], chunk.first + p);
     }
     velocities[p] = vec4<f32>(v, old.w);
 }

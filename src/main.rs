@@ -235,8 +235,7 @@ fn start_backend(choice: BackendChoice, scene: &Scene, frames: bool) -> Result<B
         GpuError::InvalidScene(_) | GpuError::Limit { .. } => Failure::Usage(e.to_string()),
         e => Failure::Run(e.into()),
     })?;
-    let ring =
-        frames.then(|| FrameRing::new(&ctx.device, u64::from(sim.particle_count()), RING_SLOTS));
+    let ring = frames.then(|| FrameRing::new(&ctx.device, sim.particles(), RING_SLOTS));
     Ok(Backend::Gpu {
         ctx: Box::new(ctx),
         sim: Box::new(sim),

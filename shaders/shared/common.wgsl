@@ -15,6 +15,17 @@ struct Params {
     reserved: u32,
 }
 
+// One particle chunk (buffers::ChunkUniform): the particle passes bind the chunk's own positions,
+// velocities and affine vectors, indexed by the local index l < count; first + l is the particle's
+// global index (cell_of, sorted, status). One chunk (first 0, count = all) unless the particle
+// buffers would exceed the device's binding limit.
+struct Chunk {
+    first: u32,   // global index of the chunk's first particle
+    count: u32,   // particles in the chunk; also the block stride of its affine buffer
+    index: u32,   // chunk number, from 0
+    chunks: u32,  // chunks in all
+}
+
 const WG: u32 = 256u;         // threads per workgroup (surge_core::gpu::WORKGROUP_SIZE)
 const ROW_GROUPS: u32 = 32768u; // workgroups per row of a 2D dispatch (surge_core::gpu::ROW_GROUPS)
 const KERNEL_LINEAR: u32 = 0u;

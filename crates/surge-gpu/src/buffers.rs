@@ -2,16 +2,26 @@
 //! labelled `surge.<name>` for debuggers.
 //!
 //! Layouts (all little-endian 32-bit words):
-//! - particles: `positions` and `velocities` are `array<vec4<f32>>` (xyz world metres / m/s, w = 1 / 0)
-//!   so they bind directly as vertex buffers for drawing; `affine` holds the APIC vectors of all
-//!   particles for u, then v, then w (`array<vec4<f32>>`, 3·N); `cell_of` and `sorted` are `u32`.
+//! - particles, split into chunks ([`ParticleChunk`]): each chunk holds particles
+//!   `first .. first + count` in buffers of its own, so that no particle buffer outgrows the
+//!   device's `max_storage_buffer_binding_size` or `max_buffer_size`. A chunk's `positions` and
+//!   `velocities` are `array<vec4<f32>>` (xyz world metres / m/s, w = 1 / 0) so they bind directly
+//!   as vertex buffers for drawing (one draw per chunk); its `affine` holds the APIC vectors of its
+//!   particles for u, then v, then w (`array<vec4<f32>>`, 3·count, block stride `count`); its `info`
+//!   uniform is a [`ChunkUniform`]. Shaders index the chunk's buffers by the local index l and the
+//!   global arrays by `first + l`. There is one chunk whenever everything fits, the common case.
+//!   `cell_of` and `sorted` (`u32`, one per particle, global indices) are not split.
 //! - field: face buffers (`velocity`, `velocity_old`, `weight` f32, `valid` u32) hold u, then v, then w,
 //!   each x fastest (`GpuParams::face_counts` gives the split); `cell_type` u32, `pressure` f32 (Pa).
 //! - scratch: per-cell `u32` bin counters and offsets, scan and reduction partials, solver vectors,
 //!   extrapolation ping-pong, and the `status` flags word block.
 
+use std::ops::Range;
+
 use surge_core::Grid;
 use surge_core::gpu::WORKGROUP_SIZE;
+
+use wgpu::util::DeviceExt;
 
 use crate::GpuError;
 
@@ -24,6 +34,20 @@ pub const STATUS_WORDS: u64 = 16;
 /// Words of the solver's scalar block (CG α, β, ρ, residual norms …).
 pub const SCALAR_WORDS: u64 = 64;
 
+/// One chunk's uniform block (`Chunk` in `shaders/shared/common.wgsl`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct ChunkUniform {
+    /// Global index of the chunk's first particle.
+    pub first: u32,
+    /// Particles in the chunk (also the block stride of its `affine` buffer).
+    pub count: u32,
+    /// The chunk's number, from 0.
+    pub index: u32,
+    /// Chunks in all (P2G divides its running sums in the last one).
+    pub chunks: u32,
+}
+
 /// Element counts that size every buffer.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Sizes {
@@ -35,10 +59,34 @@ pub struct Sizes {
     pub particles: u64,
     /// Whether the APIC affine vectors are stored (3 × 16 bytes a particle, the largest buffer).
     pub affine: bool,
+    /// Most bytes one particle-chunk buffer may take (`u64::MAX`, the default from [`Self::new`]:
+    /// one chunk; [`Self::with_limits`] sets it from a device).
+    pub chunk_bytes: u64,
+}
+
+/// Text of a byte count for messages: whole MiB or KiB where exact, else one decimal.
+fn bytes_text(bytes: u64) -> String {
+    const MIB: u64 = 1 << 20;
+    const KIB: u64 = 1 << 10;
+    if bytes >= MIB {
+        if bytes.is_multiple_of(MIB) {
+            format!("{} MiB", bytes / MIB)
+        } else {
+            format!("{:.1} MiB", bytes as f64 / MIB as f64)
+        }
+    } else if bytes >= KIB {
+        if bytes.is_multiple_of(KIB) {
+            format!("{} KiB", bytes / KIB)
+        } else {
+            format!("{:.1} KiB", bytes as f64 / KIB as f64)
+        }
+    } else {
+        format!("{bytes} B")
+    }
 }
 
 impl Sizes {
-    /// Sizes of `grid` with room for `particles`.
+    /// Sizes of `grid` with room for `particles`, in one chunk.
     pub fn new(grid: &Grid, particles: u64) -> Self {
         let faces = (0..3).map(|a| grid.face_count(a) as u64).sum();
         Self {
@@ -46,6 +94,7 @@ impl Sizes {
             faces,
             particles: particles.max(1),
             affine: true,
+            chunk_bytes: u64::MAX,
         }
     }
 
@@ -56,9 +105,52 @@ impl Sizes {
         self
     }
 
+    /// The same sizes with particle chunks small enough for `limits`: no chunk buffer beyond
+    /// `max_storage_buffer_binding_size` or `max_buffer_size` (nor beyond an earlier, smaller
+    /// [`Self::chunk_bytes`]).
+    pub fn with_limits(mut self, limits: &wgpu::Limits) -> Self {
+        self.chunk_bytes = self
+            .chunk_bytes
+            .min(limits.max_storage_buffer_binding_size)
+            .min(limits.max_buffer_size);
+        self
+    }
+
     /// Particles the affine buffer holds room for (0 without it).
     pub fn affine_particles(&self) -> u64 {
         if self.affine { self.particles } else { 0 }
+    }
+
+    /// Bytes per particle of the largest chunk buffer: the affine vectors (48) with APIC, else a
+    /// position or velocity (16).
+    pub fn chunk_bytes_per_particle(&self) -> u64 {
+        if self.affine { 3 * VEC4 } else { VEC4 }
+    }
+
+    /// Particles per chunk: all of them when every chunk buffer fits [`Self::chunk_bytes`], else
+    /// the largest multiple of the workgroup size (256) that fits — but never fewer than 256 or
+    /// all of them (a limit below that fails [`Self::check`]).
+    pub fn chunk_capacity(&self) -> u64 {
+        let fit = self.chunk_bytes / self.chunk_bytes_per_particle();
+        if fit >= self.particles {
+            return self.particles;
+        }
+        let wg = u64::from(WORKGROUP_SIZE);
+        (fit / wg * wg).max(wg).min(self.particles)
+    }
+
+    /// Number of particle chunks.
+    pub fn chunk_count(&self) -> u64 {
+        self.particles.div_ceil(self.chunk_capacity())
+    }
+
+    /// Particle ranges of the chunks, in order: every chunk but the last holds
+    /// [`Self::chunk_capacity`] particles.
+    pub fn chunk_ranges(&self) -> Vec<Range<u64>> {
+        let capacity = self.chunk_capacity();
+        (0..self.chunk_count())
+            .map(|c| c * capacity..((c + 1) * capacity).min(self.particles))
+            .collect()
     }
 
     /// Words needed by a multi-level scan or reduction over `n` elements, 256 per workgroup.
@@ -76,17 +168,31 @@ impl Sizes {
         total + 8
     }
 
-    /// The largest single buffer, bytes (what `max_storage_buffer_binding_size` must allow).
+    /// The buffers that are not split, bytes, with what they hold: the largest of them must fit
+    /// one binding.
+    fn unsplit_buffers(&self) -> [(&'static str, u64); 3] {
+        [
+            ("the face buffers", self.faces * WORD),
+            ("the per-particle cell indices", self.particles * WORD),
+            ("the cell offsets", (self.cells + 1) * WORD),
+        ]
+    }
+
+    /// The largest single buffer, bytes (what `max_storage_buffer_binding_size` must allow): the
+    /// largest particle-chunk buffer, or a buffer that is not split.
     pub fn largest_buffer(&self) -> u64 {
-        (3 * self.affine_particles() * VEC4)
-            .max(self.particles * VEC4)
-            .max(self.faces * WORD)
-            .max((self.cells + 1) * WORD)
+        let chunk = self.chunk_capacity() * self.chunk_bytes_per_particle();
+        self.unsplit_buffers()
+            .iter()
+            .map(|&(_, bytes)| bytes)
+            .fold(chunk, u64::max)
     }
 
     /// Device memory of all three sets, bytes.
     pub fn total_bytes(&self) -> u64 {
-        let particles = self.particles * (2 * VEC4 + 2 * WORD) + 3 * self.affine_particles() * VEC4;
+        let particles = self.particles * (2 * VEC4 + 2 * WORD)
+            + 3 * self.affine_particles() * VEC4
+            + self.chunk_count() * std::mem::size_of::<ChunkUniform>() as u64;
         let field = self.faces * 4 * WORD + self.cells * 2 * WORD;
         let scratch = self.cells * 8 * WORD
             + 2 * Self::partial_words(self.cells) * WORD
@@ -96,23 +202,41 @@ impl Sizes {
     }
 
     /// Refuses, before any allocation, sizes beyond the device's buffer limits, naming the limit
-    /// and the need.
+    /// and the need. The particle buffers are split into chunks that fit `limits` (see
+    /// [`Self::with_limits`]); what cannot be split — the face buffers, the per-particle cell
+    /// indices and bin order (4 bytes a particle), the cell offsets — must fit one buffer each.
     pub fn check(&self, limits: &wgpu::Limits) -> Result<(), GpuError> {
-        let largest = self.largest_buffer();
-        let binding = limits.max_storage_buffer_binding_size;
-        if largest > binding {
-            return Err(GpuError::Limit {
-                what: "max_storage_buffer_binding_size",
-                need: format!("{} MiB in one buffer", largest.div_ceil(1 << 20)),
-                limit: format!("{} MiB", binding >> 20),
-            });
-        }
-        if largest > limits.max_buffer_size {
-            return Err(GpuError::Limit {
-                what: "max_buffer_size",
-                need: format!("{} MiB in one buffer", largest.div_ceil(1 << 20)),
-                limit: format!("{} MiB", limits.max_buffer_size >> 20),
-            });
+        let sizes = self.with_limits(limits);
+        let chunk = sizes.chunk_capacity() * sizes.chunk_bytes_per_particle();
+        let mut needs = vec![(
+            format!(
+                "{} in one buffer (a particle chunk of {} particles)",
+                bytes_text(chunk),
+                sizes.chunk_capacity()
+            ),
+            chunk,
+        )];
+        needs.extend(sizes.unsplit_buffers().iter().map(|&(what, bytes)| {
+            (
+                format!("{} in one buffer ({what})", bytes_text(bytes)),
+                bytes,
+            )
+        }));
+        let bounds = [
+            (
+                "max_storage_buffer_binding_size",
+                limits.max_storage_buffer_binding_size,
+            ),
+            ("max_buffer_size", limits.max_buffer_size),
+        ];
+        for (what, limit) in bounds {
+            if let Some((need, _)) = needs.iter().find(|(_, bytes)| *bytes > limit) {
+                return Err(GpuError::Limit {
+                    what,
+                    need: need.clone(),
+                    limit: bytes_text(limit),
+                });
+            }
         }
         Ok(())
     }
@@ -135,42 +259,94 @@ fn storage(
     })
 }
 
-/// Particle variables.
+/// One chunk of the particles: `count` particles from global index `first`, in buffers of their own.
+#[derive(Debug)]
+pub struct ParticleChunk {
+    /// `array<vec4<f32>>`, `count` long: xyz world metres, w = 1. Also usable as a vertex buffer.
+    pub positions: wgpu::Buffer,
+    /// `array<vec4<f32>>`, `count` long: xyz m/s, w = 0. Also usable as a vertex buffer.
+    pub velocities: wgpu::Buffer,
+    /// `array<vec4<f32>>`, 3·`count`: APIC vectors c_u of the chunk's particles, then c_v, then
+    /// c_w (1/s); a 16-byte stand-in, never read, without APIC.
+    pub affine: wgpu::Buffer,
+    /// The chunk's [`ChunkUniform`] (`var<uniform> chunk: Chunk` in the particle passes).
+    pub info: wgpu::Buffer,
+    /// Global index of the chunk's first particle.
+    pub first: u32,
+    /// Particles in the chunk.
+    pub count: u32,
+}
+
+impl ParticleChunk {
+    /// Global indices of the chunk's particles.
+    pub fn range(&self) -> Range<u32> {
+        self.first..self.first + self.count
+    }
+}
+
+/// Particle variables: the per-particle data in chunks ([`ParticleChunk`]), the binning arrays
+/// whole.
 #[derive(Debug)]
 pub struct ParticleBuffers {
-    /// `array<vec4<f32>>`: xyz world metres, w = 1. Also usable as a vertex buffer.
-    pub positions: wgpu::Buffer,
-    /// `array<vec4<f32>>`: xyz m/s, w = 0. Also usable as a vertex buffer.
-    pub velocities: wgpu::Buffer,
-    /// `array<vec4<f32>>`, 3·capacity: APIC vectors c_u of every particle, then c_v, then c_w (1/s).
-    pub affine: wgpu::Buffer,
-    /// `array<u32>`: the cell holding each particle.
+    /// The chunks, in particle order (`chunks[c].first` ascending, contiguous from 0).
+    pub chunks: Vec<ParticleChunk>,
+    /// `array<u32>`: the cell holding each particle (global index).
     pub cell_of: wgpu::Buffer,
-    /// `array<u32>`: particle indices sorted by cell, ascending within a cell (stable).
+    /// `array<u32>`: global particle indices sorted by cell, ascending within a cell (stable).
     pub sorted: wgpu::Buffer,
     /// Particles the buffers hold room for.
     pub capacity: u64,
 }
 
 impl ParticleBuffers {
-    /// Allocates room for `capacity` particles, with the APIC affine buffer.
-    pub fn new(device: &wgpu::Device, capacity: u64) -> Self {
-        Self::with_affine(device, capacity, true)
-    }
-
-    /// Allocates room for `capacity` particles; the affine buffer only when `affine` (a 16-byte
-    /// stand-in otherwise, never read: only APIC reads or writes it).
-    pub fn with_affine(device: &wgpu::Device, capacity: u64, affine: bool) -> Self {
-        let affine_particles = if affine { capacity } else { 0 };
+    /// Allocates room for `sizes.particles` particles in the chunks of `sizes`
+    /// ([`Sizes::chunk_ranges`]), with the APIC affine buffers when `sizes.affine` (16-byte
+    /// stand-ins otherwise, never read: only APIC reads or writes them).
+    pub fn new(device: &wgpu::Device, sizes: &Sizes) -> Self {
         let vertex = wgpu::BufferUsages::VERTEX;
         let none = wgpu::BufferUsages::empty();
+        let ranges = sizes.chunk_ranges();
+        let chunks = ranges.len();
+        let several = chunks > 1;
+        let chunks = ranges
+            .iter()
+            .enumerate()
+            .map(|(c, r)| {
+                // One chunk keeps the buffers' usual names; several are numbered.
+                let name = |what: &str| {
+                    if several {
+                        format!("particle_{what}_{c}")
+                    } else {
+                        format!("particle_{what}")
+                    }
+                };
+                let count = r.end - r.start;
+                let affine = if sizes.affine { count } else { 0 };
+                let uniform = ChunkUniform {
+                    first: r.start as u32,
+                    count: count as u32,
+                    index: c as u32,
+                    chunks: chunks as u32,
+                };
+                ParticleChunk {
+                    positions: storage(device, &name("positions"), count * VEC4, vertex),
+                    velocities: storage(device, &name("velocities"), count * VEC4, vertex),
+                    affine: storage(device, &name("affine"), 3 * affine * VEC4, none),
+                    info: device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                        label: Some(&format!("surge.{}", name("chunk"))),
+                        contents: bytemuck::bytes_of(&uniform),
+                        usage: wgpu::BufferUsages::UNIFORM,
+                    }),
+                    first: uniform.first,
+                    count: uniform.count,
+                }
+            })
+            .collect();
         Self {
-            positions: storage(device, "particle_positions", capacity * VEC4, vertex),
-            velocities: storage(device, "particle_velocities", capacity * VEC4, vertex),
-            affine: storage(device, "particle_affine", 3 * affine_particles * VEC4, none),
-            cell_of: storage(device, "particle_cell", capacity * WORD, none),
-            sorted: storage(device, "particle_sorted", capacity * WORD, none),
-            capacity,
+            chunks,
+            cell_of: storage(device, "particle_cell", sizes.particles * WORD, none),
+            sorted: storage(device, "particle_sorted", sizes.particles * WORD, none),
+            capacity: sizes.particles,
         }
     }
 }

@@ -6,7 +6,7 @@ use crate::GpuError;
 pub struct GpuContext {
     /// The adapter the device runs on.
     pub adapter: wgpu::Adapter,
-    /// The device, with the adapter's full limits.
+    /// The device, with the adapter's full limits (unless made by [`Self::headless_with_limits`]).
     pub device: wgpu::Device,
     /// Its queue.
     pub queue: wgpu::Queue,
@@ -17,6 +17,15 @@ impl GpuContext {
     /// one) and creates a device with the adapter's own limits: wgpu's defaults (256 MiB buffers)
     /// would refuse scenes that fit.
     pub fn headless() -> Result<Self, GpuError> {
+        Self::headless_with_limits(|limits| limits)
+    }
+
+    /// [`Self::headless`] with the device's limits set by `limits` from the adapter's own: tests use
+    /// it to lower `max_storage_buffer_binding_size` and `max_buffer_size` (limits may only be
+    /// lowered; wgpu refuses a device asking for more than the adapter has).
+    pub fn headless_with_limits(
+        limits: impl FnOnce(wgpu::Limits) -> wgpu::Limits,
+    ) -> Result<Self, GpuError> {
         let desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
         let backends = desc.backends;
         let instance = wgpu::Instance::new(desc);
@@ -42,7 +51,7 @@ impl GpuContext {
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("surge.device"),
             required_features: wgpu::Features::empty(),
-            required_limits: adapter.limits(),
+            required_limits: limits(adapter.limits()),
             ..Default::default()
         }))
         .map_err(|e| GpuError::Device {

@@ -1,7 +1,10 @@
 //! One compute pipeline with its bind group layout, declared once as a short list of bindings in
-//! `@binding` order (STYLE.md 6), and the 1D/2D dispatch every pass uses.
+//! `@binding` order (STYLE.md 6), the 1D/2D dispatch every pass uses, and the per-chunk bind groups
+//! and dispatches of the particle passes.
 
 use surge_core::gpu::{ROW_GROUPS, WORKGROUP_SIZE};
+
+use crate::buffers::ParticleChunk;
 
 /// What a binding of group 0 holds.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -12,6 +15,15 @@ pub enum Binding {
     ReadOnly,
     /// `var<storage, read_write>`.
     ReadWrite,
+}
+
+/// A particle pass's bind group for one chunk ([`ParticleChunk`]), with the chunk's particle count.
+#[derive(Debug)]
+pub struct ChunkBindGroup {
+    /// The bind group.
+    pub group: wgpu::BindGroup,
+    /// Particles in the chunk (threads of a per-particle dispatch).
+    pub count: u32,
 }
 
 /// A compute pipeline and the layout of its single bind group.
@@ -99,6 +111,30 @@ impl ComputeKernel {
             layout: &self.layout,
             entries: &entries,
         })
+    }
+
+    /// One bind group per chunk: `buffers(chunk)` lists chunk `c`'s bindings in `@binding` order.
+    pub fn bind_chunks<'a>(
+        &self,
+        device: &wgpu::Device,
+        chunks: &'a [ParticleChunk],
+        buffers: impl Fn(&'a ParticleChunk) -> Vec<&'a wgpu::Buffer>,
+    ) -> Vec<ChunkBindGroup> {
+        chunks
+            .iter()
+            .map(|chunk| ChunkBindGroup {
+                group: self.bind(device, &buffers(chunk)),
+                count: chunk.count,
+            })
+            .collect()
+    }
+
+    /// Records one labelled pass per chunk, each over the chunk's particles (with one chunk: the
+    /// single dispatch of [`Self::record`]).
+    pub fn record_chunks(&self, encoder: &mut wgpu::CommandEncoder, groups: &[ChunkBindGroup]) {
+        for g in groups {
+            self.record(encoder, &g.group, g.count);
+        }
     }
 
     /// Dispatches enough workgroups for `threads` threads (1D, or rows of [`ROW_GROUPS`] workgroups

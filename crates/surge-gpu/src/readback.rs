@@ -4,12 +4,15 @@
 //! fires a futures-intrusive oneshot channel; [`FrameRing::collect`] hands back every frame whose
 //! mapping has completed, without blocking, and [`FrameRing::finish`] waits for the rest.
 //! A slot is reused only after its frame was collected, so at most `slots` frames are in flight.
+//! The particles come in chunks ([`crate::buffers::ParticleChunk`]); each slot packs every chunk's
+//! positions and velocities into staging buffers no larger than `max_buffer_size` (one buffer
+//! whenever it fits), and the host puts the chunks back together in particle order.
 
 use futures_intrusive::channel::shared::{OneshotReceiver, oneshot_channel};
 use glam::Vec3;
 
 use crate::GpuError;
-use crate::buffers::ParticleBuffers;
+use crate::buffers::ParticleChunk;
 
 /// One frame's particle data on the host.
 #[derive(Clone, Debug, PartialEq)]
@@ -25,43 +28,121 @@ pub struct FrameData {
 /// Completion of one staging buffer's mapping.
 type MapDone = OneshotReceiver<Result<(), wgpu::BufferAsyncError>>;
 
+const VEC4: u64 = 16;
+
+/// Where one chunk's positions or velocities land in a slot's staging buffers.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Segment {
+    /// Index of the chunk.
+    pub chunk: usize,
+    /// Velocities (else positions).
+    pub velocities: bool,
+    /// Index of the staging buffer within the slot.
+    pub staging: usize,
+    /// Byte offset in that staging buffer.
+    pub offset: u64,
+}
+
+/// The staging layout of one slot: chunk 0's positions, then its velocities, then chunk 1's …,
+/// packed in order into staging buffers of at most `max_buffer_size` bytes, a new one started
+/// where the next segment does not fit (one chunk that fits: one buffer, its positions then its
+/// velocities). Returns the segments (in that order) and the size of each staging buffer, bytes.
+pub fn staging_layout(chunk_counts: &[u64], max_buffer_size: u64) -> (Vec<Segment>, Vec<u64>) {
+    let mut segments = Vec::with_capacity(2 * chunk_counts.len());
+    let mut sizes: Vec<u64> = Vec::new();
+    for (chunk, &count) in chunk_counts.iter().enumerate() {
+        for velocities in [false, true] {
+            let bytes = count * VEC4;
+            let fits = sizes
+                .last()
+                .is_some_and(|&used| used + bytes <= max_buffer_size);
+            if !fits {
+                sizes.push(0);
+            }
+            let staging = sizes.len() - 1;
+            segments.push(Segment {
+                chunk,
+                velocities,
+                staging,
+                offset: sizes[staging],
+            });
+            sizes[staging] += bytes;
+        }
+    }
+    (segments, sizes)
+}
+
+/// A recorded copy: its frame, its particle count and, once [`FrameRing::map`] ran, one mapping per
+/// staging buffer (`None` once that mapping has completed).
+struct Pending {
+    frame: u32,
+    count: u64,
+    maps: Option<Vec<Option<MapDone>>>,
+}
+
 struct Slot {
-    buffer: wgpu::Buffer,
-    /// Frame and particle count of the copy in flight, with its mapping's completion.
-    pending: Option<(u32, u64, Option<MapDone>)>,
+    buffers: Vec<wgpu::Buffer>,
+    pending: Option<Pending>,
 }
 
 /// The staging ring.
 pub struct FrameRing {
     slots: Vec<Slot>,
+    /// Where each chunk's positions and velocities land (the same in every slot).
+    segments: Vec<Segment>,
+    /// First particle and particle count of each chunk.
+    chunks: Vec<(u64, u64)>,
     /// Index of the slot the next copy uses.
     next: usize,
     /// Slots in the order their frames were recorded.
     order: std::collections::VecDeque<usize>,
 }
 
-const VEC4: u64 = 16;
-
 impl FrameRing {
-    /// A ring of `slots` staging buffers, each holding positions and velocities of `capacity`
-    /// particles.
-    pub fn new(device: &wgpu::Device, capacity: u64, slots: usize) -> Self {
+    /// A ring of `slots` staging sets, each holding positions and velocities of the particles of
+    /// `chunks` (as [`crate::GpuSimulation::particles`] gives them), in staging buffers no larger
+    /// than the device's `max_buffer_size` ([`staging_layout`]).
+    pub fn new(device: &wgpu::Device, chunks: &[ParticleChunk], slots: usize) -> Self {
+        let counts: Vec<u64> = chunks.iter().map(|c| u64::from(c.count)).collect();
+        let (segments, sizes) = staging_layout(&counts, device.limits().max_buffer_size);
+        let several = sizes.len() > 1;
         let slots = (0..slots.max(1))
             .map(|i| Slot {
-                buffer: device.create_buffer(&wgpu::BufferDescriptor {
-                    label: Some(&format!("surge.frame_staging_{i}")),
-                    size: (2 * capacity * VEC4).max(16),
-                    usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-                    mapped_at_creation: false,
-                }),
+                buffers: sizes
+                    .iter()
+                    .enumerate()
+                    .map(|(b, &size)| {
+                        let label = if several {
+                            format!("surge.frame_staging_{i}_{b}")
+                        } else {
+                            format!("surge.frame_staging_{i}")
+                        };
+                        device.create_buffer(&wgpu::BufferDescriptor {
+                            label: Some(&label),
+                            size: size.max(16),
+                            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                            mapped_at_creation: false,
+                        })
+                    })
+                    .collect(),
                 pending: None,
             })
             .collect();
         Self {
             slots,
+            segments,
+            chunks: chunks
+                .iter()
+                .map(|c| (u64::from(c.first), u64::from(c.count)))
+                .collect(),
             next: 0,
             order: Default::default(),
         }
+    }
+
+    /// Staging buffers per slot.
+    pub fn staging_buffers(&self) -> usize {
+        self.slots[0].buffers.len()
     }
 
     /// Whether every slot holds a frame not yet collected (the caller must `collect`/`finish` first).
@@ -69,25 +150,44 @@ impl FrameRing {
         self.slots[self.next].pending.is_some()
     }
 
-    /// Records the copy of `count` particles of frame `frame` into the next free slot. Returns false
-    /// (and records nothing) when the ring is full.
+    /// Particles of chunk `chunk` among the first `count`.
+    fn live(&self, chunk: usize, count: u64) -> u64 {
+        let (first, n) = self.chunks[chunk];
+        count.saturating_sub(first).min(n)
+    }
+
+    /// Records the copy of the first `count` particles of frame `frame` (from `chunks`, the layout
+    /// the ring was made for) into the next free slot. Returns false (and records nothing) when the
+    /// ring is full.
     pub fn record_copy(
         &mut self,
         encoder: &mut wgpu::CommandEncoder,
-        particles: &ParticleBuffers,
+        chunks: &[ParticleChunk],
         count: u64,
         frame: u32,
     ) -> bool {
         if self.is_full() {
             return false;
         }
-        let slot = &mut self.slots[self.next];
-        let bytes = count * VEC4;
-        if bytes > 0 {
-            encoder.copy_buffer_to_buffer(&particles.positions, 0, &slot.buffer, 0, bytes);
-            encoder.copy_buffer_to_buffer(&particles.velocities, 0, &slot.buffer, bytes, bytes);
+        let slot = &self.slots[self.next];
+        for s in &self.segments {
+            let bytes = self.live(s.chunk, count) * VEC4;
+            if bytes == 0 {
+                continue;
+            }
+            let chunk = &chunks[s.chunk];
+            let source = if s.velocities {
+                &chunk.velocities
+            } else {
+                &chunk.positions
+            };
+            encoder.copy_buffer_to_buffer(source, 0, &slot.buffers[s.staging], s.offset, bytes);
         }
-        slot.pending = Some((frame, count, None));
+        self.slots[self.next].pending = Some(Pending {
+            frame,
+            count,
+            maps: None,
+        });
         self.order.push_back(self.next);
         self.next = (self.next + 1) % self.slots.len();
         true
@@ -96,15 +196,22 @@ impl FrameRing {
     /// Starts mapping every recorded copy (call after the submit that contains them).
     pub fn map(&mut self) {
         for slot in &mut self.slots {
-            if let Some((_, count, rx @ None)) = &mut slot.pending {
-                let (tx, receiver) = oneshot_channel();
-                let bytes = (2 * *count * VEC4).max(16);
-                slot.buffer
-                    .slice(..bytes)
-                    .map_async(wgpu::MapMode::Read, move |r| {
-                        tx.send(r).ok();
-                    });
-                *rx = Some(receiver);
+            if let Some(Pending {
+                maps: maps @ None, ..
+            }) = &mut slot.pending
+            {
+                let receivers = slot
+                    .buffers
+                    .iter()
+                    .map(|buffer| {
+                        let (tx, receiver) = oneshot_channel();
+                        buffer.slice(..).map_async(wgpu::MapMode::Read, move |r| {
+                            tx.send(r).ok();
+                        });
+                        Some(receiver)
+                    })
+                    .collect();
+                *maps = Some(receivers);
             }
         }
     }
@@ -130,45 +237,77 @@ impl FrameRing {
         let mut out = Vec::new();
         while let Some(&s) = self.order.front() {
             let slot = &mut self.slots[s];
-            let Some((frame, count, Some(rx))) = &slot.pending else {
+            let Some(Pending {
+                frame,
+                count,
+                maps: Some(maps),
+            }) = &mut slot.pending
+            else {
                 break;
             };
-            let result = if wait {
-                pollster::block_on(rx.receive())
-            } else {
-                match rx.receive().now_or_never_ready() {
-                    Some(r) => r,
-                    None => break,
-                }
-            };
+            let (frame, count) = (*frame, *count);
             let fail = |reason: String| GpuError::Readback {
                 buffer: format!("frame {frame}"),
                 reason,
             };
-            match result {
-                Some(Ok(())) => {}
-                Some(Err(e)) => return Err(fail(e.to_string())),
-                None => return Err(fail("mapping was cancelled".into())),
+            // Every staging buffer of the slot must be mapped; a mapping that completed is taken
+            // out (its channel yields once), so a later call waits only for the rest.
+            let mut ready = true;
+            for map in maps.iter_mut() {
+                let Some(rx) = map else { continue };
+                let result = if wait {
+                    pollster::block_on(rx.receive())
+                } else {
+                    match rx.receive().now_or_never_ready() {
+                        Some(r) => r,
+                        None => {
+                            ready = false;
+                            continue;
+                        }
+                    }
+                };
+                match result {
+                    Some(Ok(())) => *map = None,
+                    Some(Err(e)) => return Err(fail(e.to_string())),
+                    None => return Err(fail("mapping was cancelled".into())),
+                }
             }
-            let (frame, count) = (*frame, *count as usize);
-            let bytes = (2 * count as u64 * VEC4).max(16);
+            if !ready {
+                break;
+            }
+            let n = count as usize;
+            let mut data = FrameData {
+                frame,
+                positions: Vec::with_capacity(n),
+                velocities: Vec::with_capacity(n),
+            };
             {
-                let view = slot
-                    .buffer
-                    .slice(..bytes)
-                    .get_mapped_range()
+                let views = slot
+                    .buffers
+                    .iter()
+                    .map(|b| b.slice(..).get_mapped_range())
+                    .collect::<Result<Vec<_>, _>>()
                     .map_err(|e| fail(e.to_string()))?;
-                let words: &[[f32; 4]] = bytemuck::cast_slice(&view[..2 * count * VEC4 as usize]);
-                let (p, v) = words.split_at(count);
-                out.push(FrameData {
-                    frame,
-                    positions: p.iter().map(|w| Vec3::new(w[0], w[1], w[2])).collect(),
-                    velocities: v.iter().map(|w| Vec3::new(w[0], w[1], w[2])).collect(),
-                });
+                for seg in &self.segments {
+                    let (first, chunk_count) = self.chunks[seg.chunk];
+                    let live = count.saturating_sub(first).min(chunk_count) as usize;
+                    let start = seg.offset as usize;
+                    let bytes = &views[seg.staging][start..start + live * VEC4 as usize];
+                    let words: &[[f32; 4]] = bytemuck::cast_slice(bytes);
+                    let target = if seg.velocities {
+                        &mut data.velocities
+                    } else {
+                        &mut data.positions
+                    };
+                    target.extend(words.iter().map(|w| Vec3::new(w[0], w[1], w[2])));
+                }
             }
-            slot.buffer.unmap();
+            for b in &slot.buffers {
+                b.unmap();
+            }
             slot.pending = None;
             self.order.pop_front();
+            out.push(data);
         }
         Ok(out)
     }

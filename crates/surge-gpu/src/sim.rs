@@ -22,8 +22,10 @@ use surge_core::{FrameStats, Grid, PressureSolver, Scene};
 
 use crate::GpuError;
 use crate::buffers::{
-    FieldBuffers, ParticleBuffers, STATUS_WORDS, ScratchBuffers, Sizes, params_buffer,
+    FieldBuffers, ParticleBuffers, ParticleChunk, STATUS_WORDS, ScratchBuffers, Sizes,
+    params_buffer,
 };
+use crate::kernel::ChunkBindGroup;
 use crate::passes::advect::AdvectPass;
 use crate::passes::bin::{BinBindings, BinPass};
 use crate::passes::boundary::BoundaryPass;
@@ -100,11 +102,11 @@ impl Pipelines {
     }
 }
 
-/// Bind groups, built once.
+/// Bind groups, built once (the particle passes': one per particle chunk).
 struct BindGroups {
-    advect: wgpu::BindGroup,
+    advect: Vec<ChunkBindGroup>,
     bin: BinBindings,
-    p2g: wgpu::BindGroup,
+    p2g: Vec<ChunkBindGroup>,
     classify: wgpu::BindGroup,
     gravity: wgpu::BindGroup,
     boundary: wgpu::BindGroup,
@@ -112,12 +114,13 @@ struct BindGroups {
     pressure: PressureBindings,
     project: wgpu::BindGroup,
     extrapolate: ExtrapolateBindings,
-    g2p: wgpu::BindGroup,
-    max_speed: wgpu::BindGroup,
+    g2p: Vec<ChunkBindGroup>,
+    max_speed: Vec<ChunkBindGroup>,
 }
 
 /// A liquid simulation on a caller's device. It borrows the device and queue for each call and
-/// never owns them; positions and velocities stay in [`Self::particles`] for drawing.
+/// never owns them; positions and velocities stay in [`Self::particles`] (one or more chunks) for
+/// drawing.
 pub struct GpuSimulation {
     scene: Scene,
     grid: Grid,
@@ -181,12 +184,17 @@ impl GpuSimulation {
             limit: format!("{}", u32::MAX),
         })?;
         let apic = scene.solver.transfer == surge_core::Transfer::Apic;
-        let sizes = Sizes::new(&grid, u64::from(count)).with_affine(apic);
-        sizes.check(&device.limits())?;
+        // Particle buffers are split into chunks that fit the device's binding limits; what cannot
+        // be split is refused here, before anything is allocated.
+        let limits = device.limits();
+        let sizes = Sizes::new(&grid, u64::from(count))
+            .with_affine(apic)
+            .with_limits(&limits);
+        sizes.check(&limits)?;
 
         // Validation errors (a driver refusing a shader, say) become typed errors, not panics.
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let particles = ParticleBuffers::with_affine(device, sizes.particles, apic);
+        let particles = ParticleBuffers::new(device, &sizes);
         let field = FieldBuffers::new(device, &sizes);
         let scratch = ScratchBuffers::new(device, &sizes);
         let params_buffer = params_buffer(device);
@@ -227,16 +235,20 @@ impl GpuSimulation {
         let to4 = |v: &[Vec3], w: f32| -> Vec<[f32; 4]> {
             v.iter().map(|x| [x.x, x.y, x.z, w]).collect()
         };
-        queue.write_buffer(
-            &particles.positions,
-            0,
-            bytemuck::cast_slice(&to4(cpu.positions(), 1.0)),
-        );
-        queue.write_buffer(
-            &particles.velocities,
-            0,
-            bytemuck::cast_slice(&to4(cpu.velocities(), 0.0)),
-        );
+        // One upload per chunk, each no larger than the chunk's buffers.
+        for chunk in &particles.chunks {
+            let range = chunk.first as usize..chunk.range().end as usize;
+            queue.write_buffer(
+                &chunk.positions,
+                0,
+                bytemuck::cast_slice(&to4(&cpu.positions()[range.clone()], 1.0)),
+            );
+            queue.write_buffer(
+                &chunk.velocities,
+                0,
+                bytemuck::cast_slice(&to4(&cpu.velocities()[range], 0.0)),
+            );
+        }
         // The CPU backend primed its grid from the particles (P2G, extrapolation): start from it.
         let f = cpu.field();
         queue.write_buffer(
@@ -324,7 +336,7 @@ impl GpuSimulation {
         let cells = self.sizes.cells as u32;
         let faces = self.sizes.faces as u32;
         match pass {
-            0 => p.advect.record(encoder, &b.advect, n),
+            0 => p.advect.record(encoder, &b.advect),
             1 => p.bin.record(encoder, &b.bin, n, cells),
             2 => p.p2g.record(encoder, &b.p2g, faces),
             3 => p.classify.record(encoder, &b.classify, cells),
@@ -349,7 +361,7 @@ impl GpuSimulation {
             10 => p
                 .extrapolate
                 .record(encoder, &b.extrapolate, faces, self.layers),
-            11 => p.g2p.record(encoder, &b.g2p, n),
+            11 => p.g2p.record(encoder, &b.g2p),
             _ => {
                 // The substep's row of the frame block: solver report and status flags.
                 let row = u64::from(self.substeps_recorded.min(MAX_SUBSTEPS_PER_FRAME - 1)) * ROW;
@@ -407,7 +419,7 @@ impl GpuSimulation {
     pub fn end_frame(&mut self, encoder: &mut wgpu::CommandEncoder) {
         self.pipelines
             .max_speed
-            .record(encoder, &self.bind.max_speed, self.particle_count);
+            .record(encoder, &self.bind.max_speed);
         let tail = u64::from(MAX_SUBSTEPS_PER_FRAME) * ROW;
         encoder.copy_buffer_to_buffer(
             &self.scratch.status,
@@ -545,7 +557,7 @@ impl GpuSimulation {
         if let Some(r) = ring.as_deref_mut() {
             r.record_copy(
                 &mut encoder,
-                &self.particles,
+                &self.particles.chunks,
                 u64::from(self.particle_count),
                 self.frame + 1,
             );
@@ -573,21 +585,38 @@ impl GpuSimulation {
         }
     }
 
-    /// Copies the particles to the host (blocking; for tests and tools — frame output uses the ring).
+    /// Copies the particles to the host (blocking; for tests and tools — frame output uses the ring),
+    /// chunk by chunk, in particle order.
     pub fn read_particles(
         &self,
         device: &wgpu::Device,
         queue: &wgpu::Queue,
     ) -> Result<(Vec<Vec3>, Vec<Vec3>), GpuError> {
         let n = self.particle_count as usize;
-        let p: Vec<[f32; 4]> = crate::testing::read(device, queue, &self.particles.positions, n)?;
-        let v: Vec<[f32; 4]> = crate::testing::read(device, queue, &self.particles.velocities, n)?;
         let to3 = |w: &[f32; 4]| Vec3::new(w[0], w[1], w[2]);
-        Ok((p.iter().map(to3).collect(), v.iter().map(to3).collect()))
+        let (mut positions, mut velocities) = (Vec::with_capacity(n), Vec::with_capacity(n));
+        for chunk in &self.particles.chunks {
+            let live = chunk.count as usize;
+            let p: Vec<[f32; 4]> = crate::testing::read(device, queue, &chunk.positions, live)?;
+            let v: Vec<[f32; 4]> = crate::testing::read(device, queue, &chunk.velocities, live)?;
+            positions.extend(p.iter().map(to3));
+            velocities.extend(v.iter().map(to3));
+        }
+        Ok((positions, velocities))
     }
 
-    /// Particle buffers (positions and velocities bind as vertex or storage buffers for drawing).
-    pub fn particles(&self) -> &ParticleBuffers {
+    /// The particle chunks, in particle order: each holds the particles of its
+    /// [`ParticleChunk::range`] in its own `positions` and `velocities` buffers
+    /// (`array<vec4<f32>>`, world metres with w = 1 and m/s with w = 0), usable as vertex or
+    /// storage buffers. Draw one instanced/vertex draw per chunk (instances `0..chunk.count`).
+    /// There is one chunk unless the particles outgrow the device's
+    /// `max_storage_buffer_binding_size` or `max_buffer_size`.
+    pub fn particles(&self) -> &[ParticleChunk] {
+        &self.particles.chunks
+    }
+
+    /// Every particle buffer: the chunks and the unsplit binning arrays (`cell_of`, `sorted`).
+    pub fn particle_buffers(&self) -> &ParticleBuffers {
         &self.particles
     }
 

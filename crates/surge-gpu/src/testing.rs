@@ -86,6 +86,25 @@ pub fn test_context() -> Option<crate::GpuContext> {
     }
 }
 
+/// A device like [`test_context`]'s but with `max_storage_buffer_binding_size` lowered to `binding`
+/// and `max_buffer_size` to `max_buffer` bytes (each at most the adapter's own), so that small
+/// scenes need several particle chunks. Panics, like [`test_context`], when no device can be made.
+pub fn test_context_with_buffer_limits(binding: u64, max_buffer: u64) -> Option<crate::GpuContext> {
+    if std::env::var("SURGE_SKIP_GPU_TESTS").is_ok_and(|v| v == "1") {
+        eprintln!("SURGE_SKIP_GPU_TESTS=1: skipping a GPU test");
+        return None;
+    }
+    let lowered = |limits: wgpu::Limits| wgpu::Limits {
+        max_storage_buffer_binding_size: binding.min(limits.max_storage_buffer_binding_size),
+        max_buffer_size: max_buffer.min(limits.max_buffer_size),
+        ..limits
+    };
+    match crate::GpuContext::headless_with_limits(lowered) {
+        Ok(ctx) => Some(ctx),
+        Err(e) => panic!("{e} (set SURGE_SKIP_GPU_TESTS=1 to skip GPU tests explicitly)"),
+    }
+}
+
 /// Writes `params` into a new uniform buffer.
 pub fn params_uniform(
     device: &wgpu::Device,

@@ -8,7 +8,9 @@ use surge_core::{FluidBox, Grid, Kernel, Scene, Transfer};
 use surge_cpu::bin::{CellBins, bin_particles};
 use surge_cpu::field::FaceArrays;
 use surge_gpu::GpuContext;
-use surge_gpu::buffers::{FieldBuffers, ParticleBuffers, STATUS_WORDS, ScratchBuffers, Sizes};
+use surge_gpu::buffers::{
+    FieldBuffers, ParticleBuffers, ParticleChunk, STATUS_WORDS, ScratchBuffers, Sizes,
+};
 use surge_gpu::passes::advect::AdvectPass;
 use surge_gpu::passes::bin::BinPass;
 use surge_gpu::passes::g2p::G2pPass;
@@ -90,9 +92,13 @@ struct Sets {
 }
 
 fn sets(ctx: &GpuContext, grid: &Grid, n: usize) -> Sets {
-    let sizes = Sizes::new(grid, n as u64);
+    sets_of(ctx, Sizes::new(grid, n as u64))
+}
+
+/// The buffer sets of `sizes` (chunked as `sizes` says), status initialised as the host does.
+fn sets_of(ctx: &GpuContext, sizes: Sizes) -> Sets {
     let s = Sets {
-        particles: ParticleBuffers::new(&ctx.device, n as u64),
+        particles: ParticleBuffers::new(&ctx.device, &sizes),
         field: FieldBuffers::new(&ctx.device, &sizes),
         scratch: ScratchBuffers::new(&ctx.device, &sizes),
     };
@@ -109,6 +115,70 @@ fn reset_status(ctx: &GpuContext, s: &Sets) {
 fn write<T: bytemuck::Pod>(ctx: &GpuContext, buffer: &wgpu::Buffer, data: &[T]) {
     ctx.queue
         .write_buffer(buffer, 0, bytemuck::cast_slice(data));
+}
+
+/// Which per-particle buffer of a chunk.
+#[derive(Clone, Copy, Debug)]
+enum PerParticle {
+    Positions,
+    Velocities,
+}
+use PerParticle::{Positions, Velocities};
+
+fn chunk_buffer(chunk: &ParticleChunk, which: PerParticle) -> &wgpu::Buffer {
+    match which {
+        Positions => &chunk.positions,
+        Velocities => &chunk.velocities,
+    }
+}
+
+/// Writes one `vec4` per particle (global order) into the chunks' buffers.
+fn write_chunks(ctx: &GpuContext, p: &ParticleBuffers, which: PerParticle, data: &[[f32; 4]]) {
+    for chunk in &p.chunks {
+        let r = chunk.range();
+        write(
+            ctx,
+            chunk_buffer(chunk, which),
+            &data[r.start as usize..r.end as usize],
+        );
+    }
+}
+
+/// Reads one `vec4` per particle back from the chunks, in global order.
+fn read_chunks(ctx: &GpuContext, p: &ParticleBuffers, which: PerParticle) -> Vec<[f32; 4]> {
+    p.chunks
+        .iter()
+        .flat_map(|c| get::<[f32; 4]>(ctx, chunk_buffer(c, which), c.count as usize))
+        .collect()
+}
+
+/// Writes APIC vectors given in the unchunked layout (c_u of all n particles, then c_v, then c_w)
+/// into the chunks (each: its c_u block, c_v block, c_w block).
+fn write_affine(ctx: &GpuContext, p: &ParticleBuffers, flat: &[[f32; 4]]) {
+    let n = p.capacity as usize;
+    for chunk in &p.chunks {
+        let r = chunk.first as usize..chunk.range().end as usize;
+        let local: Vec<[f32; 4]> = (0..3)
+            .flat_map(|a| flat[a * n + r.start..a * n + r.end].to_vec())
+            .collect();
+        write(ctx, &chunk.affine, &local);
+    }
+}
+
+/// Reads the APIC vectors back in the unchunked layout (see [`write_affine`]).
+fn read_affine(ctx: &GpuContext, p: &ParticleBuffers) -> Vec<[f32; 4]> {
+    let local: Vec<Vec<[f32; 4]>> = p
+        .chunks
+        .iter()
+        .map(|c| get::<[f32; 4]>(ctx, &c.affine, 3 * c.count as usize))
+        .collect();
+    (0..3)
+        .flat_map(|a| {
+            p.chunks.iter().zip(&local).flat_map(move |(c, l)| {
+                l[a * c.count as usize..(a + 1) * c.count as usize].to_vec()
+            })
+        })
+        .collect()
 }
 
 fn get<T: bytemuck::Pod>(ctx: &GpuContext, buffer: &wgpu::Buffer, n: usize) -> Vec<T> {
@@ -163,9 +233,9 @@ fn advect_matches_cpu_twin() {
     let pass = AdvectPass::new(&ctx.device);
     let bg = pass.bind(&ctx.device, &uniform, &s.particles, &s.field, &s.scratch);
     let run = || {
-        write(&ctx, &s.particles.positions, &vec4s(&start, 1.0));
-        submit(&ctx, |e| pass.record(e, &bg, n as u32));
-        get::<[f32; 4]>(&ctx, &s.particles.positions, n)
+        write_chunks(&ctx, &s.particles, Positions, &vec4s(&start, 1.0));
+        submit(&ctx, |e| pass.record(e, &bg));
+        read_chunks(&ctx, &s.particles, Positions)
     };
     let first = run();
     let second = run();
@@ -219,10 +289,10 @@ fn nan_sets_status() {
     for bad in [211, 17, 123] {
         x[bad] = Vec3::new(f32::NAN, 0.3, 0.2);
     }
-    write(&ctx, &s.particles.positions, &vec4s(&x, 1.0));
+    write_chunks(&ctx, &s.particles, Positions, &vec4s(&x, 1.0));
     let advect = AdvectPass::new(&ctx.device);
     let bg = advect.bind(&ctx.device, &uniform, &s.particles, &s.field, &s.scratch);
-    submit(&ctx, |e| advect.record(e, &bg, n as u32));
+    submit(&ctx, |e| advect.record(e, &bg));
     let status: Vec<u32> = get(&ctx, &s.scratch.status, STATUS_WORDS as usize);
     assert_eq!(status[STATUS_NAN_VELOCITY], 1, "advect flags NaN");
     assert_eq!(
@@ -235,11 +305,11 @@ fn nan_sets_status() {
     let mut v = vectors(n, 9, 1.0);
     v[250] = Vec3::new(0.0, f32::INFINITY, 0.0);
     v[42] = Vec3::new(f32::NAN, 0.0, 0.0);
-    write(&ctx, &s.particles.positions, &vec4s(&x, 1.0));
-    write(&ctx, &s.particles.velocities, &vec4s(&v, 0.0));
+    write_chunks(&ctx, &s.particles, Positions, &vec4s(&x, 1.0));
+    write_chunks(&ctx, &s.particles, Velocities, &vec4s(&v, 0.0));
     let g2p = G2pPass::new(&ctx.device);
     let bg = g2p.bind(&ctx.device, &uniform, &s.particles, &s.field, &s.scratch);
-    submit(&ctx, |e| g2p.record(e, &bg, n as u32));
+    submit(&ctx, |e| g2p.record(e, &bg));
     let status: Vec<u32> = get(&ctx, &s.scratch.status, STATUS_WORDS as usize);
     assert_eq!(status[STATUS_NAN_VELOCITY], 1, "g2p flags NaN");
     assert_eq!(
@@ -268,7 +338,7 @@ fn bin_matches_cpu_twin() {
         let p = params(&scene, &grid, n, 0.0);
         let uniform = params_uniform(&ctx.device, &ctx.queue, &p);
         let s = sets(&ctx, &grid, n);
-        write(&ctx, &s.particles.positions, &vec4s(&x, 1.0));
+        write_chunks(&ctx, &s.particles, Positions, &vec4s(&x, 1.0));
         let bindings = pass.bind(&ctx.device, &uniform, &s.particles, &s.scratch);
         let run = || {
             // Dirty the outputs so a pass that skipped them would show.
@@ -328,10 +398,10 @@ fn p2g_matches_cpu_twin() {
     bin_particles(&grid, &x, &mut bins);
     let total: usize = (0..3).map(|a| grid.face_count(a)).sum();
     let s = sets(&ctx, &grid, n);
-    write(&ctx, &s.particles.positions, &vec4s(&x, 1.0));
-    write(&ctx, &s.particles.velocities, &vec4s(&v, 0.0));
+    write_chunks(&ctx, &s.particles, Positions, &vec4s(&x, 1.0));
+    write_chunks(&ctx, &s.particles, Velocities, &vec4s(&v, 0.0));
     let flat_affine: Vec<[f32; 4]> = affine.iter().flat_map(|c| vec4s(c, 0.0)).collect();
-    write(&ctx, &s.particles.affine, &flat_affine);
+    write_affine(&ctx, &s.particles, &flat_affine);
     write(&ctx, &s.scratch.cell_offset, &bins.offsets);
     write(&ctx, &s.particles.sorted, &bins.indices);
     for kernel in [Kernel::Linear, Kernel::Quadratic] {
@@ -431,7 +501,7 @@ fn g2p_matches_cpu_twin() {
     let velocity = face_noise(&grid, 50, 1.0);
     let velocity_old = face_noise(&grid, 60, 1.0);
     let s = sets(&ctx, &grid, n);
-    write(&ctx, &s.particles.positions, &vec4s(&x, 1.0));
+    write_chunks(&ctx, &s.particles, Positions, &vec4s(&x, 1.0));
     write(&ctx, &s.field.velocity, &concat(&velocity));
     write(&ctx, &s.field.velocity_old, &concat(&velocity_old));
     for kernel in [Kernel::Linear, Kernel::Quadratic] {
@@ -442,12 +512,12 @@ fn g2p_matches_cpu_twin() {
             let uniform = params_uniform(&ctx.device, &ctx.queue, &params(&scene, &grid, n, 0.0));
             let bg = pass.bind(&ctx.device, &uniform, &s.particles, &s.field, &s.scratch);
             let run = || {
-                write(&ctx, &s.particles.velocities, &vec4s(&v, 0.0));
-                write(&ctx, &s.particles.affine, &vec![[f32::NAN; 4]; 3 * n]);
-                submit(&ctx, |e| pass.record(e, &bg, n as u32));
+                write_chunks(&ctx, &s.particles, Velocities, &vec4s(&v, 0.0));
+                write_affine(&ctx, &s.particles, &vec![[f32::NAN; 4]; 3 * n]);
+                submit(&ctx, |e| pass.record(e, &bg));
                 (
-                    get::<[f32; 4]>(&ctx, &s.particles.velocities, n),
-                    get::<[f32; 4]>(&ctx, &s.particles.affine, 3 * n),
+                    read_chunks(&ctx, &s.particles, Velocities),
+                    read_affine(&ctx, &s.particles),
                 )
             };
             let (vel, aff) = run();

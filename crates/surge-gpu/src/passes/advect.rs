@@ -2,7 +2,7 @@
 //! into the domain (`shaders/advect.wgsl`; CPU twin `surge_cpu::advect::advect_particles`).
 
 use crate::buffers::{FieldBuffers, ParticleBuffers, ScratchBuffers};
-use crate::kernel::{Binding, ComputeKernel};
+use crate::kernel::{Binding, ChunkBindGroup, ComputeKernel};
 use crate::shader_source;
 
 /// Pipelines of the advection pass.
@@ -23,14 +23,15 @@ impl AdvectPass {
                 Binding::ReadOnly,
                 Binding::ReadWrite,
                 Binding::ReadWrite,
+                Binding::Uniform,
             ],
         );
         Self { kernel }
     }
 
-    /// Binds params (Δt in `gravity_dt.w`, `particle_count`), the face velocities `field.velocity`
-    /// (read), `particles.positions` (read-write, world metres) and `scratch.status` (NaN flag and
-    /// first bad particle, `atomicOr`/`atomicMin`).
+    /// Binds, per chunk, params (Δt in `gravity_dt.w`), the face velocities `field.velocity`
+    /// (read), the chunk's `positions` (read-write, world metres), `scratch.status` (NaN flag and
+    /// first bad particle by global index, `atomicOr`/`atomicMin`) and the chunk's `info`.
     pub fn bind(
         &self,
         device: &wgpu::Device,
@@ -38,25 +39,20 @@ impl AdvectPass {
         particles: &ParticleBuffers,
         field: &FieldBuffers,
         scratch: &ScratchBuffers,
-    ) -> wgpu::BindGroup {
-        self.kernel.bind(
-            device,
-            &[
+    ) -> Vec<ChunkBindGroup> {
+        self.kernel.bind_chunks(device, &particles.chunks, |chunk| {
+            vec![
                 params,
                 &field.velocity,
-                &particles.positions,
+                &chunk.positions,
                 &scratch.status,
-            ],
-        )
+                &chunk.info,
+            ]
+        })
     }
 
-    /// Records the pass over `particles` particles (`params.particle_count`).
-    pub fn record(
-        &self,
-        encoder: &mut wgpu::CommandEncoder,
-        bind_group: &wgpu::BindGroup,
-        particles: u32,
-    ) {
-        self.kernel.record(encoder, bind_group, particles);
+    /// Records the pass over every chunk's particles, one dispatch per chunk.
+    pub fn record(&self, encoder: &mut wgpu::CommandEncoder, groups: &[ChunkBindGroup]) {
+        self.kernel.record_chunks(encoder, groups);
     }
 }

@@ -4,12 +4,13 @@
 //! Count (integer atomics) → multi-level exclusive scan into `cell_offset` → scatter with atomic
 //! per-cell cursors → per-cell insertion sort by particle index. The scatter alone is not stable (its
 //! slots come in scheduling order); the sort makes `particles.sorted` equal the CPU's `indices`
-//! exactly, so every float sum that gathers over the bins is reproducible.
+//! exactly, so every float sum that gathers over the bins is reproducible. `cell_of` and `sorted`
+//! hold global particle indices, so the result does not depend on how the particles are chunked.
 
 use surge_core::gpu::WORKGROUP_SIZE;
 
 use crate::buffers::{ParticleBuffers, ScratchBuffers};
-use crate::kernel::{Binding, ComputeKernel};
+use crate::kernel::{Binding, ChunkBindGroup, ComputeKernel};
 use crate::{shader, shader_source};
 
 /// Scan levels the pass supports: level l scans ⌈cells / 256^l⌉ elements, and four levels cover
@@ -31,7 +32,8 @@ pub struct BinPass {
 /// The bind groups of [`BinPass`] for one buffer set, and the counters it clears.
 #[derive(Debug)]
 pub struct BinBindings {
-    count: wgpu::BindGroup,
+    /// One per particle chunk.
+    count: Vec<ChunkBindGroup>,
     scan: wgpu::BindGroup,
     scatter: wgpu::BindGroup,
     sort: wgpu::BindGroup,
@@ -95,7 +97,7 @@ impl BinPass {
             &count_module,
             "bin_count",
             "main",
-            &[Uniform, ReadOnly, ReadWrite, ReadWrite],
+            &[Uniform, ReadOnly, ReadWrite, ReadWrite, Uniform],
         );
         let scan_module = shader::module(device, "bin_scan", shader_source!("bin_scan.wgsl"));
         let scan0 = ComputeKernel::new(
@@ -138,8 +140,8 @@ impl BinPass {
         }
     }
 
-    /// Binds params (`dims`, `inv_dx`, `particle_count`), `particles.positions` (read, world metres),
-    /// and writes `particles.cell_of`, `particles.sorted`, `scratch.cell_offset` (cells + 1 entries:
+    /// Binds params (`dims`, `inv_dx`, `particle_count`), every chunk's `positions` (read, world
+    /// metres; the count runs one dispatch per chunk), and writes `particles.cell_of`, `particles.sorted`, `scratch.cell_offset` (cells + 1 entries:
     /// bin starts, then the particle count), using `scratch.cell_count`, `scratch.cell_cursor` and
     /// `scratch.scan_partials` as work space. Nothing needs clearing first: [`Self::record`] clears
     /// the counters itself.
@@ -151,15 +153,15 @@ impl BinPass {
         scratch: &ScratchBuffers,
     ) -> BinBindings {
         BinBindings {
-            count: self.count.bind(
-                device,
-                &[
+            count: self.count.bind_chunks(device, &particles.chunks, |chunk| {
+                vec![
                     params,
-                    &particles.positions,
+                    &chunk.positions,
                     &particles.cell_of,
                     &scratch.cell_count,
-                ],
-            ),
+                    &chunk.info,
+                ]
+            }),
             scan: self.scan[0].bind(
                 device,
                 &[
@@ -188,8 +190,9 @@ impl BinPass {
     }
 
     /// Records the whole sort for `particles` particles on `cells` cells (`params.particle_count`,
-    /// `params.dims.w`): clears the counters, counts, scans level by level up and back down,
-    /// scatters, sorts each bin.
+    /// `params.dims.w`): clears the counters, counts (one dispatch per particle chunk), scans level
+    /// by level up and back down, scatters (one dispatch over all particles: it reads only the
+    /// unsplit `cell_of`), sorts each bin.
     pub fn record(
         &self,
         encoder: &mut wgpu::CommandEncoder,
@@ -199,7 +202,7 @@ impl BinPass {
     ) {
         encoder.clear_buffer(&bindings.cell_count, 0, None);
         encoder.clear_buffer(&bindings.cell_cursor, 0, None);
-        self.count.record(encoder, &bindings.count, particles);
+        self.count.record_chunks(encoder, &bindings.count);
         let levels = scan_levels(cells);
         let used = levels.len().min(MAX_SCAN_LEVELS);
         for (l, &n) in levels.iter().enumerate().take(used) {

@@ -2,7 +2,7 @@
 //! (`shaders/g2p.wgsl`; CPU twin `surge_cpu::g2p::grid_to_particles`).
 
 use crate::buffers::{FieldBuffers, ParticleBuffers, ScratchBuffers};
-use crate::kernel::{Binding, ComputeKernel};
+use crate::kernel::{Binding, ChunkBindGroup, ComputeKernel};
 use crate::shader_source;
 
 /// Pipelines of the G2P pass.
@@ -26,15 +26,17 @@ impl G2pPass {
                 Binding::ReadWrite,
                 Binding::ReadWrite,
                 Binding::ReadWrite,
+                Binding::Uniform,
             ],
         );
         Self { kernel }
     }
 
-    /// Binds params (`kernel`, `transfer`, `flip_ratio`, `particle_count`), `field.velocity` and
-    /// `field.velocity_old` (read), `particles.positions` (read), `particles.velocities` (read-write:
-    /// FLIP reads the old value), `particles.affine` (written for APIC only; block stride is the
-    /// buffer's capacity) and `scratch.status` (NaN flag and first bad particle).
+    /// Binds, per chunk, params (`kernel`, `transfer`, `flip_ratio`), `field.velocity` and
+    /// `field.velocity_old` (read), the chunk's `positions` (read), `velocities` (read-write: FLIP
+    /// reads the old value) and `affine` (written for APIC only; block stride is the chunk's
+    /// count), `scratch.status` (NaN flag and first bad particle by global index) and the chunk's
+    /// `info`.
     pub fn bind(
         &self,
         device: &wgpu::Device,
@@ -42,28 +44,23 @@ impl G2pPass {
         particles: &ParticleBuffers,
         field: &FieldBuffers,
         scratch: &ScratchBuffers,
-    ) -> wgpu::BindGroup {
-        self.kernel.bind(
-            device,
-            &[
+    ) -> Vec<ChunkBindGroup> {
+        self.kernel.bind_chunks(device, &particles.chunks, |chunk| {
+            vec![
                 params,
                 &field.velocity,
                 &field.velocity_old,
-                &particles.positions,
-                &particles.velocities,
-                &particles.affine,
+                &chunk.positions,
+                &chunk.velocities,
+                &chunk.affine,
                 &scratch.status,
-            ],
-        )
+                &chunk.info,
+            ]
+        })
     }
 
-    /// Records the pass over `particles` particles (`params.particle_count`).
-    pub fn record(
-        &self,
-        encoder: &mut wgpu::CommandEncoder,
-        bind_group: &wgpu::BindGroup,
-        particles: u32,
-    ) {
-        self.kernel.record(encoder, bind_group, particles);
+    /// Records the pass over every chunk's particles, one dispatch per chunk.
+    pub fn record(&self, encoder: &mut wgpu::CommandEncoder, groups: &[ChunkBindGroup]) {
+        self.kernel.record_chunks(encoder, groups);
     }
 }

@@ -2,7 +2,7 @@
 //! `CpuSimulation::max_speed`). Also flags NaN/Inf velocities.
 
 use crate::buffers::{ParticleBuffers, ScratchBuffers};
-use crate::kernel::{Binding, ComputeKernel};
+use crate::kernel::{Binding, ChunkBindGroup, ComputeKernel};
 use crate::shader_source;
 
 /// Pipeline of the max-speed reduction.
@@ -18,31 +18,33 @@ impl MaxSpeedPass {
             device,
             "max_speed",
             shader_source!("max_speed.wgsl"),
-            &[Binding::Uniform, Binding::ReadOnly, Binding::ReadWrite],
+            &[
+                Binding::Uniform,
+                Binding::ReadOnly,
+                Binding::ReadWrite,
+                Binding::Uniform,
+            ],
         );
         Self { kernel }
     }
 
-    /// Binds params, particle velocities and the status block.
+    /// Binds, per chunk, params, the chunk's velocities, the status block and the chunk's `info`.
     pub fn bind(
         &self,
         device: &wgpu::Device,
         params: &wgpu::Buffer,
         particles: &ParticleBuffers,
         scratch: &ScratchBuffers,
-    ) -> wgpu::BindGroup {
-        self.kernel
-            .bind(device, &[params, &particles.velocities, &scratch.status])
+    ) -> Vec<ChunkBindGroup> {
+        self.kernel.bind_chunks(device, &particles.chunks, |chunk| {
+            vec![params, &chunk.velocities, &scratch.status, &chunk.info]
+        })
     }
 
-    /// Records the reduction over `particles` particles; `status[STATUS_MAX_SPEED]` must hold 0
-    /// (or a smaller speed's bits) before.
-    pub fn record(
-        &self,
-        encoder: &mut wgpu::CommandEncoder,
-        bind_group: &wgpu::BindGroup,
-        particles: u32,
-    ) {
-        self.kernel.record(encoder, bind_group, particles);
+    /// Records the reduction over every chunk's particles, one dispatch per chunk (max is
+    /// order-independent); `status[STATUS_MAX_SPEED]` must hold 0 (or a smaller speed's bits)
+    /// before.
+    pub fn record(&self, encoder: &mut wgpu::CommandEncoder, groups: &[ChunkBindGroup]) {
+        self.kernel.record_chunks(encoder, groups);
     }
 }

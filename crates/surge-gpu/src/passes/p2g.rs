@@ -1,8 +1,12 @@
 //! Pass 3: particles to grid as a gather, one thread per face over the stable cell bins
 //! (`shaders/p2g.wgsl`; CPU twin `surge_cpu::p2g::particles_to_grid`).
+//!
+//! With several particle chunks, chunk c's dispatch adds only its own particles to running sums
+//! kept in `field.velocity` (Σw·v) and `field.weight` (Σw), and the last chunk divides; the sums
+//! then run chunk by chunk rather than in the CPU's order (rounding differs, the terms do not).
 
 use crate::buffers::{FieldBuffers, ParticleBuffers, ScratchBuffers};
-use crate::kernel::{Binding, ComputeKernel};
+use crate::kernel::{Binding, ChunkBindGroup, ComputeKernel};
 use crate::shader_source;
 
 /// Pipelines of the P2G pass.
@@ -27,15 +31,17 @@ impl P2gPass {
                 Binding::ReadOnly,
                 Binding::ReadWrite,
                 Binding::ReadWrite,
+                Binding::Uniform,
             ],
         );
         Self { kernel }
     }
 
-    /// Binds params (`kernel`, `transfer`, counts), `particles.positions`, `.velocities`, `.affine`
-    /// (read for APIC only; block stride is the buffer's capacity), the bins `scratch.cell_offset` and
-    /// `particles.sorted` (as [`super::bin::BinPass`] leaves them), and writes `field.velocity` and
-    /// `field.weight` (every face overwritten: nothing needs clearing first).
+    /// Binds, per chunk, params (`kernel`, `transfer`, counts), the chunk's `positions`,
+    /// `velocities`, `affine` (read for APIC only; block stride is the chunk's count), the bins
+    /// `scratch.cell_offset` and `particles.sorted` (as [`super::bin::BinPass`] leaves them),
+    /// `field.velocity` and `field.weight` (every face overwritten by the first chunk's dispatch:
+    /// nothing needs clearing first) and the chunk's `info`.
     pub fn bind(
         &self,
         device: &wgpu::Device,
@@ -43,29 +49,33 @@ impl P2gPass {
         particles: &ParticleBuffers,
         field: &FieldBuffers,
         scratch: &ScratchBuffers,
-    ) -> wgpu::BindGroup {
-        self.kernel.bind(
-            device,
-            &[
+    ) -> Vec<ChunkBindGroup> {
+        self.kernel.bind_chunks(device, &particles.chunks, |chunk| {
+            vec![
                 params,
-                &particles.positions,
-                &particles.velocities,
-                &particles.affine,
+                &chunk.positions,
+                &chunk.velocities,
+                &chunk.affine,
                 &scratch.cell_offset,
                 &particles.sorted,
                 &field.velocity,
                 &field.weight,
-            ],
-        )
+                &chunk.info,
+            ]
+        })
     }
 
-    /// Records the pass over all `faces` faces (u + v + w, `params.face_counts.w`).
+    /// Records the pass over all `faces` faces (u + v + w, `params.face_counts.w`), one dispatch
+    /// per chunk in chunk order, each its own compute pass (the next chunk reads the running sums
+    /// the previous one wrote). With one chunk: one dispatch, today's sums in the CPU's order.
     pub fn record(
         &self,
         encoder: &mut wgpu::CommandEncoder,
-        bind_group: &wgpu::BindGroup,
+        groups: &[ChunkBindGroup],
         faces: u32,
     ) {
-        self.kernel.record(encoder, bind_group, faces);
+        for g in groups {
+            self.kernel.record(encoder, &g.group, faces);
+        }
     }
 }
