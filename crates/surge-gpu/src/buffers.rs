@@ -450,3 +450,197 @@ pub fn params_buffer(device: &wgpu::Device) -> wgpu::Buffer {
         mapped_at_creation: false,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MIB: u64 = 1 << 20;
+
+    /// Lavapipe's limits (WGPU-NOTES.md): 128 MiB per storage binding, 2 GiB per buffer.
+    fn lavapipe() -> wgpu::Limits {
+        wgpu::Limits {
+            max_storage_buffer_binding_size: 128 * MIB,
+            max_buffer_size: 2048 * MIB,
+            ..wgpu::Limits::default()
+        }
+    }
+
+    fn limits(binding: u64, buffer: u64) -> wgpu::Limits {
+        wgpu::Limits {
+            max_storage_buffer_binding_size: binding,
+            max_buffer_size: buffer,
+            ..wgpu::Limits::default()
+        }
+    }
+
+    /// Chunk ranges are contiguous from 0, cover every particle, all but the last hold the chunk
+    /// capacity (a multiple of 256 when split) and every chunk buffer fits `limits`.
+    fn assert_chunks_fit(sizes: &Sizes, limits: &wgpu::Limits) {
+        let ranges = sizes.chunk_ranges();
+        let capacity = sizes.chunk_capacity();
+        assert_eq!(ranges.len() as u64, sizes.chunk_count());
+        assert_eq!(ranges[0].start, 0);
+        assert_eq!(ranges.last().map(|r| r.end), Some(sizes.particles));
+        for pair in ranges.windows(2) {
+            assert_eq!(pair[0].end, pair[1].start, "contiguous");
+            assert_eq!(pair[0].end - pair[0].start, capacity, "full chunk");
+        }
+        if ranges.len() > 1 {
+            assert_eq!(capacity % u64::from(WORKGROUP_SIZE), 0, "capacity {capacity}");
+        }
+        let bytes = capacity * sizes.chunk_bytes_per_particle();
+        assert!(bytes <= limits.max_storage_buffer_binding_size, "{bytes} B");
+        assert!(bytes <= limits.max_buffer_size, "{bytes} B");
+        // And no larger capacity in steps of 256 would fit.
+        if ranges.len() > 1 {
+            let next = (capacity + u64::from(WORKGROUP_SIZE)) * sizes.chunk_bytes_per_particle();
+            assert!(
+                next > limits.max_storage_buffer_binding_size.min(limits.max_buffer_size),
+                "capacity {capacity} is not the largest that fits"
+            );
+        }
+    }
+
+    #[test]
+    fn everything_that_fits_is_one_chunk() {
+        let grid = Grid::new([100, 50, 10], 0.01);
+        for affine in [false, true] {
+            let n = 400_000;
+            let sizes = Sizes::new(&grid, n).with_affine(affine).with_limits(&lavapipe());
+            sizes.check(&lavapipe()).expect("fits");
+            assert_eq!(sizes.chunk_count(), 1);
+            assert_eq!(sizes.chunk_capacity(), n);
+            assert_eq!(sizes.chunk_ranges(), vec![0..n]);
+            // The largest buffer is what it was before chunks: the whole particle buffer.
+            let per = if affine { 48 } else { 16 };
+            assert_eq!(sizes.largest_buffer(), per * n);
+        }
+        // Without limits (Sizes::new alone) there is one chunk whatever the count.
+        let big = Sizes::new(&grid, 100_000_000);
+        assert_eq!(big.chunk_count(), 1);
+    }
+
+    /// 16M particles (2²⁴) on lavapipe's real limits: beyond one 128 MiB binding both with APIC
+    /// (48 B a particle: 768 MiB) and without (16 B: 256 MiB), accepted in chunks.
+    #[test]
+    fn particles_beyond_the_binding_limit_are_split_into_chunks() {
+        let grid = Grid::new([256, 128, 128], 0.01);
+        let n = 1 << 24;
+        let l = lavapipe();
+        let apic = Sizes::new(&grid, n).with_limits(&l);
+        apic.check(&l).expect("16M particles with APIC are accepted");
+        assert_chunks_fit(&apic, &l);
+        // ⌊128 MiB / 48 B⌋ = 2 796 202, rounded down to a multiple of 256.
+        assert_eq!(apic.chunk_capacity(), 2_796_032);
+        assert_eq!(apic.chunk_count(), 7);
+        assert_eq!(apic.chunk_ranges()[6], 6 * 2_796_032..n);
+        let flip = Sizes::new(&grid, n).with_affine(false).with_limits(&l);
+        flip.check(&l).expect("16M particles without APIC are accepted");
+        assert_chunks_fit(&flip, &l);
+        assert_eq!(flip.chunk_capacity(), 8 * MIB);
+        assert_eq!(flip.chunk_count(), 2);
+        // The largest buffer is now an unsplit one or a chunk, within the binding.
+        assert!(apic.largest_buffer() <= l.max_storage_buffer_binding_size);
+        // Total memory does not change with the split (but for the chunk uniforms).
+        assert_eq!(
+            apic.total_bytes() - Sizes::new(&grid, n).total_bytes(),
+            6 * std::mem::size_of::<ChunkUniform>() as u64
+        );
+    }
+
+    /// A `max_buffer_size` below the binding limit bounds the chunks too; an awkward count leaves a
+    /// last chunk that is not a multiple of 256.
+    #[test]
+    fn chunks_fit_max_buffer_size_too() {
+        let grid = Grid::new([10, 10, 10], 0.01);
+        let l = limits(64 << 10, 40 << 10);
+        for (affine, capacity) in [(true, 768), (false, 2560)] {
+            let sizes = Sizes::new(&grid, 9001).with_affine(affine).with_limits(&l);
+            sizes.check(&l).expect("fits in chunks");
+            assert_chunks_fit(&sizes, &l);
+            assert_eq!(sizes.chunk_capacity(), capacity);
+            let last = sizes.chunk_ranges().pop().expect("a chunk");
+            assert_ne!((last.end - last.start) % 256, 0, "{last:?}");
+        }
+    }
+
+    #[test]
+    fn cell_indices_beyond_the_binding_limit_are_refused() {
+        let grid = Grid::new([10, 10, 10], 0.01);
+        let l = limits(64 << 10, 1 << 30);
+        // cell_of and sorted hold 4 bytes a particle and are not split.
+        Sizes::new(&grid, 16 << 10).check(&l).expect("16Ki particles fit");
+        let err = Sizes::new(&grid, (16 << 10) + 1)
+            .check(&l)
+            .expect_err("beyond 64 KiB of cell indices");
+        let msg = err.to_string();
+        assert!(
+            matches!(
+                err,
+                GpuError::Limit {
+                    what: "max_storage_buffer_binding_size",
+                    ..
+                }
+            ),
+            "{err:?}"
+        );
+        assert!(msg.contains("cell indices") && msg.contains("64 KiB"), "{msg}");
+    }
+
+    #[test]
+    fn face_buffers_beyond_the_binding_limit_are_refused() {
+        // 64³ cells: 3·65·64² faces, 3.05 MiB of f32 in one face buffer.
+        let grid = Grid::new([64, 64, 64], 0.01);
+        let err = Sizes::new(&grid, 1000)
+            .check(&limits(2 * MIB, 1 << 30))
+            .expect_err("face buffers cannot be split");
+        let msg = err.to_string();
+        assert!(
+            matches!(
+                err,
+                GpuError::Limit {
+                    what: "max_storage_buffer_binding_size",
+                    ..
+                }
+            ),
+            "{err:?}"
+        );
+        assert!(
+            msg.contains("max_storage_buffer_binding_size")
+                && msg.contains("face buffers")
+                && msg.contains("3.0 MiB")
+                && msg.contains("2 MiB"),
+            "{msg}"
+        );
+        // The same need against max_buffer_size names that limit.
+        let err = Sizes::new(&grid, 1000)
+            .check(&limits(1 << 30, 2 * MIB))
+            .expect_err("face buffers cannot be split");
+        assert!(
+            matches!(
+                err,
+                GpuError::Limit {
+                    what: "max_buffer_size",
+                    ..
+                }
+            ),
+            "{err:?}"
+        );
+    }
+
+    /// A binding too small for 256 particles' affine vectors (12 KiB) cannot be chunked.
+    #[test]
+    fn a_binding_below_one_workgroup_of_particles_is_refused() {
+        let grid = Grid::new([4, 4, 4], 0.01);
+        let err = Sizes::new(&grid, 1000)
+            .check(&limits(8 << 10, 1 << 30))
+            .expect_err("256 · 48 B > 8 KiB");
+        let msg = err.to_string();
+        assert!(msg.contains("particle chunk of 256 particles"), "{msg}");
+        Sizes::new(&grid, 1000)
+            .with_affine(false)
+            .check(&limits(8 << 10, 1 << 30))
+            .expect("256 · 16 B fit 8 KiB");
+    }
+}

@@ -327,3 +327,52 @@ trait NowOrNever: std::future::Future + Sized {
 }
 
 impl<F: std::future::Future> NowOrNever for F {}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn one_chunk_stages_positions_then_velocities_in_one_buffer() {
+        let (segments, sizes) = staging_layout(&[1000], 1 << 30);
+        assert_eq!(sizes, vec![2 * 1000 * 16]);
+        assert_eq!(
+            segments,
+            vec![
+                Segment {
+                    chunk: 0,
+                    velocities: false,
+                    staging: 0,
+                    offset: 0
+                },
+                Segment {
+                    chunk: 0,
+                    velocities: true,
+                    staging: 0,
+                    offset: 16_000
+                },
+            ]
+        );
+    }
+
+    /// Segments never straddle buffers, buffers never exceed the limit, and a buffer is only
+    /// started when the next segment does not fit the last one.
+    #[test]
+    fn chunks_are_packed_within_max_buffer_size() {
+        let counts = [4096, 4096, 4096, 1152];
+        let max = 384 << 10;
+        let (segments, sizes) = staging_layout(&counts, max);
+        assert_eq!(segments.len(), 8);
+        assert!(sizes.iter().all(|&s| s <= max), "{sizes:?}");
+        // Three chunks' 64 KiB segments exactly fill the first buffer; the last chunk's two 18 KiB
+        // segments go to the second.
+        assert_eq!(sizes, vec![6 * 65536, 2 * 1152 * 16]);
+        let mut end = vec![0u64; sizes.len()];
+        for (i, s) in segments.iter().enumerate() {
+            assert_eq!((s.chunk, s.velocities), (i / 2, i % 2 == 1));
+            assert_eq!(s.offset, end[s.staging], "segments packed in order");
+            end[s.staging] += counts[s.chunk] * 16;
+        }
+        assert_eq!(end, sizes);
+    }
+}

@@ -1,6 +1,7 @@
 //! Particle passes (advect, bin, P2G, G2P) against their CPU twins on awkward sizes (13×7×5 grids,
 //! particle counts that are not multiples of 256), on the adapter wgpu finds. Each pass also runs
-//! twice on the same input and must give bit-identical output.
+//! twice on the same input and must give bit-identical output. Each per-particle pass also runs with
+//! the particles split into chunks (as on a device with small buffer limits) against one chunk.
 
 use glam::Vec3;
 use surge_core::gpu::GpuParams;
@@ -14,12 +15,14 @@ use surge_gpu::buffers::{
 use surge_gpu::passes::advect::AdvectPass;
 use surge_gpu::passes::bin::BinPass;
 use surge_gpu::passes::g2p::G2pPass;
+use surge_gpu::passes::max_speed::MaxSpeedPass;
 use surge_gpu::passes::p2g::P2gPass;
 use surge_gpu::testing::{params_uniform, read, test_context};
 
 /// Status word indices (shaders/shared/common.wgsl).
 const STATUS_NAN_VELOCITY: usize = 0;
 const STATUS_FIRST_BAD_PARTICLE: usize = 2;
+const STATUS_MAX_SPEED: usize = 3;
 
 fn scene_13x7x5() -> Scene {
     let mut s = Scene::dam_break();
@@ -606,4 +609,280 @@ fn g2p_matches_cpu_twin() {
             eprintln!("g2p {case}: worst rel dv {worst_v:e}, dc {worst_c:e}");
         }
     }
+}
+
+/// Chunk limit of the chunked buffer sets below: 16 KiB per particle buffer gives 1024 particles a
+/// chunk without APIC (3001 particles: 1024 + 1024 + 953) and 256 with it (11 × 256 + 185).
+const CHUNK_BYTES: u64 = 16 << 10;
+
+/// The same sizes as one chunk and split into chunks of [`CHUNK_BYTES`].
+fn one_and_chunked(ctx: &GpuContext, grid: &Grid, n: usize, affine: bool) -> (Sets, Sets) {
+    let sizes = Sizes::new(grid, n as u64).with_affine(affine);
+    let chunked = Sizes {
+        chunk_bytes: CHUNK_BYTES,
+        ..sizes
+    };
+    let (one, split) = (sets_of(ctx, sizes), sets_of(ctx, chunked));
+    assert_eq!(one.particles.chunks.len(), 1);
+    let want = if affine { 12 } else { 3 };
+    assert_eq!(split.particles.chunks.len(), want, "chunks (affine {affine})");
+    let last = split.particles.chunks.last().expect("a chunk");
+    assert_ne!(last.count % 256, 0, "the last chunk is partial");
+    (one, split)
+}
+
+/// Advection and G2P, each alone on the same input, give the same bits split into chunks as in one
+/// chunk (every particle's arithmetic is its own; only the buffers it lives in differ), and a NaN
+/// is reported by its global particle index.
+#[test]
+fn chunked_advect_and_g2p_are_bit_identical_to_one_chunk() {
+    let Some(ctx) = test_context() else { return };
+    let mut scene = scene_13x7x5();
+    let grid = scene.grid();
+    let n = 3001;
+    let x = vec4s(&positions(&grid, n, 71, 0.3), 1.0);
+    let v = vec4s(&vectors(n, 72, 1.0), 0.0);
+    let velocity = concat(&face_noise(&grid, 73, 2.0));
+    let velocity_old = concat(&face_noise(&grid, 74, 2.0));
+    let advect = AdvectPass::new(&ctx.device);
+    let g2p = G2pPass::new(&ctx.device);
+    for affine in [false, true] {
+        let (one, split) = one_and_chunked(&ctx, &grid, n, affine);
+        for s in [&one, &split] {
+            write(&ctx, &s.field.velocity, &velocity);
+            write(&ctx, &s.field.velocity_old, &velocity_old);
+        }
+        // Advection, with NaNs at particles 2500 and 2100 (in the third and a later chunk).
+        let mut bad_x = x.clone();
+        bad_x[2500][1] = f32::NAN;
+        bad_x[2100][0] = f32::NAN;
+        let uniform = params_uniform(&ctx.device, &ctx.queue, &params(&scene, &grid, n, 0.03));
+        let mut results = Vec::new();
+        for s in [&one, &split] {
+            reset_status(&ctx, s);
+            let bg = advect.bind(&ctx.device, &uniform, &s.particles, &s.field, &s.scratch);
+            write_chunks(&ctx, &s.particles, Positions, &bad_x);
+            submit(&ctx, |e| advect.record(e, &bg));
+            let status: Vec<u32> = get(&ctx, &s.scratch.status, STATUS_WORDS as usize);
+            assert_eq!(status[STATUS_NAN_VELOCITY], 1, "advect flags the NaN");
+            assert_eq!(status[STATUS_FIRST_BAD_PARTICLE], 2100, "by its global index");
+            results.push(read_chunks(&ctx, &s.particles, Positions));
+        }
+        assert_eq!(
+            bits(results[0].as_flattened()),
+            bits(results[1].as_flattened()),
+            "advect: chunked positions differ (affine {affine})"
+        );
+        let moved = (0..n).filter(|&p| results[0][p][0] != x[p][0]).count();
+        assert!(moved > n / 2, "advection moved the particles ({moved})");
+
+        // G2P for every transfer this buffer set supports, both kernels.
+        let transfers: &[Transfer] = if affine {
+            &[Transfer::Apic]
+        } else {
+            &[Transfer::Pic, Transfer::Flip]
+        };
+        for kernel in [Kernel::Linear, Kernel::Quadratic] {
+            for &transfer in transfers {
+                scene.solver.kernel = kernel;
+                scene.solver.transfer = transfer;
+                scene.solver.flip_ratio = 0.97;
+                let uniform =
+                    params_uniform(&ctx.device, &ctx.queue, &params(&scene, &grid, n, 0.0));
+                let mut results = Vec::new();
+                for s in [&one, &split] {
+                    reset_status(&ctx, s);
+                    let bg = g2p.bind(&ctx.device, &uniform, &s.particles, &s.field, &s.scratch);
+                    write_chunks(&ctx, &s.particles, Positions, &x);
+                    write_chunks(&ctx, &s.particles, Velocities, &v);
+                    submit(&ctx, |e| g2p.record(e, &bg));
+                    let status: Vec<u32> = get(&ctx, &s.scratch.status, STATUS_WORDS as usize);
+                    assert_eq!(status[STATUS_NAN_VELOCITY], 0);
+                    let affine = if affine {
+                        read_affine(&ctx, &s.particles)
+                    } else {
+                        Vec::new()
+                    };
+                    results.push((read_chunks(&ctx, &s.particles, Velocities), affine));
+                }
+                let case = format!("g2p {kernel:?} {transfer:?}");
+                assert_eq!(
+                    bits(results[0].0.as_flattened()),
+                    bits(results[1].0.as_flattened()),
+                    "{case}: chunked velocities differ"
+                );
+                assert_eq!(
+                    bits(results[0].1.as_flattened()),
+                    bits(results[1].1.as_flattened()),
+                    "{case}: chunked affine vectors differ"
+                );
+                if affine {
+                    assert_eq!(results[0].1.len(), 3 * n);
+                    assert!(results[0].1.iter().any(|c| c[0].abs() > 0.1), "{case}");
+                }
+            }
+        }
+    }
+}
+
+/// Binning counts chunk by chunk into global arrays: cell_of, offsets and sorted indices equal the
+/// one-chunk result (integers: exact), and the CPU's.
+#[test]
+fn chunked_bin_matches_one_chunk() {
+    let Some(ctx) = test_context() else { return };
+    let pass = BinPass::new(&ctx.device);
+    let scene = scene_13x7x5();
+    let grid = scene.grid();
+    let n = 3001;
+    let cells = grid.cell_count();
+    let x = positions(&grid, n, 81, 1.0);
+    let uniform = params_uniform(&ctx.device, &ctx.queue, &params(&scene, &grid, n, 0.0));
+    let (one, split) = one_and_chunked(&ctx, &grid, n, true);
+    let mut results = Vec::new();
+    for s in [&one, &split] {
+        write_chunks(&ctx, &s.particles, Positions, &vec4s(&x, 1.0));
+        write(&ctx, &s.particles.sorted, &vec![u32::MAX; n]);
+        let bindings = pass.bind(&ctx.device, &uniform, &s.particles, &s.scratch);
+        submit(&ctx, |e| pass.record(e, &bindings, n as u32, cells as u32));
+        results.push((
+            get::<u32>(&ctx, &s.particles.cell_of, n),
+            get::<u32>(&ctx, &s.scratch.cell_offset, cells + 1),
+            get::<u32>(&ctx, &s.particles.sorted, n),
+        ));
+    }
+    assert_eq!(results[0], results[1], "chunked binning differs");
+    let mut bins = CellBins::default();
+    bin_particles(&grid, &x, &mut bins);
+    assert_eq!(results[1].0, bins.cell_of);
+    assert_eq!(results[1].1, bins.offsets);
+    assert_eq!(results[1].2, bins.indices);
+}
+
+/// P2G over chunks (running sums in the face buffers, the last chunk divides) against one chunk and
+/// the CPU, both kernels, FLIP and APIC. Tolerance as in `p2g_matches_cpu_twin`: velocities within
+/// 1e-5 m/s, weights within 1e-5 relative. The chunked gather adds the same terms (a face sees at
+/// most 4³ cells × ~20 particles here), grouped chunk by chunk instead of in the CPU's order; a sum
+/// of m terms regrouped moves by at most (m − 1)·ε·Σ|terms| (ε = 6e-8) and typically by √m·ε, far
+/// below 1e-5 for |terms| ≲ 2 m/s.
+#[test]
+fn chunked_p2g_matches_one_chunk_and_cpu() {
+    let Some(ctx) = test_context() else { return };
+    let pass = P2gPass::new(&ctx.device);
+    let mut scene = scene_13x7x5();
+    let grid = scene.grid();
+    let n = 3001;
+    let total: usize = (0..3).map(|a| grid.face_count(a)).sum();
+    let x = positions(&grid, n, 91, 0.2);
+    let v = vectors(n, 92, 1.0);
+    let affine = [0, 1, 2].map(|a| vectors(n, 93 + 3 * a as u64, 2.0));
+    let flat_affine: Vec<[f32; 4]> = affine.iter().flat_map(|c| vec4s(c, 0.0)).collect();
+    let mut bins = CellBins::default();
+    bin_particles(&grid, &x, &mut bins);
+    for transfer in [Transfer::Flip, Transfer::Apic] {
+        let apic = transfer == Transfer::Apic;
+        let (one, split) = one_and_chunked(&ctx, &grid, n, apic);
+        for s in [&one, &split] {
+            write_chunks(&ctx, &s.particles, Positions, &vec4s(&x, 1.0));
+            write_chunks(&ctx, &s.particles, Velocities, &vec4s(&v, 0.0));
+            if apic {
+                write_affine(&ctx, &s.particles, &flat_affine);
+            }
+            write(&ctx, &s.scratch.cell_offset, &bins.offsets);
+            write(&ctx, &s.particles.sorted, &bins.indices);
+        }
+        for kernel in [Kernel::Linear, Kernel::Quadratic] {
+            scene.solver.kernel = kernel;
+            scene.solver.transfer = transfer;
+            let case = format!("{kernel:?} {transfer:?}");
+            let uniform = params_uniform(&ctx.device, &ctx.queue, &params(&scene, &grid, n, 0.0));
+            let run = |s: &Sets| {
+                let bg = pass.bind(&ctx.device, &uniform, &s.particles, &s.field, &s.scratch);
+                write(&ctx, &s.field.velocity, &vec![f32::NAN; total]);
+                write(&ctx, &s.field.weight, &vec![f32::NAN; total]);
+                submit(&ctx, |e| pass.record(e, &bg, total as u32));
+                (
+                    get::<f32>(&ctx, &s.field.velocity, total),
+                    get::<f32>(&ctx, &s.field.weight, total),
+                )
+            };
+            let (v1, w1) = run(&one);
+            let (vc, wc) = run(&split);
+            let (vc2, wc2) = run(&split);
+            assert_eq!(bits(&vc), bits(&vc2), "{case}: chunked P2G not deterministic");
+            assert_eq!(bits(&wc), bits(&wc2), "{case}: chunked P2G not deterministic");
+
+            let mut cpu_v = surge_cpu::field::face_arrays(&grid);
+            let mut cpu_w = surge_cpu::field::face_arrays(&grid);
+            let particles = surge_cpu::p2g::P2gParticles {
+                positions: &x,
+                velocities: &v,
+                affine: apic.then_some(&affine),
+            };
+            surge_cpu::p2g::particles_to_grid(
+                &grid, kernel, particles, &bins, &mut cpu_v, &mut cpu_w,
+            );
+            let (cpu_v, cpu_w) = (concat(&cpu_v), concat(&cpu_w));
+            let (mut dv, mut dw, mut differ) = (0.0f32, 0.0f32, 0);
+            for f in 0..total {
+                for (name, rv, rw) in [("one chunk", v1[f], w1[f]), ("cpu", cpu_v[f], cpu_w[f])] {
+                    let ev = (vc[f] - rv).abs();
+                    let ew = (wc[f] - rw).abs() / rw.max(1e-30);
+                    assert!(ev <= 1e-5, "{case} face {f}: velocity {} vs {name} {rv}", vc[f]);
+                    assert!(
+                        ew <= 1e-5 || (rw == 0.0 && wc[f] == 0.0),
+                        "{case} face {f}: weight {} vs {name} {rw}",
+                        wc[f]
+                    );
+                    assert_eq!(wc[f] > 0.0, rw > 0.0, "{case} face {f}: informed");
+                }
+                dv = dv.max((vc[f] - v1[f]).abs());
+                dw = dw.max(if w1[f] > 0.0 { (wc[f] - w1[f]).abs() / w1[f] } else { 0.0 });
+                differ += usize::from(vc[f].to_bits() != v1[f].to_bits());
+            }
+            let informed = wc.iter().filter(|&&w| w > 0.0).count();
+            assert!(informed * 2 > total, "{case}: most faces informed");
+            eprintln!(
+                "chunked p2g {case}: max |dv| {dv:e} m/s, max rel dw {dw:e} vs one chunk ({differ}/{total} faces not bit-equal)"
+            );
+        }
+    }
+}
+
+/// The CFL reduction over chunks: the same max speed bits as one chunk (max is exact in any order),
+/// equal to the CPU's up to the rounding of `length`, and a NaN named by its global index.
+#[test]
+fn chunked_max_speed_matches_one_chunk() {
+    let Some(ctx) = test_context() else { return };
+    let pass = MaxSpeedPass::new(&ctx.device);
+    let scene = scene_13x7x5();
+    let grid = scene.grid();
+    let n = 3001;
+    let mut v = vectors(n, 101, 1.0);
+    v[2900] = Vec3::new(3.0, -4.0, 12.0); // |v| = 13 m/s, in the last chunk
+    let uniform = params_uniform(&ctx.device, &ctx.queue, &params(&scene, &grid, n, 0.0));
+    let (one, split) = one_and_chunked(&ctx, &grid, n, false);
+    let mut speeds = Vec::new();
+    for s in [&one, &split] {
+        reset_status(&ctx, s);
+        write_chunks(&ctx, &s.particles, Velocities, &vec4s(&v, 0.0));
+        let bg = pass.bind(&ctx.device, &uniform, &s.particles, &s.scratch);
+        submit(&ctx, |e| pass.record(e, &bg));
+        let status: Vec<u32> = get(&ctx, &s.scratch.status, STATUS_WORDS as usize);
+        assert_eq!(status[STATUS_NAN_VELOCITY], 0);
+        speeds.push(status[STATUS_MAX_SPEED]);
+    }
+    assert_eq!(speeds[0], speeds[1], "chunked max speed differs");
+    let speed = f32::from_bits(speeds[1]);
+    assert!((speed - 13.0).abs() <= 13.0 * 1e-6, "max speed {speed}");
+
+    let mut bad = v.clone();
+    bad[2222] = Vec3::new(f32::NAN, 0.0, 0.0);
+    bad[2900] = Vec3::new(0.0, f32::INFINITY, 0.0);
+    reset_status(&ctx, &split);
+    write_chunks(&ctx, &split.particles, Velocities, &vec4s(&bad, 0.0));
+    let bg = pass.bind(&ctx.device, &uniform, &split.particles, &split.scratch);
+    submit(&ctx, |e| pass.record(e, &bg));
+    let status: Vec<u32> = get(&ctx, &split.scratch.status, STATUS_WORDS as usize);
+    assert_eq!(status[STATUS_NAN_VELOCITY], 1);
+    assert_eq!(status[STATUS_FIRST_BAD_PARTICLE], 2222, "by its global index");
 }

@@ -451,26 +451,29 @@ fn nan_velocity_is_reported_as_unstable() {
     );
 }
 
-/// Sizes beyond `max_storage_buffer_binding_size` are refused before anything is allocated, with
-/// the limit named; a normal scene passes.
+/// Particle counts beyond one `max_storage_buffer_binding_size` are split into chunks; what cannot
+/// be split (here the 4-byte-a-particle cell indices) is refused before anything is allocated,
+/// with the limit named; a normal scene passes in one chunk.
 #[test]
 fn storage_binding_limit_is_checked_before_allocation() {
     let Some(ctx) = test_context() else { return };
     let limits = ctx.device.limits();
     let scene = dam_break(0.02);
     let grid = scene.grid();
-    let normal = Sizes::new(&grid, surge_cpu::seed::seed_particles(&scene).len() as u64);
+    let normal = Sizes::new(&grid, surge_cpu::seed::seed_particles(&scene).len() as u64)
+        .with_limits(&limits);
     normal.check(&limits).expect("a normal scene fits");
-    // The affine buffer (3 vec4<f32> per particle, 48 bytes) is the largest particle buffer: the
-    // largest count that fits passes, one more is refused. Sizes only computes; nothing is allocated.
+    assert_eq!(normal.chunk_count(), 1, "a normal scene is one chunk");
+    // The affine buffer (3 vec4<f32> per particle, 48 bytes) is the largest particle buffer: one
+    // particle more than one binding holds is split into chunks. Sizes only computes; nothing is
+    // allocated.
     let binding = limits.max_storage_buffer_binding_size;
-    let fits = binding / 48;
-    if 48 * fits <= limits.max_buffer_size {
-        Sizes::new(&grid, fits)
-            .check(&limits)
-            .expect("the largest particle count that fits");
-    }
-    let err = Sizes::new(&grid, fits + 1)
+    let beyond = Sizes::new(&grid, binding / 48 + 1).with_limits(&limits);
+    beyond.check(&limits).expect("split into chunks");
+    assert!(beyond.chunk_count() >= 2, "{} chunks", beyond.chunk_count());
+    assert!(beyond.largest_buffer() <= binding);
+    // The cell indices (4 bytes a particle) are not split: one more than a binding holds is refused.
+    let err = Sizes::new(&grid, binding / 4 + 1)
         .check(&limits)
         .expect_err("beyond the binding limit");
     let msg = err.to_string();
@@ -479,13 +482,13 @@ fn storage_binding_limit_is_checked_before_allocation() {
         matches!(
             err,
             GpuError::Limit {
-                what: "max_storage_buffer_binding_size",
+                what: "max_storage_buffer_binding_size" | "max_buffer_size",
                 ..
             }
         ),
         "{err:?}"
     );
-    assert!(msg.contains("max_storage_buffer_binding_size"), "{msg}");
+    assert!(msg.contains("cell indices"), "{msg}");
     // And GpuSimulation itself runs the check on the normal scene without complaint.
     GpuSimulation::new(&ctx.device, &ctx.queue, &scene).expect("a normal scene is accepted");
 }
