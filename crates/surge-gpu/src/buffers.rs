@@ -487,7 +487,11 @@ mod tests {
             assert_eq!(pair[0].end - pair[0].start, capacity, "full chunk");
         }
         if ranges.len() > 1 {
-            assert_eq!(capacity % u64::from(WORKGROUP_SIZE), 0, "capacity {capacity}");
+            assert_eq!(
+                capacity % u64::from(WORKGROUP_SIZE),
+                0,
+                "capacity {capacity}"
+            );
         }
         let bytes = capacity * sizes.chunk_bytes_per_particle();
         assert!(bytes <= limits.max_storage_buffer_binding_size, "{bytes} B");
@@ -496,7 +500,9 @@ mod tests {
         if ranges.len() > 1 {
             let next = (capacity + u64::from(WORKGROUP_SIZE)) * sizes.chunk_bytes_per_particle();
             assert!(
-                next > limits.max_storage_buffer_binding_size.min(limits.max_buffer_size),
+                next > limits
+                    .max_storage_buffer_binding_size
+                    .min(limits.max_buffer_size),
                 "capacity {capacity} is not the largest that fits"
             );
         }
@@ -507,7 +513,9 @@ mod tests {
         let grid = Grid::new([100, 50, 10], 0.01);
         for affine in [false, true] {
             let n = 400_000;
-            let sizes = Sizes::new(&grid, n).with_affine(affine).with_limits(&lavapipe());
+            let sizes = Sizes::new(&grid, n)
+                .with_affine(affine)
+                .with_limits(&lavapipe());
             sizes.check(&lavapipe()).expect("fits");
             assert_eq!(sizes.chunk_count(), 1);
             assert_eq!(sizes.chunk_capacity(), n);
@@ -529,14 +537,16 @@ mod tests {
         let n = 1 << 24;
         let l = lavapipe();
         let apic = Sizes::new(&grid, n).with_limits(&l);
-        apic.check(&l).expect("16M particles with APIC are accepted");
+        apic.check(&l)
+            .expect("16M particles with APIC are accepted");
         assert_chunks_fit(&apic, &l);
         // ⌊128 MiB / 48 B⌋ = 2 796 202, rounded down to a multiple of 256.
         assert_eq!(apic.chunk_capacity(), 2_796_032);
         assert_eq!(apic.chunk_count(), 7);
         assert_eq!(apic.chunk_ranges()[6], 6 * 2_796_032..n);
         let flip = Sizes::new(&grid, n).with_affine(false).with_limits(&l);
-        flip.check(&l).expect("16M particles without APIC are accepted");
+        flip.check(&l)
+            .expect("16M particles without APIC are accepted");
         assert_chunks_fit(&flip, &l);
         assert_eq!(flip.chunk_capacity(), 8 * MIB);
         assert_eq!(flip.chunk_count(), 2);
@@ -570,7 +580,9 @@ mod tests {
         let grid = Grid::new([10, 10, 10], 0.01);
         let l = limits(64 << 10, 1 << 30);
         // cell_of and sorted hold 4 bytes a particle and are not split.
-        Sizes::new(&grid, 16 << 10).check(&l).expect("16Ki particles fit");
+        Sizes::new(&grid, 16 << 10)
+            .check(&l)
+            .expect("16Ki particles fit");
         let err = Sizes::new(&grid, (16 << 10) + 1)
             .check(&l)
             .expect_err("beyond 64 KiB of cell indices");
@@ -585,7 +597,10 @@ mod tests {
             ),
             "{err:?}"
         );
-        assert!(msg.contains("cell indices") && msg.contains("64 KiB"), "{msg}");
+        assert!(
+            msg.contains("cell indices") && msg.contains("64 KiB"),
+            "{msg}"
+        );
     }
 
     #[test]

@@ -51,7 +51,10 @@ fn the_lowered_device_has_the_lowered_limits() {
         mapped_at_creation: false,
     });
     let error = pollster::block_on(scope.pop());
-    assert!(error.is_some(), "a buffer beyond max_buffer_size was accepted");
+    assert!(
+        error.is_some(),
+        "a buffer beyond max_buffer_size was accepted"
+    );
 }
 
 /// Two frames of the dam break with a lowered binding limit (several chunks) and with the adapter's
@@ -83,7 +86,11 @@ fn chunked_dam_break_matches_one_chunk() {
         let n = one.particle_count();
         assert_eq!(n, 13_440, "{case}: particles");
         assert_eq!(split.particle_count(), n, "{case}: particle count");
-        assert_eq!(one.particles().len(), 1, "{case}: one chunk on the adapter's limits");
+        assert_eq!(
+            one.particles().len(),
+            1,
+            "{case}: one chunk on the adapter's limits"
+        );
         let chunks = split.particles();
         let (want, capacity) = if transfer == Transfer::Apic {
             (11, 1280)
@@ -96,7 +103,10 @@ fn chunked_dam_break_matches_one_chunk() {
         assert_ne!(last.count % 256, 0, "{case}: last chunk partial");
         for (c, chunk) in chunks.iter().enumerate() {
             assert_eq!(chunk.first, c as u32 * capacity, "{case}: chunk {c}");
-            assert!(chunk.positions.size() <= BINDING, "{case}: chunk {c} buffer");
+            assert!(
+                chunk.positions.size() <= BINDING,
+                "{case}: chunk {c} buffer"
+            );
             if transfer == Transfer::Apic {
                 assert!(chunk.affine.size() <= BINDING, "{case}: chunk {c} affine");
             }
@@ -113,13 +123,21 @@ fn chunked_dam_break_matches_one_chunk() {
                 .expect("stable in chunks");
             assert_eq!(a.particles, b.particles);
             let (xa, va) = one.read_particles(&full.device, &full.queue).expect("read");
-            let (xb, vb) = split.read_particles(&small.device, &small.queue).expect("read");
+            let (xb, vb) = split
+                .read_particles(&small.device, &small.queue)
+                .expect("read");
             assert_eq!(xb.len(), n as usize, "{case}: particles read back");
             let ringed = ring.finish(&small.device).expect("ring");
             assert_eq!(ringed.len(), 1, "{case}: one frame in the ring");
             assert_eq!(ringed[0].frame, frame);
-            assert_eq!(ringed[0].positions, xb, "{case}: ring positions = read_particles");
-            assert_eq!(ringed[0].velocities, vb, "{case}: ring velocities = read_particles");
+            assert_eq!(
+                ringed[0].positions, xb,
+                "{case}: ring positions = read_particles"
+            );
+            assert_eq!(
+                ringed[0].velocities, vb,
+                "{case}: ring velocities = read_particles"
+            );
             for p in 0..n as usize {
                 dx = dx.max((xa[p] - xb[p]).abs().max_element());
                 dv = dv.max((va[p] - vb[p]).abs().max_element());
@@ -155,9 +173,15 @@ fn chunk_capacities_on_this_device() {
             sizes.chunk_capacity()
         );
         for big in [16_000_000, 1 << 24] {
-            let sizes = Sizes::new(&grid, big).with_affine(apic).with_limits(&limits);
+            let sizes = Sizes::new(&grid, big)
+                .with_affine(apic)
+                .with_limits(&limits);
             let fits = sizes.chunk_capacity() * sizes.chunk_bytes_per_particle();
-            assert!(fits <= limits.max_storage_buffer_binding_size.min(limits.max_buffer_size));
+            assert!(
+                fits <= limits
+                    .max_storage_buffer_binding_size
+                    .min(limits.max_buffer_size)
+            );
             eprintln!(
                 "{big} particles (apic {apic}): {} chunks of {} (last {}), check: {:?}",
                 sizes.chunk_count(),

@@ -625,7 +625,11 @@ fn one_and_chunked(ctx: &GpuContext, grid: &Grid, n: usize, affine: bool) -> (Se
     let (one, split) = (sets_of(ctx, sizes), sets_of(ctx, chunked));
     assert_eq!(one.particles.chunks.len(), 1);
     let want = if affine { 12 } else { 3 };
-    assert_eq!(split.particles.chunks.len(), want, "chunks (affine {affine})");
+    assert_eq!(
+        split.particles.chunks.len(),
+        want,
+        "chunks (affine {affine})"
+    );
     let last = split.particles.chunks.last().expect("a chunk");
     assert_ne!(last.count % 256, 0, "the last chunk is partial");
     (one, split)
@@ -665,7 +669,10 @@ fn chunked_advect_and_g2p_are_bit_identical_to_one_chunk() {
             submit(&ctx, |e| advect.record(e, &bg));
             let status: Vec<u32> = get(&ctx, &s.scratch.status, STATUS_WORDS as usize);
             assert_eq!(status[STATUS_NAN_VELOCITY], 1, "advect flags the NaN");
-            assert_eq!(status[STATUS_FIRST_BAD_PARTICLE], 2100, "by its global index");
+            assert_eq!(
+                status[STATUS_FIRST_BAD_PARTICLE], 2100,
+                "by its global index"
+            );
             results.push(read_chunks(&ctx, &s.particles, Positions));
         }
         assert_eq!(
@@ -808,8 +815,16 @@ fn chunked_p2g_matches_one_chunk_and_cpu() {
             let (v1, w1) = run(&one);
             let (vc, wc) = run(&split);
             let (vc2, wc2) = run(&split);
-            assert_eq!(bits(&vc), bits(&vc2), "{case}: chunked P2G not deterministic");
-            assert_eq!(bits(&wc), bits(&wc2), "{case}: chunked P2G not deterministic");
+            assert_eq!(
+                bits(&vc),
+                bits(&vc2),
+                "{case}: chunked P2G not deterministic"
+            );
+            assert_eq!(
+                bits(&wc),
+                bits(&wc2),
+                "{case}: chunked P2G not deterministic"
+            );
 
             let mut cpu_v = surge_cpu::field::face_arrays(&grid);
             let mut cpu_w = surge_cpu::field::face_arrays(&grid);
@@ -827,7 +842,11 @@ fn chunked_p2g_matches_one_chunk_and_cpu() {
                 for (name, rv, rw) in [("one chunk", v1[f], w1[f]), ("cpu", cpu_v[f], cpu_w[f])] {
                     let ev = (vc[f] - rv).abs();
                     let ew = (wc[f] - rw).abs() / rw.max(1e-30);
-                    assert!(ev <= 1e-5, "{case} face {f}: velocity {} vs {name} {rv}", vc[f]);
+                    assert!(
+                        ev <= 1e-5,
+                        "{case} face {f}: velocity {} vs {name} {rv}",
+                        vc[f]
+                    );
                     assert!(
                         ew <= 1e-5 || (rw == 0.0 && wc[f] == 0.0),
                         "{case} face {f}: weight {} vs {name} {rw}",
@@ -836,7 +855,11 @@ fn chunked_p2g_matches_one_chunk_and_cpu() {
                     assert_eq!(wc[f] > 0.0, rw > 0.0, "{case} face {f}: informed");
                 }
                 dv = dv.max((vc[f] - v1[f]).abs());
-                dw = dw.max(if w1[f] > 0.0 { (wc[f] - w1[f]).abs() / w1[f] } else { 0.0 });
+                dw = dw.max(if w1[f] > 0.0 {
+                    (wc[f] - w1[f]).abs() / w1[f]
+                } else {
+                    0.0
+                });
                 differ += usize::from(vc[f].to_bits() != v1[f].to_bits());
             }
             let informed = wc.iter().filter(|&&w| w > 0.0).count();
@@ -884,5 +907,8 @@ fn chunked_max_speed_matches_one_chunk() {
     submit(&ctx, |e| pass.record(e, &bg));
     let status: Vec<u32> = get(&ctx, &split.scratch.status, STATUS_WORDS as usize);
     assert_eq!(status[STATUS_NAN_VELOCITY], 1);
-    assert_eq!(status[STATUS_FIRST_BAD_PARTICLE], 2222, "by its global index");
+    assert_eq!(
+        status[STATUS_FIRST_BAD_PARTICLE], 2222,
+        "by its global index"
+    );
 }
