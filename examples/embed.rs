@@ -71,6 +71,16 @@ pub fn example_scene() -> Scene {
 /// Runs `frames` frames of the example scene on a device of the app's own and writes the picture
 /// of the last one to `out`. Returns the particle count.
 pub fn run(out: &Path, frames: u32) -> anyhow::Result<u32> {
+    run_with_limits(out, frames, |limits| limits).map(|(particles, _)| particles)
+}
+
+/// [`run`] on a device whose limits `limits` derives from the adapter's (an app that asks for
+/// less, say). Returns the particle count and the number of particle chunks drawn.
+pub fn run_with_limits(
+    out: &Path,
+    frames: u32,
+    limits: impl FnOnce(wgpu::Limits) -> wgpu::Limits,
+) -> anyhow::Result<(u32, usize)> {
     // The application's own device: Surge borrows it.
     let instance =
         wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
@@ -80,7 +90,7 @@ pub fn run(out: &Path, frames: u32) -> anyhow::Result<u32> {
     .context("no GPU adapter (install mesa-vulkan-drivers for lavapipe)")?;
     let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
         label: Some("embed.device"),
-        required_limits: adapter.limits(),
+        required_limits: limits(adapter.limits()),
         ..Default::default()
     }))?;
 
@@ -257,7 +267,7 @@ pub fn run(out: &Path, frames: u32) -> anyhow::Result<u32> {
     image
         .save(out)
         .with_context(|| format!("cannot write {}", out.display()))?;
-    Ok(sim.particle_count())
+    Ok((sim.particle_count(), sim.particles().len()))
 }
 
 /// sRGB byte to the linear value a clear colour takes (the target is a linear format, so exact).

@@ -31,3 +31,48 @@ fn embedding_example_draws_the_particles() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// The same run on a device whose storage bindings are limited to 32 KiB: the particles come in two
+/// chunks and every chunk is drawn, so the picture matches the one-chunk picture (the particles
+/// differ by ~1e-7 m, P2G's sums running chunk by chunk; allow 0.5 % of the pixels to differ).
+#[test]
+fn embedding_example_draws_every_chunk() {
+    if std::env::var("SURGE_SKIP_GPU_TESTS").is_ok_and(|v| v == "1") {
+        eprintln!("SURGE_SKIP_GPU_TESTS=1: skipping");
+        return;
+    }
+    let dir = std::env::temp_dir().join(format!("surge-embed-chunks-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let (one_png, split_png) = (dir.join("one.png"), dir.join("split.png"));
+    let (n, chunks) = embed::run_with_limits(&one_png, 3, |l| l).expect("one chunk");
+    assert_eq!(chunks, 1);
+    // 32 KiB: 2048 particles a chunk; max_buffer_size must still hold the 313 KiB frame block.
+    let lowered = |l: wgpu::Limits| wgpu::Limits {
+        max_storage_buffer_binding_size: 32 << 10,
+        max_buffer_size: 384 << 10,
+        ..l
+    };
+    let (n_split, chunks) = embed::run_with_limits(&split_png, 3, lowered).expect("in chunks");
+    assert_eq!(n_split, n);
+    assert_eq!(chunks, 2, "3840 particles in chunks of 2048");
+    let one = image::open(&one_png).expect("a PNG").to_rgba8();
+    let split = image::open(&split_png).expect("a PNG").to_rgba8();
+    let liquid = |img: &image::RgbaImage| img.pixels().filter(|p| p.0 != embed::BACKGROUND).count();
+    let differ = one
+        .pixels()
+        .zip(split.pixels())
+        .filter(|(a, b)| a != b)
+        .count();
+    let total = (embed::WIDTH * embed::HEIGHT) as usize;
+    eprintln!(
+        "liquid pixels: {} (one chunk), {} (two chunks); {differ} pixels differ",
+        liquid(&one),
+        liquid(&split)
+    );
+    assert!(
+        liquid(&split) > total / 20,
+        "the chunked picture shows the liquid"
+    );
+    assert!(differ * 200 <= total, "{differ} of {total} pixels differ");
+    std::fs::remove_dir_all(&dir).ok();
+}

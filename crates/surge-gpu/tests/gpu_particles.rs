@@ -768,9 +768,9 @@ fn chunked_bin_matches_one_chunk() {
 /// P2G over chunks (running sums in the face buffers, the last chunk divides) against one chunk and
 /// the CPU, both kernels, FLIP and APIC. Tolerance as in `p2g_matches_cpu_twin`: velocities within
 /// 1e-5 m/s, weights within 1e-5 relative. The chunked gather adds the same terms (a face sees at
-/// most 4³ cells × ~20 particles here), grouped chunk by chunk instead of in the CPU's order; a sum
-/// of m terms regrouped moves by at most (m − 1)·ε·Σ|terms| (ε = 6e-8) and typically by √m·ε, far
-/// below 1e-5 for |terms| ≲ 2 m/s.
+/// most 4³ cells of ~7 particles here, m ≲ 450 terms), grouped chunk by chunk instead of in the
+/// CPU's order; regrouping a sum of m terms moves it by ~√m·ε relative typically (ε = 6e-8:
+/// ~1e-6) and by (m − 1)·ε at worst. Measured on lavapipe: ≤ 7e-7 m/s and 8e-7 relative.
 #[test]
 fn chunked_p2g_matches_one_chunk_and_cpu() {
     let Some(ctx) = test_context() else { return };

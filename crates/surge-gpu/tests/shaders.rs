@@ -4,6 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use surge_core::gpu::GpuParams;
+use surge_gpu::buffers::ChunkUniform;
 use surge_gpu::shader::with_prelude;
 
 fn shader_dir() -> PathBuf {
@@ -71,24 +72,35 @@ fn every_shader_parses_and_validates() {
     eprintln!("validated {} shaders", files.len());
 }
 
-#[test]
-fn params_struct_matches_wgsl_layout() {
+/// Asserts that struct `name` of the prelude has Rust's `size` and, in order, `members` at their
+/// Rust offsets.
+fn assert_prelude_layout(name: &str, size: usize, members: &[(&str, usize)]) {
     let module = validate("common.wgsl", surge_gpu::shader::COMMON).expect("prelude validates");
     let (handle, ty) = module
         .types
         .iter()
-        .find(|(_, t)| t.name.as_deref() == Some("Params"))
-        .expect("struct Params in the prelude");
+        .find(|(_, t)| t.name.as_deref() == Some(name))
+        .unwrap_or_else(|| panic!("struct {name} in the prelude"));
     let mut layouter = naga::proc::Layouter::default();
     layouter.update(module.to_ctx()).expect("layout");
-    let naga::TypeInner::Struct { members, span } = &ty.inner else {
-        panic!("Params is not a struct")
+    let naga::TypeInner::Struct {
+        members: wgsl,
+        span,
+    } = &ty.inner
+    else {
+        panic!("{name} is not a struct")
     };
-    assert_eq!(*span as usize, std::mem::size_of::<GpuParams>(), "size");
-    assert_eq!(
-        layouter[handle].size as usize,
-        std::mem::size_of::<GpuParams>()
-    );
+    assert_eq!(*span as usize, size, "{name}: size");
+    assert_eq!(layouter[handle].size as usize, size, "{name}: size");
+    assert_eq!(wgsl.len(), members.len(), "{name}: member count");
+    for (m, (member, offset)) in wgsl.iter().zip(members) {
+        assert_eq!(m.name.as_deref(), Some(*member), "{name}: member order");
+        assert_eq!(m.offset as usize, *offset, "{name}: offset of {member}");
+    }
+}
+
+#[test]
+fn params_struct_matches_wgsl_layout() {
     let rust = [
         ("dims", std::mem::offset_of!(GpuParams, dims)),
         ("face_counts", std::mem::offset_of!(GpuParams, face_counts)),
@@ -105,9 +117,16 @@ fn params_struct_matches_wgsl_layout() {
         ("transfer", std::mem::offset_of!(GpuParams, transfer)),
         ("reserved", std::mem::offset_of!(GpuParams, reserved)),
     ];
-    assert_eq!(members.len(), rust.len(), "member count");
-    for (m, (name, offset)) in members.iter().zip(&rust) {
-        assert_eq!(m.name.as_deref(), Some(*name));
-        assert_eq!(m.offset as usize, *offset, "offset of {name}");
-    }
+    assert_prelude_layout("Params", std::mem::size_of::<GpuParams>(), &rust);
+}
+
+#[test]
+fn chunk_struct_matches_wgsl_layout() {
+    let rust = [
+        ("first", std::mem::offset_of!(ChunkUniform, first)),
+        ("count", std::mem::offset_of!(ChunkUniform, count)),
+        ("index", std::mem::offset_of!(ChunkUniform, index)),
+        ("chunks", std::mem::offset_of!(ChunkUniform, chunks)),
+    ];
+    assert_prelude_layout("Chunk", std::mem::size_of::<ChunkUniform>(), &rust);
 }

@@ -141,8 +141,9 @@ impl BinPass {
     }
 
     /// Binds params (`dims`, `inv_dx`, `particle_count`), every chunk's `positions` (read, world
-    /// metres; the count runs one dispatch per chunk), and writes `particles.cell_of`, `particles.sorted`, `scratch.cell_offset` (cells + 1 entries:
-    /// bin starts, then the particle count), using `scratch.cell_count`, `scratch.cell_cursor` and
+    /// metres; the count runs one dispatch per chunk), and writes `particles.cell_of`,
+    /// `particles.sorted`, `scratch.cell_offset` (cells + 1 entries: bin starts, then the particle
+    /// count), using `scratch.cell_count`, `scratch.cell_cursor` and
     /// `scratch.scan_partials` as work space. Nothing needs clearing first: [`Self::record`] clears
     /// the counters itself.
     pub fn bind(
