@@ -204,8 +204,8 @@ fn scatter_layer<const W: usize, const APIC: bool>(
                         if !inside && (nk < 0 || nk as usize >= d[2]) {
                             continue;
                         }
-                        let layer_v: &mut [f32] = &mut vel.layers[nk as usize - vel.first];
-                        let layer_w: &mut [f32] = &mut wts.layers[nk as usize - wts.first];
+                        let layer_v: &mut [f32] = vel.layers[nk as usize - vel.first];
+                        let layer_w: &mut [f32] = wts.layers[nk as usize - wts.first];
                         for (my, &wym) in wy.iter().enumerate() {
                             let nj = by + my as i32;
                             if !inside && (nj < 0 || nj as usize >= d[1]) {
