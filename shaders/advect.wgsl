@@ -3,13 +3,14 @@
 // Twin: surge_cpu::advect::advect_particles with surge_cpu::interp::Trilinear. Positions are world
 // metres in the buffer (xyz of a vec4, w kept); sampling works in grid space (cells) via inv_dx.
 // One dispatch per particle chunk: `positions` is the chunk's, indexed locally; the status names
-// the bad particle by its global index.
+// the bad particle by its original index (`ids`, the user's order).
 
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> velocity: array<f32>;       // u, then v, then w (m/s)
 @group(0) @binding(2) var<storage, read_write> positions: array<vec4<f32>>;
 @group(0) @binding(3) var<storage, read_write> status: array<atomic<u32>>;
 @group(0) @binding(4) var<uniform> chunk: Chunk;
+@group(0) @binding(5) var<storage, read> ids: array<u32>;            // global slot -> original index
 
 // Clamps q exactly like Trilinear::new: (x·inv_dx − offset) into [0, n − 1] of the component's lattice.
 fn lattice_coord(x: f32, offset: f32, n: u32) -> f32 {
@@ -73,7 +74,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let moved = x.xyz + v2 * dt;
     if any_non_finite(moved) {
         atomicOr(&status[STATUS_NAN_VELOCITY], 1u);
-        atomicMin(&status[STATUS_FIRST_BAD_PARTICLE], chunk.first + p);
+        atomicMin(&status[STATUS_FIRST_BAD_PARTICLE], ids[chunk.first + p]);
     }
     positions[p] = vec4<f32>(clamp(moved, lo, hi), x.w);
 }

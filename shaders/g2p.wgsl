@@ -7,7 +7,7 @@
 // extension), exactly like surge_cpu::interp::for_each_node; the linear non-APIC path uses the
 // clamped-coordinate trilinear stencil of surge_cpu::interp::Trilinear, as the CPU does.
 // One dispatch per particle chunk: positions, velocities and affine are the chunk's (local index);
-// the status names a bad particle by its global index.
+// the status names a bad particle by its original index (`ids`, the user's order).
 
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> velocity: array<f32>;          // u, v, w faces (m/s)
@@ -18,6 +18,7 @@
 @group(0) @binding(5) var<storage, read_write> affine: array<vec4<f32>>;
 @group(0) @binding(6) var<storage, read_write> status: array<atomic<u32>>;
 @group(0) @binding(7) var<uniform> chunk: Chunk;
+@group(0) @binding(8) var<storage, read> ids: array<u32>;              // global slot -> original index
 
 // What one component's update produces.
 struct Component {
@@ -155,7 +156,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     bad = bad || any_non_finite(v);
     if bad {
         atomicOr(&status[STATUS_NAN_VELOCITY], 1u);
-        atomicMin(&status[STATUS_FIRST_BAD_PARTICLE], chunk.first + p);
+        atomicMin(&status[STATUS_FIRST_BAD_PARTICLE], ids[chunk.first + p]);
     }
     velocities[p] = vec4<f32>(v, old.w);
 }

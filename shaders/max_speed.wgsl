@@ -1,12 +1,13 @@
 // Largest particle speed (m/s) for the CFL step: a workgroup max, then one atomicMax of the f32 bits
 // into status[STATUS_MAX_SPEED] (max is order-independent, so the result is deterministic).
 // One dispatch per particle chunk: `velocities` is the chunk's; the status names a bad particle by
-// its global index.
+// its original index (`ids`, the user's order).
 
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> velocities: array<vec4<f32>>;
 @group(0) @binding(2) var<storage, read_write> status: array<atomic<u32>>;
 @group(0) @binding(3) var<uniform> chunk: Chunk;
+@group(0) @binding(4) var<storage, read> ids: array<u32>;  // global slot -> original index
 
 var<workgroup> partial: array<f32, WG>;
 
@@ -22,7 +23,7 @@ fn main(
         // NaN compares false everywhere: flag it instead of letting it vanish from the max.
         if !(s <= 3.0e38) {
             atomicOr(&status[STATUS_NAN_VELOCITY], 1u);
-            atomicMin(&status[STATUS_FIRST_BAD_PARTICLE], chunk.first + p);
+            atomicMin(&status[STATUS_FIRST_BAD_PARTICLE], ids[chunk.first + p]);
             s = 0.0;
         }
     }

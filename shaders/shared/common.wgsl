@@ -17,7 +17,8 @@ struct Params {
 
 // One particle chunk (buffers::ChunkUniform): the particle passes bind the chunk's own positions,
 // velocities and affine vectors, indexed by the local index l < count; first + l is the particle's
-// global index (cell_of, sorted, status). One chunk (first 0, count = all) unless the particle
+// global index, or slot (cell_of, sorted, ids); ids[first + l] is its original index, the user's
+// order (the status names particles by it). One chunk (first 0, count = all) unless the particle
 // buffers would exceed the device's binding limit.
 struct Chunk {
     first: u32,   // global index of the chunk's first particle
@@ -142,7 +143,7 @@ fn stencil_len(kernel: u32) -> i32 {
 // read back once per frame by the host, which turns them into typed errors.
 const STATUS_NAN_VELOCITY: u32 = 0u;  // a particle velocity or position became NaN/Inf (advect, g2p)
 const STATUS_NAN_PRESSURE: u32 = 1u;  // the pressure solve produced NaN/Inf
-const STATUS_FIRST_BAD_PARTICLE: u32 = 2u; // atomicMin of the first bad particle index (init 0xffffffff)
+const STATUS_FIRST_BAD_PARTICLE: u32 = 2u; // atomicMin of the first bad particle's original index (init 0xffffffff)
 const STATUS_MAX_SPEED: u32 = 3u;     // atomicMax of the f32 bits of the largest particle speed, m/s
                                       // (bits of non-negative floats order like the floats)
 

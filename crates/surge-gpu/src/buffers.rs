@@ -10,7 +10,13 @@
 //!   particles for u, then v, then w (`array<vec4<f32>>`, 3·count, block stride `count`); its `info`
 //!   uniform is a [`ChunkUniform`]. Shaders index the chunk's buffers by the local index l and the
 //!   global arrays by `first + l`. There is one chunk whenever everything fits, the common case.
-//!   `cell_of` and `sorted` (`u32`, one per particle, global indices) are not split.
+//!   `cell_of`, `sorted` and `ids` (`u32`, one per particle, global indices) are not split.
+//! - particle order: global index i is a *slot*; `ids[i]` is the original index (the order the
+//!   particles were seeded or given in, the user's order) of the particle in slot i. With one chunk
+//!   the reorder pass moves the particles into cell order every substep, so slots are in cell
+//!   order and `ids` a permutation; with several chunks nothing is reordered and `ids` stays the
+//!   identity. The spare set ([`SpareBuffers`], one chunk only) is the reorder's target and the
+//!   frame output's (particles scattered back to the original order).
 //! - field: face buffers (`velocity`, `velocity_old`, `weight` f32, `valid` u32) hold u, then v, then w,
 //!   each x fastest (`GpuParams::face_counts` gives the split); `cell_type` u32, `pressure` f32 (Pa).
 //! - scratch: per-cell `u32` bin counters and offsets, scan and reduction partials, solver vectors,
@@ -173,6 +179,7 @@ impl Sizes {
     fn unsplit_buffers(&self) -> [(&'static str, u64); 3] {
         [
             ("the face buffers", self.faces * WORD),
+            // Also the size of `sorted` and `ids`.
             ("the per-particle cell indices", self.particles * WORD),
             ("the cell offsets", (self.cells + 1) * WORD),
         ]
@@ -188,10 +195,26 @@ impl Sizes {
             .fold(chunk, u64::max)
     }
 
-    /// Device memory of all three sets, bytes.
+    /// Whether the particles get a spare set ([`SpareBuffers`]) and are reordered: with one chunk.
+    pub fn reorders(&self) -> bool {
+        self.chunk_count() == 1
+    }
+
+    /// Bytes of one copy of the per-particle chunk data: positions, velocities, affine vectors.
+    fn particle_data_bytes(&self) -> u64 {
+        self.particles * 2 * VEC4 + 3 * self.affine_particles() * VEC4
+    }
+
+    /// Device memory of all three sets, bytes (the spare set included, with one chunk).
     pub fn total_bytes(&self) -> u64 {
-        let particles = self.particles * (2 * VEC4 + 2 * WORD)
-            + 3 * self.affine_particles() * VEC4
+        let spare = if self.reorders() {
+            self.particle_data_bytes() + self.particles * WORD
+        } else {
+            0
+        };
+        let particles = self.particle_data_bytes()
+            + self.particles * 3 * WORD
+            + spare
             + self.chunk_count() * std::mem::size_of::<ChunkUniform>() as u64;
         let field = self.faces * 4 * WORD + self.cells * 2 * WORD;
         let scratch = self.cells * 8 * WORD
@@ -204,7 +227,8 @@ impl Sizes {
     /// Refuses, before any allocation, sizes beyond the device's buffer limits, naming the limit
     /// and the need. The particle buffers are split into chunks that fit `limits` (see
     /// [`Self::with_limits`]); what cannot be split — the face buffers, the per-particle cell
-    /// indices and bin order (4 bytes a particle), the cell offsets — must fit one buffer each.
+    /// indices, bin order and original ids (4 bytes a particle), the cell offsets — must fit one
+    /// buffer each.
     pub fn check(&self, limits: &wgpu::Limits) -> Result<(), GpuError> {
         let sizes = self.with_limits(limits);
         let chunk = sizes.chunk_capacity() * sizes.chunk_bytes_per_particle();
@@ -259,6 +283,21 @@ fn storage(
     })
 }
 
+/// A storage buffer like [`storage`]'s holding 0, 1, … `n` − 1 (`u32`), padded with zeros.
+fn identity(device: &wgpu::Device, name: &str, n: u64) -> wgpu::Buffer {
+    let words = (n * WORD).max(16).next_multiple_of(16) / WORD;
+    let contents: Vec<u32> = (0..words as u32)
+        .map(|i| if u64::from(i) < n { i } else { 0 })
+        .collect();
+    device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+        label: Some(&format!("surge.{name}")),
+        contents: bytemuck::cast_slice(&contents),
+        usage: wgpu::BufferUsages::STORAGE
+            | wgpu::BufferUsages::COPY_SRC
+            | wgpu::BufferUsages::COPY_DST,
+    })
+}
+
 /// One chunk of the particles: `count` particles from global index `first`, in buffers of their own.
 #[derive(Debug)]
 pub struct ParticleChunk {
@@ -284,16 +323,41 @@ impl ParticleChunk {
     }
 }
 
+/// The second copy of one chunk's particle arrays: where the reorder pass gathers the particles
+/// in cell order before they are copied back, and where the frame output scatters them back into
+/// their original order for the frame ring (`passes::reorder`). Its contents are scratch between
+/// those two uses.
+#[derive(Debug)]
+pub struct SpareBuffers {
+    /// Like [`ParticleChunk::positions`], for every particle.
+    pub positions: wgpu::Buffer,
+    /// Like [`ParticleChunk::velocities`], for every particle.
+    pub velocities: wgpu::Buffer,
+    /// Like [`ParticleChunk::affine`] (3 blocks of `count`; a 16-byte stand-in without APIC).
+    pub affine: wgpu::Buffer,
+    /// Like [`ParticleBuffers::ids`].
+    pub ids: wgpu::Buffer,
+    /// Particles (the one chunk's count).
+    pub count: u32,
+}
+
 /// Particle variables: the per-particle data in chunks ([`ParticleChunk`]), the binning arrays
-/// whole.
+/// and the original ids whole, and the spare set of the reorder (one chunk only).
 #[derive(Debug)]
 pub struct ParticleBuffers {
-    /// The chunks, in particle order (`chunks[c].first` ascending, contiguous from 0).
+    /// The chunks, in slot order (`chunks[c].first` ascending, contiguous from 0).
     pub chunks: Vec<ParticleChunk>,
-    /// `array<u32>`: the cell holding each particle (global index).
+    /// `array<u32>`: the cell holding each particle (by slot).
     pub cell_of: wgpu::Buffer,
-    /// `array<u32>`: global particle indices sorted by cell, ascending within a cell (stable).
+    /// `array<u32>`: slots sorted by cell, within a cell by original id (stable); after the reorder
+    /// pass every slot maps to itself (`sorted[i] = i`), the particles being in that order.
     pub sorted: wgpu::Buffer,
+    /// `array<u32>`: the original index of the particle in each slot (a permutation of
+    /// 0 .. count; the identity at creation).
+    pub ids: wgpu::Buffer,
+    /// The reorder's second set of particle arrays: `Some` with one chunk, `None` with several
+    /// (the gather would cross chunks, so nothing is reordered).
+    pub spare: Option<SpareBuffers>,
     /// Particles the buffers hold room for.
     pub capacity: u64,
 }
@@ -301,7 +365,8 @@ pub struct ParticleBuffers {
 impl ParticleBuffers {
     /// Allocates room for `sizes.particles` particles in the chunks of `sizes`
     /// ([`Sizes::chunk_ranges`]), with the APIC affine buffers when `sizes.affine` (16-byte
-    /// stand-ins otherwise, never read: only APIC reads or writes them).
+    /// stand-ins otherwise, never read: only APIC reads or writes them), `ids` holding the
+    /// identity, and the spare set when there is one chunk ([`Sizes::reorders`]).
     pub fn new(device: &wgpu::Device, sizes: &Sizes) -> Self {
         let vertex = wgpu::BufferUsages::VERTEX;
         let none = wgpu::BufferUsages::empty();
@@ -342,10 +407,27 @@ impl ParticleBuffers {
                 }
             })
             .collect();
+        let spare = sizes.reorders().then(|| {
+            let count = sizes.particles;
+            SpareBuffers {
+                positions: storage(device, "spare_positions", count * VEC4, none),
+                velocities: storage(device, "spare_velocities", count * VEC4, none),
+                affine: storage(
+                    device,
+                    "spare_affine",
+                    3 * sizes.affine_particles() * VEC4,
+                    none,
+                ),
+                ids: storage(device, "spare_ids", count * WORD, none),
+                count: count as u32,
+            }
+        });
         Self {
             chunks,
             cell_of: storage(device, "particle_cell", sizes.particles * WORD, none),
             sorted: storage(device, "particle_sorted", sizes.particles * WORD, none),
+            ids: identity(device, "particle_ids", sizes.particles),
+            spare,
             capacity: sizes.particles,
         }
     }
@@ -552,10 +634,13 @@ mod tests {
         assert_eq!(flip.chunk_count(), 2);
         // The largest buffer is now an unsplit one or a chunk, within the binding.
         assert!(apic.largest_buffer() <= l.max_storage_buffer_binding_size);
-        // Total memory does not change with the split (but for the chunk uniforms).
+        // Total memory does not change with the split but for the chunk uniforms, and the spare
+        // set of the reorder that only one chunk has (80 B a particle's data and 4 B its id).
+        let one = Sizes::new(&grid, n);
+        assert!(one.reorders() && !apic.reorders());
         assert_eq!(
-            apic.total_bytes() - Sizes::new(&grid, n).total_bytes(),
-            6 * std::mem::size_of::<ChunkUniform>() as u64
+            one.total_bytes() + 6 * std::mem::size_of::<ChunkUniform>() as u64,
+            apic.total_bytes() + n * (80 + 4)
         );
     }
 

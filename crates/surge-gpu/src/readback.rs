@@ -6,7 +6,9 @@
 //! A slot is reused only after its frame was collected, so at most `slots` frames are in flight.
 //! The particles come in chunks ([`crate::buffers::ParticleChunk`]); each slot packs every chunk's
 //! positions and velocities into staging buffers no larger than `max_buffer_size` (one buffer
-//! whenever it fits), and the host puts the chunks back together in particle order.
+//! whenever it fits), and the host puts the chunks back together in particle order. The copy reads
+//! the buffers [`crate::GpuSimulation::record_original_order`] names ([`FrameSource`]): the
+//! particles in their original order, so that particle i of every frame is the same particle.
 
 use futures_intrusive::channel::shared::{OneshotReceiver, oneshot_channel};
 use glam::Vec3;
@@ -23,6 +25,20 @@ pub struct FrameData {
     pub positions: Vec<Vec3>,
     /// Velocities, m/s.
     pub velocities: Vec<Vec3>,
+}
+
+/// The buffers one chunk's particles are copied from: `count` particles (original indices
+/// `first ..`), positions and velocities as `array<vec4<f32>>`.
+#[derive(Clone, Copy, Debug)]
+pub struct FrameSource<'a> {
+    /// Positions, world metres (w = 1).
+    pub positions: &'a wgpu::Buffer,
+    /// Velocities, m/s (w = 0).
+    pub velocities: &'a wgpu::Buffer,
+    /// Index of the first particle.
+    pub first: u32,
+    /// Particles.
+    pub count: u32,
 }
 
 /// Completion of one staging buffer's mapping.
@@ -156,13 +172,14 @@ impl FrameRing {
         count.saturating_sub(first).min(n)
     }
 
-    /// Records the copy of the first `count` particles of frame `frame` (from `chunks`, the layout
-    /// the ring was made for) into the next free slot. Returns false (and records nothing) when the
-    /// ring is full.
+    /// Records the copy of the first `count` particles of frame `frame` (from `sources`, one per
+    /// chunk of the layout the ring was made for, as
+    /// [`crate::GpuSimulation::record_original_order`] returns them) into the next free slot.
+    /// Returns false (and records nothing) when the ring is full.
     pub fn record_copy(
         &mut self,
         encoder: &mut wgpu::CommandEncoder,
-        chunks: &[ParticleChunk],
+        sources: &[FrameSource<'_>],
         count: u64,
         frame: u32,
     ) -> bool {
@@ -175,11 +192,11 @@ impl FrameRing {
             if bytes == 0 {
                 continue;
             }
-            let chunk = &chunks[s.chunk];
+            let chunk = &sources[s.chunk];
             let source = if s.velocities {
-                &chunk.velocities
+                chunk.velocities
             } else {
-                &chunk.positions
+                chunk.positions
             };
             encoder.copy_buffer_to_buffer(source, 0, &slot.buffers[s.staging], s.offset, bytes);
         }

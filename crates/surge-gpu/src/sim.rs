@@ -38,15 +38,19 @@ use crate::passes::max_speed::MaxSpeedPass;
 use crate::passes::p2g::P2gPass;
 use crate::passes::pressure::{CHECK_INTERVAL, PressureBindings, PressurePass, default_omega};
 use crate::passes::project::ProjectPass;
+use crate::passes::reorder::{ReorderBindings, ReorderPass};
+use crate::readback::FrameSource;
 
 /// Most substeps one frame may take (as on the CPU backend): more means runaway speeds.
 pub const MAX_SUBSTEPS_PER_FRAME: u32 = surge_cpu::MAX_SUBSTEPS_PER_FRAME;
 
-/// Passes of a GPU substep, in recording order (DESIGN.md §1; the last is the bookkeeping copy of
-/// the solver report and status flags).
-pub const GPU_PASSES: [&str; 13] = [
+/// Passes of a GPU substep, in recording order (DESIGN.md §1; `reorder` moves the particles into
+/// cell order after binning and records nothing when reordering is off or there are several
+/// chunks; the last is the bookkeeping copy of the solver report and status flags).
+pub const GPU_PASSES: [&str; 14] = [
     "advect",
     "bin",
+    "reorder",
     "p2g",
     "classify",
     "save",
@@ -70,6 +74,7 @@ const STATUS_INIT: [u32; 4] = [0, 0, u32::MAX, 0];
 pub struct Pipelines {
     advect: AdvectPass,
     bin: BinPass,
+    reorder: ReorderPass,
     p2g: P2gPass,
     classify: ClassifyPass,
     gravity: GravityPass,
@@ -88,6 +93,7 @@ impl Pipelines {
         Self {
             advect: AdvectPass::new(device),
             bin: BinPass::new(device),
+            reorder: ReorderPass::new(device),
             p2g: P2gPass::new(device),
             classify: ClassifyPass::new(device),
             gravity: GravityPass::new(device),
@@ -106,6 +112,8 @@ impl Pipelines {
 struct BindGroups {
     advect: Vec<ChunkBindGroup>,
     bin: BinBindings,
+    /// `None` with several chunks (no spare set: nothing is reordered).
+    reorder: Option<ReorderBindings>,
     p2g: Vec<ChunkBindGroup>,
     classify: wgpu::BindGroup,
     gravity: wgpu::BindGroup,
@@ -120,7 +128,8 @@ struct BindGroups {
 
 /// A liquid simulation on a caller's device. It borrows the device and queue for each call and
 /// never owns them; positions and velocities stay in [`Self::particles`] (one or more chunks) for
-/// drawing.
+/// drawing, in cell order while particles are reordered ([`Self::set_reorder`]; [`Self::ids`]
+/// maps them to their original order).
 pub struct GpuSimulation {
     scene: Scene,
     grid: Grid,
@@ -145,6 +154,10 @@ pub struct GpuSimulation {
     layers: u32,
     /// Pressure iterations recorded per substep this frame (see [`Self::begin_frame`]).
     recorded_iterations: u32,
+    /// Whether substeps reorder the particles (when there is one chunk); see [`Self::set_reorder`].
+    reorder: bool,
+    /// Whether a reorder was recorded: the live buffers may then be out of the original order.
+    permuted: bool,
 }
 
 impl GpuSimulation {
@@ -205,6 +218,7 @@ impl GpuSimulation {
                 .advect
                 .bind(device, pb, &particles, &field, &scratch),
             bin: pipelines.bin.bind(device, pb, &particles, &scratch),
+            reorder: pipelines.reorder.bind(device, pb, &particles, apic),
             p2g: pipelines.p2g.bind(device, pb, &particles, &field, &scratch),
             classify: pipelines.classify.bind(device, pb, &scratch, &field),
             gravity: pipelines
@@ -293,6 +307,8 @@ impl GpuSimulation {
             max_speed,
             layers: scene.time.cfl.ceil() as u32 + 2,
             recorded_iterations: scene.solver.max_iterations,
+            reorder: true,
+            permuted: false,
         })
     }
 
@@ -326,7 +342,23 @@ impl GpuSimulation {
         for pass in 0..GPU_PASSES.len() {
             self.record_pass(encoder, pass);
         }
+        self.permuted |= self.reorders();
         self.substeps_recorded += 1;
+    }
+
+    /// Turns reordering on (the default) or off. On, every substep moves the particles into cell
+    /// order after binning (pass `reorder`), so that P2G, G2P and advection read memory in cell
+    /// order; off, the particles stay where they are. Either way the results are the same to the
+    /// bit (the bins are sorted by original id, see `passes::reorder`) and frames come out in the
+    /// original order. Turning it off does not move particles back: [`Self::ids`] still maps them.
+    /// With several particle chunks nothing is reordered whatever this says ([`Self::reorders`]).
+    pub fn set_reorder(&mut self, on: bool) {
+        self.reorder = on;
+    }
+
+    /// Whether substeps reorder the particles: [`Self::set_reorder`] is on and there is one chunk.
+    pub fn reorders(&self) -> bool {
+        self.reorder && self.bind.reorder.is_some()
     }
 
     /// Records pass `pass` of the substep (an index into [`GPU_PASSES`]).
@@ -338,30 +370,35 @@ impl GpuSimulation {
         match pass {
             0 => p.advect.record(encoder, &b.advect),
             1 => p.bin.record(encoder, &b.bin, n, cells),
-            2 => p.p2g.record(encoder, &b.p2g, faces),
-            3 => p.classify.record(encoder, &b.classify, cells),
-            4 => encoder.copy_buffer_to_buffer(
+            2 => {
+                if let Some(r) = b.reorder.as_ref().filter(|_| self.reorder) {
+                    p.reorder.record(encoder, r);
+                }
+            }
+            3 => p.p2g.record(encoder, &b.p2g, faces),
+            4 => p.classify.record(encoder, &b.classify, cells),
+            5 => encoder.copy_buffer_to_buffer(
                 &self.field.velocity,
                 0,
                 &self.field.velocity_old,
                 0,
                 self.sizes.faces * 4,
             ),
-            5 => p.gravity.record(encoder, &b.gravity, faces),
-            6 => p.boundary.record(encoder, &b.boundary, faces),
-            7 => p.divergence.record(encoder, &b.divergence, cells),
-            8 => p
+            6 => p.gravity.record(encoder, &b.gravity, faces),
+            7 => p.boundary.record(encoder, &b.boundary, faces),
+            8 => p.divergence.record(encoder, &b.divergence, cells),
+            9 => p
                 .pressure
                 .record(encoder, &b.pressure, self.recorded_iterations, cells),
-            9 => {
+            10 => {
                 p.project.record(encoder, &b.project, faces);
                 p.divergence
                     .record_max_divergence(encoder, &b.divergence, cells);
             }
-            10 => p
+            11 => p
                 .extrapolate
                 .record(encoder, &b.extrapolate, faces, self.layers),
-            11 => p.g2p.record(encoder, &b.g2p),
+            12 => p.g2p.record(encoder, &b.g2p),
             _ => {
                 // The substep's row of the frame block: solver report and status flags.
                 let row = u64::from(self.substeps_recorded.min(MAX_SUBSTEPS_PER_FRAME - 1)) * ROW;
@@ -403,6 +440,7 @@ impl GpuSimulation {
                     .map_err(|e| GpuError::DeviceLost(e.to_string()))?;
                 *total += t0.elapsed().as_secs_f64() * 1e3;
             }
+            self.permuted |= self.reorders();
             self.substeps_recorded += 1;
         }
         let mut encoder = device.create_command_encoder(&Default::default());
@@ -555,9 +593,10 @@ impl GpuSimulation {
         self.end_frame(&mut encoder);
         let mut ring = ring;
         if let Some(r) = ring.as_deref_mut() {
+            let output = self.record_original_order(&mut encoder);
             r.record_copy(
                 &mut encoder,
-                &self.particles.chunks,
+                &output,
                 u64::from(self.particle_count),
                 self.frame + 1,
             );
@@ -586,8 +625,34 @@ impl GpuSimulation {
     }
 
     /// Copies the particles to the host (blocking; for tests and tools — frame output uses the ring),
-    /// chunk by chunk, in particle order.
+    /// chunk by chunk, in the original order (particle i is the i-th particle given or seeded).
     pub fn read_particles(
+        &self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+    ) -> Result<(Vec<Vec3>, Vec<Vec3>), GpuError> {
+        let (positions, velocities) = self.read_slots(device, queue)?;
+        if !self.permuted {
+            return Ok((positions, velocities));
+        }
+        let ids = self.read_ids(device, queue)?;
+        let (mut x, mut v) = (positions.clone(), velocities.clone());
+        for (slot, &id) in ids.iter().enumerate() {
+            let Some(target) = x.get_mut(id as usize) else {
+                return Err(GpuError::Readback {
+                    buffer: "surge.particle_ids".into(),
+                    reason: format!("slot {slot} names particle {id} of {}", ids.len()),
+                });
+            };
+            *target = positions[slot];
+            v[id as usize] = velocities[slot];
+        }
+        Ok((x, v))
+    }
+
+    /// Copies the particles to the host as they are stored (blocking; for tests and tools): slot
+    /// by slot, in cell order after a reorder (the particle in slot i is [`Self::read_ids`]'s i-th).
+    pub fn read_slots(
         &self,
         device: &wgpu::Device,
         queue: &wgpu::Queue,
@@ -605,17 +670,88 @@ impl GpuSimulation {
         Ok((positions, velocities))
     }
 
-    /// The particle chunks, in particle order: each holds the particles of its
-    /// [`ParticleChunk::range`] in its own `positions` and `velocities` buffers
+    /// Copies [`Self::ids`] to the host (blocking; for tests and tools): the original index of the
+    /// particle in each slot.
+    pub fn read_ids(
+        &self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+    ) -> Result<Vec<u32>, GpuError> {
+        crate::testing::read(
+            device,
+            queue,
+            &self.particles.ids,
+            self.particle_count as usize,
+        )
+    }
+
+    /// The particle chunks, in slot order: each holds the particles of its
+    /// [`ParticleChunk::range`] of slots in its own `positions` and `velocities` buffers
     /// (`array<vec4<f32>>`, world metres with w = 1 and m/s with w = 0), usable as vertex or
     /// storage buffers. Draw one instanced/vertex draw per chunk (instances `0..chunk.count`).
     /// There is one chunk unless the particles outgrow the device's
     /// `max_storage_buffer_binding_size` or `max_buffer_size`.
+    ///
+    /// The buffers are the same for the life of the simulation (bind them once), but while
+    /// particles are reordered ([`Self::reorders`], the default with one chunk) every substep
+    /// moves the particles among the slots into cell order: slot i holds particle `ids[i]` of
+    /// [`Self::ids`], not particle i. Drawing points needs no identity; an app that does (trails,
+    /// per-particle colours, motion vectors) reads `ids`, or records
+    /// [`Self::record_original_order`] and reads the buffers it returns.
     pub fn particles(&self) -> &[ParticleChunk] {
         &self.particles.chunks
     }
 
-    /// Every particle buffer: the chunks and the unsplit binning arrays (`cell_of`, `sorted`).
+    /// `array<u32>`, one per slot (global index: slot `chunk.first + l` of chunk `chunk`): the
+    /// original index of the particle stored there — its index in the positions given to
+    /// [`Self::from_particles`] or seeded by [`Self::new`], which is its index in every frame
+    /// file. A permutation of `0..particle_count`, the identity while nothing was reordered (always
+    /// with several chunks). Usable as a storage or vertex buffer; changes every reordered substep.
+    pub fn ids(&self) -> &wgpu::Buffer {
+        &self.particles.ids
+    }
+
+    /// Records into `encoder` what puts the particles back into their original order on the GPU,
+    /// and returns the chunks to read them from: after the substeps and before the reads, so that
+    /// particle i of the returned buffers is the i-th particle given or seeded. While the particles
+    /// are in their original order (nothing reordered yet, or several chunks) it records nothing
+    /// and returns [`Self::particles`]; otherwise it scatters positions and velocities
+    /// (`out[ids[p]] = x[p]`, disjoint writes) into the spare buffers and returns those as one
+    /// chunk. The spare buffers are overwritten by the next substep's reorder. [`Self::frame`]
+    /// uses this for the frame ring.
+    pub fn record_original_order(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+    ) -> Vec<FrameSource<'_>> {
+        let chunks = || {
+            self.particles
+                .chunks
+                .iter()
+                .map(|c| FrameSource {
+                    positions: &c.positions,
+                    velocities: &c.velocities,
+                    first: c.first,
+                    count: c.count,
+                })
+                .collect()
+        };
+        if !self.permuted {
+            return chunks();
+        }
+        let (Some(bind), Some(spare)) = (&self.bind.reorder, &self.particles.spare) else {
+            return chunks();
+        };
+        self.pipelines.reorder.record_restore(encoder, bind);
+        vec![FrameSource {
+            positions: &spare.positions,
+            velocities: &spare.velocities,
+            first: 0,
+            count: spare.count,
+        }]
+    }
+
+    /// Every particle buffer: the chunks, the unsplit binning arrays (`cell_of`, `sorted`), the
+    /// original ids and the reorder's spare set.
     pub fn particle_buffers(&self) -> &ParticleBuffers {
         &self.particles
     }

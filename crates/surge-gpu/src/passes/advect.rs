@@ -24,6 +24,7 @@ impl AdvectPass {
                 Binding::ReadWrite,
                 Binding::ReadWrite,
                 Binding::Uniform,
+                Binding::ReadOnly,
             ],
         );
         Self { kernel }
@@ -31,7 +32,8 @@ impl AdvectPass {
 
     /// Binds, per chunk, params (Δt in `gravity_dt.w`), the face velocities `field.velocity`
     /// (read), the chunk's `positions` (read-write, world metres), `scratch.status` (NaN flag and
-    /// first bad particle by global index, `atomicOr`/`atomicMin`) and the chunk's `info`.
+    /// first bad particle by original index, `atomicOr`/`atomicMin`), the chunk's `info` and
+    /// `particles.ids` (slot → original index).
     pub fn bind(
         &self,
         device: &wgpu::Device,
@@ -47,6 +49,7 @@ impl AdvectPass {
                 &chunk.positions,
                 &scratch.status,
                 &chunk.info,
+                &particles.ids,
             ]
         })
     }

@@ -2,10 +2,12 @@
 //! `bin_scan.wgsl`, `bin_scatter.wgsl`, `bin_sort.wgsl`; CPU twin `surge_cpu::bin::bin_particles`).
 //!
 //! Count (integer atomics) → multi-level exclusive scan into `cell_offset` → scatter with atomic
-//! per-cell cursors → per-cell insertion sort by particle index. The scatter alone is not stable (its
-//! slots come in scheduling order); the sort makes `particles.sorted` equal the CPU's `indices`
-//! exactly, so every float sum that gathers over the bins is reproducible. `cell_of` and `sorted`
-//! hold global particle indices, so the result does not depend on how the particles are chunked.
+//! per-cell cursors → per-cell insertion sort by original particle id (`particles.ids`). The
+//! scatter alone is not stable (its slots come in scheduling order); the sort orders each bin as
+//! the CPU's `indices` does (ascending original index), so every float sum that gathers over the
+//! bins is reproducible, and the same whether the reorder pass ([`super::reorder`]) moved the
+//! particles or not. `cell_of` and `sorted` hold global indices (slots), so the result does not
+//! depend on how the particles are chunked.
 
 use surge_core::gpu::WORKGROUP_SIZE;
 
@@ -129,7 +131,7 @@ impl BinPass {
             &sort_module,
             "bin_sort",
             "main",
-            &[Uniform, ReadOnly, ReadWrite],
+            &[Uniform, ReadOnly, ReadWrite, ReadOnly],
         );
         Self {
             count,
@@ -142,8 +144,8 @@ impl BinPass {
 
     /// Binds params (`dims`, `inv_dx`, `particle_count`), every chunk's `positions` (read, world
     /// metres; the count runs one dispatch per chunk), and writes `particles.cell_of`,
-    /// `particles.sorted`, `scratch.cell_offset` (cells + 1 entries: bin starts, then the particle
-    /// count), using `scratch.cell_count`, `scratch.cell_cursor` and
+    /// `particles.sorted` (each bin ordered by `particles.ids`, read), `scratch.cell_offset`
+    /// (cells + 1 entries: bin starts, then the particle count), using `scratch.cell_count`, `scratch.cell_cursor` and
     /// `scratch.scan_partials` as work space. Nothing needs clearing first: [`Self::record`] clears
     /// the counters itself.
     pub fn bind(
@@ -182,9 +184,15 @@ impl BinPass {
                     &particles.sorted,
                 ],
             ),
-            sort: self
-                .sort
-                .bind(device, &[params, &scratch.cell_offset, &particles.sorted]),
+            sort: self.sort.bind(
+                device,
+                &[
+                    params,
+                    &scratch.cell_offset,
+                    &particles.sorted,
+                    &particles.ids,
+                ],
+            ),
             cell_count: scratch.cell_count.clone(),
             cell_cursor: scratch.cell_cursor.clone(),
         }
@@ -217,7 +225,7 @@ impl BinPass {
     }
 
     /// Records only the last stage: sorts each bin segment of `particles.sorted` (as delimited by
-    /// `scratch.cell_offset`) by particle index. [`Self::record`] ends with it; on its own it serves
+    /// `scratch.cell_offset`) by original particle id (`particles.ids`). [`Self::record`] ends with it; on its own it serves
     /// tests (the atomic scatter happens to come out in order on some adapters) and callers that
     /// fill the bins by other means.
     pub fn record_sort(

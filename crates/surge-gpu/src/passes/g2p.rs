@@ -27,6 +27,7 @@ impl G2pPass {
                 Binding::ReadWrite,
                 Binding::ReadWrite,
                 Binding::Uniform,
+                Binding::ReadOnly,
             ],
         );
         Self { kernel }
@@ -35,8 +36,8 @@ impl G2pPass {
     /// Binds, per chunk, params (`kernel`, `transfer`, `flip_ratio`), `field.velocity` and
     /// `field.velocity_old` (read), the chunk's `positions` (read), `velocities` (read-write: FLIP
     /// reads the old value) and `affine` (written for APIC only; block stride is the chunk's
-    /// count), `scratch.status` (NaN flag and first bad particle by global index) and the chunk's
-    /// `info`.
+    /// count), `scratch.status` (NaN flag and first bad particle by original index), the chunk's
+    /// `info` and `particles.ids` (slot → original index).
     pub fn bind(
         &self,
         device: &wgpu::Device,
@@ -55,6 +56,7 @@ impl G2pPass {
                 &chunk.affine,
                 &scratch.status,
                 &chunk.info,
+                &particles.ids,
             ]
         })
     }

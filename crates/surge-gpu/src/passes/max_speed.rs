@@ -23,12 +23,14 @@ impl MaxSpeedPass {
                 Binding::ReadOnly,
                 Binding::ReadWrite,
                 Binding::Uniform,
+                Binding::ReadOnly,
             ],
         );
         Self { kernel }
     }
 
-    /// Binds, per chunk, params, the chunk's velocities, the status block and the chunk's `info`.
+    /// Binds, per chunk, params, the chunk's velocities, the status block (a bad particle by its
+    /// original index), the chunk's `info` and `particles.ids`.
     pub fn bind(
         &self,
         device: &wgpu::Device,
@@ -37,7 +39,13 @@ impl MaxSpeedPass {
         scratch: &ScratchBuffers,
     ) -> Vec<ChunkBindGroup> {
         self.kernel.bind_chunks(device, &particles.chunks, |chunk| {
-            vec![params, &chunk.velocities, &scratch.status, &chunk.info]
+            vec![
+                params,
+                &chunk.velocities,
+                &scratch.status,
+                &chunk.info,
+                &particles.ids,
+            ]
         })
     }
 

@@ -13,3 +13,4 @@ pub mod max_speed;
 pub mod p2g;
 pub mod pressure;
 pub mod project;
+pub mod reorder;
