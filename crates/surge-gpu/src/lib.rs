@@ -5,6 +5,12 @@
 //! creates a device of its own for the CLI and the tests. Buffers live in three sets
 //! ([`buffers::ParticleBuffers`], [`buffers::FieldBuffers`], [`buffers::ScratchBuffers`]); each pass
 //! is a small struct holding only its pipelines ([`kernel::ComputeKernel`]), in [`passes`].
+//!
+//! Particle order: with one particle chunk the simulation keeps the particles sorted by cell in
+//! its buffers ([`passes::reorder`]; [`GpuSimulation::set_reorder`] turns it off), which changes
+//! no result. Frames ([`readback::FrameRing`]), [`GpuSimulation::read_particles`] and the
+//! statistics use the original order; [`GpuSimulation::ids`] maps the buffers' slots to it. The
+//! step's sync points are described in `sim.rs` (see [`GpuSimulation`]).
 
 pub mod buffers;
 mod context;

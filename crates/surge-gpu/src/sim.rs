@@ -1,16 +1,81 @@
 //! The GPU simulation: the buffer sets, the pipelines, and the step as one straight-line function
 //! recording every pass of DESIGN.md §1 into the caller's encoder.
 //!
-//! Sync points (the paper's loop diagram):
-//! - inside a substep: none. Every pass reads what the previous one wrote on the GPU; the pressure
-//!   solver decides convergence on the GPU and idles once converged.
-//! - once per frame: the host reads back one small block — per substep the solver's iterations,
-//!   residual and max divergence plus the status flags, and the frame's max particle speed — which
-//!   gives the frame's statistics, detects NaNs, and sets the next frame's time step.
-//! - frame output: particles are copied into a staging ring and mapped asynchronously
-//!   ([`crate::readback::FrameRing`]) while the next frame simulates.
+//! # The loop and its sync points
+//! One frame of [`GpuSimulation::frame`], host on the left, GPU on the right; `══▶` is recording
+//! into the frame's one command encoder, `◀══` the host waiting for the GPU. There is one wait per
+//! frame; nothing inside a substep or between substeps goes back to the host.
 //!
-//! Time stepping: the host splits each frame into n equal substeps with
+//! ```text
+//!  host                                  GPU: one command buffer, executed in this order
+//!  ────                                  ────────────────────────────────────────────────
+//!  begin_frame: n substeps and Δt from
+//!   the last frame's max speed; pressure
+//!   iterations to record from its report
+//!   (queue.write_buffer: params, status)
+//!  step × n  ═══════════════════════════▶ substep × n, each pass its own compute pass:
+//!                                          advect → bin (clear, count, scan up/down, scatter,
+//!                                          sort by id) → reorder (gather ×2, copy back) → P2G
+//!                                          (a pass per chunk) → classify → save (copy) → gravity
+//!                                          → boundary → divergence → pressure (one compute pass:
+//!                                          every 8 iterations a check on the GPU; once converged
+//!                                          or stalled, the remaining recorded dispatches return
+//!                                          at once) → project, max |∇·u| → extrapolate → G2P →
+//!                                          report (copy the substep's solver words and status
+//!                                          into its row of the frame block)
+//!  end_frame ═══════════════════════════▶ max speed (reduction into status) → frame block →
+//!                                          its staging buffer
+//!  [with a ring] ═══════════════════════▶ restore the original order (scatter, when reordered)
+//!                                          → copy into the ring's next free staging slot
+//!  submit; map_async the ring slot
+//!  finish_frame: map the frame block,
+//!   poll(wait)  ◀═════════════════════════ the whole submission has run
+//!   rows → statistics, NaN / divergence
+//!   errors; max speed → next frame's n;
+//!   iterations used → next frame's cap
+//!  [CLI] ring.collect: the slot is mapped
+//!   already; unpack, hand to the writer
+//!   thread, which writes the PLY while the
+//!   next frame is recorded and runs
+//! ```
+//!
+//! - **Inside the command buffer** every pass reads what the previous one wrote: wgpu orders and
+//!   synchronises compute passes, copies and clears of one command buffer in recording order, and
+//!   the dispatches inside the pressure pass one after another. The substep loop is unrolled on
+//!   the host: n and the pressure iteration count are fixed when the frame is recorded.
+//! - **The pressure solve** does not come back to the host to decide convergence: its check
+//!   kernels ([`crate::passes::pressure::CHECK_INTERVAL`] = 8 iterations apart) reduce the true
+//!   residual on the GPU and set a done flag that every later kernel of the solve reads, so the
+//!   iterations after convergence are recorded and dispatched but do no work. What the host
+//!   steers, once per frame from the read-back report, is how many iterations to record
+//!   (`plan_iterations`: twice the last frame's largest count plus 16, back to `max_iterations`
+//!   after a solve that ran out).
+//! - **The one wait** is [`GpuSimulation::finish_frame`]'s `poll`: it returns when the frame's
+//!   submission has finished, and the frame block it maps (32 bytes a substep plus the status
+//!   words) gives the statistics, the typed errors and the next frame's substep count. The next
+//!   frame is recorded only after it, so the GPU idles while the host plans and records.
+//! - **The frame ring** ([`crate::readback::FrameRing`]) overlaps the output with the simulation,
+//!   not the copy: the copy into a staging slot is the tail of the frame's own command buffer and
+//!   is covered by the same wait, with no round trip of its own, and its mapping completes in that
+//!   wait. The CLI collects the slot right after [`GpuSimulation::frame`] returns (unpacking it
+//!   on the main thread) and hands the particles to its writer thread, which writes the PLY file
+//!   while the next frames are recorded and simulated. An embedder may leave up to `slots`
+//!   frames uncollected; the ring records nothing into a full slot set, so the caller checks
+//!   [`crate::readback::FrameRing::is_full`] first (the CLI then waits for the frames in flight
+//!   with [`crate::readback::FrameRing::finish`]).
+//! - [`GpuSimulation::profile_frame`] is the exception: one submission and wait per pass, for
+//!   per-pass times. [`GpuSimulation::read_particles`] and the other `read_*` helpers block.
+//!
+//! # Particle order
+//! With one particle chunk the `reorder` pass moves the particles into cell order every substep
+//! ([`crate::passes::reorder`]), so the live buffers ([`GpuSimulation::particles`]) are in cell
+//! order and [`GpuSimulation::ids`] maps each slot to its original index. Frames, statistics and
+//! [`GpuSimulation::read_particles`] list particles in the original order. The bins are sorted by
+//! original id, so the results do not depend on the order; [`GpuSimulation::set_reorder`] turns
+//! the pass off.
+//!
+//! # Time stepping
+//! The host splits each frame into n equal substeps with
 //! [`surge_core::timestep::frame_substeps`] from the last frame's max speed — the rule the CPU
 //! backend uses too — so every frame lands exactly on k/fps without a per-substep round trip.
 

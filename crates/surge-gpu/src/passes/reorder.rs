@@ -16,12 +16,14 @@
 //!    `sorted[i] = i`, so that the bins name the new slots for P2G.
 //! 3. Copies the spare buffers back over the live ones (`copy_buffer_to_buffer`).
 //!
-//! The live buffers stay the same buffers for the life of the simulation: an embedding app binds
-//! them once (vertex buffers, bind groups) and draws them in cell order. A ping-pong of two sets
-//! with the bind groups chosen per substep would save step 3 (a sequential copy of 36 B a particle,
-//! 84 with APIC, against the gather's random reads of as much), but the buffers an app draws
-//! would then swap with the parity of the substep count, and every particle pass would need two
-//! bind groups; measured on lavapipe the copy is a small part of the pass (see the crate README).
+//! Copy back rather than ping-pong: the live buffers stay the same buffers for the life of the
+//! simulation, so an embedding app binds them once (vertex buffers, bind groups) and the frame
+//! ring copies from fixed buffers. A ping-pong of two sets with the bind groups chosen per substep
+//! would save step 3, a sequential copy of 36 B a particle (84 with APIC), but the buffers an app
+//! draws would swap with the parity of the substep count and every particle pass would need two
+//! bind groups. Measured on lavapipe (2-core VM, `examples/reorder.rs`, FLIP dam break): the copy
+//! alone takes 0.5–1.1 ms for 120 000 particles and 2–11 ms for 768 000, against 3–7 ms and
+//! 23–67 ms for the whole pass and about 1–3 s for a whole substep: not worth the swap.
 //!
 //! The bin sort orders each bin by original id (`bin_sort.wgsl`), not by slot, so P2G adds each
 //! face's terms in the same order whether the particles were reordered or not (the CPU's order):
