@@ -1,7 +1,9 @@
 //! Embedding Surge in an existing wgpu application: the app owns its device and queue, Surge
 //! records its substeps into the app's own command encoder, and the app draws the particles straight
 //! from Surge's position and velocity buffers (bound as instance vertex buffers, one draw per
-//! particle chunk) into an offscreen texture, saved as a PNG.
+//! particle chunk) into an offscreen texture, saved as a PNG. The sprites are depth-tested, so the
+//! picture does not depend on the order the particles are stored in: Surge keeps them in cell
+//! order, not in their original order (`GpuSimulation::particles`, `GpuSimulation::ids`).
 //!
 //! `cargo run --release --example embed -- [OUT.png]` (default `embed.png`). The test
 //! `tests/embed.rs` runs it headless with small settings.
@@ -113,6 +115,19 @@ pub fn run_with_limits(
         view_formats: &[],
     });
     let view = target.create_view(&Default::default());
+    // Nearer sprites (larger z, smaller depth) hide farther ones whatever the draw order.
+    let depth_format = wgpu::TextureFormat::Depth32Float;
+    let depth = device.create_texture(&wgpu::TextureDescriptor {
+        label: Some("embed.depth"),
+        size: target.size(),
+        mip_level_count: 1,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D2,
+        format: depth_format,
+        usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
+        view_formats: &[],
+    });
+    let depth_view = depth.create_view(&Default::default());
     // World metres to clip space: the domain's x-y face fills the picture with a margin.
     let [sx, sy, _] = scene.domain.size.map(|v| v as f32);
     let fit = (1.8 / sx).min(1.8 * WIDTH as f32 / HEIGHT as f32 / sy);
@@ -159,7 +174,13 @@ pub fn run_with_limits(
             ],
         },
         primitive: wgpu::PrimitiveState::default(),
-        depth_stencil: None,
+        depth_stencil: Some(wgpu::DepthStencilState {
+            format: depth_format,
+            depth_write_enabled: Some(true),
+            depth_compare: Some(wgpu::CompareFunction::Less),
+            stencil: Default::default(),
+            bias: Default::default(),
+        }),
         multisample: Default::default(),
         fragment: Some(wgpu::FragmentState {
             module: &module,
@@ -213,7 +234,14 @@ pub fn run_with_limits(
                         store: wgpu::StoreOp::Store,
                     },
                 })],
-                depth_stencil_attachment: None,
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &depth_view,
+                    depth_ops: Some(wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(1.0),
+                        store: wgpu::StoreOp::Discard,
+                    }),
+                    stencil_ops: None,
+                }),
                 timestamp_writes: None,
                 occlusion_query_set: None,
                 multiview_mask: None,

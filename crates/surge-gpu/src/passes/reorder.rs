@@ -103,9 +103,10 @@ impl ReorderPass {
 
     /// Binds params (`particle_count`, `transfer`), `particles.sorted` (as
     /// [`super::bin::BinPass`] leaves it; left as the identity), the one chunk's `positions`,
-    /// `velocities` and `affine` (the affine vectors are moved only when `affine`, i.e. APIC, and
-    /// the params say APIC), `particles.ids`, and the spare set. `None` when the particles have no
-    /// spare set (several chunks): nothing is reordered.
+    /// `velocities` and `affine`, `particles.ids`, and the spare set. `affine` says whether the
+    /// affine buffers are real (APIC, [`crate::buffers::Sizes::affine`]); it must agree with the
+    /// params' transfer being APIC, which is what the shader tests before moving them. `None`
+    /// when the particles have no spare set (several chunks): nothing is reordered.
     pub fn bind(
         &self,
         device: &wgpu::Device,
