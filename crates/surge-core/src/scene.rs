@@ -123,6 +123,9 @@ pub enum PressureSolver {
     /// Conjugate gradient preconditioned by modified incomplete Cholesky, MIC(0).
     #[default]
     Pcg,
+    /// Conjugate gradient preconditioned by one geometric multigrid V-cycle per iteration
+    /// (McAdams, Sifakis & Teran 2010). CPU backend only so far.
+    Mgpcg,
 }
 
 /// Numerical settings of the solver.

@@ -269,6 +269,7 @@ enum RawPressure {
     Jacobi,
     Rbgs,
     Pcg,
+    Mgpcg,
 }
 
 /// Records the span of `key` and returns the value.
@@ -337,6 +338,7 @@ impl RawScene {
                         RawPressure::Jacobi => PressureSolver::Jacobi,
                         RawPressure::Rbgs => PressureSolver::Rbgs,
                         RawPressure::Pcg => PressureSolver::Pcg,
+                        RawPressure::Mgpcg => PressureSolver::Mgpcg,
                     }
                 }),
                 tolerance: take_or(spans, "solver.tolerance", s.tolerance, sd.tolerance),
@@ -432,6 +434,23 @@ mod tests {
         let e = errors(&text);
         assert_eq!(e[0].key, "fluid");
         assert_eq!(e[0].line, Some(4));
+    }
+
+    #[test]
+    fn every_pressure_solver_name_parses() {
+        for (name, want) in [
+            ("jacobi", PressureSolver::Jacobi),
+            ("rbgs", PressureSolver::Rbgs),
+            ("pcg", PressureSolver::Pcg),
+            ("mgpcg", PressureSolver::Mgpcg),
+        ] {
+            let text = format!("{GOOD}[solver]\npressure = \"{name}\"\n");
+            let s = parse_scene(&text, Path::new("t.toml"), None).expect("valid");
+            assert_eq!(s.solver.pressure, want, "{name}");
+        }
+        let text = format!("{GOOD}[solver]\npressure = \"multigrid\"\n");
+        let e = errors(&text);
+        assert_eq!(e[0].key, "solver.pressure", "{e:?}");
     }
 
     #[test]

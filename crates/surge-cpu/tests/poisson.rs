@@ -285,6 +285,21 @@ fn rbgs_tank_matches_closed_form_error_and_order_2() {
     );
 }
 
+#[test]
+fn mgpcg_dirichlet_box_matches_closed_form_error_and_order_2() {
+    check_mode(
+        Mode::DirichletBox,
+        PressureSolver::Mgpcg,
+        &[8, 16, 32, 64],
+        |_| None,
+    );
+}
+
+#[test]
+fn mgpcg_tank_matches_closed_form_error_and_order_2() {
+    check_mode(Mode::Tank, PressureSolver::Mgpcg, &[8, 16, 32, 64], |_| None);
+}
+
 /// Jacobi needs ~ln(1e10)/(1 − cos(π/n)) sweeps: 4 772 at n = 32 on the Dirichlet box (measured),
 /// ~19 000 at n = 64 on 8× the cells (~15 s here, too slow for this file), so the box stops at
 /// n = 32.

@@ -167,6 +167,8 @@ impl GpuSimulation {
         positions: &[Vec3],
         velocities: &[Vec3],
     ) -> Result<Self, GpuError> {
+        // Refuse a solver the GPU lacks before building anything.
+        crate::passes::pressure::method_code(scene.solver.pressure)?;
         // The CPU backend validates and clamps; its initial state is the GPU's too.
         let cpu = surge_cpu::CpuSimulation::from_particles(
             scene,
@@ -254,7 +256,7 @@ impl GpuSimulation {
             s.tolerance as f32,
             s.sor_omega
                 .map_or_else(|| default_omega(grid.dims), |w| w as f32),
-        );
+        )?;
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(GpuError::Validation(e.to_string()));
         }

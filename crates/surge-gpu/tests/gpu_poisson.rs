@@ -362,7 +362,8 @@ impl Problem {
             method,
             tolerance as f32,
             default_omega(case.dims),
-        );
+        )
+        .expect("a GPU pressure method");
         let mut encoder = ctx.device.create_command_encoder(&Default::default());
         pass.record(&mut encoder, &self.bindings, cap, n as u32);
         ctx.queue.submit([encoder.finish()]);

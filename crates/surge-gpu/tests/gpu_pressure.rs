@@ -221,7 +221,8 @@ impl Problem {
             .write_buffer(&self.scratch.rhs, 0, bytemuck::cast_slice(rhs));
         ctx.queue
             .write_buffer(&self.field.pressure, 0, bytemuck::cast_slice(p0));
-        pass.set_solver(&ctx.queue, method, TOLERANCE, default_omega(self.dims));
+        pass.set_solver(&ctx.queue, method, TOLERANCE, default_omega(self.dims))
+            .expect("a GPU pressure method");
         let mut encoder = ctx.device.create_command_encoder(&Default::default());
         pass.record(&mut encoder, &self.bindings, max_iterations, n as u32);
         ctx.queue.submit([encoder.finish()]);

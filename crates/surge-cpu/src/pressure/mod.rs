@@ -33,8 +33,11 @@
 //! whatever the thread count; max-norms need no such care.
 
 mod jacobi;
+mod mgpcg;
 mod pcg;
 mod rbgs;
+
+pub use mgpcg::level_dims as multigrid_levels;
 
 use std::ops::Range;
 
@@ -89,7 +92,7 @@ pub struct SolveParams {
 /// Outcome of one solve.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct SolveReport {
-    /// Iterations taken (sweeps for Jacobi/RBGS, CG iterations for PCG).
+    /// Iterations taken (sweeps for Jacobi/RBGS, CG iterations for PCG and MGPCG).
     pub iterations: u32,
     /// Final relative residual `‖b − Ap‖∞ / ‖b‖∞` (0 when b = 0).
     pub residual: f64,
@@ -109,6 +112,8 @@ pub struct SolverWorkspace {
     pub(crate) sums: Vec<f64>,
     /// The MIC(0) factor of `pcg` (`1/e_c` per cell, see `pcg.rs`).
     pub(crate) precon: Vec<f64>,
+    /// The multigrid hierarchy of `mgpcg` (see `mgpcg.rs`).
+    pub(crate) multigrid: mgpcg::Multigrid,
 }
 
 impl SolverWorkspace {
@@ -693,6 +698,7 @@ pub fn solve(
         PressureSolver::Jacobi => jacobi::solve(system, rhs, pressure, params, work),
         PressureSolver::Rbgs => rbgs::solve(system, rhs, pressure, params, work),
         PressureSolver::Pcg => pcg::solve(system, rhs, pressure, params, work),
+        PressureSolver::Mgpcg => mgpcg::solve(system, rhs, pressure, params, work),
     }
 }
 

@@ -345,6 +345,50 @@ fn remove_mean(system: &PoissonSystem, layout: &Layout, v: &mut [f64], sums: &mu
         });
 }
 
+/// A preconditioner of [`cg`]: an SPD operator `M⁻¹` applied to residuals.
+pub(super) trait Preconditioner {
+    /// Builds what [`Self::apply`] needs for `system` (called once per solve, after the workspace
+    /// layout is refreshed).
+    fn prepare(&mut self, system: &PoissonSystem, layout: &Layout);
+
+    /// `z = M⁻¹·r` on the unknown spans (entries outside them stay 0); returns `z·r` when it comes
+    /// for free, else `None` and the caller sums it.
+    fn apply(
+        &mut self,
+        system: &PoissonSystem,
+        layout: &Layout,
+        r: &[f64],
+        z: &mut [f64],
+    ) -> Option<f64>;
+}
+
+/// MIC(0) as a [`Preconditioner`]: the factor `ip` (see [`build_mic0`]).
+struct Mic0<'a> {
+    ip: &'a mut Vec<f64>,
+}
+
+impl Preconditioner for Mic0<'_> {
+    fn prepare(&mut self, system: &PoissonSystem, layout: &Layout) {
+        // Read at neighbours outside the spans (times zero couplings): zero, not stale.
+        self.ip.resize(system.len(), 0.0);
+        self.ip
+            .par_chunks_mut(super::CHUNK_CELLS)
+            .with_min_len(super::FILL_MIN_CHUNKS * super::min_items(super::CHUNK_CELLS))
+            .for_each(|c| c.fill(0.0));
+        build_mic0(system, layout, self.ip);
+    }
+
+    fn apply(
+        &mut self,
+        system: &PoissonSystem,
+        layout: &Layout,
+        r: &[f64],
+        z: &mut [f64],
+    ) -> Option<f64> {
+        Some(apply_mic0(system, layout, self.ip, r, z))
+    }
+}
+
 /// MIC(0)-PCG solve; see [`super::solve`] and the module docs.
 pub(super) fn solve(
     system: &PoissonSystem,
@@ -353,32 +397,63 @@ pub(super) fn solve(
     params: &SolveParams,
     work: &mut SolverWorkspace,
 ) -> SolveReport {
-    let zero = SolveReport {
-        iterations: 0,
-        residual: 0.0,
-        converged: true,
-    };
-    if begin(system, rhs, x, work, 5) == 0.0 {
-        return zero;
+    if begin(system, rhs, x, work, CG_VECTORS) == 0.0 {
+        return SolveReport {
+            iterations: 0,
+            residual: 0.0,
+            converged: true,
+        };
     }
     let SolverWorkspace {
         vectors,
         layout,
         sums,
         precon,
+        ..
     } = work;
-    let layout = &*layout;
-    let [r, z, s, q, bp] = &mut vectors[..5] else {
-        unreachable!("prepare made five vectors")
+    cg(
+        system,
+        rhs,
+        x,
+        params,
+        &mut vectors[..CG_VECTORS],
+        layout,
+        sums,
+        &mut Mic0 { ip: precon },
+    )
+}
+
+/// Work vectors [`cg`] takes from the workspace.
+pub(super) const CG_VECTORS: usize = 5;
+
+/// Preconditioned CG from the warm start in `x` (Bridson 2015, §5.4's loop with `precon` in place
+/// of MIC(0)), with the stopping, restart and singular-system rules of the module docs. The caller
+/// has run [`begin`] (with [`CG_VECTORS`] vectors, which `vectors` holds) and found `‖b‖∞ > 0`.
+#[allow(
+    clippy::too_many_arguments,
+    reason = "the split borrows of one workspace"
+)]
+pub(super) fn cg(
+    system: &PoissonSystem,
+    rhs: &[f64],
+    x: &mut [f64],
+    params: &SolveParams,
+    vectors: &mut [Vec<f64>],
+    layout: &Layout,
+    sums: &mut Vec<f64>,
+    precon: &mut impl Preconditioner,
+) -> SolveReport {
+    let zero = SolveReport {
+        iterations: 0,
+        residual: 0.0,
+        converged: true,
     };
-    // z, s and precon are read at neighbours outside the spans (times zero couplings).
+    let [r, z, s, q, bp] = vectors else {
+        unreachable!("the caller passes CG_VECTORS vectors")
+    };
+    // z and s are read at neighbours outside the spans (times zero couplings).
     par_zero(z);
     par_zero(s);
-    precon.resize(system.len(), 0.0);
-    precon
-        .par_chunks_mut(super::CHUNK_CELLS)
-        .with_min_len(super::FILL_MIN_CHUNKS * super::min_items(super::CHUNK_CELLS))
-        .for_each(|c| c.fill(0.0));
 
     let singular = !has_dirichlet_row(system, layout);
     let b: &[f64] = if singular {
@@ -401,27 +476,27 @@ pub(super) fn solve(
     }
     let tol = params.tolerance * bnorm;
 
-    build_mic0(system, layout, precon);
-    let precon = &*precon;
+    precon.prepare(system, layout);
 
     let mut rnorm = residual(system, layout, b, x, r);
     let mut iterations = 0;
     let mut converged = rnorm <= tol;
-    // (Re)starts CG from the residual in r: z = M⁻¹r, s = z; returns z·r.
-    let restart = |r: &[f64], z: &mut [f64], s: &mut [f64], sums: &mut Vec<f64>| -> f64 {
-        let mut rho = apply_mic0(system, layout, precon, r, z);
+    // z = M⁻¹r (mean-free on a singular system); returns z·r.
+    let mut precondition = |r: &[f64], z: &mut [f64], sums: &mut Vec<f64>| -> f64 {
+        let rho = precon.apply(system, layout, r, z);
         if singular {
             remove_mean(system, layout, z, sums);
-            rho = dot_spans(layout, z, r, sums);
+            dot_spans(layout, z, r, sums)
+        } else {
+            rho.unwrap_or_else(|| dot_spans(layout, z, r, sums))
         }
+    };
+    // (Re)starts CG from the residual in r: z = M⁻¹r, s = z.
+    let mut rho = 0.0;
+    if !converged {
+        rho = precondition(r, z, sums);
         copy_spans(layout, z, s);
-        rho
-    };
-    let mut rho = if converged {
-        0.0
-    } else {
-        restart(r, z, s, sums)
-    };
+    }
     while !converged && iterations < params.max_iterations && rnorm.is_finite() {
         let sq = matvec_dot(system, layout, s, q, sums);
         if !(sq > 0.0 && sq.is_finite() && rho.is_finite()) {
@@ -439,14 +514,11 @@ pub(super) fn solve(
                 converged = true;
                 break;
             }
-            rho = restart(r, z, s, sums);
+            rho = precondition(r, z, sums);
+            copy_spans(layout, z, s);
             continue;
         }
-        let mut rho_new = apply_mic0(system, layout, precon, r, z);
-        if singular {
-            remove_mean(system, layout, z, sums);
-            rho_new = dot_spans(layout, z, r, sums);
-        }
+        let rho_new = precondition(r, z, sums);
         let beta = rho_new / rho;
         rho = rho_new;
         update_s(layout, beta, z, s);

@@ -112,6 +112,20 @@ pub const METHOD_RBGS: u32 = 1;
 /// [`SolverUniform::method`] of Jacobi-preconditioned CG.
 pub const METHOD_PCG: u32 = 2;
 
+/// The [`SolverUniform::method`] code of `method`, or the refusal of a method the GPU backend does
+/// not have (`mgpcg` runs on the CPU backend only so far): never a silent substitute.
+pub fn method_code(method: PressureSolver) -> Result<u32, GpuError> {
+    match method {
+        PressureSolver::Jacobi => Ok(METHOD_JACOBI),
+        PressureSolver::Rbgs => Ok(METHOD_RBGS),
+        PressureSolver::Pcg => Ok(METHOD_PCG),
+        PressureSolver::Mgpcg => Err(GpuError::InvalidScene(
+            "pressure solver mgpcg is not implemented on the GPU backend yet (use --backend cpu)"
+                .into(),
+        )),
+    }
+}
+
 /// Scalar word: u32, 1 once the iteration stopped (converged, breakdown, NaN, or b = 0); every
 /// kernel of the loop returns at once when it is set.
 pub const SCALAR_DONE: u32 = 4;
@@ -324,28 +338,26 @@ pub struct PressureBindings {
 impl PressurePass {
     /// Selects the method and writes the solver uniform (before recording: the write lands at the
     /// next submit, ahead of the recorded solve). `tolerance` is the relative residual
-    /// `‖b − A·p‖∞ / ‖b‖∞` to reach; `omega` RBGS's SOR factor (see [`default_omega`]).
+    /// `‖b − A·p‖∞ / ‖b‖∞` to reach; `omega` RBGS's SOR factor (see [`default_omega`]). A method the
+    /// GPU does not have is refused ([`method_code`]) and changes nothing.
     pub fn set_solver(
         &self,
         queue: &wgpu::Queue,
         method: PressureSolver,
         tolerance: f32,
         omega: f32,
-    ) {
+    ) -> Result<(), GpuError> {
         let settings = SolverUniform {
             tolerance,
             omega,
-            method: match method {
-                PressureSolver::Jacobi => METHOD_JACOBI,
-                PressureSolver::Rbgs => METHOD_RBGS,
-                PressureSolver::Pcg => METHOD_PCG,
-            },
+            method: method_code(method)?,
             zero: 0,
         };
         self.method.store(settings.method, Ordering::Relaxed);
         self.tolerance.store(tolerance.to_bits(), Ordering::Relaxed);
         self.omega.store(omega.to_bits(), Ordering::Relaxed);
         queue.write_buffer(&self.solver, 0, bytemuck::bytes_of(&settings));
+        Ok(())
     }
 
     /// The settings last written by [`Self::set_solver`] (PCG to 1e-5, ω = 1 before that).
@@ -721,4 +733,26 @@ pub fn read_report(
         residual: f32::from_bits(words[1]),
         converged: words[2] != 0,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mgpcg_is_refused_by_name_and_the_gpu_methods_are_distinct() {
+        let codes = [
+            PressureSolver::Jacobi,
+            PressureSolver::Rbgs,
+            PressureSolver::Pcg,
+        ]
+        .map(|m| method_code(m).expect("a GPU method"));
+        assert_eq!(codes, [METHOD_JACOBI, METHOD_RBGS, METHOD_PCG]);
+        match method_code(PressureSolver::Mgpcg) {
+            Err(GpuError::InvalidScene(m)) => {
+                assert!(m.contains("mgpcg") && m.contains("GPU"), "{m}");
+            }
+            other => panic!("mgpcg must be refused, got {other:?}"),
+        }
+    }
 }
