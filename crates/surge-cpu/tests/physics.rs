@@ -85,6 +85,15 @@ fn hydrostatic_rest_apic_quadratic_pcg() {
 }
 
 #[test]
+fn hydrostatic_rest_flip_linear_mgpcg() {
+    hydrostatic_tank_stays_at_rest_for_one_second(
+        Transfer::Flip,
+        Kernel::Linear,
+        PressureSolver::Mgpcg,
+    );
+}
+
+#[test]
 fn hydrostatic_rest_pic_quadratic_rbgs() {
     hydrostatic_tank_stays_at_rest_for_one_second(
         Transfer::Pic,
@@ -95,14 +104,17 @@ fn hydrostatic_rest_pic_quadratic_rbgs() {
 
 /// Every substep of a dam break: divergence after projection within the solver tolerance of the
 /// divergence before it (plus f32 round-off of the face update), no particle outside the domain,
-/// particle count constant.
+/// particle count constant. With MGPCG, every solve (warm-started from the previous substep's
+/// pressure) also takes at most 30 iterations (DESIGN.md §5).
 fn dam_break_projection_is_divergence_free_and_particles_stay_inside(
     kernel: Kernel,
     transfer: Transfer,
+    pressure: PressureSolver,
 ) {
     let mut scene = tank_scene([0.4, 0.2, 0.1], 0.01, [0.1, 0.15, 0.1]);
     scene.solver.kernel = kernel;
     scene.solver.transfer = transfer;
+    scene.solver.pressure = pressure;
     scene.time.fps = 30.0;
     let mut sim = CpuSimulation::new(&scene).expect("valid scene");
     let n0 = sim.positions().len();
@@ -115,6 +127,13 @@ fn dam_break_projection_is_divergence_free_and_particles_stay_inside(
             "step {step}: residual {}",
             s.pressure_residual
         );
+        if pressure == PressureSolver::Mgpcg {
+            assert!(
+                s.pressure_iterations <= 30,
+                "step {step}: {} MGPCG iterations",
+                s.pressure_iterations
+            );
+        }
         let max_u = sim
             .velocities()
             .iter()
@@ -146,6 +165,16 @@ fn dam_break_divergence_and_containment_flip_linear() {
     dam_break_projection_is_divergence_free_and_particles_stay_inside(
         Kernel::Linear,
         Transfer::Flip,
+        PressureSolver::Pcg,
+    );
+}
+
+#[test]
+fn dam_break_divergence_and_containment_flip_linear_mgpcg() {
+    dam_break_projection_is_divergence_free_and_particles_stay_inside(
+        Kernel::Linear,
+        Transfer::Flip,
+        PressureSolver::Mgpcg,
     );
 }
 
@@ -154,6 +183,7 @@ fn dam_break_divergence_and_containment_apic_quadratic() {
     dam_break_projection_is_divergence_free_and_particles_stay_inside(
         Kernel::Quadratic,
         Transfer::Apic,
+        PressureSolver::Pcg,
     );
 }
 

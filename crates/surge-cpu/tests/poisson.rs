@@ -297,7 +297,9 @@ fn mgpcg_dirichlet_box_matches_closed_form_error_and_order_2() {
 
 #[test]
 fn mgpcg_tank_matches_closed_form_error_and_order_2() {
-    check_mode(Mode::Tank, PressureSolver::Mgpcg, &[8, 16, 32, 64], |_| None);
+    check_mode(Mode::Tank, PressureSolver::Mgpcg, &[8, 16, 32, 64], |_| {
+        None
+    });
 }
 
 /// Jacobi needs ~ln(1e10)/(1 − cos(π/n)) sweeps: 4 772 at n = 32 on the Dirichlet box (measured),
@@ -384,9 +386,9 @@ fn random_open_types(dims: [usize; 3], seed: u64) -> Vec<CellType> {
     t
 }
 
-/// On a 13×7×5 grid (not a multiple of anything) with a random pattern, PCG, RBGS and Jacobi all
-/// reach 1e-8, the true residual of what they return is within tolerance, non-unknown rows come
-/// back 0 from a garbage warm start, and the three answers agree within 1e-6 relative.
+/// On a 13×7×5 grid (not a multiple of anything) with a random pattern, PCG, RBGS, Jacobi and
+/// MGPCG all reach 1e-8, the true residual of what they return is within tolerance, non-unknown rows come
+/// back 0 from a garbage warm start, and the four answers agree within 1e-6 relative.
 #[test]
 fn all_solvers_agree_on_random_cell_types() {
     const TOL: f64 = 1e-8;
@@ -406,6 +408,7 @@ fn all_solvers_agree_on_random_cell_types() {
         (PressureSolver::Pcg, 1_000),
         (PressureSolver::Rbgs, 100_000),
         (PressureSolver::Jacobi, 100_000),
+        (PressureSolver::Mgpcg, 1_000),
     ] {
         let mut p: Vec<f64> = (0..sys.len() as u64)
             .map(|c| 5.0 * signed_unit(c + 77))
@@ -448,9 +451,16 @@ fn all_solvers_agree_on_random_cell_types() {
 }
 
 /// A closed box full of fluid (no air: singular, the constant is in the null space) with a
-/// zero-mean b: PCG converges. With a b of non-zero mean it solves the compatible part b − mean(b).
+/// zero-mean b: PCG and MGPCG converge. With a b of non-zero mean they solve the compatible part
+/// b − mean(b).
 #[test]
-fn pcg_converges_on_a_singular_closed_box() {
+fn cg_solvers_converge_on_a_singular_closed_box() {
+    for method in [PressureSolver::Pcg, PressureSolver::Mgpcg] {
+        singular_closed_box(method);
+    }
+}
+
+fn singular_closed_box(method: PressureSolver) {
     const TOL: f64 = 1e-8;
     let dims = [12, 10, 8];
     let grid = Grid::new(dims, 0.1);
@@ -460,16 +470,13 @@ fn pcg_converges_on_a_singular_closed_box() {
     b.iter_mut().for_each(|x| *x -= mean);
     let mut p = vec![0.0; sys.len()];
     let mut work = SolverWorkspace::default();
-    let rep = solve(
-        &sys,
-        &b,
-        &mut p,
-        &params(PressureSolver::Pcg, TOL, 1_000),
-        &mut work,
-    );
-    assert!(rep.converged, "{rep:?}");
+    let rep = solve(&sys, &b, &mut p, &params(method, TOL, 1_000), &mut work);
+    assert!(rep.converged, "{method:?}: {rep:?}");
     let r = true_residual(&sys, &b, &p);
-    assert!(r <= TOL * rhs_norm(&sys, &b), "true residual {r:e}");
+    assert!(
+        r <= TOL * rhs_norm(&sys, &b),
+        "{method:?}: true residual {r:e}"
+    );
     let p_mean = p.iter().sum::<f64>() / p.len() as f64;
     assert!(
         p_mean.abs() <= 1e-12 * max_abs(p.iter().copied()),
@@ -482,10 +489,10 @@ fn pcg_converges_on_a_singular_closed_box() {
         &sys,
         &shifted,
         &mut p2,
-        &params(PressureSolver::Pcg, TOL, 1_000),
+        &params(method, TOL, 1_000),
         &mut work,
     );
-    assert!(rep2.converged, "{rep2:?}");
+    assert!(rep2.converged, "{method:?}: {rep2:?}");
     let diff = max_abs(p.iter().zip(&p2).map(|(a, b)| a - b));
     assert!(
         diff <= 1e-6 * max_abs(p.iter().copied()),
@@ -508,6 +515,7 @@ fn iteration_cap_and_warm_start_are_reported_honestly() {
         PressureSolver::Pcg,
         PressureSolver::Rbgs,
         PressureSolver::Jacobi,
+        PressureSolver::Mgpcg,
     ] {
         let mut work = SolverWorkspace::default();
         let mut p = vec![0.0; sys.len()];
@@ -521,10 +529,9 @@ fn iteration_cap_and_warm_start_are_reported_honestly() {
             rep.residual
         );
 
-        let cap = if method == PressureSolver::Pcg {
-            1_000
-        } else {
-            100_000
+        let cap = match method {
+            PressureSolver::Pcg | PressureSolver::Mgpcg => 1_000,
+            _ => 100_000,
         };
         let rep = solve(&sys, &b, &mut p, &params(method, 1e-9, cap), &mut work);
         assert!(rep.converged, "{method:?}: {rep:?}");
@@ -557,6 +564,7 @@ fn reused_workspace_gives_identical_results() {
         PressureSolver::Pcg,
         PressureSolver::Rbgs,
         PressureSolver::Jacobi,
+        PressureSolver::Mgpcg,
     ] {
         let prm = params(method, 1e-8, 100_000);
         let mut used = SolverWorkspace::default();
@@ -591,6 +599,7 @@ fn zero_rhs_gives_zero_pressure() {
         PressureSolver::Pcg,
         PressureSolver::Rbgs,
         PressureSolver::Jacobi,
+        PressureSolver::Mgpcg,
     ] {
         let mut p = vec![1.5; sys.len()];
         let rep = solve(
@@ -649,6 +658,7 @@ fn solves_are_bit_identical_across_thread_counts() {
         (PressureSolver::Pcg, 1e-8, 1_000),
         (PressureSolver::Rbgs, 1e-8, 60),
         (PressureSolver::Jacobi, 1e-8, 60),
+        (PressureSolver::Mgpcg, 1e-8, 1_000),
     ] {
         let run = |threads: usize| -> (Vec<u64>, SolveReport) {
             let pool = rayon::ThreadPoolBuilder::new()
@@ -676,8 +686,8 @@ fn solves_are_bit_identical_across_thread_counts() {
                 "{method:?}: pressure differs bitwise with {threads} threads"
             );
         }
-        if method == PressureSolver::Pcg {
-            assert!(r1.converged, "{r1:?}");
+        if matches!(method, PressureSolver::Pcg | PressureSolver::Mgpcg) {
+            assert!(r1.converged, "{method:?}: {r1:?}");
         }
     }
 }
@@ -725,5 +735,144 @@ fn pcg_timing() {
             best * 1e3,
             rayon::current_num_threads()
         );
+    }
+}
+
+/// Cell types of the two iteration-count problems on `dims`, walls outside the grid solid: a tank
+/// half full (fluid where `j < ny/2`, air above) and a dam break (fluid in the block `i < nx/4`,
+/// `j < 3ny/4`, all k; air elsewhere).
+fn tank_or_dam_break(dims: [usize; 3], dam: bool) -> Vec<CellType> {
+    if dam {
+        dam_break(dims, dims[0] / 4, 3 * dims[1] / 4)
+    } else {
+        dam_break(dims, dims[0], dims[1] / 2)
+    }
+}
+
+/// DESIGN.md §5's pressure target for MGPCG: relative residual 1e-5 in ≤ 30 iterations, from
+/// p = 0 with a random b on the fluid cells (every frequency present), on a half-full tank and a
+/// dam break at 32³ and 64³; and the count stays flat as the grid doubles (within 2 iterations).
+#[test]
+fn mgpcg_reaches_1e5_in_at_most_30_iterations_flat_in_the_grid_size() {
+    for dam in [false, true] {
+        let mut counts = Vec::new();
+        for n in [32, 64] {
+            let dims = [n, n, n];
+            let grid = Grid::new(dims, 0.1);
+            let sys = PoissonSystem::from_cell_types(&grid, &tank_or_dam_break(dims, dam));
+            let b: Vec<f64> = (0..sys.len() as u64)
+                .map(|c| {
+                    if sys.diag[c as usize] != 0.0 {
+                        signed_unit(c + 17)
+                    } else {
+                        0.0
+                    }
+                })
+                .collect();
+            let mut p = vec![0.0; sys.len()];
+            let rep = solve(
+                &sys,
+                &b,
+                &mut p,
+                &params(PressureSolver::Mgpcg, 1e-5, 30),
+                &mut SolverWorkspace::default(),
+            );
+            println!(
+                "{} {n}³: {} iterations, residual {:.2e}",
+                if dam { "dam break" } else { "tank" },
+                rep.iterations,
+                rep.residual
+            );
+            assert!(rep.converged, "{dims:?} dam {dam}: {rep:?}");
+            let r = true_residual(&sys, &b, &p) / rhs_norm(&sys, &b);
+            assert!(r <= 1e-5, "{dims:?} dam {dam}: true residual {r:e}");
+            counts.push(rep.iterations);
+        }
+        assert!(
+            counts[1] <= counts[0] + 2,
+            "dam {dam}: iterations grew from {} to {}",
+            counts[0],
+            counts[1]
+        );
+    }
+}
+
+/// Iteration counts and per-solve times of PCG and MGPCG side by side (not an assertion; run with
+/// `cargo test --release -p surge-cpu --test poisson -- --ignored --nocapture mgpcg_vs_pcg_timing`;
+/// set `MGPCG_TIMING_BIG=1` to add 256×128×128): random b on the fluid cells, tolerance 1e-5, from
+/// p = 0, best of `reps` solves, the two solvers alternating so that they share the machine's load.
+#[test]
+#[ignore = "timing report, run by hand"]
+fn mgpcg_vs_pcg_timing() {
+    let mut cases = vec![[32, 32, 32], [64, 64, 64], [128, 64, 64], [128, 128, 128]];
+    if std::env::var_os("MGPCG_TIMING_BIG").is_some() {
+        cases.push([256, 128, 128]);
+    }
+    for dims in cases {
+        for dam in [false, true] {
+            let grid = Grid::new(dims, 0.1);
+            let sys = PoissonSystem::from_cell_types(&grid, &tank_or_dam_break(dims, dam));
+            let b: Vec<f64> = (0..sys.len() as u64)
+                .map(|c| {
+                    if sys.diag[c as usize] != 0.0 {
+                        signed_unit(c + 1)
+                    } else {
+                        0.0
+                    }
+                })
+                .collect();
+            let reps = if grid.cell_count() > 1 << 20 { 2 } else { 5 };
+            let mut best = [f64::INFINITY; 2];
+            let mut reps_seen = [SolveReport::default(); 2];
+            let mut works = [SolverWorkspace::default(), SolverWorkspace::default()];
+            for _ in 0..reps {
+                for (s, method) in [PressureSolver::Pcg, PressureSolver::Mgpcg]
+                    .into_iter()
+                    .enumerate()
+                {
+                    let mut p = vec![0.0; sys.len()];
+                    let t = std::time::Instant::now();
+                    reps_seen[s] = solve(
+                        &sys,
+                        &b,
+                        &mut p,
+                        &params(method, 1e-5, 10_000),
+                        &mut works[s],
+                    );
+                    best[s] = best[s].min(t.elapsed().as_secs_f64());
+                }
+            }
+            // Setup alone: the preconditioner is built before the iteration cap is looked at.
+            let mut setup = [f64::INFINITY; 2];
+            for (s, method) in [PressureSolver::Pcg, PressureSolver::Mgpcg]
+                .into_iter()
+                .enumerate()
+            {
+                for _ in 0..reps {
+                    let mut p = vec![0.0; sys.len()];
+                    let t = std::time::Instant::now();
+                    solve(&sys, &b, &mut p, &params(method, 1e-5, 0), &mut works[s]);
+                    setup[s] = setup[s].min(t.elapsed().as_secs_f64());
+                }
+            }
+            println!(
+                "{dims:?} {}: setup pcg {:.1} ms, mgpcg {:.1} ms",
+                if dam { "dam break" } else { "tank" },
+                setup[0] * 1e3,
+                setup[1] * 1e3
+            );
+            println!(
+                "{dims:?} {}: pcg {} it {:.1} ms | mgpcg {} it {:.1} ms (levels {:?}) | ratio {:.2} ({} threads)",
+                if dam { "dam break" } else { "tank" },
+                reps_seen[0].iterations,
+                best[0] * 1e3,
+                reps_seen[1].iterations,
+                best[1] * 1e3,
+                surge_cpu::pressure::multigrid_levels(dims),
+                best[1] / best[0],
+                rayon::current_num_threads()
+            );
+            assert!(reps_seen[1].converged && reps_seen[0].converged);
+        }
     }
 }

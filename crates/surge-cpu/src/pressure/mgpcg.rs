@@ -68,14 +68,12 @@ use super::{
 pub(crate) const PRE_SWEEPS: usize = 2;
 /// Gauss–Seidel sweeps after the coarse correction (in the reverse colour order).
 pub(crate) const POST_SWEEPS: usize = 2;
-/// Over-relaxation of the smoother (1 = plain Gauss–Seidel).
-const SMOOTH_OMEGA: f64 = 1.0;
 /// Scale α of the restriction `α·Pᵀ` on the Galerkin coarse matrix `PᵀAP` (see the module docs).
 pub(crate) const OVERCORRECTION: f64 = 2.0;
 /// The coarsest level has at most this many cells on its shortest axis.
 pub(crate) const COARSEST_AXIS: usize = 8;
 /// Largest `cells·band²` (the flops of the banded factorisation) a coarsest level may have.
-pub(crate) const COARSEST_BAND_WORK: usize = 1 << 25;
+pub(crate) const COARSEST_BAND_WORK: usize = 1 << 21;
 
 /// Class of a cell that is an unknown.
 const UNKNOWN: u8 = 0;
@@ -97,6 +95,8 @@ struct Level {
     class: Vec<u8>,
     /// Unknown spans.
     layout: Layout,
+    /// `1/diag` (0 off the unknowns).
+    inv: Vec<f64>,
     /// Right-hand side (the restricted residual).
     b: Vec<f64>,
     /// Solution (the coarse correction).
@@ -111,8 +111,12 @@ struct Level {
 pub(crate) struct Multigrid {
     /// Class of each fine cell.
     fine_class: Vec<u8>,
+    /// First-pass flags of [`classify_fine`].
+    fine_flags: Vec<u8>,
     /// Second buffer of the fine smoother.
     fine_tmp: Vec<f64>,
+    /// `1/diag` of the fine system (0 off the unknowns).
+    fine_inv: Vec<f64>,
     /// Coarse levels, finest first; only the first `used` belong to the current system.
     levels: Vec<Level>,
     /// Coarse levels of the current system (0: the fine level is the coarsest).
@@ -144,70 +148,89 @@ fn band_width(dims: [usize; 3]) -> usize {
     }
 }
 
-/// `diag − Σ couplings` of cell `c` (an unknown), over its in-grid neighbours.
-#[inline]
-fn excess(system: &PoissonSystem, st: &Strides, c: usize) -> f64 {
-    let [i, j, k] = [c % st.nx, (c / st.nx) % st.ny, c / st.nxy];
-    let f = |v: &[f32], c: usize| f64::from(v[c]);
-    let mut sum = 0.0;
-    if i + 1 < st.nx {
-        sum += f(&system.plus_x, c);
-    }
-    if i > 0 {
-        sum += f(&system.plus_x, c - 1);
-    }
-    if j + 1 < st.ny {
-        sum += f(&system.plus_y, c);
-    }
-    if j > 0 {
-        sum += f(&system.plus_y, c - st.nx);
-    }
-    if k + 1 < st.nz {
-        sum += f(&system.plus_z, c);
-    }
-    if k > 0 {
-        sum += f(&system.plus_z, c - st.nxy);
-    }
-    f(&system.diag, c) - sum
-}
+/// Flag of [`classify_fine`]'s first pass: not an unknown.
+const FLAG_NONE: u8 = 0;
+/// Flag: an unknown whose diagonal is the sum of its couplings.
+const FLAG_UNKNOWN: u8 = 1;
+/// Flag: an unknown with a Dirichlet contribution (diagonal above the sum of its couplings).
+const FLAG_EXCESS: u8 = 2;
 
-/// Classes of the fine cells read off the matrix (see the module docs), one z-slab per task.
-fn classify_fine(system: &PoissonSystem, class: &mut Vec<u8>) {
+/// Classes of the fine cells read off the matrix (see the module docs), in two passes of one
+/// z-slab per task: `flags` marks the unknowns with a Dirichlet contribution, then every cell that
+/// is not an unknown is Dirichlet if it neighbours such an unknown.
+fn classify_fine(system: &PoissonSystem, flags: &mut Vec<u8>, class: &mut Vec<u8>) {
     let st = Strides::new(system.dims);
+    flags.resize(st.n, FLAG_NONE);
     class.resize(st.n, NEUMANN);
     if st.n == 0 {
         return;
     }
-    let diag = &system.diag;
-    let has_dirichlet = |m: usize| {
-        let d = f64::from(diag[m]);
-        d != 0.0 && excess(system, &st, m) > EXCESS_FRACTION * d
-    };
-    class
-        .par_chunks_mut(st.nxy)
+    let (nx, ny, nz, nxy) = (st.nx, st.ny, st.nz, st.nxy);
+    let (dg, px, py, pz) = (&system.diag, &system.plus_x, &system.plus_y, &system.plus_z);
+    let f = |v: &[f32], c: usize| f64::from(v[c]);
+    flags
+        .par_chunks_mut(nxy)
         .enumerate()
-        .with_min_len(min_items(st.nxy))
+        .with_min_len(min_items(nxy))
         .for_each(|(k, slab)| {
-            for (l, out) in slab.iter_mut().enumerate() {
-                let c = k * st.nxy + l;
-                if diag[c] != 0.0 {
-                    *out = UNKNOWN;
-                    continue;
+            for j in 0..ny {
+                for i in 0..nx {
+                    let c = i + nx * (j + ny * k);
+                    let d = f(dg, c);
+                    slab[i + nx * j] = if d == 0.0 {
+                        FLAG_NONE
+                    } else {
+                        let mut sum = 0.0;
+                        if i + 1 < nx {
+                            sum += f(px, c);
+                        }
+                        if i > 0 {
+                            sum += f(px, c - 1);
+                        }
+                        if j + 1 < ny {
+                            sum += f(py, c);
+                        }
+                        if j > 0 {
+                            sum += f(py, c - nx);
+                        }
+                        if k + 1 < nz {
+                            sum += f(pz, c);
+                        }
+                        if k > 0 {
+                            sum += f(pz, c - nxy);
+                        }
+                        if d - sum > EXCESS_FRACTION * d {
+                            FLAG_EXCESS
+                        } else {
+                            FLAG_UNKNOWN
+                        }
+                    };
                 }
-                let (i, j) = (l % st.nx, l / st.nx);
-                let nbrs = [
-                    (i > 0).then(|| c - 1),
-                    (i + 1 < st.nx).then(|| c + 1),
-                    (j > 0).then(|| c - st.nx),
-                    (j + 1 < st.ny).then(|| c + st.nx),
-                    (k > 0).then(|| c - st.nxy),
-                    (k + 1 < st.nz).then(|| c + st.nxy),
-                ];
-                *out = if nbrs.into_iter().flatten().any(has_dirichlet) {
-                    DIRICHLET
-                } else {
-                    NEUMANN
-                };
+            }
+        });
+    let flags = &flags[..];
+    class
+        .par_chunks_mut(nxy)
+        .enumerate()
+        .with_min_len(min_items(nxy))
+        .for_each(|(k, slab)| {
+            for j in 0..ny {
+                for i in 0..nx {
+                    let c = i + nx * (j + ny * k);
+                    slab[i + nx * j] = if flags[c] != FLAG_NONE {
+                        UNKNOWN
+                    } else if (i > 0 && flags[c - 1] == FLAG_EXCESS)
+                        || (i + 1 < nx && flags[c + 1] == FLAG_EXCESS)
+                        || (j > 0 && flags[c - nx] == FLAG_EXCESS)
+                        || (j + 1 < ny && flags[c + nx] == FLAG_EXCESS)
+                        || (k > 0 && flags[c - nxy] == FLAG_EXCESS)
+                        || (k + 1 < nz && flags[c + nxy] == FLAG_EXCESS)
+                    {
+                        DIRICHLET
+                    } else {
+                        NEUMANN
+                    };
+                }
             }
         });
 }
@@ -340,6 +363,7 @@ fn coarsen(fine: &PoissonSystem, fine_class: &[u8], coarse: &mut Level) {
             }
         });
     coarse.layout.update(&coarse.system);
+    inverse_diagonal(&coarse.system, &mut coarse.inv);
     for v in [&mut coarse.b, &mut coarse.x, &mut coarse.tmp] {
         v.resize(cs.n, 0.0);
         par_zero(v);
@@ -452,12 +476,32 @@ impl BandLdlt {
     }
 }
 
+/// `1/diag` of each unknown, 0 elsewhere (the smoother multiplies instead of dividing).
+fn inverse_diagonal(system: &PoissonSystem, inv: &mut Vec<f64>) {
+    inv.resize(system.len(), 0.0);
+    let len = Strides::new(system.dims).chunk_len();
+    inv.par_chunks_mut(len)
+        .zip(system.diag.par_chunks(len))
+        .with_min_len(min_items(len))
+        .for_each(|(inv, d)| {
+            for (v, &d) in inv.iter_mut().zip(d) {
+                *v = if d != 0.0 { 1.0 / f64::from(d) } else { 0.0 };
+            }
+        });
+}
+
 /// Half a Gauss–Seidel sweep: unknowns of colour `colour` (0 red: `i + j + k` even, 1 black) of
-/// `src` move by `ω·r/diag`, the other cells are copied, into `dst` (0 on the non-unknowns of the
-/// spans). With `from_zero`, `src` is taken to be 0 and not read.
+/// `src` are solved for from their neighbours, `x_c = (b_c + Σ_n coupling·x_n)/diag_c`, the other
+/// cells are copied, into `dst` (`inv` holds `1/diag`, 0 on the non-unknowns, which therefore come
+/// out 0). With `from_zero`, `src` is taken to be 0 and not read.
+#[allow(
+    clippy::too_many_arguments,
+    reason = "a level's system, its vectors and the colour"
+)]
 fn half_sweep(
     system: &PoissonSystem,
     layout: &Layout,
+    inv: &[f64],
     b: &[f64],
     src: &[f64],
     dst: &mut [f64],
@@ -481,22 +525,21 @@ fn half_sweep(
                 let cell = row * st.nx + a;
                 let out = &mut out[cell - base..cell - base + (e - a)];
                 let b = &b[cell..cell + (e - a)];
+                let inv = &inv[cell..cell + (e - a)];
                 if from_zero {
-                    let d = &system.diag[cell..cell + (e - a)];
                     for (t, o) in out.iter_mut().enumerate() {
-                        *o = if d[t] != 0.0 && (t + shift) & 1 == 0 {
-                            SMOOTH_OMEGA * b[t] / f64::from(d[t])
+                        *o = if (t + shift) & 1 == 0 {
+                            b[t] * inv[t]
                         } else {
                             0.0
                         };
                     }
                     continue;
                 }
-                row_stencil(system, &st, src, row, a, e, |t, d, vc, ns| {
-                    out[t] = if d == 0.0 {
-                        0.0
-                    } else if (t + shift) & 1 == 0 {
-                        vc + SMOOTH_OMEGA * (b[t] - (d * vc - ns)) / d
+                // Outside the unknowns `src` is 0 (and `inv` too), so a copied gap cell stays 0.
+                row_stencil(system, &st, src, row, a, e, |t, _, vc, ns| {
+                    out[t] = if (t + shift) & 1 == 0 {
+                        (b[t] + ns) * inv[t]
                     } else {
                         vc
                     };
@@ -506,18 +549,32 @@ fn half_sweep(
 }
 
 /// Pre-smoothing from `x = 0`: [`PRE_SWEEPS`] sweeps, red then black; the result is in `x`.
-fn pre_smooth(system: &PoissonSystem, layout: &Layout, b: &[f64], x: &mut [f64], tmp: &mut [f64]) {
+fn pre_smooth(
+    system: &PoissonSystem,
+    layout: &Layout,
+    inv: &[f64],
+    b: &[f64],
+    x: &mut [f64],
+    tmp: &mut [f64],
+) {
     for sweep in 0..PRE_SWEEPS {
-        half_sweep(system, layout, b, x, tmp, 0, sweep == 0);
-        half_sweep(system, layout, b, tmp, x, 1, false);
+        half_sweep(system, layout, inv, b, x, tmp, 0, sweep == 0);
+        half_sweep(system, layout, inv, b, tmp, x, 1, false);
     }
 }
 
 /// Post-smoothing: [`POST_SWEEPS`] sweeps, black then red (the adjoint of [`pre_smooth`]).
-fn post_smooth(system: &PoissonSystem, layout: &Layout, b: &[f64], x: &mut [f64], tmp: &mut [f64]) {
+fn post_smooth(
+    system: &PoissonSystem,
+    layout: &Layout,
+    inv: &[f64],
+    b: &[f64],
+    x: &mut [f64],
+    tmp: &mut [f64],
+) {
     for _ in 0..POST_SWEEPS {
-        half_sweep(system, layout, b, x, tmp, 1, false);
-        half_sweep(system, layout, b, tmp, x, 0, false);
+        half_sweep(system, layout, inv, b, x, tmp, 1, false);
+        half_sweep(system, layout, inv, b, tmp, x, 0, false);
     }
 }
 
@@ -622,7 +679,8 @@ impl Multigrid {
             self.coarsest.factor(system);
             return;
         }
-        classify_fine(system, &mut self.fine_class);
+        classify_fine(system, &mut self.fine_flags, &mut self.fine_class);
+        inverse_diagonal(system, &mut self.fine_inv);
         loop {
             if self.levels.len() == self.used {
                 self.levels.push(Level::default());
@@ -650,7 +708,7 @@ impl Multigrid {
             return;
         }
         let levels = &mut self.levels[..used];
-        pre_smooth(system, layout, r, z, &mut self.fine_tmp);
+        pre_smooth(system, layout, &self.fine_inv, r, z, &mut self.fine_tmp);
         {
             let c = &mut levels[0];
             restrict_residual(system, layout, r, z, &c.system, &c.layout, &mut c.b);
@@ -658,7 +716,7 @@ impl Multigrid {
         for l in 1..used {
             let (done, rest) = levels.split_at_mut(l);
             let f = &mut done[l - 1];
-            pre_smooth(&f.system, &f.layout, &f.b, &mut f.x, &mut f.tmp);
+            pre_smooth(&f.system, &f.layout, &f.inv, &f.b, &mut f.x, &mut f.tmp);
             let c = &mut rest[0];
             restrict_residual(
                 &f.system, &f.layout, &f.b, &f.x, &c.system, &c.layout, &mut c.b,
@@ -673,11 +731,11 @@ impl Multigrid {
             let f = &mut done[l - 1];
             let c = &rest[0];
             prolong_add(&f.system, &f.layout, c.system.dims, &c.x, &mut f.x);
-            post_smooth(&f.system, &f.layout, &f.b, &mut f.x, &mut f.tmp);
+            post_smooth(&f.system, &f.layout, &f.inv, &f.b, &mut f.x, &mut f.tmp);
         }
         let c = &levels[0];
         prolong_add(system, layout, c.system.dims, &c.x, z);
-        post_smooth(system, layout, r, z, &mut self.fine_tmp);
+        post_smooth(system, layout, &self.fine_inv, r, z, &mut self.fine_tmp);
     }
 }
 
@@ -742,4 +800,370 @@ pub fn level_dims(dims: [usize; 3]) -> Vec<[usize; 3]> {
         out.push(d);
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::time::Instant;
+    use surge_core::{CellType, Grid};
+
+    /// splitmix64, for reproducible test data without a dependency.
+    fn hash(x: u64) -> u64 {
+        let mut z = x.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in [−1, 1).
+    fn signed(x: u64) -> f64 {
+        (hash(x) >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+    }
+
+    /// Random cell types, mostly fluid, some air and solid.
+    fn random_types(dims: [usize; 3], seed: u64) -> Vec<CellType> {
+        (0..dims.iter().product::<usize>() as u64)
+            .map(|c| match hash(seed ^ (c << 8)) % 8 {
+                0 => CellType::Air,
+                1 => CellType::Solid,
+                _ => CellType::Fluid,
+            })
+            .collect()
+    }
+
+    fn system_of(dims: [usize; 3], types: &[CellType]) -> PoissonSystem {
+        PoissonSystem::from_cell_types(&Grid::new(dims, 0.1), types)
+    }
+
+    /// Random values on the unknowns of `sys`, 0 elsewhere.
+    fn random_on_unknowns(sys: &PoissonSystem, seed: u64) -> Vec<f64> {
+        (0..sys.len())
+            .map(|c| {
+                if sys.diag[c] != 0.0 {
+                    signed(seed.wrapping_mul(1_000_003) + c as u64)
+                } else {
+                    0.0
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn levels_halve_every_axis_rounding_up() {
+        assert_eq!(level_dims([13, 7, 5]), vec![[13, 7, 5], [7, 4, 3]]);
+        assert_eq!(
+            level_dims([64, 64, 64]),
+            vec![[64, 64, 64], [32, 32, 32], [16, 16, 16], [8, 8, 8]]
+        );
+        // The shortest axis reaches 8 at 16×8×8, whose band work is too large: one more.
+        assert_eq!(level_dims([128, 64, 64]).last(), Some(&[8, 4, 4]));
+        assert_eq!(level_dims([1, 1, 1]), vec![[1, 1, 1]]);
+        // A chain has band 1: factored as it is.
+        assert_eq!(level_dims([300, 1, 1]), vec![[300, 1, 1]]);
+        for dims in [[256, 128, 128], [97, 33, 61], [500, 9, 9]] {
+            let last = *level_dims(dims).last().expect("a level");
+            assert!(is_coarsest(last), "{dims:?} → {last:?}");
+            assert!(last.iter().copied().min().unwrap_or(0) <= COARSEST_AXIS);
+        }
+    }
+
+    /// The coarse matrix is `P̃ᵀAP̃` with P̃ the piecewise-constant prolongation onto the coarse
+    /// unknowns (checked against a brute-force sum over child pairs), the classes follow the
+    /// any-Dirichlet / any-unknown rule, and the result keeps the layout contract (couplings 0
+    /// where either side is not an unknown and across the domain faces).
+    #[test]
+    fn coarse_matrix_is_the_galerkin_product_on_odd_dims() {
+        let dims = [13, 9, 7];
+        let types = random_types(dims, 5);
+        let fine = system_of(dims, &types);
+        let (mut flags, mut class) = (Vec::new(), Vec::new());
+        classify_fine(&fine, &mut flags, &mut class);
+        let fs = Strides::new(dims);
+        // Every air cell next to the liquid is Dirichlet; every unknown is one.
+        for c in 0..fs.n {
+            assert_eq!(class[c] == UNKNOWN, fine.diag[c] != 0.0, "cell {c}");
+        }
+        let mut level = Level::default();
+        coarsen(&fine, &class, &mut level);
+        let cd = [7, 5, 4];
+        assert_eq!(level.system.dims, cd);
+        let cs = Strides::new(cd);
+        let parent = |c: usize| {
+            let [i, j, k] = [c % fs.nx, (c / fs.nx) % fs.ny, c / fs.nxy];
+            (i / 2) + cs.nx * ((j / 2) + cs.ny * (k / 2))
+        };
+        // Coarse classes by the rule.
+        let mut want_class = vec![NEUMANN; cs.n];
+        for cc in 0..cs.n {
+            let kids: Vec<usize> = (0..fs.n).filter(|&c| parent(c) == cc).collect();
+            want_class[cc] = if kids.iter().any(|&c| class[c] == DIRICHLET) {
+                DIRICHLET
+            } else if kids.iter().any(|&c| class[c] == UNKNOWN) {
+                UNKNOWN
+            } else {
+                NEUMANN
+            };
+        }
+        // A coarse unknown whose block is closed by itself drops out; none should here.
+        assert_eq!(level.class, want_class);
+        // Dense fine matrix entry A[c][m].
+        let a = |c: usize, m: usize| -> f64 {
+            if fine.diag[c] == 0.0 || fine.diag[m] == 0.0 {
+                return 0.0;
+            }
+            if c == m {
+                return f64::from(fine.diag[c]);
+            }
+            let (lo, hi) = (c.min(m), c.max(m));
+            let ilo = lo % fs.nx;
+            let jlo = (lo / fs.nx) % fs.ny;
+            if hi == lo + 1 && ilo + 1 < fs.nx {
+                -f64::from(fine.plus_x[lo])
+            } else if hi == lo + fs.nx && jlo + 1 < fs.ny {
+                -f64::from(fine.plus_y[lo])
+            } else if hi == lo + fs.nxy {
+                -f64::from(fine.plus_z[lo])
+            } else {
+                0.0
+            }
+        };
+        let kids_u = |cc: usize| -> Vec<usize> {
+            (0..fs.n)
+                .filter(|&c| parent(c) == cc && class[c] == UNKNOWN)
+                .collect()
+        };
+        let galerkin = |p: usize, q: usize| -> f64 {
+            let (kp, kq) = (kids_u(p), kids_u(q));
+            kp.iter()
+                .flat_map(|&c| kq.iter().map(move |&m| (c, m)))
+                .map(|(c, m)| a(c, m))
+                .sum()
+        };
+        let mut unknowns = 0;
+        for cc in 0..cs.n {
+            let [i, j, k] = [cc % cs.nx, (cc / cs.nx) % cs.ny, cc / cs.nxy];
+            let sys = &level.system;
+            if level.class[cc] != UNKNOWN {
+                assert_eq!(sys.diag[cc], 0.0, "coarse {cc}");
+                assert_eq!(
+                    (sys.plus_x[cc], sys.plus_y[cc], sys.plus_z[cc]),
+                    (0.0, 0.0, 0.0)
+                );
+                continue;
+            }
+            unknowns += 1;
+            assert_eq!(
+                f64::from(sys.diag[cc]),
+                galerkin(cc, cc),
+                "diag at {i},{j},{k}"
+            );
+            for (axis, (v, n, inside)) in [
+                (&sys.plus_x, cc + 1, i + 1 < cs.nx),
+                (&sys.plus_y, cc + cs.nx, j + 1 < cs.ny),
+                (&sys.plus_z, cc + cs.nxy, k + 1 < cs.nz),
+            ]
+            .into_iter()
+            .enumerate()
+            {
+                let want = if inside && level.class[n] == UNKNOWN {
+                    -galerkin(cc, n)
+                } else {
+                    0.0
+                };
+                assert_eq!(
+                    f64::from(v[cc]),
+                    want,
+                    "axis {axis} coupling at {i},{j},{k}"
+                );
+            }
+        }
+        assert!(unknowns > 20, "only {unknowns} coarse unknowns");
+    }
+
+    /// The banded factorisation solves a positive definite system to round-off, and on a closed
+    /// (singular) box pins one cell and still solves a compatible right-hand side.
+    #[test]
+    fn band_ldlt_solves_exactly_and_pins_a_closed_region() {
+        let dims = [7, 5, 4];
+        let mut types = random_types(dims, 9);
+        types[0] = CellType::Air;
+        let sys = system_of(dims, &types);
+        let b = random_on_unknowns(&sys, 1);
+        let mut f = BandLdlt::default();
+        f.factor(&sys);
+        let mut x = vec![f64::NAN; sys.len()];
+        f.solve(&b, &mut x);
+        let mut ax = vec![0.0; sys.len()];
+        sys.apply(&x, &mut ax);
+        for c in 0..sys.len() {
+            if sys.diag[c] != 0.0 {
+                assert!(
+                    (ax[c] - b[c]).abs() <= 1e-12,
+                    "row {c}: {} vs {}",
+                    ax[c],
+                    b[c]
+                );
+            } else {
+                assert_eq!(x[c], 0.0);
+            }
+        }
+
+        let closed = system_of(dims, &vec![CellType::Fluid; 140]);
+        let mut b = random_on_unknowns(&closed, 2);
+        let mean = b.iter().sum::<f64>() / b.len() as f64;
+        b.iter_mut().for_each(|v| *v -= mean);
+        f.factor(&closed);
+        assert_eq!(
+            f.dinv.iter().filter(|&&d| d == 0.0).count(),
+            1,
+            "one pinned cell"
+        );
+        f.solve(&b, &mut x);
+        closed.apply(&x, &mut ax);
+        let worst = ax
+            .iter()
+            .zip(&b)
+            .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+        assert!(worst <= 1e-11, "closed box residual {worst:e}");
+    }
+
+    /// The V-cycle is a symmetric positive definite operator (what CG needs): `u·Mv = v·Mu` to
+    /// round-off and `u·Mu > 0`, on a multi-level hierarchy of an odd-sized grid with air, solid
+    /// and fluid.
+    #[test]
+    fn vcycle_is_symmetric_positive_definite() {
+        let dims = [37, 21, 19];
+        let mut types = random_types(dims, 3);
+        for (c, t) in types.iter_mut().enumerate() {
+            // A free surface on top of the random pattern.
+            if (c / 37) % 21 >= 15 {
+                *t = CellType::Air;
+            }
+        }
+        let sys = system_of(dims, &types);
+        let mut layout = Layout::default();
+        layout.update(&sys);
+        let mut mg = Multigrid::default();
+        mg.build(&sys);
+        assert!(mg.used >= 2, "{} coarse levels", mg.used);
+        let apply = |mg: &mut Multigrid, r: &[f64]| {
+            let mut z = vec![0.0; r.len()];
+            mg.vcycle(&sys, &layout, r, &mut z);
+            z
+        };
+        let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(a, b)| a * b).sum::<f64>();
+        for seed in 0..4 {
+            let u = random_on_unknowns(&sys, 10 + seed);
+            let v = random_on_unknowns(&sys, 20 + seed);
+            let (mu, mv) = (apply(&mut mg, &u), apply(&mut mg, &v));
+            let (umv, vmu) = (dot(&u, &mv), dot(&v, &mu));
+            let scale = dot(&u, &mu).abs().max(dot(&v, &mv).abs());
+            assert!(
+                (umv - vmu).abs() <= 1e-12 * scale,
+                "u·Mv {umv:e} vs v·Mu {vmu:e}"
+            );
+            assert!(dot(&u, &mu) > 0.0 && dot(&v, &mv) > 0.0);
+            // Zero outside the unknowns.
+            for c in 0..sys.len() {
+                if sys.diag[c] == 0.0 {
+                    assert_eq!(mu[c], 0.0, "cell {c}");
+                }
+            }
+        }
+    }
+
+    fn best_ms(reps: usize, mut f: impl FnMut()) -> f64 {
+        let mut best = f64::INFINITY;
+        for _ in 0..reps {
+            let t = Instant::now();
+            f();
+            best = best.min(t.elapsed().as_secs_f64() * 1e3);
+        }
+        best
+    }
+
+    #[test]
+    #[ignore = "timing report, run by hand"]
+    fn phase_timing() {
+        for (dims, fx, fy) in [([128, 64, 64], 32, 48), ([128, 64, 64], 128, 32)] {
+            let grid = Grid::new(dims, 0.1);
+            let types: Vec<CellType> = (0..grid.cell_count())
+                .map(|c| {
+                    let [i, j, _] = grid.cell_coords(c);
+                    if i < fx && j < fy {
+                        CellType::Fluid
+                    } else {
+                        CellType::Air
+                    }
+                })
+                .collect();
+            let sys = PoissonSystem::from_cell_types(&grid, &types);
+            let mut layout = Layout::default();
+            layout.update(&sys);
+            let n = sys.len();
+            let b: Vec<f64> = (0..n)
+                .map(|c| {
+                    if sys.diag[c] != 0.0 {
+                        ((c * 7919) % 1000) as f64 / 500.0 - 1.0
+                    } else {
+                        0.0
+                    }
+                })
+                .collect();
+            let mut mg = Multigrid::default();
+            let (mut flags, mut class) = (Vec::new(), Vec::new());
+            let t_class = best_ms(50, || classify_fine(&sys, &mut flags, &mut class));
+            let t_build = best_ms(5, || mg.build(&sys));
+            let coarsest = mg.levels[mg.used - 1].system.clone();
+            let mut f = BandLdlt::default();
+            let t_factor = best_ms(5, || f.factor(&coarsest));
+            let mut x = vec![0.0; n];
+            let mut tmp = vec![0.0; n];
+            let inv = mg.fine_inv.clone();
+            let t_half = best_ms(20, || {
+                half_sweep(&sys, &layout, &inv, &b, &x, &mut tmp, 0, false)
+            });
+            let t_pre = best_ms(20, || pre_smooth(&sys, &layout, &inv, &b, &mut x, &mut tmp));
+            let t_restrict = best_ms(5, || {
+                let c = &mut mg.levels[0];
+                restrict_residual(&sys, &layout, &b, &x, &c.system, &c.layout, &mut c.b)
+            });
+            let t_prolong = best_ms(5, || {
+                let c = &mg.levels[0];
+                prolong_add(&sys, &layout, c.system.dims, &c.x, &mut x)
+            });
+            let mut z = vec![0.0; n];
+            let t_v = best_ms(20, || mg.vcycle(&sys, &layout, &b, &mut z));
+            for l in 0..mg.used {
+                let lv = &mut mg.levels[l];
+                let t_pre = best_ms(5, || {
+                    pre_smooth(
+                        &lv.system,
+                        &lv.layout,
+                        &lv.inv,
+                        &lv.b,
+                        &mut lv.x,
+                        &mut lv.tmp,
+                    )
+                });
+                println!(
+                    "  level {} {:?}: pre-smooth {t_pre:.3} ms, min_chunks {}, chunks {}",
+                    l + 1,
+                    lv.system.dims,
+                    lv.layout.min_chunks,
+                    lv.layout.strides.chunks
+                );
+            }
+            let lv = &mg.levels[mg.used - 1];
+            let (cb, mut cx) = (lv.b.clone(), lv.x.clone());
+            let t_c = best_ms(5, || mg.coarsest.solve(&cb, &mut cx));
+            println!("  coarsest solve {t_c:.3} ms");
+            let mut ap = vec![0.0; n];
+            let t_apply = best_ms(20, || sys.apply(&x, &mut ap));
+            println!(
+                "{dims:?} fluid {fx}x{fy}: classify {t_class:.2} build {t_build:.2} (factor {t_factor:.2}) | half-sweep {t_half:.2} pre {t_pre:.2} restrict {t_restrict:.2} prolong {t_prolong:.2} | V-cycle {t_v:.2} | A·p (full grid) {t_apply:.2} ms"
+            );
+        }
+    }
 }
