@@ -435,10 +435,9 @@ impl BandLdlt {
             }
             // D[i] = A[i][i] − Σ_j W[i][j]²/D[j]; then L[i][j] = W[i][j]/D[j].
             let mut d = a_ii;
-            for tj in t0..band {
-                let dj = self.dinv[i + tj - band];
-                d -= row[tj] * row[tj] * dj;
-                row[tj] *= dj;
+            for (w, &dj) in row[t0..].iter_mut().zip(&self.dinv[i + t0 - band..i]) {
+                d -= *w * *w * dj;
+                *w *= dj;
             }
             self.dinv[i] = if d > 1e-10 * a_ii { 1.0 / d } else { 0.0 };
         }
@@ -790,7 +789,7 @@ pub(super) fn solve(
     )
 }
 
-/// The shape of the hierarchy [`Multigrid`] builds for a grid of `dims`: the dims of every level,
+/// The shape of the multigrid hierarchy of `mgpcg` on a grid of `dims`: the dims of every level,
 /// fine first (for tests and reports).
 pub fn level_dims(dims: [usize; 3]) -> Vec<[usize; 3]> {
     let mut out = vec![dims];
@@ -881,8 +880,8 @@ mod tests {
         classify_fine(&fine, &mut flags, &mut class);
         let fs = Strides::new(dims);
         // Every air cell next to the liquid is Dirichlet; every unknown is one.
-        for c in 0..fs.n {
-            assert_eq!(class[c] == UNKNOWN, fine.diag[c] != 0.0, "cell {c}");
+        for (c, &cl) in class.iter().enumerate() {
+            assert_eq!(cl == UNKNOWN, fine.diag[c] != 0.0, "cell {c}");
         }
         let mut level = Level::default();
         coarsen(&fine, &class, &mut level);
@@ -894,17 +893,18 @@ mod tests {
             (i / 2) + cs.nx * ((j / 2) + cs.ny * (k / 2))
         };
         // Coarse classes by the rule.
-        let mut want_class = vec![NEUMANN; cs.n];
-        for cc in 0..cs.n {
-            let kids: Vec<usize> = (0..fs.n).filter(|&c| parent(c) == cc).collect();
-            want_class[cc] = if kids.iter().any(|&c| class[c] == DIRICHLET) {
-                DIRICHLET
-            } else if kids.iter().any(|&c| class[c] == UNKNOWN) {
-                UNKNOWN
-            } else {
-                NEUMANN
-            };
-        }
+        let want_class: Vec<u8> = (0..cs.n)
+            .map(|cc| {
+                let kids: Vec<usize> = (0..fs.n).filter(|&c| parent(c) == cc).collect();
+                if kids.iter().any(|&c| class[c] == DIRICHLET) {
+                    DIRICHLET
+                } else if kids.iter().any(|&c| class[c] == UNKNOWN) {
+                    UNKNOWN
+                } else {
+                    NEUMANN
+                }
+            })
+            .collect();
         // A coarse unknown whose block is closed by itself drops out; none should here.
         assert_eq!(level.class, want_class);
         // Dense fine matrix entry A[c][m].
@@ -1009,7 +1009,7 @@ mod tests {
             }
         }
 
-        let closed = system_of(dims, &vec![CellType::Fluid; 140]);
+        let closed = system_of(dims, &[CellType::Fluid; 140]);
         let mut b = random_on_unknowns(&closed, 2);
         let mean = b.iter().sum::<f64>() / b.len() as f64;
         b.iter_mut().for_each(|v| *v -= mean);
@@ -1065,9 +1065,9 @@ mod tests {
             );
             assert!(dot(&u, &mu) > 0.0 && dot(&v, &mv) > 0.0);
             // Zero outside the unknowns.
-            for c in 0..sys.len() {
+            for (c, &m) in mu.iter().enumerate() {
                 if sys.diag[c] == 0.0 {
-                    assert_eq!(mu[c], 0.0, "cell {c}");
+                    assert_eq!(m, 0.0, "cell {c}");
                 }
             }
         }
