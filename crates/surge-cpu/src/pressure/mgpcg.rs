@@ -155,55 +155,71 @@ const FLAG_UNKNOWN: u8 = 1;
 /// Flag: an unknown with a Dirichlet contribution (diagonal above the sum of its couplings).
 const FLAG_EXCESS: u8 = 2;
 
-/// Classes of the fine cells read off the matrix (see the module docs), in two passes of one
-/// z-slab per task: `flags` marks the unknowns with a Dirichlet contribution, then every cell that
-/// is not an unknown is Dirichlet if it neighbours such an unknown.
-fn classify_fine(system: &PoissonSystem, flags: &mut Vec<u8>, class: &mut Vec<u8>) {
-    let st = Strides::new(system.dims);
+/// Classes of the fine cells read off the matrix (see the module docs) and `1/diag` of the
+/// unknowns, in two passes of one z-slab per task that visit only the unknown spans and their
+/// neighbourhood. The first pass flags the unknowns with a Dirichlet contribution (and writes
+/// `inv` on the spans; `inv` is read nowhere else); the second makes every cell that is not an
+/// unknown Dirichlet if it neighbours such an unknown.
+fn classify_fine(
+    system: &PoissonSystem,
+    layout: &Layout,
+    flags: &mut Vec<u8>,
+    class: &mut Vec<u8>,
+    inv: &mut Vec<f64>,
+) {
+    let st = layout.strides;
     flags.resize(st.n, FLAG_NONE);
     class.resize(st.n, NEUMANN);
+    inv.resize(st.n, 0.0);
     if st.n == 0 {
         return;
     }
     let (nx, ny, nz, nxy) = (st.nx, st.ny, st.nz, st.nxy);
     let (dg, px, py, pz) = (&system.diag, &system.plus_x, &system.plus_y, &system.plus_z);
     let f = |v: &[f32], c: usize| f64::from(v[c]);
+    let spans = &layout.spans;
+    let slab_min = min_items(nxy);
     flags
         .par_chunks_mut(nxy)
+        .zip(inv.par_chunks_mut(nxy))
         .enumerate()
-        .with_min_len(min_items(nxy))
-        .for_each(|(k, slab)| {
+        .with_min_len(slab_min)
+        .for_each(|(k, (slab, inv))| {
+            slab.fill(FLAG_NONE);
             for j in 0..ny {
-                for i in 0..nx {
+                let (a, e) = spans[j + ny * k];
+                for i in a..e {
                     let c = i + nx * (j + ny * k);
+                    let l = i + nx * j;
                     let d = f(dg, c);
-                    slab[i + nx * j] = if d == 0.0 {
-                        FLAG_NONE
+                    if d == 0.0 {
+                        inv[l] = 0.0;
+                        continue;
+                    }
+                    inv[l] = 1.0 / d;
+                    let mut sum = 0.0;
+                    if i + 1 < nx {
+                        sum += f(px, c);
+                    }
+                    if i > 0 {
+                        sum += f(px, c - 1);
+                    }
+                    if j + 1 < ny {
+                        sum += f(py, c);
+                    }
+                    if j > 0 {
+                        sum += f(py, c - nx);
+                    }
+                    if k + 1 < nz {
+                        sum += f(pz, c);
+                    }
+                    if k > 0 {
+                        sum += f(pz, c - nxy);
+                    }
+                    slab[l] = if d - sum > EXCESS_FRACTION * d {
+                        FLAG_EXCESS
                     } else {
-                        let mut sum = 0.0;
-                        if i + 1 < nx {
-                            sum += f(px, c);
-                        }
-                        if i > 0 {
-                            sum += f(px, c - 1);
-                        }
-                        if j + 1 < ny {
-                            sum += f(py, c);
-                        }
-                        if j > 0 {
-                            sum += f(py, c - nx);
-                        }
-                        if k + 1 < nz {
-                            sum += f(pz, c);
-                        }
-                        if k > 0 {
-                            sum += f(pz, c - nxy);
-                        }
-                        if d - sum > EXCESS_FRACTION * d {
-                            FLAG_EXCESS
-                        } else {
-                            FLAG_UNKNOWN
-                        }
+                        FLAG_UNKNOWN
                     };
                 }
             }
@@ -212,19 +228,47 @@ fn classify_fine(system: &PoissonSystem, flags: &mut Vec<u8>, class: &mut Vec<u8
     class
         .par_chunks_mut(nxy)
         .enumerate()
-        .with_min_len(min_items(nxy))
+        .with_min_len(slab_min)
         .for_each(|(k, slab)| {
+            slab.fill(NEUMANN);
             for j in 0..ny {
-                for i in 0..nx {
-                    let c = i + nx * (j + ny * k);
+                let row = j + ny * k;
+                // A Dirichlet cell neighbours an unknown: in this row's span (or next to it), or
+                // in the span of the row beside it in y or z. Outside that range all is Neumann.
+                let mut lo = usize::MAX;
+                let mut hi = 0;
+                let mut widen = |r: usize, pad: usize| {
+                    let (a, e) = spans[r];
+                    if a < e {
+                        lo = lo.min(a.saturating_sub(pad));
+                        hi = hi.max((e + pad).min(nx));
+                    }
+                };
+                widen(row, 1);
+                if j > 0 {
+                    widen(row - 1, 0);
+                }
+                if j + 1 < ny {
+                    widen(row + 1, 0);
+                }
+                if k > 0 {
+                    widen(row - ny, 0);
+                }
+                if k + 1 < nz {
+                    widen(row + ny, 0);
+                }
+                let base = nx * row;
+                for i in lo..hi {
+                    let c = base + i;
+                    let excess = |n: usize| flags[n] == FLAG_EXCESS;
                     slab[i + nx * j] = if flags[c] != FLAG_NONE {
                         UNKNOWN
-                    } else if (i > 0 && flags[c - 1] == FLAG_EXCESS)
-                        || (i + 1 < nx && flags[c + 1] == FLAG_EXCESS)
-                        || (j > 0 && flags[c - nx] == FLAG_EXCESS)
-                        || (j + 1 < ny && flags[c + nx] == FLAG_EXCESS)
-                        || (k > 0 && flags[c - nxy] == FLAG_EXCESS)
-                        || (k + 1 < nz && flags[c + nxy] == FLAG_EXCESS)
+                    } else if (i > 0 && excess(c - 1))
+                        || (i + 1 < nx && excess(c + 1))
+                        || (j > 0 && excess(c - nx))
+                        || (j + 1 < ny && excess(c + nx))
+                        || (k > 0 && excess(c - nxy))
+                        || (k + 1 < nz && excess(c + nxy))
                     {
                         DIRICHLET
                     } else {
@@ -363,7 +407,7 @@ fn coarsen(fine: &PoissonSystem, fine_class: &[u8], coarse: &mut Level) {
             }
         });
     coarse.layout.update(&coarse.system);
-    inverse_diagonal(&coarse.system, &mut coarse.inv);
+    inverse_diagonal(&coarse.system, &coarse.layout, &mut coarse.inv);
     for v in [&mut coarse.b, &mut coarse.x, &mut coarse.tmp] {
         v.resize(cs.n, 0.0);
         par_zero(v);
@@ -475,17 +519,23 @@ impl BandLdlt {
     }
 }
 
-/// `1/diag` of each unknown, 0 elsewhere (the smoother multiplies instead of dividing).
-fn inverse_diagonal(system: &PoissonSystem, inv: &mut Vec<f64>) {
+/// `1/diag` of each unknown on the spans of `layout` (0 on the gaps; the smoother multiplies
+/// instead of dividing, and reads `inv` on the spans only).
+fn inverse_diagonal(system: &PoissonSystem, layout: &Layout, inv: &mut Vec<f64>) {
     inv.resize(system.len(), 0.0);
-    let len = Strides::new(system.dims).chunk_len();
-    inv.par_chunks_mut(len)
-        .zip(system.diag.par_chunks(len))
-        .with_min_len(min_items(len))
-        .for_each(|(inv, d)| {
-            for (v, &d) in inv.iter_mut().zip(d) {
-                *v = if d != 0.0 { 1.0 / f64::from(d) } else { 0.0 };
-            }
+    let st = layout.strides;
+    inv.par_chunks_mut(st.chunk_len())
+        .enumerate()
+        .with_min_len(layout.min_chunks)
+        .for_each(|(ci, out)| {
+            layout.for_spans(ci, |o, cell, len| {
+                for (v, &d) in out[o..o + len]
+                    .iter_mut()
+                    .zip(&system.diag[cell..cell + len])
+                {
+                    *v = if d != 0.0 { 1.0 / f64::from(d) } else { 0.0 };
+                }
+            });
         });
 }
 
@@ -670,7 +720,7 @@ fn prolong_add(
 impl Multigrid {
     /// Builds the hierarchy of `system` (classes, coarse matrices, vectors) and factors the
     /// coarsest level.
-    fn build(&mut self, system: &PoissonSystem) {
+    fn build(&mut self, system: &PoissonSystem, layout: &Layout) {
         self.fine_tmp.resize(system.len(), 0.0);
         par_zero(&mut self.fine_tmp);
         self.used = 0;
@@ -678,8 +728,13 @@ impl Multigrid {
             self.coarsest.factor(system);
             return;
         }
-        classify_fine(system, &mut self.fine_flags, &mut self.fine_class);
-        inverse_diagonal(system, &mut self.fine_inv);
+        classify_fine(
+            system,
+            layout,
+            &mut self.fine_flags,
+            &mut self.fine_class,
+            &mut self.fine_inv,
+        );
         loop {
             if self.levels.len() == self.used {
                 self.levels.push(Level::default());
@@ -739,8 +794,8 @@ impl Multigrid {
 }
 
 impl Preconditioner for Multigrid {
-    fn prepare(&mut self, system: &PoissonSystem, _layout: &Layout) {
-        self.build(system);
+    fn prepare(&mut self, system: &PoissonSystem, layout: &Layout) {
+        self.build(system, layout);
     }
 
     fn apply(
@@ -876,8 +931,10 @@ mod tests {
         let dims = [13, 9, 7];
         let types = random_types(dims, 5);
         let fine = system_of(dims, &types);
-        let (mut flags, mut class) = (Vec::new(), Vec::new());
-        classify_fine(&fine, &mut flags, &mut class);
+        let (mut flags, mut class, mut inv) = (Vec::new(), Vec::new(), Vec::new());
+        let mut layout = Layout::default();
+        layout.update(&fine);
+        classify_fine(&fine, &layout, &mut flags, &mut class, &mut inv);
         let fs = Strides::new(dims);
         // Every air cell next to the liquid is Dirichlet; every unknown is one.
         for (c, &cl) in class.iter().enumerate() {
@@ -1045,7 +1102,7 @@ mod tests {
         let mut layout = Layout::default();
         layout.update(&sys);
         let mut mg = Multigrid::default();
-        mg.build(&sys);
+        mg.build(&sys, &layout);
         assert!(mg.used >= 2, "{} coarse levels", mg.used);
         let apply = |mg: &mut Multigrid, r: &[f64]| {
             let mut z = vec![0.0; r.len()];
@@ -1086,7 +1143,11 @@ mod tests {
     #[test]
     #[ignore = "timing report, run by hand"]
     fn phase_timing() {
-        for (dims, fx, fy) in [([128, 64, 64], 32, 48), ([128, 64, 64], 128, 32)] {
+        for (dims, fx, fy) in [
+            ([62, 30, 30], 15, 15),
+            ([128, 64, 64], 32, 48),
+            ([128, 64, 64], 128, 32),
+        ] {
             let grid = Grid::new(dims, 0.1);
             let types: Vec<CellType> = (0..grid.cell_count())
                 .map(|c| {
@@ -1112,9 +1173,11 @@ mod tests {
                 })
                 .collect();
             let mut mg = Multigrid::default();
-            let (mut flags, mut class) = (Vec::new(), Vec::new());
-            let t_class = best_ms(50, || classify_fine(&sys, &mut flags, &mut class));
-            let t_build = best_ms(5, || mg.build(&sys));
+            let (mut flags, mut class, mut inv) = (Vec::new(), Vec::new(), Vec::new());
+            let t_class = best_ms(50, || {
+                classify_fine(&sys, &layout, &mut flags, &mut class, &mut inv)
+            });
+            let t_build = best_ms(20, || mg.build(&sys, &layout));
             let coarsest = mg.levels[mg.used - 1].system.clone();
             let mut f = BandLdlt::default();
             let t_factor = best_ms(5, || f.factor(&coarsest));
