@@ -1,9 +1,8 @@
-//! The `surge` command line (DESIGN.md §4): `run`, `check` and `info`.
+//! The `surge` command line (DESIGN.md §4): `run`, `check`, `info` and `bench`.
 //!
 //! Exit codes: 0 success; 2 bad usage or an invalid scene (clap's own usage errors exit 2 too);
 //! 1 a failure while running. User errors are reported as messages, never as panics.
 
-use std::io::Write;
 use std::num::NonZeroUsize;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -19,6 +18,16 @@ use surge_cpu::{CpuError, CpuSimulation};
 use surge_gpu::readback::{FrameData, FrameRing};
 use surge_gpu::{GpuContext, GpuError, GpuSimulation};
 use surge_io::{FrameRecord, FrameWriter, OutputDir};
+
+/// Prints a line to stdout, ignoring a closed pipe (`surge info | head -1` must not panic).
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout().lock(), $($arg)*);
+    }};
+}
+
+mod bench;
 
 /// Where `surge run` writes when `--out` is not given.
 const DEFAULT_OUT: &str = "out/";
@@ -46,6 +55,9 @@ enum Command {
     },
     /// List the GPU adapters wgpu finds (honours WGPU_BACKEND), with the limits that bound scenes.
     Info,
+    /// Time the standard cases on the chosen backend and the CPU backend, against the copy
+    /// bandwidth of each measured in the same run (see BENCHMARKS.md).
+    Bench(bench::BenchArgs),
 }
 
 #[derive(Args)]
@@ -86,7 +98,7 @@ impl Default for RunArgs {
     }
 }
 
-#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 enum BackendChoice {
     /// The GPU backend when an adapter exists, else the CPU backend.
     Auto,
@@ -124,6 +136,7 @@ fn main() -> ExitCode {
         Some(Command::Run(args)) => run(args),
         Some(Command::Check { scene }) => check(&scene),
         Some(Command::Info) => info(),
+        Some(Command::Bench(args)) => bench::bench(args, memory_budget()),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -138,12 +151,6 @@ fn main() -> ExitCode {
     }
 }
 
-/// Prints a line to stdout, ignoring a closed pipe (`surge info | head -1` must not panic).
-macro_rules! say {
-    ($($arg:tt)*) => {{
-        let _ = writeln!(std::io::stdout().lock(), $($arg)*);
-    }};
-}
 
 /// The host memory a scene may use: MemAvailable of /proc/meminfo, where it can be read.
 fn memory_budget() -> Option<u64> {
@@ -204,31 +211,52 @@ enum Backend {
     },
 }
 
-/// Picks the backend. `auto` takes a hardware adapter (discrete, integrated or virtual GPU) and
-/// otherwise the CPU backend: a software adapter such as lavapipe runs the same kernels several times
-/// slower than the CPU backend, so it is used only when asked for with `--backend gpu`.
+/// The GPU context `choice` asks for: `Ok(ctx)` to run on the GPU, or `Err(why)` when the CPU
+/// backend runs instead (`why` is empty for `--backend cpu`, else says why `auto` fell back).
+/// `auto` takes a hardware adapter (discrete, integrated or virtual GPU) and otherwise the CPU
+/// backend: a software adapter such as lavapipe runs the same kernels several times slower than the
+/// CPU backend, so it is used only when asked for with `--backend gpu`. `--backend gpu` without a
+/// usable adapter fails (exit 1).
+fn pick_gpu(choice: BackendChoice) -> Result<Result<GpuContext, String>, Failure> {
+    match choice {
+        BackendChoice::Cpu => Ok(Err(String::new())),
+        BackendChoice::Gpu => GpuContext::headless()
+            .map(Ok)
+            .map_err(|e| Failure::Run(e.into())),
+        BackendChoice::Auto => Ok(match GpuContext::headless() {
+            Ok(ctx) if ctx.adapter.get_info().device_type != wgpu::DeviceType::Cpu => Ok(ctx),
+            Ok(ctx) => Err(format!(
+                " (auto: the only adapter, {}, is a software rasterizer; use --backend gpu to run on it)",
+                ctx.describe()
+            )),
+            Err(_) => Err(" (auto: no GPU adapter found)".to_owned()),
+        }),
+    }
+}
+
+/// Sizes rayon's global pool for `--threads` (default: one thread per core).
+fn set_threads(threads: Option<NonZeroUsize>) -> Result<(), Failure> {
+    if let Some(n) = threads {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n.get())
+            .build_global()
+            .with_context(|| format!("cannot start {n} worker threads"))?;
+    }
+    Ok(())
+}
+
+/// Starts the backend `choice` picks (see [`pick_gpu`]), saying on stderr which it chose.
 fn start_backend(choice: BackendChoice, scene: &Scene, frames: bool) -> Result<Backend, Failure> {
-    let cpu = |why: &str| -> Result<Backend, Failure> {
-        eprintln!("backend: cpu{why}");
-        let sim = CpuSimulation::new(scene).map_err(|e| match e {
-            CpuError::InvalidScene(_) => Failure::Usage(e.to_string()),
-            e => Failure::Run(e.into()),
-        })?;
-        Ok(Backend::Cpu(Box::new(sim)))
-    };
-    let ctx = match choice {
-        BackendChoice::Cpu => return cpu(""),
-        BackendChoice::Gpu => GpuContext::headless().map_err(|e| Failure::Run(e.into()))?,
-        BackendChoice::Auto => match GpuContext::headless() {
-            Ok(ctx) if ctx.adapter.get_info().device_type != wgpu::DeviceType::Cpu => ctx,
-            Ok(ctx) => {
-                return cpu(&format!(
-                    " (auto: the only adapter, {}, is a software rasterizer; use --backend gpu to run on it)",
-                    ctx.describe()
-                ));
-            }
-            Err(_) => return cpu(" (auto: no GPU adapter found)"),
-        },
+    let ctx = match pick_gpu(choice)? {
+        Ok(ctx) => ctx,
+        Err(why) => {
+            eprintln!("backend: cpu{why}");
+            let sim = CpuSimulation::new(scene).map_err(|e| match e {
+                CpuError::InvalidScene(_) => Failure::Usage(e.to_string()),
+                e => Failure::Run(e.into()),
+            })?;
+            return Ok(Backend::Cpu(Box::new(sim)));
+        }
     };
     eprintln!("backend: gpu on {}", ctx.describe());
     let sim = GpuSimulation::new(&ctx.device, &ctx.queue, scene).map_err(|e| match e {
@@ -352,12 +380,7 @@ fn run(args: RunArgs) -> Result<(), Failure> {
     if let Some(frames) = args.frames {
         scene.time.frames = frames;
     }
-    if let Some(n) = args.threads {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(n.get())
-            .build_global()
-            .with_context(|| format!("cannot start {n} worker threads"))?;
-    }
+    set_threads(args.threads)?;
     // Before any simulating, so that an unwritable --out costs nothing.
     let out = OutputDir::create(&args.out)?;
     let out_path = out.path().to_owned();

@@ -6,6 +6,7 @@
 //! ([`buffers::ParticleBuffers`], [`buffers::FieldBuffers`], [`buffers::ScratchBuffers`]); each pass
 //! is a small struct holding only its pipelines ([`kernel::ComputeKernel`]), in [`passes`].
 
+pub mod bandwidth;
 pub mod buffers;
 mod context;
 mod error;
