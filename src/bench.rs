@@ -390,7 +390,10 @@ fn gpu_skip(
     }
     let apic = scene.solver.transfer == Transfer::Apic;
     let sizes = Sizes::new(&scene.grid(), scene.estimated_particles()).with_affine(apic);
-    sizes.check(&ctx.device.limits()).err().map(|e| e.to_string())
+    sizes
+        .check(&ctx.device.limits())
+        .err()
+        .map(|e| e.to_string())
 }
 
 /// Counts of `scene` for the traffic model.

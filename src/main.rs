@@ -151,7 +151,6 @@ fn main() -> ExitCode {
     }
 }
 
-
 /// The host memory a scene may use: MemAvailable of /proc/meminfo, where it can be read.
 fn memory_budget() -> Option<u64> {
     let text = std::fs::read_to_string("/proc/meminfo").ok()?;

@@ -599,3 +599,153 @@ fn unstable_run_exits_1_and_keeps_written_frames() {
         assert!(!out.join(frame_name(1)).exists());
     }
 }
+
+/// Runs `surge bench ARGS --json` and parses its stdout.
+fn bench_json(args: &[&str]) -> (Output, serde_json::Value) {
+    let mut all = vec!["bench"];
+    all.extend_from_slice(args);
+    all.push("--json");
+    let o = surge(&all);
+    assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
+    let doc = serde_json::from_slice(&o.stdout)
+        .unwrap_or_else(|e| panic!("stdout is one JSON document ({e}): {}", describe(&o)));
+    (o, doc)
+}
+
+fn number(v: &serde_json::Value, key: &str) -> f64 {
+    v[key]
+        .as_f64()
+        .unwrap_or_else(|| panic!("{key} is a number in {v}"))
+}
+
+/// The figures every bench entry carries, checked on one entry of the default case.
+fn check_default_entry(e: &serde_json::Value, passes: &[&str], substeps: f64) {
+    assert_eq!(e["case"], "default", "{e}");
+    assert_eq!(e["particles"], 120_000, "{e}");
+    assert_eq!(e["cells"], 80 * 40 * 20, "{e}");
+    assert_eq!(e["grid"], serde_json::json!([80, 40, 20]), "{e}");
+    assert_eq!(number(e, "substeps"), substeps, "{e}");
+    let sps = number(e, "substeps_per_s");
+    assert!(sps > 0.0, "{e}");
+    // ms per substep and substeps per second are the same measurement.
+    assert!(
+        (number(e, "ms_per_substep") * sps / 1e3 - 1.0).abs() < 1e-9,
+        "{e}"
+    );
+    assert!(number(e, "dt_s") > 0.0, "{e}");
+    // A falling column needs a pressure solve every substep.
+    assert!(number(e, "pressure_iterations_per_substep") >= 1.0, "{e}");
+    let fluid = number(e, "fluid_cells");
+    assert!(fluid > 0.0 && fluid <= 64_000.0, "{e}");
+    assert!(number(e, "traffic_bytes_per_substep") > 0.0, "{e}");
+    assert!(number(e, "achieved_gb_per_s") > 0.0, "{e}");
+    assert!(number(e, "bandwidth_gb_per_s") > 0.0, "{e}");
+    let profile = &e["profile"];
+    assert!(number(profile, "substeps") >= 1.0, "{e}");
+    let names: Vec<&str> = profile["passes"]
+        .as_array()
+        .unwrap_or_else(|| panic!("profile.passes is an array in {e}"))
+        .iter()
+        .filter_map(|p| p["name"].as_str())
+        .collect();
+    for pass in passes {
+        assert!(names.contains(pass), "pass {pass} missing from {e}");
+    }
+}
+
+/// `surge bench` on the CPU alone: one valid JSON document with the default case's figures, every
+/// CPU pass timed, and the CPU's copy bandwidth.
+#[test]
+fn bench_cpu_default_case_reports_every_figure_as_json() {
+    let (_, doc) = bench_json(&["--backend", "cpu", "--cases", "default", "--substeps", "2"]);
+    let results = doc["results"].as_array().expect("results array");
+    assert_eq!(results.len(), 1, "{doc}");
+    assert_eq!(results[0]["backend"], "cpu");
+    check_default_entry(&results[0], &surge_cpu::PASSES, 2.0);
+    assert_eq!(doc["skipped"], serde_json::json!([]), "{doc}");
+    let bandwidth = doc["bandwidth"].as_array().expect("bandwidth array");
+    assert_eq!(bandwidth.len(), 1, "{doc}");
+    assert_eq!(bandwidth[0]["backend"], "cpu");
+    assert!(number(&bandwidth[0], "gb_per_s") > 0.0, "{doc}");
+    assert!(
+        doc["machine"]["cpu"]["threads"].as_u64() >= Some(1),
+        "{doc}"
+    );
+    assert!(doc["machine"]["gpu"].is_null(), "{doc}");
+}
+
+/// Bad bench arguments exit 2 naming the bad value.
+#[test]
+fn bench_bad_arguments_exit_2() {
+    for (args, named) in [
+        (&["bench", "--cases", "nope"][..], "nope"),
+        (&["bench", "--cases", "default,huge"], "huge"),
+        (&["bench", "--substeps", "0"], "0"),
+        (&["bench", "--backend", "tpu"], "tpu"),
+    ] {
+        let o = surge(args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", describe(&o));
+        let stderr = text(&o.stderr);
+        assert!(stderr.contains(named), "{args:?}: {}", describe(&o));
+        assert!(!stderr.contains("panicked"), "{}", describe(&o));
+    }
+}
+
+/// `surge bench --backend gpu` without a matching adapter exits 1 with `surge run`'s message.
+#[test]
+fn bench_gpu_without_a_matching_adapter_exits_1_like_run() {
+    let dir = TestDir::new("bench-no-adapter");
+    let out = dir.path().join("out");
+    let no_adapter = |args: &[&str]| {
+        let o = Command::new(env!("CARGO_BIN_EXE_surge"))
+            .args(args)
+            .args(["--backend", "gpu"])
+            .env("WGPU_ADAPTER_NAME", "no-such-adapter-anywhere")
+            .output()
+            .expect("surge runs");
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {}", describe(&o));
+        let stderr = text(&o.stderr);
+        let last = stderr.lines().last().unwrap_or("").to_owned();
+        assert!(last.starts_with("error: "), "{args:?}: {}", describe(&o));
+        last
+    };
+    let bench = no_adapter(&["bench", "--cases", "default"]);
+    assert!(bench.contains("no-such-adapter-anywhere"), "{bench}");
+    let run = no_adapter(&["run", "--out", out.to_str().expect("utf-8")]);
+    assert_eq!(bench, run);
+}
+
+/// `surge bench --backend gpu` on the adapter wgpu finds (lavapipe in CI) times the default case on
+/// the GPU and on the CPU in one run, both at the same fixed dt, each against its own copy bandwidth.
+#[test]
+fn bench_gpu_default_case_reports_both_backends() {
+    if std::env::var("SURGE_SKIP_GPU_TESTS").is_ok_and(|v| v == "1") {
+        eprintln!("SURGE_SKIP_GPU_TESTS=1: skipping");
+        return;
+    }
+    let (_, doc) = bench_json(&["--backend", "gpu", "--cases", "default", "--substeps", "1"]);
+    let results = doc["results"].as_array().expect("results array");
+    let backends: Vec<&str> = results
+        .iter()
+        .filter_map(|e| e["backend"].as_str())
+        .collect();
+    assert_eq!(backends, ["gpu", "cpu"], "{doc}");
+    check_default_entry(&results[0], &surge_gpu::GPU_PASSES, 1.0);
+    check_default_entry(&results[1], &surge_cpu::PASSES, 1.0);
+    assert_eq!(results[0]["dt_s"], results[1]["dt_s"], "one dt for both");
+    let bandwidth = doc["bandwidth"].as_array().expect("bandwidth array");
+    let kinds: Vec<&str> = bandwidth
+        .iter()
+        .filter_map(|b| b["backend"].as_str())
+        .collect();
+    assert_eq!(kinds, ["gpu", "cpu"], "{doc}");
+    for b in bandwidth {
+        assert!(number(b, "gb_per_s") > 0.0, "{doc}");
+    }
+    assert!(
+        doc["machine"]["gpu"]["name"]
+            .as_str()
+            .is_some_and(|n| !n.is_empty()),
+        "{doc}"
+    );
+}

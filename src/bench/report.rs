@@ -137,7 +137,10 @@ pub fn tables(r: &Report) -> String {
             let ms = if name == "total" {
                 Some(e.pass_ms.iter().map(|(_, ms)| ms).sum::<f64>())
             } else {
-                e.pass_ms.iter().find(|(n, _)| *n == name).map(|(_, ms)| *ms)
+                e.pass_ms
+                    .iter()
+                    .find(|(n, _)| *n == name)
+                    .map(|(_, ms)| *ms)
             };
             let cell = ms.map_or_else(
                 || "-".to_owned(),

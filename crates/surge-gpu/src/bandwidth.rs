@@ -167,7 +167,9 @@ pub fn measure_copy_bandwidth(
     batch(1)?;
     let probe = batch(2)? / 2.0;
     let copies = if probe > 0.0 {
-        (batch_seconds / probe).ceil().clamp(2.0, f64::from(MAX_COPIES)) as u32
+        (batch_seconds / probe)
+            .ceil()
+            .clamp(2.0, f64::from(MAX_COPIES)) as u32
     } else {
         MAX_COPIES
     };
