@@ -55,7 +55,8 @@ pub struct BenchArgs {
     #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
     backend: BackendChoice,
     /// Cases, comma-separated (default: all). Without this flag a software GPU adapter such as
-    /// lavapipe runs only `default` (a medium substep takes it about 30 s); cases named here run.
+    /// lavapipe runs only `default` (a medium substep takes it tens of seconds); cases named here
+    /// run.
     #[arg(long, value_enum, value_delimiter = ',')]
     cases: Option<Vec<Case>>,
     /// Timed substeps per case and backend, after one warm-up substep and one profiled frame.
@@ -247,8 +248,12 @@ pub fn bench(args: BenchArgs, memory_budget: Option<u64>) -> Result<(), Failure>
         }
     };
     let named = args.cases.is_some();
-    let mut cases = args.cases.unwrap_or_else(|| Case::ALL.to_vec());
-    cases.dedup();
+    let mut cases: Vec<Case> = Vec::new();
+    for case in args.cases.unwrap_or_else(|| Case::ALL.to_vec()) {
+        if !cases.contains(&case) {
+            cases.push(case);
+        }
+    }
 
     let machine = Machine {
         cpu_model: cpu_model(),
