@@ -91,6 +91,11 @@ impl Layout {
     ///   `21·8 + 3·16 = 216`;
     /// - Jacobi or RBGS sweep, per unknown: right-hand side, old and new value, matrix:
     ///   `3·8 + 16 = 40`.
+    /// - MGPCG iteration, per fine unknown: the CG part (A·s, the dots, x/r/s updates: 13 vector
+    ///   accesses and the matrix once, `13·8 + 16 = 120`) plus one V-cycle: four RBGS sweeps
+    ///   (`4·40`), the residual (`40`), restriction and prolongation (`8 + 16`), every coarser level
+    ///   an eighth of the one above (`·8/7`): `120 + 224·8/7 = 376`; setup adds the hierarchy
+    ///   (classes and Galerkin matrices of the coarse levels, `U·64`).
     ///
     /// GPU (`f32` vectors, the iterate compensated by a second `f32` word, coefficients derived from
     /// the cell types, every kernel dispatched over all cells):
@@ -100,12 +105,16 @@ impl Layout {
     ///   bytes, per cell three cell-type reads = 12 bytes;
     /// - Jacobi sweep: right-hand side, old value and its low word, new value and its low word =
     ///   20 bytes per unknown, 4 per cell; RBGS: the same per unknown, 8 per cell (two half-sweeps).
+    /// - MGPCG iteration (estimate until the GPU solver's kernels are counted): the CG iteration's
+    ///   52 bytes plus a V-cycle of `f32` words (four sweeps of 20, residual 16, restriction 4,
+    ///   prolongation 8, coarser levels `·8/7`): `52 + 108·8/7 ≈ 175` per unknown, 12 per cell.
     pub fn pressure(&self, method: PressureSolver) -> PressureTraffic {
         if self.gpu {
             let (per_unknown, per_cell) = match method {
                 PressureSolver::Pcg => (52.0, 12.0),
                 PressureSolver::Jacobi => (20.0, 4.0),
                 PressureSolver::Rbgs => (20.0, 8.0),
+                PressureSolver::Mgpcg => (175.0, 12.0),
             };
             PressureTraffic {
                 setup_per_cell: 4.0,
@@ -116,6 +125,7 @@ impl Layout {
         } else {
             let (setup_extra, per_unknown) = match method {
                 PressureSolver::Pcg => (24.0, 216.0),
+                PressureSolver::Mgpcg => (64.0, 376.0),
                 PressureSolver::Jacobi | PressureSolver::Rbgs => (0.0, 40.0),
             };
             PressureTraffic {
