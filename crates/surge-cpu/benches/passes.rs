@@ -136,11 +136,11 @@ fn passes(c: &mut Criterion) {
         );
     });
     let layers = scene.time.cfl.ceil() as u32 + 2;
-    let (mut tmp_values, mut tmp_valid) = (Vec::new(), Vec::new());
+    let mut scratch = surge_cpu::extrapolate::ExtrapolateScratch::default();
     group.bench_function("extrapolate", |b| {
         b.iter_batched_ref(
             || (projected.clone(), known.clone()),
-            |(v, ok)| extrapolate_velocity(&grid, layers, v, ok, &mut tmp_values, &mut tmp_valid),
+            |(v, ok)| extrapolate_velocity(&grid, layers, v, ok, &mut scratch),
             BatchSize::LargeInput,
         );
     });
