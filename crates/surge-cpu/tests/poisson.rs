@@ -798,9 +798,25 @@ fn mgpcg_reaches_1e5_in_at_most_30_iterations_flat_in_the_grid_size() {
 }
 
 /// Iteration counts and per-solve times of PCG and MGPCG side by side (not an assertion; run with
-/// `cargo test --release -p surge-cpu --test poisson -- --ignored --nocapture mgpcg_vs_pcg_timing`;
-/// set `MGPCG_TIMING_BIG=1` to add 256×128×128): random b on the fluid cells, tolerance 1e-5, from
-/// p = 0, best of `reps` solves, the two solvers alternating so that they share the machine's load.
+/// `cargo test --release -p surge-cpu --test poisson -- --ignored --nocapture --test-threads=1
+/// mgpcg_vs_pcg_timing`; set `MGPCG_TIMING_BIG=1` to add 256×128×128): random b on the fluid cells,
+/// tolerance 1e-5, from p = 0, best of `reps` solves, the two solvers alternating so that they
+/// share the machine's load.
+///
+/// Measured on the 2-core development VM (2 threads, other builds running beside it; best of 5, of
+/// 2 at 256×128×128), iterations and ms per solve, PCG → MGPCG:
+///
+/// | grid | tank (half full) | dam break (¼ × ¾ block) |
+/// |---|---|---|
+/// | 32³ | 26 it 4.0 ms → 6 it 3.7 ms | 17 it 1.6 ms → 6 it 2.2 ms |
+/// | 64³ | 40 it 50.7 ms → 6 it 31.4 ms | 26 it 41.6 ms → 6 it 35.2 ms |
+/// | 128×64×64 | 49 it 194 ms → 7 it 87 ms | 36 it 82 ms → 7 it 79 ms |
+/// | 128³ | 78 it 1330 ms → 8 it 434 ms | 52 it 960 ms → 7 it 567 ms |
+/// | 256×128×128 | 100 it 4651 ms → 8 it 1310 ms | 69 it 4796 ms → 7 it 1202 ms |
+///
+/// A V-cycle costs two to three PCG iterations (eight half-sweeps, a restriction and a
+/// prolongation on the fine level), so MGPCG breaks even where PCG needs some 25 iterations and
+/// wins by more the larger the grid.
 #[test]
 #[ignore = "timing report, run by hand"]
 fn mgpcg_vs_pcg_timing() {
@@ -842,7 +858,8 @@ fn mgpcg_vs_pcg_timing() {
                     best[s] = best[s].min(t.elapsed().as_secs_f64());
                 }
             }
-            // Setup alone: the preconditioner is built before the iteration cap is looked at.
+            // With a cap of 0: the common setup, the preconditioner's (MIC(0) factor, hierarchy)
+            // and one application of it (CG starts from z = M⁻¹r before looking at the cap).
             let mut setup = [f64::INFINITY; 2];
             for (s, method) in [PressureSolver::Pcg, PressureSolver::Mgpcg]
                 .into_iter()
@@ -856,7 +873,7 @@ fn mgpcg_vs_pcg_timing() {
                 }
             }
             println!(
-                "{dims:?} {}: setup pcg {:.1} ms, mgpcg {:.1} ms",
+                "{dims:?} {}: cap 0 (setup and one M⁻¹r) pcg {:.1} ms, mgpcg {:.1} ms",
                 if dam { "dam break" } else { "tank" },
                 setup[0] * 1e3,
                 setup[1] * 1e3

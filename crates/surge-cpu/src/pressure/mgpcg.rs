@@ -35,22 +35,25 @@
 //! an odd axis's half-cell at the end) the weight is the open fraction, which the cell-type rule
 //! would round to 0 or 1.
 //!
-//! Why piecewise constant: its Galerkin coarse matrix keeps the 7-point structure (trilinear
-//! prolongation would give 27-point coarse stencils, or a rediscretisation that is not `PᵀAP`),
-//! needs no interpolation weights at walls and free surfaces, and costs one pass each way. Its
-//! known defect is that `PᵀAP` overestimates the smooth-error energy by a factor 2 (Braess 1995):
-//! the rediscretised coarse operator (unit Laplacian on cells of size 2h) is `PᵀAP/4`, and the
+//! Why piecewise constant (McAdams et al. use trilinear prolongation): its Galerkin coarse
+//! matrix keeps the 7-point structure (trilinear prolongation would give 27-point coarse stencils,
+//! or a rediscretisation that is not `PᵀAP`), it needs no interpolation weights at walls and free
+//! surfaces, and it costs one pass each way. Its known defect: a piecewise-constant function jumps
+//! by `2h·∇u` once per coarse cell where the smooth one changes by `h·∇u` twice, so `PᵀAP` puts
+//! twice the energy on smooth errors and the Galerkin correction is half what it should be. The
+//! rediscretised coarse operator (unit Laplacian on cells of size 2h) is `PᵀAP/4`, and the
 //! consistent coarse right-hand side is `(2h/h)²·mean = Σ/2` of the children, i.e. `α = 2` on
-//! `PᵀAP`: [`OVERCORRECTION`].
+//! `PᵀAP` ([`OVERCORRECTION`], also the best of the values measured); over-correcting this way is
+//! the usual fix of aggregation multigrid (Braess 1995).
 //!
 //! # Smoothing and the coarsest level
-//! Red-black Gauss–Seidel (over-relaxed by [`SMOOTH_OMEGA`]), [`PRE_SWEEPS`] sweeps (red then
-//! black) before the coarse correction and
-//! [`POST_SWEEPS`] after it in the reverse colour order (black then red). Each colour update is
-//! self-adjoint in the A-inner product, so the post-smoother is the adjoint of the pre-smoother and
-//! the V-cycle is a symmetric operator; it is positive definite since the smoother converges and
-//! the coarse correction is `P·(SPD)·Pᵀ` (by induction from an SPD coarsest solve): what CG needs.
-//! As in `rbgs.rs`, a half-sweep reads one buffer and writes the other.
+//! Red-black Gauss–Seidel over-relaxed by [`SMOOTH_OMEGA`]: [`PRE_SWEEPS`] sweeps (red then black)
+//! before the coarse correction and [`POST_SWEEPS`] after it in the reverse colour order (black
+//! then red). Each colour update is self-adjoint in the A-inner product, so the post-smoother is
+//! the adjoint of the pre-smoother and the V-cycle is a symmetric operator; it is positive definite
+//! since the smoother converges and the coarse correction is `P·(SPD)·Pᵀ` (by induction from an
+//! SPD coarsest solve): what CG needs. As in `rbgs.rs`, a half-sweep reads one buffer and writes
+//! the other.
 //!
 //! The coarsest level is solved exactly by a banded LDLᵀ factorisation (natural order, band
 //! `nx·ny`). A closed region with no Dirichlet cell is singular: its last pivot vanishes, and that
