@@ -7,7 +7,10 @@
 //! kernel of a particle in layer k writes face layers k−1 ..= k+1 (linear) or k−1 ..= k+2 (quadratic),
 //! so layers k ≡ phase (mod 3 or 4) write disjoint face layers and run in parallel, phase after phase.
 //! Every face therefore receives its terms in one fixed order (phase, then cell, then bin order),
-//! whatever the thread count. The GPU twin may gather instead; the contract is the same sums.
+//! whatever the thread count. With the linear kernel and no APIC term a cell's particles are first
+//! summed per face of the cell's block, in bin order, and the block is added once (the same order
+//! of cells; each cell's terms pre-summed); the GPU twin gathers term by term. Both are the same sums
+//! up to f32 rounding (the GPU test holds them within 1e-5).
 
 use glam::Vec3;
 use rayon::prelude::*;
@@ -100,7 +103,7 @@ pub fn particles_to_grid(
             .par_iter_mut()
             .for_each(|(k, comps)| match (kernel, apic) {
                 (Kernel::Linear, false) => {
-                    scatter_layer::<2, false>(grid, &fd, particles, bins, *k, comps)
+                    scatter_layer_blocks(grid, &fd, particles, bins, *k, comps)
                 }
                 (Kernel::Linear, true) => {
                     scatter_layer::<2, true>(grid, &fd, particles, bins, *k, comps)
@@ -170,11 +173,32 @@ fn scatter_layer<const W: usize, const APIC: bool>(
     comps: &mut [(Window<'_>, Window<'_>)],
 ) {
     let [nx, ny, _] = grid.dims;
-    let inv = 1.0 / grid.dx;
-    let dx = grid.dx;
     for j in 0..ny {
         for i in 0..nx {
-            for &p in bins.cell(grid.cell_index(i, j, k)) {
+            scatter_cell::<W, APIC>(
+                grid,
+                fd,
+                particles,
+                bins.cell(grid.cell_index(i, j, k)),
+                comps,
+            );
+        }
+    }
+}
+
+/// [`scatter_layer`]'s body for the particles `cell` of one cell, particle by particle.
+fn scatter_cell<const W: usize, const APIC: bool>(
+    grid: &Grid,
+    fd: &[[usize; 3]; 3],
+    particles: P2gParticles<'_>,
+    cell: &[u32],
+    comps: &mut [(Window<'_>, Window<'_>)],
+) {
+    let inv = 1.0 / grid.dx;
+    let dx = grid.dx;
+    {
+        {
+            for &p in cell {
                 let p = p as usize;
                 let xp = particles.positions[p];
                 let g = [xp.x * inv, xp.y * inv, xp.z * inv];
@@ -231,6 +255,117 @@ fn scatter_layer<const W: usize, const APIC: bool>(
                                 layer_v[f] += w * value;
                                 layer_w[f] += w;
                             }
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The linear kernel without APIC, cell by cell: the particles of a cell all reach the same
+/// 2×3×3 block of faces of each component (node-aligned taps start at the cell along the
+/// component's own axis, half-cell taps at the cell or the one before it), so their terms are summed
+/// per block face in registers, particle by particle in bin order, and each block is then added
+/// to the faces once. A face's sums are thus Σ over cells (in [`particles_to_grid`]'s order) of
+/// the cell's sum over its particles in bin order, the order the GPU gather uses. A cell with a
+/// particle whose taps fall outside the block (a position not inside its bin's cell) takes
+/// [`scatter_layer`]'s per-particle path.
+// The block indices address both the sums and the face lattice.
+#[allow(clippy::needless_range_loop)]
+fn scatter_layer_blocks(
+    grid: &Grid,
+    fd: &[[usize; 3]; 3],
+    particles: P2gParticles<'_>,
+    bins: &CellBins,
+    k: usize,
+    comps: &mut [(Window<'_>, Window<'_>)],
+) {
+    let [nx, ny, _] = grid.dims;
+    let inv = 1.0 / grid.dx;
+    for j in 0..ny {
+        for i in 0..nx {
+            let cell = bins.cell(grid.cell_index(i, j, k));
+            if cell.is_empty() {
+                continue;
+            }
+            let origin = [i as i32, j as i32, k as i32];
+            // Per particle and dimension, the weights on the block's three nodes: node-aligned
+            // (origin .. origin + 2) and half-cell (origin − 1 .. origin + 1).
+            let mut inside = true;
+            let mut sums = [[[[0.0f32; 3]; 3]; 3]; 6];
+            for &p in cell {
+                let p = p as usize;
+                let xp = particles.positions[p];
+                let g = [xp.x * inv, xp.y * inv, xp.z * inv];
+                let mut node = [[0.0f32; 3]; 3];
+                let mut half = [[0.0f32; 3]; 3];
+                for d in 0..3 {
+                    let (b, w) = taps::<2>(g[d]);
+                    let off = b - origin[d];
+                    let (bh, wh) = taps::<2>(g[d] - 0.5);
+                    let offh = bh - (origin[d] - 1);
+                    if off != 0 || !(0..=1).contains(&offh) {
+                        inside = false;
+                    }
+                    node[d] = [w[0], w[1], 0.0];
+                    half[d] = if offh == 1 {
+                        [0.0, wh[0], wh[1]]
+                    } else {
+                        [wh[0], wh[1], 0.0]
+                    };
+                }
+                if !inside {
+                    break;
+                }
+                let v = particles.velocities[p];
+                for axis in 0..3 {
+                    let pick = |d: usize| if d == axis { node[d] } else { half[d] };
+                    let (wx, wy, wz) = (pick(0), pick(1), pick(2));
+                    let (sv, sw) = sums.split_at_mut(3);
+                    let (sv, sw) = (&mut sv[axis], &mut sw[axis]);
+                    for mz in 0..3 {
+                        for my in 0..3 {
+                            let wyz = wy[my] * wz[mz];
+                            for mx in 0..3 {
+                                let w = wx[mx] * wyz;
+                                sv[mz][my][mx] += w * v[axis];
+                                sw[mz][my][mx] += w;
+                            }
+                        }
+                    }
+                }
+            }
+            if !inside {
+                scatter_cell::<2, false>(grid, fd, particles, cell, comps);
+                continue;
+            }
+            for (axis, (vel, wts)) in comps.iter_mut().enumerate() {
+                let d = fd[axis];
+                let o = [0, 1, 2].map(|dim| origin[dim] - i32::from(dim != axis));
+                // Along the component's own axis the block has two nodes (the third weight is 0).
+                let n = [0, 1, 2].map(|dim| if dim == axis { 2 } else { 3 });
+                for mz in 0..n[2] {
+                    let nk = o[2] + mz as i32;
+                    if nk < 0 || nk as usize >= d[2] {
+                        continue;
+                    }
+                    let layer_v: &mut [f32] = vel.layers[nk as usize - vel.first];
+                    let layer_w: &mut [f32] = wts.layers[nk as usize - wts.first];
+                    for my in 0..n[1] {
+                        let nj = o[1] + my as i32;
+                        if nj < 0 || nj as usize >= d[1] {
+                            continue;
+                        }
+                        for mx in 0..n[0] {
+                            let ni = o[0] + mx as i32;
+                            let w = sums[3 + axis][mz][my][mx];
+                            if ni < 0 || ni as usize >= d[0] || w <= 0.0 {
+                                continue;
+                            }
+                            let f = ni as usize + d[0] * nj as usize;
+                            layer_v[f] += sums[axis][mz][my][mx];
+                            layer_w[f] += w;
                         }
                     }
                 }
