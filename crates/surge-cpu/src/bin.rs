@@ -36,7 +36,10 @@ impl CellBins {
 #[inline]
 pub fn cell_of(grid: &Grid, x: Vec3) -> usize {
     let inv = 1.0 / grid.dx;
-    let c = |a: usize, v: f32| ((v * inv).floor().max(0.0) as usize).min(grid.dims[a] - 1);
+    // floor(v/Δx) clamped into the grid: for v·inv ≥ 0 the truncating cast is the floor, and
+    // negative, NaN and infinite coordinates clamp exactly as floor-then-clamp would (without the
+    // libm call baseline x86-64 makes for `floor`).
+    let c = |a: usize, v: f32| ((v * inv).max(0.0) as usize).min(grid.dims[a] - 1);
     grid.cell_index(c(0, x.x), c(1, x.y), c(2, x.z))
 }
 
