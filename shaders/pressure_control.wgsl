@@ -22,7 +22,7 @@ struct Solver {
     zero: u32,      // always 0, opaque to the compiler (see `opaque`)
 }
 
-const METHOD_PCG: u32 = 2u;
+const METHOD_PCG: u32 = 2u;   // METHOD_MGPCG = 3 is CG too (singular handling alike)
 const SCALAR_DONE: u32 = 4u;        // u32: 1 once the iteration stopped (converged, breakdown, NaN, or b = 0)
 const SCALAR_BNORM: u32 = 5u;       // f32: ‖b − mean‖∞ over the unknowns
 const SCALAR_B_MEAN: u32 = 6u;      // f32: mean of b over the unknowns when the system is singular, else 0
@@ -257,7 +257,7 @@ fn begin_mean(@builtin(local_invocation_index) lid: u32) {
     let total = tree_sum(lid, v);
     if lid == 0u {
         let unknowns = atomicLoad(&scalars[SCALAR_UNKNOWNS]);
-        let singular = solver.method == METHOD_PCG && unknowns > 0u
+        let singular = solver.method >= METHOD_PCG && unknowns > 0u
             && atomicLoad(&scalars[SCALAR_OPEN]) == 0u;
         var mean = 0.0;
         if singular {

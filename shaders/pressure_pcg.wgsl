@@ -15,6 +15,9 @@ const SCALAR_RHO: u32 = 7u;    // f32: ρ = z·r of the current residual
 const SCALAR_ALPHA: u32 = 8u;  // f32: α = ρ / (s·A·s)
 const SCALAR_BETA: u32 = 9u;   // f32: β = ρ_new / ρ (0 on a restart)
 const NON_FINITE: u32 = 0x7f800000u;
+// With METHOD_MGPCG, z = M⁻¹r is the V-cycle's (pressure_mg.wgsl), stored in q between update and matvec (q is
+// dead there): rho reads z·r from it, direction s = z + β·s, and update's ρ partials go unused.
+const METHOD_MGPCG: u32 = 3u;
 
 struct Solver {
     tolerance: f32, // relative residual to reach
@@ -161,7 +164,7 @@ fn add_to_x(c: u32, d: f32) {
     x_lo[c] = v.y;
 }
 
-// Level-1 partials of ρ = z·r = Σ r²/diag (after the true residual replaced r).
+// Level-1 partials of ρ = z·r = Σ r²/diag (after the true residual replaced r); MGPCG: Σ z·r with z in q.
 @compute @workgroup_size(WG)
 fn rho(
     @builtin(global_invocation_id) gid: vec3<u32>,
@@ -175,7 +178,11 @@ fn rho(
     var v = 0.0;
     if c < params.dims.w {
         let rc = r[c];
-        v = rc * rc * inv_diag(c);
+        if solver.method == METHOD_MGPCG {
+            v = select(0.0, rc * q[c], inv_diag(c) != 0.0);
+        } else {
+            v = rc * rc * inv_diag(c);
+        }
     }
     write_partial(lid, wid, tree_sum(lid, v));
 }
@@ -227,7 +234,10 @@ fn direction(@builtin(global_invocation_id) gid: vec3<u32>) {
     if inv == 0.0 {
         return;
     }
-    let z = inv * r[c];
+    var z = inv * r[c];
+    if solver.method == METHOD_MGPCG {
+        z = q[c];
+    }
     let b = scalar_f32(SCALAR_BETA);
     if b == 0.0 {
         s[c] = z;

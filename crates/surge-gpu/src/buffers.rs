@@ -51,6 +51,8 @@ pub struct ChunkUniform {
 /// Element counts that size every buffer.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Sizes {
+    /// Cells per axis (sizes the multigrid hierarchy of the pressure solve).
+    pub dims: [u32; 3],
     /// Cells.
     pub cells: u64,
     /// Faces of u + v + w.
@@ -90,6 +92,7 @@ impl Sizes {
     pub fn new(grid: &Grid, particles: u64) -> Self {
         let faces = (0..3).map(|a| grid.face_count(a) as u64).sum();
         Self {
+            dims: grid.dims.map(|n| n as u32),
             cells: grid.cell_count() as u64,
             faces,
             particles: particles.max(1),
@@ -170,9 +173,10 @@ impl Sizes {
 
     /// The buffers that are not split, bytes, with what they hold: the largest of them must fit
     /// one binding.
-    fn unsplit_buffers(&self) -> [(&'static str, u64); 3] {
+    fn unsplit_buffers(&self) -> [(&'static str, u64); 4] {
         [
             ("the face buffers", self.faces * WORD),
+            ("the multigrid fine matrix", self.cells * VEC4),
             ("the per-particle cell indices", self.particles * WORD),
             ("the cell offsets", (self.cells + 1) * WORD),
         ]
@@ -197,7 +201,8 @@ impl Sizes {
         let scratch = self.cells * 8 * WORD
             + 2 * Self::partial_words(self.cells) * WORD
             + self.faces * 2 * WORD
-            + (STATUS_WORDS + SCALAR_WORDS) * WORD;
+            + (STATUS_WORDS + SCALAR_WORDS) * WORD
+            + MultigridBuffers::bytes(self.dims);
         particles + field + scratch
     }
 
@@ -414,6 +419,95 @@ pub struct ScratchBuffers {
     pub extrapolate_valid: wgpu::Buffer,
     /// Status flags (`atomic<u32>` words): NaN, overflow … read back once per frame.
     pub status: wgpu::Buffer,
+    /// The multigrid hierarchy of the `mgpcg` pressure solve.
+    pub multigrid: MultigridBuffers,
+}
+
+/// Most cells of the coarsest multigrid level: one workgroup solves it in workgroup memory
+/// (`coarsest` in `shaders/pressure_mg.wgsl`).
+pub const MULTIGRID_COARSEST_CELLS: u64 = WORKGROUP_SIZE as u64;
+
+/// Dims of every level of the `mgpcg` hierarchy on a grid of `dims`, fine first: each level halves
+/// every axis rounding up (an axis of 1 stays 1) until a level has at most
+/// [`MULTIGRID_COARSEST_CELLS`] cells (or cannot shrink), which is the coarsest.
+pub fn multigrid_levels(dims: [u32; 3]) -> Vec<[u32; 3]> {
+    let mut out = vec![dims];
+    let mut d = dims;
+    let cells = |d: [u32; 3]| d.iter().map(|&n| u64::from(n)).product::<u64>();
+    while cells(d) > MULTIGRID_COARSEST_CELLS && d.iter().any(|&n| n > 1) {
+        d = d.map(|n| n.div_ceil(2));
+        out.push(d);
+    }
+    out
+}
+
+/// One coarse level of the multigrid hierarchy.
+#[derive(Debug)]
+pub struct MultigridLevel {
+    /// Cells per axis.
+    pub dims: [u32; 3],
+    /// Galerkin matrix, one `vec4<f32>` a cell: (diag, +x, +y, +z couplings), the class coded in
+    /// diag (> 0 unknown, < 0 Dirichlet, 0 Neumann; see `pressure_mg.wgsl`).
+    pub matrix: wgpu::Buffer,
+    /// Correction (f32 a cell).
+    pub x: wgpu::Buffer,
+    /// Right-hand side: the restricted residual (f32 a cell).
+    pub b: wgpu::Buffer,
+}
+
+/// The `mgpcg` hierarchy: the fine matrix (level 0, whose x and b are the solver's `product` and
+/// `residual`) and the coarse levels, rebuilt on the GPU at every solve.
+#[derive(Debug)]
+pub struct MultigridBuffers {
+    /// Cells per axis of level 0 (the grid).
+    pub fine_dims: [u32; 3],
+    /// Level 0's matrix (layout of [`MultigridLevel::matrix`]).
+    pub fine_matrix: wgpu::Buffer,
+    /// Coarse levels, finest first (empty when the grid is its own coarsest level).
+    pub coarse: Vec<MultigridLevel>,
+    /// Stand-ins (matrix, x, b) for the coarse slots of the coarsest level's bind group, which
+    /// its kernel never touches.
+    pub spare: [wgpu::Buffer; 3],
+}
+
+impl MultigridBuffers {
+    /// Allocates the hierarchy of a grid of `dims`.
+    pub fn new(device: &wgpu::Device, dims: [u32; 3]) -> Self {
+        let none = wgpu::BufferUsages::empty();
+        let cells = |d: [u32; 3]| d.iter().map(|&n| u64::from(n)).product::<u64>();
+        let coarse = multigrid_levels(dims)
+            .into_iter()
+            .skip(1)
+            .map(|d| MultigridLevel {
+                dims: d,
+                matrix: storage(device, "mg_matrix", cells(d) * VEC4, none),
+                x: storage(device, "mg_x", cells(d) * WORD, none),
+                b: storage(device, "mg_b", cells(d) * WORD, none),
+            })
+            .collect();
+        Self {
+            fine_dims: dims,
+            fine_matrix: storage(device, "mg_fine_matrix", cells(dims) * VEC4, none),
+            coarse,
+            spare: [
+                storage(device, "mg_spare_matrix", VEC4, none),
+                storage(device, "mg_spare_x", VEC4, none),
+                storage(device, "mg_spare_b", VEC4, none),
+            ],
+        }
+    }
+
+    /// Device memory of the hierarchy of `dims`, bytes.
+    pub fn bytes(dims: [u32; 3]) -> u64 {
+        let cells = |d: &[u32; 3]| d.iter().map(|&n| u64::from(n)).product::<u64>();
+        let levels = multigrid_levels(dims);
+        cells(&dims) * VEC4
+            + levels[1..]
+                .iter()
+                .map(|d| cells(d) * (VEC4 + 2 * WORD))
+                .sum::<u64>()
+            + 3 * VEC4
+    }
 }
 
 impl ScratchBuffers {
@@ -437,6 +531,7 @@ impl ScratchBuffers {
             extrapolate_values: storage(device, "extrapolate_values", sizes.faces * WORD, none),
             extrapolate_valid: storage(device, "extrapolate_valid", sizes.faces * WORD, none),
             status: storage(device, "status", STATUS_WORDS * WORD, none),
+            multigrid: MultigridBuffers::new(device, sizes.dims),
         }
     }
 }

@@ -111,18 +111,22 @@ pub const METHOD_JACOBI: u32 = 0;
 pub const METHOD_RBGS: u32 = 1;
 /// [`SolverUniform::method`] of Jacobi-preconditioned CG.
 pub const METHOD_PCG: u32 = 2;
+/// [`SolverUniform::method`] of CG preconditioned by one multigrid V-cycle.
+pub const METHOD_MGPCG: u32 = 3;
 
-/// The [`SolverUniform::method`] code of `method`, or the refusal of a method the GPU backend does
-/// not have (`mgpcg` runs on the CPU backend only so far): never a silent substitute.
+/// Symmetric RBGS sweeps of each direction on the coarsest multigrid level (`COARSEST_SWEEPS` in
+/// `pressure_mg.wgsl`): 16 red→black then 16 black→red, from zero.
+pub const COARSEST_SWEEPS: u32 = 16;
+
+/// The [`SolverUniform::method`] code of `method`. Every method of [`PressureSolver`] has one
+/// now; the `Result` stays for a method the GPU backend may lack (refused, never a silent
+/// substitute).
 pub fn method_code(method: PressureSolver) -> Result<u32, GpuError> {
     match method {
         PressureSolver::Jacobi => Ok(METHOD_JACOBI),
         PressureSolver::Rbgs => Ok(METHOD_RBGS),
         PressureSolver::Pcg => Ok(METHOD_PCG),
-        PressureSolver::Mgpcg => Err(GpuError::InvalidScene(
-            "pressure solver mgpcg is not implemented on the GPU backend yet (use --backend cpu)"
-                .into(),
-        )),
+        PressureSolver::Mgpcg => Ok(METHOD_MGPCG),
     }
 }
 
@@ -258,6 +262,20 @@ const PCG: [Binding; 10] = [
     Binding::Uniform,
 ];
 
+/// Bindings of `pressure_mg.wgsl`: level uniform, cell type, this level's matrix, x, b, the next
+/// coarser level's matrix, x, b, scalars.
+const MG: [Binding; 9] = [
+    Binding::Uniform,
+    Binding::ReadOnly,
+    Binding::ReadWrite,
+    Binding::ReadWrite,
+    Binding::ReadWrite,
+    Binding::ReadWrite,
+    Binding::ReadWrite,
+    Binding::ReadWrite,
+    Binding::ReadWrite,
+];
+
 /// Levels of `reduce.wgsl` a reduction may need beyond the first: level 1 has ceil(cells/256)
 /// words; levels 1 and 2 reduced bring any u32 cell count to ≤ 256 words.
 const REDUCE_LEVELS: usize = 2;
@@ -299,7 +317,29 @@ struct Pcg {
     update_x: ComputeKernel,
 }
 
-/// Pipelines of the pressure solve (all three methods) and the solver uniform they read: the
+/// Pipelines of `pressure_mg.wgsl`.
+#[derive(Debug)]
+struct Mg {
+    fine_matrix: ComputeKernel,
+    coarsen_diag: ComputeKernel,
+    coarsen_couplings: ComputeKernel,
+    smooth_first: ComputeKernel,
+    smooth_red: ComputeKernel,
+    smooth_black: ComputeKernel,
+    restrict: ComputeKernel,
+    prolong: ComputeKernel,
+    coarsest: ComputeKernel,
+}
+
+/// One level's bind group of `pressure_mg.wgsl`, with its cell count and the next level's.
+#[derive(Debug)]
+struct MgLevelBinding {
+    group: wgpu::BindGroup,
+    cells: u32,
+    coarse_cells: u32,
+}
+
+/// Pipelines of the pressure solve (all four methods) and the solver uniform they read: the
 /// method, tolerance and ω are settings of the pass ([`Self::set_solver`]), shared by every buffer
 /// set bound with it.
 #[derive(Debug)]
@@ -316,6 +356,7 @@ pub struct PressurePass {
     rbgs_red: ComputeKernel,
     rbgs_black: ComputeKernel,
     pcg: Pcg,
+    mg: Mg,
 }
 
 /// Bind groups of one buffer set, built once by [`PressurePass::bind`]. Every entry point of one
@@ -333,6 +374,8 @@ pub struct PressureBindings {
     jacobi: [wgpu::BindGroup; 2],
     rbgs: wgpu::BindGroup,
     pcg: wgpu::BindGroup,
+    /// `pressure_mg.wgsl`, one per level, fine first.
+    mg: Vec<MgLevelBinding>,
 }
 
 impl PressurePass {
@@ -391,6 +434,8 @@ impl PressurePass {
             shader_source!("pressure_rbgs.wgsl"),
         );
         let pcg = shader::module(device, "pressure_pcg", shader_source!("pressure_pcg.wgsl"));
+        let mg = shader::module(device, "pressure_mg", shader_source!("pressure_mg.wgsl"));
+        let m = |entry| ComputeKernel::new(device, &mg, "pressure_mg", entry, &MG);
         let p = |entry| ComputeKernel::new(device, &pcg, "pressure_pcg", entry, &PCG);
         let settings = SolverUniform::default();
         Self {
@@ -432,6 +477,17 @@ impl PressurePass {
                 alpha: p("alpha"),
                 update: p("update"),
                 update_x: p("update_x"),
+            },
+            mg: Mg {
+                fine_matrix: m("fine_matrix"),
+                coarsen_diag: m("coarsen_diag"),
+                coarsen_couplings: m("coarsen_couplings"),
+                smooth_first: m("smooth_first"),
+                smooth_red: m("smooth_red"),
+                smooth_black: m("smooth_black"),
+                restrict: m("restrict_residual"),
+                prolong: m("prolong"),
+                coarsest: m("coarsest"),
             },
         }
     }
@@ -528,6 +584,7 @@ impl PressurePass {
                 solver,
             ],
         );
+        let mg = self.bind_multigrid(device, field, scratch);
         PressureBindings {
             scalars: scratch.scalars.clone(),
             reduce,
@@ -536,7 +593,70 @@ impl PressurePass {
             jacobi,
             rbgs,
             pcg,
+            mg,
         }
+    }
+
+    /// One bind group per level of `scratch.multigrid`: level 0 is the fine matrix with x = z =
+    /// `scratch.product` and b = r = `scratch.residual`; the coarse slots of the coarsest level
+    /// hold the spare buffers.
+    fn bind_multigrid(
+        &self,
+        device: &wgpu::Device,
+        field: &FieldBuffers,
+        scratch: &ScratchBuffers,
+    ) -> Vec<MgLevelBinding> {
+        let h = &scratch.multigrid;
+        let mut levels: Vec<([u32; 3], [&wgpu::Buffer; 3])> = Vec::new();
+        levels.push((
+            h.fine_dims,
+            [&h.fine_matrix, &scratch.product, &scratch.residual],
+        ));
+        for l in &h.coarse {
+            levels.push((l.dims, [&l.matrix, &l.x, &l.b]));
+        }
+        let cells = |d: [u32; 3]| d[0] * d[1] * d[2];
+        (0..levels.len())
+            .map(|l| {
+                let (dims, [mat, x, b]) = levels[l];
+                let (cdims, [cm, cx, cb]) = match levels.get(l + 1) {
+                    Some(&(d, bufs)) => (d, bufs),
+                    None => ([0; 3], [&h.spare[0], &h.spare[1], &h.spare[2]]),
+                };
+                let uniform = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                    label: Some("surge.pressure_mg_level"),
+                    contents: bytemuck::cast_slice(&[
+                        dims[0],
+                        dims[1],
+                        dims[2],
+                        cells(dims),
+                        cdims[0],
+                        cdims[1],
+                        cdims[2],
+                        cells(cdims),
+                    ]),
+                    usage: wgpu::BufferUsages::UNIFORM,
+                });
+                MgLevelBinding {
+                    group: self.mg.fine_matrix.bind(
+                        device,
+                        &[
+                            &uniform,
+                            &field.cell_type,
+                            mat,
+                            x,
+                            b,
+                            cm,
+                            cx,
+                            cb,
+                            &scratch.scalars,
+                        ],
+                    ),
+                    cells: cells(dims),
+                    coarse_cells: cells(cdims),
+                }
+            })
+            .collect()
     }
 
     /// Records a whole solve of the method last set with [`Self::set_solver`] into `encoder`:
@@ -568,6 +688,7 @@ impl PressurePass {
         let label = match method {
             METHOD_JACOBI => "surge.pressure.jacobi",
             METHOD_RBGS => "surge.pressure.rbgs",
+            METHOD_MGPCG => "surge.pressure.mgpcg",
             _ => "surge.pressure.pcg",
         };
         let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
@@ -584,7 +705,11 @@ impl PressurePass {
         match method {
             METHOD_JACOBI => self.record_jacobi(&mut run, max_iterations),
             METHOD_RBGS => self.record_rbgs(&mut run, max_iterations),
-            _ => self.record_pcg(&mut run, max_iterations),
+            METHOD_MGPCG => {
+                self.record_multigrid_setup(&mut run);
+                self.record_pcg(&mut run, max_iterations, true);
+            }
+            _ => self.record_pcg(&mut run, max_iterations, false),
         }
     }
 
@@ -637,13 +762,58 @@ impl PressurePass {
         self.record_finish(run);
     }
 
-    fn record_pcg(&self, run: &mut Recorder<'_, '_>, max_iterations: u32) {
+    /// The hierarchy of `mgpcg` from the cell types: the fine matrix, then each coarse level's
+    /// classes and diagonals and its couplings (1 + 2 dispatches a coarse level).
+    fn record_multigrid_setup(&self, run: &mut Recorder<'_, '_>) {
+        let (m, levels) = (&self.mg, &run.b.mg);
+        m.fine_matrix
+            .dispatch(run.pass, &levels[0].group, levels[0].cells);
+        for l in &levels[..levels.len() - 1] {
+            m.coarsen_diag.dispatch(run.pass, &l.group, l.coarse_cells);
+            m.coarsen_couplings
+                .dispatch(run.pass, &l.group, l.coarse_cells);
+        }
+    }
+
+    /// One V-cycle `z = M⁻¹r` from z = 0 (r in `scratch.residual`, z into `scratch.product`).
+    /// Dispatches: 10 per level above the coarsest (pre-smoothing: the first red half-sweep from
+    /// zero, black, red, black; the restriction; the prolongation; post-smoothing: black, red,
+    /// black, red) and 1 for the coarsest level (one workgroup): `10·L + 1` for L coarse levels
+    /// (31 at 32³, 41 at 64³).
+    fn record_vcycle(&self, run: &mut Recorder<'_, '_>) {
+        let (m, levels) = (&self.mg, &run.b.mg);
+        let last = levels.len() - 1;
+        for l in &levels[..last] {
+            let (g, n) = (&l.group, l.cells);
+            m.smooth_first.dispatch(run.pass, g, n);
+            m.smooth_black.dispatch(run.pass, g, n);
+            m.smooth_red.dispatch(run.pass, g, n);
+            m.smooth_black.dispatch(run.pass, g, n);
+            m.restrict.dispatch(run.pass, g, l.coarse_cells);
+        }
+        m.coarsest
+            .dispatch(run.pass, &levels[last].group, WORKGROUP_SIZE);
+        for l in levels[..last].iter().rev() {
+            let (g, n) = (&l.group, l.cells);
+            m.prolong.dispatch(run.pass, g, n);
+            m.smooth_black.dispatch(run.pass, g, n);
+            m.smooth_red.dispatch(run.pass, g, n);
+            m.smooth_black.dispatch(run.pass, g, n);
+            m.smooth_red.dispatch(run.pass, g, n);
+        }
+    }
+
+    /// CG, preconditioned by the diagonal or (`multigrid`) by one V-cycle per iteration.
+    fn record_pcg(&self, run: &mut Recorder<'_, '_>, max_iterations: u32, multigrid: bool) {
         let (c, p, b) = (&self.control, &self.pcg, run.b);
-        // Start (and every check): r = b − A·x, its norm checked, then ρ = z·r.
+        // Start (and every check): r = b − A·x, its norm checked, then z = M⁻¹r and ρ = z·r.
         let fresh_residual = |run: &mut Recorder<'_, '_>| {
             run.cells(&c.residual_replace, &b.control_read_p);
             run.levels(true);
             run.one(&c.check, &b.control_read_p);
+            if multigrid {
+                self.record_vcycle(run);
+            }
             run.cells(&p.rho, &b.pcg);
             run.levels(false);
         };
@@ -662,6 +832,12 @@ impl PressurePass {
             if t % CHECK_INTERVAL == 0 {
                 run.cells(&p.update_x, &b.pcg);
                 fresh_residual(run);
+            } else if multigrid {
+                // update's ρ partials are the Jacobi one's: ρ = z·r needs the V-cycle first.
+                run.cells(&p.update, &b.pcg);
+                self.record_vcycle(run);
+                run.cells(&p.rho, &b.pcg);
+                run.levels(false);
             } else {
                 run.cells(&p.update, &b.pcg);
                 run.levels(false);
@@ -740,19 +916,31 @@ mod tests {
     use super::*;
 
     #[test]
-    fn mgpcg_is_refused_by_name_and_the_gpu_methods_are_distinct() {
+    fn every_method_has_a_distinct_gpu_code() {
         let codes = [
             PressureSolver::Jacobi,
             PressureSolver::Rbgs,
             PressureSolver::Pcg,
+            PressureSolver::Mgpcg,
         ]
         .map(|m| method_code(m).expect("a GPU method"));
-        assert_eq!(codes, [METHOD_JACOBI, METHOD_RBGS, METHOD_PCG]);
-        match method_code(PressureSolver::Mgpcg) {
-            Err(GpuError::InvalidScene(m)) => {
-                assert!(m.contains("mgpcg") && m.contains("GPU"), "{m}");
-            }
-            other => panic!("mgpcg must be refused, got {other:?}"),
+        assert_eq!(codes, [METHOD_JACOBI, METHOD_RBGS, METHOD_PCG, METHOD_MGPCG]);
+    }
+
+    /// The hierarchy halves every axis rounding up down to at most one workgroup of cells.
+    #[test]
+    fn multigrid_levels_end_within_one_workgroup() {
+        use crate::buffers::multigrid_levels;
+        assert_eq!(
+            multigrid_levels([32, 32, 32]),
+            vec![[32, 32, 32], [16, 16, 16], [8, 8, 8], [4, 4, 4]]
+        );
+        assert_eq!(multigrid_levels([13, 7, 5]), vec![[13, 7, 5], [7, 4, 3]]);
+        assert_eq!(multigrid_levels([6, 6, 6]), vec![[6, 6, 6]]);
+        assert_eq!(multigrid_levels([1000, 1, 1]).last(), Some(&[250, 1, 1]));
+        for dims in [[64, 32, 32], [97, 33, 61], [500, 9, 9]] {
+            let last = *multigrid_levels(dims).last().expect("a level");
+            assert!(last.iter().product::<u32>() <= WORKGROUP_SIZE, "{dims:?} → {last:?}");
         }
     }
 }
