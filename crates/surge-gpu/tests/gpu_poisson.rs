@@ -1,7 +1,7 @@
 //! Manufactured-solution tests of the pressure solvers (REFERENCE.md §1): on systems built from
 //! cell types, smooth modes that are exact eigenvectors of the cell-type Laplacian, so the
 //! discrete solution — and hence its error against the continuous u — is known in closed form.
-//! The GPU solvers (PCG, RBGS, and Jacobi at n = 8 and 16) and the CPU backend
+//! The GPU solvers (PCG, MGPCG, RBGS, and Jacobi at n = 8 and 16) and the CPU backend
 //! (`surge_cpu::pressure::solve`, MIC(0)-PCG) are held to the same thresholds:
 //!
 //! - the measured max error `max_c |p_c − u_c|` over the fluid cells matches the closed form
@@ -33,7 +33,7 @@
 //! 1.4e-5 (tank). 1e-6 is below the floor from n = 16 on, where a GPU solve to 1e-6 can only end by
 //! the stall rule (16 checks without progress, wasted iterations). So the GPU solves to
 //! **max(1e-6, 2 × floor)** ([`Case::gpu_tolerance`]: 1e-6, 3.5e-6, 1.9e-5 for the box; 1.2e-6,
-//! 5.2e-6, 2.8e-5 for the tank), and PCG and RBGS must *converge* to it.
+//! 5.2e-6, 2.8e-5 for the tank), and PCG, MGPCG and RBGS must *converge* to it.
 //!
 //! That is still accurate enough: the residual left at the floor is rounding noise, which A⁻¹
 //! damps (high frequencies), and measured deviations of the GPU's error from the closed form stay
@@ -488,7 +488,7 @@ fn convergence_study(make: fn(usize) -> Case, caps: &[(PressureSolver, [Option<u
                      {floor:.2e}); max error {error:.6e} (closed form {:.6e})",
                     case.n, case.predicted
                 );
-                // PCG and RBGS must converge; Jacobi may instead stop by the stall rule (before
+                // PCG, MGPCG and RBGS must converge; Jacobi may instead stop by the stall rule (before
                 // the cap) within STALL_FLOORS × the floor (see the module docs).
                 let stalled_near_floor =
                     recomputed <= STALL_FLOORS * floor && report.iterations < cap;
@@ -523,7 +523,7 @@ fn convergence_study(make: fn(usize) -> Case, caps: &[(PressureSolver, [Option<u
     check_orders(&cases.iter().collect::<Vec<_>>(), &studies);
 }
 
-/// Dirichlet box, n = 8, 16, 32: GPU PCG, RBGS (and Jacobi at 8, 16) and the CPU's PCG match the
+/// Dirichlet box, n = 8, 16, 32: GPU PCG, MGPCG, RBGS (and Jacobi at 8, 16) and the CPU's PCG match the
 /// closed-form error within 1 % and converge at order ≥ 1.9.
 #[test]
 fn dirichlet_box_converges_at_second_order() {
@@ -531,6 +531,7 @@ fn dirichlet_box_converges_at_second_order() {
         dirichlet_box,
         &[
             (PressureSolver::Pcg, [Some(100), Some(100), Some(100)]),
+            (PressureSolver::Mgpcg, [Some(40), Some(40), Some(40)]),
             (PressureSolver::Rbgs, [Some(200), Some(200), Some(300)]),
             (PressureSolver::Jacobi, [Some(800), Some(2400), None]),
         ],
@@ -544,8 +545,10 @@ fn tank_converges_at_second_order() {
         tank,
         &[
             (PressureSolver::Pcg, [Some(200), Some(200), Some(300)]),
+            (PressureSolver::Mgpcg, [Some(40), Some(40), Some(40)]),
             (PressureSolver::Rbgs, [Some(400), Some(400), Some(400)]),
             (PressureSolver::Jacobi, [Some(4000), Some(6000), None]),
         ],
     );
 }
+

@@ -829,7 +829,8 @@ impl PressurePass {
                 run.cells(&p.update_x, &b.pcg);
                 break;
             }
-            if t % CHECK_INTERVAL == 0 {
+            let check = t % CHECK_INTERVAL == 0;
+            if check {
                 run.cells(&p.update_x, &b.pcg);
                 fresh_residual(run);
             } else if multigrid {
@@ -842,7 +843,15 @@ impl PressurePass {
                 run.cells(&p.update, &b.pcg);
                 run.levels(false);
             }
-            run.one(&p.beta, &b.pcg);
+            if check && multigrid {
+                // MGPCG restarts at every residual replacement (as the CPU twin restarts): its
+                // recursive residual falls far below the true one within a few iterations, so
+                // β = ρ_new/ρ_old would be huge and the stale direction would swamp the new z
+                // (measured: the iterate froze 3× above the f32 floor).
+                run.one(&p.restart, &b.pcg);
+            } else {
+                run.one(&p.beta, &b.pcg);
+            }
             run.cells(&p.direction, &b.pcg);
         }
         run.cells(&c.x_sum, &b.control_read_p);
