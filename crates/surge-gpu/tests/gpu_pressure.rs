@@ -286,11 +286,12 @@ fn relative_difference(gpu: &[f32], cpu: &[f64]) -> f64 {
     diff / scale
 }
 
-fn methods() -> [PressureSolver; 3] {
+fn methods() -> [PressureSolver; 4] {
     [
         PressureSolver::Jacobi,
         PressureSolver::Rbgs,
         PressureSolver::Pcg,
+        PressureSolver::Mgpcg,
     ]
 }
 
@@ -454,17 +455,155 @@ fn hydrostatic_column_converges_in_f32() {
     let (reference, cpu) = cpu_solve(dims, &types, &rhs, PressureSolver::Pcg, 1e-10, 10_000);
     let floor = f32_floor(dims, &types, &rhs, &reference);
     let problem = Problem::new(gpu, dims, &types);
-    let (p, report) = problem.solve(gpu, PressureSolver::Pcg, &rhs, &vec![0.0; count(dims)], 300);
-    let diff = relative_difference(&p, &reference);
-    let recomputed = cpu_residual(dims, &types, &rhs, &p, false);
-    eprintln!(
-        "hydrostatic column {depth}: GPU {report:?} (CPU MIC(0)-PCG {} iterations to 1e-10), \
-         difference {diff:.2e}, residual {recomputed:.2e}, f32 floor {floor:.2e}",
-        cpu.iterations
-    );
-    assert!(report.converged, "{report:?}");
-    assert!(diff <= 1e-4, "relative difference {diff:e}");
-    assert!(recomputed <= 2e-5, "recomputed residual {recomputed:e}");
+    for method in [PressureSolver::Pcg, PressureSolver::Mgpcg] {
+        let (p, report) = problem.solve(gpu, method, &rhs, &vec![0.0; count(dims)], 300);
+        let diff = relative_difference(&p, &reference);
+        let recomputed = cpu_residual(dims, &types, &rhs, &p, false);
+        eprintln!(
+            "hydrostatic column {depth}: GPU {method:?} {report:?} (CPU MIC(0)-PCG {} iterations \
+             to 1e-10), difference {diff:.2e}, residual {recomputed:.2e}, f32 floor {floor:.2e}",
+            cpu.iterations
+        );
+        assert!(report.converged, "{method:?}: {report:?}");
+        assert!(diff <= 1e-4, "{method:?}: relative difference {diff:e}");
+        assert!(
+            recomputed <= 2e-5,
+            "{method:?}: recomputed residual {recomputed:e}"
+        );
+    }
+}
+
+/// Largest difference `|p_gpu − p_cpu| / max|p_cpu|` between GPU MGPCG and CPU MGPCG, both solved to
+/// 1e-5 from zero: each is within the tolerance of the exact solution (f64 on the CPU, f32 with a
+/// double-float iterate on the GPU), so they differ by about the solution error of either, as the
+/// other methods against the 1e-10 reference.
+const MGPCG_MATCH: f64 = 1e-4;
+
+/// GPU MGPCG on random fluid/air/solid cells of awkward sizes (odd axes on every level: 13×7×5 is
+/// its own two-level hierarchy 13×7×5 → 7×4×3; 27×15×9 → 14×8×5 → 7×4×3; 37×21×19 → 19×11×10 →
+/// 10×6×5) matches the CPU's MGPCG within [`MGPCG_MATCH`], converges, and takes about the CPU's
+/// iterations (rounded up to the next check, plus at most one check).
+#[test]
+fn mgpcg_matches_cpu_mgpcg_on_random_cells() {
+    let Some(gpu) = gpu() else { return };
+    for (dims, seed) in [([13, 7, 5], 5), ([27, 15, 9], 8), ([37, 21, 19], 13)] {
+        let types = random_types(dims, seed);
+        let n = count(dims);
+        let rhs: Vec<f32> = (0..n as u64)
+            .map(|c| 100.0 * signed_unit(c + 1000 * seed))
+            .collect();
+        let zero = vec![0.0f32; n];
+        let (cpu_p, cpu) = cpu_solve(
+            dims,
+            &types,
+            &rhs,
+            PressureSolver::Mgpcg,
+            f64::from(TOLERANCE),
+            1000,
+        );
+        let problem = Problem::new(gpu, dims, &types);
+        let (p, report) = problem.solve(gpu, PressureSolver::Mgpcg, &rhs, &zero, 64);
+        let diff = relative_difference(&p, &cpu_p);
+        let recomputed = cpu_residual(dims, &types, &rhs, &p, false);
+        eprintln!(
+            "Mgpcg {dims:?} random: GPU {report:?}, CPU {} iterations; |p_gpu − p_cpu| / max|p| = \
+             {diff:.2e}, residual recomputed {recomputed:.2e}",
+            cpu.iterations
+        );
+        assert!(cpu.converged && report.converged, "{dims:?}: {report:?}");
+        assert!(diff <= MGPCG_MATCH, "{dims:?}: relative difference {diff:e}");
+        assert!(recomputed <= 2e-5, "{dims:?}: residual {recomputed:e}");
+        let cpu_checks = (cpu.iterations as u32).next_multiple_of(CHECK_INTERVAL);
+        assert!(
+            report.iterations <= cpu_checks + CHECK_INTERVAL,
+            "{dims:?}: GPU {} iterations, CPU {}",
+            report.iterations,
+            cpu.iterations
+        );
+    }
+}
+
+/// A tank of `dims`: fluid with the top y layer air, walls solid.
+fn tank_of(dims: [usize; 3]) -> Vec<CellType> {
+    (0..count(dims))
+        .map(|c| {
+            if (c / dims[0]) % dims[1] == dims[1] - 1 {
+                CellType::Air
+            } else {
+                CellType::Fluid
+            }
+        })
+        .collect()
+}
+
+/// Most MGPCG iterations to 1e-5 on the tanks of [`mgpcg_iteration_counts`].
+const MGPCG_MAX_ITERATIONS: u32 = 30;
+
+/// Iteration counts of GPU MGPCG to 1e-5 on a 32³ and a 64×32×32 tank of fluid (plus one layer of
+/// air on top) with a random right-hand side: at most [`MGPCG_MAX_ITERATIONS`], and at most one
+/// check more than the CPU's MGPCG (its count rounded up to the next check). GPU PCG's count and
+/// the wall time of each solve with its readback are printed (`--nocapture`) for comparison.
+#[test]
+fn mgpcg_iteration_counts() {
+    let Some(gpu) = gpu() else { return };
+    for dims in [[32, 33, 32], [64, 33, 32]] {
+        let types = tank_of(dims);
+        let n = count(dims);
+        let rhs: Vec<f32> = (0..n as u64)
+            .map(|c| 1000.0 * signed_unit(c + 99))
+            .collect();
+        let zero = vec![0.0f32; n];
+        let problem = Problem::new(gpu, dims, &types);
+        let (_, cpu) = cpu_solve(
+            dims,
+            &types,
+            &rhs,
+            PressureSolver::Mgpcg,
+            f64::from(TOLERANCE),
+            1000,
+        );
+        let (_, cpu_pcg) = cpu_solve(
+            dims,
+            &types,
+            &rhs,
+            PressureSolver::Pcg,
+            f64::from(TOLERANCE),
+            1000,
+        );
+        let mut mg = PressureReport::default();
+        for (method, cap) in [(PressureSolver::Pcg, 400), (PressureSolver::Mgpcg, 48)] {
+            // Once for the count (and to warm the pipelines up), once timed with the cap at that
+            // count, so that no idle iterations are recorded.
+            let (_, first) = problem.solve(gpu, method, &rhs, &zero, cap);
+            let start = std::time::Instant::now();
+            let (p, report) = problem.solve(gpu, method, &rhs, &zero, first.iterations.max(1));
+            let ms = start.elapsed().as_secs_f64() * 1e3;
+            let recomputed = cpu_residual(dims, &types, &rhs, &p, false);
+            eprintln!(
+                "{dims:?} tank, random b: GPU {method:?} {report:?} in {ms:.1} ms (cap = its count, \
+                 with readback); residual recomputed {recomputed:.2e}; CPU Mgpcg {} iterations, CPU \
+                 MIC(0)-Pcg {}",
+                cpu.iterations, cpu_pcg.iterations
+            );
+            assert!(report.converged, "{dims:?} {method:?}: {report:?}");
+            if method == PressureSolver::Mgpcg {
+                mg = report;
+            }
+        }
+        assert!(cpu.converged, "{dims:?}: CPU {cpu:?}");
+        assert!(
+            mg.iterations <= MGPCG_MAX_ITERATIONS,
+            "{dims:?}: {} GPU MGPCG iterations",
+            mg.iterations
+        );
+        let cpu_checks = (cpu.iterations as u32).next_multiple_of(CHECK_INTERVAL);
+        assert!(
+            mg.iterations <= cpu_checks + CHECK_INTERVAL,
+            "{dims:?}: GPU {} iterations, CPU {}",
+            mg.iterations,
+            cpu.iterations
+        );
+    }
 }
 
 /// (c) The same solve twice gives bit-identical p and reports.
@@ -486,7 +625,7 @@ fn solves_are_bit_identical() {
     }
 }
 
-/// (d) A cap of 3 iterations: not converged, 3 iterations, and the reported residual is that of the
+/// (d) A cap of 3 iterations (1 for MGPCG): not converged, that many iterations, and the reported residual is that of the
 /// returned p. Jacobi and RBGS take the CPU's steps exactly, so p matches the CPU after 3 sweeps
 /// (1e-5 relative: same operations in f32 vs f64).
 #[test]
@@ -501,16 +640,19 @@ fn iteration_cap_is_reported() {
     let zero = vec![0.0f32; n];
     let problem = Problem::new(gpu, dims, &types);
     for method in methods() {
-        let (p, report) = problem.solve(gpu, method, &rhs, &zero, 3);
+        // MGPCG is capped at 1: after 3 iterations its residual (4.5e-4) is so small that the f32
+        // evaluation of the report differs from the f64 one by 1e-5 of it.
+        let cap = if method == PressureSolver::Mgpcg { 1 } else { 3 };
+        let (p, report) = problem.solve(gpu, method, &rhs, &zero, cap);
         assert!(!report.converged, "{method:?}: {report:?}");
-        assert_eq!(report.iterations, 3, "{method:?}: {report:?}");
+        assert_eq!(report.iterations, cap, "{method:?}: {report:?}");
         let recomputed = cpu_residual(dims, &types, &rhs, &p, false);
         assert!(
             (f64::from(report.residual) - recomputed).abs() <= 1e-5 * recomputed.max(1e-3),
             "{method:?}: reported {} vs recomputed {recomputed}",
             report.residual
         );
-        if method != PressureSolver::Pcg {
+        if matches!(method, PressureSolver::Jacobi | PressureSolver::Rbgs) {
             let (cpu, cpu_report) = cpu_solve(dims, &types, &rhs, method, 1e-30, 3);
             assert_eq!(cpu_report.iterations, 3);
             let diff = relative_difference(&p, &cpu);
@@ -653,6 +795,7 @@ fn pressure_shaders_validate() {
         "pressure_jacobi.wgsl",
         "pressure_rbgs.wgsl",
         "pressure_pcg.wgsl",
+        "pressure_mg.wgsl",
     ] {
         let body = std::fs::read_to_string(dir.join(file)).expect("shader source");
         let source = surge_gpu::shader::with_prelude(&body);
