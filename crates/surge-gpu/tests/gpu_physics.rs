@@ -42,13 +42,23 @@ fn bits(v: &[Vec3]) -> Vec<u32> {
 /// ρg(H − y) + ρgΔx/2.
 #[test]
 fn hydrostatic_rest_flip_linear_pcg() {
+    hydrostatic_rest(PressureSolver::Pcg);
+}
+
+/// [`hydrostatic_rest_flip_linear_pcg`] with the multigrid-preconditioned CG, same thresholds.
+#[test]
+fn hydrostatic_rest_flip_linear_mgpcg() {
+    hydrostatic_rest(PressureSolver::Mgpcg);
+}
+
+fn hydrostatic_rest(solver: PressureSolver) {
     let Some(ctx) = test_context() else { return };
     let start = Instant::now();
     let (dx, h) = (0.005, 0.06);
     let mut scene = tank_scene([0.12, 0.12, 0.03], dx, [0.12, h, 0.03]);
     scene.solver.transfer = Transfer::Flip;
     scene.solver.kernel = Kernel::Linear;
-    scene.solver.pressure = PressureSolver::Pcg;
+    scene.solver.pressure = solver;
     // The GPU records `max_iterations` solver iterations into every substep (no round trip to
     // decide when to stop) and idles through the rest once converged; the empty dispatches still
     // cost recording and launch time, so a cap of 100 (well above what a warm-started rest state
@@ -116,7 +126,7 @@ fn hydrostatic_rest_flip_linear_pcg() {
         rho_g * h
     );
     eprintln!(
-        "gpu hydrostatic FLIP Linear PCG: max speed {worst_speed:.3e} m/s (read back {read_speed:.3e}), \
+        "gpu hydrostatic FLIP Linear {solver:?}: max speed {worst_speed:.3e} m/s (read back {read_speed:.3e}), \
          pressure error {worst:.3e} Pa of ρgH {:.1} Pa, worst residual {worst_residual:.2e}, \
          {iterations} iterations in 30 frames; {:.2} s",
         rho_g * h,
