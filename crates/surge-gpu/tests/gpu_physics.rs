@@ -544,3 +544,37 @@ fn sloshing_first_mode_period_matches_linear_theory() {
         err * 100.0
     );
 }
+
+/// Report, run by hand (`-- --ignored --nocapture`): the default dam break scene
+/// (`Scene::dam_break`, 80×40×20 cells) over its first frames with GPU PCG and GPU MGPCG: mean
+/// pressure iterations per substep and wall time per frame. Asserts only that every solve
+/// converged.
+#[test]
+#[ignore = "report, run by hand"]
+fn dam_break_pcg_vs_mgpcg_report() {
+    let Some(ctx) = test_context() else { return };
+    let (device, queue) = (&ctx.device, &ctx.queue);
+    for solver in [PressureSolver::Pcg, PressureSolver::Mgpcg] {
+        let mut scene = Scene::dam_break();
+        scene.solver.pressure = solver;
+        let mut sim = GpuSimulation::new(device, queue, &scene).expect("valid scene");
+        for frame in 1..=3 {
+            let start = Instant::now();
+            let stats = sim.frame(device, queue, None).expect("stable");
+            eprintln!(
+                "dam break {solver:?} frame {frame}: {} substeps, {} iterations ({:.1} per \
+                 substep), worst residual {:.2e}, {:.0} ms",
+                stats.substeps,
+                stats.pressure_iterations,
+                stats.pressure_iterations as f64 / f64::from(stats.substeps),
+                stats.pressure_residual,
+                start.elapsed().as_secs_f64() * 1e3
+            );
+            assert!(
+                stats.pressure_residual <= scene.solver.tolerance,
+                "{solver:?} frame {frame}: residual {:e}",
+                stats.pressure_residual
+            );
+        }
+    }
+}

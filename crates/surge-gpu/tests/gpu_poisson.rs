@@ -551,4 +551,3 @@ fn tank_converges_at_second_order() {
         ],
     );
 }
-

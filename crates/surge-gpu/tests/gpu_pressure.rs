@@ -511,9 +511,12 @@ fn mgpcg_matches_cpu_mgpcg_on_random_cells() {
             cpu.iterations
         );
         assert!(cpu.converged && report.converged, "{dims:?}: {report:?}");
-        assert!(diff <= MGPCG_MATCH, "{dims:?}: relative difference {diff:e}");
+        assert!(
+            diff <= MGPCG_MATCH,
+            "{dims:?}: relative difference {diff:e}"
+        );
         assert!(recomputed <= 2e-5, "{dims:?}: residual {recomputed:e}");
-        let cpu_checks = (cpu.iterations as u32).next_multiple_of(CHECK_INTERVAL);
+        let cpu_checks = cpu.iterations.next_multiple_of(CHECK_INTERVAL);
         assert!(
             report.iterations <= cpu_checks + CHECK_INTERVAL,
             "{dims:?}: GPU {} iterations, CPU {}",
@@ -596,7 +599,7 @@ fn mgpcg_iteration_counts() {
             "{dims:?}: {} GPU MGPCG iterations",
             mg.iterations
         );
-        let cpu_checks = (cpu.iterations as u32).next_multiple_of(CHECK_INTERVAL);
+        let cpu_checks = cpu.iterations.next_multiple_of(CHECK_INTERVAL);
         assert!(
             mg.iterations <= cpu_checks + CHECK_INTERVAL,
             "{dims:?}: GPU {} iterations, CPU {}",
@@ -642,7 +645,11 @@ fn iteration_cap_is_reported() {
     for method in methods() {
         // MGPCG is capped at 1: after 3 iterations its residual (4.5e-4) is so small that the f32
         // evaluation of the report differs from the f64 one by 1e-5 of it.
-        let cap = if method == PressureSolver::Mgpcg { 1 } else { 3 };
+        let cap = if method == PressureSolver::Mgpcg {
+            1
+        } else {
+            3
+        };
         let (p, report) = problem.solve(gpu, method, &rhs, &zero, cap);
         assert!(!report.converged, "{method:?}: {report:?}");
         assert_eq!(report.iterations, cap, "{method:?}: {report:?}");

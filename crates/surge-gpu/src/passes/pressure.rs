@@ -1,6 +1,7 @@
-//! Pass 9: the pressure Poisson solve on the GPU by Jacobi, red-black SOR or Jacobi-preconditioned
-//! CG (`shaders/pressure_control.wgsl`, `pressure_jacobi.wgsl`, `pressure_rbgs.wgsl`,
-//! `pressure_pcg.wgsl`, `reduce.wgsl`; CPU twin `surge_cpu::pressure`).
+//! Pass 9: the pressure Poisson solve on the GPU by Jacobi, red-black SOR, Jacobi-preconditioned
+//! CG or multigrid-preconditioned CG (`shaders/pressure_control.wgsl`, `pressure_jacobi.wgsl`,
+//! `pressure_rbgs.wgsl`, `pressure_pcg.wgsl`, `pressure_mg.wgsl`, `reduce.wgsl`; CPU twin
+//! `surge_cpu::pressure`).
 //!
 //! # The system
 //! The matrix is never assembled: every kernel applies it on the fly from `field.cell_type`. Row c
@@ -56,6 +57,27 @@
 //!   p has zero mean. Unlike the CPU, the preconditioned residual is not re-projected every
 //!   iteration (CG converges on a consistent singular system with any SPD preconditioner,
 //!   Kaasschieter 1988); only b and the result are.
+//! - **MGPCG**: the same CG loop, preconditioned by one geometric multigrid V-cycle from z = 0
+//!   (`pressure_mg.wgsl`; CPU twin `surge_cpu::pressure::mgpcg`, whose hierarchy it copies:
+//!   piecewise-constant prolongation, restriction 2·Pᵀ, Galerkin coarse matrices, classes
+//!   unknown/Dirichlet/Neumann per level, coarse n = ceil(n/2), RBGS smoothing over-relaxed by
+//!   1.15, 2 sweeps red→black before and 2 black→red after the coarse correction). The hierarchy
+//!   (`scratch.multigrid`: a `vec4` matrix per cell and level, x and b per coarse level) is built
+//!   on the GPU from the cell types at the start of every solve, 1 + 2·L dispatches for L coarse
+//!   levels. z lives in `scratch.product` between CG's update and its next A·s. The levels halve
+//!   down to at most 256 cells ([`crate::buffers::multigrid_levels`]: 32³ has 3 coarse levels
+//!   down to 4³, 64×33×32 3 down to 8×5×4, 64³ 4 down to 4³); that coarsest level is not
+//!   factored as on the CPU but solved approximately by one workgroup in workgroup memory with
+//!   [`COARSEST_SWEEPS`] red→black sweeps then as many black→red from zero: a palindrome of
+//!   self-adjoint half-sweeps,
+//!   so the V-cycle stays one fixed symmetric positive definite operator (which CG needs).
+//!   Measured on lavapipe, random b to 1e-5 on 32³ and 64×33×32 tanks and on random cells up to
+//!   37×21×19: converged at the first check (8 iterations) where the CPU's exact coarsest solve
+//!   takes 5–6. The V-cycle costs `10·L + 1` dispatches (see [`PressurePass::record`]); each
+//!   returns at once once `SCALAR_DONE` is set. Unlike PCG, MGPCG restarts (β = 0) at every
+//!   residual replacement: its recursive residual drops far below the true one within a few
+//!   iterations, and β = ρ_new/ρ_old would then let the stale direction swamp the new z (measured:
+//!   the iterate froze at 3× the f32 floor).
 //!
 //! # No CPU round trip (sync points: none inside the solve)
 //! [`PressurePass::record`] records a fixed number of iterations. Every [`CHECK_INTERVAL`]
@@ -72,7 +94,8 @@
 //! dispatch's launch on the GPU), so the host should record a cap near what the solves need
 //! (e.g. twice the last frame's largest count, raised when a solve hits it) rather than a
 //! scene's `max_iterations` of 1000 every substep. PCG records 5 dispatches per iteration (plus
-//! one reduction level per dot product beyond 65536 cells), RBGS 2, Jacobi 1, and each check 3.
+//! one reduction level per dot product beyond 65536 cells), MGPCG 6 plus its V-cycle's `10·L + 1`
+//! (37 at 32³, 47 at 64³), RBGS 2, Jacobi 1, and each check 3.
 //!
 //! Iteration counts are those actually performed: a solve stops at the first check that passes, so
 //! the count is a multiple of [`CHECK_INTERVAL`] (or the cap), up to K − 1 more than the CPU twin,
@@ -665,6 +688,12 @@ impl PressurePass {
     /// [`read_report`], or asynchronously with the frame). `cells` must be the cell count of the
     /// params block. No CPU round trip: nothing here waits for the GPU.
     ///
+    /// Dispatches per V-cycle of MGPCG, for L coarse levels (levels 0..=L): on each level above
+    /// the coarsest, pre-smoothing (the first red half-sweep from zero, black, red, black: 4),
+    /// the restriction of the residual (1), and on the way up the prolongation (1) and
+    /// post-smoothing (black, red, black, red: 4); the coarsest level is one single-workgroup
+    /// dispatch. In all `10·L + 1`: 31 at 32³ (L = 3), 41 at 64³ (L = 4).
+    ///
     /// Two buffer clears (the scalar words), then one compute pass labelled
     /// `surge.pressure.<method>` holding every dispatch: wgpu synchronises the dispatches of a pass
     /// one after another, and one pass instead of one per dispatch keeps the CPU cost of
@@ -933,7 +962,10 @@ mod tests {
             PressureSolver::Mgpcg,
         ]
         .map(|m| method_code(m).expect("a GPU method"));
-        assert_eq!(codes, [METHOD_JACOBI, METHOD_RBGS, METHOD_PCG, METHOD_MGPCG]);
+        assert_eq!(
+            codes,
+            [METHOD_JACOBI, METHOD_RBGS, METHOD_PCG, METHOD_MGPCG]
+        );
     }
 
     /// The hierarchy halves every axis rounding up down to at most one workgroup of cells.
@@ -949,7 +981,10 @@ mod tests {
         assert_eq!(multigrid_levels([1000, 1, 1]).last(), Some(&[250, 1, 1]));
         for dims in [[64, 32, 32], [97, 33, 61], [500, 9, 9]] {
             let last = *multigrid_levels(dims).last().expect("a level");
-            assert!(last.iter().product::<u32>() <= WORKGROUP_SIZE, "{dims:?} → {last:?}");
+            assert!(
+                last.iter().product::<u32>() <= WORKGROUP_SIZE,
+                "{dims:?} → {last:?}"
+            );
         }
     }
 }
