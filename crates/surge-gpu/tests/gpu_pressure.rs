@@ -544,8 +544,11 @@ const MGPCG_MAX_ITERATIONS: u32 = 30;
 
 /// Iteration counts of GPU MGPCG to 1e-5 on a 32³ and a 64×32×32 tank of fluid (plus one layer of
 /// air on top) with a random right-hand side: at most [`MGPCG_MAX_ITERATIONS`], and at most one
-/// check more than the CPU's MGPCG (its count rounded up to the next check). GPU PCG's count and
-/// the wall time of each solve with its readback are printed (`--nocapture`) for comparison.
+/// check more than the CPU's MGPCG (its count rounded up to the next check). The GPU reports
+/// counts in whole checks, so the iterations it needs are also found by capping: the least cap
+/// whose final residual meets 1e-5 must be at most one more than the CPU's count (lavapipe: 6 and
+/// 6, as the CPU; with 4 coarsest sweeps instead of 16 it took 7 and 8). GPU PCG's count and the
+/// wall time of each solve with its readback are printed (`--nocapture`) for comparison.
 #[test]
 fn mgpcg_iteration_counts() {
     let Some(gpu) = gpu() else { return };
@@ -604,6 +607,23 @@ fn mgpcg_iteration_counts() {
             mg.iterations <= cpu_checks + CHECK_INTERVAL,
             "{dims:?}: GPU {} iterations, CPU {}",
             mg.iterations,
+            cpu.iterations
+        );
+        let needed = (1..=MGPCG_MAX_ITERATIONS)
+            .find(|&cap| {
+                problem
+                    .solve(gpu, PressureSolver::Mgpcg, &rhs, &zero, cap)
+                    .1
+                    .converged
+            })
+            .unwrap_or(u32::MAX);
+        eprintln!(
+            "{dims:?} tank: GPU MGPCG needs {needed} iterations, CPU MGPCG {}",
+            cpu.iterations
+        );
+        assert!(
+            needed <= cpu.iterations + 1,
+            "{dims:?}: GPU needs {needed} iterations, CPU {}",
             cpu.iterations
         );
     }
