@@ -32,6 +32,7 @@ const SCALAR_SINGULAR: u32 = 12u;   // u32: 1 for PCG on a system without Dirich
 const SCALAR_X_MEAN: u32 = 13u;     // f32: mean of the solution removed at the end of a singular solve
 const SCALAR_BEST: u32 = 14u;       // f32: smallest relative residual of any check so far
 const SCALAR_STALE: u32 = 15u;      // u32: checks since the last new smallest residual
+const SCALAR_Z_MEAN: u32 = 16u;     // f32: mean of MGPCG's z = M⁻¹r over the unknowns (singular solves only)
 // Checks without a new smallest residual after which the iteration is declared stalled (see `check`).
 const STALL_CHECKS: u32 = 16u;
 const NON_FINITE: u32 = 0x7f800000u; // bits of +inf; |x| bits at or above it are inf or NaN
@@ -464,6 +465,44 @@ fn x_sum(
         v = x[c];
     }
     write_partial(lid, wid, bitcast<u32>(tree_sum(lid, v)));
+}
+
+// Singular MGPCG only, while iterating: level-1 partials of Σ z over the unknowns (x = z = scratch.product). The
+// V-cycle of a singular system is only semi-definite and amplifies the constant part that rounding leaves in r;
+// without removing z's mean (as the CPU twin does every iteration) CG diverges once converged.
+@compute @workgroup_size(WG)
+fn z_sum(
+    @builtin(global_invocation_id) gid: vec3<u32>,
+    @builtin(local_invocation_index) lid: u32,
+    @builtin(workgroup_id) wid: vec3<u32>,
+) {
+    if !flag_set(lid, SCALAR_SINGULAR) || flag_set(lid, SCALAR_DONE) {
+        return;
+    }
+    let c = thread_index(gid);
+    var v = 0.0;
+    if c < params.dims.w && is_unknown(c) {
+        v = x[c];
+    }
+    write_partial(lid, wid, bitcast<u32>(tree_sum(lid, v)));
+}
+
+// Single workgroup, singular MGPCG only, while iterating: the mean of z, which pressure_pcg's rho removes.
+@compute @workgroup_size(WG)
+fn z_mean(@builtin(local_invocation_index) lid: u32) {
+    if !flag_set(lid, SCALAR_SINGULAR) || flag_set(lid, SCALAR_DONE) {
+        return;
+    }
+    let top = top_span(params.dims.w);
+    var v = 0.0;
+    if lid < top.y {
+        v = bitcast<f32>(partials[top.x + lid]);
+    }
+    let total = tree_sum(lid, v);
+    if lid == 0u {
+        let mean = total / f32(atomicLoad(&scalars[SCALAR_UNKNOWNS]));
+        atomicStore(&scalars[SCALAR_Z_MEAN], bitcast<u32>(mean));
+    }
 }
 
 // Single workgroup, singular PCG only: the mean of x over the unknowns, which finalize removes.

@@ -10,9 +10,12 @@
 // COARSEST_SWEEPS red→black sweeps then as many black→red sweeps from zero in workgroup memory, a palindromic
 // sequence, so the preconditioner stays a fixed symmetric positive definite linear operator.
 //
-// Every level stores its matrix as one vec4 per cell: (diag, +x, +y, +z couplings). The class is coded in diag:
-// diag > 0 an unknown, diag < 0 (−1) Dirichlet, diag = 0 Neumann; couplings are 0 unless both sides are unknowns
-// and across the domain faces. Level 0's matrix is the fine system read off the cell types (fine_matrix; the
+// Every level's matrix row is (diag, +x, +y, +z couplings) (`row`). The class is coded in diag: diag > 0 an
+// unknown, diag < 0 (−1) Dirichlet, diag = 0 Neumann; couplings are 0 unless both sides are unknowns and across
+// the domain faces. A coarse level stores a row as 4 f32 words. Level 0's entries are small integers, packed in
+// one u32 per cell (the level's `packed` flag): bits 0..=2 diag (0..=6), bit 3 Dirichlet, bits 4, 5, 6 the +x,
+// +y, +z couplings (0 or 1), so the fine level costs 4 bytes a cell, not 16. Level 0's matrix is the fine system
+// read off the cell types (fine_matrix; the
 // classes follow the CPU's rule read off the matrix: a cell that is no unknown is Dirichlet when it neighbours an
 // unknown with an air neighbour, else Neumann). Level 0's x is z = scratch.product and its b is r =
 // scratch.residual; the coarse levels have their own x and b.
@@ -32,14 +35,15 @@ const COARSEST_SWEEPS: u32 = 16u;
 struct Level {
     dims: vec4<u32>,   // this level: nx, ny, nz, cells
     coarse: vec4<u32>, // the next coarser level (cells 0 on the coarsest)
+    packed: vec4<u32>, // x: 1 when this level's matrix is level 0's packed u32 one
 }
 
 @group(0) @binding(0) var<uniform> level: Level;
 @group(0) @binding(1) var<storage, read> cell_type: array<u32>;
-@group(0) @binding(2) var<storage, read_write> mat: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read_write> mat: array<u32>;
 @group(0) @binding(3) var<storage, read_write> x: array<f32>;
 @group(0) @binding(4) var<storage, read_write> b: array<f32>;
-@group(0) @binding(5) var<storage, read_write> cmat: array<vec4<f32>>;
+@group(0) @binding(5) var<storage, read_write> cmat: array<u32>;
 @group(0) @binding(6) var<storage, read_write> cx: array<f32>;
 @group(0) @binding(7) var<storage, read_write> cb: array<f32>;
 @group(0) @binding(8) var<storage, read_write> scalars: array<u32>;
@@ -50,6 +54,27 @@ var<workgroup> wx: array<f32, WG>;
 
 fn done() -> bool {
     return scalars[SCALAR_DONE] != 0u;
+}
+
+// Row c of this level's matrix: (diag, +x, +y, +z couplings), diag coding the class (see the top).
+fn row(c: u32) -> vec4<f32> {
+    if level.packed.x != 0u {
+        let w = mat[c];
+        let d = select(f32(w & 7u), -1.0, (w & 8u) != 0u);
+        return vec4<f32>(d, f32((w >> 4u) & 1u), f32((w >> 5u) & 1u), f32((w >> 6u) & 1u));
+    }
+    let i = 4u * c;
+    return vec4<f32>(
+        bitcast<f32>(mat[i]),
+        bitcast<f32>(mat[i + 1u]),
+        bitcast<f32>(mat[i + 2u]),
+        bitcast<f32>(mat[i + 3u]),
+    );
+}
+
+// Diagonal (class code) of row cc of the next coarser level.
+fn coarse_diag(cc: u32) -> f32 {
+    return bitcast<f32>(cmat[4u * cc]);
 }
 
 // (non-solid neighbours, air neighbours) of fine cell c.
@@ -100,11 +125,11 @@ fn fine_matrix(@builtin(global_invocation_id) gid: vec3<u32>) {
         let oa = open_air(c);
         if oa.x > 0u {
             // A fluid neighbour of an unknown is itself one (it has c as a non-solid neighbour).
-            var m = vec4<f32>(f32(oa.x), 0.0, 0.0, 0.0);
-            if q.x + 1u < d.x && cell_type[c + 1u] == CELL_FLUID { m.y = 1.0; }
-            if q.y + 1u < d.y && cell_type[c + d.x] == CELL_FLUID { m.z = 1.0; }
-            if q.z + 1u < d.z && cell_type[c + d.x * d.y] == CELL_FLUID { m.w = 1.0; }
-            mat[c] = m;
+            var w = oa.x;
+            if q.x + 1u < d.x && cell_type[c + 1u] == CELL_FLUID { w |= 16u; }
+            if q.y + 1u < d.y && cell_type[c + d.x] == CELL_FLUID { w |= 32u; }
+            if q.z + 1u < d.z && cell_type[c + d.x * d.y] == CELL_FLUID { w |= 64u; }
+            mat[c] = w;
             return;
         }
     }
@@ -115,7 +140,7 @@ fn fine_matrix(@builtin(global_invocation_id) gid: vec3<u32>) {
     if q.y > 0u { dirichlet = dirichlet || excess(c - d.x); }
     if q.z + 1u < d.z { dirichlet = dirichlet || excess(c + d.x * d.y); }
     if q.z > 0u { dirichlet = dirichlet || excess(c - d.x * d.y); }
-    mat[c] = vec4<f32>(select(0.0, -1.0, dirichlet), 0.0, 0.0, 0.0);
+    mat[c] = select(0u, 8u, dirichlet);
 }
 
 // Setup, per coarse cell: class and diagonal of the next level into cb (as coded in diag), from this level's
@@ -142,7 +167,7 @@ fn coarsen_diag(@builtin(global_invocation_id) gid: vec3<u32>) {
                 if i >= f.x || j >= f.y || k >= f.z {
                     continue;
                 }
-                let m = mat[cell_index(f, vec3<u32>(i, j, k))];
+                let m = row(cell_index(f, vec3<u32>(i, j, k)));
                 if m.x < 0.0 {
                     any_dirichlet = true;
                 } else if m.x > 0.0 {
@@ -182,7 +207,7 @@ fn face_sum(p: vec3<u32>, axis: u32) -> f32 {
                 q = vec3<u32>(2u * p.x + a, 2u * p.y + e, 2u * p.z + 1u);
             }
             if q.x < f.x && q.y < f.y && q.z < f.z {
-                let m = mat[cell_index(f, q)];
+                let m = row(cell_index(f, q));
                 s += select(select(m.w, m.z, axis == 1u), m.y, axis == 0u);
             }
         }
@@ -207,7 +232,11 @@ fn coarsen_couplings(@builtin(global_invocation_id) gid: vec3<u32>) {
         if p.y + 1u < cd.y && cb[cc + cd.x] > 0.0 { m.z = face_sum(p, 1u); }
         if p.z + 1u < cd.z && cb[cc + cd.x * cd.y] > 0.0 { m.w = face_sum(p, 2u); }
     }
-    cmat[cc] = m;
+    let i = 4u * cc;
+    cmat[i] = bitcast<u32>(m.x);
+    cmat[i + 1u] = bitcast<u32>(m.y);
+    cmat[i + 2u] = bitcast<u32>(m.z);
+    cmat[i + 3u] = bitcast<u32>(m.w);
 }
 
 // Σ_n coupling·x_n over the six neighbours of cell c (at p, matrix row m) of this level.
@@ -217,11 +246,11 @@ fn neighbour_sum(c: u32, p: vec3<u32>, m: vec4<f32>) -> f32 {
     let sz = d.x * d.y;
     var s = 0.0;
     if p.x + 1u < d.x { s += m.y * x[c + 1u]; }
-    if p.x > 0u { s += mat[c - 1u].y * x[c - 1u]; }
+    if p.x > 0u { s += row(c - 1u).y * x[c - 1u]; }
     if p.y + 1u < d.y { s += m.z * x[c + sy]; }
-    if p.y > 0u { s += mat[c - sy].z * x[c - sy]; }
+    if p.y > 0u { s += row(c - sy).z * x[c - sy]; }
     if p.z + 1u < d.z { s += m.w * x[c + sz]; }
-    if p.z > 0u { s += mat[c - sz].w * x[c - sz]; }
+    if p.z > 0u { s += row(c - sz).w * x[c - sz]; }
     return s;
 }
 
@@ -232,7 +261,7 @@ fn smooth_first(@builtin(global_invocation_id) gid: vec3<u32>) {
     if c >= level.dims.w || done() {
         return;
     }
-    let m = mat[c];
+    let m = row(c);
     let p = cell_coords(level.dims, c);
     var v = 0.0;
     if m.x > 0.0 && ((p.x + p.y + p.z) & 1u) == 0u {
@@ -248,7 +277,7 @@ fn relax(gid: vec3<u32>, colour: u32) {
     if c >= level.dims.w || done() {
         return;
     }
-    let m = mat[c];
+    let m = row(c);
     let p = cell_coords(level.dims, c);
     if m.x <= 0.0 || ((p.x + p.y + p.z) & 1u) != colour {
         return;
@@ -274,7 +303,7 @@ fn restrict_residual(@builtin(global_invocation_id) gid: vec3<u32>) {
     if cc >= level.coarse.w || done() {
         return;
     }
-    if cmat[cc].x <= 0.0 {
+    if coarse_diag(cc) <= 0.0 {
         cb[cc] = 0.0;
         return;
     }
@@ -289,7 +318,7 @@ fn restrict_residual(@builtin(global_invocation_id) gid: vec3<u32>) {
                     continue;
                 }
                 let c = cell_index(f, q);
-                let m = mat[c];
+                let m = row(c);
                 if m.x > 0.0 {
                     s += b[c] - (m.x * x[c] - neighbour_sum(c, q, m));
                 }
@@ -306,7 +335,7 @@ fn prolong(@builtin(global_invocation_id) gid: vec3<u32>) {
     if c >= level.dims.w || done() {
         return;
     }
-    if mat[c].x > 0.0 {
+    if row(c).x > 0.0 {
         let p = cell_coords(level.dims, c);
         x[c] += cx[cell_index(level.coarse, p / 2u)];
     }
@@ -347,7 +376,7 @@ fn coarsest(@builtin(local_invocation_index) lid: u32) {
     var m = vec4<f32>(0.0);
     var bc = 0.0;
     if c < d.w {
-        m = mat[c];
+        m = row(c);
         bc = b[c];
     }
     let p = cell_coords(d, c);

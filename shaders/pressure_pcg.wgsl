@@ -18,6 +18,8 @@ const NON_FINITE: u32 = 0x7f800000u;
 // With METHOD_MGPCG, z = M⁻¹r is the V-cycle's (pressure_mg.wgsl), stored in q between update and matvec (q is
 // dead there): rho reads z·r from it, direction s = z + β·s, and update's ρ partials go unused.
 const METHOD_MGPCG: u32 = 3u;
+const SCALAR_SINGULAR: u32 = 12u; // u32: 1 for a singular solve (no Dirichlet row)
+const SCALAR_Z_MEAN: u32 = 16u;   // f32: mean of z, removed by rho in a singular MGPCG solve
 
 struct Solver {
     tolerance: f32, // relative residual to reach
@@ -164,7 +166,8 @@ fn add_to_x(c: u32, d: f32) {
     x_lo[c] = v.y;
 }
 
-// Level-1 partials of ρ = z·r = Σ r²/diag (after the true residual replaced r); MGPCG: Σ z·r with z in q.
+// Level-1 partials of ρ = z·r = Σ r²/diag (after the true residual replaced r); MGPCG: Σ z·r with z in q, and
+// in a singular solve z first loses its mean (z_mean of pressure_control.wgsl), in place.
 @compute @workgroup_size(WG)
 fn rho(
     @builtin(global_invocation_id) gid: vec3<u32>,
@@ -179,7 +182,14 @@ fn rho(
     if c < params.dims.w {
         let rc = r[c];
         if solver.method == METHOD_MGPCG {
-            v = select(0.0, rc * q[c], inv_diag(c) != 0.0);
+            if inv_diag(c) != 0.0 {
+                var z = q[c];
+                if scalars[SCALAR_SINGULAR] != 0u {
+                    z = z - scalar_f32(SCALAR_Z_MEAN);
+                    q[c] = z;
+                }
+                v = rc * z;
+            }
         } else {
             v = rc * rc * inv_diag(c);
         }

@@ -173,10 +173,9 @@ impl Sizes {
 
     /// The buffers that are not split, bytes, with what they hold: the largest of them must fit
     /// one binding.
-    fn unsplit_buffers(&self) -> [(&'static str, u64); 4] {
+    fn unsplit_buffers(&self) -> [(&'static str, u64); 3] {
         [
             ("the face buffers", self.faces * WORD),
-            ("the multigrid fine matrix", self.cells * VEC4),
             ("the per-particle cell indices", self.particles * WORD),
             ("the cell offsets", (self.cells + 1) * WORD),
         ]
@@ -446,8 +445,8 @@ pub fn multigrid_levels(dims: [u32; 3]) -> Vec<[u32; 3]> {
 pub struct MultigridLevel {
     /// Cells per axis.
     pub dims: [u32; 3],
-    /// Galerkin matrix, one `vec4<f32>` a cell: (diag, +x, +y, +z couplings), the class coded in
-    /// diag (> 0 unknown, < 0 Dirichlet, 0 Neumann; see `pressure_mg.wgsl`).
+    /// Galerkin matrix, four f32 a cell: (diag, +x, +y, +z couplings), the class coded in diag
+    /// (> 0 unknown, < 0 Dirichlet, 0 Neumann; see `pressure_mg.wgsl`).
     pub matrix: wgpu::Buffer,
     /// Correction (f32 a cell).
     pub x: wgpu::Buffer,
@@ -461,7 +460,8 @@ pub struct MultigridLevel {
 pub struct MultigridBuffers {
     /// Cells per axis of level 0 (the grid).
     pub fine_dims: [u32; 3],
-    /// Level 0's matrix (layout of [`MultigridLevel::matrix`]).
+    /// Level 0's matrix, one packed u32 a cell (its entries are small integers; layout in
+    /// `pressure_mg.wgsl`).
     pub fine_matrix: wgpu::Buffer,
     /// Coarse levels, finest first (empty when the grid is its own coarsest level).
     pub coarse: Vec<MultigridLevel>,
@@ -487,7 +487,7 @@ impl MultigridBuffers {
             .collect();
         Self {
             fine_dims: dims,
-            fine_matrix: storage(device, "mg_fine_matrix", cells(dims) * VEC4, none),
+            fine_matrix: storage(device, "mg_fine_matrix", cells(dims) * WORD, none),
             coarse,
             spare: [
                 storage(device, "mg_spare_matrix", VEC4, none),
@@ -501,7 +501,7 @@ impl MultigridBuffers {
     pub fn bytes(dims: [u32; 3]) -> u64 {
         let cells = |d: &[u32; 3]| d.iter().map(|&n| u64::from(n)).product::<u64>();
         let levels = multigrid_levels(dims);
-        cells(&dims) * VEC4
+        cells(&dims) * WORD
             + levels[1..]
                 .iter()
                 .map(|d| cells(d) * (VEC4 + 2 * WORD))

@@ -479,14 +479,19 @@ fn hydrostatic_column_converges_in_f32() {
 /// other methods against the 1e-10 reference.
 const MGPCG_MATCH: f64 = 1e-4;
 
-/// GPU MGPCG on random fluid/air/solid cells of awkward sizes (odd axes on every level: 13×7×5 is
-/// its own two-level hierarchy 13×7×5 → 7×4×3; 27×15×9 → 14×8×5 → 7×4×3; 37×21×19 → 19×11×10 →
-/// 10×6×5) matches the CPU's MGPCG within [`MGPCG_MATCH`], converges, and takes about the CPU's
+/// GPU MGPCG on random fluid/air/solid cells of awkward sizes (odd axes on every level: 13×7×5 →
+/// 7×4×3; 27×15×9 → 14×8×5 → 7×4×3; 37×21×19 → 19×11×10 → 10×6×5 → 5×3×3; and 6×5×7, 210 cells,
+/// its own coarsest level, solved by the sweeps alone) matches the CPU's MGPCG within [`MGPCG_MATCH`], converges, and takes about the CPU's
 /// iterations (rounded up to the next check, plus at most one check).
 #[test]
 fn mgpcg_matches_cpu_mgpcg_on_random_cells() {
     let Some(gpu) = gpu() else { return };
-    for (dims, seed) in [([13, 7, 5], 5), ([27, 15, 9], 8), ([37, 21, 19], 13)] {
+    for (dims, seed) in [
+        ([13, 7, 5], 5),
+        ([27, 15, 9], 8),
+        ([37, 21, 19], 13),
+        ([6, 5, 7], 17),
+    ] {
         let types = random_types(dims, seed);
         let n = count(dims);
         let rhs: Vec<f32> = (0..n as u64)
@@ -688,8 +693,8 @@ fn iteration_cap_is_reported() {
     }
 }
 
-/// A closed box entirely of fluid (no air: singular): PCG projects out the mean of b, as the CPU
-/// does, and returns the zero-mean solution.
+/// A closed box entirely of fluid (no air: singular): PCG and MGPCG project out the mean of b, as
+/// the CPU does, and return the zero-mean solution.
 #[test]
 fn singular_closed_box_matches_cpu() {
     let Some(gpu) = gpu() else { return };
@@ -702,21 +707,26 @@ fn singular_closed_box_matches_cpu() {
     let p0: Vec<f32> = (0..n as u64).map(|c| signed_unit(c + 99)).collect();
     let (reference, cpu) = cpu_solve(dims, &types, &rhs, PressureSolver::Pcg, 1e-10, 10_000);
     let problem = Problem::new(gpu, dims, &types);
-    let (p, report) = problem.solve(gpu, PressureSolver::Pcg, &rhs, &p0, 1000);
-    let diff = relative_difference(&p, &reference);
-    let recomputed = cpu_residual(dims, &types, &rhs, &p, true);
-    let mean = p.iter().map(|&x| f64::from(x)).sum::<f64>() / n as f64;
-    let scale = reference.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-    eprintln!(
-        "singular box: GPU {report:?} (CPU {} iterations), difference {diff:.2e}, \
-         residual {recomputed:.2e}, mean/max {:.2e}",
-        cpu.iterations,
-        mean / scale
-    );
-    assert!(report.converged, "{report:?}");
-    assert!(diff <= 1e-4, "relative difference {diff:e}");
-    assert!(recomputed <= 2e-5, "recomputed residual {recomputed:e}");
-    assert!(mean.abs() <= 1e-6 * scale, "mean {mean}");
+    for method in [PressureSolver::Pcg, PressureSolver::Mgpcg] {
+        let (p, report) = problem.solve(gpu, method, &rhs, &p0, 1000);
+        let diff = relative_difference(&p, &reference);
+        let recomputed = cpu_residual(dims, &types, &rhs, &p, true);
+        let mean = p.iter().map(|&x| f64::from(x)).sum::<f64>() / n as f64;
+        let scale = reference.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        eprintln!(
+            "singular box: GPU {method:?} {report:?} (CPU {} iterations), difference \
+             {diff:.2e}, residual {recomputed:.2e}, mean/max {:.2e}",
+            cpu.iterations,
+            mean / scale
+        );
+        assert!(report.converged, "{method:?}: {report:?}");
+        assert!(diff <= 1e-4, "{method:?}: relative difference {diff:e}");
+        assert!(
+            recomputed <= 2e-5,
+            "{method:?}: recomputed residual {recomputed:e}"
+        );
+        assert!(mean.abs() <= 1e-6 * scale, "{method:?}: mean {mean}");
+    }
 }
 
 /// b = 0: p = 0 after 0 iterations, converged, whatever the warm start.

@@ -62,7 +62,8 @@
 //!   piecewise-constant prolongation, restriction 2·Pᵀ, Galerkin coarse matrices, classes
 //!   unknown/Dirichlet/Neumann per level, coarse n = ceil(n/2), RBGS smoothing over-relaxed by
 //!   1.15, 2 sweeps red→black before and 2 black→red after the coarse correction). The hierarchy
-//!   (`scratch.multigrid`: a `vec4` matrix per cell and level, x and b per coarse level) is built
+//!   (`scratch.multigrid`: a matrix row per cell and level, packed into one u32 a cell on the
+//!   fine level, four f32 on the coarse ones; x and b per coarse level) is built
 //!   on the GPU from the cell types at the start of every solve, 1 + 2·L dispatches for L coarse
 //!   levels. z lives in `scratch.product` between CG's update and its next A·s. The levels halve
 //!   down to at most 256 cells ([`crate::buffers::multigrid_levels`]: 32³ has 3 coarse levels
@@ -74,7 +75,10 @@
 //!   Measured on lavapipe, random b to 1e-5 on 32³ and 64×33×32 tanks and on random cells up to
 //!   37×21×19: converged at the first check (8 iterations) where the CPU's exact coarsest solve
 //!   takes 5–6. The V-cycle costs `10·L + 1` dispatches (see [`PressurePass::record`]); each
-//!   returns at once once `SCALAR_DONE` is set. Unlike PCG, MGPCG restarts (β = 0) at every
+//!   returns at once once `SCALAR_DONE` is set. On a singular system (no Dirichlet row) the
+//!   V-cycle is only semi-definite and amplifies the constant that rounding leaves in r, so, as on
+//!   the CPU and unlike PCG, z loses its mean every iteration (measured without: converged to
+//!   1.6e-6 in 4 iterations, then diverged to 0.24). Unlike PCG, MGPCG also restarts (β = 0) at every
 //!   residual replacement: its recursive residual drops far below the true one within a few
 //!   iterations, and β = ρ_new/ρ_old would then let the stale direction swamp the new z (measured:
 //!   the iterate froze at 3× the f32 floor).
@@ -94,8 +98,8 @@
 //! dispatch's launch on the GPU), so the host should record a cap near what the solves need
 //! (e.g. twice the last frame's largest count, raised when a solve hits it) rather than a
 //! scene's `max_iterations` of 1000 every substep. PCG records 5 dispatches per iteration (plus
-//! one reduction level per dot product beyond 65536 cells), MGPCG 6 plus its V-cycle's `10·L + 1`
-//! (37 at 32³, 47 at 64³), RBGS 2, Jacobi 1, and each check 3.
+//! one reduction level per dot product beyond 65536 cells), MGPCG 8 plus its V-cycle's `10·L + 1`
+//! (39 at 32³, 49 at 64³), RBGS 2, Jacobi 1, and each check 3.
 //!
 //! Iteration counts are those actually performed: a solve stops at the first check that passes, so
 //! the count is a multiple of [`CHECK_INTERVAL`] (or the cap), up to K − 1 more than the CPU twin,
@@ -178,11 +182,14 @@ pub const SCALAR_X_MEAN: u32 = 13;
 pub const SCALAR_BEST: u32 = 14;
 /// Scalar word: u32, checks since the last new smallest residual.
 pub const SCALAR_STALE: u32 = 15;
+/// Scalar word: f32, the mean of MGPCG's z over the unknowns, removed every iteration of a
+/// singular solve.
+pub const SCALAR_Z_MEAN: u32 = 16;
 /// Checks without a new smallest residual after which a solve is declared stalled
 /// (`STALL_CHECKS` in `pressure_control.wgsl`).
 pub const STALL_CHECKS: u32 = 16;
 /// Words 4.. of `scratch.scalars` this pass owns (cleared at the start of every solve).
-const OWN_WORDS: u64 = 12;
+const OWN_WORDS: u64 = 13;
 
 /// The solver's uniform block (`Solver` in the pressure shaders), written by
 /// [`PressurePass::set_solver`].
@@ -325,6 +332,8 @@ struct Control {
     finalize: ComputeKernel,
     x_sum: ComputeKernel,
     x_mean: ComputeKernel,
+    z_sum: ComputeKernel,
+    z_mean: ComputeKernel,
 }
 
 /// Pipelines of `pressure_pcg.wgsl`.
@@ -393,6 +402,8 @@ pub struct PressureBindings {
     control_read_p: wgpu::BindGroup,
     /// x = scratch.residual (read), y = pressure (written): setup, Jacobi's copy, clean-up.
     control_write_p: wgpu::BindGroup,
+    /// x = scratch.product (MGPCG's z, read), y = scratch.search (not written): z's mean.
+    control_read_z: wgpu::BindGroup,
     /// Jacobi: (pressure, precond) → (residual, search), then back.
     jacobi: [wgpu::BindGroup; 2],
     rbgs: wgpu::BindGroup,
@@ -487,6 +498,8 @@ impl PressurePass {
                 finalize: c("finalize"),
                 x_sum: c("x_sum"),
                 x_mean: c("x_mean"),
+                z_sum: c("z_sum"),
+                z_mean: c("z_mean"),
             },
             jacobi: ComputeKernel::new(device, &jacobi, "pressure_jacobi", "sweep", &JACOBI),
             rbgs_red: ComputeKernel::new(device, &rbgs, "pressure_rbgs", "red", &RBGS),
@@ -559,6 +572,7 @@ impl PressurePass {
         };
         let control_read_p = control(&field.pressure, &scratch.residual);
         let control_write_p = control(&scratch.residual, &field.pressure);
+        let control_read_z = control(&scratch.product, &scratch.search);
         let jacobi = |src: [&wgpu::Buffer; 2], dst: [&wgpu::Buffer; 2]| {
             self.jacobi.bind(
                 device,
@@ -613,6 +627,7 @@ impl PressurePass {
             reduce,
             control_read_p,
             control_write_p,
+            control_read_z,
             jacobi,
             rbgs,
             pcg,
@@ -657,6 +672,10 @@ impl PressurePass {
                         cdims[1],
                         cdims[2],
                         cells(cdims),
+                        u32::from(l == 0),
+                        0,
+                        0,
+                        0,
                     ]),
                     usage: wgpu::BufferUsages::UNIFORM,
                 });
@@ -692,7 +711,8 @@ impl PressurePass {
     /// the coarsest, pre-smoothing (the first red half-sweep from zero, black, red, black: 4),
     /// the restriction of the residual (1), and on the way up the prolongation (1) and
     /// post-smoothing (black, red, black, red: 4); the coarsest level is one single-workgroup
-    /// dispatch. In all `10·L + 1`: 31 at 32³ (L = 3), 41 at 64³ (L = 4).
+    /// dispatch. In all `10·L + 1`: 31 at 32³ (L = 3), 41 at 64³ (L = 4). Then 2 more (plus a
+    /// reduction level beyond 65536 cells) for the mean of z, which only a singular solve uses.
     ///
     /// Two buffer clears (the scalar words), then one compute pass labelled
     /// `surge.pressure.<method>` holding every dispatch: wgpu synchronises the dispatches of a pass
@@ -830,6 +850,11 @@ impl PressurePass {
             m.smooth_black.dispatch(run.pass, g, n);
             m.smooth_red.dispatch(run.pass, g, n);
         }
+        // A singular system: z's mean (removed by `rho`); both return at once otherwise.
+        let z = &run.b.control_read_z;
+        run.cells(&self.control.z_sum, z);
+        run.levels(false);
+        run.one(&self.control.z_mean, z);
     }
 
     /// CG, preconditioned by the diagonal or (`multigrid`) by one V-cycle per iteration.
