@@ -63,25 +63,27 @@
 //!   unknown/Dirichlet/Neumann per level, coarse n = ceil(n/2), RBGS smoothing over-relaxed by
 //!   1.15, 2 sweeps red→black before and 2 black→red after the coarse correction). The hierarchy
 //!   (`scratch.multigrid`: a matrix row per cell and level, packed into one u32 a cell on the
-//!   fine level, four f32 on the coarse ones; x and b per coarse level) is built
-//!   on the GPU from the cell types at the start of every solve, 1 + 2·L dispatches for L coarse
-//!   levels. z lives in `scratch.product` between CG's update and its next A·s. The levels halve
-//!   down to at most 256 cells ([`crate::buffers::multigrid_levels`]: 32³ has 3 coarse levels
-//!   down to 4³, 64×33×32 3 down to 8×5×4, 64³ 4 down to 4³); that coarsest level is not
-//!   factored as on the CPU but solved approximately by one workgroup in workgroup memory with
-//!   [`COARSEST_SWEEPS`] red→black sweeps then as many black→red from zero: a palindrome of
-//!   self-adjoint half-sweeps,
-//!   so the V-cycle stays one fixed symmetric positive definite operator (which CG needs).
-//!   Measured on lavapipe, random b to 1e-5 on 32³ and 64×33×32 tanks and on random cells up to
-//!   37×21×19: converged at the first check (8 iterations) where the CPU's exact coarsest solve
-//!   takes 5–6. The V-cycle costs `10·L + 1` dispatches (see [`PressurePass::record`]); each
-//!   returns at once once `SCALAR_DONE` is set. On a singular system (no Dirichlet row) the
-//!   V-cycle is only semi-definite and amplifies the constant that rounding leaves in r, so, as on
-//!   the CPU and unlike PCG, z loses its mean every iteration (measured without: converged to
-//!   1.6e-6 in 4 iterations, then diverged to 0.24). Unlike PCG, MGPCG also restarts (β = 0) at every
-//!   residual replacement: its recursive residual drops far below the true one within a few
-//!   iterations, and β = ρ_new/ρ_old would then let the stale direction swamp the new z (measured:
-//!   the iterate froze at 3× the f32 floor).
+//!   fine level, four f32 on the coarse ones; x and b per coarse level) is built on the GPU from
+//!   the cell types at the start of every solve, 1 + 2·L dispatches for L coarse levels. z lives
+//!   in `scratch.product` between CG's update and its next A·s.
+//!
+//!   The levels halve down to at most 256 cells ([`crate::buffers::multigrid_levels`]: 32³ has 3
+//!   coarse levels down to 4³, 64×33×32 3 down to 8×5×4, 64³ 4 down to 4³). That coarsest level
+//!   is not factored as on the CPU but solved approximately by one workgroup in workgroup memory
+//!   with [`COARSEST_SWEEPS`] red→black sweeps then as many black→red from zero: a palindrome of
+//!   self-adjoint half-sweeps, so the V-cycle stays one fixed symmetric positive definite
+//!   operator (which CG needs). Measured on lavapipe (random b to 1e-5, iterations found by
+//!   capping): 6 on the 32³ and 64×33×32 tanks and 7 on 64³, as the CPU's exact coarsest solve;
+//!   with 4 sweeps 7 and 8. Reported counts are whole checks: 8 for all of these. The V-cycle
+//!   costs `10·L + 1` dispatches (see [`PressurePass::record`]); each returns at once once
+//!   `SCALAR_DONE` is set.
+//!
+//!   On a singular system (no Dirichlet row) the V-cycle is only semi-definite and amplifies the
+//!   constant that rounding leaves in r, so, as on the CPU and unlike PCG, z loses its mean every
+//!   iteration (measured without: converged to 1.6e-6 in 4 iterations, then diverged to 0.24).
+//!   Unlike PCG, MGPCG also restarts (β = 0) at every residual replacement: its recursive residual
+//!   drops far below the true one within a few iterations, and β = ρ_new/ρ_old would then let the
+//!   stale direction swamp the new z (measured: the iterate froze at 3× the f32 floor).
 //!
 //! # No CPU round trip (sync points: none inside the solve)
 //! [`PressurePass::record`] records a fixed number of iterations. Every [`CHECK_INTERVAL`]
