@@ -294,7 +294,7 @@ impl GpuSimulation {
             substeps_recorded: 0,
             max_speed,
             layers: scene.time.cfl.ceil() as u32 + 2,
-            recorded_iterations: scene.solver.max_iterations,
+            recorded_iterations: first_frame_iterations(&scene.solver),
         })
     }
 
@@ -514,7 +514,8 @@ impl GpuSimulation {
         Ok(stats)
     }
 
-    /// Sets how many pressure iterations the next frame records per substep. The GPU cannot end a
+    /// Sets how many pressure iterations the next frame records per substep (the first frame:
+    /// [`first_frame_iterations`]). The GPU cannot end a
     /// recorded loop early (iterations after convergence return at once but are still dispatched),
     /// so the host records what recent solves needed: twice the last frame's largest count plus 16,
     /// never more than `max_iterations`; a solve that used up its recorded iterations without
@@ -655,5 +656,17 @@ impl GpuSimulation {
     /// The pressure solver in use.
     pub fn pressure_solver(&self) -> PressureSolver {
         self.scene.solver.pressure
+    }
+}
+
+/// Pressure iterations the first frame records per substep, before any solve has been measured:
+/// `max_iterations`, except for `mgpcg`, which converges in ≤ 30 (issue 4's target, tested), so 64
+/// leave twice that margin without dispatching hundreds of idle V-cycles (about 47 dispatches
+/// each); a first frame that runs out sends the next one back to `max_iterations` (see
+/// `plan_iterations`).
+fn first_frame_iterations(solver: &surge_core::SolverSettings) -> u32 {
+    match solver.pressure {
+        surge_core::PressureSolver::Mgpcg => solver.max_iterations.min(64),
+        _ => solver.max_iterations,
     }
 }
