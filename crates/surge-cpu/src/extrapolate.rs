@@ -12,6 +12,12 @@ use crate::field::FaceArrays;
 /// Work arrays of [`extrapolate_velocity`], kept between substeps so no layer allocates.
 #[derive(Clone, Debug, Default)]
 pub struct ExtrapolateScratch {
+    axes: [AxisScratch; 3],
+}
+
+/// The work arrays of one component.
+#[derive(Clone, Debug, Default)]
+struct AxisScratch {
     /// Second value array of the layer ping-pong.
     values: Vec<f32>,
     /// Validity as 0.0/1.0 of the current layer (f32 so that the inner loop is all f32 lanes).
@@ -21,6 +27,7 @@ pub struct ExtrapolateScratch {
 }
 
 /// Extrapolates every component `layers` faces deep. `valid` is updated to mark the filled faces.
+/// The three components are independent and run side by side.
 pub fn extrapolate_velocity(
     grid: &Grid,
     layers: u32,
@@ -28,46 +35,64 @@ pub fn extrapolate_velocity(
     valid: &mut [Vec<u8>; 3],
     scratch: &mut ExtrapolateScratch,
 ) {
-    for axis in 0..3 {
-        let fd = grid.face_dims(axis);
-        let slab = fd[0] * fd[1];
-        let vel = &mut velocity[axis];
-        let ok = &mut valid[axis];
-        let ExtrapolateScratch {
-            values,
-            known,
-            next_known,
-        } = scratch;
-        values.resize(vel.len(), 0.0);
-        next_known.resize(vel.len(), 0.0);
-        known.clear();
-        known.extend(ok.iter().map(|&o| f32::from(o)));
-        for _ in 0..layers {
-            // Each layer reads (vel, known) and writes every face of (values, next_known), then
-            // the pairs swap: no per-layer copy of the arrays.
-            let (src_v, src_ok) = (&*vel, &*known);
-            let changed = values
-                .par_chunks_mut(slab)
-                .zip(next_known.par_chunks_mut(slab))
-                .enumerate()
-                .map(|(k, (dst_v, dst_ok))| extrapolate_slab(fd, k, src_v, src_ok, dst_v, dst_ok))
-                .reduce(|| false, |a, b| a || b);
-            std::mem::swap(vel, values);
-            std::mem::swap(known, next_known);
-            if !changed {
-                break;
-            }
+    let [vu, vv, vw] = velocity;
+    let [ou, ov, ow] = valid;
+    let [su, sv, sw] = &mut scratch.axes;
+    let fd = [0, 1, 2].map(|a| grid.face_dims(a));
+    rayon::join(
+        || extrapolate_axis(fd[0], layers, vu, ou, su),
+        || {
+            rayon::join(
+                || extrapolate_axis(fd[1], layers, vv, ov, sv),
+                || extrapolate_axis(fd[2], layers, vw, ow, sw),
+            )
+        },
+    );
+}
+
+/// [`extrapolate_velocity`] for one component of lattice `fd`.
+fn extrapolate_axis(
+    fd: [usize; 3],
+    layers: u32,
+    vel: &mut Vec<f32>,
+    ok: &mut [u8],
+    scratch: &mut AxisScratch,
+) {
+    let slab = fd[0] * fd[1];
+    let AxisScratch {
+        values,
+        known,
+        next_known,
+    } = scratch;
+    values.resize(vel.len(), 0.0);
+    next_known.resize(vel.len(), 0.0);
+    known.clear();
+    known.extend(ok.iter().map(|&o| f32::from(o)));
+    for _ in 0..layers {
+        // Each layer reads (vel, known) and writes every face of (values, next_known), then
+        // the pairs swap: no per-layer copy of the arrays.
+        let (src_v, src_ok) = (&*vel, &*known);
+        let changed = values
+            .par_chunks_mut(slab)
+            .zip(next_known.par_chunks_mut(slab))
+            .enumerate()
+            .map(|(k, (dst_v, dst_ok))| extrapolate_slab(fd, k, src_v, src_ok, dst_v, dst_ok))
+            .reduce(|| false, |a, b| a || b);
+        std::mem::swap(vel, values);
+        std::mem::swap(known, next_known);
+        if !changed {
+            break;
         }
-        vel.par_iter_mut()
-            .zip(ok.par_iter_mut())
-            .zip(known.par_iter())
-            .for_each(|((v, o), &known)| {
-                *o = u8::from(known != 0.0);
-                if known == 0.0 {
-                    *v = 0.0;
-                }
-            });
     }
+    vel.par_iter_mut()
+        .zip(ok.par_iter_mut())
+        .zip(known.par_iter())
+        .for_each(|((v, o), &known)| {
+            *o = u8::from(known != 0.0);
+            if known == 0.0 {
+                *v = 0.0;
+            }
+        });
 }
 
 /// A row of the face lattice: values and validity (0.0/1.0).
