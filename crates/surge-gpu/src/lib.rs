@@ -12,6 +12,7 @@
 //! statistics use the original order; [`GpuSimulation::ids`] maps the buffers' slots to it. The
 //! step's sync points are described in `sim.rs` (see [`GpuSimulation`]).
 
+pub mod bandwidth;
 pub mod buffers;
 mod context;
 mod error;

@@ -12,6 +12,7 @@
 //!  begin_frame: n substeps and Δt from
 //!   the last frame's max speed; pressure
 //!   iterations to record from its report
+//!   (the first frame: a fixed cap)
 //!   (queue.write_buffer: params, status)
 //!  step × n  ═══════════════════════════▶ substep × n, each pass its own compute pass:
 //!                                          advect → bin (clear, count, scan up/down, scatter,
@@ -49,7 +50,7 @@
 //!   iterations after convergence are recorded and dispatched but do no work. What the host
 //!   steers, once per frame from the read-back report, is how many iterations to record
 //!   (`plan_iterations`: twice the last frame's largest count plus 16, back to `max_iterations`
-//!   after a solve that ran out).
+//!   after a solve that ran out; the first frame records `first_frame_iterations`).
 //! - **The one wait** is [`GpuSimulation::finish_frame`]'s `poll`: it returns when the frame's
 //!   submission has finished, and the frame block it maps (32 bytes a substep plus the status
 //!   words) gives the statistics, the typed errors and the next frame's substep count. The next
@@ -248,6 +249,8 @@ impl GpuSimulation {
         positions: &[Vec3],
         velocities: &[Vec3],
     ) -> Result<Self, GpuError> {
+        // Refuse a solver the GPU lacks before building anything.
+        crate::passes::pressure::method_code(scene.solver.pressure)?;
         // The CPU backend validates and clamps; its initial state is the GPU's too.
         let cpu = surge_cpu::CpuSimulation::from_particles(
             scene,
@@ -345,7 +348,7 @@ impl GpuSimulation {
             s.tolerance as f32,
             s.sor_omega
                 .map_or_else(|| default_omega(grid.dims), |w| w as f32),
-        );
+        )?;
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(GpuError::Validation(e.to_string()));
         }
@@ -371,7 +374,7 @@ impl GpuSimulation {
             substeps_recorded: 0,
             max_speed,
             layers: scene.time.cfl.ceil() as u32 + 2,
-            recorded_iterations: scene.solver.max_iterations,
+            recorded_iterations: first_frame_iterations(&scene.solver),
             reorder: true,
             permuted: false,
         })
@@ -615,7 +618,8 @@ impl GpuSimulation {
         Ok(stats)
     }
 
-    /// Sets how many pressure iterations the next frame records per substep. The GPU cannot end a
+    /// Sets how many pressure iterations the next frame records per substep (the first frame:
+    /// [`first_frame_iterations`]). The GPU cannot end a
     /// recorded loop early (iterations after convergence return at once but are still dispatched),
     /// so the host records what recent solves needed: twice the last frame's largest count plus 16,
     /// never more than `max_iterations`; a solve that used up its recorded iterations without
@@ -854,5 +858,17 @@ impl GpuSimulation {
     /// The pressure solver in use.
     pub fn pressure_solver(&self) -> PressureSolver {
         self.scene.solver.pressure
+    }
+}
+
+/// Pressure iterations the first frame records per substep, before any solve has been measured:
+/// `max_iterations`, except for `mgpcg`, which converges in ≤ 30 (issue 4's target, tested), so 64
+/// leave twice that margin without dispatching hundreds of idle V-cycles (about 47 dispatches
+/// each); a first frame that runs out sends the next one back to `max_iterations` (see
+/// `plan_iterations`).
+fn first_frame_iterations(solver: &surge_core::SolverSettings) -> u32 {
+    match solver.pressure {
+        surge_core::PressureSolver::Mgpcg => solver.max_iterations.min(64),
+        _ => solver.max_iterations,
     }
 }

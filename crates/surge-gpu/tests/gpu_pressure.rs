@@ -221,7 +221,8 @@ impl Problem {
             .write_buffer(&self.scratch.rhs, 0, bytemuck::cast_slice(rhs));
         ctx.queue
             .write_buffer(&self.field.pressure, 0, bytemuck::cast_slice(p0));
-        pass.set_solver(&ctx.queue, method, TOLERANCE, default_omega(self.dims));
+        pass.set_solver(&ctx.queue, method, TOLERANCE, default_omega(self.dims))
+            .expect("a GPU pressure method");
         let mut encoder = ctx.device.create_command_encoder(&Default::default());
         pass.record(&mut encoder, &self.bindings, max_iterations, n as u32);
         ctx.queue.submit([encoder.finish()]);
@@ -285,11 +286,12 @@ fn relative_difference(gpu: &[f32], cpu: &[f64]) -> f64 {
     diff / scale
 }
 
-fn methods() -> [PressureSolver; 3] {
+fn methods() -> [PressureSolver; 4] {
     [
         PressureSolver::Jacobi,
         PressureSolver::Rbgs,
         PressureSolver::Pcg,
+        PressureSolver::Mgpcg,
     ]
 }
 
@@ -453,17 +455,183 @@ fn hydrostatic_column_converges_in_f32() {
     let (reference, cpu) = cpu_solve(dims, &types, &rhs, PressureSolver::Pcg, 1e-10, 10_000);
     let floor = f32_floor(dims, &types, &rhs, &reference);
     let problem = Problem::new(gpu, dims, &types);
-    let (p, report) = problem.solve(gpu, PressureSolver::Pcg, &rhs, &vec![0.0; count(dims)], 300);
-    let diff = relative_difference(&p, &reference);
-    let recomputed = cpu_residual(dims, &types, &rhs, &p, false);
-    eprintln!(
-        "hydrostatic column {depth}: GPU {report:?} (CPU MIC(0)-PCG {} iterations to 1e-10), \
-         difference {diff:.2e}, residual {recomputed:.2e}, f32 floor {floor:.2e}",
-        cpu.iterations
-    );
-    assert!(report.converged, "{report:?}");
-    assert!(diff <= 1e-4, "relative difference {diff:e}");
-    assert!(recomputed <= 2e-5, "recomputed residual {recomputed:e}");
+    for method in [PressureSolver::Pcg, PressureSolver::Mgpcg] {
+        let (p, report) = problem.solve(gpu, method, &rhs, &vec![0.0; count(dims)], 300);
+        let diff = relative_difference(&p, &reference);
+        let recomputed = cpu_residual(dims, &types, &rhs, &p, false);
+        eprintln!(
+            "hydrostatic column {depth}: GPU {method:?} {report:?} (CPU MIC(0)-PCG {} iterations \
+             to 1e-10), difference {diff:.2e}, residual {recomputed:.2e}, f32 floor {floor:.2e}",
+            cpu.iterations
+        );
+        assert!(report.converged, "{method:?}: {report:?}");
+        assert!(diff <= 1e-4, "{method:?}: relative difference {diff:e}");
+        assert!(
+            recomputed <= 2e-5,
+            "{method:?}: recomputed residual {recomputed:e}"
+        );
+    }
+}
+
+/// Largest difference `|p_gpu − p_cpu| / max|p_cpu|` between GPU MGPCG and CPU MGPCG, both solved to
+/// 1e-5 from zero: each is within the tolerance of the exact solution (f64 on the CPU, f32 with a
+/// double-float iterate on the GPU), so they differ by about the solution error of either, as the
+/// other methods against the 1e-10 reference.
+const MGPCG_MATCH: f64 = 1e-4;
+
+/// GPU MGPCG on random fluid/air/solid cells of awkward sizes (odd axes on every level: 13×7×5 →
+/// 7×4×3; 27×15×9 → 14×8×5 → 7×4×3; 37×21×19 → 19×11×10 → 10×6×5 → 5×3×3; and 6×5×7, 210 cells,
+/// its own coarsest level, solved by the sweeps alone) matches the CPU's MGPCG within [`MGPCG_MATCH`], converges, and takes about the CPU's
+/// iterations (rounded up to the next check, plus at most one check).
+#[test]
+fn mgpcg_matches_cpu_mgpcg_on_random_cells() {
+    let Some(gpu) = gpu() else { return };
+    for (dims, seed) in [
+        ([13, 7, 5], 5),
+        ([27, 15, 9], 8),
+        ([37, 21, 19], 13),
+        ([6, 5, 7], 17),
+    ] {
+        let types = random_types(dims, seed);
+        let n = count(dims);
+        let rhs: Vec<f32> = (0..n as u64)
+            .map(|c| 100.0 * signed_unit(c + 1000 * seed))
+            .collect();
+        let zero = vec![0.0f32; n];
+        let (cpu_p, cpu) = cpu_solve(
+            dims,
+            &types,
+            &rhs,
+            PressureSolver::Mgpcg,
+            f64::from(TOLERANCE),
+            1000,
+        );
+        let problem = Problem::new(gpu, dims, &types);
+        let (p, report) = problem.solve(gpu, PressureSolver::Mgpcg, &rhs, &zero, 64);
+        let diff = relative_difference(&p, &cpu_p);
+        let recomputed = cpu_residual(dims, &types, &rhs, &p, false);
+        eprintln!(
+            "Mgpcg {dims:?} random: GPU {report:?}, CPU {} iterations; |p_gpu − p_cpu| / max|p| = \
+             {diff:.2e}, residual recomputed {recomputed:.2e}",
+            cpu.iterations
+        );
+        assert!(cpu.converged && report.converged, "{dims:?}: {report:?}");
+        assert!(
+            diff <= MGPCG_MATCH,
+            "{dims:?}: relative difference {diff:e}"
+        );
+        assert!(recomputed <= 2e-5, "{dims:?}: residual {recomputed:e}");
+        let cpu_checks = cpu.iterations.next_multiple_of(CHECK_INTERVAL);
+        assert!(
+            report.iterations <= cpu_checks + CHECK_INTERVAL,
+            "{dims:?}: GPU {} iterations, CPU {}",
+            report.iterations,
+            cpu.iterations
+        );
+    }
+}
+
+/// A tank of `dims`: fluid with the top y layer air, walls solid.
+fn tank_of(dims: [usize; 3]) -> Vec<CellType> {
+    (0..count(dims))
+        .map(|c| {
+            if (c / dims[0]) % dims[1] == dims[1] - 1 {
+                CellType::Air
+            } else {
+                CellType::Fluid
+            }
+        })
+        .collect()
+}
+
+/// Most MGPCG iterations to 1e-5 on the tanks of [`mgpcg_iteration_counts`].
+const MGPCG_MAX_ITERATIONS: u32 = 30;
+
+/// Iteration counts of GPU MGPCG to 1e-5 on a 32³ and a 64×32×32 tank of fluid (plus one layer of
+/// air on top) with a random right-hand side: at most [`MGPCG_MAX_ITERATIONS`], and at most one
+/// check more than the CPU's MGPCG (its count rounded up to the next check). The GPU reports
+/// counts in whole checks, so the iterations it needs are also found by capping: the least cap
+/// whose final residual meets 1e-5 must be at most one more than the CPU's count (lavapipe: 6 and
+/// 6, as the CPU; with 4 coarsest sweeps instead of 16 it took 7 and 8). GPU PCG's count and the
+/// wall time of each solve with its readback are printed (`--nocapture`) for comparison.
+#[test]
+fn mgpcg_iteration_counts() {
+    let Some(gpu) = gpu() else { return };
+    for dims in [[32, 33, 32], [64, 33, 32]] {
+        let types = tank_of(dims);
+        let n = count(dims);
+        let rhs: Vec<f32> = (0..n as u64)
+            .map(|c| 1000.0 * signed_unit(c + 99))
+            .collect();
+        let zero = vec![0.0f32; n];
+        let problem = Problem::new(gpu, dims, &types);
+        let (_, cpu) = cpu_solve(
+            dims,
+            &types,
+            &rhs,
+            PressureSolver::Mgpcg,
+            f64::from(TOLERANCE),
+            1000,
+        );
+        let (_, cpu_pcg) = cpu_solve(
+            dims,
+            &types,
+            &rhs,
+            PressureSolver::Pcg,
+            f64::from(TOLERANCE),
+            1000,
+        );
+        let mut mg = PressureReport::default();
+        for (method, cap) in [(PressureSolver::Pcg, 400), (PressureSolver::Mgpcg, 48)] {
+            // Once for the count (and to warm the pipelines up), once timed with the cap at that
+            // count, so that no idle iterations are recorded.
+            let (_, first) = problem.solve(gpu, method, &rhs, &zero, cap);
+            let start = std::time::Instant::now();
+            let (p, report) = problem.solve(gpu, method, &rhs, &zero, first.iterations.max(1));
+            let ms = start.elapsed().as_secs_f64() * 1e3;
+            let recomputed = cpu_residual(dims, &types, &rhs, &p, false);
+            eprintln!(
+                "{dims:?} tank, random b: GPU {method:?} {report:?} in {ms:.1} ms (cap = its count, \
+                 with readback); residual recomputed {recomputed:.2e}; CPU Mgpcg {} iterations, CPU \
+                 MIC(0)-Pcg {}",
+                cpu.iterations, cpu_pcg.iterations
+            );
+            assert!(report.converged, "{dims:?} {method:?}: {report:?}");
+            if method == PressureSolver::Mgpcg {
+                mg = report;
+            }
+        }
+        assert!(cpu.converged, "{dims:?}: CPU {cpu:?}");
+        assert!(
+            mg.iterations <= MGPCG_MAX_ITERATIONS,
+            "{dims:?}: {} GPU MGPCG iterations",
+            mg.iterations
+        );
+        let cpu_checks = cpu.iterations.next_multiple_of(CHECK_INTERVAL);
+        assert!(
+            mg.iterations <= cpu_checks + CHECK_INTERVAL,
+            "{dims:?}: GPU {} iterations, CPU {}",
+            mg.iterations,
+            cpu.iterations
+        );
+        let needed = (1..=MGPCG_MAX_ITERATIONS)
+            .find(|&cap| {
+                problem
+                    .solve(gpu, PressureSolver::Mgpcg, &rhs, &zero, cap)
+                    .1
+                    .converged
+            })
+            .unwrap_or(u32::MAX);
+        eprintln!(
+            "{dims:?} tank: GPU MGPCG needs {needed} iterations, CPU MGPCG {}",
+            cpu.iterations
+        );
+        assert!(
+            needed <= cpu.iterations + 1,
+            "{dims:?}: GPU needs {needed} iterations, CPU {}",
+            cpu.iterations
+        );
+    }
 }
 
 /// (c) The same solve twice gives bit-identical p and reports.
@@ -485,7 +653,7 @@ fn solves_are_bit_identical() {
     }
 }
 
-/// (d) A cap of 3 iterations: not converged, 3 iterations, and the reported residual is that of the
+/// (d) A cap of 3 iterations (1 for MGPCG): not converged, that many iterations, and the reported residual is that of the
 /// returned p. Jacobi and RBGS take the CPU's steps exactly, so p matches the CPU after 3 sweeps
 /// (1e-5 relative: same operations in f32 vs f64).
 #[test]
@@ -500,16 +668,23 @@ fn iteration_cap_is_reported() {
     let zero = vec![0.0f32; n];
     let problem = Problem::new(gpu, dims, &types);
     for method in methods() {
-        let (p, report) = problem.solve(gpu, method, &rhs, &zero, 3);
+        // MGPCG is capped at 1: after 3 iterations its residual (4.5e-4) is so small that the f32
+        // evaluation of the report differs from the f64 one by 1e-5 of it.
+        let cap = if method == PressureSolver::Mgpcg {
+            1
+        } else {
+            3
+        };
+        let (p, report) = problem.solve(gpu, method, &rhs, &zero, cap);
         assert!(!report.converged, "{method:?}: {report:?}");
-        assert_eq!(report.iterations, 3, "{method:?}: {report:?}");
+        assert_eq!(report.iterations, cap, "{method:?}: {report:?}");
         let recomputed = cpu_residual(dims, &types, &rhs, &p, false);
         assert!(
             (f64::from(report.residual) - recomputed).abs() <= 1e-5 * recomputed.max(1e-3),
             "{method:?}: reported {} vs recomputed {recomputed}",
             report.residual
         );
-        if method != PressureSolver::Pcg {
+        if matches!(method, PressureSolver::Jacobi | PressureSolver::Rbgs) {
             let (cpu, cpu_report) = cpu_solve(dims, &types, &rhs, method, 1e-30, 3);
             assert_eq!(cpu_report.iterations, 3);
             let diff = relative_difference(&p, &cpu);
@@ -518,8 +693,8 @@ fn iteration_cap_is_reported() {
     }
 }
 
-/// A closed box entirely of fluid (no air: singular): PCG projects out the mean of b, as the CPU
-/// does, and returns the zero-mean solution.
+/// A closed box entirely of fluid (no air: singular): PCG and MGPCG project out the mean of b, as
+/// the CPU does, and return the zero-mean solution.
 #[test]
 fn singular_closed_box_matches_cpu() {
     let Some(gpu) = gpu() else { return };
@@ -532,21 +707,26 @@ fn singular_closed_box_matches_cpu() {
     let p0: Vec<f32> = (0..n as u64).map(|c| signed_unit(c + 99)).collect();
     let (reference, cpu) = cpu_solve(dims, &types, &rhs, PressureSolver::Pcg, 1e-10, 10_000);
     let problem = Problem::new(gpu, dims, &types);
-    let (p, report) = problem.solve(gpu, PressureSolver::Pcg, &rhs, &p0, 1000);
-    let diff = relative_difference(&p, &reference);
-    let recomputed = cpu_residual(dims, &types, &rhs, &p, true);
-    let mean = p.iter().map(|&x| f64::from(x)).sum::<f64>() / n as f64;
-    let scale = reference.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-    eprintln!(
-        "singular box: GPU {report:?} (CPU {} iterations), difference {diff:.2e}, \
-         residual {recomputed:.2e}, mean/max {:.2e}",
-        cpu.iterations,
-        mean / scale
-    );
-    assert!(report.converged, "{report:?}");
-    assert!(diff <= 1e-4, "relative difference {diff:e}");
-    assert!(recomputed <= 2e-5, "recomputed residual {recomputed:e}");
-    assert!(mean.abs() <= 1e-6 * scale, "mean {mean}");
+    for method in [PressureSolver::Pcg, PressureSolver::Mgpcg] {
+        let (p, report) = problem.solve(gpu, method, &rhs, &p0, 1000);
+        let diff = relative_difference(&p, &reference);
+        let recomputed = cpu_residual(dims, &types, &rhs, &p, true);
+        let mean = p.iter().map(|&x| f64::from(x)).sum::<f64>() / n as f64;
+        let scale = reference.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        eprintln!(
+            "singular box: GPU {method:?} {report:?} (CPU {} iterations), difference \
+             {diff:.2e}, residual {recomputed:.2e}, mean/max {:.2e}",
+            cpu.iterations,
+            mean / scale
+        );
+        assert!(report.converged, "{method:?}: {report:?}");
+        assert!(diff <= 1e-4, "{method:?}: relative difference {diff:e}");
+        assert!(
+            recomputed <= 2e-5,
+            "{method:?}: recomputed residual {recomputed:e}"
+        );
+        assert!(mean.abs() <= 1e-6 * scale, "{method:?}: mean {mean}");
+    }
 }
 
 /// b = 0: p = 0 after 0 iterations, converged, whatever the warm start.
@@ -652,6 +832,7 @@ fn pressure_shaders_validate() {
         "pressure_jacobi.wgsl",
         "pressure_rbgs.wgsl",
         "pressure_pcg.wgsl",
+        "pressure_mg.wgsl",
     ] {
         let body = std::fs::read_to_string(dir.join(file)).expect("shader source");
         let source = surge_gpu::shader::with_prelude(&body);

@@ -1,6 +1,7 @@
-//! Pass 9: the pressure Poisson solve on the GPU by Jacobi, red-black SOR or Jacobi-preconditioned
-//! CG (`shaders/pressure_control.wgsl`, `pressure_jacobi.wgsl`, `pressure_rbgs.wgsl`,
-//! `pressure_pcg.wgsl`, `reduce.wgsl`; CPU twin `surge_cpu::pressure`).
+//! Pass 9: the pressure Poisson solve on the GPU by Jacobi, red-black SOR, Jacobi-preconditioned
+//! CG or multigrid-preconditioned CG (`shaders/pressure_control.wgsl`, `pressure_jacobi.wgsl`,
+//! `pressure_rbgs.wgsl`, `pressure_pcg.wgsl`, `pressure_mg.wgsl`, `reduce.wgsl`; CPU twin
+//! `surge_cpu::pressure`).
 //!
 //! # The system
 //! The matrix is never assembled: every kernel applies it on the fly from `field.cell_type`. Row c
@@ -56,6 +57,33 @@
 //!   p has zero mean. Unlike the CPU, the preconditioned residual is not re-projected every
 //!   iteration (CG converges on a consistent singular system with any SPD preconditioner,
 //!   Kaasschieter 1988); only b and the result are.
+//! - **MGPCG**: the same CG loop, preconditioned by one geometric multigrid V-cycle from z = 0
+//!   (`pressure_mg.wgsl`; CPU twin `surge_cpu::pressure::mgpcg`, whose hierarchy it copies:
+//!   piecewise-constant prolongation, restriction 2·Pᵀ, Galerkin coarse matrices, classes
+//!   unknown/Dirichlet/Neumann per level, coarse n = ceil(n/2), RBGS smoothing over-relaxed by
+//!   1.15, 2 sweeps red→black before and 2 black→red after the coarse correction). The hierarchy
+//!   (`scratch.multigrid`: a matrix row per cell and level, packed into one u32 a cell on the
+//!   fine level, four f32 on the coarse ones; x and b per coarse level) is built on the GPU from
+//!   the cell types at the start of every solve, 1 + 2·L dispatches for L coarse levels. z lives
+//!   in `scratch.product` between CG's update and its next A·s.
+//!
+//!   The levels halve down to at most 256 cells ([`crate::buffers::multigrid_levels`]: 32³ has 3
+//!   coarse levels down to 4³, 64×33×32 3 down to 8×5×4, 64³ 4 down to 4³). That coarsest level
+//!   is not factored as on the CPU but solved approximately by one workgroup in workgroup memory
+//!   with [`COARSEST_SWEEPS`] red→black sweeps then as many black→red from zero: a palindrome of
+//!   self-adjoint half-sweeps, so the V-cycle stays one fixed symmetric positive definite
+//!   operator (which CG needs). Measured on lavapipe (random b to 1e-5, iterations found by
+//!   capping): 6 on the 32³ and 64×33×32 tanks and 7 on 64³, as the CPU's exact coarsest solve;
+//!   with 4 sweeps 7 and 8. Reported counts are whole checks: 8 for all of these. The V-cycle
+//!   costs `10·L + 1` dispatches (see [`PressurePass::record`]); each returns at once once
+//!   `SCALAR_DONE` is set.
+//!
+//!   On a singular system (no Dirichlet row) the V-cycle is only semi-definite and amplifies the
+//!   constant that rounding leaves in r, so, as on the CPU and unlike PCG, z loses its mean every
+//!   iteration (measured without: converged to 1.6e-6 in 4 iterations, then diverged to 0.24).
+//!   Unlike PCG, MGPCG also restarts (β = 0) at every residual replacement: its recursive residual
+//!   drops far below the true one within a few iterations, and β = ρ_new/ρ_old would then let the
+//!   stale direction swamp the new z (measured: the iterate froze at 3× the f32 floor).
 //!
 //! # No CPU round trip (sync points: none inside the solve)
 //! [`PressurePass::record`] records a fixed number of iterations. Every [`CHECK_INTERVAL`]
@@ -72,7 +100,8 @@
 //! dispatch's launch on the GPU), so the host should record a cap near what the solves need
 //! (e.g. twice the last frame's largest count, raised when a solve hits it) rather than a
 //! scene's `max_iterations` of 1000 every substep. PCG records 5 dispatches per iteration (plus
-//! one reduction level per dot product beyond 65536 cells), RBGS 2, Jacobi 1, and each check 3.
+//! one reduction level per dot product beyond 65536 cells), MGPCG 8 plus its V-cycle's `10·L + 1`
+//! (39 at 32³, 49 at 64³), RBGS 2, Jacobi 1, and each check 3.
 //!
 //! Iteration counts are those actually performed: a solve stops at the first check that passes, so
 //! the count is a multiple of [`CHECK_INTERVAL`] (or the cap), up to K − 1 more than the CPU twin,
@@ -111,6 +140,24 @@ pub const METHOD_JACOBI: u32 = 0;
 pub const METHOD_RBGS: u32 = 1;
 /// [`SolverUniform::method`] of Jacobi-preconditioned CG.
 pub const METHOD_PCG: u32 = 2;
+/// [`SolverUniform::method`] of CG preconditioned by one multigrid V-cycle.
+pub const METHOD_MGPCG: u32 = 3;
+
+/// Symmetric RBGS sweeps of each direction on the coarsest multigrid level (`COARSEST_SWEEPS` in
+/// `pressure_mg.wgsl`): 16 red→black then 16 black→red, from zero.
+pub const COARSEST_SWEEPS: u32 = 16;
+
+/// The [`SolverUniform::method`] code of `method`. Every method of [`PressureSolver`] has one
+/// now; the `Result` stays for a method the GPU backend may lack (refused, never a silent
+/// substitute).
+pub fn method_code(method: PressureSolver) -> Result<u32, GpuError> {
+    match method {
+        PressureSolver::Jacobi => Ok(METHOD_JACOBI),
+        PressureSolver::Rbgs => Ok(METHOD_RBGS),
+        PressureSolver::Pcg => Ok(METHOD_PCG),
+        PressureSolver::Mgpcg => Ok(METHOD_MGPCG),
+    }
+}
 
 /// Scalar word: u32, 1 once the iteration stopped (converged, breakdown, NaN, or b = 0); every
 /// kernel of the loop returns at once when it is set.
@@ -137,11 +184,14 @@ pub const SCALAR_X_MEAN: u32 = 13;
 pub const SCALAR_BEST: u32 = 14;
 /// Scalar word: u32, checks since the last new smallest residual.
 pub const SCALAR_STALE: u32 = 15;
+/// Scalar word: f32, the mean of MGPCG's z over the unknowns, removed every iteration of a
+/// singular solve.
+pub const SCALAR_Z_MEAN: u32 = 16;
 /// Checks without a new smallest residual after which a solve is declared stalled
 /// (`STALL_CHECKS` in `pressure_control.wgsl`).
 pub const STALL_CHECKS: u32 = 16;
 /// Words 4.. of `scratch.scalars` this pass owns (cleared at the start of every solve).
-const OWN_WORDS: u64 = 12;
+const OWN_WORDS: u64 = 13;
 
 /// The solver's uniform block (`Solver` in the pressure shaders), written by
 /// [`PressurePass::set_solver`].
@@ -244,6 +294,20 @@ const PCG: [Binding; 10] = [
     Binding::Uniform,
 ];
 
+/// Bindings of `pressure_mg.wgsl`: level uniform, cell type, this level's matrix, x, b, the next
+/// coarser level's matrix, x, b, scalars.
+const MG: [Binding; 9] = [
+    Binding::Uniform,
+    Binding::ReadOnly,
+    Binding::ReadWrite,
+    Binding::ReadWrite,
+    Binding::ReadWrite,
+    Binding::ReadWrite,
+    Binding::ReadWrite,
+    Binding::ReadWrite,
+    Binding::ReadWrite,
+];
+
 /// Levels of `reduce.wgsl` a reduction may need beyond the first: level 1 has ceil(cells/256)
 /// words; levels 1 and 2 reduced bring any u32 cell count to ≤ 256 words.
 const REDUCE_LEVELS: usize = 2;
@@ -270,6 +334,8 @@ struct Control {
     finalize: ComputeKernel,
     x_sum: ComputeKernel,
     x_mean: ComputeKernel,
+    z_sum: ComputeKernel,
+    z_mean: ComputeKernel,
 }
 
 /// Pipelines of `pressure_pcg.wgsl`.
@@ -285,7 +351,29 @@ struct Pcg {
     update_x: ComputeKernel,
 }
 
-/// Pipelines of the pressure solve (all three methods) and the solver uniform they read: the
+/// Pipelines of `pressure_mg.wgsl`.
+#[derive(Debug)]
+struct Mg {
+    fine_matrix: ComputeKernel,
+    coarsen_diag: ComputeKernel,
+    coarsen_couplings: ComputeKernel,
+    smooth_first: ComputeKernel,
+    smooth_red: ComputeKernel,
+    smooth_black: ComputeKernel,
+    restrict: ComputeKernel,
+    prolong: ComputeKernel,
+    coarsest: ComputeKernel,
+}
+
+/// One level's bind group of `pressure_mg.wgsl`, with its cell count and the next level's.
+#[derive(Debug)]
+struct MgLevelBinding {
+    group: wgpu::BindGroup,
+    cells: u32,
+    coarse_cells: u32,
+}
+
+/// Pipelines of the pressure solve (all four methods) and the solver uniform they read: the
 /// method, tolerance and ω are settings of the pass ([`Self::set_solver`]), shared by every buffer
 /// set bound with it.
 #[derive(Debug)]
@@ -302,6 +390,7 @@ pub struct PressurePass {
     rbgs_red: ComputeKernel,
     rbgs_black: ComputeKernel,
     pcg: Pcg,
+    mg: Mg,
 }
 
 /// Bind groups of one buffer set, built once by [`PressurePass::bind`]. Every entry point of one
@@ -315,37 +404,39 @@ pub struct PressureBindings {
     control_read_p: wgpu::BindGroup,
     /// x = scratch.residual (read), y = pressure (written): setup, Jacobi's copy, clean-up.
     control_write_p: wgpu::BindGroup,
+    /// x = scratch.product (MGPCG's z, read), y = scratch.search (not written): z's mean.
+    control_read_z: wgpu::BindGroup,
     /// Jacobi: (pressure, precond) → (residual, search), then back.
     jacobi: [wgpu::BindGroup; 2],
     rbgs: wgpu::BindGroup,
     pcg: wgpu::BindGroup,
+    /// `pressure_mg.wgsl`, one per level, fine first.
+    mg: Vec<MgLevelBinding>,
 }
 
 impl PressurePass {
     /// Selects the method and writes the solver uniform (before recording: the write lands at the
     /// next submit, ahead of the recorded solve). `tolerance` is the relative residual
-    /// `‖b − A·p‖∞ / ‖b‖∞` to reach; `omega` RBGS's SOR factor (see [`default_omega`]).
+    /// `‖b − A·p‖∞ / ‖b‖∞` to reach; `omega` RBGS's SOR factor (see [`default_omega`]). A method the
+    /// GPU does not have is refused ([`method_code`]) and changes nothing.
     pub fn set_solver(
         &self,
         queue: &wgpu::Queue,
         method: PressureSolver,
         tolerance: f32,
         omega: f32,
-    ) {
+    ) -> Result<(), GpuError> {
         let settings = SolverUniform {
             tolerance,
             omega,
-            method: match method {
-                PressureSolver::Jacobi => METHOD_JACOBI,
-                PressureSolver::Rbgs => METHOD_RBGS,
-                PressureSolver::Pcg => METHOD_PCG,
-            },
+            method: method_code(method)?,
             zero: 0,
         };
         self.method.store(settings.method, Ordering::Relaxed);
         self.tolerance.store(tolerance.to_bits(), Ordering::Relaxed);
         self.omega.store(omega.to_bits(), Ordering::Relaxed);
         queue.write_buffer(&self.solver, 0, bytemuck::bytes_of(&settings));
+        Ok(())
     }
 
     /// The settings last written by [`Self::set_solver`] (PCG to 1e-5, ω = 1 before that).
@@ -379,6 +470,8 @@ impl PressurePass {
             shader_source!("pressure_rbgs.wgsl"),
         );
         let pcg = shader::module(device, "pressure_pcg", shader_source!("pressure_pcg.wgsl"));
+        let mg = shader::module(device, "pressure_mg", shader_source!("pressure_mg.wgsl"));
+        let m = |entry| ComputeKernel::new(device, &mg, "pressure_mg", entry, &MG);
         let p = |entry| ComputeKernel::new(device, &pcg, "pressure_pcg", entry, &PCG);
         let settings = SolverUniform::default();
         Self {
@@ -407,6 +500,8 @@ impl PressurePass {
                 finalize: c("finalize"),
                 x_sum: c("x_sum"),
                 x_mean: c("x_mean"),
+                z_sum: c("z_sum"),
+                z_mean: c("z_mean"),
             },
             jacobi: ComputeKernel::new(device, &jacobi, "pressure_jacobi", "sweep", &JACOBI),
             rbgs_red: ComputeKernel::new(device, &rbgs, "pressure_rbgs", "red", &RBGS),
@@ -420,6 +515,17 @@ impl PressurePass {
                 alpha: p("alpha"),
                 update: p("update"),
                 update_x: p("update_x"),
+            },
+            mg: Mg {
+                fine_matrix: m("fine_matrix"),
+                coarsen_diag: m("coarsen_diag"),
+                coarsen_couplings: m("coarsen_couplings"),
+                smooth_first: m("smooth_first"),
+                smooth_red: m("smooth_red"),
+                smooth_black: m("smooth_black"),
+                restrict: m("restrict_residual"),
+                prolong: m("prolong"),
+                coarsest: m("coarsest"),
             },
         }
     }
@@ -468,6 +574,7 @@ impl PressurePass {
         };
         let control_read_p = control(&field.pressure, &scratch.residual);
         let control_write_p = control(&scratch.residual, &field.pressure);
+        let control_read_z = control(&scratch.product, &scratch.search);
         let jacobi = |src: [&wgpu::Buffer; 2], dst: [&wgpu::Buffer; 2]| {
             self.jacobi.bind(
                 device,
@@ -516,15 +623,84 @@ impl PressurePass {
                 solver,
             ],
         );
+        let mg = self.bind_multigrid(device, field, scratch);
         PressureBindings {
             scalars: scratch.scalars.clone(),
             reduce,
             control_read_p,
             control_write_p,
+            control_read_z,
             jacobi,
             rbgs,
             pcg,
+            mg,
         }
+    }
+
+    /// One bind group per level of `scratch.multigrid`: level 0 is the fine matrix with x = z =
+    /// `scratch.product` and b = r = `scratch.residual`; the coarse slots of the coarsest level
+    /// hold the spare buffers.
+    fn bind_multigrid(
+        &self,
+        device: &wgpu::Device,
+        field: &FieldBuffers,
+        scratch: &ScratchBuffers,
+    ) -> Vec<MgLevelBinding> {
+        let h = &scratch.multigrid;
+        let mut levels: Vec<([u32; 3], [&wgpu::Buffer; 3])> = Vec::new();
+        levels.push((
+            h.fine_dims,
+            [&h.fine_matrix, &scratch.product, &scratch.residual],
+        ));
+        for l in &h.coarse {
+            levels.push((l.dims, [&l.matrix, &l.x, &l.b]));
+        }
+        let cells = |d: [u32; 3]| d[0] * d[1] * d[2];
+        (0..levels.len())
+            .map(|l| {
+                let (dims, [mat, x, b]) = levels[l];
+                let (cdims, [cm, cx, cb]) = match levels.get(l + 1) {
+                    Some(&(d, bufs)) => (d, bufs),
+                    None => ([0; 3], [&h.spare[0], &h.spare[1], &h.spare[2]]),
+                };
+                let uniform = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                    label: Some("surge.pressure_mg_level"),
+                    contents: bytemuck::cast_slice(&[
+                        dims[0],
+                        dims[1],
+                        dims[2],
+                        cells(dims),
+                        cdims[0],
+                        cdims[1],
+                        cdims[2],
+                        cells(cdims),
+                        u32::from(l == 0),
+                        0,
+                        0,
+                        0,
+                    ]),
+                    usage: wgpu::BufferUsages::UNIFORM,
+                });
+                MgLevelBinding {
+                    group: self.mg.fine_matrix.bind(
+                        device,
+                        &[
+                            &uniform,
+                            &field.cell_type,
+                            mat,
+                            x,
+                            b,
+                            cm,
+                            cx,
+                            cb,
+                            &scratch.scalars,
+                        ],
+                    ),
+                    cells: cells(dims),
+                    coarse_cells: cells(cdims),
+                }
+            })
+            .collect()
     }
 
     /// Records a whole solve of the method last set with [`Self::set_solver`] into `encoder`:
@@ -532,6 +708,13 @@ impl PressurePass {
     /// converged or stalled), and the final report into `scratch.scalars` (read it with
     /// [`read_report`], or asynchronously with the frame). `cells` must be the cell count of the
     /// params block. No CPU round trip: nothing here waits for the GPU.
+    ///
+    /// Dispatches per V-cycle of MGPCG, for L coarse levels (levels 0..=L): on each level above
+    /// the coarsest, pre-smoothing (the first red half-sweep from zero, black, red, black: 4),
+    /// the restriction of the residual (1), and on the way up the prolongation (1) and
+    /// post-smoothing (black, red, black, red: 4); the coarsest level is one single-workgroup
+    /// dispatch. In all `10·L + 1`: 31 at 32³ (L = 3), 41 at 64³ (L = 4). Then 2 more (plus a
+    /// reduction level beyond 65536 cells) for the mean of z, which only a singular solve uses.
     ///
     /// Two buffer clears (the scalar words), then one compute pass labelled
     /// `surge.pressure.<method>` holding every dispatch: wgpu synchronises the dispatches of a pass
@@ -556,6 +739,7 @@ impl PressurePass {
         let label = match method {
             METHOD_JACOBI => "surge.pressure.jacobi",
             METHOD_RBGS => "surge.pressure.rbgs",
+            METHOD_MGPCG => "surge.pressure.mgpcg",
             _ => "surge.pressure.pcg",
         };
         let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
@@ -572,7 +756,11 @@ impl PressurePass {
         match method {
             METHOD_JACOBI => self.record_jacobi(&mut run, max_iterations),
             METHOD_RBGS => self.record_rbgs(&mut run, max_iterations),
-            _ => self.record_pcg(&mut run, max_iterations),
+            METHOD_MGPCG => {
+                self.record_multigrid_setup(&mut run);
+                self.record_pcg(&mut run, max_iterations, true);
+            }
+            _ => self.record_pcg(&mut run, max_iterations, false),
         }
     }
 
@@ -625,13 +813,63 @@ impl PressurePass {
         self.record_finish(run);
     }
 
-    fn record_pcg(&self, run: &mut Recorder<'_, '_>, max_iterations: u32) {
+    /// The hierarchy of `mgpcg` from the cell types: the fine matrix, then each coarse level's
+    /// classes and diagonals and its couplings (1 + 2 dispatches a coarse level).
+    fn record_multigrid_setup(&self, run: &mut Recorder<'_, '_>) {
+        let (m, levels) = (&self.mg, &run.b.mg);
+        m.fine_matrix
+            .dispatch(run.pass, &levels[0].group, levels[0].cells);
+        for l in &levels[..levels.len() - 1] {
+            m.coarsen_diag.dispatch(run.pass, &l.group, l.coarse_cells);
+            m.coarsen_couplings
+                .dispatch(run.pass, &l.group, l.coarse_cells);
+        }
+    }
+
+    /// One V-cycle `z = M⁻¹r` from z = 0 (r in `scratch.residual`, z into `scratch.product`).
+    /// Dispatches: 10 per level above the coarsest (pre-smoothing: the first red half-sweep from
+    /// zero, black, red, black; the restriction; the prolongation; post-smoothing: black, red,
+    /// black, red) and 1 for the coarsest level (one workgroup): `10·L + 1` for L coarse levels
+    /// (31 at 32³, 41 at 64³).
+    fn record_vcycle(&self, run: &mut Recorder<'_, '_>) {
+        let (m, levels) = (&self.mg, &run.b.mg);
+        let last = levels.len() - 1;
+        for l in &levels[..last] {
+            let (g, n) = (&l.group, l.cells);
+            m.smooth_first.dispatch(run.pass, g, n);
+            m.smooth_black.dispatch(run.pass, g, n);
+            m.smooth_red.dispatch(run.pass, g, n);
+            m.smooth_black.dispatch(run.pass, g, n);
+            m.restrict.dispatch(run.pass, g, l.coarse_cells);
+        }
+        m.coarsest
+            .dispatch(run.pass, &levels[last].group, WORKGROUP_SIZE);
+        for l in levels[..last].iter().rev() {
+            let (g, n) = (&l.group, l.cells);
+            m.prolong.dispatch(run.pass, g, n);
+            m.smooth_black.dispatch(run.pass, g, n);
+            m.smooth_red.dispatch(run.pass, g, n);
+            m.smooth_black.dispatch(run.pass, g, n);
+            m.smooth_red.dispatch(run.pass, g, n);
+        }
+        // A singular system: z's mean (removed by `rho`); both return at once otherwise.
+        let z = &run.b.control_read_z;
+        run.cells(&self.control.z_sum, z);
+        run.levels(false);
+        run.one(&self.control.z_mean, z);
+    }
+
+    /// CG, preconditioned by the diagonal or (`multigrid`) by one V-cycle per iteration.
+    fn record_pcg(&self, run: &mut Recorder<'_, '_>, max_iterations: u32, multigrid: bool) {
         let (c, p, b) = (&self.control, &self.pcg, run.b);
-        // Start (and every check): r = b − A·x, its norm checked, then ρ = z·r.
+        // Start (and every check): r = b − A·x, its norm checked, then z = M⁻¹r and ρ = z·r.
         let fresh_residual = |run: &mut Recorder<'_, '_>| {
             run.cells(&c.residual_replace, &b.control_read_p);
             run.levels(true);
             run.one(&c.check, &b.control_read_p);
+            if multigrid {
+                self.record_vcycle(run);
+            }
             run.cells(&p.rho, &b.pcg);
             run.levels(false);
         };
@@ -647,14 +885,29 @@ impl PressurePass {
                 run.cells(&p.update_x, &b.pcg);
                 break;
             }
-            if t % CHECK_INTERVAL == 0 {
+            let check = t % CHECK_INTERVAL == 0;
+            if check {
                 run.cells(&p.update_x, &b.pcg);
                 fresh_residual(run);
+            } else if multigrid {
+                // update's ρ partials are the Jacobi one's: ρ = z·r needs the V-cycle first.
+                run.cells(&p.update, &b.pcg);
+                self.record_vcycle(run);
+                run.cells(&p.rho, &b.pcg);
+                run.levels(false);
             } else {
                 run.cells(&p.update, &b.pcg);
                 run.levels(false);
             }
-            run.one(&p.beta, &b.pcg);
+            if check && multigrid {
+                // MGPCG restarts at every residual replacement (as the CPU twin restarts): its
+                // recursive residual falls far below the true one within a few iterations, so
+                // β = ρ_new/ρ_old would be huge and the stale direction would swamp the new z
+                // (measured: the iterate froze 3× above the f32 floor).
+                run.one(&p.restart, &b.pcg);
+            } else {
+                run.one(&p.beta, &b.pcg);
+            }
             run.cells(&p.direction, &b.pcg);
         }
         run.cells(&c.x_sum, &b.control_read_p);
@@ -721,4 +974,44 @@ pub fn read_report(
         residual: f32::from_bits(words[1]),
         converged: words[2] != 0,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_method_has_a_distinct_gpu_code() {
+        let codes = [
+            PressureSolver::Jacobi,
+            PressureSolver::Rbgs,
+            PressureSolver::Pcg,
+            PressureSolver::Mgpcg,
+        ]
+        .map(|m| method_code(m).expect("a GPU method"));
+        assert_eq!(
+            codes,
+            [METHOD_JACOBI, METHOD_RBGS, METHOD_PCG, METHOD_MGPCG]
+        );
+    }
+
+    /// The hierarchy halves every axis rounding up down to at most one workgroup of cells.
+    #[test]
+    fn multigrid_levels_end_within_one_workgroup() {
+        use crate::buffers::multigrid_levels;
+        assert_eq!(
+            multigrid_levels([32, 32, 32]),
+            vec![[32, 32, 32], [16, 16, 16], [8, 8, 8], [4, 4, 4]]
+        );
+        assert_eq!(multigrid_levels([13, 7, 5]), vec![[13, 7, 5], [7, 4, 3]]);
+        assert_eq!(multigrid_levels([6, 6, 6]), vec![[6, 6, 6]]);
+        assert_eq!(multigrid_levels([1000, 1, 1]).last(), Some(&[250, 1, 1]));
+        for dims in [[64, 32, 32], [97, 33, 61], [500, 9, 9]] {
+            let last = *multigrid_levels(dims).last().expect("a level");
+            assert!(
+                last.iter().product::<u32>() <= WORKGROUP_SIZE,
+                "{dims:?} → {last:?}"
+            );
+        }
+    }
 }
