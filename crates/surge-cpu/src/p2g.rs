@@ -196,66 +196,61 @@ fn scatter_cell<const W: usize, const APIC: bool>(
 ) {
     let inv = 1.0 / grid.dx;
     let dx = grid.dx;
-    {
-        {
-            for &p in cell {
-                let p = p as usize;
-                let xp = particles.positions[p];
-                let g = [xp.x * inv, xp.y * inv, xp.z * inv];
-                // [alignment][dimension]: 0 = node-aligned (own axis), 1 = half-cell offset.
-                let t = [g.map(taps::<W>), g.map(|q| taps::<W>(q - 0.5))];
-                for (axis, (vel, wts)) in comps.iter_mut().enumerate() {
-                    let d = fd[axis];
-                    let stencil = [0, 1, 2].map(|dim| t[usize::from(axis != dim)][dim]);
-                    let base = stencil.map(|s| s.0);
-                    let up = particles.velocities[p][axis];
-                    // Per dimension and tap: c_d·(x_f,d − x_p,d) (zero without APIC).
-                    let mut lin = [[0.0f32; W]; 3];
-                    if let (true, Some(c)) = (APIC, particles.affine.map(|c| c[axis][p])) {
-                        let o = Grid::face_offset(axis);
-                        for dim in 0..3 {
-                            for (m, l) in lin[dim].iter_mut().enumerate() {
-                                let xf = (base[dim] + m as i32) as f32 + o[dim];
-                                *l = c[dim] * (xf * dx - xp[dim]);
-                            }
-                        }
+    for &p in cell {
+        let p = p as usize;
+        let xp = particles.positions[p];
+        let g = [xp.x * inv, xp.y * inv, xp.z * inv];
+        // [alignment][dimension]: 0 = node-aligned (own axis), 1 = half-cell offset.
+        let t = [g.map(taps::<W>), g.map(|q| taps::<W>(q - 0.5))];
+        for (axis, (vel, wts)) in comps.iter_mut().enumerate() {
+            let d = fd[axis];
+            let stencil = [0, 1, 2].map(|dim| t[usize::from(axis != dim)][dim]);
+            let base = stencil.map(|s| s.0);
+            let up = particles.velocities[p][axis];
+            // Per dimension and tap: c_d·(x_f,d − x_p,d) (zero without APIC).
+            let mut lin = [[0.0f32; W]; 3];
+            if let (true, Some(c)) = (APIC, particles.affine.map(|c| c[axis][p])) {
+                let o = Grid::face_offset(axis);
+                for dim in 0..3 {
+                    for (m, l) in lin[dim].iter_mut().enumerate() {
+                        let xf = (base[dim] + m as i32) as f32 + o[dim];
+                        *l = c[dim] * (xf * dx - xp[dim]);
                     }
-                    let inside =
-                        (0..3).all(|dim| base[dim] >= 0 && base[dim] as usize + W <= d[dim]);
-                    let [(bx, wx), (by, wy), (bz, wz)] = stencil;
-                    for (mz, &wzm) in wz.iter().enumerate() {
-                        let nk = bz + mz as i32;
-                        if !inside && (nk < 0 || nk as usize >= d[2]) {
+                }
+            }
+            let inside = (0..3).all(|dim| base[dim] >= 0 && base[dim] as usize + W <= d[dim]);
+            let [(bx, wx), (by, wy), (bz, wz)] = stencil;
+            for (mz, &wzm) in wz.iter().enumerate() {
+                let nk = bz + mz as i32;
+                if !inside && (nk < 0 || nk as usize >= d[2]) {
+                    continue;
+                }
+                let layer_v: &mut [f32] = vel.layers[nk as usize - vel.first];
+                let layer_w: &mut [f32] = wts.layers[nk as usize - wts.first];
+                for (my, &wym) in wy.iter().enumerate() {
+                    let nj = by + my as i32;
+                    if !inside && (nj < 0 || nj as usize >= d[1]) {
+                        continue;
+                    }
+                    let wyz = wym * wzm;
+                    let row = d[0] * nj as usize;
+                    for (mx, &wxm) in wx.iter().enumerate() {
+                        let ni = bx + mx as i32;
+                        if !inside && (ni < 0 || ni as usize >= d[0]) {
                             continue;
                         }
-                        let layer_v: &mut [f32] = vel.layers[nk as usize - vel.first];
-                        let layer_w: &mut [f32] = wts.layers[nk as usize - wts.first];
-                        for (my, &wym) in wy.iter().enumerate() {
-                            let nj = by + my as i32;
-                            if !inside && (nj < 0 || nj as usize >= d[1]) {
-                                continue;
-                            }
-                            let wyz = wym * wzm;
-                            let row = d[0] * nj as usize;
-                            for (mx, &wxm) in wx.iter().enumerate() {
-                                let ni = bx + mx as i32;
-                                if !inside && (ni < 0 || ni as usize >= d[0]) {
-                                    continue;
-                                }
-                                let w = wxm * wyz;
-                                if w <= 0.0 {
-                                    continue;
-                                }
-                                let value = if APIC {
-                                    up + ((lin[0][mx] + lin[1][my]) + lin[2][mz])
-                                } else {
-                                    up
-                                };
-                                let f = ni as usize + row;
-                                layer_v[f] += w * value;
-                                layer_w[f] += w;
-                            }
+                        let w = wxm * wyz;
+                        if w <= 0.0 {
+                            continue;
                         }
+                        let value = if APIC {
+                            up + ((lin[0][mx] + lin[1][my]) + lin[2][mz])
+                        } else {
+                            up
+                        };
+                        let f = ni as usize + row;
+                        layer_v[f] += w * value;
+                        layer_w[f] += w;
                     }
                 }
             }
