@@ -5,6 +5,10 @@
 
 pub mod gpu;
 pub mod grid;
+pub mod mesh_sdf;
+pub mod obj;
+pub mod obstacle;
+mod obstacle_file;
 pub mod reference;
 pub mod scene;
 pub mod scene_file;
@@ -12,6 +16,7 @@ pub mod stats;
 pub mod timestep;
 
 pub use grid::{CellType, Grid};
+pub use obstacle::{Axis, Keyframe, MeshShape, Obstacle, ObstacleSet, ObstacleShape};
 pub use scene::{
     Domain, FluidBox, Kernel, Physics, PressureSolver, Problem, Scene, SolverSettings,
     TimeSettings, Transfer,

@@ -3,6 +3,7 @@
 //! Serde lives only at the file boundary ([`crate::scene_file`]); these types are what the solvers use.
 
 use crate::Grid;
+use crate::obstacle::Obstacle;
 
 /// Largest particle count a scene may ask for: particle indices are `u32` on the GPU and
 /// `2^31` leaves head room for counters and emitters.
@@ -29,6 +30,8 @@ pub struct Scene {
     pub solver: SolverSettings,
     /// Boxes of liquid at rest at time 0.
     pub fluid: Vec<FluidBox>,
+    /// Solid obstacles inside the domain (`[[obstacle]]`), see [`crate::obstacle`].
+    pub obstacles: Vec<Obstacle>,
 }
 
 /// The simulation box `[0, size]`, whose walls are solid.
@@ -186,7 +189,7 @@ pub struct Problem {
 }
 
 impl Problem {
-    fn new(key: impl Into<String>, message: impl Into<String>) -> Self {
+    pub(crate) fn new(key: impl Into<String>, message: impl Into<String>) -> Self {
         Self {
             key: key.into(),
             message: message.into(),
@@ -223,6 +226,7 @@ impl Scene {
                 min: [0.0, 0.0, 0.0],
                 max: [0.25, 0.3, 0.2],
             }],
+            obstacles: Vec::new(),
         }
     }
 
@@ -396,6 +400,8 @@ impl Scene {
                 }
             }
         }
+
+        crate::obstacle_file::validate(&self.obstacles, &mut p);
 
         if size_ok && cell_ok && p.is_empty() {
             let n = self.estimated_particles();

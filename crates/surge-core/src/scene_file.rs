@@ -113,8 +113,18 @@ pub fn parse_scene(
         }
     };
     let mut spans = HashMap::new();
-    let scene = raw.into_scene(&mut spans);
-    let problems = scene.validate(memory_budget);
+    // OBJ files of mesh obstacles are named relative to the scene file.
+    let base = path.parent().unwrap_or(Path::new(""));
+    let (scene, mut problems) = raw.into_scene(&mut spans, base);
+    // An obstacle whose tables did not convert holds placeholders: report its conversion problems
+    // only.
+    let broken: Vec<String> = problems.iter().map(|p| obstacle_prefix(&p.key)).collect();
+    problems.extend(
+        scene
+            .validate(memory_budget)
+            .into_iter()
+            .filter(|p| !broken.contains(&obstacle_prefix(&p.key))),
+    );
     if problems.is_empty() {
         return Ok(scene);
     }
@@ -145,6 +155,14 @@ pub fn parse_scene(
         .collect();
     located.sort_by_key(|e| e.line.unwrap_or(usize::MAX));
     Err(invalid(located))
+}
+
+/// `obstacle[n]` of a key under an obstacle table, else the empty string.
+fn obstacle_prefix(key: &str) -> String {
+    match key.split_once(']') {
+        Some((head, _)) if head.starts_with("obstacle[") => format!("{head}]"),
+        _ => String::new(),
+    }
 }
 
 /// 1-based line and column of byte `offset` in `text`.
@@ -202,6 +220,8 @@ struct RawScene {
     solver: Option<S<RawSolver>>,
     #[serde(default)]
     fluid: Vec<S<RawFluid>>,
+    #[serde(default)]
+    obstacle: Vec<S<crate::obstacle_file::RawObstacle>>,
 }
 
 #[derive(Deserialize)]
@@ -273,7 +293,7 @@ enum RawPressure {
 }
 
 /// Records the span of `key` and returns the value.
-fn take<T>(spans: &mut HashMap<String, Range<usize>>, key: &str, v: S<T>) -> T {
+pub(crate) fn take<T>(spans: &mut HashMap<String, Range<usize>>, key: &str, v: S<T>) -> T {
     spans.insert(key.to_owned(), v.span());
     v.into_inner()
 }
@@ -289,7 +309,11 @@ fn take_or<T>(
 }
 
 impl RawScene {
-    fn into_scene(self, spans: &mut HashMap<String, Range<usize>>) -> Scene {
+    fn into_scene(
+        self,
+        spans: &mut HashMap<String, Range<usize>>,
+        base: &Path,
+    ) -> (Scene, Vec<Problem>) {
         let d = take(spans, "domain", self.domain);
         let domain = Domain {
             size: take(spans, "domain.size", d.size),
@@ -372,13 +396,16 @@ impl RawScene {
                 }
             })
             .collect();
-        Scene {
+        let (obstacles, problems) = crate::obstacle_file::convert(self.obstacle, spans, base);
+        let scene = Scene {
             domain,
             time,
             physics,
             solver,
             fluid,
-        }
+            obstacles,
+        };
+        (scene, problems)
     }
 }
 
