@@ -246,10 +246,16 @@ fn set_threads(threads: Option<NonZeroUsize>) -> Result<(), Failure> {
 
 /// Starts the backend `choice` picks (see [`pick_gpu`]), saying on stderr which it chose.
 fn start_backend(choice: BackendChoice, scene: &Scene, frames: bool) -> Result<Backend, Failure> {
+    // A scene feature the GPU lacks: `auto` runs on the CPU and says why, `gpu` refuses (exit 2).
+    let (choice, note) = match (choice, surge_gpu::unsupported(scene)) {
+        (BackendChoice::Auto, Err(e)) => (BackendChoice::Cpu, Some(format!(" (auto: {e})"))),
+        (BackendChoice::Gpu, Err(e)) => return Err(Failure::Usage(e.to_string())),
+        (c, _) => (c, None),
+    };
     let ctx = match pick_gpu(choice)? {
         Ok(ctx) => ctx,
         Err(why) => {
-            eprintln!("backend: cpu{why}");
+            eprintln!("backend: cpu{}", note.unwrap_or(why));
             let sim = CpuSimulation::new(scene).map_err(|e| match e {
                 CpuError::InvalidScene(_) => Failure::Usage(e.to_string()),
                 e => Failure::Run(e.into()),
@@ -259,7 +265,9 @@ fn start_backend(choice: BackendChoice, scene: &Scene, frames: bool) -> Result<B
     };
     eprintln!("backend: gpu on {}", ctx.describe());
     let sim = GpuSimulation::new(&ctx.device, &ctx.queue, scene).map_err(|e| match e {
-        GpuError::InvalidScene(_) | GpuError::Limit { .. } => Failure::Usage(e.to_string()),
+        GpuError::InvalidScene(_) | GpuError::Limit { .. } | GpuError::Unsupported { .. } => {
+            Failure::Usage(e.to_string())
+        }
         e => Failure::Run(e.into()),
     })?;
     let ring = frames.then(|| FrameRing::new(&ctx.device, sim.particles(), RING_SLOTS));

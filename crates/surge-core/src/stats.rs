@@ -19,6 +19,9 @@ pub struct FrameStats {
     pub pressure_iterations: u64,
     /// Largest final relative pressure residual over the frame's substeps.
     pub pressure_residual: f64,
+    /// Most particles found inside an obstacle or outside the domain at the end of a substep of
+    /// the frame (must be 0; counted by backends that support obstacles).
+    pub particles_in_solid: u64,
     /// Wall-clock time spent simulating the frame, milliseconds.
     pub wall_ms: f64,
     /// Wall-clock milliseconds per pass, summed over the frame's substeps, in step order.

@@ -42,6 +42,14 @@ pub fn seed_particles(scene: &Scene) -> Vec<Vec3> {
             .iter()
             .any(|(lo, hi)| (0..3).all(|a| p[a] >= lo[a] && p[a] < hi[a]))
     };
+    // Candidates inside an obstacle (or within the push-out margin of one) are dropped.
+    let solids =
+        (!scene.obstacles.is_empty()).then(|| surge_core::ObstacleSet::new(&scene.obstacles, dx));
+    let clear = |x: Vec3| {
+        solids
+            .as_ref()
+            .is_none_or(|s| crate::solid::SolidField::seed_clear(s, grid.dx, x))
+    };
     let [nx, ny, nz] = grid.dims;
     // One z-slab per task; slabs are concatenated in order, so the output is thread-count independent.
     let slabs: Vec<Vec<Vec3>> = (0..nz)
@@ -75,8 +83,9 @@ pub fn seed_particles(scene: &Scene) -> Vec<Vec3> {
                             };
                             (cell[a] as f64 + frac) * dx
                         });
-                        if inside(p) {
-                            out.push(Vec3::new(p[0] as f32, p[1] as f32, p[2] as f32));
+                        let x = Vec3::new(p[0] as f32, p[1] as f32, p[2] as f32);
+                        if inside(p) && clear(x) {
+                            out.push(x);
                         }
                     }
                 }

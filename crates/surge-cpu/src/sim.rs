@@ -20,6 +20,7 @@ use crate::p2g::{P2gParticles, particles_to_grid};
 use crate::pressure::{SolveParams, solve};
 use crate::project::subtract_pressure_gradient;
 use crate::seed::seed_particles;
+use crate::solid::SolidField;
 
 /// Errors of the CPU backend.
 #[derive(Debug, thiserror::Error)]
@@ -55,6 +56,8 @@ pub struct SubstepStats {
     pub divergence_before: f64,
     /// Largest |∇·u| over fluid cells after projection, 1/s.
     pub max_divergence: f64,
+    /// Particles inside an obstacle or outside the domain at the end of the substep (must be 0).
+    pub particles_in_solid: u64,
 }
 
 /// Most substeps one frame may take. A CFL step that would need more means runaway speeds (or an
@@ -99,6 +102,8 @@ pub struct CpuSimulation {
     time: f64,
     substeps_total: u64,
     pass_ms: [f64; PASSES.len()],
+    /// The obstacles on the grid; `None` without obstacles (every pass runs unweighted).
+    solids: Option<SolidField>,
 }
 
 impl CpuSimulation {
@@ -157,7 +162,11 @@ impl CpuSimulation {
             time: 0.0,
             substeps_total: 0,
             pass_ms: [0.0; PASSES.len()],
+            solids: SolidField::new(scene, &grid),
         };
+        if let Some(s) = &mut sim.solids {
+            s.update(&grid, 0.0, 0.0);
+        }
         sim.prime_grid();
         Ok(sim)
     }
@@ -175,14 +184,37 @@ impl CpuSimulation {
         let g = self.grid;
         bin_particles(&g, &self.particles.positions, &mut self.scratch.bins);
         self.p2g();
-        classify_cells(&self.scratch.bins, &mut self.field.cell_type);
+        self.classify();
         for a in 0..3 {
             for (ok, &w) in self.field.valid[a].iter_mut().zip(&self.field.weight[a]) {
                 *ok = u8::from(w > 0.0);
             }
         }
-        enforce_solid_boundary(&g, &self.field.cell_type, &mut self.field.velocity);
+        self.enforce_boundary();
         self.extrapolate();
+    }
+
+    /// Pass 4, with the obstacles' rule when there are any.
+    fn classify(&mut self) {
+        match &self.solids {
+            Some(s) => s.classify(&self.grid, &self.scratch.bins, &mut self.field.cell_type),
+            None => classify_cells(&self.scratch.bins, &mut self.field.cell_type),
+        }
+    }
+
+    /// Pass 7, with the obstacles' velocities when there are any.
+    fn enforce_boundary(&mut self) {
+        match &self.solids {
+            Some(s) => s.enforce_boundary(&mut self.field.velocity),
+            None => {
+                enforce_solid_boundary(&self.grid, &self.field.cell_type, &mut self.field.velocity)
+            }
+        }
+    }
+
+    /// Largest speed of an obstacle during `[t0, t1]`, m/s (0 without obstacles).
+    pub fn solid_speed(&self, t0: f64, t1: f64) -> f64 {
+        self.solids.as_ref().map_or(0.0, |s| s.max_speed(t0, t1))
     }
 
     fn p2g(&mut self) {
@@ -258,7 +290,9 @@ impl CpuSimulation {
             frame: self.frame + 1,
             ..Default::default()
         };
-        let n = surge_core::timestep::frame_substeps(&self.scene, self.max_speed());
+        // The CFL speed includes the obstacles' (a fast wall must not cross a cell per substep).
+        let speed = self.max_speed().max(self.solid_speed(self.time, target));
+        let n = surge_core::timestep::frame_substeps(&self.scene, speed);
         if n > f64::from(MAX_SUBSTEPS_PER_FRAME) {
             return Err(self.unstable(
                 0,
@@ -277,6 +311,7 @@ impl CpuSimulation {
             stats.pressure_iterations += u64::from(s.pressure_iterations);
             stats.pressure_residual = stats.pressure_residual.max(s.pressure_residual);
             stats.max_divergence = stats.max_divergence.max(s.max_divergence);
+            stats.particles_in_solid = stats.particles_in_solid.max(s.particles_in_solid);
             self.time += dt;
         }
         // Land exactly on k / fps, whatever the rounding of the sum.
@@ -326,6 +361,9 @@ impl CpuSimulation {
             .scratch
             .sampled_valid
             .then_some(&self.scratch.sampled[..]);
+        if let Some(s) = &mut self.solids {
+            s.previous.clone_from(&self.particles.positions);
+        }
         advect_particles_from(
             &g,
             &self.field.velocity,
@@ -334,12 +372,19 @@ impl CpuSimulation {
             start,
         );
         self.scratch.sampled_valid = false;
+        if let Some(s) = &mut self.solids {
+            // Every grid pass of this substep sees the solid at its end.
+            let (t0, t1) = (self.time, self.time + dt);
+            s.update(&g, t0, t1);
+            stats.particles_in_solid =
+                s.constrain_particles(&g, t0, t1, &mut self.particles.positions);
+        }
         lap(&mut self.pass_ms, 0);
         bin_particles(&g, &self.particles.positions, &mut self.scratch.bins);
         lap(&mut self.pass_ms, 1);
         self.p2g();
         lap(&mut self.pass_ms, 2);
-        classify_cells(&self.scratch.bins, &mut self.field.cell_type);
+        self.classify();
         lap(&mut self.pass_ms, 3);
         for a in 0..3 {
             self.field.velocity_old[a].clone_from(&self.field.velocity[a]);
@@ -348,19 +393,33 @@ impl CpuSimulation {
         let gravity = self.scene.physics.gravity.map(|x| x as f32);
         apply_gravity(gravity, dtf, &self.field.weight, &mut self.field.velocity);
         lap(&mut self.pass_ms, 5);
-        enforce_solid_boundary(&g, &self.field.cell_type, &mut self.field.velocity);
+        self.enforce_boundary();
         lap(&mut self.pass_ms, 6);
         let density = self.scene.physics.density;
-        stats.divergence_before = pressure_rhs(
-            &g,
-            &self.field.velocity,
-            &self.field.cell_type,
-            density,
-            dt,
-            &mut self.scratch.rhs,
-        );
+        let f = &self.field;
+        stats.divergence_before = match &self.solids {
+            Some(s) => s.pressure_rhs(
+                &g,
+                &f.velocity,
+                &f.cell_type,
+                density,
+                dt,
+                &mut self.scratch.rhs,
+            ),
+            None => pressure_rhs(
+                &g,
+                &f.velocity,
+                &f.cell_type,
+                density,
+                dt,
+                &mut self.scratch.rhs,
+            ),
+        };
         lap(&mut self.pass_ms, 7);
-        self.scratch.system.rebuild(&g, &self.field.cell_type);
+        match &self.solids {
+            Some(s) => s.rebuild_system(&g, &self.field.cell_type, &mut self.scratch.system),
+            None => self.scratch.system.rebuild(&g, &self.field.cell_type),
+        }
         let s = self.scene.solver.clone();
         let report = solve(
             &self.scratch.system,
@@ -384,16 +443,33 @@ impl CpuSimulation {
             ));
         }
         lap(&mut self.pass_ms, 8);
-        subtract_pressure_gradient(
-            &g,
-            &self.field.cell_type,
-            &self.field.pressure,
-            dt,
-            density,
-            &mut self.field.velocity,
-            &mut self.field.valid,
-        );
-        stats.max_divergence = max_divergence(&g, &self.field.velocity, &self.field.cell_type);
+        let f = &mut self.field;
+        match &self.solids {
+            Some(s) => {
+                s.project(
+                    &g,
+                    &f.cell_type,
+                    &f.pressure,
+                    dt,
+                    density,
+                    &mut f.velocity,
+                    &mut f.valid,
+                );
+                stats.max_divergence = s.max_divergence(&g, &f.velocity, &f.cell_type);
+            }
+            None => {
+                subtract_pressure_gradient(
+                    &g,
+                    &f.cell_type,
+                    &f.pressure,
+                    dt,
+                    density,
+                    &mut f.velocity,
+                    &mut f.valid,
+                );
+                stats.max_divergence = max_divergence(&g, &f.velocity, &f.cell_type);
+            }
+        }
         lap(&mut self.pass_ms, 9);
         self.extrapolate();
         lap(&mut self.pass_ms, 10);
@@ -494,5 +570,10 @@ impl CpuSimulation {
     /// The scene being simulated.
     pub fn scene(&self) -> &Scene {
         &self.scene
+    }
+
+    /// The obstacles on the grid (`None` without obstacles).
+    pub fn solids(&self) -> Option<&SolidField> {
+        self.solids.as_ref()
     }
 }

@@ -41,6 +41,12 @@ pub enum GpuError {
         /// wgpu's message.
         reason: String,
     },
+    /// The scene uses a feature the GPU backend does not implement yet (the CPU backend does).
+    #[error("{feature} are not supported by the GPU backend yet; run with --backend cpu")]
+    Unsupported {
+        /// The feature, plural (`obstacles`).
+        feature: &'static str,
+    },
     /// The scene is invalid.
     #[error("invalid scene: {0}")]
     InvalidScene(String),

@@ -27,4 +27,4 @@ pub mod testing;
 pub use context::GpuContext;
 pub use error::GpuError;
 pub use params::gpu_params;
-pub use sim::{GPU_PASSES, GpuSimulation, MAX_SUBSTEPS_PER_FRAME, Pipelines};
+pub use sim::{GPU_PASSES, GpuSimulation, MAX_SUBSTEPS_PER_FRAME, Pipelines, unsupported};

@@ -236,6 +236,7 @@ impl GpuSimulation {
         if let Some(p) = scene.validate(None).first() {
             return Err(GpuError::InvalidScene(p.to_string()));
         }
+        unsupported(scene)?;
         let positions = surge_cpu::seed::seed_particles(scene);
         let velocities = vec![Vec3::ZERO; positions.len()];
         Self::from_particles(device, queue, scene, &positions, &velocities)
@@ -249,8 +250,9 @@ impl GpuSimulation {
         positions: &[Vec3],
         velocities: &[Vec3],
     ) -> Result<Self, GpuError> {
-        // Refuse a solver the GPU lacks before building anything.
+        // Refuse a solver or scene feature the GPU lacks before building anything.
         crate::passes::pressure::method_code(scene.solver.pressure)?;
+        unsupported(scene)?;
         // The CPU backend validates and clamps; its initial state is the GPU's too.
         let cpu = surge_cpu::CpuSimulation::from_particles(
             scene,
@@ -870,5 +872,16 @@ fn first_frame_iterations(solver: &surge_core::SolverSettings) -> u32 {
     match solver.pressure {
         surge_core::PressureSolver::Mgpcg => solver.max_iterations.min(64),
         _ => solver.max_iterations,
+    }
+}
+
+/// Refuses scene features the GPU backend does not implement yet, so none is silently ignored.
+pub fn unsupported(scene: &Scene) -> Result<(), GpuError> {
+    if scene.obstacles.is_empty() {
+        Ok(())
+    } else {
+        Err(GpuError::Unsupported {
+            feature: "obstacles",
+        })
     }
 }

@@ -1,0 +1,179 @@
+//! Obstacles on the CPU backend (issue 5): no particle ever ends a substep inside a solid or
+//! outside the domain (a fast dam break against a wall one cell thick, a fast paddle), the solid's
+//! velocity drives the liquid, and a pool around a sphere stays at rest.
+//!
+//! Containment is checked here independently of the simulation's own `particles_in_solid` count:
+//! with surge-core's exact signed distance of the scene's obstacles at the simulation time.
+
+use glam::Vec3;
+use surge_core::reference::tank;
+use surge_core::{Keyframe, Obstacle, ObstacleSet, ObstacleShape, Scene};
+use surge_cpu::CpuSimulation;
+
+/// Particles inside an obstacle (φ < 0 at time `t`) or outside the domain.
+fn violations(scene: &Scene, positions: &[Vec3], t: f64) -> usize {
+    let set = ObstacleSet::new(&scene.obstacles, scene.domain.cell_size);
+    let st = set.state(t, t);
+    let ext = Vec3::from(scene.grid().extent());
+    positions
+        .iter()
+        .filter(|&&x| st.phi(x) < 0.0 || x.cmplt(Vec3::ZERO).any() || x.cmpgt(ext).any())
+        .count()
+}
+
+fn boxed(center: [f64; 3], size: [f64; 3]) -> Obstacle {
+    Obstacle {
+        shape: ObstacleShape::Box { size },
+        center,
+        rotation: [0.0; 3],
+        keyframes: vec![],
+    }
+}
+
+/// The substep a frame of `sim` would take now: the CFL step with the solids' speed included.
+fn substep(sim: &CpuSimulation) -> f64 {
+    let scene = sim.scene();
+    let dx = scene.domain.cell_size;
+    let t = sim.time();
+    let solid = sim.solid_speed(t, t + 1.0 / scene.time.fps);
+    let cfl = sim.cfl_dt();
+    let solid_dt = if solid > 0.0 {
+        scene.time.cfl * dx / solid
+    } else {
+        f64::INFINITY
+    };
+    cfl.min(solid_dt).min(1.0 / scene.time.fps)
+}
+
+/// A liquid block thrown at 4 m/s against a wall one cell thick (aligned with the grid, so its
+/// faces lie exactly on grid faces) with CFL 3: particles cross three cells per substep, enough to
+/// jump the wall without the path check. None ends inside the wall or beyond it.
+#[test]
+fn fast_dam_break_never_crosses_a_one_cell_wall() {
+    let dx = 1.0 / 64.0;
+    let mut scene = tank([0.5, 0.25, 0.0625], dx, [0.2, 0.2, 0.0625]);
+    scene.time.cfl = 3.0;
+    let wall_lo = 20.0 * dx;
+    scene.obstacles = vec![boxed([wall_lo + 0.5 * dx, 0.125, 0.03125], [dx, 0.5, 0.2])];
+    let positions = surge_cpu::seed::seed_particles(&scene);
+    let velocities = vec![Vec3::new(4.0, 0.0, 0.0); positions.len()];
+    let n0 = positions.len();
+    let mut sim = CpuSimulation::from_particles(&scene, positions, velocities).expect("valid");
+    let mut reached = 0.0f32;
+    for step in 0..30 {
+        let dt = substep(&sim);
+        let s = sim.step(dt).expect("stable");
+        let bad = violations(&scene, sim.positions(), sim.time());
+        let past = sim
+            .positions()
+            .iter()
+            .filter(|x| x.x >= wall_lo as f32)
+            .count();
+        assert_eq!(
+            (bad, past, s.particles_in_solid),
+            (0, 0, 0),
+            "step {step}: in solid, past the wall, reported"
+        );
+        reached = reached.max(sim.positions().iter().map(|x| x.x).fold(0.0, f32::max));
+    }
+    assert_eq!(sim.positions().len(), n0);
+    // The liquid did reach the wall (so the test could fail).
+    assert!(
+        reached > (wall_lo - 0.5 * dx) as f32,
+        "front at {reached}, wall at {wall_lo}"
+    );
+}
+
+/// A paddle two cells thick sweeps through a pool at 3 m/s (1.5 cells per CFL-1 substep at the
+/// solid's speed): no particle ends a substep inside it, and the liquid ahead is pushed along.
+#[test]
+fn fast_paddle_never_holds_a_particle_and_pushes_the_liquid() {
+    let dx = 1.0 / 64.0;
+    let mut scene = tank([0.5, 0.25, 0.0625], dx, [0.5, 0.1, 0.0625]);
+    scene.time.fps = 60.0;
+    let mut paddle = boxed([0.1, 0.1, 0.03125], [2.0 * dx, 0.14, 0.2]);
+    paddle.keyframes = vec![
+        Keyframe {
+            time: 0.0,
+            position: [0.08, 0.1, 0.03125],
+            rotation: [0.0; 3],
+        },
+        Keyframe {
+            time: 0.1,
+            position: [0.38, 0.1, 0.03125],
+            rotation: [0.0, 0.0, 0.0],
+        },
+    ];
+    scene.obstacles = vec![paddle];
+    let mut sim = CpuSimulation::new(&scene).expect("valid");
+    let n0 = sim.positions().len();
+    let mut push = 0.0f32;
+    let mut steps = 0;
+    while sim.time() < 0.1 {
+        let dt = substep(&sim).min(0.1 - sim.time() + 1e-9);
+        let s = sim.step(dt).expect("stable");
+        steps += 1;
+        let bad = violations(&scene, sim.positions(), sim.time());
+        assert_eq!(
+            (bad, s.particles_in_solid),
+            (0, 0),
+            "substep {steps} at t = {}",
+            sim.time()
+        );
+        // Mean x-velocity of the liquid ahead of the paddle.
+        let front = scene.obstacles[0].placement_at(sim.time()).0[0] as f32 + dx as f32;
+        let ahead: Vec<f32> = sim
+            .positions()
+            .iter()
+            .zip(sim.velocities())
+            .filter(|(x, _)| x.x > front && x.x < front + 0.05)
+            .map(|(_, v)| v.x)
+            .collect();
+        push = push.max(ahead.iter().sum::<f32>() / ahead.len().max(1) as f32);
+    }
+    assert_eq!(sim.positions().len(), n0);
+    assert!(
+        steps >= 20,
+        "the solid speed limits the substep: {steps} substeps"
+    );
+    // The solid's velocity enters the boundary condition: the liquid just ahead moves with it.
+    assert!(push > 1.0, "liquid ahead of the paddle moves at {push} m/s");
+}
+
+/// A sphere resting in a still pool: the liquid stays at rest (DESIGN.md §5's spurious-speed
+/// target, as for the hydrostatic tank) and no particle enters the sphere.
+///
+/// This does not separate face fractions from a staircase: the hydrostatic pressure is the exact
+/// solution of the weighted system for *any* face weights (`A p = D W G p` and `G p` cancels
+/// gravity on every face), so weights forced to 0/1 stay at rest too (measured: 1.8e-6 m/s against
+/// 1.1e-6 m/s here). What does fail with a staircase is the geometry the weights encode, tested in
+/// surge-core (`face_fractions_measure_a_sphere_section`). What this test does catch is a wrong
+/// cut-cell classification: an empty cell inside the sphere left AIR puts p = 0 inside the liquid,
+/// which drains the pool into the sphere.
+#[test]
+fn pool_around_a_sphere_stays_at_rest() {
+    let dx = 0.01;
+    let mut scene = tank([0.16, 0.16, 0.16], dx, [0.16, 0.13, 0.16]);
+    scene.time.fps = 30.0;
+    scene.obstacles = vec![Obstacle {
+        shape: ObstacleShape::Sphere { radius: 0.037 },
+        center: [0.083, 0.061, 0.078],
+        rotation: [0.0; 3],
+        keyframes: vec![],
+    }];
+    let mut sim = CpuSimulation::new(&scene).expect("valid");
+    let full = 16 * 13 * 16 * 8;
+    assert!(
+        sim.positions().len() < full - 1000,
+        "seeding skips the sphere"
+    );
+    let mut worst = 0.0f64;
+    for _ in 0..10 {
+        let s = sim.advance_frame().expect("stable");
+        worst = worst.max(s.max_speed);
+        assert_eq!(s.particles_in_solid, 0);
+    }
+    assert_eq!(violations(&scene, sim.positions(), sim.time()), 0);
+    eprintln!("sphere in a still pool: max speed {worst:.3e} m/s");
+    assert!(worst < 1e-5, "spurious speed {worst} m/s");
+}
