@@ -749,3 +749,148 @@ fn bench_gpu_default_case_reports_both_backends() {
         "{doc}"
     );
 }
+
+/// A small scene with one obstacle table whose last lines the cases below replace. Line numbers
+/// matter: line 8 is the obstacle's `shape`, lines 9.. its other keys.
+const OBSTACLE_HEAD: &str = "\
+[domain]
+size = [0.16, 0.08, 0.04]
+cell_size = 0.01
+[[fluid]]
+min = [0.0, 0.0, 0.0]
+max = [0.06, 0.06, 0.04]
+[[obstacle]]
+";
+
+/// Obstacle input errors (issue 5): a missing OBJ, a file that is not an OBJ (the message names
+/// its line too) and keyframes out of time order each exit 2 naming the scene file, line and key,
+/// for `check` and `run`, without a panic or output.
+#[test]
+fn bad_obstacles_exit_2_naming_file_key_and_line() {
+    let dir = TestDir::new("bad-obstacles");
+    fs::write(
+        dir.path().join("broken.obj"),
+        "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n",
+    )
+    .expect("write obj");
+    let cases = [
+        (
+            "missing OBJ",
+            "shape = \"mesh\"\nfile = \"no_such_mesh.obj\"\n",
+            "obstacle[0].file",
+            9,
+            "no_such_mesh.obj",
+        ),
+        (
+            "invalid OBJ",
+            "shape = \"mesh\"\nscale = 0.05\nfile = \"broken.obj\"\n",
+            "obstacle[0].file",
+            10,
+            "broken.obj:4:",
+        ),
+        (
+            "keyframes out of order",
+            "shape = \"sphere\"\nradius = 0.01\n[[obstacle.keyframe]]\ntime = 0.5\n[[obstacle.keyframe]]\ntime = 0.2\n",
+            "obstacle[0].keyframe[1].time",
+            13,
+            "increasing",
+        ),
+    ];
+    let mut failures = Vec::new();
+    for (n, (name, tail, key, line, detail)) in cases.iter().enumerate() {
+        let path = write_scene(
+            &dir,
+            &format!("obst{n}.toml"),
+            &format!("{OBSTACLE_HEAD}{tail}"),
+        );
+        let out = dir.path().join(format!("out{n}"));
+        let scene = path.to_str().expect("utf-8 path");
+        let out_arg = out.to_str().expect("utf-8 path");
+        for args in [
+            vec!["check", scene],
+            vec![
+                "run",
+                scene,
+                "--out",
+                out_arg,
+                "--quiet",
+                "--backend",
+                "cpu",
+            ],
+        ] {
+            let o = surge(&args);
+            let stderr = text(&o.stderr);
+            let ok = o.status.code() == Some(2)
+                && stderr.contains(key)
+                && stderr.contains(detail)
+                && names_file_and_line(&stderr, &path, *line)
+                && !stderr.contains("panicked")
+                && !out.exists();
+            if !ok {
+                failures.push(format!(
+                    "{name} (surge {}): expected exit 2 naming `{key}`, `{detail}` and {}:{line}\n{}",
+                    args[0],
+                    path.display(),
+                    describe(&o)
+                ));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n\n"));
+}
+
+/// A scene with obstacles runs on the CPU backend with `--backend auto`, which says why, and writes
+/// `particles_in_solid` = 0 in every stats row; `--backend gpu` refuses it with exit 2 (before
+/// looking for an adapter, so this holds on machines without one too).
+#[test]
+fn obstacle_scenes_run_on_the_cpu_and_the_gpu_refuses_them() {
+    let dir = TestDir::new("obstacle-run");
+    fs::copy(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/cube.obj"),
+        dir.path().join("cube.obj"),
+    )
+    .expect("copy obj");
+    let tail = "shape = \"mesh\"\nfile = \"cube.obj\"\nscale = 0.03\ncenter = [0.1, 0.02, 0.02]\n\
+                [time]\nframes = 2\n";
+    let path = write_scene(&dir, "mesh.toml", &format!("{OBSTACLE_HEAD}{tail}"));
+    let out = dir.path().join("out");
+    let scene = path.to_str().expect("utf-8 path");
+    let out_arg = out.to_str().expect("utf-8 path");
+    let o = surge(&["run", scene, "--out", out_arg, "--quiet"]);
+    assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
+    assert!(
+        text(&o.stderr)
+            .contains("backend: cpu (auto: obstacles are not supported by the GPU backend yet"),
+        "{}",
+        describe(&o)
+    );
+    let stats = fs::read_to_string(out.join("stats.jsonl")).expect("stats");
+    assert_eq!(stats.lines().count(), 3, "{stats}");
+    for row in stats.lines() {
+        assert!(row.contains("\"particles_in_solid\":0,"), "{row}");
+    }
+    let gpu_out = dir.path().join("gpu");
+    let o = surge(&[
+        "run",
+        scene,
+        "--out",
+        gpu_out.to_str().expect("utf-8"),
+        "--backend",
+        "gpu",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", describe(&o));
+    assert!(
+        text(&o.stderr)
+            .contains("obstacles are not supported by the GPU backend yet; run with --backend cpu"),
+        "{}",
+        describe(&o)
+    );
+    assert!(!gpu_out.join(frame_name(0)).exists());
+}
+
+/// The shipped obstacle example validates.
+#[test]
+fn obstacle_example_scene_checks() {
+    let o = surge(&["check", "examples/scenes/dam_break_obstacle.toml"]);
+    assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
+}

@@ -198,7 +198,7 @@ impl SolidField {
             sum * 0.125
         };
         for _ in 0..LIQUID_FILL_PASSES {
-            let before: &[CellType] = &cell_type.to_vec();
+            let before: Vec<CellType> = cell_type.to_vec();
             let changed = cell_type
                 .par_iter_mut()
                 .enumerate()
@@ -236,9 +236,8 @@ impl SolidField {
     /// Pass 7 with obstacles: every closed face (the domain walls included) takes the solid's
     /// normal velocity.
     pub fn enforce_boundary(&self, velocity: &mut FaceArrays) {
-        for axis in 0..3 {
-            velocity[axis]
-                .par_iter_mut()
+        for (axis, vel) in velocity.iter_mut().enumerate() {
+            vel.par_iter_mut()
                 .zip(&self.open[axis])
                 .zip(&self.solid_velocity[axis])
                 .for_each(|((u, &w), &us)| {
