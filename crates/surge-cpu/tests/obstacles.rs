@@ -177,3 +177,56 @@ fn pool_around_a_sphere_stays_at_rest() {
     eprintln!("sphere in a still pool: max speed {worst:.3e} m/s");
     assert!(worst < 1e-5, "spurious speed {worst} m/s");
 }
+
+/// Determinism with obstacles, and the multigrid solver on the weighted system: a dam break into a
+/// rotated box and a moving sphere gives bit-identical particles on one and two rayon threads,
+/// keeps every particle out of the solids, and MGPCG reaches the tolerance on the weighted system
+/// (its Galerkin coarse levels take the face weights from the fine matrix).
+#[test]
+fn obstacle_runs_do_not_depend_on_thread_count() {
+    let mut scene = tank([0.32, 0.16, 0.08], 0.01, [0.1, 0.12, 0.08]);
+    scene.solver.pressure = surge_core::PressureSolver::Mgpcg;
+    let mut block = boxed([0.2, 0.03, 0.04], [0.05, 0.06, 0.05]);
+    block.rotation = [0.0, 35.0, 10.0];
+    let mut ball = Obstacle {
+        shape: ObstacleShape::Sphere { radius: 0.025 },
+        center: [0.27, 0.1, 0.04],
+        rotation: [0.0; 3],
+        keyframes: vec![],
+    };
+    ball.keyframes = vec![
+        Keyframe {
+            time: 0.0,
+            position: [0.27, 0.1, 0.04],
+            rotation: [0.0; 3],
+        },
+        Keyframe {
+            time: 0.2,
+            position: [0.27, 0.03, 0.04],
+            rotation: [0.0; 3],
+        },
+    ];
+    scene.obstacles = vec![block, ball];
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("pool");
+        pool.install(|| {
+            let mut sim = CpuSimulation::new(&scene).expect("valid");
+            for _ in 0..8 {
+                let s = sim.advance_frame().expect("stable");
+                assert_eq!(s.particles_in_solid, 0, "frame {}", s.frame);
+                assert!(s.pressure_residual <= scene.solver.tolerance, "{s:?}");
+            }
+            assert_eq!(violations(&scene, sim.positions(), sim.time()), 0);
+            sim.positions()
+                .iter()
+                .chain(sim.velocities())
+                .flat_map(|x| x.to_array().map(f32::to_bits))
+                .collect::<Vec<_>>()
+        })
+    };
+    let one = run(1);
+    assert!(one == run(2), "1 vs 2 threads differ");
+}
