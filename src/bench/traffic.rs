@@ -109,13 +109,16 @@ impl Layout {
     /// - MGPCG iteration (estimate until the GPU solver's kernels are counted): the CG iteration's
     ///   52 bytes plus a V-cycle of `f32` words (four sweeps of 20, residual 16, restriction 4,
     ///   prolongation 8, coarser levels `·8/7`): `52 + 108·8/7 ≈ 175` per unknown, 12 per cell.
+    ///
+    /// `Auto` counts as MGPCG; resolve it for the backend first ([`PressureSolver::on_gpu`],
+    /// [`PressureSolver::on_cpu`]).
     pub fn pressure(&self, method: PressureSolver) -> PressureTraffic {
         if self.gpu {
             let (per_unknown, per_cell) = match method {
                 PressureSolver::Pcg => (52.0, 12.0),
                 PressureSolver::Jacobi => (20.0, 4.0),
                 PressureSolver::Rbgs => (20.0, 8.0),
-                PressureSolver::Mgpcg => (175.0, 12.0),
+                PressureSolver::Mgpcg | PressureSolver::Auto => (175.0, 12.0),
             };
             PressureTraffic {
                 setup_per_cell: 4.0,
@@ -126,7 +129,7 @@ impl Layout {
         } else {
             let (setup_extra, per_unknown) = match method {
                 PressureSolver::Pcg => (24.0, 216.0),
-                PressureSolver::Mgpcg => (64.0, 376.0),
+                PressureSolver::Mgpcg | PressureSolver::Auto => (64.0, 376.0),
                 PressureSolver::Jacobi | PressureSolver::Rbgs => (0.0, 40.0),
             };
             PressureTraffic {
@@ -191,7 +194,12 @@ pub fn pass_bytes(layout: &Layout, n: &Counts, pass: &str) -> f64 {
         "boundary" => c * t + n.wall_faces * 4.0,
         "divergence" => f * 4.0 + c * (t + s),
         "pressure" => {
-            let m = layout.pressure(n.pressure);
+            let method = if layout.gpu {
+                n.pressure.on_gpu()
+            } else {
+                n.pressure.on_cpu(n.fluid_cells as usize)
+            };
+            let m = layout.pressure(method);
             c * m.setup_per_cell
                 + n.fluid_cells * m.setup_per_unknown
                 + n.pressure_iterations * (n.fluid_cells * m.per_unknown + c * m.per_cell)

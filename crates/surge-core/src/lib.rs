@@ -13,8 +13,8 @@ pub mod timestep;
 
 pub use grid::{CellType, Grid};
 pub use scene::{
-    Domain, FluidBox, Kernel, Physics, PressureSolver, Problem, Scene, SolverSettings,
-    TimeSettings, Transfer,
+    AUTO_MGPCG_UNKNOWNS, Domain, FluidBox, Kernel, Physics, PressureSolver, Problem, Scene,
+    SolverSettings, TimeSettings, Transfer,
 };
 pub use scene_file::{SceneError, SceneFileError, load_scene, parse_scene};
 pub use stats::FrameStats;

@@ -120,12 +120,56 @@ pub enum PressureSolver {
     Jacobi,
     /// Red-black Gauss–Seidel with successive over-relaxation.
     Rbgs,
-    /// Conjugate gradient preconditioned by modified incomplete Cholesky, MIC(0).
-    #[default]
+    /// Conjugate gradient preconditioned by modified incomplete Cholesky, MIC(0) (the GPU
+    /// backend preconditions with the diagonal instead).
     Pcg,
     /// Conjugate gradient preconditioned by one geometric multigrid V-cycle per iteration
-    /// (McAdams, Sifakis & Teran 2010). CPU backend only so far.
+    /// (McAdams, Sifakis & Teran 2010).
     Mgpcg,
+    /// The faster of `pcg` and `mgpcg` for the backend and problem (the default): `mgpcg` on the
+    /// GPU; on the CPU, per solve, `pcg` for systems of fewer than [`AUTO_MGPCG_UNKNOWNS`]
+    /// unknowns and `mgpcg` from there up. Both stop at the same tolerance.
+    #[default]
+    Auto,
+}
+
+/// Unknowns (fluid cells) from which [`PressureSolver::Auto`] picks `mgpcg` on the CPU backend.
+///
+/// Measured on dam-break states (one thread, best of 15 solves to 1e-5, 2-core VM): 15,457
+/// unknowns, MIC(0)-PCG 3.5 ms vs MGPCG 4.6 ms; 30,131 unknowns, 9.8 vs 8.4 ms; 121,724 unknowns,
+/// 82 vs 52 ms. Below the crossover a V-cycle over the whole grid costs more than the extra CG
+/// iterations over the liquid's cells alone.
+pub const AUTO_MGPCG_UNKNOWNS: usize = 22_000;
+
+impl PressureSolver {
+    /// The solver the GPU backend runs for this setting: `Auto` is `mgpcg` (on a GPU its V-cycle
+    /// costs a few dozen dispatches, against hundreds of Jacobi-preconditioned CG iterations).
+    pub fn on_gpu(self) -> Self {
+        match self {
+            Self::Auto => Self::Mgpcg,
+            other => other,
+        }
+    }
+
+    /// The solver the CPU backend runs for a system of `unknowns` unknowns.
+    pub fn on_cpu(self, unknowns: usize) -> Self {
+        match self {
+            Self::Auto if unknowns >= AUTO_MGPCG_UNKNOWNS => Self::Mgpcg,
+            Self::Auto => Self::Pcg,
+            other => other,
+        }
+    }
+
+    /// The name used in scene files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Jacobi => "jacobi",
+            Self::Rbgs => "rbgs",
+            Self::Pcg => "pcg",
+            Self::Mgpcg => "mgpcg",
+            Self::Auto => "auto",
+        }
+    }
 }
 
 /// Numerical settings of the solver.
@@ -157,7 +201,7 @@ impl Default for SolverSettings {
             transfer: Transfer::Flip,
             flip_ratio: 0.97,
             kernel: Kernel::Linear,
-            pressure: PressureSolver::Pcg,
+            pressure: PressureSolver::Auto,
             tolerance: 1e-5,
             max_iterations: 1000,
             sor_omega: None,

@@ -270,6 +270,7 @@ enum RawPressure {
     Rbgs,
     Pcg,
     Mgpcg,
+    Auto,
 }
 
 /// Records the span of `key` and returns the value.
@@ -339,6 +340,7 @@ impl RawScene {
                         RawPressure::Rbgs => PressureSolver::Rbgs,
                         RawPressure::Pcg => PressureSolver::Pcg,
                         RawPressure::Mgpcg => PressureSolver::Mgpcg,
+                        RawPressure::Auto => PressureSolver::Auto,
                     }
                 }),
                 tolerance: take_or(spans, "solver.tolerance", s.tolerance, sd.tolerance),
@@ -443,7 +445,9 @@ mod tests {
             ("rbgs", PressureSolver::Rbgs),
             ("pcg", PressureSolver::Pcg),
             ("mgpcg", PressureSolver::Mgpcg),
+            ("auto", PressureSolver::Auto),
         ] {
+            assert_eq!(want.name(), name);
             let text = format!("{GOOD}[solver]\npressure = \"{name}\"\n");
             let s = parse_scene(&text, Path::new("t.toml"), None).expect("valid");
             assert_eq!(s.solver.pressure, want, "{name}");

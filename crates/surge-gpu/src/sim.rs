@@ -855,19 +855,19 @@ impl GpuSimulation {
         &self.scene
     }
 
-    /// The pressure solver in use.
+    /// The pressure solver in use (the scene's, with `auto` resolved: MGPCG).
     pub fn pressure_solver(&self) -> PressureSolver {
-        self.scene.solver.pressure
+        self.scene.solver.pressure.on_gpu()
     }
 }
 
 /// Pressure iterations the first frame records per substep, before any solve has been measured:
-/// `max_iterations`, except for `mgpcg`, which converges in ≤ 30 (issue 4's target, tested), so 64
+/// `max_iterations`, except for `mgpcg` (and `auto`, which is MGPCG here), which converges in ≤ 30 (issue 4's target, tested), so 64
 /// leave twice that margin without dispatching hundreds of idle V-cycles (about 47 dispatches
 /// each); a first frame that runs out sends the next one back to `max_iterations` (see
 /// `plan_iterations`).
 fn first_frame_iterations(solver: &surge_core::SolverSettings) -> u32 {
-    match solver.pressure {
+    match solver.pressure.on_gpu() {
         surge_core::PressureSolver::Mgpcg => solver.max_iterations.min(64),
         _ => solver.max_iterations,
     }

@@ -694,10 +694,18 @@ pub fn solve(
         "pressure has {} entries, system {n}",
         pressure.len()
     );
-    match params.method {
+    let unknowns = || system.diag.iter().filter(|&&d| d != 0.0).count();
+    let method = match params.method {
+        PressureSolver::Auto => params.method.on_cpu(unknowns()),
+        m => m,
+    };
+    match method {
         PressureSolver::Jacobi => jacobi::solve(system, rhs, pressure, params, work),
         PressureSolver::Rbgs => rbgs::solve(system, rhs, pressure, params, work),
-        PressureSolver::Pcg => pcg::solve(system, rhs, pressure, params, work),
+        // `on_cpu` never answers `Auto`.
+        PressureSolver::Pcg | PressureSolver::Auto => {
+            pcg::solve(system, rhs, pressure, params, work)
+        }
         PressureSolver::Mgpcg => mgpcg::solve(system, rhs, pressure, params, work),
     }
 }
@@ -897,6 +905,61 @@ mod tests {
             let b: Vec<f64> = (0..len as u64).map(|x| unit(x + 100)).collect();
             let plain: f64 = a.iter().zip(&b).map(|(x, y)| x * y).sum();
             assert!((dot_slice(&a, &b) - plain).abs() <= 1e-14 * (1.0 + plain.abs()));
+        }
+    }
+
+    /// `auto` runs exactly MIC(0)-PCG below the crossover and exactly MGPCG from it up.
+    #[test]
+    fn auto_picks_pcg_then_mgpcg_by_unknown_count() {
+        // A tank: liquid below, one air layer on top. 29³ fluid cells lie just above the
+        // crossover, 20³ well below it.
+        for (n, want) in [(20, PressureSolver::Pcg), (29, PressureSolver::Mgpcg)] {
+            let dims = [n, n + 1, n];
+            let grid = Grid::new(dims, 0.1);
+            let types: Vec<CellType> = (0..grid.cell_count())
+                .map(|c| {
+                    if c / n % (n + 1) == n {
+                        CellType::Air
+                    } else {
+                        CellType::Fluid
+                    }
+                })
+                .collect();
+            let system = PoissonSystem::from_cell_types(&grid, &types);
+            let unknowns = system.diag.iter().filter(|&&d| d != 0.0).count();
+            assert_eq!(unknowns, n * n * n);
+            assert_eq!(PressureSolver::Auto.on_cpu(unknowns), want, "{n}³");
+            let rhs: Vec<f64> = (0..system.len())
+                .map(|c| {
+                    if system.diag[c] != 0.0 {
+                        unit(c as u64) - 0.5
+                    } else {
+                        0.0
+                    }
+                })
+                .collect();
+            let run = |method| {
+                let params = SolveParams {
+                    method,
+                    tolerance: 1e-5,
+                    max_iterations: 500,
+                    sor_omega: None,
+                };
+                let mut p = vec![0.0; system.len()];
+                let report = solve(
+                    &system,
+                    &rhs,
+                    &mut p,
+                    &params,
+                    &mut SolverWorkspace::default(),
+                );
+                assert!(report.converged, "{method:?} {n}³: {report:?}");
+                (p, report)
+            };
+            let (auto_p, auto_report) = run(PressureSolver::Auto);
+            let (want_p, want_report) = run(want);
+            assert_eq!(auto_report, want_report, "{n}³");
+            assert!(auto_p == want_p, "{n}³: auto differs from {want:?}");
         }
     }
 }

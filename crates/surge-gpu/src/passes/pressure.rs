@@ -147,11 +147,12 @@ pub const METHOD_MGPCG: u32 = 3;
 /// `pressure_mg.wgsl`): 16 red→black then 16 black→red, from zero.
 pub const COARSEST_SWEEPS: u32 = 16;
 
-/// The [`SolverUniform::method`] code of `method`. Every method of [`PressureSolver`] has one
-/// now; the `Result` stays for a method the GPU backend may lack (refused, never a silent
-/// substitute).
+/// The [`SolverUniform::method`] code of `method` (`Auto` is MGPCG, see
+/// [`PressureSolver::on_gpu`]). Every method of [`PressureSolver`] has one now; the `Result`
+/// stays for a method the GPU backend may lack (refused, never a silent substitute).
 pub fn method_code(method: PressureSolver) -> Result<u32, GpuError> {
-    match method {
+    match method.on_gpu() {
+        PressureSolver::Auto => Ok(METHOD_MGPCG),
         PressureSolver::Jacobi => Ok(METHOD_JACOBI),
         PressureSolver::Rbgs => Ok(METHOD_RBGS),
         PressureSolver::Pcg => Ok(METHOD_PCG),
