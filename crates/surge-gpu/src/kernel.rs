@@ -5,6 +5,7 @@
 use surge_core::gpu::{ROW_GROUPS, WORKGROUP_SIZE};
 
 use crate::buffers::ParticleChunk;
+use crate::timestamps::Encoder;
 
 /// What a binding of group 0 holds.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -131,7 +132,7 @@ impl ComputeKernel {
 
     /// Records one labelled pass per chunk, each over the chunk's particles (with one chunk: the
     /// single dispatch of [`Self::record`]).
-    pub fn record_chunks(&self, encoder: &mut wgpu::CommandEncoder, groups: &[ChunkBindGroup]) {
+    pub fn record_chunks(&self, encoder: &mut impl Encoder, groups: &[ChunkBindGroup]) {
         for g in groups {
             self.record(encoder, &g.group, g.count);
         }
@@ -155,17 +156,10 @@ impl ComputeKernel {
     }
 
     /// Records this kernel as its own labelled compute pass (one pass per dispatch keeps wgpu's
-    /// barriers between dependent dispatches explicit and gives per-pass labels to debuggers).
-    pub fn record(
-        &self,
-        encoder: &mut wgpu::CommandEncoder,
-        bind_group: &wgpu::BindGroup,
-        threads: u32,
-    ) {
-        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-            label: Some(&self.label),
-            timestamp_writes: None,
-        });
+    /// barriers between dependent dispatches explicit and gives per-pass labels to debuggers),
+    /// with timestamps when `encoder` carries a [`crate::timestamps::PassTimer`].
+    pub fn record(&self, encoder: &mut impl Encoder, bind_group: &wgpu::BindGroup, threads: u32) {
+        let mut pass = encoder.compute_pass(&self.label);
         self.dispatch(&mut pass, bind_group, threads);
     }
 }

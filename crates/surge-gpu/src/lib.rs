@@ -23,6 +23,7 @@ pub mod readback;
 pub mod shader;
 mod sim;
 pub mod testing;
+pub mod timestamps;
 
 pub use context::GpuContext;
 pub use error::GpuError;

@@ -64,8 +64,10 @@
 //!   frames uncollected; the ring records nothing into a full slot set, so the caller checks
 //!   [`crate::readback::FrameRing::is_full`] first (the CLI then waits for the frames in flight
 //!   with [`crate::readback::FrameRing::finish`]).
-//! - [`GpuSimulation::profile_frame`] is the exception: one submission and wait per pass, for
-//!   per-pass times. [`GpuSimulation::read_particles`] and the other `read_*` helpers block.
+//! - [`GpuSimulation::profile_frame`] records like `frame`, with GPU timestamp queries around the
+//!   passes where the device has them ([`crate::timestamps`]); without them it is the exception,
+//!   one submission and wait per pass. [`GpuSimulation::read_particles`] and the other `read_*`
+//!   helpers block.
 //!
 //! # Particle order
 //! With one particle chunk the `reorder` pass moves the particles into cell order every substep
@@ -106,6 +108,9 @@ use crate::passes::pressure::{CHECK_INTERVAL, PressureBindings, PressurePass, de
 use crate::passes::project::ProjectPass;
 use crate::passes::reorder::{ReorderBindings, ReorderPass};
 use crate::readback::FrameSource;
+use crate::timestamps::{Encoder, TimedEncoder};
+
+mod profile;
 
 /// Most substeps one frame may take (as on the CPU backend): more means runaway speeds.
 pub const MAX_SUBSTEPS_PER_FRAME: u32 = surge_cpu::MAX_SUBSTEPS_PER_FRAME;
@@ -405,10 +410,14 @@ impl GpuSimulation {
         Ok(n)
     }
 
-    /// Records one substep, every pass of DESIGN.md §1 in order, into `encoder`.
-    pub fn step(&mut self, encoder: &mut wgpu::CommandEncoder) {
+    /// Records one substep, every pass of DESIGN.md §1 in order, into `encoder` (a
+    /// `CommandEncoder`, or a [`TimedEncoder`] whose timer times each pass).
+    pub fn step(&mut self, encoder: &mut impl Encoder) {
+        let encoder = &mut encoder.timed();
         for pass in 0..GPU_PASSES.len() {
+            encoder.begin_pass(pass);
             self.record_pass(encoder, pass);
+            encoder.end_pass();
         }
         self.permuted |= self.reorders();
         self.substeps_recorded += 1;
@@ -430,7 +439,7 @@ impl GpuSimulation {
     }
 
     /// Records pass `pass` of the substep (an index into [`GPU_PASSES`]).
-    fn record_pass(&self, encoder: &mut wgpu::CommandEncoder, pass: usize) {
+    fn record_pass(&self, encoder: &mut TimedEncoder<'_>, pass: usize) {
         let (p, b) = (&self.pipelines, &self.bind);
         let n = self.particle_count;
         let cells = self.sizes.cells as u32;
@@ -480,44 +489,6 @@ impl GpuSimulation {
                 );
             }
         }
-    }
-
-    /// Simulates the next frame with every pass of every substep in its own submission, waiting
-    /// for each: the frame's statistics with `pass_ms` (wall-clock ms per pass, summed over the
-    /// substeps), for profiling on adapters without timestamp queries. Each pass then includes one
-    /// submit-and-wait round trip; use [`Self::frame`] for production stepping.
-    pub fn profile_frame(
-        &mut self,
-        device: &wgpu::Device,
-        queue: &wgpu::Queue,
-    ) -> Result<FrameStats, GpuError> {
-        let start = Instant::now();
-        let substeps = self.begin_frame(queue)?;
-        let mut ms = [0.0f64; GPU_PASSES.len()];
-        for _ in 0..substeps {
-            for (pass, total) in ms.iter_mut().enumerate() {
-                let t0 = Instant::now();
-                let mut encoder = device.create_command_encoder(&Default::default());
-                self.record_pass(&mut encoder, pass);
-                let index = queue.submit([encoder.finish()]);
-                device
-                    .poll(wgpu::PollType::Wait {
-                        submission_index: Some(index),
-                        timeout: None,
-                    })
-                    .map_err(|e| GpuError::DeviceLost(e.to_string()))?;
-                *total += t0.elapsed().as_secs_f64() * 1e3;
-            }
-            self.permuted |= self.reorders();
-            self.substeps_recorded += 1;
-        }
-        let mut encoder = device.create_command_encoder(&Default::default());
-        self.end_frame(&mut encoder);
-        queue.submit([encoder.finish()]);
-        let mut stats = self.finish_frame(device)?;
-        stats.wall_ms = start.elapsed().as_secs_f64() * 1e3;
-        stats.pass_ms = GPU_PASSES.iter().copied().zip(ms).collect();
-        Ok(stats)
     }
 
     /// Records the end of a frame: the max-speed reduction and the copy of the frame block into its

@@ -14,6 +14,7 @@ use surge_core::gpu::WORKGROUP_SIZE;
 use crate::buffers::{ParticleBuffers, ScratchBuffers};
 use crate::kernel::{Binding, ChunkBindGroup, ComputeKernel};
 use crate::{shader, shader_source};
+use crate::timestamps::Encoder;
 
 /// Scan levels the pass supports: level l scans ⌈cells / 256^l⌉ elements, and four levels cover
 /// any `u32` cell count (256⁴ = 2³²).
@@ -204,11 +205,12 @@ impl BinPass {
     /// unsplit `cell_of`), sorts each bin.
     pub fn record(
         &self,
-        encoder: &mut wgpu::CommandEncoder,
+        encoder: &mut impl Encoder,
         bindings: &BinBindings,
         particles: u32,
         cells: u32,
     ) {
+        let encoder = &mut encoder.timed();
         encoder.clear_buffer(&bindings.cell_count, 0, None);
         encoder.clear_buffer(&bindings.cell_cursor, 0, None);
         self.count.record_chunks(encoder, &bindings.count);
@@ -230,7 +232,7 @@ impl BinPass {
     /// fill the bins by other means.
     pub fn record_sort(
         &self,
-        encoder: &mut wgpu::CommandEncoder,
+        encoder: &mut impl Encoder,
         bindings: &BinBindings,
         cells: u32,
     ) {

@@ -4,6 +4,7 @@
 use crate::buffers::FieldBuffers;
 use crate::kernel::{Binding, ComputeKernel};
 use crate::shader_source;
+use crate::timestamps::Encoder;
 
 /// Pipelines of the boundary pass.
 #[derive(Debug)]
@@ -38,7 +39,7 @@ impl BoundaryPass {
     /// others are untouched.
     pub fn record(
         &self,
-        encoder: &mut wgpu::CommandEncoder,
+        encoder: &mut impl Encoder,
         bind_group: &wgpu::BindGroup,
         faces: u32,
     ) {

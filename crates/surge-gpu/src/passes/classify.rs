@@ -4,6 +4,7 @@
 use crate::buffers::{FieldBuffers, ScratchBuffers};
 use crate::kernel::{Binding, ComputeKernel};
 use crate::shader_source;
+use crate::timestamps::Encoder;
 
 /// Pipelines of the classify pass.
 #[derive(Debug)]
@@ -39,7 +40,7 @@ impl ClassifyPass {
     /// Records the pass over `cells` cells: every cell type is overwritten (AIR or FLUID).
     pub fn record(
         &self,
-        encoder: &mut wgpu::CommandEncoder,
+        encoder: &mut impl Encoder,
         bind_group: &wgpu::BindGroup,
         cells: u32,
     ) {

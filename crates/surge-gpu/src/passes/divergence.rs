@@ -7,6 +7,7 @@ use surge_core::gpu::WORKGROUP_SIZE;
 use crate::buffers::{FieldBuffers, ScratchBuffers};
 use crate::kernel::{Binding, ComputeKernel};
 use crate::{shader, shader_source};
+use crate::timestamps::Encoder;
 
 /// The one bind group layout of every entry point of `divergence.wgsl`, in `@binding` order:
 /// params, face velocity, cell type, rhs, reduction partials, solver scalars.
@@ -67,7 +68,7 @@ impl DivergencePass {
     /// fluid cells, 0 elsewhere (f32, so the unit-Laplacian solve yields Pa). Every cell is written.
     pub fn record(
         &self,
-        encoder: &mut wgpu::CommandEncoder,
+        encoder: &mut impl Encoder,
         bind_group: &wgpu::BindGroup,
         cells: u32,
     ) {
@@ -80,7 +81,7 @@ impl DivergencePass {
     /// needs clearing first. Exact and order-independent: a max over bit patterns.
     pub fn record_max_divergence(
         &self,
-        encoder: &mut wgpu::CommandEncoder,
+        encoder: &mut impl Encoder,
         bind_group: &wgpu::BindGroup,
         cells: u32,
     ) {

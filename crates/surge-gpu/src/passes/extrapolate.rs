@@ -4,6 +4,7 @@
 use crate::buffers::{FieldBuffers, ScratchBuffers};
 use crate::kernel::{Binding, ComputeKernel};
 use crate::{shader, shader_source};
+use crate::timestamps::Encoder;
 
 /// The one bind group layout of every entry point of `extrapolate.wgsl`, in `@binding` order:
 /// params, source velocity and flags (read), destination velocity and flags (written).
@@ -78,7 +79,7 @@ impl ExtrapolatePass {
     /// changes nothing, which gives the same result.
     pub fn record(
         &self,
-        encoder: &mut wgpu::CommandEncoder,
+        encoder: &mut impl Encoder,
         bindings: &ExtrapolateBindings,
         faces: u32,
         layers: u32,
@@ -86,6 +87,7 @@ impl ExtrapolatePass {
         if faces == 0 {
             return;
         }
+        let encoder = &mut encoder.timed();
         let b = bindings;
         // Both ping-pong pairs hold one u32/f32 word per face.
         let bytes = u64::from(faces) * 4;

@@ -4,6 +4,7 @@
 use crate::buffers::{FieldBuffers, ParticleBuffers, ScratchBuffers};
 use crate::kernel::{Binding, ChunkBindGroup, ComputeKernel};
 use crate::shader_source;
+use crate::timestamps::Encoder;
 
 /// Pipelines of the G2P pass.
 #[derive(Debug)]
@@ -62,7 +63,7 @@ impl G2pPass {
     }
 
     /// Records the pass over every chunk's particles, one dispatch per chunk.
-    pub fn record(&self, encoder: &mut wgpu::CommandEncoder, groups: &[ChunkBindGroup]) {
+    pub fn record(&self, encoder: &mut impl Encoder, groups: &[ChunkBindGroup]) {
         self.kernel.record_chunks(encoder, groups);
     }
 }

@@ -2,6 +2,7 @@
 
 use crate::kernel::{Binding, ComputeKernel};
 use crate::shader_source;
+use crate::timestamps::Encoder;
 
 /// Pipelines of the gravity pass.
 #[derive(Debug)]
@@ -35,7 +36,7 @@ impl GravityPass {
     /// Records the pass over `faces` faces.
     pub fn record(
         &self,
-        encoder: &mut wgpu::CommandEncoder,
+        encoder: &mut impl Encoder,
         bind_group: &wgpu::BindGroup,
         faces: u32,
     ) {

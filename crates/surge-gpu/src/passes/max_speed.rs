@@ -4,6 +4,7 @@
 use crate::buffers::{ParticleBuffers, ScratchBuffers};
 use crate::kernel::{Binding, ChunkBindGroup, ComputeKernel};
 use crate::shader_source;
+use crate::timestamps::Encoder;
 
 /// Pipeline of the max-speed reduction.
 #[derive(Debug)]
@@ -52,7 +53,7 @@ impl MaxSpeedPass {
     /// Records the reduction over every chunk's particles, one dispatch per chunk (max is
     /// order-independent); `status[STATUS_MAX_SPEED]` must hold 0 (or a smaller speed's bits)
     /// before.
-    pub fn record(&self, encoder: &mut wgpu::CommandEncoder, groups: &[ChunkBindGroup]) {
+    pub fn record(&self, encoder: &mut impl Encoder, groups: &[ChunkBindGroup]) {
         self.kernel.record_chunks(encoder, groups);
     }
 }

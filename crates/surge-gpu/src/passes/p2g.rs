@@ -8,6 +8,7 @@
 use crate::buffers::{FieldBuffers, ParticleBuffers, ScratchBuffers};
 use crate::kernel::{Binding, ChunkBindGroup, ComputeKernel};
 use crate::shader_source;
+use crate::timestamps::Encoder;
 
 /// Pipelines of the P2G pass.
 #[derive(Debug)]
@@ -70,7 +71,7 @@ impl P2gPass {
     /// the previous one wrote). With one chunk: one dispatch, today's sums in the CPU's order.
     pub fn record(
         &self,
-        encoder: &mut wgpu::CommandEncoder,
+        encoder: &mut impl Encoder,
         groups: &[ChunkBindGroup],
         faces: u32,
     ) {

@@ -129,6 +129,7 @@ use crate::GpuError;
 use crate::buffers::{FieldBuffers, ScratchBuffers};
 use crate::kernel::{Binding, ComputeKernel};
 use crate::{shader, shader_source};
+use crate::timestamps::Encoder;
 
 /// Iterations between two convergence checks on the GPU (even, so a Jacobi check always finds the
 /// iterate in `field.pressure`).
@@ -727,11 +728,12 @@ impl PressurePass {
     /// solve produced a NaN or inf. Reads `scratch.rhs` and `field.cell_type` only.
     pub fn record(
         &self,
-        encoder: &mut wgpu::CommandEncoder,
+        encoder: &mut impl Encoder,
         bindings: &PressureBindings,
         max_iterations: u32,
         cells: u32,
     ) {
+        let encoder = &mut encoder.timed();
         // Words 0..=2 (report) and this pass's words; word 3 belongs to the projection.
         encoder.clear_buffer(&bindings.scalars, 0, Some(12));
         encoder.clear_buffer(&bindings.scalars, 16, Some(OWN_WORDS * 4));
@@ -742,10 +744,7 @@ impl PressurePass {
             METHOD_MGPCG => "surge.pressure.mgpcg",
             _ => "surge.pressure.pcg",
         };
-        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-            label: Some(label),
-            timestamp_writes: None,
-        });
+        let mut pass = encoder.compute_pass(label);
         let mut run = Recorder {
             pass: &mut pass,
             b: bindings,

@@ -4,6 +4,7 @@
 use crate::buffers::FieldBuffers;
 use crate::kernel::{Binding, ComputeKernel};
 use crate::shader_source;
+use crate::timestamps::Encoder;
 
 /// Pipelines of the projection update.
 #[derive(Debug)]
@@ -53,7 +54,7 @@ impl ProjectPass {
     /// faces (velocity set to 0) and on faces next to a fluid cell (gradient subtracted), else 0.
     pub fn record(
         &self,
-        encoder: &mut wgpu::CommandEncoder,
+        encoder: &mut impl Encoder,
         bind_group: &wgpu::BindGroup,
         faces: u32,
     ) {

@@ -42,6 +42,7 @@
 use crate::buffers::ParticleBuffers;
 use crate::kernel::{Binding, ComputeKernel};
 use crate::shader_source;
+use crate::timestamps::Encoder;
 
 /// Pipelines of the reorder pass and of the frame-output restore.
 #[derive(Debug)]
@@ -172,7 +173,8 @@ impl ReorderPass {
     /// Records the reorder of the `bindings.count` particles (`params.particle_count`): the two
     /// gathers into the spare set, then the copy back into the live buffers. After it, slot i holds
     /// the particle that was in slot `sorted[i]`, `ids` follows, and `sorted` is the identity.
-    pub fn record(&self, encoder: &mut wgpu::CommandEncoder, bindings: &ReorderBindings) {
+    pub fn record(&self, encoder: &mut impl Encoder, bindings: &ReorderBindings) {
+        let encoder = &mut encoder.timed();
         self.gather
             .record(encoder, &bindings.gather, bindings.count);
         self.affine
@@ -187,7 +189,7 @@ impl ReorderPass {
     /// Records the frame output: positions and velocities scattered into the spare set in the
     /// original order (`spare[ids[p]] = live[p]`). The live buffers are not changed; the spare set
     /// is overwritten by the next reorder.
-    pub fn record_restore(&self, encoder: &mut wgpu::CommandEncoder, bindings: &ReorderBindings) {
+    pub fn record_restore(&self, encoder: &mut impl Encoder, bindings: &ReorderBindings) {
         self.restore
             .record(encoder, &bindings.restore, bindings.count);
     }
