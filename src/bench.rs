@@ -9,8 +9,10 @@
 //!    iterations it records to what the solves need (the first frame records `max_iterations`);
 //! 3. profile: one more frame as the CFL plan splits it, for the per-pass times. CPU: wall clock
 //!    per pass inside the substep ([`surge_core::FrameStats::pass_ms`]); GPU:
-//!    [`surge_gpu::GpuSimulation::profile_frame`], one submission per pass, so each pass includes
-//!    a submit-and-wait round trip (submission timing, not timestamp queries);
+//!    [`surge_gpu::GpuSimulation::profile_frame`] on a device that asked for
+//!    [`surge_gpu::timestamps::TIMESTAMP_FEATURES`]: GPU timestamp queries in one command buffer
+//!    where the adapter has them, else one submission per pass, each including a submit-and-wait
+//!    round trip ([`surge_gpu::timestamps::PassTiming`] says which, as does the report);
 //! 4. timed: `--substeps` substeps at one fixed `dt`, the CFL plan's substep after the profile
 //!    frame, `(1/fps) / frame_substeps(max speed)`. The GPU records them all into one encoder,
 //!    submits once and waits once, with the frame's statistics readback, as `surge run` does; the
@@ -35,6 +37,7 @@ use surge_core::{FluidBox, FrameStats, Scene, Transfer};
 use surge_cpu::CpuSimulation;
 use surge_gpu::bandwidth::CopyBandwidth;
 use surge_gpu::buffers::Sizes;
+use surge_gpu::timestamps::{PassTiming, TIMESTAMP_FEATURES};
 use surge_gpu::{GpuContext, GpuError, GpuSimulation};
 
 use crate::{BackendChoice, Failure};
@@ -145,6 +148,8 @@ pub struct Measured {
     pub profile_substeps: u32,
     /// Milliseconds per pass of the profiled frame, summed over its substeps, in step order.
     pub pass_ms: Vec<(&'static str, f64)>,
+    /// How the GPU's `pass_ms` were measured; `None` on the CPU (wall clock per pass).
+    pub pass_timing: Option<PassTiming>,
     /// Estimated bytes per substep, per pass (the traffic model), in step order.
     pub traffic: Vec<(&'static str, f64)>,
     /// The copy bandwidth of the device, bytes/s.
@@ -239,6 +244,10 @@ pub fn bench(args: BenchArgs, memory_budget: Option<u64>) -> Result<(), Failure>
     crate::set_threads(args.threads)?;
     let gpu = match crate::pick_gpu(args.backend)? {
         Ok(ctx) => {
+            // Timestamp queries for the profiled frame, where the adapter has them.
+            let ctx = ctx
+                .with_features(TIMESTAMP_FEATURES)
+                .map_err(|e| Failure::Run(e.into()))?;
             eprintln!("bench: gpu on {} and the cpu backend", ctx.describe());
             Some(ctx)
         }
@@ -496,6 +505,7 @@ fn run_gpu(
         pressure_iterations: stats.pressure_iterations,
         profile_substeps: profile.substeps,
         pass_ms: profile.pass_ms,
+        pass_timing: Some(PassTiming::of(&ctx.device)),
         traffic: surge_gpu::GPU_PASSES
             .iter()
             .map(|&p| {
@@ -561,6 +571,7 @@ fn run_cpu(
         pressure_iterations: iterations,
         profile_substeps: profile.substeps,
         pass_ms: profile.pass_ms,
+        pass_timing: None,
         traffic: surge_cpu::PASSES
             .iter()
             .map(|&p| (p, traffic::pass_bytes(&traffic::CPU, &n, p)))

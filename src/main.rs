@@ -563,6 +563,13 @@ fn info() -> Result<(), Failure> {
             "  max_storage_buffers_per_shader_stage: {}",
             l.max_storage_buffers_per_shader_stage
         );
+        let f = adapter.features();
+        let yes = |feature| if f.contains(feature) { "yes" } else { "no" };
+        say!(
+            "  timestamp queries: {} (inside encoders: {})",
+            yes(wgpu::Features::TIMESTAMP_QUERY),
+            yes(wgpu::Features::TIMESTAMP_QUERY_INSIDE_ENCODERS)
+        );
     }
     if let Some(p) = &preferred {
         if p.device_type == wgpu::DeviceType::Cpu {

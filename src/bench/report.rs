@@ -11,12 +11,12 @@ fn gb(bytes_per_second: f64) -> f64 {
     bytes_per_second / 1e9
 }
 
-/// How each backend's per-pass times were taken.
-fn pass_timing(backend: &str) -> &'static str {
-    if backend == "gpu" {
-        "profile_frame: one submission per pass, each including a submit-and-wait round trip"
-    } else {
-        "wall clock per pass inside each substep"
+/// How an entry's per-pass times were taken: `pass_timing` of `--json` (`"timestamp"` or
+/// `"submission"` on the GPU, `"wall_clock"` on the CPU) and a line for humans.
+fn pass_timing(e: &Measured) -> (&'static str, &'static str) {
+    match e.pass_timing {
+        Some(t) => (t.name(), t.describe()),
+        None => ("wall_clock", "wall clock per pass inside each substep"),
     }
 }
 
@@ -105,12 +105,15 @@ pub fn tables(r: &Report) -> String {
     if r.results.is_empty() {
         return out;
     }
-    let _ = writeln!(
-        out,
-        "\nms per substep by pass, from the profiled frame (cpu: {}; gpu: {})",
-        pass_timing("cpu"),
-        pass_timing("gpu")
-    );
+    let _ = writeln!(out, "\nms per substep by pass, from the profiled frame");
+    let mut methods: Vec<(&str, &str)> = Vec::new();
+    for e in &r.results {
+        let method = (e.backend, pass_timing(e).1);
+        if !methods.contains(&method) {
+            methods.push(method);
+            let _ = writeln!(out, "  {}: {}", method.0, method.1);
+        }
+    }
     let heads: Vec<String> = r
         .results
         .iter()
@@ -193,9 +196,10 @@ fn entry(e: &Measured) -> Value {
         "fraction_of_bandwidth": e.achieved() / e.bandwidth,
         "traffic_ms_at_bandwidth": e.traffic_ms(),
         "time_over_traffic_time": e.ms_per_substep() / e.traffic_ms(),
+        "pass_timing": pass_timing(e).0,
         "profile": {
             "substeps": e.profile_substeps,
-            "timing": pass_timing(e.backend),
+            "timing": pass_timing(e).1,
             "passes": passes,
         },
     })

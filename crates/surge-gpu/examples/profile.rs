@@ -1,6 +1,7 @@
 //! GPU vs CPU on one scene, measured in one run: `cargo run --release -p surge-gpu --example profile
 //! -- [default | NX NY NZ] [FRAMES]`. Runs FRAMES frames on each backend (substeps/s), then one more
-//! frame on each with per-pass times (GPU: one submission per pass, so each includes a round trip).
+//! frame on each with per-pass times (GPU: timestamp queries where the adapter has them, else one
+//! submission per pass, so each includes a round trip; the output says which).
 
 use std::time::Instant;
 
@@ -33,7 +34,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         scene.solver.max_iterations = it.parse()?;
     }
     let [nx, ny, nz] = scene.cells();
-    let ctx = GpuContext::headless()?;
+    let ctx = GpuContext::headless()?.with_features(surge_gpu::timestamps::TIMESTAMP_FEATURES)?;
     println!(
         "scene {nx}x{ny}x{nz}, GPU: {}, CPU: {} threads",
         ctx.describe(),
@@ -73,6 +74,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!(
         "per-pass ms per substep (one profiled frame; gpu {} substeps, cpu {}):",
         g.substeps, c.substeps
+    );
+    println!(
+        "  gpu: {}",
+        surge_gpu::timestamps::PassTiming::of(&ctx.device).describe()
     );
     println!("  {:12} {:>10} {:>10}", "pass", "gpu", "cpu");
     for (name, ms) in &g.pass_ms {

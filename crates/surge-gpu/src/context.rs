@@ -47,11 +47,32 @@ impl GpuContext {
             )
             .map_err(|_| GpuError::NoAdapter)?,
         };
+        let limits = limits(adapter.limits());
+        Self::on(adapter, limits, wgpu::Features::empty())
+    }
+
+    /// A new device on the same adapter with the same limits and, besides, the optional
+    /// `features` the adapter offers (those it lacks are left out, not refused: read
+    /// `device.features()`). `surge bench` asks for [`crate::timestamps::TIMESTAMP_FEATURES`].
+    pub fn with_features(self, features: wgpu::Features) -> Result<Self, GpuError> {
+        let limits = self.device.limits();
+        let features = self.device.features() | (features & self.adapter.features());
+        let adapter = self.adapter.clone();
+        drop(self);
+        Self::on(adapter, limits, features)
+    }
+
+    /// Creates the device on `adapter`.
+    fn on(
+        adapter: wgpu::Adapter,
+        limits: wgpu::Limits,
+        features: wgpu::Features,
+    ) -> Result<Self, GpuError> {
         let info = adapter.get_info();
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("surge.device"),
-            required_features: wgpu::Features::empty(),
-            required_limits: limits(adapter.limits()),
+            required_features: features,
+            required_limits: limits,
             ..Default::default()
         }))
         .map_err(|e| GpuError::Device {
