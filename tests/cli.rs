@@ -662,6 +662,7 @@ fn bench_cpu_default_case_reports_every_figure_as_json() {
     assert_eq!(results.len(), 1, "{doc}");
     assert_eq!(results[0]["backend"], "cpu");
     check_default_entry(&results[0], &surge_cpu::PASSES, 2.0);
+    assert_eq!(results[0]["pass_timing"], "wall_clock", "{doc}");
     assert_eq!(doc["skipped"], serde_json::json!([]), "{doc}");
     let bandwidth = doc["bandwidth"].as_array().expect("bandwidth array");
     assert_eq!(bandwidth.len(), 1, "{doc}");
@@ -733,6 +734,19 @@ fn bench_gpu_default_case_reports_both_backends() {
     check_default_entry(&results[0], &surge_gpu::GPU_PASSES, 1.0);
     check_default_entry(&results[1], &surge_cpu::PASSES, 1.0);
     assert_eq!(results[0]["dt_s"], results[1]["dt_s"], "one dt for both");
+    // The GPU's per-pass times come from timestamp queries exactly when the adapter has them.
+    let adapter = surge_gpu::GpuContext::headless().expect("the bench's adapter");
+    let timestamps = adapter
+        .adapter
+        .features()
+        .contains(wgpu::Features::TIMESTAMP_QUERY);
+    let expected = if timestamps {
+        "timestamp"
+    } else {
+        "submission"
+    };
+    assert_eq!(results[0]["pass_timing"], expected, "{doc}");
+    assert_eq!(results[1]["pass_timing"], "wall_clock", "{doc}");
     let bandwidth = doc["bandwidth"].as_array().expect("bandwidth array");
     let kinds: Vec<&str> = bandwidth
         .iter()

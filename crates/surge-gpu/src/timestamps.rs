@@ -26,8 +26,8 @@ use crate::GpuError;
 
 /// The features a profiling device should request where the adapter has them (both optional:
 /// [`PassTiming::of`] reads what the device got).
-pub const TIMESTAMP_FEATURES: wgpu::Features = wgpu::Features::TIMESTAMP_QUERY
-    .union(wgpu::Features::TIMESTAMP_QUERY_INSIDE_ENCODERS);
+pub const TIMESTAMP_FEATURES: wgpu::Features =
+    wgpu::Features::TIMESTAMP_QUERY.union(wgpu::Features::TIMESTAMP_QUERY_INSIDE_ENCODERS);
 
 /// Queries per query set. Sets are created as a frame needs them (a frame's compute passes depend on
 /// its substeps, pressure solver and extrapolation layers); 1024 is a multiple of 32, so each set's
@@ -243,7 +243,12 @@ impl TimestampReadback {
     /// sum of its pairs' `end − begin` over the frame, with `period` nanoseconds per tick
     /// (`queue.get_timestamp_period()`). Waits for the mapping if the frame's wait has not
     /// completed it. A pair that reads backwards (some drivers' clocks) counts 0.
-    pub fn pass_ms(self, device: &wgpu::Device, period: f32, passes: usize) -> Result<Vec<f64>, GpuError> {
+    pub fn pass_ms(
+        self,
+        device: &wgpu::Device,
+        period: f32,
+        passes: usize,
+    ) -> Result<Vec<f64>, GpuError> {
         let mut ms = vec![0.0f64; passes];
         let (Some(staging), Some(rx)) = (&self.staging, &self.mapped) else {
             return Ok(ms);
@@ -259,7 +264,10 @@ impl TimestampReadback {
             .map_err(|e| fail(e.to_string()))?
             .map_err(|e| fail(e.to_string()))?;
         let ticks: Vec<u64> = {
-            let view = staging.slice(..).get_mapped_range().map_err(|e| fail(e.to_string()))?;
+            let view = staging
+                .slice(..)
+                .get_mapped_range()
+                .map_err(|e| fail(e.to_string()))?;
             bytemuck::cast_slice(&view).to_vec()
         };
         staging.unmap();
@@ -267,7 +275,10 @@ impl TimestampReadback {
         for &(pass, first) in &self.spans {
             let first = first as usize;
             let (Some(&begin), Some(&end)) = (ticks.get(first), ticks.get(first + 1)) else {
-                return Err(fail(format!("query {first} beyond the {} resolved", ticks.len())));
+                return Err(fail(format!(
+                    "query {first} beyond the {} resolved",
+                    ticks.len()
+                )));
             };
             if let Some(total) = ms.get_mut(pass) {
                 *total += end.saturating_sub(begin) as f64 * ns_per_tick * 1e-6;
@@ -317,13 +328,14 @@ impl<'a> TimedEncoder<'a> {
     /// `timestamp_writes` in per-compute-pass mode.
     pub fn into_compute_pass(self, label: &str) -> wgpu::ComputePass<'a> {
         let queries = self.timer.and_then(PassTimer::compute_pass);
-        let timestamp_writes = queries
-            .as_ref()
-            .map(|(set, first)| wgpu::ComputePassTimestampWrites {
-                query_set: set,
-                beginning_of_pass_write_index: Some(*first),
-                end_of_pass_write_index: Some(first + 1),
-            });
+        let timestamp_writes =
+            queries
+                .as_ref()
+                .map(|(set, first)| wgpu::ComputePassTimestampWrites {
+                    query_set: set,
+                    beginning_of_pass_write_index: Some(*first),
+                    end_of_pass_write_index: Some(first + 1),
+                });
         self.encoder
             .begin_compute_pass(&wgpu::ComputePassDescriptor {
                 label: Some(label),

@@ -13,8 +13,8 @@ use surge_core::gpu::WORKGROUP_SIZE;
 
 use crate::buffers::{ParticleBuffers, ScratchBuffers};
 use crate::kernel::{Binding, ChunkBindGroup, ComputeKernel};
-use crate::{shader, shader_source};
 use crate::timestamps::Encoder;
+use crate::{shader, shader_source};
 
 /// Scan levels the pass supports: level l scans ⌈cells / 256^l⌉ elements, and four levels cover
 /// any `u32` cell count (256⁴ = 2³²).
@@ -230,12 +230,7 @@ impl BinPass {
     /// `scratch.cell_offset`) by original particle id (`particles.ids`). [`Self::record`] ends with it; on its own it serves
     /// tests (the atomic scatter happens to come out in order on some adapters) and callers that
     /// fill the bins by other means.
-    pub fn record_sort(
-        &self,
-        encoder: &mut impl Encoder,
-        bindings: &BinBindings,
-        cells: u32,
-    ) {
+    pub fn record_sort(&self, encoder: &mut impl Encoder, bindings: &BinBindings, cells: u32) {
         self.sort.record(encoder, &bindings.sort, cells);
     }
 }

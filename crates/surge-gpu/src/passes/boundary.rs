@@ -37,12 +37,7 @@ impl BoundaryPass {
 
     /// Records the pass over `faces` faces (u + v + w): solid faces' velocities become 0, the
     /// others are untouched.
-    pub fn record(
-        &self,
-        encoder: &mut impl Encoder,
-        bind_group: &wgpu::BindGroup,
-        faces: u32,
-    ) {
+    pub fn record(&self, encoder: &mut impl Encoder, bind_group: &wgpu::BindGroup, faces: u32) {
         self.kernel.record(encoder, bind_group, faces);
     }
 }

@@ -38,12 +38,7 @@ impl ClassifyPass {
     }
 
     /// Records the pass over `cells` cells: every cell type is overwritten (AIR or FLUID).
-    pub fn record(
-        &self,
-        encoder: &mut impl Encoder,
-        bind_group: &wgpu::BindGroup,
-        cells: u32,
-    ) {
+    pub fn record(&self, encoder: &mut impl Encoder, bind_group: &wgpu::BindGroup, cells: u32) {
         self.kernel.record(encoder, bind_group, cells);
     }
 }

@@ -6,8 +6,8 @@ use surge_core::gpu::WORKGROUP_SIZE;
 
 use crate::buffers::{FieldBuffers, ScratchBuffers};
 use crate::kernel::{Binding, ComputeKernel};
-use crate::{shader, shader_source};
 use crate::timestamps::Encoder;
+use crate::{shader, shader_source};
 
 /// The one bind group layout of every entry point of `divergence.wgsl`, in `@binding` order:
 /// params, face velocity, cell type, rhs, reduction partials, solver scalars.
@@ -66,12 +66,7 @@ impl DivergencePass {
 
     /// Records the right-hand side over `cells` cells: `scratch.rhs[c] = −(ρΔx/Δt)·Δx(∇·u)_c` for
     /// fluid cells, 0 elsewhere (f32, so the unit-Laplacian solve yields Pa). Every cell is written.
-    pub fn record(
-        &self,
-        encoder: &mut impl Encoder,
-        bind_group: &wgpu::BindGroup,
-        cells: u32,
-    ) {
+    pub fn record(&self, encoder: &mut impl Encoder, bind_group: &wgpu::BindGroup, cells: u32) {
         self.rhs.record(encoder, bind_group, cells);
     }
 

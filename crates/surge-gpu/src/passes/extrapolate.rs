@@ -3,8 +3,8 @@
 
 use crate::buffers::{FieldBuffers, ScratchBuffers};
 use crate::kernel::{Binding, ComputeKernel};
-use crate::{shader, shader_source};
 use crate::timestamps::Encoder;
+use crate::{shader, shader_source};
 
 /// The one bind group layout of every entry point of `extrapolate.wgsl`, in `@binding` order:
 /// params, source velocity and flags (read), destination velocity and flags (written).

@@ -34,12 +34,7 @@ impl GravityPass {
     }
 
     /// Records the pass over `faces` faces.
-    pub fn record(
-        &self,
-        encoder: &mut impl Encoder,
-        bind_group: &wgpu::BindGroup,
-        faces: u32,
-    ) {
+    pub fn record(&self, encoder: &mut impl Encoder, bind_group: &wgpu::BindGroup, faces: u32) {
         self.kernel.record(encoder, bind_group, faces);
     }
 }

@@ -69,12 +69,7 @@ impl P2gPass {
     /// Records the pass over all `faces` faces (u + v + w, `params.face_counts.w`), one dispatch
     /// per chunk in chunk order, each its own compute pass (the next chunk reads the running sums
     /// the previous one wrote). With one chunk: one dispatch, today's sums in the CPU's order.
-    pub fn record(
-        &self,
-        encoder: &mut impl Encoder,
-        groups: &[ChunkBindGroup],
-        faces: u32,
-    ) {
+    pub fn record(&self, encoder: &mut impl Encoder, groups: &[ChunkBindGroup], faces: u32) {
         for g in groups {
             self.kernel.record(encoder, &g.group, faces);
         }

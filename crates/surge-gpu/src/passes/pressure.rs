@@ -128,8 +128,8 @@ use wgpu::util::DeviceExt;
 use crate::GpuError;
 use crate::buffers::{FieldBuffers, ScratchBuffers};
 use crate::kernel::{Binding, ComputeKernel};
-use crate::{shader, shader_source};
 use crate::timestamps::Encoder;
+use crate::{shader, shader_source};
 
 /// Iterations between two convergence checks on the GPU (even, so a Jacobi check always finds the
 /// iterate in `field.pressure`).

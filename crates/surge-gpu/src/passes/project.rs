@@ -52,12 +52,7 @@ impl ProjectPass {
 
     /// Records the pass over `faces` faces (u + v + w). Every `valid` word is written: 1 on solid
     /// faces (velocity set to 0) and on faces next to a fluid cell (gradient subtracted), else 0.
-    pub fn record(
-        &self,
-        encoder: &mut impl Encoder,
-        bind_group: &wgpu::BindGroup,
-        faces: u32,
-    ) {
+    pub fn record(&self, encoder: &mut impl Encoder, bind_group: &wgpu::BindGroup, faces: u32) {
         self.kernel.record(encoder, bind_group, faces);
     }
 }
