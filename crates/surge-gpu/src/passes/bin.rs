@@ -13,6 +13,7 @@ use surge_core::gpu::WORKGROUP_SIZE;
 
 use crate::buffers::{ParticleBuffers, ScratchBuffers};
 use crate::kernel::{Binding, ChunkBindGroup, ComputeKernel};
+use crate::timestamps::Encoder;
 use crate::{shader, shader_source};
 
 /// Scan levels the pass supports: level l scans ⌈cells / 256^l⌉ elements, and four levels cover
@@ -204,11 +205,12 @@ impl BinPass {
     /// unsplit `cell_of`), sorts each bin.
     pub fn record(
         &self,
-        encoder: &mut wgpu::CommandEncoder,
+        encoder: &mut impl Encoder,
         bindings: &BinBindings,
         particles: u32,
         cells: u32,
     ) {
+        let encoder = &mut encoder.timed();
         encoder.clear_buffer(&bindings.cell_count, 0, None);
         encoder.clear_buffer(&bindings.cell_cursor, 0, None);
         self.count.record_chunks(encoder, &bindings.count);
@@ -228,12 +230,7 @@ impl BinPass {
     /// `scratch.cell_offset`) by original particle id (`particles.ids`). [`Self::record`] ends with it; on its own it serves
     /// tests (the atomic scatter happens to come out in order on some adapters) and callers that
     /// fill the bins by other means.
-    pub fn record_sort(
-        &self,
-        encoder: &mut wgpu::CommandEncoder,
-        bindings: &BinBindings,
-        cells: u32,
-    ) {
+    pub fn record_sort(&self, encoder: &mut impl Encoder, bindings: &BinBindings, cells: u32) {
         self.sort.record(encoder, &bindings.sort, cells);
     }
 }
