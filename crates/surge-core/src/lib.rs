@@ -3,6 +3,7 @@
 //! This crate has no GPU code, so the CPU backend, the file tools and the tests build anywhere.
 //! Units are SI throughout (metres, seconds, kilograms) and y is up.
 
+pub mod emitter;
 pub mod gpu;
 pub mod grid;
 pub mod reference;
@@ -11,6 +12,7 @@ pub mod scene_file;
 pub mod stats;
 pub mod timestep;
 
+pub use emitter::{Emitter, Region, Sink};
 pub use grid::{CellType, Grid};
 pub use scene::{
     Domain, FluidBox, Kernel, Physics, PressureSolver, Problem, Scene, SolverSettings,

@@ -3,6 +3,7 @@
 //! Serde lives only at the file boundary ([`crate::scene_file`]); these types are what the solvers use.
 
 use crate::Grid;
+use crate::emitter::{Emitter, Sink};
 
 /// Largest particle count a scene may ask for: particle indices are `u32` on the GPU and
 /// `2^31` leaves head room for counters and emitters.
@@ -29,6 +30,10 @@ pub struct Scene {
     pub solver: SolverSettings,
     /// Boxes of liquid at rest at time 0.
     pub fluid: Vec<FluidBox>,
+    /// Sources of liquid (`[[emitter]]`), see [`crate::emitter`].
+    pub emitter: Vec<Emitter>,
+    /// Drains (`[[sink]]`), see [`crate::emitter`].
+    pub sink: Vec<Sink>,
 }
 
 /// The simulation box `[0, size]`, whose walls are solid.
@@ -149,6 +154,9 @@ pub struct SolverSettings {
     pub particles_per_cell: u32,
     /// Seed of the counter-based hash that jitters the particles.
     pub seed: u64,
+    /// Most particles alive at once; `None`: [`Scene::max_particles`] picks a bound that emitters
+    /// never reach.
+    pub max_particles: Option<u64>,
 }
 
 impl Default for SolverSettings {
@@ -163,6 +171,7 @@ impl Default for SolverSettings {
             sor_omega: None,
             particles_per_cell: 8,
             seed: 1,
+            max_particles: None,
         }
     }
 }
@@ -186,7 +195,7 @@ pub struct Problem {
 }
 
 impl Problem {
-    fn new(key: impl Into<String>, message: impl Into<String>) -> Self {
+    pub(crate) fn new(key: impl Into<String>, message: impl Into<String>) -> Self {
         Self {
             key: key.into(),
             message: message.into(),
@@ -223,6 +232,8 @@ impl Scene {
                 min: [0.0, 0.0, 0.0],
                 max: [0.25, 0.3, 0.2],
             }],
+            emitter: Vec::new(),
+            sink: Vec::new(),
         }
     }
 
@@ -262,7 +273,7 @@ impl Scene {
     pub fn estimated_host_bytes(&self) -> u64 {
         let cells: f64 = self.cells().iter().map(|&c| c as f64 + 1.0).product();
         let bytes = cells * HOST_BYTES_PER_CELL as f64
-            + self.estimated_particles() as f64 * HOST_BYTES_PER_PARTICLE as f64;
+            + self.max_particles() as f64 * HOST_BYTES_PER_PARTICLE as f64;
         bytes.min(u64::MAX as f64) as u64
     }
 
@@ -358,10 +369,10 @@ impl Scene {
             ));
         }
 
-        if self.fluid.is_empty() {
+        if self.fluid.is_empty() && self.emitter.is_empty() {
             p.push(Problem::new(
                 "fluid",
-                "the scene needs at least one [[fluid]] box",
+                "the scene needs at least one [[fluid]] box or [[emitter]]",
             ));
         }
         for (n, b) in self.fluid.iter().enumerate() {
@@ -397,12 +408,22 @@ impl Scene {
             }
         }
 
+        crate::emitter::validate(self, size_ok, &mut p);
+
         if size_ok && cell_ok && p.is_empty() {
             let n = self.estimated_particles();
+            let max = self.max_particles();
             if n > MAX_PARTICLES {
                 p.push(Problem::new(
                     "solver.particles_per_cell",
                     format!("the scene seeds about {n} particles, more than the limit of {MAX_PARTICLES}"),
+                ));
+            } else if max > MAX_PARTICLES {
+                p.push(Problem::new(
+                    "solver.max_particles",
+                    format!(
+                        "the emitters can add up to {max} particles over the scene's frames, more than the limit of {MAX_PARTICLES}: declare a smaller solver.max_particles"
+                    ),
                 ));
             } else if let Some(budget) = memory_budget {
                 let need = self.estimated_host_bytes();
@@ -412,7 +433,7 @@ impl Scene {
                         format!(
                             "the scene needs about {:.1} GiB of memory ({} particles, {} cells), more than the {:.1} GiB available",
                             need as f64 / GIB,
-                            n,
+                            max,
                             self.cells().iter().product::<usize>(),
                             budget as f64 / GIB
                         ),
@@ -426,7 +447,7 @@ impl Scene {
 
 const GIB: f64 = 1024.0 * 1024.0 * 1024.0;
 
-fn finite(p: &mut Vec<Problem>, key: &str, x: f64) -> bool {
+pub(crate) fn finite(p: &mut Vec<Problem>, key: &str, x: f64) -> bool {
     if x.is_finite() {
         true
     } else {
@@ -438,7 +459,7 @@ fn finite(p: &mut Vec<Problem>, key: &str, x: f64) -> bool {
     }
 }
 
-fn finite3(p: &mut Vec<Problem>, key: &str, x: [f64; 3]) -> bool {
+pub(crate) fn finite3(p: &mut Vec<Problem>, key: &str, x: [f64; 3]) -> bool {
     if x.iter().all(|v| v.is_finite()) {
         true
     } else {

@@ -11,6 +11,8 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 use toml::Spanned;
 
+mod emitters;
+
 use crate::scene::{
     Domain, FluidBox, Kernel, Physics, PressureSolver, Problem, Scene, SolverSettings,
     TimeSettings, Transfer,
@@ -113,8 +115,14 @@ pub fn parse_scene(
         }
     };
     let mut spans = HashMap::new();
-    let scene = raw.into_scene(&mut spans);
-    let problems = scene.validate(memory_budget);
+    // Problems of the file's shape that the scene model cannot hold (a sphere's key on a box).
+    let mut structural = Vec::new();
+    let scene = raw.into_scene(&mut spans, &mut structural);
+    let problems = if structural.is_empty() {
+        scene.validate(memory_budget)
+    } else {
+        structural
+    };
     if problems.is_empty() {
         return Ok(scene);
     }
@@ -202,6 +210,10 @@ struct RawScene {
     solver: Option<S<RawSolver>>,
     #[serde(default)]
     fluid: Vec<S<RawFluid>>,
+    #[serde(default)]
+    emitter: Vec<S<emitters::RawEmitter>>,
+    #[serde(default)]
+    sink: Vec<S<emitters::RawSink>>,
 }
 
 #[derive(Deserialize)]
@@ -239,6 +251,7 @@ struct RawSolver {
     sor_omega: Option<S<f64>>,
     particles_per_cell: Option<S<u32>>,
     seed: Option<S<u64>>,
+    max_particles: Option<S<u64>>,
 }
 
 #[derive(Deserialize)]
@@ -289,7 +302,11 @@ fn take_or<T>(
 }
 
 impl RawScene {
-    fn into_scene(self, spans: &mut HashMap<String, Range<usize>>) -> Scene {
+    fn into_scene(
+        self,
+        spans: &mut HashMap<String, Range<usize>>,
+        structural: &mut Vec<Problem>,
+    ) -> Scene {
         let d = take(spans, "domain", self.domain);
         let domain = Domain {
             size: take(spans, "domain.size", d.size),
@@ -356,6 +373,9 @@ impl RawScene {
                     sd.particles_per_cell,
                 ),
                 seed: take_or(spans, "solver.seed", s.seed, sd.seed),
+                max_particles: s
+                    .max_particles
+                    .map(|v| take(spans, "solver.max_particles", v)),
             },
             None => sd,
         };
@@ -372,12 +392,15 @@ impl RawScene {
                 }
             })
             .collect();
+        let (emitter, sink) = emitters::convert(self.emitter, self.sink, spans, structural);
         Scene {
             domain,
             time,
             physics,
             solver,
             fluid,
+            emitter,
+            sink,
         }
     }
 }

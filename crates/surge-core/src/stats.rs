@@ -11,6 +11,10 @@ pub struct FrameStats {
     pub substeps: u32,
     /// Particles alive at the end of the frame.
     pub particles: u64,
+    /// Particles the emitters added during the frame.
+    pub particles_emitted: u64,
+    /// Particles the sinks removed during the frame.
+    pub particles_removed: u64,
     /// Largest particle speed at the end of the frame, m/s.
     pub max_speed: f64,
     /// Largest |∇·u| over fluid cells after projection, over the frame's substeps, 1/s.
