@@ -10,6 +10,7 @@ pub mod bin;
 pub mod boundary;
 pub mod classify;
 pub mod divergence;
+pub mod emit;
 pub mod extrapolate;
 pub mod field;
 pub mod forces;

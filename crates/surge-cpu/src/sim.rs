@@ -40,6 +40,20 @@ pub enum CpuError {
         /// What was seen.
         what: String,
     },
+    /// The emitters would take the particles beyond `solver.max_particles`.
+    #[error(
+        "solver.max_particles = {max} is full at frame {frame}, t = {time:.6} s: the emitters would make {needed} particles; raise solver.max_particles"
+    )]
+    ParticlesFull {
+        /// The capacity ([`Scene::max_particles`]).
+        max: u64,
+        /// Frame being computed.
+        frame: u32,
+        /// Simulated time at the end of the substep that overflowed, seconds.
+        time: f64,
+        /// Particles there would have been.
+        needed: u64,
+    },
 }
 
 /// Figures of one substep.
@@ -55,6 +69,10 @@ pub struct SubstepStats {
     pub divergence_before: f64,
     /// Largest |∇·u| over fluid cells after projection, 1/s.
     pub max_divergence: f64,
+    /// Particles the emitters added at the end of the substep.
+    pub particles_emitted: u64,
+    /// Particles the sinks removed at the end of the substep.
+    pub particles_removed: u64,
 }
 
 /// Most substeps one frame may take. A CFL step that would need more means runaway speeds (or an
@@ -99,6 +117,8 @@ pub struct CpuSimulation {
     time: f64,
     substeps_total: u64,
     pass_ms: [f64; PASSES.len()],
+    /// [`Scene::max_particles`], fixed at the start.
+    max_particles: u64,
 }
 
 impl CpuSimulation {
@@ -138,6 +158,12 @@ impl CpuSimulation {
             *x = x.clamp(Vec3::splat(margin), hi);
         }
         let n = positions.len();
+        let max_particles = scene.max_particles();
+        if n as u64 > max_particles {
+            return Err(CpuError::InvalidScene(format!(
+                "solver.max_particles: {max_particles} is less than the {n} particles the scene starts with"
+            )));
+        }
         let affine = if scene.solver.transfer == Transfer::Apic {
             [0, 1, 2].map(|_| vec![Vec3::ZERO; n])
         } else {
@@ -157,6 +183,7 @@ impl CpuSimulation {
             time: 0.0,
             substeps_total: 0,
             pass_ms: [0.0; PASSES.len()],
+            max_particles,
         };
         sim.prime_grid();
         Ok(sim)
@@ -273,7 +300,15 @@ impl CpuSimulation {
         let n = n as u32;
         let dt = (target - self.time) / f64::from(n);
         for substep in 0..n {
-            let s = self.step_inner(dt, substep)?;
+            let t1 = if substep + 1 == n {
+                target
+            } else {
+                self.time + dt
+            };
+            let mut s = self.step_inner(dt, substep)?;
+            self.end_substep(t1, &mut s)?;
+            stats.particles_emitted += s.particles_emitted;
+            stats.particles_removed += s.particles_removed;
             stats.pressure_iterations += u64::from(s.pressure_iterations);
             stats.pressure_residual = stats.pressure_residual.max(s.pressure_residual);
             stats.max_divergence = stats.max_divergence.max(s.max_divergence);
@@ -299,7 +334,8 @@ impl CpuSimulation {
     /// Runs one substep of `dt` seconds outside the frame clock (for tests of single steps); the
     /// simulated time advances by `dt`.
     pub fn step(&mut self, dt: f64) -> Result<SubstepStats, CpuError> {
-        let s = self.step_inner(dt, 0)?;
+        let mut s = self.step_inner(dt, 0)?;
+        self.end_substep(self.time + dt, &mut s)?;
         self.time += dt;
         Ok(s)
     }
@@ -431,6 +467,36 @@ impl CpuSimulation {
             return Err(self.unstable(substep, "g2p", format!("particle {p} has velocity {v}")));
         }
         Ok(stats)
+    }
+
+    /// Sinks, emitters and nozzles at the end of the substep from `self.time` to `t1`
+    /// ([`crate::emit::end_of_substep`]).
+    fn end_substep(&mut self, t1: f64, stats: &mut SubstepStats) -> Result<(), CpuError> {
+        let done = crate::emit::end_of_substep(
+            &self.scene,
+            self.time,
+            t1,
+            self.max_particles,
+            &mut self.particles,
+        )
+        .map_err(|needed| CpuError::ParticlesFull {
+            max: self.max_particles,
+            frame: self.frame + 1,
+            time: t1,
+            needed,
+        })?;
+        if done.removed + done.emitted > 0 {
+            // G2P's samples belong to the old particle list.
+            self.scratch.sampled_valid = false;
+        }
+        stats.particles_emitted = done.emitted as u64;
+        stats.particles_removed = done.removed as u64;
+        Ok(())
+    }
+
+    /// The particle capacity, [`Scene::max_particles`].
+    pub fn max_particles(&self) -> u64 {
+        self.max_particles
     }
 
     fn unstable(&self, substep: u32, pass: &'static str, what: String) -> CpuError {
