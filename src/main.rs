@@ -217,6 +217,28 @@ enum Backend {
 /// CPU backend, so it is used only when asked for with `--backend gpu`. `--backend gpu` without a
 /// usable adapter fails (exit 1).
 fn pick_gpu(choice: BackendChoice) -> Result<Result<GpuContext, String>, Failure> {
+    pick_gpu_for(choice, None)
+}
+
+/// [`pick_gpu`] for `scene`: a scene feature the GPU backend lacks sends `auto` to the CPU backend
+/// (saying why) and makes `gpu` a usage error (exit 2), before any adapter is looked for.
+fn pick_gpu_for(
+    choice: BackendChoice,
+    scene: Option<&Scene>,
+) -> Result<Result<GpuContext, String>, Failure> {
+    if let Some(feature) = scene.and_then(surge_gpu::unsupported_feature) {
+        match choice {
+            BackendChoice::Auto => {
+                return Ok(Err(format!(
+                    " (auto: {feature} is not supported by the GPU backend yet)"
+                )));
+            }
+            BackendChoice::Gpu => {
+                return Err(Failure::Usage(GpuError::Unsupported(feature).to_string()));
+            }
+            BackendChoice::Cpu => {}
+        }
+    }
     match choice {
         BackendChoice::Cpu => Ok(Err(String::new())),
         BackendChoice::Gpu => GpuContext::headless()
@@ -246,7 +268,7 @@ fn set_threads(threads: Option<NonZeroUsize>) -> Result<(), Failure> {
 
 /// Starts the backend `choice` picks (see [`pick_gpu`]), saying on stderr which it chose.
 fn start_backend(choice: BackendChoice, scene: &Scene, frames: bool) -> Result<Backend, Failure> {
-    let ctx = match pick_gpu(choice)? {
+    let ctx = match pick_gpu_for(choice, Some(scene))? {
         Ok(ctx) => ctx,
         Err(why) => {
             eprintln!("backend: cpu{why}");
@@ -259,7 +281,9 @@ fn start_backend(choice: BackendChoice, scene: &Scene, frames: bool) -> Result<B
     };
     eprintln!("backend: gpu on {}", ctx.describe());
     let sim = GpuSimulation::new(&ctx.device, &ctx.queue, scene).map_err(|e| match e {
-        GpuError::InvalidScene(_) | GpuError::Limit { .. } => Failure::Usage(e.to_string()),
+        GpuError::InvalidScene(_) | GpuError::Limit { .. } | GpuError::Unsupported(_) => {
+            Failure::Usage(e.to_string())
+        }
         e => Failure::Run(e.into()),
     })?;
     let ring = frames.then(|| FrameRing::new(&ctx.device, sim.particles(), RING_SLOTS));

@@ -170,6 +170,22 @@ fn bad_scenes() -> Vec<Bad> {
             "solver.transfer",
             11,
         ),
+        Bad {
+            name: "emitter outside the domain",
+            scene: format!(
+                "{TINY}[[emitter]]\nmin = [0.02, 0.06, 0.01]\nmax = [0.04, 0.09, 0.03]\nvelocity = [0.0, -1.0, 0.0]\n"
+            ),
+            key: "emitter[0].max",
+            line: 19,
+        },
+        Bad {
+            name: "sink sphere reaching outside the domain",
+            scene: format!(
+                "{TINY}[[sink]]\nshape = \"sphere\"\ncenter = [0.15, 0.02, 0.02]\nradius = 0.03\n"
+            ),
+            key: "sink[0].radius",
+            line: 20,
+        },
         bad(
             "unknown kernel",
             13,
@@ -748,4 +764,98 @@ fn bench_gpu_default_case_reports_both_backends() {
             .is_some_and(|n| !n.is_empty()),
         "{doc}"
     );
+}
+
+/// The shipped faucet: emitted and drained particles in stats.jsonl, frames of varying size that
+/// match the rows; the GPU backend refuses it up front (exit 2) and `auto` says why it runs on the CPU.
+#[test]
+fn faucet_example_fills_and_drains_and_the_gpu_refuses_it() {
+    let dir = TestDir::new("faucet");
+    let scene = "examples/scenes/faucet.toml";
+    let o = surge(&["check", scene]);
+    assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
+    let out = dir.path().join("out");
+    let out_arg = out.to_str().expect("utf-8");
+    let o = surge(&["run", scene, "--out", out_arg, "--quiet", "--frames", "2"]);
+    assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
+    assert!(
+        text(&o.stderr).contains(
+            "backend: cpu (auto: emission ([[emitter]]) is not supported by the GPU backend yet)"
+        ),
+        "{}",
+        describe(&o)
+    );
+    let stats = fs::read_to_string(out.join("stats.jsonl")).expect("stats.jsonl");
+    let rows: Vec<serde_json::Value> = stats
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("one JSON object per line"))
+        .collect();
+    assert_eq!(rows.len(), 3, "{stats}");
+    let count = |r: &serde_json::Value, k: &str| r[k].as_u64().expect(k);
+    for (frame, row) in rows.iter().enumerate() {
+        let ply = surge_io::read_ply(&out.join(frame_name(frame as u32))).expect("frame");
+        assert_eq!(ply.positions.len() as u64, count(row, "particles"), "{row}");
+        if frame > 0 {
+            let prev = count(&rows[frame - 1], "particles");
+            assert!(count(row, "particles_emitted") > 0, "{row}");
+            assert!(count(row, "particles_removed") > 0, "{row}");
+            assert_eq!(
+                count(row, "particles"),
+                prev + count(row, "particles_emitted") - count(row, "particles_removed"),
+                "{row}"
+            );
+        }
+    }
+    let o = surge(&[
+        "run",
+        scene,
+        "--out",
+        out_arg,
+        "--quiet",
+        "--backend",
+        "gpu",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", describe(&o));
+    assert!(
+        text(&o.stderr).contains(
+            "emission ([[emitter]]) is not supported by the GPU backend yet; run with --backend cpu"
+        ),
+        "{}",
+        describe(&o)
+    );
+}
+
+/// A full particle capacity stops the run with exit 1, naming the key, its value and the frame;
+/// the frames written before stay.
+#[test]
+fn full_particle_capacity_exits_1_naming_the_key() {
+    let dir = TestDir::new("full");
+    let tiny = TINY.replace(
+        "kernel = \"linear\"\n",
+        "kernel = \"linear\"\nmax_particles = 1200\n",
+    );
+    let scene = write_scene(
+        &dir,
+        "full.toml",
+        &format!(
+            "{tiny}[[emitter]]\nmin = [0.08, 0.05, 0.01]\nmax = [0.10, 0.07, 0.03]\nvelocity = [0.0, -1.0, 0.0]\n"
+        ),
+    );
+    let out = dir.path().join("out");
+    let o = surge(&[
+        "run",
+        scene.to_str().expect("utf-8"),
+        "--out",
+        out.to_str().expect("utf-8"),
+        "--quiet",
+    ]);
+    assert_eq!(o.status.code(), Some(1), "{}", describe(&o));
+    let stderr = text(&o.stderr);
+    assert!(
+        stderr.contains("solver.max_particles = 1200 is full at frame "),
+        "{}",
+        describe(&o)
+    );
+    assert!(!stderr.contains("panicked"), "{}", describe(&o));
+    assert!(surge_io::read_ply(&out.join(frame_name(0))).is_ok());
 }

@@ -54,6 +54,9 @@ pub enum GpuError {
         /// What was seen.
         what: String,
     },
+    /// The scene uses a feature the GPU backend cannot run yet (see [`crate::check_supported`]).
+    #[error("{0} is not supported by the GPU backend yet; run with --backend cpu")]
+    Unsupported(&'static str),
     /// wgpu rejected a call (shader, pipeline or command validation).
     #[error("GPU validation error: {0}")]
     Validation(String),

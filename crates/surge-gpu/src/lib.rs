@@ -22,9 +22,11 @@ pub mod passes;
 pub mod readback;
 pub mod shader;
 mod sim;
+mod support;
 pub mod testing;
 
 pub use context::GpuContext;
 pub use error::GpuError;
 pub use params::gpu_params;
 pub use sim::{GPU_PASSES, GpuSimulation, MAX_SUBSTEPS_PER_FRAME, Pipelines};
+pub use support::{check_supported, unsupported_feature};

@@ -249,7 +249,8 @@ impl GpuSimulation {
         positions: &[Vec3],
         velocities: &[Vec3],
     ) -> Result<Self, GpuError> {
-        // Refuse a solver the GPU lacks before building anything.
+        // Refuse a solver or a feature the GPU lacks before building anything.
+        crate::check_supported(scene)?;
         crate::passes::pressure::method_code(scene.solver.pressure)?;
         // The CPU backend validates and clamps; its initial state is the GPU's too.
         let cpu = surge_cpu::CpuSimulation::from_particles(
