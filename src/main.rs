@@ -188,8 +188,14 @@ fn check(path: &Path) -> Result<(), Failure> {
     let scene = load(Some(path))?;
     let [nx, ny, nz] = scene.cells();
     // The exact count is known only after seeding; the estimate is an upper bound.
+    // With emitters or a declared capacity, the capacity too (`solver.max_particles`).
+    let capacity = if scene.emitter.is_empty() && scene.solver.max_particles.is_none() {
+        String::new()
+    } else {
+        format!(", capacity {} particles", scene.max_particles())
+    };
     say!(
-        "{}: ok ({nx}x{ny}x{nz} cells, up to {} particles, {} frames)",
+        "{}: ok ({nx}x{ny}x{nz} cells, up to {} particles{capacity}, {} frames)",
         path.display(),
         scene.estimated_particles(),
         scene.time.frames

@@ -774,6 +774,7 @@ fn faucet_example_fills_and_drains_and_the_gpu_refuses_it() {
     let scene = "examples/scenes/faucet.toml";
     let o = surge(&["check", scene]);
     assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
+    assert!(text(&o.stdout).contains(", capacity "), "{}", describe(&o));
     let out = dir.path().join("out");
     let out_arg = out.to_str().expect("utf-8");
     let o = surge(&["run", scene, "--out", out_arg, "--quiet", "--frames", "2"]);

@@ -177,12 +177,23 @@ impl Emitter {
     }
 
     /// An upper bound of the particles the emitter adds by time `end` (seconds) with cells of `dx`
-    /// metres and `ppc` particles per cell. Every lattice point emitted lies in the region swept
-    /// along the velocity; each point lies in a sub-cell (or a cell) of at most Δx that meets that
-    /// swept set, so growing the region by √3·Δx covers them all: `ppc/Δx³ ·
-    /// (V(R') + Q(R')·T)` with R' the grown region (√3 < 2 is used for a box's faces too).
+    /// metres and `ppc` particles per cell. Every emitted lattice point lies in a lattice cell of
+    /// side h (a sub-cell, h = Δx/m, when ppc = m³; else a cell, h = Δx, holding ppc points) that
+    /// meets the set swept by the region along the velocity during the active time T, so each lies
+    /// within h per axis of that set, that is in the set swept by the region grown by h per face
+    /// (a box) or by √3·h in radius (a sphere): at most `ppc/Δx³ · (V(R') + Q(R')·T)` points, R'
+    /// the grown region, plus `ppc` for rounding.
     pub fn capacity_bound(&self, dx: f64, ppc: u32, end: f64) -> f64 {
-        let grown = self.region.grown(2.0 * dx);
+        let m = f64::from(ppc).cbrt().round().max(1.0);
+        let h = if m * m * m == f64::from(ppc) {
+            dx / m
+        } else {
+            dx
+        };
+        let grown = match self.region {
+            Region::Box { .. } => self.region.grown(h),
+            Region::Sphere { .. } => self.region.grown(3f64.sqrt() * h),
+        };
         let n = f64::from(ppc) / (dx * dx * dx);
         n * (grown.volume() + grown.flux(self.velocity) * self.active_time(end)) + f64::from(ppc)
     }

@@ -64,6 +64,9 @@ fn check_volume(scene: &Scene, start: f64, stop: f64, end: f64) {
         "emitted {volume:.4e} m³ ({} particles), rate × time {want:.4e} m³",
         x.len()
     );
+    // The default capacity's bound holds.
+    let bound = e.capacity_bound(dx, scene.solver.particles_per_cell, end);
+    assert!(x.len() as f64 <= bound, "{} > {bound}", x.len());
     // Nothing outside the active window.
     for &(t0, t1, n) in &batches {
         if t1 <= start || t0 >= stop {

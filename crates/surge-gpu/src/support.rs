@@ -5,7 +5,7 @@ use surge_core::Scene;
 use crate::GpuError;
 
 /// The first feature of `scene` the GPU backend lacks, named as in
-/// [`GpuError::Unsupported`] ("emission ([[emitter]])"), or `None` when it can run the scene.
+/// [`GpuError::Unsupported`] (`"emission ([[emitter]])"`), or `None` when it can run the scene.
 pub fn unsupported_feature(scene: &Scene) -> Option<&'static str> {
     if !scene.emitter.is_empty() {
         return Some("emission ([[emitter]])");

@@ -209,8 +209,8 @@ mod tests {
             "{DOMAIN}[time]\nfps = 10\nframes = 20\n[[emitter]]\nmin = [0.0, 0.25, 0.0]\nmax = [0.25, 0.5, 0.25]\nvelocity = [1.0, 0.0, 0.0]\n"
         );
         let s = parse_scene(&text, Path::new("t.toml"), None).expect("valid");
-        // Q = 0.25² m² × 1 m/s for 2 s at 8 / 0.125³ m⁻³ = 2048 particles, plus the margin.
-        assert!(s.max_particles() > 2048, "{}", s.max_particles());
+        // Q = 0.25² m² × 1 m/s for 2 s at 8 / 0.125³ m⁻³ = 512 particles, plus the margin.
+        assert!(s.max_particles() > 512, "{}", s.max_particles());
     }
 
     #[test]
