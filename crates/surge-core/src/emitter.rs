@@ -216,9 +216,17 @@ impl Scene {
     /// ([`Scene::estimated_particles`]) plus what the emitters can add over the scene's
     /// `time.frames` ([`Emitter::capacity_bound`]), so that a scene without the key never fills up.
     pub fn max_particles(&self) -> u64 {
-        if let Some(m) = self.solver.max_particles {
-            return m;
+        match self.solver.max_particles {
+            Some(m) => m,
+            None => self
+                .estimated_particles()
+                .saturating_add(self.emission_bound()),
         }
+    }
+
+    /// An upper bound of the particles all emitters add over the scene's `time.frames`
+    /// ([`Emitter::capacity_bound`]); 0 without emitters.
+    pub fn emission_bound(&self) -> u64 {
         let end = f64::from(self.time.frames) / self.time.fps;
         let dx = self.domain.cell_size;
         let ppc = self.solver.particles_per_cell;
@@ -226,10 +234,10 @@ impl Scene {
             .emitter
             .iter()
             .map(|e| e.capacity_bound(dx, ppc, end))
-            .sum();
-        let total = self.estimated_particles() as f64 + emitted.ceil();
-        if total.is_finite() {
-            total.min(u64::MAX as f64) as u64
+            .sum::<f64>()
+            .ceil();
+        if emitted.is_finite() {
+            emitted.min(u64::MAX as f64) as u64
         } else {
             u64::MAX
         }

@@ -45,7 +45,7 @@ pub enum CpuError {
         "solver.max_particles = {max} is full at frame {frame}, t = {time:.6} s: the emitters would make {needed} particles; raise solver.max_particles"
     )]
     ParticlesFull {
-        /// The capacity ([`Scene::max_particles`]).
+        /// The capacity ([`CpuSimulation::max_particles`]).
         max: u64,
         /// Frame being computed.
         frame: u32,
@@ -117,7 +117,7 @@ pub struct CpuSimulation {
     time: f64,
     substeps_total: u64,
     pass_ms: [f64; PASSES.len()],
-    /// [`Scene::max_particles`], fixed at the start.
+    /// The particle capacity, fixed at the start (see [`Self::max_particles`]).
     max_particles: u64,
 }
 
@@ -158,7 +158,11 @@ impl CpuSimulation {
             *x = x.clamp(Vec3::splat(margin), hi);
         }
         let n = positions.len();
-        let max_particles = scene.max_particles();
+        // The declared capacity, else the particles given plus what the emitters can add.
+        let max_particles = scene
+            .solver
+            .max_particles
+            .unwrap_or_else(|| (n as u64).saturating_add(scene.emission_bound()));
         if n as u64 > max_particles {
             return Err(CpuError::InvalidScene(format!(
                 "solver.max_particles: {max_particles} is less than the {n} particles the scene starts with"
@@ -494,7 +498,9 @@ impl CpuSimulation {
         Ok(())
     }
 
-    /// The particle capacity, [`Scene::max_particles`].
+    /// The particle capacity: `solver.max_particles` when declared, else the initial particles
+    /// plus [`Scene::emission_bound`] (the seeding bound of [`Scene::max_particles`] is replaced by
+    /// the exact initial count, which may come from [`Self::from_particles`]).
     pub fn max_particles(&self) -> u64 {
         self.max_particles
     }
