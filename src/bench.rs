@@ -419,6 +419,8 @@ fn counts(
         layers: scene.time.cfl.ceil() + 2.0,
         pressure_iterations: iterations_per_substep,
         pressure: scene.solver.pressure,
+        // The standard cases are inviscid: the viscosity pass does nothing.
+        viscosity_iterations: 0.0,
         apic: scene.solver.transfer == Transfer::Apic,
     }
 }

@@ -246,7 +246,16 @@ fn set_threads(threads: Option<NonZeroUsize>) -> Result<(), Failure> {
 
 /// Starts the backend `choice` picks (see [`pick_gpu`]), saying on stderr which it chose.
 fn start_backend(choice: BackendChoice, scene: &Scene, frames: bool) -> Result<Backend, Failure> {
-    let ctx = match pick_gpu(choice)? {
+    // `auto` runs a scene the GPU backend cannot run yet on the CPU, and says why.
+    let picked = pick_gpu(choice)?.and_then(|ctx| {
+        match surge_gpu::unsupported_feature(scene).filter(|_| choice == BackendChoice::Auto) {
+            Some(feature) => Err(format!(
+                " (auto: {feature} is not supported by the GPU backend yet)"
+            )),
+            None => Ok(ctx),
+        }
+    });
+    let ctx = match picked {
         Ok(ctx) => ctx,
         Err(why) => {
             eprintln!("backend: cpu{why}");
@@ -259,7 +268,9 @@ fn start_backend(choice: BackendChoice, scene: &Scene, frames: bool) -> Result<B
     };
     eprintln!("backend: gpu on {}", ctx.describe());
     let sim = GpuSimulation::new(&ctx.device, &ctx.queue, scene).map_err(|e| match e {
-        GpuError::InvalidScene(_) | GpuError::Limit { .. } => Failure::Usage(e.to_string()),
+        GpuError::InvalidScene(_) | GpuError::Limit { .. } | GpuError::Unsupported(_) => {
+            Failure::Usage(e.to_string())
+        }
         e => Failure::Run(e.into()),
     })?;
     let ring = frames.then(|| FrameRing::new(&ctx.device, sim.particles(), RING_SLOTS));

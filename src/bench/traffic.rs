@@ -9,7 +9,7 @@
 //!
 //! Symbols: P particles, C cells, F faces (u + v + w), U fluid cells (the pressure unknowns), W faces
 //! on the domain walls, L extrapolation layers (`ceil(cfl) + 2`), k pressure iterations of the
-//! substep. Element sizes: `v` a particle position or velocity, `t` a cell type, `b` a face's
+//! substep, k_ν viscosity iterations of the substep. Element sizes: `v` a particle position or velocity, `t` a cell type, `b` a face's
 //! validity flag, `s` a pressure-side scalar (pressure, right-hand side); face velocities, weights,
 //! bin counts and indices are 4 bytes.
 //!
@@ -22,6 +22,7 @@
 //! | classify | `C·(4 + t)` | counts read, cell types written |
 //! | save | `F·8` | face velocities copied |
 //! | gravity | `F·12` | weights read, face velocities read and written |
+//! | viscosity | 0 when inviscid; else CPU `F·65 + k_ν·U·216`, GPU `F·(12 + t) + k_ν·3U·52` | CPU, per component: face kinds (1), the system (16), right-hand side and warm start (16), velocities read and written (8), the MIC(0) factor (24), then MIC(0)-PCG iterations over the ≈ U faces of that component at the pressure PCG's 216 bytes per unknown; `k_ν` the iterations summed over the three components. GPU: one Jacobi-CG over all ≈ 3U faces, the pressure PCG's 52 bytes per unknown; setup reads velocities and cell types and writes the right-hand side |
 //! | boundary | `C·t + W·4` | cell types read; wall faces written |
 //! | divergence | `F·4 + C·(t + s)` | face velocities, cell types read; right-hand side written |
 //! | pressure | setup `+ k·(U·u + C·c)` | see [`Layout::pressure`]: bytes per unknown `u` and per cell `c` of one iteration |
@@ -158,6 +159,9 @@ pub struct Counts {
     pub pressure_iterations: f64,
     /// The pressure solver.
     pub pressure: PressureSolver,
+    /// Viscosity CG iterations of the substep (a mean; 0 for an inviscid liquid, which skips the
+    /// pass).
+    pub viscosity_iterations: f64,
     /// Whether the transfer is APIC (three more particle vectors in P2G and G2P).
     pub apic: bool,
 }
@@ -188,6 +192,11 @@ pub fn pass_bytes(layout: &Layout, n: &Counts, pass: &str) -> f64 {
         "classify" => c * (4.0 + t),
         "save" => f * 8.0,
         "gravity" => f * 12.0,
+        "viscosity" if n.viscosity_iterations <= 0.0 => 0.0,
+        "viscosity" if layout.gpu => {
+            f * (12.0 + t) + n.viscosity_iterations * 3.0 * n.fluid_cells * 52.0
+        }
+        "viscosity" => f * 65.0 + n.viscosity_iterations * n.fluid_cells * 216.0,
         "boundary" => c * t + n.wall_faces * 4.0,
         "divergence" => f * 4.0 + c * (t + s),
         "pressure" => {
@@ -220,6 +229,7 @@ mod tests {
             layers: 3.0,
             pressure_iterations: 2.0,
             pressure: PressureSolver::Pcg,
+            viscosity_iterations: 3.0,
             apic: false,
         }
     }
@@ -262,6 +272,16 @@ mod tests {
             100.0 * 12.0 * 16.0
         );
         assert_eq!(pass_bytes(&GPU, &n, "no such pass"), 0.0);
+        // Viscosity: nothing when inviscid.
+        let inviscid = Counts {
+            viscosity_iterations: 0.0,
+            ..n
+        };
+        assert_eq!(pass_bytes(&CPU, &inviscid, "viscosity"), 0.0);
+        assert_eq!(
+            pass_bytes(&CPU, &n, "viscosity"),
+            n.faces * 65.0 + 3.0 * 10.0 * 216.0
+        );
     }
 
     #[test]

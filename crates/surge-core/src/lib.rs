@@ -14,7 +14,7 @@ pub mod timestep;
 pub use grid::{CellType, Grid};
 pub use scene::{
     Domain, FluidBox, Kernel, Physics, PressureSolver, Problem, Scene, SolverSettings,
-    TimeSettings, Transfer,
+    TimeSettings, Transfer, WallSlip,
 };
 pub use scene_file::{SceneError, SceneFileError, load_scene, parse_scene};
 pub use stats::FrameStats;

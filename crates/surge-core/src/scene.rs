@@ -77,8 +77,23 @@ pub struct Physics {
     pub gravity: [f64; 3],
     /// Liquid density, kg/m³ (scales the pressure, in Pa).
     pub density: f64,
-    /// Kinematic viscosity, m²/s (0 = inviscid; viscous solves come in a later release).
+    /// Kinematic viscosity, m²/s (0 = inviscid). Solved implicitly (backward Euler), so any value is
+    /// stable at the CFL time step.
     pub viscosity: f64,
+    /// How viscous liquid meets the domain walls and solid cells (ignored when `viscosity` is 0).
+    pub viscous_walls: WallSlip,
+}
+
+/// The tangential boundary condition of viscous flow at solids. The normal velocity at a solid is
+/// the solid's either way; this only decides whether the wall drags the liquid along it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum WallSlip {
+    /// No slip: the liquid's velocity at the wall is the wall's (0), so walls drag on it (honey
+    /// sticks to the floor).
+    #[default]
+    NoSlip,
+    /// Free slip: no shear stress at the wall; the tangential velocity slides freely.
+    FreeSlip,
 }
 
 impl Default for Physics {
@@ -87,6 +102,7 @@ impl Default for Physics {
             gravity: [0.0, -9.81, 0.0],
             density: 1000.0,
             viscosity: 0.0,
+            viscous_walls: WallSlip::NoSlip,
         }
     }
 }
@@ -311,16 +327,11 @@ impl Scene {
         if finite(&mut p, "physics.density", ph.density) {
             positive(&mut p, "physics.density", ph.density);
         }
-        if finite(&mut p, "physics.viscosity", ph.viscosity) && ph.viscosity != 0.0 {
-            let msg = if ph.viscosity < 0.0 {
-                format!("must not be negative, got {}", ph.viscosity)
-            } else {
-                format!(
-                    "viscosity {} is not supported yet (only 0: inviscid liquid)",
-                    ph.viscosity
-                )
-            };
-            p.push(Problem::new("physics.viscosity", msg));
+        if finite(&mut p, "physics.viscosity", ph.viscosity) && ph.viscosity < 0.0 {
+            p.push(Problem::new(
+                "physics.viscosity",
+                format!("must not be negative, got {}", ph.viscosity),
+            ));
         }
 
         let s = &self.solver;

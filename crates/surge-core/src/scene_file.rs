@@ -13,7 +13,7 @@ use toml::Spanned;
 
 use crate::scene::{
     Domain, FluidBox, Kernel, Physics, PressureSolver, Problem, Scene, SolverSettings,
-    TimeSettings, Transfer,
+    TimeSettings, Transfer, WallSlip,
 };
 
 /// One located problem of a scene file.
@@ -225,6 +225,7 @@ struct RawPhysics {
     gravity: Option<S<[f64; 3]>>,
     density: Option<S<f64>>,
     viscosity: Option<S<f64>>,
+    viscous_walls: Option<S<RawWallSlip>>,
 }
 
 #[derive(Deserialize)]
@@ -254,6 +255,13 @@ enum RawTransfer {
     Pic,
     Flip,
     Apic,
+}
+
+#[derive(Deserialize, Clone, Copy)]
+#[serde(rename_all = "snake_case")]
+enum RawWallSlip {
+    NoSlip,
+    FreeSlip,
 }
 
 #[derive(Deserialize, Clone, Copy)]
@@ -312,6 +320,12 @@ impl RawScene {
                 gravity: take_or(spans, "physics.gravity", p.gravity, pd.gravity),
                 density: take_or(spans, "physics.density", p.density, pd.density),
                 viscosity: take_or(spans, "physics.viscosity", p.viscosity, pd.viscosity),
+                viscous_walls: p.viscous_walls.map_or(pd.viscous_walls, |v| {
+                    match take(spans, "physics.viscous_walls", v) {
+                        RawWallSlip::NoSlip => WallSlip::NoSlip,
+                        RawWallSlip::FreeSlip => WallSlip::FreeSlip,
+                    }
+                }),
             },
             None => pd,
         };
@@ -451,6 +465,24 @@ mod tests {
         let text = format!("{GOOD}[solver]\npressure = \"multigrid\"\n");
         let e = errors(&text);
         assert_eq!(e[0].key, "solver.pressure", "{e:?}");
+    }
+
+    #[test]
+    fn viscosity_and_wall_slip_parse() {
+        let text = format!("{GOOD}[physics]\nviscosity = 0.25\nviscous_walls = \"free_slip\"\n");
+        let s = parse_scene(&text, Path::new("t.toml"), None).expect("valid");
+        assert_eq!(s.physics.viscosity, 0.25);
+        assert_eq!(s.physics.viscous_walls, WallSlip::FreeSlip);
+        let s = parse_scene(GOOD, Path::new("t.toml"), None).expect("valid");
+        assert_eq!(s.physics.viscous_walls, WallSlip::NoSlip);
+        let text = format!("{GOOD}[physics]\nviscous_walls = \"sticky\"\n");
+        let e = errors(&text);
+        assert_eq!(e[0].key, "physics.viscous_walls", "{e:?}");
+        assert_eq!(e[0].line, Some(8), "{e:?}");
+        let text = format!("{GOOD}[physics]\nviscosity = -1.0\n");
+        let e = errors(&text);
+        assert_eq!(e[0].key, "physics.viscosity", "{e:?}");
+        assert_eq!(e[0].line, Some(8), "{e:?}");
     }
 
     #[test]

@@ -19,6 +19,8 @@ pub struct FrameStats {
     pub pressure_iterations: u64,
     /// Largest final relative pressure residual over the frame's substeps.
     pub pressure_residual: f64,
+    /// Viscosity CG iterations summed over the frame's substeps (0 for an inviscid liquid).
+    pub viscosity_iterations: u64,
     /// Wall-clock time spent simulating the frame, milliseconds.
     pub wall_ms: f64,
     /// Wall-clock milliseconds per pass, summed over the frame's substeps, in step order.

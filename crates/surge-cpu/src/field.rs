@@ -5,6 +5,7 @@ use surge_core::{CellType, Grid};
 use crate::bin::CellBins;
 use crate::extrapolate::ExtrapolateScratch;
 use crate::pressure::{PoissonSystem, SolverWorkspace};
+use crate::viscosity::ViscosityScratch;
 
 /// Face velocities of a MAC grid, one array per component (`[0]` = u, `[1]` = v, `[2]` = w), m/s.
 pub type FaceArrays = [Vec<f32>; 3];
@@ -62,4 +63,6 @@ pub struct ScratchBuffers {
     pub sampled: Vec<glam::Vec3>,
     /// Whether `sampled` matches the current field and positions (set by G2P, cleared by advection).
     pub sampled_valid: bool,
+    /// The viscosity solve's system and vectors (empty while the liquid is inviscid).
+    pub viscosity: ViscosityScratch,
 }

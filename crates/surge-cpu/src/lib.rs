@@ -21,6 +21,7 @@ pub mod pressure;
 pub mod project;
 pub mod seed;
 mod sim;
+pub mod viscosity;
 
 pub use sim::{
     CpuError, CpuSimulation, MAX_SUBSTEPS_PER_FRAME, PASSES, ParticleBuffers, SubstepStats,

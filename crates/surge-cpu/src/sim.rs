@@ -20,6 +20,7 @@ use crate::p2g::{P2gParticles, particles_to_grid};
 use crate::pressure::{SolveParams, solve};
 use crate::project::subtract_pressure_gradient;
 use crate::seed::seed_particles;
+use crate::viscosity::{ViscositySettings, apply_viscosity};
 
 /// Errors of the CPU backend.
 #[derive(Debug, thiserror::Error)]
@@ -55,6 +56,10 @@ pub struct SubstepStats {
     pub divergence_before: f64,
     /// Largest |∇·u| over fluid cells after projection, 1/s.
     pub max_divergence: f64,
+    /// Viscosity CG iterations (summed over the three components; 0 when inviscid).
+    pub viscosity_iterations: u32,
+    /// Largest final relative residual of the viscosity solves (0 when inviscid).
+    pub viscosity_residual: f64,
 }
 
 /// Most substeps one frame may take. A CFL step that would need more means runaway speeds (or an
@@ -62,13 +67,14 @@ pub struct SubstepStats {
 pub const MAX_SUBSTEPS_PER_FRAME: u32 = 10_000;
 
 /// Names of the timed passes, in step order (DESIGN.md §1; binning is pass 2, classification 4 …).
-pub const PASSES: [&str; 12] = [
+pub const PASSES: [&str; 13] = [
     "advect",
     "bin",
     "p2g",
     "classify",
     "save",
     "gravity",
+    "viscosity",
     "boundary",
     "divergence",
     "pressure",
@@ -276,6 +282,7 @@ impl CpuSimulation {
             let s = self.step_inner(dt, substep)?;
             stats.pressure_iterations += u64::from(s.pressure_iterations);
             stats.pressure_residual = stats.pressure_residual.max(s.pressure_residual);
+            stats.viscosity_iterations += u64::from(s.viscosity_iterations);
             stats.max_divergence = stats.max_divergence.max(s.max_divergence);
             self.time += dt;
         }
@@ -348,8 +355,10 @@ impl CpuSimulation {
         let gravity = self.scene.physics.gravity.map(|x| x as f32);
         apply_gravity(gravity, dtf, &self.field.weight, &mut self.field.velocity);
         lap(&mut self.pass_ms, 5);
-        enforce_solid_boundary(&g, &self.field.cell_type, &mut self.field.velocity);
+        self.viscosity(dt, substep, &mut stats)?;
         lap(&mut self.pass_ms, 6);
+        enforce_solid_boundary(&g, &self.field.cell_type, &mut self.field.velocity);
+        lap(&mut self.pass_ms, 7);
         let density = self.scene.physics.density;
         stats.divergence_before = pressure_rhs(
             &g,
@@ -359,7 +368,7 @@ impl CpuSimulation {
             dt,
             &mut self.scratch.rhs,
         );
-        lap(&mut self.pass_ms, 7);
+        lap(&mut self.pass_ms, 8);
         self.scratch.system.rebuild(&g, &self.field.cell_type);
         let s = self.scene.solver.clone();
         let report = solve(
@@ -383,7 +392,7 @@ impl CpuSimulation {
                 "the pressure solve diverged (NaN)".into(),
             ));
         }
-        lap(&mut self.pass_ms, 8);
+        lap(&mut self.pass_ms, 9);
         subtract_pressure_gradient(
             &g,
             &self.field.cell_type,
@@ -394,9 +403,9 @@ impl CpuSimulation {
             &mut self.field.valid,
         );
         stats.max_divergence = max_divergence(&g, &self.field.velocity, &self.field.cell_type);
-        lap(&mut self.pass_ms, 9);
-        self.extrapolate();
         lap(&mut self.pass_ms, 10);
+        self.extrapolate();
+        lap(&mut self.pass_ms, 11);
         let affine = (s.transfer == Transfer::Apic).then_some(&mut self.particles.affine);
         let settings = G2pSettings {
             transfer: s.transfer,
@@ -419,7 +428,7 @@ impl CpuSimulation {
             keep.then_some(&mut sampled[..]),
         );
         self.scratch.sampled_valid = keep;
-        lap(&mut self.pass_ms, 11);
+        lap(&mut self.pass_ms, 12);
         self.substeps_total += 1;
         if let Some(p) = self
             .particles
@@ -431,6 +440,43 @@ impl CpuSimulation {
             return Err(self.unstable(substep, "g2p", format!("particle {p} has velocity {v}")));
         }
         Ok(stats)
+    }
+
+    /// Pass 6b, implicit viscosity ([`crate::viscosity`]); nothing for an inviscid liquid.
+    fn viscosity(
+        &mut self,
+        dt: f64,
+        substep: u32,
+        stats: &mut SubstepStats,
+    ) -> Result<(), CpuError> {
+        let ph = &self.scene.physics;
+        if ph.viscosity <= 0.0 {
+            return Ok(());
+        }
+        let settings = ViscositySettings {
+            viscosity: ph.viscosity,
+            dt,
+            walls: ph.viscous_walls,
+            tolerance: self.scene.solver.tolerance,
+            max_iterations: self.scene.solver.max_iterations,
+        };
+        let report = apply_viscosity(
+            &self.grid,
+            &self.field.cell_type,
+            &settings,
+            &mut self.field.velocity,
+            &mut self.scratch.viscosity,
+        );
+        stats.viscosity_iterations = report.iterations;
+        stats.viscosity_residual = report.residual;
+        if !report.residual.is_finite() {
+            return Err(self.unstable(
+                substep,
+                "viscosity",
+                "the viscosity solve diverged (NaN)".into(),
+            ));
+        }
+        Ok(())
     }
 
     fn unstable(&self, substep: u32, pass: &'static str, what: String) -> CpuError {

@@ -44,6 +44,9 @@ pub enum GpuError {
     /// The scene is invalid.
     #[error("invalid scene: {0}")]
     InvalidScene(String),
+    /// The scene uses a feature this backend cannot run yet (see [`crate::unsupported_feature`]).
+    #[error("{0} is not supported by the GPU backend yet; run with --backend cpu")]
+    Unsupported(&'static str),
     /// The simulation became unstable (NaN/Inf, runaway time step).
     #[error("simulation unstable at frame {frame}, substep {substep}: {what}")]
     Unstable {

@@ -28,3 +28,10 @@ pub use context::GpuContext;
 pub use error::GpuError;
 pub use params::gpu_params;
 pub use sim::{GPU_PASSES, GpuSimulation, MAX_SUBSTEPS_PER_FRAME, Pipelines};
+
+/// The first feature of `scene` that the GPU backend cannot run yet, named for a message
+/// ("<feature> is not supported by the GPU backend yet"), or `None` when it can run the scene.
+/// [`GpuSimulation::new`] refuses such a scene with [`GpuError::Unsupported`].
+pub fn unsupported_feature(scene: &surge_core::Scene) -> Option<&'static str> {
+    (scene.physics.viscosity > 0.0).then_some("viscosity (physics.viscosity > 0)")
+}

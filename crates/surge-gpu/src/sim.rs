@@ -249,8 +249,11 @@ impl GpuSimulation {
         positions: &[Vec3],
         velocities: &[Vec3],
     ) -> Result<Self, GpuError> {
-        // Refuse a solver the GPU lacks before building anything.
+        // Refuse a solver or feature the GPU lacks before building anything.
         crate::passes::pressure::method_code(scene.solver.pressure)?;
+        if let Some(feature) = crate::unsupported_feature(scene) {
+            return Err(GpuError::Unsupported(feature));
+        }
         // The CPU backend validates and clamps; its initial state is the GPU's too.
         let cpu = surge_cpu::CpuSimulation::from_particles(
             scene,

@@ -19,6 +19,7 @@ struct Row<'a> {
     max_divergence: f64,
     pressure_iterations: u64,
     pressure_residual: f64,
+    viscosity_iterations: u64,
     wall_ms: f64,
     #[serde(serialize_with = "ordered_map")]
     pass_ms: &'a [(&'static str, f64)],
@@ -40,6 +41,7 @@ pub fn stats_row(stats: &FrameStats) -> Result<String, serde_json::Error> {
         max_divergence: stats.max_divergence,
         pressure_iterations: stats.pressure_iterations,
         pressure_residual: stats.pressure_residual,
+        viscosity_iterations: stats.viscosity_iterations,
         wall_ms: stats.wall_ms,
         pass_ms: &stats.pass_ms,
     })
@@ -115,6 +117,7 @@ mod tests {
             max_divergence: 1e-6,
             pressure_iterations: 17,
             pressure_residual: 9e-6,
+            viscosity_iterations: 12,
             wall_ms: 3.5,
             pass_ms: vec![("advect", 0.5), ("p2g", 1.0), ("pressure", 2.0)],
         }
@@ -144,6 +147,7 @@ mod tests {
                 "max_divergence",
                 "pressure_iterations",
                 "pressure_residual",
+                "viscosity_iterations",
                 "wall_ms",
             ] {
                 assert!(r[key].is_number(), "{key} in {r}");

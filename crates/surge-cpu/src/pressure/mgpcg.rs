@@ -854,6 +854,7 @@ pub(super) fn solve(
         layout,
         sums,
         multigrid,
+        false,
     )
 }
 

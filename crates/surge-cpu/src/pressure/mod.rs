@@ -702,6 +702,27 @@ pub fn solve(
     }
 }
 
+/// MIC(0)-PCG ([`PressureSolver::Pcg`]) on a system known to be symmetric positive definite, such
+/// as the viscosity system `I + νΔt·L` (`crate::viscosity`): as [`solve`], without the test for a
+/// singular all-Neumann system (which a large `νΔt` would fool) and its mean projection.
+/// `params.method` is ignored.
+///
+/// # Panics
+/// If the system's arrays, `rhs` or `x` do not hold one entry per cell.
+pub fn solve_definite(
+    system: &PoissonSystem,
+    rhs: &[f64],
+    x: &mut [f64],
+    params: &SolveParams,
+    work: &mut SolverWorkspace,
+) -> SolveReport {
+    system.check_shape();
+    let n = system.len();
+    assert_eq!(rhs.len(), n, "rhs has {} entries, system {n}", rhs.len());
+    assert_eq!(x.len(), n, "x has {} entries, system {n}", x.len());
+    pcg::solve_checked(system, rhs, x, params, work, true)
+}
+
 /// Common start of every solver: refreshes the workspace (`count` vectors), zeroes the non-unknown
 /// rows of `pressure` and returns `‖b‖∞` over the unknown rows. When that is 0 it also zeroes
 /// `pressure` entirely: the answer is `p = 0`.

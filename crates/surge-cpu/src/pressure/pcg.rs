@@ -397,6 +397,20 @@ pub(super) fn solve(
     params: &SolveParams,
     work: &mut SolverWorkspace,
 ) -> SolveReport {
+    solve_checked(system, rhs, x, params, work, false)
+}
+
+/// [`solve`] for a system the caller knows to be positive definite (`definite`): the singular-system
+/// test and its mean projection are skipped. That test compares each diagonal with the sum of its
+/// couplings, which cannot tell `I + αL` with a large α from a singular Laplacian.
+pub(super) fn solve_checked(
+    system: &PoissonSystem,
+    rhs: &[f64],
+    x: &mut [f64],
+    params: &SolveParams,
+    work: &mut SolverWorkspace,
+    definite: bool,
+) -> SolveReport {
     if begin(system, rhs, x, work, CG_VECTORS) == 0.0 {
         return SolveReport {
             iterations: 0,
@@ -420,6 +434,7 @@ pub(super) fn solve(
         layout,
         sums,
         &mut Mic0 { ip: precon },
+        definite,
     )
 }
 
@@ -427,7 +442,8 @@ pub(super) fn solve(
 pub(super) const CG_VECTORS: usize = 5;
 
 /// Preconditioned CG from the warm start in `x` (Bridson 2015, §5.4's loop with `precon` in place
-/// of MIC(0)), with the stopping, restart and singular-system rules of the module docs. The caller
+/// of MIC(0)), with the stopping, restart and singular-system rules of the module docs (the
+/// singular test skipped when the caller says the system is `definite`). The caller
 /// has run [`begin`] (with [`CG_VECTORS`] vectors, which `vectors` holds) and found `‖b‖∞ > 0`.
 #[allow(
     clippy::too_many_arguments,
@@ -442,6 +458,7 @@ pub(super) fn cg(
     layout: &Layout,
     sums: &mut Vec<f64>,
     precon: &mut impl Preconditioner,
+    definite: bool,
 ) -> SolveReport {
     let zero = SolveReport {
         iterations: 0,
@@ -455,7 +472,7 @@ pub(super) fn cg(
     par_zero(z);
     par_zero(s);
 
-    let singular = !has_dirichlet_row(system, layout);
+    let singular = !definite && !has_dirichlet_row(system, layout);
     let b: &[f64] = if singular {
         // Solve the compatible part of b: b − mean(b) on the unknowns.
         par_zero(bp);
