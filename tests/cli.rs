@@ -478,10 +478,13 @@ fn tiny_run_writes_every_frame_and_stats_row() {
             "max_divergence",
             "pressure_iterations",
             "pressure_residual",
+            "viscosity_iterations",
             "wall_ms",
         ] {
             assert!(row[key].is_number(), "{key} in {row}");
         }
+        // The tiny scene is inviscid: the viscosity pass does nothing.
+        assert_eq!(row["viscosity_iterations"], 0, "{row}");
         assert!(row["pass_ms"].is_object(), "{row}");
     }
 

@@ -29,7 +29,7 @@
 //! | project | `F·(12 + b) + C·(2t + s)` | cell types, pressure read; face velocities read and written, flags written; the max-divergence check reads velocities and types again |
 //! | extrapolate | `L·F·(8 + 2b)` | each layer reads velocities and flags and writes both |
 //! | g2p | `P·3v + F·8` (APIC `+ P·3v`) | positions read, velocities read and written; new and saved face velocities read |
-//! | report (GPU) | 32 | the solver's report row |
+//! | report (GPU) | 32 (viscous: 48) | the solver's report row (and the viscosity solve's) |
 
 use surge_core::{Grid, PressureSolver};
 
@@ -208,6 +208,8 @@ pub fn pass_bytes(layout: &Layout, n: &Counts, pass: &str) -> f64 {
         "project" => f * (12.0 + b) + c * (2.0 * t + s),
         "extrapolate" => n.layers * f * (8.0 + 2.0 * b),
         "g2p" => p * 3.0 * v + f * 8.0 + affine,
+        // A viscous scene's row carries the viscosity solve's 16 bytes too.
+        "report" if n.viscosity_iterations > 0.0 => 48.0,
         "report" => 32.0,
         _ => 0.0,
     }

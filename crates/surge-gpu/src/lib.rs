@@ -30,8 +30,9 @@ pub use params::gpu_params;
 pub use sim::{GPU_PASSES, GpuSimulation, MAX_SUBSTEPS_PER_FRAME, Pipelines};
 
 /// The first feature of `scene` that the GPU backend cannot run yet, named for a message
-/// ("<feature> is not supported by the GPU backend yet"), or `None` when it can run the scene.
-/// [`GpuSimulation::new`] refuses such a scene with [`GpuError::Unsupported`].
-pub fn unsupported_feature(scene: &surge_core::Scene) -> Option<&'static str> {
-    (scene.physics.viscosity > 0.0).then_some("viscosity (physics.viscosity > 0)")
+/// (`"<feature> is not supported by the GPU backend yet"`), or `None` when it can run the scene
+/// (every scene feature today: viscosity runs on both backends). [`GpuSimulation::new`] refuses
+/// such a scene with [`GpuError::Unsupported`], and `--backend auto` runs it on the CPU.
+pub fn unsupported_feature(_scene: &surge_core::Scene) -> Option<&'static str> {
+    None
 }

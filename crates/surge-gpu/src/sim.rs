@@ -18,7 +18,8 @@
 //!                                          advect → bin (clear, count, scan up/down, scatter,
 //!                                          sort by id) → reorder (gather ×2, copy back) → P2G
 //!                                          (a pass per chunk) → classify → save (copy) → gravity
-//!                                          → boundary → divergence → pressure (one compute pass:
+//!                                          → viscosity (viscous scenes: CG with a done flag, like
+//!                                          the pressure's) → boundary → divergence → pressure (one compute pass:
 //!                                          every 8 iterations a check on the GPU; once converged
 //!                                          or stalled, the remaining recorded dispatches return
 //!                                          at once) → project, max |∇·u| → extrapolate → G2P →
@@ -105,6 +106,7 @@ use crate::passes::p2g::P2gPass;
 use crate::passes::pressure::{CHECK_INTERVAL, PressureBindings, PressurePass, default_omega};
 use crate::passes::project::ProjectPass;
 use crate::passes::reorder::{ReorderBindings, ReorderPass};
+use crate::passes::viscosity::Viscosity;
 use crate::readback::FrameSource;
 
 /// Most substeps one frame may take (as on the CPU backend): more means runaway speeds.
@@ -113,7 +115,7 @@ pub const MAX_SUBSTEPS_PER_FRAME: u32 = surge_cpu::MAX_SUBSTEPS_PER_FRAME;
 /// Passes of a GPU substep, in recording order (DESIGN.md §1; `reorder` moves the particles into
 /// cell order after binning and records nothing when reordering is off or there are several
 /// chunks; the last is the bookkeeping copy of the solver report and status flags).
-pub const GPU_PASSES: [&str; 14] = [
+pub const GPU_PASSES: [&str; 15] = [
     "advect",
     "bin",
     "reorder",
@@ -121,6 +123,7 @@ pub const GPU_PASSES: [&str; 14] = [
     "classify",
     "save",
     "gravity",
+    "viscosity",
     "boundary",
     "divergence",
     "pressure",
@@ -132,6 +135,8 @@ pub const GPU_PASSES: [&str; 14] = [
 
 /// Bytes of one per-substep row of the frame block: scalars[0..4] then status[0..4].
 const ROW: u64 = 32;
+/// Bytes of a row in a viscous scene: [`ROW`], then the viscosity solve's report words 0..4.
+const VISCOUS_ROW: u64 = ROW + 16;
 /// Status words reset at the start of a frame: no NaN, no bad particle (u32::MAX), speed 0.
 const STATUS_INIT: [u32; 4] = [0, 0, u32::MAX, 0];
 
@@ -224,6 +229,12 @@ pub struct GpuSimulation {
     reorder: bool,
     /// Whether a reorder was recorded: the live buffers may then be out of the original order.
     permuted: bool,
+    /// The viscosity pass, for a viscous scene only.
+    viscosity: Option<Viscosity>,
+    /// Viscosity CG iterations recorded per substep this frame (planned like the pressure's).
+    viscosity_recorded: u32,
+    /// Bytes of a frame-block row: [`ROW`], or [`VISCOUS_ROW`] with viscosity.
+    row: u64,
 }
 
 impl GpuSimulation {
@@ -254,6 +265,7 @@ impl GpuSimulation {
         if let Some(feature) = crate::unsupported_feature(scene) {
             return Err(GpuError::Unsupported(feature));
         }
+        let ph = &scene.physics;
         // The CPU backend validates and clamps; its initial state is the GPU's too.
         let cpu = surge_cpu::CpuSimulation::from_particles(
             scene,
@@ -303,7 +315,23 @@ impl GpuSimulation {
             g2p: pipelines.g2p.bind(device, pb, &particles, &field, &scratch),
             max_speed: pipelines.max_speed.bind(device, pb, &particles, &scratch),
         };
-        let rows_bytes = u64::from(MAX_SUBSTEPS_PER_FRAME) * ROW + STATUS_WORDS * 4;
+        let viscosity = (ph.viscosity > 0.0).then(|| {
+            Viscosity::new(
+                device,
+                pb,
+                &field,
+                sizes.faces as u32,
+                ph.viscosity,
+                ph.viscous_walls,
+                scene.solver.tolerance,
+            )
+        });
+        let row = if viscosity.is_some() {
+            VISCOUS_ROW
+        } else {
+            ROW
+        };
+        let rows_bytes = u64::from(MAX_SUBSTEPS_PER_FRAME) * row + STATUS_WORDS * 4;
         let frame_rows = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("surge.frame_rows"),
             size: rows_bytes,
@@ -380,6 +408,9 @@ impl GpuSimulation {
             recorded_iterations: first_frame_iterations(&scene.solver),
             reorder: true,
             permuted: false,
+            viscosity,
+            viscosity_recorded: scene.solver.max_iterations,
+            row,
         })
     }
 
@@ -456,23 +487,29 @@ impl GpuSimulation {
                 self.sizes.faces * 4,
             ),
             6 => p.gravity.record(encoder, &b.gravity, faces),
-            7 => p.boundary.record(encoder, &b.boundary, faces),
-            8 => p.divergence.record(encoder, &b.divergence, cells),
-            9 => p
+            7 => {
+                if let Some(v) = &self.viscosity {
+                    v.record(encoder, self.viscosity_recorded);
+                }
+            }
+            8 => p.boundary.record(encoder, &b.boundary, faces),
+            9 => p.divergence.record(encoder, &b.divergence, cells),
+            10 => p
                 .pressure
                 .record(encoder, &b.pressure, self.recorded_iterations, cells),
-            10 => {
+            11 => {
                 p.project.record(encoder, &b.project, faces);
                 p.divergence
                     .record_max_divergence(encoder, &b.divergence, cells);
             }
-            11 => p
+            12 => p
                 .extrapolate
                 .record(encoder, &b.extrapolate, faces, self.layers),
-            12 => p.g2p.record(encoder, &b.g2p),
+            13 => p.g2p.record(encoder, &b.g2p),
             _ => {
                 // The substep's row of the frame block: solver report and status flags.
-                let row = u64::from(self.substeps_recorded.min(MAX_SUBSTEPS_PER_FRAME - 1)) * ROW;
+                let row =
+                    u64::from(self.substeps_recorded.min(MAX_SUBSTEPS_PER_FRAME - 1)) * self.row;
                 encoder.copy_buffer_to_buffer(&self.scratch.scalars, 0, &self.frame_rows, row, 16);
                 encoder.copy_buffer_to_buffer(
                     &self.scratch.status,
@@ -481,6 +518,15 @@ impl GpuSimulation {
                     row + 16,
                     16,
                 );
+                if let Some(v) = &self.viscosity {
+                    encoder.copy_buffer_to_buffer(
+                        &v.buffers.scalars,
+                        0,
+                        &self.frame_rows,
+                        row + 32,
+                        16,
+                    );
+                }
             }
         }
     }
@@ -529,7 +575,7 @@ impl GpuSimulation {
         self.pipelines
             .max_speed
             .record(encoder, &self.bind.max_speed);
-        let tail = u64::from(MAX_SUBSTEPS_PER_FRAME) * ROW;
+        let tail = u64::from(MAX_SUBSTEPS_PER_FRAME) * self.row;
         encoder.copy_buffer_to_buffer(
             &self.scratch.status,
             0,
@@ -537,7 +583,7 @@ impl GpuSimulation {
             tail,
             STATUS_WORDS * 4,
         );
-        let rows = u64::from(self.substeps_recorded.min(MAX_SUBSTEPS_PER_FRAME)) * ROW;
+        let rows = u64::from(self.substeps_recorded.min(MAX_SUBSTEPS_PER_FRAME)) * self.row;
         if rows > 0 {
             encoder.copy_buffer_to_buffer(&self.frame_rows, 0, &self.frame_staging, 0, rows);
         }
@@ -575,7 +621,7 @@ impl GpuSimulation {
         };
         self.frame_staging.unmap();
 
-        let tail = (u64::from(MAX_SUBSTEPS_PER_FRAME) * ROW / 4) as usize;
+        let tail = (u64::from(MAX_SUBSTEPS_PER_FRAME) * self.row / 4) as usize;
         let status = &words[tail..tail + STATUS_WORDS as usize];
         let mut stats = FrameStats {
             frame,
@@ -583,7 +629,7 @@ impl GpuSimulation {
             ..Default::default()
         };
         for s in 0..self.substeps_recorded.min(MAX_SUBSTEPS_PER_FRAME) as usize {
-            let row = &words[s * (ROW / 4) as usize..][..(ROW / 4) as usize];
+            let row = &words[s * (self.row / 4) as usize..][..(self.row / 4) as usize];
             let residual = f64::from(f32::from_bits(row[1]));
             if row[4] != 0 {
                 let p = row[6];
@@ -599,6 +645,16 @@ impl GpuSimulation {
                     substep: s as u32,
                     what: "the pressure solve diverged (NaN residual)".into(),
                 });
+            }
+            if self.viscosity.is_some() {
+                if !f32::from_bits(row[9]).is_finite() {
+                    return Err(GpuError::Unstable {
+                        frame,
+                        substep: s as u32,
+                        what: "the viscosity solve diverged (NaN residual)".into(),
+                    });
+                }
+                stats.viscosity_iterations += u64::from(row[8]);
             }
             stats.pressure_iterations += u64::from(row[0]);
             stats.pressure_residual = stats.pressure_residual.max(residual);
@@ -633,7 +689,7 @@ impl GpuSimulation {
         let mut largest = 0;
         let mut starved = false;
         for s in 0..self.substeps_recorded.min(MAX_SUBSTEPS_PER_FRAME) as usize {
-            let row = &words[s * (ROW / 4) as usize..][..(ROW / 4) as usize];
+            let row = &words[s * (self.row / 4) as usize..][..(self.row / 4) as usize];
             largest = largest.max(row[0]);
             starved |= row[2] == 0 && row[0] >= self.recorded_iterations;
         }
@@ -642,6 +698,20 @@ impl GpuSimulation {
         } else {
             (2 * largest + 16).next_multiple_of(CHECK_INTERVAL).min(cap)
         };
+        // The viscosity solve alike (its words 8 and 10 of the row: iterations, converged).
+        if self.viscosity.is_some() {
+            let (mut largest, mut starved) = (0, false);
+            for s in 0..self.substeps_recorded.min(MAX_SUBSTEPS_PER_FRAME) as usize {
+                let row = &words[s * (self.row / 4) as usize..][..(self.row / 4) as usize];
+                largest = largest.max(row[8]);
+                starved |= row[10] == 0 && row[8] >= self.viscosity_recorded;
+            }
+            self.viscosity_recorded = if starved {
+                cap
+            } else {
+                (2 * largest + 16).min(cap)
+            };
+        }
     }
 
     /// Simulates the next frame on `device`: plan, record every substep into one encoder, submit,

@@ -14,3 +14,4 @@ pub mod p2g;
 pub mod pressure;
 pub mod project;
 pub mod reorder;
+pub mod viscosity;

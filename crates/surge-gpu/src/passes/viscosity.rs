@@ -1,0 +1,277 @@
+//! Pass 6b: implicit viscosity (`shaders/viscosity.wgsl`; CPU twin `surge_cpu::viscosity`).
+//!
+//! `(I − νΔt∇²) u* = u` on the faces next to liquid, solved in place in `field.velocity` by
+//! Jacobi-preconditioned CG over all faces at once (u, v and w are independent systems; CG on their
+//! direct sum converges to the same solution as the CPU's three MIC(0)-PCG solves). The host records
+//! a fixed number of iterations per substep; the kernels read a done flag that the single-workgroup
+//! kernels set on convergence, so the rest are dispatched but return at once. One recorded CG
+//! iteration is `matvec`, its reduction levels, `alpha_step`, `update`, its levels, `beta`,
+//! `direction`: 5 dispatches plus 2 per reduction level beyond the first (one level per factor 256
+//! beyond 65536 faces). Nothing goes back to the host inside a frame.
+//!
+//! The pass's buffers ([`ViscosityBuffers`]: right-hand side, diagonal, r, s, q, partials, scalars)
+//! belong to the scratch set but are allocated only for a viscous scene, by [`Viscosity::new`].
+
+use surge_core::WallSlip;
+use wgpu::util::DeviceExt;
+
+use crate::buffers::FieldBuffers;
+use crate::kernel::{Binding, ComputeKernel};
+use crate::shader_source;
+
+/// Scalar word: u32, CG iterations done in the last solve.
+pub const SCALAR_ITERATIONS: usize = 0;
+/// Scalar word: f32, the last solve's relative residual `‖r‖∞/‖u‖∞`.
+pub const SCALAR_RESIDUAL: usize = 1;
+/// Scalar word: u32, 1 when the last solve met the tolerance.
+pub const SCALAR_CONVERGED: usize = 2;
+/// Scalar word: u32, 1 once the iteration stopped.
+pub const SCALAR_DONE: usize = 3;
+/// Words of the scalar block (see `shaders/viscosity.wgsl`); the first four form the report.
+pub const SCALAR_WORDS: u64 = 8;
+/// Reduction levels beyond the first that a face count may need (any u32 count: 2).
+const REDUCE_LEVELS: u32 = 2;
+
+/// The pass's uniform block (`Viscosity` in the shader).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct ViscosityUniform {
+    /// Kinematic viscosity, m²/s.
+    pub nu: f32,
+    /// 1 for no-slip walls, 0 for free slip.
+    pub no_slip: u32,
+    /// Relative residual to reach.
+    pub tolerance: f32,
+    /// Padding.
+    pub reserved: u32,
+}
+
+/// Pipelines of the viscosity pass, one per entry point.
+#[derive(Debug)]
+pub struct ViscosityPass {
+    setup: ComputeKernel,
+    reduce: ComputeKernel,
+    begin: ComputeKernel,
+    residual: ComputeKernel,
+    beta: ComputeKernel,
+    direction: ComputeKernel,
+    matvec: ComputeKernel,
+    alpha_step: ComputeKernel,
+    update: ComputeKernel,
+}
+
+/// Bindings of `viscosity.wgsl`, in `@binding` order: params, the pass uniform, the level uniform,
+/// cell types, velocity (the iterate), b, diag, r, s, q, partials, scalars.
+const BINDINGS: [Binding; 12] = [
+    Binding::Uniform,
+    Binding::Uniform,
+    Binding::Uniform,
+    Binding::ReadOnly,
+    Binding::ReadWrite,
+    Binding::ReadWrite,
+    Binding::ReadWrite,
+    Binding::ReadWrite,
+    Binding::ReadWrite,
+    Binding::ReadWrite,
+    Binding::ReadWrite,
+    Binding::ReadWrite,
+];
+
+impl ViscosityPass {
+    /// Compiles the pass.
+    pub fn new(device: &wgpu::Device) -> Self {
+        let module = crate::shader::module(device, "viscosity", shader_source!("viscosity.wgsl"));
+        let k = |entry| ComputeKernel::new(device, &module, "viscosity", entry, &BINDINGS);
+        Self {
+            setup: k("setup"),
+            reduce: k("reduce"),
+            begin: k("begin"),
+            residual: k("residual"),
+            beta: k("beta"),
+            direction: k("direction"),
+            matvec: k("matvec"),
+            alpha_step: k("alpha_step"),
+            update: k("update"),
+        }
+    }
+}
+
+/// The pass's work buffers (part of the scratch set; f32 per face unless said).
+#[derive(Debug)]
+pub struct ViscosityBuffers {
+    /// Right-hand side: the velocity before diffusion.
+    pub rhs: wgpu::Buffer,
+    /// Diagonal of each row, 0 off the unknowns.
+    pub diag: wgpu::Buffer,
+    /// CG residual r.
+    pub residual: wgpu::Buffer,
+    /// CG search direction s.
+    pub search: wgpu::Buffer,
+    /// A·s.
+    pub product: wgpu::Buffer,
+    /// Reduction partials, pairs (f32 sum bits, u32 max bits), every level.
+    pub partials: wgpu::Buffer,
+    /// Scalar block ([`SCALAR_WORDS`] words, see the shader).
+    pub scalars: wgpu::Buffer,
+    /// The pass uniform ([`ViscosityUniform`]).
+    pub uniform: wgpu::Buffer,
+}
+
+impl ViscosityBuffers {
+    /// Allocates the buffers for `faces` faces.
+    pub fn new(device: &wgpu::Device, faces: u64, uniform: ViscosityUniform) -> Self {
+        let storage = |name: &str, bytes: u64| {
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(&format!("surge.viscosity_{name}")),
+                size: bytes.max(16).next_multiple_of(16),
+                usage: wgpu::BufferUsages::STORAGE
+                    | wgpu::BufferUsages::COPY_SRC
+                    | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            })
+        };
+        let wg = u64::from(surge_core::gpu::WORKGROUP_SIZE);
+        let (mut words, mut level) = (0, faces.div_ceil(wg));
+        for _ in 0..=REDUCE_LEVELS {
+            words += level;
+            level = level.div_ceil(wg);
+        }
+        Self {
+            rhs: storage("rhs", faces * 4),
+            diag: storage("diag", faces * 4),
+            residual: storage("residual", faces * 4),
+            search: storage("search", faces * 4),
+            product: storage("product", faces * 4),
+            partials: storage("partials", words * 8),
+            scalars: storage("scalars", SCALAR_WORDS * 4),
+            uniform: device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("surge.viscosity_settings"),
+                contents: bytemuck::bytes_of(&uniform),
+                usage: wgpu::BufferUsages::UNIFORM,
+            }),
+        }
+    }
+}
+
+/// Bind groups: `levels[0]` for every kernel, `levels[l]` for the `reduce` of level `l`.
+#[derive(Debug)]
+pub struct ViscosityBindings {
+    levels: Vec<wgpu::BindGroup>,
+}
+
+/// The viscosity pass of one simulation: pipelines, buffers and bind groups (built only for a
+/// viscous scene).
+#[derive(Debug)]
+pub struct Viscosity {
+    /// Pipelines.
+    pub pass: ViscosityPass,
+    /// Work buffers.
+    pub buffers: ViscosityBuffers,
+    bind: ViscosityBindings,
+    faces: u32,
+}
+
+impl Viscosity {
+    /// Builds the pass for `faces` faces of `field`, with the scene's viscosity `nu` (m²/s), wall
+    /// condition and tolerance.
+    pub fn new(
+        device: &wgpu::Device,
+        params: &wgpu::Buffer,
+        field: &FieldBuffers,
+        faces: u32,
+        nu: f64,
+        walls: WallSlip,
+        tolerance: f64,
+    ) -> Self {
+        let pass = ViscosityPass::new(device);
+        let uniform = ViscosityUniform {
+            nu: nu as f32,
+            no_slip: u32::from(walls == WallSlip::NoSlip),
+            tolerance: tolerance as f32,
+            reserved: 0,
+        };
+        let buffers = ViscosityBuffers::new(device, u64::from(faces), uniform);
+        let levels = (0..=REDUCE_LEVELS)
+            .map(|level| {
+                let level_uniform = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                    label: Some("surge.viscosity_level"),
+                    contents: bytemuck::bytes_of(&[level, 0, 0, 0]),
+                    usage: wgpu::BufferUsages::UNIFORM,
+                });
+                let b = &buffers;
+                pass.setup.bind(
+                    device,
+                    &[
+                        params,
+                        &b.uniform,
+                        &level_uniform,
+                        &field.cell_type,
+                        &field.velocity,
+                        &b.rhs,
+                        &b.diag,
+                        &b.residual,
+                        &b.search,
+                        &b.product,
+                        &b.partials,
+                        &b.scalars,
+                    ],
+                )
+            })
+            .collect();
+        Self {
+            pass,
+            buffers,
+            bind: ViscosityBindings { levels },
+            faces,
+        }
+    }
+
+    /// Sizes of the reduction levels beyond the first that a reduction over the faces runs (each
+    /// entry: the number of words that level reduces).
+    fn extra_levels(&self) -> Vec<u32> {
+        let wg = surge_core::gpu::WORKGROUP_SIZE;
+        let mut out = Vec::new();
+        let mut size = self.faces.div_ceil(wg);
+        while size > wg {
+            out.push(size);
+            size = size.div_ceil(wg);
+        }
+        out
+    }
+
+    /// Records one solve of at most `iterations` CG iterations into `encoder`, in one compute
+    /// pass (wgpu orders the dispatches of a pass).
+    pub fn record(&self, encoder: &mut wgpu::CommandEncoder, iterations: u32) {
+        encoder.clear_buffer(&self.buffers.scalars, 0, None);
+        let p = &self.pass;
+        let main = &self.bind.levels[0];
+        let levels = self.extra_levels();
+        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+            label: Some("surge.viscosity"),
+            timestamp_writes: None,
+        });
+        let wg = surge_core::gpu::WORKGROUP_SIZE;
+        let faces = self.faces;
+        let reduce = |pass: &mut wgpu::ComputePass<'_>| {
+            for (l, &size) in levels.iter().enumerate() {
+                p.reduce.dispatch(pass, &self.bind.levels[l + 1], size);
+            }
+        };
+        p.setup.dispatch(&mut pass, main, faces);
+        reduce(&mut pass);
+        p.begin.dispatch(&mut pass, main, wg);
+        p.residual.dispatch(&mut pass, main, faces);
+        reduce(&mut pass);
+        p.beta.dispatch(&mut pass, main, wg);
+        p.direction.dispatch(&mut pass, main, faces);
+        for _ in 0..iterations {
+            p.matvec.dispatch(&mut pass, main, faces);
+            reduce(&mut pass);
+            p.alpha_step.dispatch(&mut pass, main, wg);
+            p.update.dispatch(&mut pass, main, faces);
+            reduce(&mut pass);
+            p.beta.dispatch(&mut pass, main, wg);
+            p.direction.dispatch(&mut pass, main, faces);
+        }
+    }
+}
