@@ -16,7 +16,7 @@ pub use emitter::{Emitter, Region, Sink};
 pub use grid::{CellType, Grid};
 pub use scene::{
     AUTO_MGPCG_UNKNOWNS, Domain, FluidBox, Kernel, Physics, PressureSolver, Problem, Scene,
-    SolverSettings, TimeSettings, Transfer,
+    SolverSettings, TimeSettings, Transfer, WallSlip,
 };
 pub use scene_file::{SceneError, SceneFileError, load_scene, parse_scene};
 pub use stats::FrameStats;
