@@ -188,8 +188,14 @@ fn check(path: &Path) -> Result<(), Failure> {
     let scene = load(Some(path))?;
     let [nx, ny, nz] = scene.cells();
     // The exact count is known only after seeding; the estimate is an upper bound.
+    // With emitters or a declared capacity, the capacity too (`solver.max_particles`).
+    let capacity = if scene.emitter.is_empty() && scene.solver.max_particles.is_none() {
+        String::new()
+    } else {
+        format!(", capacity {} particles", scene.max_particles())
+    };
     say!(
-        "{}: ok ({nx}x{ny}x{nz} cells, up to {} particles, {} frames)",
+        "{}: ok ({nx}x{ny}x{nz} cells, up to {} particles{capacity}, {} frames)",
         path.display(),
         scene.estimated_particles(),
         scene.time.frames
@@ -217,6 +223,28 @@ enum Backend {
 /// CPU backend, so it is used only when asked for with `--backend gpu`. `--backend gpu` without a
 /// usable adapter fails (exit 1).
 fn pick_gpu(choice: BackendChoice) -> Result<Result<GpuContext, String>, Failure> {
+    pick_gpu_for(choice, None)
+}
+
+/// [`pick_gpu`] for `scene`: a scene feature the GPU backend lacks sends `auto` to the CPU backend
+/// (saying why) and makes `gpu` a usage error (exit 2), before any adapter is looked for.
+fn pick_gpu_for(
+    choice: BackendChoice,
+    scene: Option<&Scene>,
+) -> Result<Result<GpuContext, String>, Failure> {
+    if let Some(feature) = scene.and_then(surge_gpu::unsupported_feature) {
+        match choice {
+            BackendChoice::Auto => {
+                return Ok(Err(format!(
+                    " (auto: {feature} is not supported by the GPU backend yet)"
+                )));
+            }
+            BackendChoice::Gpu => {
+                return Err(Failure::Usage(GpuError::Unsupported(feature).to_string()));
+            }
+            BackendChoice::Cpu => {}
+        }
+    }
     match choice {
         BackendChoice::Cpu => Ok(Err(String::new())),
         BackendChoice::Gpu => GpuContext::headless()
@@ -246,16 +274,10 @@ fn set_threads(threads: Option<NonZeroUsize>) -> Result<(), Failure> {
 
 /// Starts the backend `choice` picks (see [`pick_gpu`]), saying on stderr which it chose.
 fn start_backend(choice: BackendChoice, scene: &Scene, frames: bool) -> Result<Backend, Failure> {
-    // A scene feature the GPU lacks: `auto` runs on the CPU and says why, `gpu` refuses (exit 2).
-    let (choice, note) = match (choice, surge_gpu::unsupported(scene)) {
-        (BackendChoice::Auto, Err(e)) => (BackendChoice::Cpu, Some(format!(" (auto: {e})"))),
-        (BackendChoice::Gpu, Err(e)) => return Err(Failure::Usage(e.to_string())),
-        (c, _) => (c, None),
-    };
-    let ctx = match pick_gpu(choice)? {
+    let ctx = match pick_gpu_for(choice, Some(scene))? {
         Ok(ctx) => ctx,
         Err(why) => {
-            eprintln!("backend: cpu{}", note.unwrap_or(why));
+            eprintln!("backend: cpu{why}");
             let sim = CpuSimulation::new(scene).map_err(|e| match e {
                 CpuError::InvalidScene(_) => Failure::Usage(e.to_string()),
                 e => Failure::Run(e.into()),
@@ -265,7 +287,7 @@ fn start_backend(choice: BackendChoice, scene: &Scene, frames: bool) -> Result<B
     };
     eprintln!("backend: gpu on {}", ctx.describe());
     let sim = GpuSimulation::new(&ctx.device, &ctx.queue, scene).map_err(|e| match e {
-        GpuError::InvalidScene(_) | GpuError::Limit { .. } | GpuError::Unsupported { .. } => {
+        GpuError::InvalidScene(_) | GpuError::Limit { .. } | GpuError::Unsupported(_) => {
             Failure::Usage(e.to_string())
         }
         e => Failure::Run(e.into()),
@@ -570,6 +592,13 @@ fn info() -> Result<(), Failure> {
         say!(
             "  max_storage_buffers_per_shader_stage: {}",
             l.max_storage_buffers_per_shader_stage
+        );
+        let f = adapter.features();
+        let yes = |feature| if f.contains(feature) { "yes" } else { "no" };
+        say!(
+            "  timestamp queries: {} (inside encoders: {})",
+            yes(wgpu::Features::TIMESTAMP_QUERY),
+            yes(wgpu::Features::TIMESTAMP_QUERY_INSIDE_ENCODERS)
         );
     }
     if let Some(p) = &preferred {

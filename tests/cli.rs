@@ -170,6 +170,22 @@ fn bad_scenes() -> Vec<Bad> {
             "solver.transfer",
             11,
         ),
+        Bad {
+            name: "emitter outside the domain",
+            scene: format!(
+                "{TINY}[[emitter]]\nmin = [0.02, 0.06, 0.01]\nmax = [0.04, 0.09, 0.03]\nvelocity = [0.0, -1.0, 0.0]\n"
+            ),
+            key: "emitter[0].max",
+            line: 19,
+        },
+        Bad {
+            name: "sink sphere reaching outside the domain",
+            scene: format!(
+                "{TINY}[[sink]]\nshape = \"sphere\"\ncenter = [0.15, 0.02, 0.02]\nradius = 0.03\n"
+            ),
+            key: "sink[0].radius",
+            line: 20,
+        },
         bad(
             "unknown kernel",
             13,
@@ -478,10 +494,13 @@ fn tiny_run_writes_every_frame_and_stats_row() {
             "max_divergence",
             "pressure_iterations",
             "pressure_residual",
+            "viscosity_iterations",
             "wall_ms",
         ] {
             assert!(row[key].is_number(), "{key} in {row}");
         }
+        // The tiny scene is inviscid: the viscosity pass does nothing.
+        assert_eq!(row["viscosity_iterations"], 0, "{row}");
         assert!(row["pass_ms"].is_object(), "{row}");
     }
 
@@ -662,6 +681,7 @@ fn bench_cpu_default_case_reports_every_figure_as_json() {
     assert_eq!(results.len(), 1, "{doc}");
     assert_eq!(results[0]["backend"], "cpu");
     check_default_entry(&results[0], &surge_cpu::PASSES, 2.0);
+    assert_eq!(results[0]["pass_timing"], "wall_clock", "{doc}");
     assert_eq!(doc["skipped"], serde_json::json!([]), "{doc}");
     let bandwidth = doc["bandwidth"].as_array().expect("bandwidth array");
     assert_eq!(bandwidth.len(), 1, "{doc}");
@@ -733,6 +753,19 @@ fn bench_gpu_default_case_reports_both_backends() {
     check_default_entry(&results[0], &surge_gpu::GPU_PASSES, 1.0);
     check_default_entry(&results[1], &surge_cpu::PASSES, 1.0);
     assert_eq!(results[0]["dt_s"], results[1]["dt_s"], "one dt for both");
+    // The GPU's per-pass times come from timestamp queries exactly when the adapter has them.
+    let adapter = surge_gpu::GpuContext::headless().expect("the bench's adapter");
+    let timestamps = adapter
+        .adapter
+        .features()
+        .contains(wgpu::Features::TIMESTAMP_QUERY);
+    let expected = if timestamps {
+        "timestamp"
+    } else {
+        "submission"
+    };
+    assert_eq!(results[0]["pass_timing"], expected, "{doc}");
+    assert_eq!(results[1]["pass_timing"], "wall_clock", "{doc}");
     let bandwidth = doc["bandwidth"].as_array().expect("bandwidth array");
     let kinds: Vec<&str> = bandwidth
         .iter()
@@ -860,7 +893,7 @@ fn obstacle_scenes_run_on_the_cpu_and_the_gpu_refuses_them() {
     assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
     assert!(
         text(&o.stderr)
-            .contains("backend: cpu (auto: obstacles are not supported by the GPU backend yet"),
+            .contains("backend: cpu (auto: obstacle geometry ([[obstacle]]) is not supported by the GPU backend yet"),
         "{}",
         describe(&o)
     );
@@ -881,7 +914,7 @@ fn obstacle_scenes_run_on_the_cpu_and_the_gpu_refuses_them() {
     assert_eq!(o.status.code(), Some(2), "{}", describe(&o));
     assert!(
         text(&o.stderr)
-            .contains("obstacles are not supported by the GPU backend yet; run with --backend cpu"),
+            .contains("obstacle geometry ([[obstacle]]) is not supported by the GPU backend yet; run with --backend cpu"),
         "{}",
         describe(&o)
     );
@@ -893,4 +926,99 @@ fn obstacle_scenes_run_on_the_cpu_and_the_gpu_refuses_them() {
 fn obstacle_example_scene_checks() {
     let o = surge(&["check", "examples/scenes/dam_break_obstacle.toml"]);
     assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
+}
+
+/// The shipped faucet: emitted and drained particles in stats.jsonl, frames of varying size that
+/// match the rows; the GPU backend refuses it up front (exit 2) and `auto` says why it runs on the CPU.
+#[test]
+fn faucet_example_fills_and_drains_and_the_gpu_refuses_it() {
+    let dir = TestDir::new("faucet");
+    let scene = "examples/scenes/faucet.toml";
+    let o = surge(&["check", scene]);
+    assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
+    assert!(text(&o.stdout).contains(", capacity "), "{}", describe(&o));
+    let out = dir.path().join("out");
+    let out_arg = out.to_str().expect("utf-8");
+    let o = surge(&["run", scene, "--out", out_arg, "--quiet", "--frames", "2"]);
+    assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
+    assert!(
+        text(&o.stderr).contains(
+            "backend: cpu (auto: emission ([[emitter]]) is not supported by the GPU backend yet)"
+        ),
+        "{}",
+        describe(&o)
+    );
+    let stats = fs::read_to_string(out.join("stats.jsonl")).expect("stats.jsonl");
+    let rows: Vec<serde_json::Value> = stats
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("one JSON object per line"))
+        .collect();
+    assert_eq!(rows.len(), 3, "{stats}");
+    let count = |r: &serde_json::Value, k: &str| r[k].as_u64().expect(k);
+    for (frame, row) in rows.iter().enumerate() {
+        let ply = surge_io::read_ply(&out.join(frame_name(frame as u32))).expect("frame");
+        assert_eq!(ply.positions.len() as u64, count(row, "particles"), "{row}");
+        if frame > 0 {
+            let prev = count(&rows[frame - 1], "particles");
+            assert!(count(row, "particles_emitted") > 0, "{row}");
+            assert!(count(row, "particles_removed") > 0, "{row}");
+            assert_eq!(
+                count(row, "particles"),
+                prev + count(row, "particles_emitted") - count(row, "particles_removed"),
+                "{row}"
+            );
+        }
+    }
+    let o = surge(&[
+        "run",
+        scene,
+        "--out",
+        out_arg,
+        "--quiet",
+        "--backend",
+        "gpu",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", describe(&o));
+    assert!(
+        text(&o.stderr).contains(
+            "emission ([[emitter]]) is not supported by the GPU backend yet; run with --backend cpu"
+        ),
+        "{}",
+        describe(&o)
+    );
+}
+
+/// A full particle capacity stops the run with exit 1, naming the key, its value and the frame;
+/// the frames written before stay.
+#[test]
+fn full_particle_capacity_exits_1_naming_the_key() {
+    let dir = TestDir::new("full");
+    let tiny = TINY.replace(
+        "kernel = \"linear\"\n",
+        "kernel = \"linear\"\nmax_particles = 1200\n",
+    );
+    let scene = write_scene(
+        &dir,
+        "full.toml",
+        &format!(
+            "{tiny}[[emitter]]\nmin = [0.08, 0.05, 0.01]\nmax = [0.10, 0.07, 0.03]\nvelocity = [0.0, -1.0, 0.0]\n"
+        ),
+    );
+    let out = dir.path().join("out");
+    let o = surge(&[
+        "run",
+        scene.to_str().expect("utf-8"),
+        "--out",
+        out.to_str().expect("utf-8"),
+        "--quiet",
+    ]);
+    assert_eq!(o.status.code(), Some(1), "{}", describe(&o));
+    let stderr = text(&o.stderr);
+    assert!(
+        stderr.contains("solver.max_particles = 1200 is full at frame "),
+        "{}",
+        describe(&o)
+    );
+    assert!(!stderr.contains("panicked"), "{}", describe(&o));
+    assert!(surge_io::read_ply(&out.join(frame_name(0))).is_ok());
 }

@@ -3,6 +3,7 @@
 //! Serde lives only at the file boundary ([`crate::scene_file`]); these types are what the solvers use.
 
 use crate::Grid;
+use crate::emitter::{Emitter, Sink};
 use crate::obstacle::Obstacle;
 
 /// Largest particle count a scene may ask for: particle indices are `u32` on the GPU and
@@ -32,6 +33,10 @@ pub struct Scene {
     pub fluid: Vec<FluidBox>,
     /// Solid obstacles inside the domain (`[[obstacle]]`), see [`crate::obstacle`].
     pub obstacles: Vec<Obstacle>,
+    /// Sources of liquid (`[[emitter]]`), see [`crate::emitter`].
+    pub emitter: Vec<Emitter>,
+    /// Drains (`[[sink]]`), see [`crate::emitter`].
+    pub sink: Vec<Sink>,
 }
 
 /// The simulation box `[0, size]`, whose walls are solid.
@@ -80,8 +85,23 @@ pub struct Physics {
     pub gravity: [f64; 3],
     /// Liquid density, kg/m³ (scales the pressure, in Pa).
     pub density: f64,
-    /// Kinematic viscosity, m²/s (0 = inviscid; viscous solves come in a later release).
+    /// Kinematic viscosity, m²/s (0 = inviscid). Solved implicitly (backward Euler), so any value is
+    /// stable at the CFL time step.
     pub viscosity: f64,
+    /// How viscous liquid meets the domain walls and solid cells (ignored when `viscosity` is 0).
+    pub viscous_walls: WallSlip,
+}
+
+/// The tangential boundary condition of viscous flow at solids. The normal velocity at a solid is
+/// the solid's either way; this only decides whether the wall drags the liquid along it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum WallSlip {
+    /// No slip: the liquid's velocity at the wall is the wall's (0), so walls drag on it (honey
+    /// sticks to the floor).
+    #[default]
+    NoSlip,
+    /// Free slip: no shear stress at the wall; the tangential velocity slides freely.
+    FreeSlip,
 }
 
 impl Default for Physics {
@@ -90,6 +110,7 @@ impl Default for Physics {
             gravity: [0.0, -9.81, 0.0],
             density: 1000.0,
             viscosity: 0.0,
+            viscous_walls: WallSlip::NoSlip,
         }
     }
 }
@@ -123,12 +144,56 @@ pub enum PressureSolver {
     Jacobi,
     /// Red-black Gauss–Seidel with successive over-relaxation.
     Rbgs,
-    /// Conjugate gradient preconditioned by modified incomplete Cholesky, MIC(0).
-    #[default]
+    /// Conjugate gradient preconditioned by modified incomplete Cholesky, MIC(0) (the GPU
+    /// backend preconditions with the diagonal instead).
     Pcg,
     /// Conjugate gradient preconditioned by one geometric multigrid V-cycle per iteration
-    /// (McAdams, Sifakis & Teran 2010). CPU backend only so far.
+    /// (McAdams, Sifakis & Teran 2010).
     Mgpcg,
+    /// The faster of `pcg` and `mgpcg` for the backend and problem (the default): `mgpcg` on the
+    /// GPU; on the CPU, per solve, `pcg` for systems of fewer than [`AUTO_MGPCG_UNKNOWNS`]
+    /// unknowns and `mgpcg` from there up. Both stop at the same tolerance.
+    #[default]
+    Auto,
+}
+
+/// Unknowns (fluid cells) from which [`PressureSolver::Auto`] picks `mgpcg` on the CPU backend.
+///
+/// Measured on dam-break states (one thread, best of 15 solves to 1e-5, 2-core VM): 15,457
+/// unknowns, MIC(0)-PCG 3.5 ms vs MGPCG 4.6 ms; 30,131 unknowns, 9.8 vs 8.4 ms; 121,724 unknowns,
+/// 82 vs 52 ms. Below the crossover a V-cycle over the whole grid costs more than the extra CG
+/// iterations over the liquid's cells alone.
+pub const AUTO_MGPCG_UNKNOWNS: usize = 22_000;
+
+impl PressureSolver {
+    /// The solver the GPU backend runs for this setting: `Auto` is `mgpcg` (on a GPU its V-cycle
+    /// costs a few dozen dispatches, against hundreds of Jacobi-preconditioned CG iterations).
+    pub fn on_gpu(self) -> Self {
+        match self {
+            Self::Auto => Self::Mgpcg,
+            other => other,
+        }
+    }
+
+    /// The solver the CPU backend runs for a system of `unknowns` unknowns.
+    pub fn on_cpu(self, unknowns: usize) -> Self {
+        match self {
+            Self::Auto if unknowns >= AUTO_MGPCG_UNKNOWNS => Self::Mgpcg,
+            Self::Auto => Self::Pcg,
+            other => other,
+        }
+    }
+
+    /// The name used in scene files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Jacobi => "jacobi",
+            Self::Rbgs => "rbgs",
+            Self::Pcg => "pcg",
+            Self::Mgpcg => "mgpcg",
+            Self::Auto => "auto",
+        }
+    }
 }
 
 /// Numerical settings of the solver.
@@ -152,6 +217,9 @@ pub struct SolverSettings {
     pub particles_per_cell: u32,
     /// Seed of the counter-based hash that jitters the particles.
     pub seed: u64,
+    /// Most particles alive at once; `None`: [`Scene::max_particles`] picks a bound that emitters
+    /// never reach.
+    pub max_particles: Option<u64>,
 }
 
 impl Default for SolverSettings {
@@ -160,12 +228,13 @@ impl Default for SolverSettings {
             transfer: Transfer::Flip,
             flip_ratio: 0.97,
             kernel: Kernel::Linear,
-            pressure: PressureSolver::Pcg,
+            pressure: PressureSolver::Auto,
             tolerance: 1e-5,
             max_iterations: 1000,
             sor_omega: None,
             particles_per_cell: 8,
             seed: 1,
+            max_particles: None,
         }
     }
 }
@@ -227,6 +296,8 @@ impl Scene {
                 max: [0.25, 0.3, 0.2],
             }],
             obstacles: Vec::new(),
+            emitter: Vec::new(),
+            sink: Vec::new(),
         }
     }
 
@@ -266,7 +337,7 @@ impl Scene {
     pub fn estimated_host_bytes(&self) -> u64 {
         let cells: f64 = self.cells().iter().map(|&c| c as f64 + 1.0).product();
         let bytes = cells * HOST_BYTES_PER_CELL as f64
-            + self.estimated_particles() as f64 * HOST_BYTES_PER_PARTICLE as f64;
+            + self.max_particles() as f64 * HOST_BYTES_PER_PARTICLE as f64;
         bytes.min(u64::MAX as f64) as u64
     }
 
@@ -315,16 +386,11 @@ impl Scene {
         if finite(&mut p, "physics.density", ph.density) {
             positive(&mut p, "physics.density", ph.density);
         }
-        if finite(&mut p, "physics.viscosity", ph.viscosity) && ph.viscosity != 0.0 {
-            let msg = if ph.viscosity < 0.0 {
-                format!("must not be negative, got {}", ph.viscosity)
-            } else {
-                format!(
-                    "viscosity {} is not supported yet (only 0: inviscid liquid)",
-                    ph.viscosity
-                )
-            };
-            p.push(Problem::new("physics.viscosity", msg));
+        if finite(&mut p, "physics.viscosity", ph.viscosity) && ph.viscosity < 0.0 {
+            p.push(Problem::new(
+                "physics.viscosity",
+                format!("must not be negative, got {}", ph.viscosity),
+            ));
         }
 
         let s = &self.solver;
@@ -362,10 +428,10 @@ impl Scene {
             ));
         }
 
-        if self.fluid.is_empty() {
+        if self.fluid.is_empty() && self.emitter.is_empty() {
             p.push(Problem::new(
                 "fluid",
-                "the scene needs at least one [[fluid]] box",
+                "the scene needs at least one [[fluid]] box or [[emitter]]",
             ));
         }
         for (n, b) in self.fluid.iter().enumerate() {
@@ -402,13 +468,22 @@ impl Scene {
         }
 
         crate::obstacle_file::validate(&self.obstacles, &mut p);
+        crate::emitter::validate(self, size_ok, &mut p);
 
         if size_ok && cell_ok && p.is_empty() {
             let n = self.estimated_particles();
+            let max = self.max_particles();
             if n > MAX_PARTICLES {
                 p.push(Problem::new(
                     "solver.particles_per_cell",
                     format!("the scene seeds about {n} particles, more than the limit of {MAX_PARTICLES}"),
+                ));
+            } else if max > MAX_PARTICLES {
+                p.push(Problem::new(
+                    "solver.max_particles",
+                    format!(
+                        "the emitters can add up to {max} particles over the scene's frames, more than the limit of {MAX_PARTICLES}: declare a smaller solver.max_particles"
+                    ),
                 ));
             } else if let Some(budget) = memory_budget {
                 let need = self.estimated_host_bytes();
@@ -418,7 +493,7 @@ impl Scene {
                         format!(
                             "the scene needs about {:.1} GiB of memory ({} particles, {} cells), more than the {:.1} GiB available",
                             need as f64 / GIB,
-                            n,
+                            max,
                             self.cells().iter().product::<usize>(),
                             budget as f64 / GIB
                         ),
@@ -432,7 +507,7 @@ impl Scene {
 
 const GIB: f64 = 1024.0 * 1024.0 * 1024.0;
 
-fn finite(p: &mut Vec<Problem>, key: &str, x: f64) -> bool {
+pub(crate) fn finite(p: &mut Vec<Problem>, key: &str, x: f64) -> bool {
     if x.is_finite() {
         true
     } else {
@@ -444,7 +519,7 @@ fn finite(p: &mut Vec<Problem>, key: &str, x: f64) -> bool {
     }
 }
 
-fn finite3(p: &mut Vec<Problem>, key: &str, x: [f64; 3]) -> bool {
+pub(crate) fn finite3(p: &mut Vec<Problem>, key: &str, x: [f64; 3]) -> bool {
     if x.iter().all(|v| v.is_finite()) {
         true
     } else {

@@ -11,9 +11,11 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 use toml::Spanned;
 
+mod emitters;
+
 use crate::scene::{
     Domain, FluidBox, Kernel, Physics, PressureSolver, Problem, Scene, SolverSettings,
-    TimeSettings, Transfer,
+    TimeSettings, Transfer, WallSlip,
 };
 
 /// One located problem of a scene file.
@@ -115,16 +117,28 @@ pub fn parse_scene(
     let mut spans = HashMap::new();
     // OBJ files of mesh obstacles are named relative to the scene file.
     let base = path.parent().unwrap_or(Path::new(""));
-    let (scene, mut problems) = raw.into_scene(&mut spans, base);
-    // An obstacle whose tables did not convert holds placeholders: report its conversion problems
-    // only.
-    let broken: Vec<String> = problems.iter().map(|p| obstacle_prefix(&p.key)).collect();
-    problems.extend(
-        scene
-            .validate(memory_budget)
-            .into_iter()
-            .filter(|p| !broken.contains(&obstacle_prefix(&p.key))),
-    );
+    // Problems of the file's shape that the scene model cannot hold (a sphere's key on a box).
+    let mut structural = Vec::new();
+    let (scene, obstacle_problems) = raw.into_scene(&mut spans, base, &mut structural);
+    let problems = if structural.is_empty() {
+        // An obstacle whose tables did not convert holds placeholders: report its conversion
+        // problems only.
+        let broken: Vec<String> = obstacle_problems
+            .iter()
+            .map(|p| obstacle_prefix(&p.key))
+            .collect();
+        let mut problems = obstacle_problems;
+        problems.extend(
+            scene
+                .validate(memory_budget)
+                .into_iter()
+                .filter(|p| !broken.contains(&obstacle_prefix(&p.key))),
+        );
+        problems
+    } else {
+        structural.extend(obstacle_problems);
+        structural
+    };
     if problems.is_empty() {
         return Ok(scene);
     }
@@ -222,6 +236,10 @@ struct RawScene {
     fluid: Vec<S<RawFluid>>,
     #[serde(default)]
     obstacle: Vec<S<crate::obstacle_file::RawObstacle>>,
+    #[serde(default)]
+    emitter: Vec<S<emitters::RawEmitter>>,
+    #[serde(default)]
+    sink: Vec<S<emitters::RawSink>>,
 }
 
 #[derive(Deserialize)]
@@ -245,6 +263,7 @@ struct RawPhysics {
     gravity: Option<S<[f64; 3]>>,
     density: Option<S<f64>>,
     viscosity: Option<S<f64>>,
+    viscous_walls: Option<S<RawWallSlip>>,
 }
 
 #[derive(Deserialize)]
@@ -259,6 +278,7 @@ struct RawSolver {
     sor_omega: Option<S<f64>>,
     particles_per_cell: Option<S<u32>>,
     seed: Option<S<u64>>,
+    max_particles: Option<S<u64>>,
 }
 
 #[derive(Deserialize)]
@@ -277,6 +297,13 @@ enum RawTransfer {
 }
 
 #[derive(Deserialize, Clone, Copy)]
+#[serde(rename_all = "snake_case")]
+enum RawWallSlip {
+    NoSlip,
+    FreeSlip,
+}
+
+#[derive(Deserialize, Clone, Copy)]
 #[serde(rename_all = "lowercase")]
 enum RawKernel {
     Linear,
@@ -290,6 +317,7 @@ enum RawPressure {
     Rbgs,
     Pcg,
     Mgpcg,
+    Auto,
 }
 
 /// Records the span of `key` and returns the value.
@@ -313,6 +341,7 @@ impl RawScene {
         self,
         spans: &mut HashMap<String, Range<usize>>,
         base: &Path,
+        structural: &mut Vec<Problem>,
     ) -> (Scene, Vec<Problem>) {
         let d = take(spans, "domain", self.domain);
         let domain = Domain {
@@ -336,6 +365,12 @@ impl RawScene {
                 gravity: take_or(spans, "physics.gravity", p.gravity, pd.gravity),
                 density: take_or(spans, "physics.density", p.density, pd.density),
                 viscosity: take_or(spans, "physics.viscosity", p.viscosity, pd.viscosity),
+                viscous_walls: p.viscous_walls.map_or(pd.viscous_walls, |v| {
+                    match take(spans, "physics.viscous_walls", v) {
+                        RawWallSlip::NoSlip => WallSlip::NoSlip,
+                        RawWallSlip::FreeSlip => WallSlip::FreeSlip,
+                    }
+                }),
             },
             None => pd,
         };
@@ -363,6 +398,7 @@ impl RawScene {
                         RawPressure::Rbgs => PressureSolver::Rbgs,
                         RawPressure::Pcg => PressureSolver::Pcg,
                         RawPressure::Mgpcg => PressureSolver::Mgpcg,
+                        RawPressure::Auto => PressureSolver::Auto,
                     }
                 }),
                 tolerance: take_or(spans, "solver.tolerance", s.tolerance, sd.tolerance),
@@ -380,6 +416,9 @@ impl RawScene {
                     sd.particles_per_cell,
                 ),
                 seed: take_or(spans, "solver.seed", s.seed, sd.seed),
+                max_particles: s
+                    .max_particles
+                    .map(|v| take(spans, "solver.max_particles", v)),
             },
             None => sd,
         };
@@ -397,6 +436,7 @@ impl RawScene {
             })
             .collect();
         let (obstacles, problems) = crate::obstacle_file::convert(self.obstacle, spans, base);
+        let (emitter, sink) = emitters::convert(self.emitter, self.sink, spans, structural);
         let scene = Scene {
             domain,
             time,
@@ -404,6 +444,8 @@ impl RawScene {
             solver,
             fluid,
             obstacles,
+            emitter,
+            sink,
         };
         (scene, problems)
     }
@@ -470,7 +512,9 @@ mod tests {
             ("rbgs", PressureSolver::Rbgs),
             ("pcg", PressureSolver::Pcg),
             ("mgpcg", PressureSolver::Mgpcg),
+            ("auto", PressureSolver::Auto),
         ] {
+            assert_eq!(want.name(), name);
             let text = format!("{GOOD}[solver]\npressure = \"{name}\"\n");
             let s = parse_scene(&text, Path::new("t.toml"), None).expect("valid");
             assert_eq!(s.solver.pressure, want, "{name}");
@@ -478,6 +522,24 @@ mod tests {
         let text = format!("{GOOD}[solver]\npressure = \"multigrid\"\n");
         let e = errors(&text);
         assert_eq!(e[0].key, "solver.pressure", "{e:?}");
+    }
+
+    #[test]
+    fn viscosity_and_wall_slip_parse() {
+        let text = format!("{GOOD}[physics]\nviscosity = 0.25\nviscous_walls = \"free_slip\"\n");
+        let s = parse_scene(&text, Path::new("t.toml"), None).expect("valid");
+        assert_eq!(s.physics.viscosity, 0.25);
+        assert_eq!(s.physics.viscous_walls, WallSlip::FreeSlip);
+        let s = parse_scene(GOOD, Path::new("t.toml"), None).expect("valid");
+        assert_eq!(s.physics.viscous_walls, WallSlip::NoSlip);
+        let text = format!("{GOOD}[physics]\nviscous_walls = \"sticky\"\n");
+        let e = errors(&text);
+        assert_eq!(e[0].key, "physics.viscous_walls", "{e:?}");
+        assert_eq!(e[0].line, Some(8), "{e:?}");
+        let text = format!("{GOOD}[physics]\nviscosity = -1.0\n");
+        let e = errors(&text);
+        assert_eq!(e[0].key, "physics.viscosity", "{e:?}");
+        assert_eq!(e[0].line, Some(8), "{e:?}");
     }
 
     #[test]

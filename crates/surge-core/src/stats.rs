@@ -11,6 +11,10 @@ pub struct FrameStats {
     pub substeps: u32,
     /// Particles alive at the end of the frame.
     pub particles: u64,
+    /// Particles the emitters added during the frame.
+    pub particles_emitted: u64,
+    /// Particles the sinks removed during the frame.
+    pub particles_removed: u64,
     /// Largest particle speed at the end of the frame, m/s.
     pub max_speed: f64,
     /// Largest |∇·u| over fluid cells after projection, over the frame's substeps, 1/s.
@@ -22,6 +26,8 @@ pub struct FrameStats {
     /// Most particles found inside an obstacle or outside the domain at the end of a substep of
     /// the frame (must be 0; counted by backends that support obstacles).
     pub particles_in_solid: u64,
+    /// Viscosity CG iterations summed over the frame's substeps (0 for an inviscid liquid).
+    pub viscosity_iterations: u64,
     /// Wall-clock time spent simulating the frame, milliseconds.
     pub wall_ms: f64,
     /// Wall-clock milliseconds per pass, summed over the frame's substeps, in step order.

@@ -10,6 +10,7 @@ pub mod bin;
 pub mod boundary;
 pub mod classify;
 pub mod divergence;
+pub mod emit;
 pub mod extrapolate;
 pub mod field;
 pub mod forces;
@@ -22,6 +23,7 @@ pub mod project;
 pub mod seed;
 mod sim;
 pub mod solid;
+pub mod viscosity;
 
 pub use sim::{
     CpuError, CpuSimulation, MAX_SUBSTEPS_PER_FRAME, PASSES, ParticleBuffers, SubstepStats,

@@ -21,6 +21,7 @@ use crate::pressure::{SolveParams, solve};
 use crate::project::subtract_pressure_gradient;
 use crate::seed::seed_particles;
 use crate::solid::SolidField;
+use crate::viscosity::{ViscositySettings, apply_viscosity};
 
 /// Errors of the CPU backend.
 #[derive(Debug, thiserror::Error)]
@@ -41,6 +42,20 @@ pub enum CpuError {
         /// What was seen.
         what: String,
     },
+    /// The emitters would take the particles beyond `solver.max_particles`.
+    #[error(
+        "solver.max_particles = {max} is full at frame {frame}, t = {time:.6} s: the emitters would make {needed} particles; raise solver.max_particles"
+    )]
+    ParticlesFull {
+        /// The capacity ([`CpuSimulation::max_particles`]).
+        max: u64,
+        /// Frame being computed.
+        frame: u32,
+        /// Simulated time at the end of the substep that overflowed, seconds.
+        time: f64,
+        /// Particles there would have been.
+        needed: u64,
+    },
 }
 
 /// Figures of one substep.
@@ -58,6 +73,14 @@ pub struct SubstepStats {
     pub max_divergence: f64,
     /// Particles inside an obstacle or outside the domain at the end of the substep (must be 0).
     pub particles_in_solid: u64,
+    /// Particles the emitters added at the end of the substep.
+    pub particles_emitted: u64,
+    /// Particles the sinks removed at the end of the substep.
+    pub particles_removed: u64,
+    /// Viscosity CG iterations (summed over the three components; 0 when inviscid).
+    pub viscosity_iterations: u32,
+    /// Largest final relative residual of the viscosity solves (0 when inviscid).
+    pub viscosity_residual: f64,
 }
 
 /// Most substeps one frame may take. A CFL step that would need more means runaway speeds (or an
@@ -65,13 +88,14 @@ pub struct SubstepStats {
 pub const MAX_SUBSTEPS_PER_FRAME: u32 = 10_000;
 
 /// Names of the timed passes, in step order (DESIGN.md §1; binning is pass 2, classification 4 …).
-pub const PASSES: [&str; 12] = [
+pub const PASSES: [&str; 13] = [
     "advect",
     "bin",
     "p2g",
     "classify",
     "save",
     "gravity",
+    "viscosity",
     "boundary",
     "divergence",
     "pressure",
@@ -104,6 +128,8 @@ pub struct CpuSimulation {
     pass_ms: [f64; PASSES.len()],
     /// The obstacles on the grid; `None` without obstacles (every pass runs unweighted).
     solids: Option<SolidField>,
+    /// The particle capacity, fixed at the start (see [`Self::max_particles`]).
+    max_particles: u64,
 }
 
 impl CpuSimulation {
@@ -143,6 +169,16 @@ impl CpuSimulation {
             *x = x.clamp(Vec3::splat(margin), hi);
         }
         let n = positions.len();
+        // The declared capacity, else the particles given plus what the emitters can add.
+        let max_particles = scene
+            .solver
+            .max_particles
+            .unwrap_or_else(|| (n as u64).saturating_add(scene.emission_bound()));
+        if n as u64 > max_particles {
+            return Err(CpuError::InvalidScene(format!(
+                "solver.max_particles: {max_particles} is less than the {n} particles the scene starts with"
+            )));
+        }
         let affine = if scene.solver.transfer == Transfer::Apic {
             [0, 1, 2].map(|_| vec![Vec3::ZERO; n])
         } else {
@@ -163,6 +199,7 @@ impl CpuSimulation {
             substeps_total: 0,
             pass_ms: [0.0; PASSES.len()],
             solids: SolidField::new(scene, &grid),
+            max_particles,
         };
         if let Some(s) = &mut sim.solids {
             s.update(&grid, 0.0, 0.0);
@@ -307,9 +344,18 @@ impl CpuSimulation {
         let n = n as u32;
         let dt = (target - self.time) / f64::from(n);
         for substep in 0..n {
-            let s = self.step_inner(dt, substep)?;
+            let t1 = if substep + 1 == n {
+                target
+            } else {
+                self.time + dt
+            };
+            let mut s = self.step_inner(dt, substep)?;
+            self.end_substep(t1, &mut s)?;
+            stats.particles_emitted += s.particles_emitted;
+            stats.particles_removed += s.particles_removed;
             stats.pressure_iterations += u64::from(s.pressure_iterations);
             stats.pressure_residual = stats.pressure_residual.max(s.pressure_residual);
+            stats.viscosity_iterations += u64::from(s.viscosity_iterations);
             stats.max_divergence = stats.max_divergence.max(s.max_divergence);
             stats.particles_in_solid = stats.particles_in_solid.max(s.particles_in_solid);
             self.time += dt;
@@ -334,7 +380,8 @@ impl CpuSimulation {
     /// Runs one substep of `dt` seconds outside the frame clock (for tests of single steps); the
     /// simulated time advances by `dt`.
     pub fn step(&mut self, dt: f64) -> Result<SubstepStats, CpuError> {
-        let s = self.step_inner(dt, 0)?;
+        let mut s = self.step_inner(dt, 0)?;
+        self.end_substep(self.time + dt, &mut s)?;
         self.time += dt;
         Ok(s)
     }
@@ -393,8 +440,10 @@ impl CpuSimulation {
         let gravity = self.scene.physics.gravity.map(|x| x as f32);
         apply_gravity(gravity, dtf, &self.field.weight, &mut self.field.velocity);
         lap(&mut self.pass_ms, 5);
-        self.enforce_boundary();
+        self.viscosity(dt, substep, &mut stats)?;
         lap(&mut self.pass_ms, 6);
+        self.enforce_boundary();
+        lap(&mut self.pass_ms, 7);
         let density = self.scene.physics.density;
         let f = &self.field;
         stats.divergence_before = match &self.solids {
@@ -415,7 +464,7 @@ impl CpuSimulation {
                 &mut self.scratch.rhs,
             ),
         };
-        lap(&mut self.pass_ms, 7);
+        lap(&mut self.pass_ms, 8);
         match &self.solids {
             Some(s) => s.rebuild_system(&g, &self.field.cell_type, &mut self.scratch.system),
             None => self.scratch.system.rebuild(&g, &self.field.cell_type),
@@ -442,7 +491,7 @@ impl CpuSimulation {
                 "the pressure solve diverged (NaN)".into(),
             ));
         }
-        lap(&mut self.pass_ms, 8);
+        lap(&mut self.pass_ms, 9);
         let f = &mut self.field;
         match &self.solids {
             Some(s) => {
@@ -470,9 +519,9 @@ impl CpuSimulation {
                 stats.max_divergence = max_divergence(&g, &f.velocity, &f.cell_type);
             }
         }
-        lap(&mut self.pass_ms, 9);
-        self.extrapolate();
         lap(&mut self.pass_ms, 10);
+        self.extrapolate();
+        lap(&mut self.pass_ms, 11);
         let affine = (s.transfer == Transfer::Apic).then_some(&mut self.particles.affine);
         let settings = G2pSettings {
             transfer: s.transfer,
@@ -495,7 +544,7 @@ impl CpuSimulation {
             keep.then_some(&mut sampled[..]),
         );
         self.scratch.sampled_valid = keep;
-        lap(&mut self.pass_ms, 11);
+        lap(&mut self.pass_ms, 12);
         self.substeps_total += 1;
         if let Some(p) = self
             .particles
@@ -507,6 +556,75 @@ impl CpuSimulation {
             return Err(self.unstable(substep, "g2p", format!("particle {p} has velocity {v}")));
         }
         Ok(stats)
+    }
+
+    /// Sinks, emitters and nozzles at the end of the substep from `self.time` to `t1`
+    /// ([`crate::emit::end_of_substep`]).
+    fn end_substep(&mut self, t1: f64, stats: &mut SubstepStats) -> Result<(), CpuError> {
+        let done = crate::emit::end_of_substep(
+            &self.scene,
+            self.time,
+            t1,
+            self.max_particles,
+            &mut self.particles,
+        )
+        .map_err(|needed| CpuError::ParticlesFull {
+            max: self.max_particles,
+            frame: self.frame + 1,
+            time: t1,
+            needed,
+        })?;
+        if done.removed + done.emitted > 0 {
+            // G2P's samples belong to the old particle list.
+            self.scratch.sampled_valid = false;
+        }
+        stats.particles_emitted = done.emitted as u64;
+        stats.particles_removed = done.removed as u64;
+        Ok(())
+    }
+
+    /// The particle capacity: `solver.max_particles` when declared, else the initial particles
+    /// plus [`Scene::emission_bound`] (the seeding bound of [`Scene::max_particles`] is replaced by
+    /// the exact initial count, which may come from [`Self::from_particles`]).
+    pub fn max_particles(&self) -> u64 {
+        self.max_particles
+    }
+
+    /// Pass 6b, implicit viscosity ([`crate::viscosity`]); nothing for an inviscid liquid.
+    fn viscosity(
+        &mut self,
+        dt: f64,
+        substep: u32,
+        stats: &mut SubstepStats,
+    ) -> Result<(), CpuError> {
+        let ph = &self.scene.physics;
+        if ph.viscosity <= 0.0 {
+            return Ok(());
+        }
+        let settings = ViscositySettings {
+            viscosity: ph.viscosity,
+            dt,
+            walls: ph.viscous_walls,
+            tolerance: self.scene.solver.tolerance,
+            max_iterations: self.scene.solver.max_iterations,
+        };
+        let report = apply_viscosity(
+            &self.grid,
+            &self.field.cell_type,
+            &settings,
+            &mut self.field.velocity,
+            &mut self.scratch.viscosity,
+        );
+        stats.viscosity_iterations = report.iterations;
+        stats.viscosity_residual = report.residual;
+        if !report.residual.is_finite() {
+            return Err(self.unstable(
+                substep,
+                "viscosity",
+                "the viscosity solve diverged (NaN)".into(),
+            ));
+        }
+        Ok(())
     }
 
     fn unstable(&self, substep: u32, pass: &'static str, what: String) -> CpuError {

@@ -22,9 +22,12 @@ pub mod passes;
 pub mod readback;
 pub mod shader;
 mod sim;
+mod support;
 pub mod testing;
+pub mod timestamps;
 
 pub use context::GpuContext;
 pub use error::GpuError;
 pub use params::gpu_params;
-pub use sim::{GPU_PASSES, GpuSimulation, MAX_SUBSTEPS_PER_FRAME, Pipelines, unsupported};
+pub use sim::{GPU_PASSES, GpuSimulation, MAX_SUBSTEPS_PER_FRAME, Pipelines};
+pub use support::{check_supported, unsupported_feature};

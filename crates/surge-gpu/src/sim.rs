@@ -18,7 +18,8 @@
 //!                                          advect → bin (clear, count, scan up/down, scatter,
 //!                                          sort by id) → reorder (gather ×2, copy back) → P2G
 //!                                          (a pass per chunk) → classify → save (copy) → gravity
-//!                                          → boundary → divergence → pressure (one compute pass:
+//!                                          → viscosity (viscous scenes: CG with a done flag, like
+//!                                          the pressure's) → boundary → divergence → pressure (one compute pass:
 //!                                          every 8 iterations a check on the GPU; once converged
 //!                                          or stalled, the remaining recorded dispatches return
 //!                                          at once) → project, max |∇·u| → extrapolate → G2P →
@@ -64,8 +65,10 @@
 //!   frames uncollected; the ring records nothing into a full slot set, so the caller checks
 //!   [`crate::readback::FrameRing::is_full`] first (the CLI then waits for the frames in flight
 //!   with [`crate::readback::FrameRing::finish`]).
-//! - [`GpuSimulation::profile_frame`] is the exception: one submission and wait per pass, for
-//!   per-pass times. [`GpuSimulation::read_particles`] and the other `read_*` helpers block.
+//! - [`GpuSimulation::profile_frame`] records like `frame`, with GPU timestamp queries around the
+//!   passes where the device has them ([`crate::timestamps`]); without them it is the exception,
+//!   one submission and wait per pass. [`GpuSimulation::read_particles`] and the other `read_*`
+//!   helpers block.
 //!
 //! # Particle order
 //! With one particle chunk the `reorder` pass moves the particles into cell order every substep
@@ -105,7 +108,11 @@ use crate::passes::p2g::P2gPass;
 use crate::passes::pressure::{CHECK_INTERVAL, PressureBindings, PressurePass, default_omega};
 use crate::passes::project::ProjectPass;
 use crate::passes::reorder::{ReorderBindings, ReorderPass};
+use crate::passes::viscosity::Viscosity;
 use crate::readback::FrameSource;
+use crate::timestamps::{Encoder, TimedEncoder};
+
+mod profile;
 
 /// Most substeps one frame may take (as on the CPU backend): more means runaway speeds.
 pub const MAX_SUBSTEPS_PER_FRAME: u32 = surge_cpu::MAX_SUBSTEPS_PER_FRAME;
@@ -113,7 +120,7 @@ pub const MAX_SUBSTEPS_PER_FRAME: u32 = surge_cpu::MAX_SUBSTEPS_PER_FRAME;
 /// Passes of a GPU substep, in recording order (DESIGN.md §1; `reorder` moves the particles into
 /// cell order after binning and records nothing when reordering is off or there are several
 /// chunks; the last is the bookkeeping copy of the solver report and status flags).
-pub const GPU_PASSES: [&str; 14] = [
+pub const GPU_PASSES: [&str; 15] = [
     "advect",
     "bin",
     "reorder",
@@ -121,6 +128,7 @@ pub const GPU_PASSES: [&str; 14] = [
     "classify",
     "save",
     "gravity",
+    "viscosity",
     "boundary",
     "divergence",
     "pressure",
@@ -132,6 +140,8 @@ pub const GPU_PASSES: [&str; 14] = [
 
 /// Bytes of one per-substep row of the frame block: scalars[0..4] then status[0..4].
 const ROW: u64 = 32;
+/// Bytes of a row in a viscous scene: [`ROW`], then the viscosity solve's report words 0..4.
+const VISCOUS_ROW: u64 = ROW + 16;
 /// Status words reset at the start of a frame: no NaN, no bad particle (u32::MAX), speed 0.
 const STATUS_INIT: [u32; 4] = [0, 0, u32::MAX, 0];
 
@@ -224,6 +234,12 @@ pub struct GpuSimulation {
     reorder: bool,
     /// Whether a reorder was recorded: the live buffers may then be out of the original order.
     permuted: bool,
+    /// The viscosity pass, for a viscous scene only.
+    viscosity: Option<Viscosity>,
+    /// Viscosity CG iterations recorded per substep this frame (planned like the pressure's).
+    viscosity_recorded: u32,
+    /// Bytes of a frame-block row: [`ROW`], or [`VISCOUS_ROW`] with viscosity.
+    row: u64,
 }
 
 impl GpuSimulation {
@@ -236,7 +252,7 @@ impl GpuSimulation {
         if let Some(p) = scene.validate(None).first() {
             return Err(GpuError::InvalidScene(p.to_string()));
         }
-        unsupported(scene)?;
+        crate::check_supported(scene)?;
         let positions = surge_cpu::seed::seed_particles(scene);
         let velocities = vec![Vec3::ZERO; positions.len()];
         Self::from_particles(device, queue, scene, &positions, &velocities)
@@ -250,9 +266,10 @@ impl GpuSimulation {
         positions: &[Vec3],
         velocities: &[Vec3],
     ) -> Result<Self, GpuError> {
-        // Refuse a solver or scene feature the GPU lacks before building anything.
+        // Refuse a solver or a feature the GPU lacks before building anything.
+        crate::check_supported(scene)?;
         crate::passes::pressure::method_code(scene.solver.pressure)?;
-        unsupported(scene)?;
+        let ph = &scene.physics;
         // The CPU backend validates and clamps; its initial state is the GPU's too.
         let cpu = surge_cpu::CpuSimulation::from_particles(
             scene,
@@ -302,7 +319,23 @@ impl GpuSimulation {
             g2p: pipelines.g2p.bind(device, pb, &particles, &field, &scratch),
             max_speed: pipelines.max_speed.bind(device, pb, &particles, &scratch),
         };
-        let rows_bytes = u64::from(MAX_SUBSTEPS_PER_FRAME) * ROW + STATUS_WORDS * 4;
+        let viscosity = (ph.viscosity > 0.0).then(|| {
+            Viscosity::new(
+                device,
+                pb,
+                &field,
+                sizes.faces as u32,
+                ph.viscosity,
+                ph.viscous_walls,
+                scene.solver.tolerance,
+            )
+        });
+        let row = if viscosity.is_some() {
+            VISCOUS_ROW
+        } else {
+            ROW
+        };
+        let rows_bytes = u64::from(MAX_SUBSTEPS_PER_FRAME) * row + STATUS_WORDS * 4;
         let frame_rows = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("surge.frame_rows"),
             size: rows_bytes,
@@ -379,6 +412,9 @@ impl GpuSimulation {
             recorded_iterations: first_frame_iterations(&scene.solver),
             reorder: true,
             permuted: false,
+            viscosity,
+            viscosity_recorded: scene.solver.max_iterations,
+            row,
         })
     }
 
@@ -407,10 +443,14 @@ impl GpuSimulation {
         Ok(n)
     }
 
-    /// Records one substep, every pass of DESIGN.md §1 in order, into `encoder`.
-    pub fn step(&mut self, encoder: &mut wgpu::CommandEncoder) {
+    /// Records one substep, every pass of DESIGN.md §1 in order, into `encoder` (a
+    /// `CommandEncoder`, or a [`TimedEncoder`] whose timer times each pass).
+    pub fn step(&mut self, encoder: &mut impl Encoder) {
+        let encoder = &mut encoder.timed();
         for pass in 0..GPU_PASSES.len() {
+            encoder.begin_pass(pass);
             self.record_pass(encoder, pass);
+            encoder.end_pass();
         }
         self.permuted |= self.reorders();
         self.substeps_recorded += 1;
@@ -432,7 +472,7 @@ impl GpuSimulation {
     }
 
     /// Records pass `pass` of the substep (an index into [`GPU_PASSES`]).
-    fn record_pass(&self, encoder: &mut wgpu::CommandEncoder, pass: usize) {
+    fn record_pass(&self, encoder: &mut TimedEncoder<'_>, pass: usize) {
         let (p, b) = (&self.pipelines, &self.bind);
         let n = self.particle_count;
         let cells = self.sizes.cells as u32;
@@ -455,23 +495,29 @@ impl GpuSimulation {
                 self.sizes.faces * 4,
             ),
             6 => p.gravity.record(encoder, &b.gravity, faces),
-            7 => p.boundary.record(encoder, &b.boundary, faces),
-            8 => p.divergence.record(encoder, &b.divergence, cells),
-            9 => p
+            7 => {
+                if let Some(v) = &self.viscosity {
+                    v.record(encoder, self.viscosity_recorded);
+                }
+            }
+            8 => p.boundary.record(encoder, &b.boundary, faces),
+            9 => p.divergence.record(encoder, &b.divergence, cells),
+            10 => p
                 .pressure
                 .record(encoder, &b.pressure, self.recorded_iterations, cells),
-            10 => {
+            11 => {
                 p.project.record(encoder, &b.project, faces);
                 p.divergence
                     .record_max_divergence(encoder, &b.divergence, cells);
             }
-            11 => p
+            12 => p
                 .extrapolate
                 .record(encoder, &b.extrapolate, faces, self.layers),
-            12 => p.g2p.record(encoder, &b.g2p),
+            13 => p.g2p.record(encoder, &b.g2p),
             _ => {
                 // The substep's row of the frame block: solver report and status flags.
-                let row = u64::from(self.substeps_recorded.min(MAX_SUBSTEPS_PER_FRAME - 1)) * ROW;
+                let row =
+                    u64::from(self.substeps_recorded.min(MAX_SUBSTEPS_PER_FRAME - 1)) * self.row;
                 encoder.copy_buffer_to_buffer(&self.scratch.scalars, 0, &self.frame_rows, row, 16);
                 encoder.copy_buffer_to_buffer(
                     &self.scratch.status,
@@ -480,46 +526,17 @@ impl GpuSimulation {
                     row + 16,
                     16,
                 );
+                if let Some(v) = &self.viscosity {
+                    encoder.copy_buffer_to_buffer(
+                        &v.buffers.scalars,
+                        0,
+                        &self.frame_rows,
+                        row + 32,
+                        16,
+                    );
+                }
             }
         }
-    }
-
-    /// Simulates the next frame with every pass of every substep in its own submission, waiting
-    /// for each: the frame's statistics with `pass_ms` (wall-clock ms per pass, summed over the
-    /// substeps), for profiling on adapters without timestamp queries. Each pass then includes one
-    /// submit-and-wait round trip; use [`Self::frame`] for production stepping.
-    pub fn profile_frame(
-        &mut self,
-        device: &wgpu::Device,
-        queue: &wgpu::Queue,
-    ) -> Result<FrameStats, GpuError> {
-        let start = Instant::now();
-        let substeps = self.begin_frame(queue)?;
-        let mut ms = [0.0f64; GPU_PASSES.len()];
-        for _ in 0..substeps {
-            for (pass, total) in ms.iter_mut().enumerate() {
-                let t0 = Instant::now();
-                let mut encoder = device.create_command_encoder(&Default::default());
-                self.record_pass(&mut encoder, pass);
-                let index = queue.submit([encoder.finish()]);
-                device
-                    .poll(wgpu::PollType::Wait {
-                        submission_index: Some(index),
-                        timeout: None,
-                    })
-                    .map_err(|e| GpuError::DeviceLost(e.to_string()))?;
-                *total += t0.elapsed().as_secs_f64() * 1e3;
-            }
-            self.permuted |= self.reorders();
-            self.substeps_recorded += 1;
-        }
-        let mut encoder = device.create_command_encoder(&Default::default());
-        self.end_frame(&mut encoder);
-        queue.submit([encoder.finish()]);
-        let mut stats = self.finish_frame(device)?;
-        stats.wall_ms = start.elapsed().as_secs_f64() * 1e3;
-        stats.pass_ms = GPU_PASSES.iter().copied().zip(ms).collect();
-        Ok(stats)
     }
 
     /// Records the end of a frame: the max-speed reduction and the copy of the frame block into its
@@ -528,7 +545,7 @@ impl GpuSimulation {
         self.pipelines
             .max_speed
             .record(encoder, &self.bind.max_speed);
-        let tail = u64::from(MAX_SUBSTEPS_PER_FRAME) * ROW;
+        let tail = u64::from(MAX_SUBSTEPS_PER_FRAME) * self.row;
         encoder.copy_buffer_to_buffer(
             &self.scratch.status,
             0,
@@ -536,7 +553,7 @@ impl GpuSimulation {
             tail,
             STATUS_WORDS * 4,
         );
-        let rows = u64::from(self.substeps_recorded.min(MAX_SUBSTEPS_PER_FRAME)) * ROW;
+        let rows = u64::from(self.substeps_recorded.min(MAX_SUBSTEPS_PER_FRAME)) * self.row;
         if rows > 0 {
             encoder.copy_buffer_to_buffer(&self.frame_rows, 0, &self.frame_staging, 0, rows);
         }
@@ -574,7 +591,7 @@ impl GpuSimulation {
         };
         self.frame_staging.unmap();
 
-        let tail = (u64::from(MAX_SUBSTEPS_PER_FRAME) * ROW / 4) as usize;
+        let tail = (u64::from(MAX_SUBSTEPS_PER_FRAME) * self.row / 4) as usize;
         let status = &words[tail..tail + STATUS_WORDS as usize];
         let mut stats = FrameStats {
             frame,
@@ -582,7 +599,7 @@ impl GpuSimulation {
             ..Default::default()
         };
         for s in 0..self.substeps_recorded.min(MAX_SUBSTEPS_PER_FRAME) as usize {
-            let row = &words[s * (ROW / 4) as usize..][..(ROW / 4) as usize];
+            let row = &words[s * (self.row / 4) as usize..][..(self.row / 4) as usize];
             let residual = f64::from(f32::from_bits(row[1]));
             if row[4] != 0 {
                 let p = row[6];
@@ -598,6 +615,16 @@ impl GpuSimulation {
                     substep: s as u32,
                     what: "the pressure solve diverged (NaN residual)".into(),
                 });
+            }
+            if self.viscosity.is_some() {
+                if !f32::from_bits(row[9]).is_finite() {
+                    return Err(GpuError::Unstable {
+                        frame,
+                        substep: s as u32,
+                        what: "the viscosity solve diverged (NaN residual)".into(),
+                    });
+                }
+                stats.viscosity_iterations += u64::from(row[8]);
             }
             stats.pressure_iterations += u64::from(row[0]);
             stats.pressure_residual = stats.pressure_residual.max(residual);
@@ -632,7 +659,7 @@ impl GpuSimulation {
         let mut largest = 0;
         let mut starved = false;
         for s in 0..self.substeps_recorded.min(MAX_SUBSTEPS_PER_FRAME) as usize {
-            let row = &words[s * (ROW / 4) as usize..][..(ROW / 4) as usize];
+            let row = &words[s * (self.row / 4) as usize..][..(self.row / 4) as usize];
             largest = largest.max(row[0]);
             starved |= row[2] == 0 && row[0] >= self.recorded_iterations;
         }
@@ -641,6 +668,20 @@ impl GpuSimulation {
         } else {
             (2 * largest + 16).next_multiple_of(CHECK_INTERVAL).min(cap)
         };
+        // The viscosity solve alike (its words 8 and 10 of the row: iterations, converged).
+        if self.viscosity.is_some() {
+            let (mut largest, mut starved) = (0, false);
+            for s in 0..self.substeps_recorded.min(MAX_SUBSTEPS_PER_FRAME) as usize {
+                let row = &words[s * (self.row / 4) as usize..][..(self.row / 4) as usize];
+                largest = largest.max(row[8]);
+                starved |= row[10] == 0 && row[8] >= self.viscosity_recorded;
+            }
+            self.viscosity_recorded = if starved {
+                cap
+            } else {
+                (2 * largest + 16).min(cap)
+            };
+        }
     }
 
     /// Simulates the next frame on `device`: plan, record every substep into one encoder, submit,
@@ -857,31 +898,20 @@ impl GpuSimulation {
         &self.scene
     }
 
-    /// The pressure solver in use.
+    /// The pressure solver in use (the scene's, with `auto` resolved: MGPCG).
     pub fn pressure_solver(&self) -> PressureSolver {
-        self.scene.solver.pressure
+        self.scene.solver.pressure.on_gpu()
     }
 }
 
 /// Pressure iterations the first frame records per substep, before any solve has been measured:
-/// `max_iterations`, except for `mgpcg`, which converges in ≤ 30 (issue 4's target, tested), so 64
+/// `max_iterations`, except for `mgpcg` (and `auto`, which is MGPCG here), which converges in ≤ 30 (issue 4's target, tested), so 64
 /// leave twice that margin without dispatching hundreds of idle V-cycles (about 47 dispatches
 /// each); a first frame that runs out sends the next one back to `max_iterations` (see
 /// `plan_iterations`).
 fn first_frame_iterations(solver: &surge_core::SolverSettings) -> u32 {
-    match solver.pressure {
+    match solver.pressure.on_gpu() {
         surge_core::PressureSolver::Mgpcg => solver.max_iterations.min(64),
         _ => solver.max_iterations,
-    }
-}
-
-/// Refuses scene features the GPU backend does not implement yet, so none is silently ignored.
-pub fn unsupported(scene: &Scene) -> Result<(), GpuError> {
-    if scene.obstacles.is_empty() {
-        Ok(())
-    } else {
-        Err(GpuError::Unsupported {
-            feature: "obstacles",
-        })
     }
 }

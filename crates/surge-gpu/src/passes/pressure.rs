@@ -128,6 +128,7 @@ use wgpu::util::DeviceExt;
 use crate::GpuError;
 use crate::buffers::{FieldBuffers, ScratchBuffers};
 use crate::kernel::{Binding, ComputeKernel};
+use crate::timestamps::Encoder;
 use crate::{shader, shader_source};
 
 /// Iterations between two convergence checks on the GPU (even, so a Jacobi check always finds the
@@ -147,11 +148,12 @@ pub const METHOD_MGPCG: u32 = 3;
 /// `pressure_mg.wgsl`): 16 red→black then 16 black→red, from zero.
 pub const COARSEST_SWEEPS: u32 = 16;
 
-/// The [`SolverUniform::method`] code of `method`. Every method of [`PressureSolver`] has one
-/// now; the `Result` stays for a method the GPU backend may lack (refused, never a silent
-/// substitute).
+/// The [`SolverUniform::method`] code of `method` (`Auto` is MGPCG, see
+/// [`PressureSolver::on_gpu`]). Every method of [`PressureSolver`] has one now; the `Result`
+/// stays for a method the GPU backend may lack (refused, never a silent substitute).
 pub fn method_code(method: PressureSolver) -> Result<u32, GpuError> {
-    match method {
+    match method.on_gpu() {
+        PressureSolver::Auto => Ok(METHOD_MGPCG),
         PressureSolver::Jacobi => Ok(METHOD_JACOBI),
         PressureSolver::Rbgs => Ok(METHOD_RBGS),
         PressureSolver::Pcg => Ok(METHOD_PCG),
@@ -727,11 +729,12 @@ impl PressurePass {
     /// solve produced a NaN or inf. Reads `scratch.rhs` and `field.cell_type` only.
     pub fn record(
         &self,
-        encoder: &mut wgpu::CommandEncoder,
+        encoder: &mut impl Encoder,
         bindings: &PressureBindings,
         max_iterations: u32,
         cells: u32,
     ) {
+        let encoder = &mut encoder.timed();
         // Words 0..=2 (report) and this pass's words; word 3 belongs to the projection.
         encoder.clear_buffer(&bindings.scalars, 0, Some(12));
         encoder.clear_buffer(&bindings.scalars, 16, Some(OWN_WORDS * 4));
@@ -742,10 +745,7 @@ impl PressurePass {
             METHOD_MGPCG => "surge.pressure.mgpcg",
             _ => "surge.pressure.pcg",
         };
-        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-            label: Some(label),
-            timestamp_writes: None,
-        });
+        let mut pass = encoder.compute_pass(label);
         let mut run = Recorder {
             pass: &mut pass,
             b: bindings,
