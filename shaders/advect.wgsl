@@ -58,7 +58,8 @@ fn sample_velocity(x: vec3<f32>) -> vec3<f32> {
 @compute @workgroup_size(WG)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let p = thread_index(gid);
-    if p >= chunk.count {
+    // chunk.count is the chunk's capacity; params.particle_count the live particles (emitters, sinks).
+    if p >= chunk.count || chunk.first + p >= params.particle_count {
         return;
     }
     let dt = params.gravity_dt.w;

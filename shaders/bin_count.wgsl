@@ -22,7 +22,8 @@ fn cell_coord(x: f32, n: u32) -> u32 {
 @compute @workgroup_size(WG)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let l = thread_index(gid);
-    if l >= chunk.count {
+    // chunk.count is the chunk's capacity; params.particle_count the live particles (emitters, sinks).
+    if l >= chunk.count || chunk.first + l >= params.particle_count {
         return;
     }
     let x = positions[l].xyz;

@@ -130,7 +130,8 @@ fn stencil(axis: u32, x: vec3<f32>, v: f32, alpha: f32, apic: bool) -> Component
 @compute @workgroup_size(WG)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let p = thread_index(gid);
-    if p >= chunk.count {
+    // chunk.count is the chunk's capacity; params.particle_count the live particles (emitters, sinks).
+    if p >= chunk.count || chunk.first + p >= params.particle_count {
         return;
     }
     let x = positions[p].xyz;

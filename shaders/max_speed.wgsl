@@ -18,7 +18,7 @@ fn main(
 ) {
     let p = thread_index(gid);
     var s = 0.0;
-    if p < chunk.count {
+    if p < chunk.count && chunk.first + p < params.particle_count {
         s = length(velocities[p].xyz);
         // NaN compares false everywhere: flag it instead of letting it vanish from the max.
         if !(s <= 3.0e38) {

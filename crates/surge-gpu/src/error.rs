@@ -57,6 +57,20 @@ pub enum GpuError {
     /// The scene uses a feature the GPU backend cannot run yet (see [`crate::check_supported`]).
     #[error("{0} is not supported by the GPU backend yet; run with --backend cpu")]
     Unsupported(&'static str),
+    /// The emitters would take the particles beyond `solver.max_particles` (as on the CPU backend).
+    #[error(
+        "solver.max_particles = {max} is full at frame {frame}, t = {time:.6} s: the emitters would make {needed} particles; raise solver.max_particles"
+    )]
+    ParticlesFull {
+        /// The capacity.
+        max: u64,
+        /// Frame being computed.
+        frame: u32,
+        /// Simulated time at the end of the substep that overflowed, seconds.
+        time: f64,
+        /// Particles there would have been.
+        needed: u64,
+    },
     /// wgpu rejected a call (shader, pipeline or command validation).
     #[error("GPU validation error: {0}")]
     Validation(String),

@@ -210,6 +210,19 @@ impl FrameRing {
         true
     }
 
+    /// Lowers the particle count of frame `frame`'s pending copy to `count` (never raises it): a
+    /// frame with sinks is copied with an upper bound of its live count, which the host learns
+    /// only when the frame has run ([`crate::GpuSimulation::frame`] calls this).
+    pub fn trim(&mut self, frame: u32, count: u64) {
+        for slot in &mut self.slots {
+            if let Some(p) = &mut slot.pending
+                && p.frame == frame
+            {
+                p.count = p.count.min(count);
+            }
+        }
+    }
+
     /// Starts mapping every recorded copy (call after the submit that contains them).
     pub fn map(&mut self) {
         for slot in &mut self.slots {

@@ -100,6 +100,7 @@ use crate::passes::bin::{BinBindings, BinPass};
 use crate::passes::boundary::BoundaryPass;
 use crate::passes::classify::ClassifyPass;
 use crate::passes::divergence::DivergencePass;
+use crate::passes::emit::EmitState;
 use crate::passes::extrapolate::{ExtrapolateBindings, ExtrapolatePass};
 use crate::passes::g2p::G2pPass;
 use crate::passes::gravity::GravityPass;
@@ -240,6 +241,8 @@ pub struct GpuSimulation {
     viscosity_recorded: u32,
     /// Bytes of a frame-block row: [`ROW`], or [`VISCOUS_ROW`] with viscosity.
     row: u64,
+    /// Emitters and sinks (`passes::emit`), for a scene with either.
+    emit: Option<EmitState>,
 }
 
 impl GpuSimulation {
@@ -283,10 +286,22 @@ impl GpuSimulation {
             limit: format!("{}", u32::MAX),
         })?;
         let apic = scene.solver.transfer == surge_core::Transfer::Apic;
+        // With emitters or sinks the buffers hold the CPU's capacity (`solver.max_particles`, else
+        // the particles given plus the emission bound) and the live count changes.
+        let emits = !scene.emitter.is_empty() || !scene.sink.is_empty();
+        let capacity = if emits {
+            u32::try_from(cpu.max_particles()).map_err(|_| GpuError::Limit {
+                what: "particle count",
+                need: format!("solver.max_particles = {}", cpu.max_particles()),
+                limit: format!("{}", u32::MAX),
+            })?
+        } else {
+            count
+        };
         // Particle buffers are split into chunks that fit the device's binding limits; what cannot
         // be split is refused here, before anything is allocated.
         let limits = device.limits();
-        let sizes = Sizes::new(&grid, u64::from(count))
+        let sizes = Sizes::new(&grid, u64::from(capacity))
             .with_affine(apic)
             .with_limits(&limits);
         sizes.check(&limits)?;
@@ -334,7 +349,15 @@ impl GpuSimulation {
         } else {
             ROW
         };
-        let rows_bytes = u64::from(MAX_SUBSTEPS_PER_FRAME) * row + STATUS_WORDS * 4;
+        let emit = if emits {
+            Some(EmitState::new(device, pb, scene, &particles)?)
+        } else {
+            None
+        };
+        // The frame block: the rows, the status words, and the emitters' state words.
+        let rows_bytes = u64::from(MAX_SUBSTEPS_PER_FRAME) * row
+            + STATUS_WORDS * 4
+            + crate::passes::emit::STATE_BYTES;
         let frame_rows = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("surge.frame_rows"),
             size: rows_bytes,
@@ -353,7 +376,8 @@ impl GpuSimulation {
         };
         // One upload per chunk, each no larger than the chunk's buffers.
         for chunk in &particles.chunks {
-            let range = chunk.first as usize..chunk.range().end as usize;
+            let end = chunk.range().end.min(count) as usize;
+            let range = (chunk.first as usize).min(end)..end;
             queue.write_buffer(
                 &chunk.positions,
                 0,
@@ -409,11 +433,13 @@ impl GpuSimulation {
             max_speed,
             layers: scene.time.cfl.ceil() as u32 + 2,
             recorded_iterations: first_frame_iterations(&scene.solver),
-            reorder: true,
+            // The reorder would have to renumber the ids at every removal: off with emitters/sinks.
+            reorder: !emits,
             permuted: false,
             viscosity,
             viscosity_recorded: scene.solver.max_iterations,
             row,
+            emit,
         })
     }
 
@@ -434,6 +460,10 @@ impl GpuSimulation {
             });
         }
         let n = n as u32;
+        if let Some(e) = &mut self.emit {
+            e.plan_frame(queue, &self.scene, self.frame, n, self.particle_count)?;
+        }
+        self.params.particle_count = self.particle_count;
         self.params.gravity_dt[3] = (frame_time / f64::from(n)) as f32;
         queue.write_buffer(&self.params_buffer, 0, bytemuck::bytes_of(&self.params));
         queue.write_buffer(&self.scratch.status, 0, bytemuck::cast_slice(&STATUS_INIT));
@@ -467,13 +497,14 @@ impl GpuSimulation {
 
     /// Whether substeps reorder the particles: [`Self::set_reorder`] is on and there is one chunk.
     pub fn reorders(&self) -> bool {
-        self.reorder && self.bind.reorder.is_some()
+        self.reorder && self.bind.reorder.is_some() && self.emit.is_none()
     }
 
     /// Records pass `pass` of the substep (an index into [`GPU_PASSES`]).
     fn record_pass(&self, encoder: &mut TimedEncoder<'_>, pass: usize) {
         let (p, b) = (&self.pipelines, &self.bind);
-        let n = self.particle_count;
+        // An upper bound of the live count (exact without emitters and sinks).
+        let n = self.particle_bound();
         let cells = self.sizes.cells as u32;
         let faces = self.sizes.faces as u32;
         match pass {
@@ -512,7 +543,13 @@ impl GpuSimulation {
             12 => p
                 .extrapolate
                 .record(encoder, &b.extrapolate, faces, self.layers),
-            13 => p.g2p.record(encoder, &b.g2p),
+            13 => {
+                p.g2p.record(encoder, &b.g2p);
+                // The end of the substep (sinks, emitters, nozzles), timed with G2P.
+                if let Some(e) = &self.emit {
+                    e.record(encoder, self.substeps_recorded);
+                }
+            }
             _ => {
                 // The substep's row of the frame block: solver report and status flags.
                 let row =
@@ -552,6 +589,15 @@ impl GpuSimulation {
             tail,
             STATUS_WORDS * 4,
         );
+        if let Some(e) = &self.emit {
+            encoder.copy_buffer_to_buffer(
+                &e.state,
+                0,
+                &self.frame_rows,
+                tail + STATUS_WORDS * 4,
+                crate::passes::emit::STATE_BYTES,
+            );
+        }
         let rows = u64::from(self.substeps_recorded.min(MAX_SUBSTEPS_PER_FRAME)) * self.row;
         if rows > 0 {
             encoder.copy_buffer_to_buffer(&self.frame_rows, 0, &self.frame_staging, 0, rows);
@@ -561,7 +607,7 @@ impl GpuSimulation {
             tail,
             &self.frame_staging,
             tail,
-            STATUS_WORDS * 4,
+            STATUS_WORDS * 4 + crate::passes::emit::STATE_BYTES,
         );
     }
 
@@ -637,6 +683,22 @@ impl GpuSimulation {
                 what: format!("particle {} has a NaN/Inf velocity", status[2]),
             });
         }
+        if let Some(e) = &self.emit {
+            let state = &words[tail + STATUS_WORDS as usize..][..4];
+            if state[1] != 0 {
+                return Err(GpuError::ParticlesFull {
+                    max: self.sizes.particles,
+                    frame,
+                    time: e.substep_end(state[3]),
+                    needed: u64::from(state[2]),
+                });
+            }
+            let start = u64::from(self.particle_count);
+            stats.particles_emitted = e.planned_emitted;
+            stats.particles_removed =
+                (start + e.planned_emitted).saturating_sub(u64::from(state[0]));
+            self.particle_count = state[0];
+        }
         self.max_speed = f64::from(f32::from_bits(status[3]));
         self.frame = frame;
         self.time = f64::from(frame) / self.scene.time.fps;
@@ -705,21 +767,25 @@ impl GpuSimulation {
         let mut ring = ring;
         if let Some(r) = ring.as_deref_mut() {
             let output = self.record_original_order(&mut encoder);
+            // The live count is known after the frame (sinks): copy the bound, trim below.
             r.record_copy(
                 &mut encoder,
                 &output,
-                u64::from(self.particle_count),
+                u64::from(self.particle_bound()),
                 self.frame + 1,
             );
         }
         queue.submit([encoder.finish()]);
-        if let Some(r) = ring {
+        if let Some(r) = ring.as_deref_mut() {
             r.map();
         }
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(GpuError::Validation(e.to_string()));
         }
         let mut stats = self.finish_frame(device)?;
+        if let Some(r) = ring {
+            r.trim(self.frame, u64::from(self.particle_count));
+        }
         stats.wall_ms = start.elapsed().as_secs_f64() * 1e3;
         Ok(stats)
     }
@@ -772,7 +838,10 @@ impl GpuSimulation {
         let to3 = |w: &[f32; 4]| Vec3::new(w[0], w[1], w[2]);
         let (mut positions, mut velocities) = (Vec::with_capacity(n), Vec::with_capacity(n));
         for chunk in &self.particles.chunks {
-            let live = chunk.count as usize;
+            let live = self
+                .particle_count
+                .saturating_sub(chunk.first)
+                .min(chunk.count) as usize;
             let p: Vec<[f32; 4]> = crate::testing::read(device, queue, &chunk.positions, live)?;
             let v: Vec<[f32; 4]> = crate::testing::read(device, queue, &chunk.velocities, live)?;
             positions.extend(p.iter().map(to3));
@@ -872,9 +941,19 @@ impl GpuSimulation {
         &self.field
     }
 
-    /// Live particles.
+    /// Live particles (as of the last finished frame).
     pub fn particle_count(&self) -> u32 {
         self.particle_count
+    }
+
+    /// An upper bound of the live particles at the end of the frame being recorded: the live
+    /// count plus what the frame's emitters add (at most the capacity); the live count itself
+    /// without emitters and sinks.
+    pub fn particle_bound(&self) -> u32 {
+        match &self.emit {
+            Some(e) => e.frame_bound(self.particle_count),
+            None => self.particle_count,
+        }
     }
 
     /// Frames completed.

@@ -1,17 +1,17 @@
 //! Scene features the GPU backend cannot run yet: it refuses them up front rather than ignore them.
+//! Emitters and sinks run on the GPU (`passes::emit`); what remains refused is named here.
 
 use surge_core::Scene;
 
 use crate::GpuError;
 
-/// The first feature of `scene` the GPU backend lacks, named as in
-/// [`GpuError::Unsupported`] (`"emission ([[emitter]])"`), or `None` when it can run the scene.
+/// The first feature of `scene` the GPU backend lacks, named as in [`GpuError::Unsupported`], or
+/// `None` when it can run the scene. Every feature of the scene model runs on the GPU today; more
+/// than [`crate::passes::emit::MAX_REGIONS`] emitters or sinks are refused.
 pub fn unsupported_feature(scene: &Scene) -> Option<&'static str> {
-    if !scene.emitter.is_empty() {
-        return Some("emission ([[emitter]])");
-    }
-    if !scene.sink.is_empty() {
-        return Some("particle removal ([[sink]])");
+    let most = crate::passes::emit::MAX_REGIONS;
+    if scene.emitter.len() > most || scene.sink.len() > most {
+        return Some("more than 32 emitters or 32 sinks");
     }
     None
 }

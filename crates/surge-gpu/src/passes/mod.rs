@@ -6,6 +6,7 @@ pub mod bin;
 pub mod boundary;
 pub mod classify;
 pub mod divergence;
+pub mod emit;
 pub mod extrapolate;
 pub mod g2p;
 pub mod gravity;
