@@ -784,63 +784,71 @@ fn bench_gpu_default_case_reports_both_backends() {
 }
 
 /// The shipped faucet: emitted and drained particles in stats.jsonl, frames of varying size that
-/// match the rows; the GPU backend refuses it up front (exit 2) and `auto` says why it runs on the CPU.
+/// match the rows, on `--backend cpu` and `--backend gpu` (lavapipe in CI) alike, with the same
+/// particle counts.
 #[test]
-fn faucet_example_fills_and_drains_and_the_gpu_refuses_it() {
+fn faucet_example_fills_and_drains_on_both_backends() {
     let dir = TestDir::new("faucet");
     let scene = "examples/scenes/faucet.toml";
     let o = surge(&["check", scene]);
     assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
     assert!(text(&o.stdout).contains(", capacity "), "{}", describe(&o));
-    let out = dir.path().join("out");
-    let out_arg = out.to_str().expect("utf-8");
-    let o = surge(&["run", scene, "--out", out_arg, "--quiet", "--frames", "2"]);
-    assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
-    assert!(
-        text(&o.stderr).contains(
-            "backend: cpu (auto: emission ([[emitter]]) is not supported by the GPU backend yet)"
-        ),
-        "{}",
-        describe(&o)
-    );
-    let stats = fs::read_to_string(out.join("stats.jsonl")).expect("stats.jsonl");
-    let rows: Vec<serde_json::Value> = stats
-        .lines()
-        .map(|l| serde_json::from_str(l).expect("one JSON object per line"))
-        .collect();
-    assert_eq!(rows.len(), 3, "{stats}");
-    let count = |r: &serde_json::Value, k: &str| r[k].as_u64().expect(k);
-    for (frame, row) in rows.iter().enumerate() {
-        let ply = surge_io::read_ply(&out.join(frame_name(frame as u32))).expect("frame");
-        assert_eq!(ply.positions.len() as u64, count(row, "particles"), "{row}");
-        if frame > 0 {
-            let prev = count(&rows[frame - 1], "particles");
-            assert!(count(row, "particles_emitted") > 0, "{row}");
-            assert!(count(row, "particles_removed") > 0, "{row}");
-            assert_eq!(
-                count(row, "particles"),
-                prev + count(row, "particles_emitted") - count(row, "particles_removed"),
-                "{row}"
+    let gpu = !std::env::var("SURGE_SKIP_GPU_TESTS").is_ok_and(|v| v == "1");
+    let mut counts = Vec::new();
+    for backend in ["cpu", "gpu"].into_iter().filter(|b| gpu || *b == "cpu") {
+        let out = dir.path().join(format!("out-{backend}"));
+        let out_arg = out.to_str().expect("utf-8");
+        let o = surge(&[
+            "run",
+            scene,
+            "--out",
+            out_arg,
+            "--quiet",
+            "--frames",
+            "2",
+            "--backend",
+            backend,
+        ]);
+        assert_eq!(o.status.code(), Some(0), "{backend}: {}", describe(&o));
+        if backend == "gpu" {
+            assert!(
+                text(&o.stderr).contains("backend: gpu on "),
+                "{}",
+                describe(&o)
             );
         }
+        let stats = fs::read_to_string(out.join("stats.jsonl")).expect("stats.jsonl");
+        let rows: Vec<serde_json::Value> = stats
+            .lines()
+            .map(|l| serde_json::from_str(l).expect("one JSON object per line"))
+            .collect();
+        assert_eq!(rows.len(), 3, "{stats}");
+        let count = |r: &serde_json::Value, k: &str| r[k].as_u64().expect(k);
+        for (frame, row) in rows.iter().enumerate() {
+            let ply = surge_io::read_ply(&out.join(frame_name(frame as u32))).expect("frame");
+            assert_eq!(
+                ply.positions.len() as u64,
+                count(row, "particles"),
+                "{backend}: {row}"
+            );
+            if frame > 0 {
+                let prev = count(&rows[frame - 1], "particles");
+                assert!(count(row, "particles_emitted") > 0, "{backend}: {row}");
+                assert!(count(row, "particles_removed") > 0, "{backend}: {row}");
+                assert_eq!(
+                    count(row, "particles"),
+                    prev + count(row, "particles_emitted") - count(row, "particles_removed"),
+                    "{backend}: {row}"
+                );
+            }
+        }
+        counts.push(
+            rows.iter()
+                .map(|r| count(r, "particles"))
+                .collect::<Vec<_>>(),
+        );
     }
-    let o = surge(&[
-        "run",
-        scene,
-        "--out",
-        out_arg,
-        "--quiet",
-        "--backend",
-        "gpu",
-    ]);
-    assert_eq!(o.status.code(), Some(2), "{}", describe(&o));
-    assert!(
-        text(&o.stderr).contains(
-            "emission ([[emitter]]) is not supported by the GPU backend yet; run with --backend cpu"
-        ),
-        "{}",
-        describe(&o)
-    );
+    assert!(counts.windows(2).all(|w| w[0] == w[1]), "{counts:?}");
 }
 
 /// A full particle capacity stops the run with exit 1, naming the key, its value and the frame;
