@@ -166,7 +166,8 @@ fn gpu_sinks_remove_only_the_particles_inside_and_keep_the_order() {
 
 /// The faucet with its drain, three frames, on both backends: the same emitted, removed and live
 /// counts at every frame, and particle i of the GPU's frame is particle i of the CPU's, within a
-/// fraction of a cell (the backends' float round-off differs; FLIP and APIC alike).
+/// fraction of a cell (the backends' float round-off differs; FLIP and APIC alike); two GPU runs
+/// give the same bits.
 #[test]
 fn gpu_faucet_agrees_with_cpu_particle_by_particle() {
     let Some(ctx) = test_context() else { return };
@@ -174,9 +175,24 @@ fn gpu_faucet_agrees_with_cpu_particle_by_particle() {
     for transfer in [Transfer::Flip, Transfer::Apic] {
         let s = faucet(transfer);
         let mut gpu = GpuSimulation::new(device, queue, &s).expect("GPU runs the faucet");
+        // A second GPU run in lockstep: the same frames to the bit (determinism).
+        let mut again = GpuSimulation::new(device, queue, &s).expect("GPU runs the faucet");
         let mut cpu = CpuSimulation::new(&s).expect("valid scene");
         for frame in 1..=3 {
             let g = gpu.frame(device, queue, None).expect("GPU stable");
+            again.frame(device, queue, None).expect("GPU stable");
+            let bits = |sim: &GpuSimulation| -> Vec<u32> {
+                let (x, v) = sim.read_particles(device, queue).expect("readback");
+                x.iter()
+                    .chain(&v)
+                    .flat_map(|a| a.to_array().map(f32::to_bits))
+                    .collect()
+            };
+            assert_eq!(
+                bits(&gpu),
+                bits(&again),
+                "{transfer:?} frame {frame}: GPU runs differ"
+            );
             let c = cpu.advance_frame().expect("CPU stable");
             assert_eq!(g.substeps, c.substeps, "{transfer:?} frame {frame}");
             assert_eq!(
