@@ -54,6 +54,14 @@ pub enum IoError {
         /// What is wrong, with the offending header line or byte offset.
         message: String,
     },
+    /// A mesh file (OBJ or PLY) was read but is not one this crate understands.
+    #[error("{}: not a readable mesh file: {message}", .path.display())]
+    Mesh {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong, with the offending line or count.
+        message: String,
+    },
     /// Particle arrays handed to a writer disagree in length.
     #[error("cannot write {}: {positions} positions but {velocities} velocities", .path.display())]
     LengthMismatch {

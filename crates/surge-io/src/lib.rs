@@ -1,18 +1,24 @@
-//! Surge's output side (DESIGN.md §4, "Output directory"): PLY point frames, `stats.jsonl`, and the
-//! atomic writes behind both.
+//! Surge's output side (DESIGN.md §4, "Output directory"): PLY point frames, `stats.jsonl`, the
+//! atomic writes behind both, and surface meshes of the particles ([`surface`], OBJ/PLY files).
 //!
 //! Every file is built in memory and replaces its final name atomically ([`write_atomic`]), so an
 //! interrupted run never leaves a torn frame. Positions are world metres and velocities m/s.
 
 mod atomic;
 mod error;
+mod mesh_file;
 mod output;
 mod ply;
 mod stats;
+pub mod surface;
 mod writer;
 
 pub use atomic::write_atomic;
 pub use error::IoError;
+pub use mesh_file::{
+    MeshFormat, decode_mesh_ply, decode_obj, encode_mesh_ply, encode_obj, mesh_name, read_mesh,
+    write_mesh,
+};
 pub use output::{OutputDir, STATS_FILE};
 pub use ply::{PLY_BYTES_PER_PARTICLE, PlyPoints, decode_ply, encode_ply, read_ply, write_ply};
 pub use stats::{StatsWriter, stats_row};

@@ -1,0 +1,203 @@
+//! The smoothed particle level set of Zhu & Bridson (2005) on a node grid.
+
+use glam::Vec3;
+use rayon::prelude::*;
+
+/// Parameters of the particle level set. Lengths in metres.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SurfaceParams {
+    /// Particle radius r: the surface lies about r outside the particles.
+    pub radius: f32,
+    /// Kernel radius R of the weighted mean position (≥ `radius`).
+    pub kernel_radius: f32,
+    /// Node spacing h of the sample grid.
+    pub spacing: f32,
+}
+
+/// Particle radius as a multiple of the particle spacing Δx / ppc^(1/3). Tuned so that a seeded box
+/// of liquid meshes to its own volume (within ~1 % at 2 samples per cell, see the `surface` tests):
+/// the weighted mean x̄ lies inside the outermost particle layer, so r must exceed half a spacing.
+pub const RADIUS_PER_SPACING: f32 = 0.8;
+
+/// Kernel radius as a multiple of the particle radius (Zhu & Bridson use 2–4).
+pub const KERNEL_PER_RADIUS: f32 = 2.0;
+
+impl SurfaceParams {
+    /// The default parameters for a simulation grid of cell size `cell_size` (m) seeded with
+    /// `particles_per_cell` particles, sampled at `resolution` nodes per cell (≥ 1):
+    /// r = [`RADIUS_PER_SPACING`] · Δx / ppc^(1/3), R = [`KERNEL_PER_RADIUS`] · r, h = Δx / resolution.
+    pub fn for_grid(cell_size: f32, particles_per_cell: u32, resolution: u32) -> Self {
+        let spacing_p = cell_size / (particles_per_cell.max(1) as f32).cbrt();
+        let radius = RADIUS_PER_SPACING * spacing_p;
+        Self {
+            radius,
+            kernel_radius: KERNEL_PER_RADIUS * radius,
+            spacing: cell_size / resolution.max(1) as f32,
+        }
+    }
+}
+
+/// A scalar field on a node grid: node (i, j, k) at `origin + h·(i, j, k)`, x fastest.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LevelSet {
+    /// Position of node (0, 0, 0), metres.
+    pub origin: Vec3,
+    /// Node spacing h, metres.
+    pub spacing: f32,
+    /// Nodes along each axis.
+    pub dims: [usize; 3],
+    /// φ at each node (metres; < 0 inside the liquid), index `i + nx·(j + ny·k)`.
+    pub phi: Vec<f32>,
+}
+
+impl LevelSet {
+    /// Samples `f` at every node (for analytic fields in tests, and the GPU twin's comparisons).
+    pub fn from_fn(
+        origin: Vec3,
+        spacing: f32,
+        dims: [usize; 3],
+        f: impl Fn(Vec3) -> f32 + Sync,
+    ) -> Self {
+        let [nx, ny, nz] = dims;
+        let mut phi = vec![0.0; nx * ny * nz];
+        if nx * ny > 0 {
+            phi.par_chunks_mut(nx * ny)
+                .enumerate()
+                .for_each(|(k, layer)| {
+                    for j in 0..ny {
+                        for i in 0..nx {
+                            layer[i + nx * j] =
+                                f(origin + spacing * Vec3::new(i as f32, j as f32, k as f32));
+                        }
+                    }
+                });
+        }
+        Self {
+            origin,
+            spacing,
+            dims,
+            phi,
+        }
+    }
+
+    /// Position of node (i, j, k), metres.
+    pub fn node(&self, i: usize, j: usize, k: usize) -> Vec3 {
+        self.origin + self.spacing * Vec3::new(i as f32, j as f32, k as f32)
+    }
+
+    /// Flat index of node (i, j, k).
+    pub fn index(&self, i: usize, j: usize, k: usize) -> usize {
+        i + self.dims[0] * (j + self.dims[1] * k)
+    }
+
+    /// The node grid used for a domain `[0, domain]` at spacing `h`: nodes at (i + ½)h − h for
+    /// i = 0 ..= n + 1, n = round(L / h), so one node layer lies outside each wall.
+    pub fn grid_for_domain(domain: Vec3, spacing: f32) -> (Vec3, [usize; 3]) {
+        let n = |l: f32| ((l / spacing).round().max(1.0)) as usize + 2;
+        (
+            Vec3::splat(-0.5 * spacing),
+            [n(domain.x), n(domain.y), n(domain.z)],
+        )
+    }
+}
+
+/// Max-norm signed distance to the box `[0, domain]`: < 0 inside (exact distance to the nearest
+/// wall there), > 0 outside.
+pub(crate) fn box_distance(x: Vec3, domain: Vec3) -> f32 {
+    let lo = -x;
+    let hi = x - domain;
+    lo.max(hi).max_element()
+}
+
+/// Particles sorted into cubic bins of at least the kernel radius (a stable counting sort), so a
+/// node's neighbours lie in the 3×3×3 bins around its own.
+struct Bins {
+    dims: [usize; 3],
+    size: Vec3,
+    offsets: Vec<u32>,
+    sorted: Vec<Vec3>,
+}
+
+impl Bins {
+    fn new(positions: &[Vec3], domain: Vec3, min_size: f32) -> Self {
+        let n = |l: f32| ((l / min_size).floor().max(1.0)) as usize;
+        let dims = [n(domain.x), n(domain.y), n(domain.z)];
+        let size = domain / Vec3::new(dims[0] as f32, dims[1] as f32, dims[2] as f32);
+        let mut bins = Self {
+            dims,
+            size,
+            offsets: vec![0; dims[0] * dims[1] * dims[2] + 1],
+            sorted: Vec::with_capacity(positions.len()),
+        };
+        let keys: Vec<usize> = positions.iter().map(|&p| bins.bin_of(p)).collect();
+        for &b in &keys {
+            bins.offsets[b + 1] += 1;
+        }
+        for b in 0..bins.offsets.len() - 1 {
+            bins.offsets[b + 1] += bins.offsets[b];
+        }
+        let mut next = bins.offsets.clone();
+        let mut sorted = vec![Vec3::ZERO; positions.len()];
+        for (&p, &b) in positions.iter().zip(&keys) {
+            sorted[next[b] as usize] = p;
+            next[b] += 1;
+        }
+        bins.sorted = sorted;
+        bins
+    }
+
+    fn coord(&self, x: f32, axis: usize) -> usize {
+        let c = (x / self.size[axis]).floor();
+        (c.max(0.0) as usize).min(self.dims[axis] - 1)
+    }
+
+    fn bin_of(&self, p: Vec3) -> usize {
+        let [i, j, k] = [0, 1, 2].map(|a| self.coord(p[a], a));
+        i + self.dims[0] * (j + self.dims[1] * k)
+    }
+}
+
+/// Zhu & Bridson's φ at `x` from the binned particles: |x − x̄| − r, or R where no particle lies
+/// within R. Sums run over bins in z, y, x order and particles in bin order.
+fn zhu_bridson(x: Vec3, bins: &Bins, params: &SurfaceParams) -> f32 {
+    let r = params.kernel_radius;
+    let inv_r2 = 1.0 / (r * r);
+    let lo = [0, 1, 2].map(|a| bins.coord(x[a] - r, a));
+    let hi = [0, 1, 2].map(|a| bins.coord(x[a] + r, a));
+    let mut wsum = 0.0f32;
+    let mut xsum = Vec3::ZERO;
+    for k in lo[2]..=hi[2] {
+        for j in lo[1]..=hi[1] {
+            for i in lo[0]..=hi[0] {
+                let b = i + bins.dims[0] * (j + bins.dims[1] * k);
+                let range = bins.offsets[b] as usize..bins.offsets[b + 1] as usize;
+                for &p in &bins.sorted[range] {
+                    let d = p - x;
+                    let s2 = d.length_squared() * inv_r2;
+                    if s2 < 1.0 {
+                        let t = 1.0 - s2;
+                        let w = t * t * t;
+                        wsum += w;
+                        // Relative to x, so the sum keeps its precision far from the origin.
+                        xsum += w * d;
+                    }
+                }
+            }
+        }
+    }
+    if wsum > 0.0 {
+        (xsum / wsum).length() - params.radius
+    } else {
+        r
+    }
+}
+
+/// Samples the particle level set of `positions` (metres) in the domain `[0, domain]` on the node
+/// grid of [`LevelSet::grid_for_domain`], intersected with the domain box (see the module doc).
+pub fn particle_level_set(positions: &[Vec3], domain: Vec3, params: &SurfaceParams) -> LevelSet {
+    let bins = Bins::new(positions, domain, params.kernel_radius);
+    let (origin, dims) = LevelSet::grid_for_domain(domain, params.spacing);
+    LevelSet::from_fn(origin, params.spacing, dims, |x| {
+        zhu_bridson(x, &bins, params).max(box_distance(x, domain))
+    })
+}
