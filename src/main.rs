@@ -28,6 +28,7 @@ macro_rules! say {
 }
 
 mod bench;
+mod mesh;
 
 /// Where `surge run` writes when `--out` is not given.
 const DEFAULT_OUT: &str = "out/";
@@ -58,6 +59,9 @@ enum Command {
     /// Time the standard cases on the chosen backend and the CPU backend, against the copy
     /// bandwidth of each measured in the same run (see BENCHMARKS.md).
     Bench(bench::BenchArgs),
+    /// Mesh the liquid surface of every frame_*.ply in an output directory into mesh_NNNNNN.obj
+    /// (or .ply) beside it, without re-simulating.
+    Mesh(mesh::MeshArgs),
 }
 
 #[derive(Args)]
@@ -82,6 +86,11 @@ struct RunArgs {
     /// Write only stats.jsonl, no PLY frames (to measure the simulation without frame output).
     #[arg(long)]
     no_frames: bool,
+    /// Also write a surface mesh of each frame, mesh_NNNNNN.obj (or .ply), beside it.
+    #[arg(long)]
+    mesh: bool,
+    #[command(flatten)]
+    surface: mesh::SurfaceArgs,
 }
 
 impl Default for RunArgs {
@@ -94,6 +103,8 @@ impl Default for RunArgs {
             threads: None,
             quiet: false,
             no_frames: false,
+            mesh: false,
+            surface: mesh::SurfaceArgs::default(),
         }
     }
 }
@@ -137,6 +148,7 @@ fn main() -> ExitCode {
         Some(Command::Check { scene }) => check(&scene),
         Some(Command::Info) => info(),
         Some(Command::Bench(args)) => bench::bench(args, memory_budget()),
+        Some(Command::Mesh(args)) => mesh::mesh(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -417,13 +429,29 @@ fn run(args: RunArgs) -> Result<(), Failure> {
     let mut backend = start_backend(args.backend, &scene, !args.no_frames)?;
     let frames = scene.time.frames;
     // The simulation never waits on disk: a writer thread writes each frame (PLY, then stats).
-    let writer = FrameWriter::spawn_with(out, !args.no_frames, |frame, time| {
+    let domain = mesh::domain_comment(&scene);
+    let writer = FrameWriter::spawn_with(out, !args.no_frames, move |frame, time| {
         format!(
-            "surge {} frame {frame} time {time} s\nx y z in metres, vx vy vz in m/s, y up",
+            "surge {} frame {frame} time {time} s\nx y z in metres, vx vy vz in m/s, y up\n{domain}",
             env!("CARGO_PKG_VERSION")
         )
     });
-    let submit = |writer: &FrameWriter, record: FrameRecord| -> bool { writer.submit(record) };
+    let mesher = if args.mesh {
+        Some(mesh::Mesher::spawn(
+            out_path.clone(),
+            &scene,
+            &args.surface,
+        )?)
+    } else {
+        None
+    };
+    // A mesher that stopped on an error refuses further frames; its error is reported at the end.
+    let submit = |writer: &FrameWriter, record: FrameRecord| -> bool {
+        if let Some(m) = &mesher {
+            m.submit(record.stats.frame, record.positions.clone());
+        }
+        writer.submit(record)
+    };
     if !submit(&writer, backend.initial()?) {
         return Err(writer_failure(writer, &out_path));
     }
@@ -481,6 +509,9 @@ fn run(args: RunArgs) -> Result<(), Failure> {
         }
     }
     writer.finish()?;
+    if let Some(m) = mesher {
+        m.finish()?;
+    }
     bar.finish_and_clear();
 
     let wall = started.elapsed().as_secs_f64();

@@ -19,7 +19,9 @@ mod level_set;
 mod march;
 mod mesh;
 
-pub use level_set::{LevelSet, SurfaceParams, particle_level_set};
+pub use level_set::{
+    KERNEL_PER_RADIUS, LevelSet, RADIUS_PER_SPACING, SurfaceParams, particle_level_set,
+};
 pub use march::march;
 pub use mesh::{Mesh, MeshTopology};
 

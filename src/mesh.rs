@@ -1,0 +1,251 @@
+//! Surface meshes of particle frames (issue 6, item 1): `surge mesh DIR` re-meshes the
+//! `frame_*.ply` files of an existing output directory, and `surge run --mesh` meshes each frame on
+//! a worker thread as it is written. The reconstruction is [`surge_io::surface`]; each mesh is
+//! written atomically beside its frame as `mesh_NNNNNN.obj` (or `.ply`).
+
+use std::path::{Path, PathBuf};
+use std::sync::mpsc::{SyncSender, sync_channel};
+use std::thread::JoinHandle;
+
+use clap::{Args, ValueEnum};
+use glam::Vec3;
+use surge_core::Scene;
+use surge_io::surface::{SurfaceParams, mesh_particles};
+use surge_io::{MeshFormat, mesh_name, read_ply, write_mesh};
+
+use crate::{Failure, load};
+
+/// The PLY comment line that `surge run` writes into every frame, read back by `surge mesh`:
+/// `domain X Y Z cell_size DX particles_per_cell N` (metres).
+pub(crate) fn domain_comment(scene: &Scene) -> String {
+    let [x, y, z] = scene.domain.size;
+    format!(
+        "domain {x} {y} {z} cell_size {} particles_per_cell {}",
+        scene.domain.cell_size, scene.solver.particles_per_cell
+    )
+}
+
+/// What meshing needs to know about the simulation: the domain box and its seeding density.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct Domain {
+    /// Extent of the box from the origin, metres.
+    pub size: Vec3,
+    /// Simulation cell size, metres.
+    pub cell_size: f32,
+    /// Particles seeded per cell.
+    pub particles_per_cell: u32,
+}
+
+impl Domain {
+    pub(crate) fn of_scene(scene: &Scene) -> Self {
+        let [x, y, z] = scene.domain.size.map(|s| s as f32);
+        Self {
+            size: Vec3::new(x, y, z),
+            cell_size: scene.domain.cell_size as f32,
+            particles_per_cell: scene.solver.particles_per_cell,
+        }
+    }
+
+    /// Parses [`domain_comment`]'s line among a frame's comments.
+    fn from_comments(comments: &[String]) -> Option<Self> {
+        comments.iter().find_map(|c| {
+            let w: Vec<&str> = c.split_whitespace().collect();
+            match w[..] {
+                ["domain", x, y, z, "cell_size", dx, "particles_per_cell", n] => {
+                    let f = |s: &str| s.parse::<f32>().ok().filter(|v| v.is_finite() && *v > 0.0);
+                    Some(Self {
+                        size: Vec3::new(f(x)?, f(y)?, f(z)?),
+                        cell_size: f(dx)?,
+                        particles_per_cell: n.parse().ok().filter(|&n| n > 0)?,
+                    })
+                }
+                _ => None,
+            }
+        })
+    }
+}
+
+/// Mesh file format on the command line.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum, Default)]
+pub(crate) enum FormatArg {
+    /// Wavefront OBJ (v, vn, f v//vn).
+    #[default]
+    Obj,
+    /// Binary little-endian PLY (x y z nx ny nz, triangle lists).
+    Ply,
+}
+
+impl From<FormatArg> for MeshFormat {
+    fn from(f: FormatArg) -> Self {
+        match f {
+            FormatArg::Obj => Self::Obj,
+            FormatArg::Ply => Self::Ply,
+        }
+    }
+}
+
+/// The reconstruction options shared by `surge mesh` and `surge run --mesh`.
+#[derive(Args, Clone, Debug, Default)]
+pub(crate) struct SurfaceArgs {
+    /// Particle radius of the level set, metres (default 0.8 × cell_size / particles_per_cell^(1/3)).
+    #[arg(long = "mesh-radius", visible_alias = "radius", value_name = "METRES")]
+    pub radius: Option<f32>,
+    /// Samples of the level set per simulation cell along each axis.
+    #[arg(long = "mesh-resolution", visible_alias = "resolution", value_name = "N", default_value_t = 2,
+          value_parser = clap::value_parser!(u32).range(1..=16))]
+    pub resolution: u32,
+    /// Mesh file format.
+    #[arg(long = "mesh-format", visible_alias = "format", value_enum, default_value_t = FormatArg::Obj)]
+    pub format: FormatArg,
+}
+
+impl SurfaceArgs {
+    fn params(&self, domain: &Domain) -> Result<SurfaceParams, Failure> {
+        let mut p =
+            SurfaceParams::for_grid(domain.cell_size, domain.particles_per_cell, self.resolution);
+        if let Some(r) = self.radius {
+            if !(r.is_finite() && r > 0.0) {
+                return Err(Failure::Usage(format!(
+                    "--mesh-radius {r}: the particle radius must be a positive number of metres"
+                )));
+            }
+            p.kernel_radius = surge_io::surface::KERNEL_PER_RADIUS * r;
+            p.radius = r;
+        }
+        Ok(p)
+    }
+}
+
+/// `surge mesh DIR`.
+#[derive(Args)]
+pub(crate) struct MeshArgs {
+    /// An output directory of `surge run` (its frame_*.ply files are meshed).
+    dir: PathBuf,
+    /// Take the domain from this scene instead of the frames' header comments (for frames written
+    /// by other tools).
+    #[arg(long)]
+    scene: Option<PathBuf>,
+    #[command(flatten)]
+    surface: SurfaceArgs,
+}
+
+/// The `frame_NNNNNN.ply` files of `dir`, in frame order.
+pub(crate) fn frames_in(dir: &Path) -> Result<Vec<(u32, PathBuf)>, Failure> {
+    let entries = std::fs::read_dir(dir).map_err(|e| {
+        Failure::Usage(format!("{}: cannot list the directory: {e}", dir.display()))
+    })?;
+    let mut frames: Vec<(u32, PathBuf)> = entries
+        .filter_map(Result::ok)
+        .filter_map(|e| {
+            let name = e.file_name().into_string().ok()?;
+            let n = name.strip_prefix("frame_")?.strip_suffix(".ply")?;
+            (n.len() >= 6 && n.bytes().all(|b| b.is_ascii_digit()))
+                .then(|| Some((n.parse().ok()?, e.path())))?
+        })
+        .collect();
+    frames.sort();
+    if frames.is_empty() {
+        return Err(Failure::Usage(format!(
+            "{}: no frame_NNNNNN.ply files to work on (run `surge run --out {}` first)",
+            dir.display(),
+            dir.display()
+        )));
+    }
+    Ok(frames)
+}
+
+pub(crate) fn mesh(args: MeshArgs) -> Result<(), Failure> {
+    let frames = frames_in(&args.dir)?;
+    let from_scene = match &args.scene {
+        Some(p) => Some(Domain::of_scene(&load(Some(p))?)),
+        None => None,
+    };
+    let format = MeshFormat::from(args.surface.format);
+    let mut triangles = 0usize;
+    for (frame, path) in &frames {
+        let ply = read_ply(path).map_err(|e| Failure::Usage(e.to_string()))?;
+        let domain = match from_scene.or_else(|| Domain::from_comments(&ply.comments)) {
+            Some(d) => d,
+            None => {
+                return Err(Failure::Usage(format!(
+                    "{}: no `comment domain … cell_size … particles_per_cell …` line in the header; \
+                     pass the scene with --scene",
+                    path.display()
+                )));
+            }
+        };
+        let params = args.surface.params(&domain)?;
+        let m = mesh_particles(&ply.positions, domain.size, &params);
+        triangles += m.triangles.len();
+        let out = args.dir.join(mesh_name(*frame, format));
+        write_mesh(&out, &m, format, &mesh_comment(*frame, &params))?;
+    }
+    say!(
+        "meshed {} frames ({triangles} triangles) in {}",
+        frames.len(),
+        args.dir.display()
+    );
+    Ok(())
+}
+
+fn mesh_comment(frame: u32, p: &SurfaceParams) -> String {
+    format!(
+        "surge {} surface of frame {frame}: Zhu-Bridson level set, radius {} m, kernel radius {} m, \
+         spacing {} m, marching tetrahedra; metres, y up",
+        env!("CARGO_PKG_VERSION"),
+        p.radius,
+        p.kernel_radius,
+        p.spacing
+    )
+}
+
+/// `surge run --mesh`: a worker that meshes each frame as it is handed over, so the simulation does
+/// not wait for it (two frames may queue, then it applies back-pressure like the frame writer).
+pub(crate) struct Mesher {
+    tx: Option<SyncSender<(u32, Vec<Vec3>)>>,
+    handle: Option<JoinHandle<Result<u32, surge_io::IoError>>>,
+}
+
+impl Mesher {
+    pub(crate) fn spawn(dir: PathBuf, scene: &Scene, args: &SurfaceArgs) -> Result<Self, Failure> {
+        let params = args.params(&Domain::of_scene(scene))?;
+        let size = Domain::of_scene(scene).size;
+        let format = MeshFormat::from(args.format);
+        let (tx, rx) = sync_channel::<(u32, Vec<Vec3>)>(2);
+        let handle = std::thread::Builder::new()
+            .name("surge-mesher".into())
+            .spawn(move || {
+                let mut n = 0;
+                for (frame, positions) in rx {
+                    let m = mesh_particles(&positions, size, &params);
+                    let path = dir.join(mesh_name(frame, format));
+                    write_mesh(&path, &m, format, &mesh_comment(frame, &params))?;
+                    n += 1;
+                }
+                Ok(n)
+            })
+            .map_err(|e| Failure::Run(anyhow::anyhow!("cannot start the mesher thread: {e}")))?;
+        Ok(Self {
+            tx: Some(tx),
+            handle: Some(handle),
+        })
+    }
+
+    /// Queues a frame; `false` when the worker stopped on an error ([`Self::finish`] returns it).
+    pub(crate) fn submit(&self, frame: u32, positions: Vec<Vec3>) -> bool {
+        self.tx
+            .as_ref()
+            .is_some_and(|tx| tx.send((frame, positions)).is_ok())
+    }
+
+    /// Waits for every queued mesh; the number written or the first error.
+    pub(crate) fn finish(mut self) -> Result<u32, Failure> {
+        self.tx = None;
+        match self.handle.take().map(JoinHandle::join) {
+            Some(Ok(r)) => r.map_err(Failure::from),
+            _ => Err(Failure::Run(anyhow::anyhow!(
+                "the mesher thread stopped unexpectedly"
+            ))),
+        }
+    }
+}
