@@ -13,11 +13,12 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::collections::VecDeque;
 
-use surge_core::{FrameStats, Scene, load_scene};
+use surge_core::{FrameStats, Scene, SimState, load_scene, scene_hash};
 use surge_cpu::{CpuError, CpuSimulation};
 use surge_gpu::readback::{FrameData, FrameRing};
 use surge_gpu::{GpuContext, GpuError, GpuSimulation};
-use surge_io::{FrameRecord, FrameWriter, OutputDir};
+use surge_io::checkpoint::{Checkpoint, remove_stale_temporaries};
+use surge_io::{FrameRecord, FrameWriter, OutputDir, StatsWriter};
 
 /// Prints a line to stdout, ignoring a closed pipe (`surge info | head -1` must not panic).
 macro_rules! say {
@@ -28,6 +29,7 @@ macro_rules! say {
 }
 
 mod bench;
+mod checkpoint;
 
 /// Where `surge run` writes when `--out` is not given.
 const DEFAULT_OUT: &str = "out/";
@@ -82,6 +84,17 @@ struct RunArgs {
     /// Write only stats.jsonl, no PLY frames (to measure the simulation without frame output).
     #[arg(long)]
     no_frames: bool,
+    /// Write a checkpoint (the complete simulation state) every N frames, after that frame's
+    /// files are on disk (0: none).
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    checkpoint_every: u32,
+    /// Checkpoints kept in the output directory; older ones are removed.
+    #[arg(long, value_name = "K", default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..))]
+    keep: u32,
+    /// Continue from the newest valid checkpoint in --out (from frame 0 when there is none); the
+    /// frames come out byte-identical to an uninterrupted run on the same backend.
+    #[arg(long)]
+    resume: bool,
 }
 
 impl Default for RunArgs {
@@ -94,6 +107,9 @@ impl Default for RunArgs {
             threads: None,
             quiet: false,
             no_frames: false,
+            checkpoint_every: 0,
+            keep: 2,
+            resume: false,
         }
     }
 }
@@ -379,6 +395,39 @@ impl Backend {
         }
     }
 
+    /// The backend as a checkpoint names it (see [`checkpoint::identity`]).
+    fn identity(&self) -> String {
+        checkpoint::identity(&match self {
+            Backend::Cpu(_) => "cpu".to_owned(),
+            Backend::Gpu { ctx, .. } => format!("gpu {}", ctx.describe()),
+        })
+    }
+
+    /// The complete simulation state at the last frame simulated (the GPU: every frame in
+    /// flight must have been drained).
+    fn state(&self) -> Result<SimState, anyhow::Error> {
+        match self {
+            Backend::Cpu(sim) => Ok(sim.state()),
+            Backend::Gpu { .. } => Err(anyhow::anyhow!(
+                "checkpoints are not supported by the GPU backend yet; run with --backend cpu"
+            )),
+        }
+    }
+
+    /// Continues from `state` (from a checkpoint of `scene` on this backend).
+    fn restore(&mut self, scene: &Scene, state: SimState) -> Result<(), Failure> {
+        match self {
+            Backend::Cpu(sim) => {
+                **sim = CpuSimulation::restore(scene, state)
+                    .map_err(|e| Failure::Usage(format!("cannot resume: {e}")))?;
+                Ok(())
+            }
+            Backend::Gpu { .. } => Err(Failure::Usage(
+                "--resume is not supported by the GPU backend yet; run with --backend cpu".into(),
+            )),
+        }
+    }
+
     fn particles(&self) -> u64 {
         match self {
             Backend::Cpu(sim) => sim.positions().len() as u64,
@@ -416,23 +465,56 @@ fn run(args: RunArgs) -> Result<(), Failure> {
     let started = Instant::now();
     let mut backend = start_backend(args.backend, &scene, !args.no_frames)?;
     let frames = scene.time.frames;
+    let plan = checkpoint::Plan {
+        every: args.checkpoint_every,
+        keep: args.keep as usize,
+    };
+    let (hash, identity) = (scene_hash(&scene), backend.identity());
+    // With --resume: the newest valid checkpoint's frame, its state restored, stats.jsonl cut
+    // back to its rows (the frames after it are written again, identically).
+    let mut first = 0;
+    let mut stats_rows = out.stats_writer();
+    if args.resume {
+        remove_stale_temporaries(&out_path);
+        match checkpoint::newest(&out_path, hash, &identity)? {
+            Some(c) => {
+                first = c.state.frame;
+                stats_rows = StatsWriter::resume(out.stats_path(), first)
+                    .map_err(|e| Failure::Usage(format!("cannot resume: {e}")))?;
+                backend.restore(&scene, c.state)?;
+                eprintln!("resume: from the checkpoint of frame {first}");
+            }
+            None => eprintln!(
+                "resume: no checkpoint in {}, starting from frame 0",
+                out_path.display()
+            ),
+        }
+    }
+    checkpoint::poison_from_env(&mut backend);
+    if plan.every > 0 {
+        // Refused up front rather than at the first checkpoint.
+        if let Backend::Gpu { .. } = backend {
+            backend.state().map_err(|e| Failure::Usage(e.to_string()))?;
+        }
+    }
     // The simulation never waits on disk: a writer thread writes each frame (PLY, then stats).
-    let writer = FrameWriter::spawn_with(out, !args.no_frames, |frame, time| {
+    let writer = FrameWriter::spawn_resumed(out, !args.no_frames, stats_rows, |frame, time| {
         format!(
             "surge {} frame {frame} time {time} s\nx y z in metres, vx vy vz in m/s, y up",
             env!("CARGO_PKG_VERSION")
         )
     });
     let submit = |writer: &FrameWriter, record: FrameRecord| -> bool { writer.submit(record) };
-    if !submit(&writer, backend.initial()?) {
+    if first == 0 && !submit(&writer, backend.initial()?) {
         return Err(writer_failure(writer, &out_path));
     }
 
     let bar = progress_bar(u64::from(frames), args.quiet);
-    bar.set_message("| simulating frame 1");
+    bar.set_position(u64::from(first));
+    bar.set_message(format!("| simulating frame {}", first + 1));
     let mut substeps = 0u64;
     let mut simulating_ms = 0.0;
-    for frame in 1..=frames {
+    for frame in first + 1..=frames {
         let t0 = Instant::now();
         let (mut stats, ready) = match backend.advance() {
             Ok(r) => r,
@@ -449,7 +531,7 @@ fn run(args: RunArgs) -> Result<(), Failure> {
                     .map_err(|w| anyhow::anyhow!("{e}\nwriting frames also failed: {w}"))?;
                 return Err(anyhow::anyhow!(
                     "{e}\nframes 0 to {} were written to {}",
-                    written.saturating_sub(1),
+                    (first + written).saturating_sub(u32::from(first == 0)),
                     out_path.display()
                 )
                 .into());
@@ -462,6 +544,24 @@ fn run(args: RunArgs) -> Result<(), Failure> {
         simulating_ms += stats.wall_ms;
         for record in ready {
             if !submit(&writer, record) {
+                bar.abandon();
+                return Err(writer_failure(writer, &out_path));
+            }
+        }
+        if plan.due(frame) {
+            // After this frame's files in the writer's queue: the GPU's frames in flight first.
+            for record in backend.drain().map_err(Failure::Run)? {
+                if !submit(&writer, record) {
+                    bar.abandon();
+                    return Err(writer_failure(writer, &out_path));
+                }
+            }
+            let c = Checkpoint {
+                scene_hash: hash,
+                identity: identity.clone(),
+                state: backend.state().map_err(Failure::Run)?,
+            };
+            if !writer.submit_checkpoint(c, plan.keep) {
                 bar.abandon();
                 return Err(writer_failure(writer, &out_path));
             }

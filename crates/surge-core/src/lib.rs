@@ -9,6 +9,7 @@ pub mod grid;
 pub mod reference;
 pub mod scene;
 pub mod scene_file;
+pub mod state;
 pub mod stats;
 pub mod timestep;
 
@@ -19,4 +20,5 @@ pub use scene::{
     SolverSettings, TimeSettings, Transfer, WallSlip,
 };
 pub use scene_file::{SceneError, SceneFileError, load_scene, parse_scene};
+pub use state::{SimState, scene_hash};
 pub use stats::FrameStats;

@@ -25,5 +25,6 @@ mod sim;
 pub mod viscosity;
 
 pub use sim::{
-    CpuError, CpuSimulation, MAX_SUBSTEPS_PER_FRAME, PASSES, ParticleBuffers, SubstepStats,
+    CpuError, CpuSimulation, MAX_SUBSTEPS_PER_FRAME, PASSES, ParticleBuffers, RUNAWAY_CELLS,
+    SubstepStats, runaway_speed,
 };

@@ -22,6 +22,8 @@ use crate::project::subtract_pressure_gradient;
 use crate::seed::seed_particles;
 use crate::viscosity::{ViscositySettings, apply_viscosity};
 
+mod state;
+
 /// Errors of the CPU backend.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
@@ -41,6 +43,9 @@ pub enum CpuError {
         /// What was seen.
         what: String,
     },
+    /// A checkpoint's state does not fit the scene (see [`CpuSimulation::restore`]).
+    #[error("the checkpoint state does not fit the scene: {0}")]
+    BadState(String),
     /// The emitters would take the particles beyond `solver.max_particles`.
     #[error(
         "solver.max_particles = {max} is full at frame {frame}, t = {time:.6} s: the emitters would make {needed} particles; raise solver.max_particles"
@@ -84,6 +89,21 @@ pub struct SubstepStats {
 /// absurd gravity): the run stops as unstable rather than grinding on.
 pub const MAX_SUBSTEPS_PER_FRAME: u32 = 10_000;
 
+/// Cells a particle may cross in one substep before its speed counts as runaway: the time step
+/// is planned so that the fastest particle crosses at most `cfl` cells
+/// ([`surge_core::timestep::frame_substeps`]); a particle that G2P leaves `RUNAWAY_CELLS` times
+/// faster than that plan allows has blown up (pressure, gravity and viscosity cannot accelerate
+/// liquid that much within one substep; gravity alone adds g·Δt, less than the √(5Δx|g|) term of
+/// the plan's speed).
+pub const RUNAWAY_CELLS: f64 = 10.0;
+
+/// The runaway speed bound of a substep of `dt` seconds, m/s: `RUNAWAY_CELLS · cfl · Δx / Δt`
+/// (at least [`RUNAWAY_CELLS`] times the planned speed, and at least ten times the free-fall
+/// term √(5Δx|g|) of the CFL rule, so a first frame from rest is never flagged).
+pub fn runaway_speed(scene: &Scene, dt: f64) -> f64 {
+    RUNAWAY_CELLS * scene.time.cfl * scene.domain.cell_size / dt
+}
+
 /// Names of the timed passes, in step order (DESIGN.md §1; binning is pass 2, classification 4 …).
 pub const PASSES: [&str; 13] = [
     "advect",
@@ -125,6 +145,8 @@ pub struct CpuSimulation {
     pass_ms: [f64; PASSES.len()],
     /// The particle capacity, fixed at the start (see [`Self::max_particles`]).
     max_particles: u64,
+    /// A test-only fault: (frame, substep, particle) whose velocity G2P "makes" NaN.
+    poison: Option<(u32, u32, usize)>,
 }
 
 impl CpuSimulation {
@@ -194,6 +216,7 @@ impl CpuSimulation {
             substeps_total: 0,
             pass_ms: [0.0; PASSES.len()],
             max_particles,
+            poison: None,
         };
         sim.prime_grid();
         Ok(sim)
@@ -471,13 +494,32 @@ impl CpuSimulation {
         lap(&mut self.pass_ms, 12);
         self.substeps_total += 1;
         if let Some(p) = self
+            .poison
+            .filter(|&(f, s, _)| f == self.frame + 1 && s == substep)
+        {
+            // The test-only fault of `poison_velocity`: as if G2P had produced a NaN.
+            if let Some(v) = self.particles.velocities.get_mut(p.2) {
+                *v = Vec3::NAN;
+            }
+        }
+        let bound = runaway_speed(&self.scene, dt);
+        if let Some(p) = self
             .particles
             .velocities
             .par_iter()
-            .position_any(|v| !v.is_finite())
+            .position_first(|v| !v.is_finite() || f64::from(v.length()) > bound)
         {
             let v = self.particles.velocities[p];
-            return Err(self.unstable(substep, "g2p", format!("particle {p} has velocity {v}")));
+            let what = if v.is_finite() {
+                format!(
+                    "particle {p} has speed {:.4e} m/s, beyond the runaway bound {bound:.4e} m/s \
+                     ({RUNAWAY_CELLS} cells per substep)",
+                    v.length()
+                )
+            } else {
+                format!("particle {p} has velocity {v}")
+            };
+            return Err(self.unstable(substep, "g2p", what));
         }
         Ok(stats)
     }
@@ -505,6 +547,14 @@ impl CpuSimulation {
         stats.particles_emitted = done.emitted as u64;
         stats.particles_removed = done.removed as u64;
         Ok(())
+    }
+
+    /// Test-only fault injection: at the end of G2P in substep `substep` (0-based) of frame `frame`,
+    /// particle `particle`'s velocity becomes NaN, so that tests can check that instability is
+    /// caught in the substep it appears in and reported with its frame, substep and pass.
+    #[doc(hidden)]
+    pub fn poison_velocity(&mut self, frame: u32, substep: u32, particle: usize) {
+        self.poison = Some((frame, substep, particle));
     }
 
     /// The particle capacity: `solver.max_particles` when declared, else the initial particles

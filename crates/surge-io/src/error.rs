@@ -72,6 +72,22 @@ pub enum IoError {
         /// The encoder's error.
         source: serde_json::Error,
     },
+    /// A checkpoint file was read but is not a valid checkpoint (corrupt, truncated, other version).
+    #[error("{}: not a valid checkpoint: {message}", .path.display())]
+    Checkpoint {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// `stats.jsonl` could not be continued (a resumed run).
+    #[error("{}: cannot resume the statistics: {message}", .path.display())]
+    Stats {
+        /// The statistics file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
     /// The frame writer thread died unexpectedly (a bug, not a user error).
     #[error("the frame writer thread stopped unexpectedly")]
     WriterPanicked,

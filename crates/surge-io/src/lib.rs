@@ -1,10 +1,11 @@
-//! Surge's output side (DESIGN.md §4, "Output directory"): PLY point frames, `stats.jsonl`, and the
-//! atomic writes behind both.
+//! Surge's output side (DESIGN.md §4, "Output directory"): PLY point frames, `stats.jsonl`,
+//! checkpoints ([`checkpoint`]), and the atomic writes behind them.
 //!
 //! Every file is built in memory and replaces its final name atomically ([`write_atomic`]), so an
 //! interrupted run never leaves a torn frame. Positions are world metres and velocities m/s.
 
 mod atomic;
+pub mod checkpoint;
 mod error;
 mod output;
 mod ply;
@@ -12,6 +13,7 @@ mod stats;
 mod writer;
 
 pub use atomic::write_atomic;
+pub use checkpoint::{Checkpoint, read_checkpoint, write_checkpoint};
 pub use error::IoError;
 pub use output::{OutputDir, STATS_FILE};
 pub use ply::{PLY_BYTES_PER_PARTICLE, PlyPoints, decode_ply, encode_ply, read_ply, write_ply};

@@ -73,6 +73,41 @@ impl StatsWriter {
         }
     }
 
+    /// A writer that continues `path` after frame `frame`: it keeps the file's first `frame + 1`
+    /// rows (frames 0 to `frame`, as a resumed run needs) and drops the rest, which the resumed
+    /// run writes again. Fails when the file cannot be read or holds fewer rows, or a kept row is
+    /// not the frame its line number says.
+    pub fn resume(path: impl Into<PathBuf>, frame: u32) -> Result<Self, IoError> {
+        let path = path.into();
+        let old = std::fs::read_to_string(&path).map_err(|source| IoError::Read {
+            path: path.clone(),
+            source,
+        })?;
+        let bad = |message: String| IoError::Stats {
+            path: path.clone(),
+            message,
+        };
+        let keep = frame as usize + 1;
+        let mut text = String::new();
+        let mut rows = 0;
+        for (i, line) in old.lines().take(keep).enumerate() {
+            let row: serde_json::Value =
+                serde_json::from_str(line).map_err(|e| bad(format!("line {}: {e}", i + 1)))?;
+            if row["frame"].as_u64() != Some(i as u64) {
+                return Err(bad(format!("line {} is not the row of frame {i}", i + 1)));
+            }
+            text.push_str(line);
+            text.push('\n');
+            rows += 1;
+        }
+        if rows < keep {
+            return Err(bad(format!(
+                "{rows} rows, but resuming after frame {frame} needs {keep}"
+            )));
+        }
+        Ok(Self { path, text, rows })
+    }
+
     /// The file written.
     pub fn path(&self) -> &Path {
         &self.path

@@ -10,7 +10,8 @@ use std::thread::JoinHandle;
 use glam::Vec3;
 use surge_core::FrameStats;
 
-use crate::{IoError, OutputDir};
+use crate::checkpoint::{Checkpoint, write_checkpoint};
+use crate::{IoError, OutputDir, StatsWriter};
 
 /// One finished frame on its way to disk.
 #[derive(Clone, Debug)]
@@ -23,9 +24,17 @@ pub struct FrameRecord {
     pub stats: FrameStats,
 }
 
+/// What the writer thread is asked to do, in order.
+enum Job {
+    /// Write a frame's PLY and statistics row.
+    Frame(FrameRecord),
+    /// Write a checkpoint (after every frame queued before it), keeping the newest `keep`.
+    Checkpoint(Box<Checkpoint>, usize),
+}
+
 /// A background writer for one output directory.
 pub struct FrameWriter {
-    tx: Option<SyncSender<FrameRecord>>,
+    tx: Option<SyncSender<Job>>,
     handle: Option<JoinHandle<Result<u32, IoError>>>,
 }
 
@@ -45,10 +54,22 @@ impl FrameWriter {
         frames: bool,
         comment: impl Fn(u32, f64) -> String + Send + 'static,
     ) -> Self {
-        let (tx, rx) = sync_channel::<FrameRecord>(QUEUE);
+        let stats = out.stats_writer();
+        Self::spawn_resumed(out, frames, stats, comment)
+    }
+
+    /// Like [`Self::spawn_with`], appending to `stats` (a resumed run's rows so far, see
+    /// [`StatsWriter::resume`]) instead of starting `stats.jsonl` afresh.
+    pub fn spawn_resumed(
+        out: OutputDir,
+        frames: bool,
+        stats: StatsWriter,
+        comment: impl Fn(u32, f64) -> String + Send + 'static,
+    ) -> Self {
+        let (tx, rx) = sync_channel::<Job>(QUEUE);
         let handle = std::thread::Builder::new()
             .name("surge-writer".into())
-            .spawn(move || write_loop(&out, frames, &rx, &comment))
+            .spawn(move || write_loop(&out, frames, stats, &rx, &comment))
             .ok();
         Self {
             tx: Some(tx),
@@ -59,7 +80,18 @@ impl FrameWriter {
     /// Queues a frame; `false` when the writer has stopped on an error (which [`Self::finish`]
     /// returns).
     pub fn submit(&self, record: FrameRecord) -> bool {
-        self.tx.as_ref().is_some_and(|tx| tx.send(record).is_ok())
+        self.tx
+            .as_ref()
+            .is_some_and(|tx| tx.send(Job::Frame(record)).is_ok())
+    }
+
+    /// Queues a checkpoint: it is written (atomically) after every frame submitted before it, so
+    /// that its frame's PLY and `stats.jsonl` row are on disk first; then the oldest checkpoints
+    /// are removed so that `keep` remain. `false` when the writer has stopped on an error.
+    pub fn submit_checkpoint(&self, checkpoint: Checkpoint, keep: usize) -> bool {
+        self.tx
+            .as_ref()
+            .is_some_and(|tx| tx.send(Job::Checkpoint(Box::new(checkpoint), keep)).is_ok())
     }
 
     /// Waits for every queued frame to be on disk; returns how many were written, or the first error.
@@ -84,12 +116,19 @@ impl Drop for FrameWriter {
 fn write_loop(
     out: &OutputDir,
     frames: bool,
-    rx: &Receiver<FrameRecord>,
+    mut stats: StatsWriter,
+    rx: &Receiver<Job>,
     comment: &dyn Fn(u32, f64) -> String,
 ) -> Result<u32, IoError> {
-    let mut stats = out.stats_writer();
     let mut written = 0;
-    for record in rx {
+    for job in rx {
+        let record = match job {
+            Job::Frame(record) => record,
+            Job::Checkpoint(c, keep) => {
+                write_checkpoint(out.path(), &c, keep)?;
+                continue;
+            }
+        };
         let s = &record.stats;
         if frames {
             let comment = comment(s.frame, s.time);
