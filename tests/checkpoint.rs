@@ -1,0 +1,370 @@
+//! Checkpoints, `--resume`, `kill -9` and instability through the `surge` binary (issue 7): a
+//! resumed bake equals the uninterrupted one byte for byte, a killed bake leaves only complete
+//! files, bad checkpoints are refused with exit 2, and a NaN stops the run with exit 1.
+
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::time::Duration;
+
+use surge_io::checkpoint::{decode_checkpoint, list_checkpoints};
+
+/// A scratch directory removed on drop.
+struct TestDir(PathBuf);
+
+impl TestDir {
+    fn new(name: &str) -> Self {
+        static NEXT: AtomicU32 = AtomicU32::new(0);
+        let n = NEXT.fetch_add(1, Ordering::Relaxed);
+        let path =
+            std::env::temp_dir().join(format!("surge-ckpt-test-{}-{n}-{name}", std::process::id()));
+        let _ = fs::remove_dir_all(&path);
+        fs::create_dir_all(&path).expect("create test directory");
+        Self(path)
+    }
+
+    fn path(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for TestDir {
+    fn drop(&mut self) {
+        let _ = fs::remove_dir_all(&self.0);
+    }
+}
+
+/// 16 × 8 × 4 cells, 1152 particles, a small dam break.
+const TINY: &str = "\
+[domain]
+size = [0.16, 0.08, 0.04]
+cell_size = 0.01
+[time]
+fps = 30
+frames = 3
+[solver]
+SOLVER
+[[fluid]]
+min = [0.0, 0.0, 0.0]
+max = [0.06, 0.06, 0.04]
+";
+
+fn scene(dir: &Path, name: &str, solver: &str) -> PathBuf {
+    let p = dir.join(name);
+    fs::write(&p, TINY.replace("SOLVER", solver)).expect("write scene");
+    p
+}
+
+fn surge(args: &[&str], env: &[(&str, &str)]) -> Output {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_surge"));
+    c.args(args).arg("--quiet");
+    for (k, v) in env {
+        c.env(k, v);
+    }
+    c.output().expect("run the surge binary")
+}
+
+fn describe(o: &Output) -> String {
+    format!(
+        "status {:?}\n--- stdout\n{}\n--- stderr\n{}",
+        o.status.code(),
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+fn run_ok(args: &[&str]) {
+    let o = surge(args, &[]);
+    assert!(o.status.success(), "{args:?}: {}", describe(&o));
+}
+
+/// `stats.jsonl` without its wall-clock fields.
+fn stats_without_clock(dir: &Path) -> Vec<String> {
+    let text = fs::read_to_string(dir.join("stats.jsonl")).expect("stats.jsonl");
+    text.lines()
+        .map(|l| {
+            let mut v: serde_json::Value = serde_json::from_str(l).expect("a JSON row");
+            let o = v.as_object_mut().expect("an object");
+            o.remove("wall_ms");
+            o.remove("pass_ms");
+            v.to_string()
+        })
+        .collect()
+}
+
+/// Every frame file, stats row (minus wall clock) and checkpoint of `b` equals `a`'s.
+fn assert_same_bake(a: &Path, b: &Path, frames: u32) {
+    for f in 0..=frames {
+        let name = format!("frame_{f:06}.ply");
+        let (x, y) = (fs::read(a.join(&name)), fs::read(b.join(&name)));
+        assert!(
+            x.as_ref().ok() == y.as_ref().ok() && x.is_ok(),
+            "{name} differs between {} and {}",
+            a.display(),
+            b.display()
+        );
+    }
+    assert_eq!(stats_without_clock(a), stats_without_clock(b));
+    let names = |d: &Path| -> Vec<(u32, Vec<u8>)> {
+        list_checkpoints(d)
+            .expect("list")
+            .into_iter()
+            .map(|(f, p)| (f, fs::read(p).expect("read")))
+            .collect()
+    };
+    assert_eq!(names(a), names(b), "checkpoints differ");
+}
+
+#[test]
+fn a_resumed_bake_equals_the_uninterrupted_one_on_the_cpu() {
+    let dir = TestDir::new("identity");
+    for (i, solver) in [
+        "transfer = \"flip\"",
+        "transfer = \"apic\"\nkernel = \"quadratic\"\npressure = \"mgpcg\"",
+        "transfer = \"pic\"\npressure = \"jacobi\"\nmax_iterations = 50",
+    ]
+    .iter()
+    .enumerate()
+    {
+        let s = scene(dir.path(), &format!("s{i}.toml"), solver);
+        let s = s.to_str().expect("utf-8");
+        let (reference, resumed) = (
+            dir.path().join(format!("ref{i}")),
+            dir.path().join(format!("res{i}")),
+        );
+        let (r, q) = (
+            reference.to_str().expect("utf-8"),
+            resumed.to_str().expect("utf-8"),
+        );
+        let common = ["--backend", "cpu", "--checkpoint-every", "2", "--keep", "3"];
+        run_ok(&[&["run", s, "--out", r, "--frames", "9"][..], &common].concat());
+        // Stopped after frame 5 (its last checkpoint: frame 4), then resumed to 9; frame 5 is
+        // written again.
+        run_ok(&[&["run", s, "--out", q, "--frames", "5"][..], &common].concat());
+        let o = surge(
+            &[
+                &["run", s, "--out", q, "--frames", "9", "--resume"][..],
+                &common,
+            ]
+            .concat(),
+            &[],
+        );
+        assert!(o.status.success(), "{}", describe(&o));
+        assert!(
+            String::from_utf8_lossy(&o.stderr).contains("from the checkpoint of frame 4"),
+            "{}",
+            describe(&o)
+        );
+        assert_same_bake(&reference, &resumed, 9);
+    }
+}
+
+/// Every file under a final name is complete: frames parse, checkpoints verify, stats rows are
+/// JSON; anything else is a hidden temporary.
+fn assert_nothing_torn(dir: &Path) {
+    for e in fs::read_dir(dir).expect("list") {
+        let e = e.expect("entry");
+        let name = e.file_name().to_string_lossy().into_owned();
+        let path = e.path();
+        if name.starts_with("frame_") {
+            surge_io::read_ply(&path).unwrap_or_else(|err| panic!("torn frame {name}: {err}"));
+        } else if name.starts_with("checkpoint_") {
+            decode_checkpoint(&fs::read(&path).expect("read"))
+                .unwrap_or_else(|err| panic!("torn checkpoint {name}: {err}"));
+        } else if name == "stats.jsonl" {
+            let text = fs::read_to_string(&path).expect("read");
+            assert!(text.ends_with('\n') || text.is_empty(), "torn stats.jsonl");
+            for l in text.lines() {
+                serde_json::from_str::<serde_json::Value>(l).expect("a whole JSON row");
+            }
+        } else {
+            assert!(
+                name.starts_with('.') && name.ends_with(".tmp"),
+                "unexpected file {name}"
+            );
+        }
+    }
+}
+
+#[test]
+fn a_bake_killed_at_random_moments_resumes_to_the_same_files() {
+    let dir = TestDir::new("kill");
+    let s = scene(dir.path(), "s.toml", "transfer = \"flip\"");
+    let s = s.to_str().expect("utf-8");
+    let (reference, killed) = (dir.path().join("ref"), dir.path().join("killed"));
+    let (r, k) = (
+        reference.to_str().expect("utf-8"),
+        killed.to_str().expect("utf-8"),
+    );
+    let frames = "150";
+    let common = [
+        "--backend",
+        "cpu",
+        "--checkpoint-every",
+        "3",
+        "--frames",
+        frames,
+    ];
+    run_ok(&[&["run", s, "--out", r][..], &common].concat());
+    // Seeded kill times (xorshift), 5 to 255 ms after the start.
+    let mut rng = 0x2545_F491_4F6C_DD1Du64;
+    let mut kills = 0;
+    for round in 0..8 {
+        rng ^= rng << 13;
+        rng ^= rng >> 7;
+        rng ^= rng << 17;
+        let wait = Duration::from_millis(5 + rng % 250);
+        let mut args = vec!["run", s, "--out", k, "--quiet"];
+        args.extend(common);
+        if round > 0 {
+            args.push("--resume");
+        }
+        let mut child = Command::new(env!("CARGO_BIN_EXE_surge"))
+            .args(&args)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("spawn surge");
+        std::thread::sleep(wait);
+        // SIGKILL on Unix: no chance to clean up.
+        if child.try_wait().expect("poll").is_none() {
+            child.kill().expect("kill -9");
+            kills += 1;
+        }
+        child.wait().expect("reap");
+        assert_nothing_torn(&killed);
+    }
+    assert!(kills >= 3, "only {kills} runs were killed mid-bake");
+    run_ok(&[&["run", s, "--out", k, "--resume"][..], &common].concat());
+    assert_nothing_torn(&killed);
+    assert_same_bake(&reference, &killed, 150);
+}
+
+#[test]
+fn corrupt_and_foreign_checkpoints_are_refused_with_exit_2() {
+    let dir = TestDir::new("refuse");
+    let s = scene(dir.path(), "s.toml", "transfer = \"flip\"");
+    let s = s.to_str().expect("utf-8");
+    let out = dir.path().join("out");
+    let o = out.to_str().expect("utf-8");
+    run_ok(&[
+        "run",
+        s,
+        "--out",
+        o,
+        "--backend",
+        "cpu",
+        "--frames",
+        "4",
+        "--checkpoint-every",
+        "4",
+    ]);
+    let ckpt = out.join("checkpoint_000004.surge");
+    let good = fs::read(&ckpt).expect("checkpoint");
+
+    // Another scene: gravity changed.
+    let other = dir.path().join("other.toml");
+    let text =
+        TINY.replace("SOLVER", "transfer = \"flip\"") + "[physics]\ngravity = [0.0, -9.0, 0.0]\n";
+    fs::write(&other, text).expect("write");
+    let resume = |scene: &str| {
+        surge(
+            &[
+                "run",
+                scene,
+                "--out",
+                o,
+                "--backend",
+                "cpu",
+                "--frames",
+                "6",
+                "--resume",
+            ],
+            &[],
+        )
+    };
+    let r = resume(other.to_str().expect("utf-8"));
+    let err = String::from_utf8_lossy(&r.stderr).into_owned();
+    assert_eq!(r.status.code(), Some(2), "{}", describe(&r));
+    assert!(
+        err.contains("different scene") && err.contains("checkpoint_000004.surge"),
+        "{err}"
+    );
+
+    // One flipped byte, then a truncation.
+    for bad in [
+        {
+            let mut b = good.clone();
+            b[good.len() / 2] ^= 1;
+            b
+        },
+        good[..good.len() - 9].to_vec(),
+        b"SURGECKP".to_vec(),
+    ] {
+        fs::write(&ckpt, &bad).expect("corrupt");
+        let r = resume(s);
+        let err = String::from_utf8_lossy(&r.stderr).into_owned();
+        assert_eq!(r.status.code(), Some(2), "{}", describe(&r));
+        assert!(
+            err.contains("not a valid checkpoint") && err.contains("checkpoint_000004.surge"),
+            "{err}"
+        );
+        assert!(!err.contains("panicked"), "{err}");
+        // Nothing was half-loaded: no frame beyond 4 appeared.
+        assert!(!out.join("frame_000005.ply").exists());
+    }
+    // Restored, the same checkpoint resumes.
+    fs::write(&ckpt, &good).expect("restore");
+    let r = resume(s);
+    assert!(r.status.success(), "{}", describe(&r));
+}
+
+#[test]
+fn a_nan_stops_the_run_in_its_substep_and_keeps_what_came_before() {
+    let dir = TestDir::new("nan");
+    let s = scene(dir.path(), "s.toml", "transfer = \"flip\"");
+    let s = s.to_str().expect("utf-8");
+    let (reference, poisoned) = (dir.path().join("ref"), dir.path().join("nan"));
+    let (r, p) = (
+        reference.to_str().expect("utf-8"),
+        poisoned.to_str().expect("utf-8"),
+    );
+    let common = [
+        "--backend",
+        "cpu",
+        "--checkpoint-every",
+        "2",
+        "--frames",
+        "6",
+    ];
+    run_ok(&[&["run", s, "--out", r][..], &common].concat());
+    let o = surge(
+        &[&["run", s, "--out", p][..], &common].concat(),
+        &[("SURGE_TEST_POISON", "4,1,17")],
+    );
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert_eq!(o.status.code(), Some(1), "{}", describe(&o));
+    assert!(
+        err.contains("frame 4, substep 1, after pass `g2p`: particle 17 has velocity [NaN"),
+        "{err}"
+    );
+    assert!(!poisoned.join("frame_000004.ply").exists());
+    for f in 0..=3 {
+        let name = format!("frame_{f:06}.ply");
+        assert_eq!(
+            fs::read(reference.join(&name)).ok(),
+            fs::read(poisoned.join(&name)).ok(),
+            "{name}"
+        );
+    }
+    // The last good checkpoint is intact: resuming from it finishes the bake identically.
+    let frames: Vec<u32> = list_checkpoints(&poisoned)
+        .expect("list")
+        .iter()
+        .map(|c| c.0)
+        .collect();
+    assert_eq!(frames, [2]);
+    run_ok(&[&["run", s, "--out", p, "--resume"][..], &common].concat());
+    assert_same_bake(&reference, &poisoned, 6);
+}
