@@ -21,7 +21,7 @@ pub struct Plan {
 impl Plan {
     /// Whether frame `frame` gets a checkpoint.
     pub fn due(&self, frame: u32) -> bool {
-        self.every > 0 && frame % self.every == 0
+        self.every > 0 && frame.is_multiple_of(self.every)
     }
 }
 

@@ -1,0 +1,82 @@
+//! Long runs (issue 7): a 10,000-substep soak on a tiny closed box, and the sloshing tank's volume
+//! drift over 10 s simulated (`#[ignore]`d: minutes on two cores; its figure is in the report).
+
+use glam::Vec3;
+use surge_core::reference::{Sloshing, tank};
+use surge_cpu::CpuSimulation;
+
+/// Liquid volume from the particles, m³: Σ over cells of min(1, particles / particles_per_cell)·Δx³
+/// (a cell as full as the seeding made it counts once; sparser cells count in proportion).
+fn particle_volume(sim: &CpuSimulation) -> f64 {
+    let g = sim.grid();
+    let ppc = f64::from(sim.scene().solver.particles_per_cell);
+    let mut counts = vec![0u32; g.cell_count()];
+    for x in sim.positions() {
+        let c = [x.x, x.y, x.z].map(|v| (v / g.dx) as usize);
+        let [nx, ny, _] = g.dims;
+        counts[c[0] + nx * (c[1] + ny * c[2])] += 1;
+    }
+    let cell = f64::from(g.dx).powi(3);
+    counts
+        .iter()
+        .map(|&n| (f64::from(n) / ppc).min(1.0) * cell)
+        .sum()
+}
+
+#[test]
+fn ten_thousand_substeps_in_a_closed_box_stay_finite_and_keep_every_particle() {
+    // 8 × 8 × 8 cells of 1 cm, a column of liquid 3 × 6 × 8 cells collapsing and sloshing.
+    let mut scene = tank([0.08, 0.08, 0.08], 0.01, [0.03, 0.06, 0.08]);
+    scene.time.fps = 400.0;
+    let mut sim = CpuSimulation::new(&scene).expect("valid scene");
+    let n0 = sim.positions().len();
+    assert_eq!(n0, 3 * 6 * 8 * 8);
+    let v0 = particle_volume(&sim);
+    let mut frames = 0;
+    while sim.substeps() < 10_000 {
+        let stats = sim.advance_frame().expect("stable");
+        frames += 1;
+        assert_eq!(stats.particles as usize, n0, "frame {frames}");
+    }
+    let ext = sim.grid().extent();
+    let hi = Vec3::new(ext[0], ext[1], ext[2]);
+    for (x, v) in sim.positions().iter().zip(sim.velocities()) {
+        assert!(x.is_finite() && v.is_finite(), "{x} {v}");
+        assert!(
+            x.cmpgt(Vec3::ZERO).all() && x.cmplt(hi).all(),
+            "{x} outside the box"
+        );
+    }
+    let drift = particle_volume(&sim) / v0 - 1.0;
+    eprintln!(
+        "soak: {} substeps, {frames} frames, {:.2} s simulated, volume drift {:+.2} %",
+        sim.substeps(),
+        sim.time(),
+        drift * 100.0
+    );
+    // A coarse box loses some surface cells to splashing; what must not happen is a collapse.
+    assert!(drift.abs() < 0.25, "volume drift {:.1} %", drift * 100.0);
+}
+
+#[test]
+#[ignore = "10 s of sloshing at 400 fps: minutes in release on two cores"]
+fn sloshing_tank_volume_drifts_under_one_percent_over_ten_seconds() {
+    let case = Sloshing::new(32, 0.005);
+    let velocities = vec![Vec3::ZERO; case.positions.len()];
+    let mut sim = CpuSimulation::from_particles(&case.scene, case.positions.clone(), velocities)
+        .expect("valid");
+    let v0 = particle_volume(&sim);
+    let mut worst: f64 = 0.0;
+    while sim.time() < 10.0 {
+        sim.advance_frame().expect("stable");
+        worst = worst.max((particle_volume(&sim) / v0 - 1.0).abs());
+    }
+    let drift = particle_volume(&sim) / v0 - 1.0;
+    eprintln!(
+        "sloshing 10 s: {} substeps, volume drift {:+.3} % at the end, worst {:.3} %",
+        sim.substeps(),
+        drift * 100.0,
+        worst * 100.0
+    );
+    assert!(drift.abs() < 0.01, "volume drift {:.3} %", drift * 100.0);
+}
