@@ -26,5 +26,6 @@ pub mod solid;
 pub mod viscosity;
 
 pub use sim::{
-    CpuError, CpuSimulation, MAX_SUBSTEPS_PER_FRAME, PASSES, ParticleBuffers, SubstepStats,
+    CpuError, CpuSimulation, MAX_SUBSTEPS_PER_FRAME, PASSES, ParticleBuffers, RUNAWAY_CELLS,
+    SubstepStats, runaway_speed,
 };
