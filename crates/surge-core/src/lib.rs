@@ -5,6 +5,7 @@
 
 pub mod emitter;
 pub mod gpu;
+pub mod gpu_obstacle;
 pub mod grid;
 pub mod mesh_sdf;
 pub mod obj;

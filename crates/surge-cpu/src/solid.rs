@@ -66,7 +66,7 @@ pub struct SolidField {
     /// Time of the substep end the fields were computed for (`None`: never).
     computed_at: Option<(f64, f64)>,
     /// Positions before advection (scratch of [`SolidField::constrain_particles`]).
-    pub(crate) previous: Vec<Vec3>,
+    pub previous: Vec<Vec3>,
 }
 
 impl SolidField {

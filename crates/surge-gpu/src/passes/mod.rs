@@ -14,4 +14,5 @@ pub mod p2g;
 pub mod pressure;
 pub mod project;
 pub mod reorder;
+pub mod solid;
 pub mod viscosity;

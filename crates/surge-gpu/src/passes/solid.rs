@@ -1,0 +1,215 @@
+//! Obstacles on the GPU (issue 5): the solid pass of a substep — φ_s at the grid nodes, then each
+//! face's open fraction and solid velocity — and the particle constraint after advection
+//! (`shaders/solid.wgsl`; CPU twin `surge_cpu::solid::SolidField::update` and
+//! `constrain_particles`).
+//!
+//! The host writes the substep's obstacle records ([`surge_core::gpu_obstacle::gpu_obstacles`])
+//! with [`SolidBuffers::write`] before recording the pass. Only analytic shapes (box, sphere,
+//! cylinder) have records; a mesh obstacle is refused by the backend.
+
+use surge_core::Grid;
+use surge_core::gpu_obstacle::{GpuObstacle, GpuSolidInfo};
+
+use crate::buffers::ParticleBuffers;
+use crate::kernel::{Binding, ChunkBindGroup, ComputeKernel};
+use crate::timestamps::Encoder;
+use crate::{shader, shader_source};
+
+/// Word of `ScratchBuffers::status` that the constraint counts particles left inside a solid or
+/// outside the domain in (`STATUS_PARTICLES_IN_SOLID` in `solid.wgsl`).
+pub const STATUS_PARTICLES_IN_SOLID: u64 = 4;
+
+/// The one bind group layout of every entry point of `solid.wgsl`, in `@binding` order: params,
+/// solid info, obstacle records, node φ, open fractions, solid velocities, the chunk's positions,
+/// its positions before advection, status, the chunk's info, particle ids.
+const BINDINGS: [Binding; 11] = [
+    Binding::Uniform,
+    Binding::Uniform,
+    Binding::ReadOnly,
+    Binding::ReadWrite,
+    Binding::ReadWrite,
+    Binding::ReadWrite,
+    Binding::ReadWrite,
+    Binding::ReadOnly,
+    Binding::ReadWrite,
+    Binding::Uniform,
+    Binding::ReadOnly,
+];
+
+/// The obstacles' buffers.
+#[derive(Debug)]
+pub struct SolidBuffers {
+    /// The [`GpuSolidInfo`] uniform.
+    pub info: wgpu::Buffer,
+    /// `array<Obstacle>`: one [`GpuObstacle`] per obstacle, the current substep's.
+    pub obstacles: wgpu::Buffer,
+    /// φ_s at the nodes, `(nx+1)(ny+1)(nz+1)` f32, metres.
+    pub node_phi: wgpu::Buffer,
+    /// Open fraction of every face (u, then v, then w), f32 in {0} ∪ [MIN_OPEN, 1].
+    pub open: wgpu::Buffer,
+    /// Normal solid velocity of every face not fully open while anything moves, f32 m/s.
+    pub solid_velocity: wgpu::Buffer,
+    /// Per particle chunk: the positions before advection (`array<vec4<f32>>`, chunk-sized).
+    pub previous: Vec<wgpu::Buffer>,
+    /// Obstacles the record buffer holds.
+    pub count: u32,
+}
+
+fn storage(device: &wgpu::Device, name: &str, bytes: u64) -> wgpu::Buffer {
+    device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some(&format!("surge.{name}")),
+        size: bytes.max(16).next_multiple_of(16),
+        usage: wgpu::BufferUsages::STORAGE
+            | wgpu::BufferUsages::COPY_SRC
+            | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    })
+}
+
+impl SolidBuffers {
+    /// Room for `count` obstacles on `grid` and the positions of every chunk of `particles`.
+    pub fn new(
+        device: &wgpu::Device,
+        grid: &Grid,
+        count: u32,
+        particles: &ParticleBuffers,
+    ) -> Self {
+        let [nx, ny, nz] = grid.dims.map(|n| n as u64);
+        let faces: u64 = (0..3).map(|a| grid.face_count(a) as u64).sum();
+        let record = std::mem::size_of::<GpuObstacle>() as u64;
+        Self {
+            info: device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("surge.solid_info"),
+                size: std::mem::size_of::<GpuSolidInfo>() as u64,
+                usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            }),
+            obstacles: storage(device, "obstacles", u64::from(count.max(1)) * record),
+            node_phi: storage(device, "solid_node_phi", (nx + 1) * (ny + 1) * (nz + 1) * 4),
+            open: storage(device, "face_open", faces * 4),
+            solid_velocity: storage(device, "face_solid_velocity", faces * 4),
+            previous: particles
+                .chunks
+                .iter()
+                .enumerate()
+                .map(|(c, chunk)| {
+                    storage(
+                        device,
+                        &format!("particle_previous_{c}"),
+                        u64::from(chunk.count) * 16,
+                    )
+                })
+                .collect(),
+            count,
+        }
+    }
+
+    /// Writes the substep's records (at most the count given to [`Self::new`]) and the info block.
+    pub fn write(&self, queue: &wgpu::Queue, records: &[GpuObstacle]) {
+        let moving = records.iter().any(|r| r.kind[2] != 0);
+        let info = GpuSolidInfo {
+            count: records.len().min(self.count as usize) as u32,
+            moving: u32::from(moving),
+            min_open: surge_cpu::solid::MIN_OPEN,
+            margin: surge_cpu::solid::PUSH_MARGIN,
+        };
+        queue.write_buffer(&self.info, 0, bytemuck::bytes_of(&info));
+        if !records.is_empty() {
+            let n = records.len().min(self.count as usize);
+            queue.write_buffer(&self.obstacles, 0, bytemuck::cast_slice(&records[..n]));
+        }
+    }
+}
+
+/// Pipelines of the solid pass and the particle constraint.
+#[derive(Debug)]
+pub struct SolidPass {
+    nodes: ComputeKernel,
+    faces: ComputeKernel,
+    constrain: ComputeKernel,
+}
+
+impl SolidPass {
+    /// Compiles the pass.
+    pub fn new(device: &wgpu::Device) -> Self {
+        let module = shader::module(device, "solid", shader_source!("solid.wgsl"));
+        let kernel = |entry| ComputeKernel::new(device, &module, "solid", entry, &BINDINGS);
+        Self {
+            nodes: kernel("nodes"),
+            faces: kernel("faces"),
+            constrain: kernel("constrain"),
+        }
+    }
+
+    /// One bind group per particle chunk (the three entry points share the layout; the grid
+    /// entries use the first chunk's): params, the solid buffers, the chunk's positions and
+    /// saved positions, `status` (the in-solid count), the chunk's info and `particles.ids`.
+    pub fn bind(
+        &self,
+        device: &wgpu::Device,
+        params: &wgpu::Buffer,
+        solid: &SolidBuffers,
+        particles: &ParticleBuffers,
+        status: &wgpu::Buffer,
+    ) -> Vec<ChunkBindGroup> {
+        particles
+            .chunks
+            .iter()
+            .zip(&solid.previous)
+            .map(|(chunk, previous)| ChunkBindGroup {
+                group: self.nodes.bind(
+                    device,
+                    &[
+                        params,
+                        &solid.info,
+                        &solid.obstacles,
+                        &solid.node_phi,
+                        &solid.open,
+                        &solid.solid_velocity,
+                        &chunk.positions,
+                        previous,
+                        status,
+                        &chunk.info,
+                        &particles.ids,
+                    ],
+                ),
+                count: chunk.count,
+            })
+            .collect()
+    }
+
+    /// Records the grid part over `grid`: node φ, then the faces' open fractions and solid
+    /// velocities (every face written).
+    pub fn record_grid(&self, encoder: &mut impl Encoder, groups: &[ChunkBindGroup], grid: &Grid) {
+        let Some(g) = groups.first() else { return };
+        let [nx, ny, nz] = grid.dims;
+        let nodes = ((nx + 1) * (ny + 1) * (nz + 1)) as u32;
+        let faces: usize = (0..3).map(|a| grid.face_count(a)).sum();
+        self.nodes.record(encoder, &g.group, nodes);
+        self.faces.record(encoder, &g.group, faces as u32);
+    }
+
+    /// Records the copy of every chunk's positions into `solid.previous` (before advection).
+    pub fn record_save(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        solid: &SolidBuffers,
+        particles: &ParticleBuffers,
+    ) {
+        for (chunk, previous) in particles.chunks.iter().zip(&solid.previous) {
+            encoder.copy_buffer_to_buffer(
+                &chunk.positions,
+                0,
+                previous,
+                0,
+                u64::from(chunk.count) * 16,
+            );
+        }
+    }
+
+    /// Records the particle constraint over every chunk (after advection and [`Self::record_save`]
+    /// before it).
+    pub fn record_constrain(&self, encoder: &mut impl Encoder, groups: &[ChunkBindGroup]) {
+        self.constrain.record_chunks(encoder, groups);
+    }
+}

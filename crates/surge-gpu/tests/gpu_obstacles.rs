@@ -1,0 +1,315 @@
+//! Obstacles on the GPU (issue 5): the solid pass (node φ, open fractions, solid velocities) and
+//! the particle constraint against their CPU twins (`surge_cpu::solid::SolidField`) on an
+//! awkward grid (13×7×5) with a rotated box, a sphere, a cylinder and a moving wall; and the
+//! constraint's leak test: fast particles never end inside a one-cell wall or beyond it.
+
+use glam::Vec3;
+use surge_core::gpu_obstacle::gpu_obstacles;
+use surge_core::{Axis, FluidBox, Keyframe, Obstacle, ObstacleShape, Scene};
+use surge_cpu::solid::{MIN_OPEN, SolidField};
+use surge_gpu::GpuContext;
+use surge_gpu::buffers::{ParticleBuffers, STATUS_WORDS, ScratchBuffers, Sizes};
+use surge_gpu::passes::solid::{STATUS_PARTICLES_IN_SOLID, SolidBuffers, SolidPass};
+use surge_gpu::testing::{params_uniform, read, test_context};
+
+/// Substep of every test, s, starting at `T0`.
+const DT: f64 = 0.01;
+const T0: f64 = 0.25;
+
+fn obstacle(shape: ObstacleShape, center: [f64; 3], rotation: [f64; 3]) -> Obstacle {
+    Obstacle {
+        shape,
+        center,
+        rotation,
+        keyframes: vec![],
+    }
+}
+
+/// 13×7×5 cells of 0.1 m with a rotated box, a sphere, a cylinder along z, and a one-cell wall
+/// that moves (and turns) through `[T0, T0 + DT]`.
+fn scene() -> Scene {
+    let mut s = Scene::dam_break();
+    s.domain.size = [1.3, 0.7, 0.5];
+    s.domain.cell_size = 0.1;
+    s.fluid = vec![FluidBox {
+        min: [0.0; 3],
+        max: [0.3, 0.4, 0.5],
+    }];
+    let mut wall = obstacle(
+        ObstacleShape::Box {
+            size: [0.1, 0.5, 0.6],
+        },
+        [0.0; 3],
+        [0.0; 3],
+    );
+    wall.keyframes = vec![
+        Keyframe {
+            time: 0.0,
+            position: [0.45, 0.35, 0.25],
+            rotation: [0.0; 3],
+        },
+        Keyframe {
+            time: 1.0,
+            position: [0.85, 0.3, 0.25],
+            rotation: [0.0, 0.0, 40.0],
+        },
+    ];
+    s.obstacles = vec![
+        obstacle(
+            ObstacleShape::Box {
+                size: [0.23, 0.17, 0.31],
+            },
+            [1.03, 0.22, 0.27],
+            [20.0, 35.0, -10.0],
+        ),
+        obstacle(ObstacleShape::Sphere { radius: 0.17 }, [0.62, 0.51, 0.23], [0.0; 3]),
+        obstacle(
+            ObstacleShape::Cylinder {
+                radius: 0.12,
+                height: 0.33,
+                axis: Axis::Z,
+            },
+            [1.12, 0.55, 0.2],
+            [0.0, 0.0, 15.0],
+        ),
+        wall,
+    ];
+    s
+}
+
+struct Gpu {
+    ctx: GpuContext,
+    pass: SolidPass,
+    solid: SolidBuffers,
+    particles: ParticleBuffers,
+    scratch: ScratchBuffers,
+    groups: Vec<surge_gpu::kernel::ChunkBindGroup>,
+}
+
+/// The solid pass set up for `scene` with room for `particles` particles and the records of the
+/// substep `[T0, T0 + DT]` written.
+fn gpu(scene: &Scene, particles: u32) -> Option<Gpu> {
+    let ctx = test_context()?;
+    let grid = scene.grid();
+    let sizes = Sizes::new(&grid, u64::from(particles.max(1)));
+    let particle_buffers = ParticleBuffers::new(&ctx.device, &sizes);
+    let scratch = ScratchBuffers::new(&ctx.device, &sizes);
+    let set = surge_core::ObstacleSet::new(&scene.obstacles, scene.domain.cell_size);
+    let records = gpu_obstacles(&set, T0, T0 + DT).expect("analytic shapes have records");
+    let solid = SolidBuffers::new(&ctx.device, &grid, records.len() as u32, &particle_buffers);
+    solid.write(&ctx.queue, &records);
+    let params = params_uniform(
+        &ctx.device,
+        &ctx.queue,
+        &surge_gpu::gpu_params(scene, &grid, particles, DT as f32),
+    );
+    let pass = SolidPass::new(&ctx.device);
+    let groups = pass.bind(
+        &ctx.device,
+        &params,
+        &solid,
+        &particle_buffers,
+        &scratch.status,
+    );
+    Some(Gpu {
+        ctx,
+        pass,
+        solid,
+        particles: particle_buffers,
+        scratch,
+        groups,
+    })
+}
+
+fn concat(v: &[Vec<f32>; 3]) -> Vec<f32> {
+    v.concat()
+}
+
+/// Node φ within 1e-6 m, open fractions within 1e-5 (a fraction may fall on either side of the
+/// MIN_OPEN cut by rounding: then one is 0 and the other below MIN_OPEN + 1e-5), solid
+/// velocities within 1e-5 of their largest. Some faces of every kind must be cut, closed and
+/// moving, or the test would prove nothing.
+#[test]
+fn solid_pass_matches_cpu_twin() {
+    let scene = scene();
+    let Some(g) = gpu(&scene, 1) else { return };
+    let grid = scene.grid();
+    let mut cpu = SolidField::new(&scene, &grid).expect("obstacles");
+    cpu.update(&grid, T0, T0 + DT);
+
+    let mut encoder = g.ctx.device.create_command_encoder(&Default::default());
+    g.pass.record_grid(&mut encoder, &g.groups, &grid);
+    g.ctx.queue.submit([encoder.finish()]);
+    let nodes = cpu.node_phi.len();
+    let faces: usize = (0..3).map(|a| grid.face_count(a)).sum();
+    let phi: Vec<f32> = read(&g.ctx.device, &g.ctx.queue, &g.solid.node_phi, nodes).unwrap();
+    let open: Vec<f32> = read(&g.ctx.device, &g.ctx.queue, &g.solid.open, faces).unwrap();
+    let us: Vec<f32> = read(&g.ctx.device, &g.ctx.queue, &g.solid.solid_velocity, faces).unwrap();
+
+    let phi_err = phi
+        .iter()
+        .zip(&cpu.node_phi)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0f32, f32::max);
+    assert!(phi_err <= 1e-6, "node φ differs by {phi_err} m");
+
+    let cpu_open = concat(&cpu.open);
+    let mut cut = 0;
+    for (f, (&a, &b)) in open.iter().zip(&cpu_open).enumerate() {
+        let close = (a - b).abs() <= 1e-5 || (a.min(b) == 0.0 && a.max(b) < MIN_OPEN + 1e-5);
+        assert!(close, "face {f}: open fraction {a} on the GPU, {b} on the CPU");
+        cut += usize::from(b > 0.0 && b < 1.0);
+    }
+    let closed = cpu_open.iter().filter(|&&w| w == 0.0).count();
+    let walls = 2 * (13 * 7 + 13 * 5 + 7 * 5);
+    assert!(cut > 20, "only {cut} cut faces");
+    assert!(
+        closed > walls + 10,
+        "only {} interior faces closed",
+        closed - walls
+    );
+
+    let cpu_us = concat(&cpu.solid_velocity);
+    let scale = cpu_us.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+    assert!(scale > 0.1, "no moving face (largest solid velocity {scale} m/s)");
+    let us_err = us
+        .iter()
+        .zip(&cpu_us)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0f32, f32::max);
+    assert!(
+        us_err <= 1e-5 * scale,
+        "solid velocities differ by {us_err} m/s (largest {scale})"
+    );
+}
+
+/// Particles before (outside every solid) and after a random move of up to ±`reach` cells.
+fn particles(scene: &Scene, n: usize, reach: f32) -> (Vec<Vec3>, Vec<Vec3>) {
+    let set = surge_core::ObstacleSet::new(&scene.obstacles, scene.domain.cell_size);
+    let st = set.state(T0, T0);
+    let ext = Vec3::from(scene.grid().extent());
+    let dx = scene.domain.cell_size as f32;
+    let r = |i: u64, s: u32, a: u32| surge_cpu::seed::jitter(7, i, s, a);
+    let (mut before, mut after) = (Vec::new(), Vec::new());
+    let mut i = 0u64;
+    while before.len() < n {
+        i += 1;
+        let x = Vec3::new(r(i, 0, 0), r(i, 0, 1), r(i, 0, 2)) * ext;
+        if st.phi(x) < 0.02 * dx {
+            continue;
+        }
+        let d = Vec3::new(r(i, 1, 0), r(i, 1, 1), r(i, 1, 2)) * 2.0 - Vec3::ONE;
+        before.push(x);
+        after.push(x + d * reach * dx);
+    }
+    (before, after)
+}
+
+fn to4(v: &[Vec3]) -> Vec<[f32; 4]> {
+    v.iter().map(|x| [x.x, x.y, x.z, 1.0]).collect()
+}
+
+/// Runs the GPU constraint on `before → after`; returns the positions and the in-solid count.
+fn gpu_constrain(g: &Gpu, before: &[Vec3], after: &[Vec3]) -> (Vec<Vec3>, u32) {
+    let q = &g.ctx.queue;
+    let chunk = &g.particles.chunks[0];
+    q.write_buffer(&chunk.positions, 0, bytemuck::cast_slice(&to4(before)));
+    q.write_buffer(
+        &g.scratch.status,
+        0,
+        bytemuck::cast_slice(&[0u32; STATUS_WORDS as usize]),
+    );
+    let mut encoder = g.ctx.device.create_command_encoder(&Default::default());
+    g.pass
+        .record_save(&mut encoder, &g.solid, &g.particles);
+    q.submit([encoder.finish()]);
+    q.write_buffer(&chunk.positions, 0, bytemuck::cast_slice(&to4(after)));
+    let mut encoder = g.ctx.device.create_command_encoder(&Default::default());
+    g.pass.record_constrain(&mut encoder, &g.groups);
+    q.submit([encoder.finish()]);
+    let x: Vec<[f32; 4]> = read(&g.ctx.device, q, &chunk.positions, before.len()).unwrap();
+    let status: Vec<u32> =
+        read(&g.ctx.device, q, &g.scratch.status, STATUS_WORDS as usize).unwrap();
+    (
+        x.iter().map(|w| Vec3::new(w[0], w[1], w[2])).collect(),
+        status[STATUS_PARTICLES_IN_SOLID as usize],
+    )
+}
+
+/// 3000 particles moving up to 2.5 cells against four obstacles, one of them moving: positions
+/// within 1e-5 m of the CPU twin's for all but a handful (a path sample or bisection step whose
+/// φ lies within rounding of the margin may decide the other way: then the two stop points are
+/// both on the free side, within a path step), none inside a solid on either backend.
+#[test]
+fn particle_constraint_matches_cpu_twin() {
+    let scene = scene();
+    let n = 3000;
+    let Some(g) = gpu(&scene, n as u32) else {
+        return;
+    };
+    let grid = scene.grid();
+    let (before, after) = particles(&scene, n, 2.5);
+    let mut cpu = SolidField::new(&scene, &grid).expect("obstacles");
+    cpu.update(&grid, T0, T0 + DT);
+    cpu.previous = before.clone();
+    let mut cpu_x = after.clone();
+    let cpu_count = cpu.constrain_particles(&grid, T0, T0 + DT, &mut cpu_x);
+    let (gpu_x, gpu_count) = gpu_constrain(&g, &before, &after);
+    assert_eq!(cpu_count, 0, "the CPU twin left particles in a solid");
+    assert_eq!(gpu_count, 0, "the GPU left particles in a solid");
+    let moved = cpu_x
+        .iter()
+        .zip(&after)
+        .filter(|(a, b)| (**a - **b).length() > 1e-4)
+        .count();
+    assert!(moved > 100, "only {moved} particles were constrained");
+    let off: Vec<usize> = (0..n)
+        .filter(|&p| (gpu_x[p] - cpu_x[p]).length() > 1e-5)
+        .collect();
+    assert!(
+        off.len() <= n / 200,
+        "{} particles differ from the CPU twin by > 1e-5 m, e.g. {:?}",
+        off.len(),
+        off.iter()
+            .take(3)
+            .map(|&p| (gpu_x[p], cpu_x[p]))
+            .collect::<Vec<_>>()
+    );
+    // Independent containment check of the GPU's result with the exact distance at the end.
+    let set = surge_core::ObstacleSet::new(&scene.obstacles, scene.domain.cell_size);
+    let st = set.state(T0, T0 + DT);
+    let inside = gpu_x.iter().filter(|&&x| st.phi(x) < 0.0).count();
+    assert_eq!(inside, 0, "{inside} particles inside a solid after the GPU constraint");
+}
+
+/// The leak test of the constraint: particles thrown 6 cells across a static wall one cell thick
+/// (aligned with the grid) in one substep all stop on their side of it, none inside.
+#[test]
+fn fast_particles_never_cross_a_one_cell_wall_on_the_gpu() {
+    let mut scene = scene();
+    let dx = 0.1f32;
+    let wall_lo = 0.6f32;
+    scene.obstacles = vec![obstacle(
+        ObstacleShape::Box {
+            size: [0.1, 0.7, 0.5],
+        },
+        [f64::from(wall_lo) + 0.05, 0.35, 0.25],
+        [0.0; 3],
+    )];
+    let n = 2000;
+    let Some(g) = gpu(&scene, n as u32) else {
+        return;
+    };
+    let r = |i: u64, a: u32| surge_cpu::seed::jitter(11, i, 0, a);
+    let before: Vec<Vec3> = (0..n as u64)
+        .map(|i| Vec3::new(0.1 + r(i, 0) * 0.45, 0.01 + r(i, 1) * 0.68, 0.01 + r(i, 2) * 0.48))
+        .collect();
+    let after: Vec<Vec3> = before.iter().map(|x| *x + Vec3::X * 6.0 * dx).collect();
+    let (x, count) = gpu_constrain(&g, &before, &after);
+    assert_eq!(count, 0, "the GPU counted particles in the wall");
+    let crossed = x.iter().filter(|p| p.x >= wall_lo).count();
+    assert_eq!(crossed, 0, "{crossed} of {n} particles entered or crossed the wall");
+    // They were stopped at the wall, not left behind: within a cell of it.
+    let far = x.iter().filter(|p| p.x < wall_lo - dx).count();
+    assert_eq!(far, 0, "{far} particles stopped short of the wall");
+}
