@@ -9,7 +9,13 @@ use surge_core::{Axis, FluidBox, Keyframe, Obstacle, ObstacleShape, Scene};
 use surge_cpu::solid::{MIN_OPEN, SolidField};
 use surge_gpu::GpuContext;
 use surge_gpu::buffers::{ParticleBuffers, STATUS_WORDS, ScratchBuffers, Sizes};
-use surge_gpu::passes::solid::{STATUS_PARTICLES_IN_SOLID, SolidBuffers, SolidPass};
+use surge_core::CellType;
+use surge_gpu::buffers::FieldBuffers;
+use surge_gpu::passes::divergence::DivergencePass;
+use surge_gpu::passes::solid::{
+    STATUS_PARTICLES_IN_SOLID, SolidBuffers, SolidGridPass, SolidPass,
+};
+use surge_gpu::timestamps::TimedEncoder;
 use surge_gpu::testing::{params_uniform, read, test_context};
 
 /// Substep of every test, s, starting at `T0`.
@@ -312,4 +318,122 @@ fn fast_particles_never_cross_a_one_cell_wall_on_the_gpu() {
     // They were stopped at the wall, not left behind: within a cell of it.
     let far = x.iter().filter(|p| p.x < wall_lo - dx).count();
     assert_eq!(far, 0, "{far} particles stopped short of the wall");
+}
+
+fn split(grid: &surge_core::Grid, v: &[f32]) -> [Vec<f32>; 3] {
+    let nu = grid.face_count(0);
+    let nv = grid.face_count(1);
+    [v[..nu].to_vec(), v[nu..nu + nv].to_vec(), v[nu + nv..].to_vec()]
+}
+
+fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
+    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max)
+}
+
+fn max_abs(a: &[f32]) -> f32 {
+    a.iter().fold(0.0f32, |m, x| m.max(x.abs()))
+}
+
+/// The weighted grid passes (`solid_grid.wgsl`) against `SolidField`'s: classification with the
+/// fill passes and the boundary exactly, the weighted rhs, max divergence and projection within
+/// 1e-5 of their scale (f32 on the GPU, f64 in the twin).
+#[test]
+fn weighted_grid_passes_match_cpu_twin() {
+    let scene = scene();
+    let grid = scene.grid();
+    let (before, _) = particles(&scene, 150, 0.0);
+    let Some(g) = gpu(&scene, before.len() as u32) else {
+        return;
+    };
+    let (device, queue) = (&g.ctx.device, &g.ctx.queue);
+    let mut cpu = SolidField::new(&scene, &grid).expect("obstacles");
+    cpu.update(&grid, T0, T0 + DT);
+    let sizes = Sizes::new(&grid, before.len() as u64);
+    let field = FieldBuffers::new(device, &sizes);
+    let params = params_uniform(
+        device,
+        queue,
+        &surge_gpu::gpu_params(&scene, &grid, before.len() as u32, DT as f32),
+    );
+    let pass = SolidGridPass::new(device);
+    let bind = pass.bind(device, &params, &g.solid, &field, &g.scratch);
+    let divergence = DivergencePass::new(device);
+    let div_bind = divergence.bind(device, &params, &field, &g.scratch);
+
+    let mut bins = surge_cpu::bin::CellBins::default();
+    surge_cpu::bin::bin_particles(&grid, &before, &mut bins);
+    let cells = grid.cell_count();
+    let counts: Vec<u32> = (0..cells).map(|c| bins.count(c)).collect();
+    queue.write_buffer(&g.scratch.cell_count, 0, bytemuck::cast_slice(&counts));
+    let faces: usize = (0..3).map(|a| grid.face_count(a)).sum();
+    let noise = |seed: u64, n: usize| -> Vec<f32> {
+        (0..n)
+            .map(|i| surge_cpu::seed::jitter(seed, i as u64, 0, 0) * 2.0 - 1.0)
+            .collect()
+    };
+    let velocity = noise(3, faces);
+    let pressure: Vec<f32> = noise(4, cells).iter().map(|p| p * 500.0).collect();
+    queue.write_buffer(&field.velocity, 0, bytemuck::cast_slice(&velocity));
+    queue.write_buffer(&field.pressure, 0, bytemuck::cast_slice(&pressure));
+
+    // Solid fields, classification, boundary, rhs and max divergence in one submission.
+    let mut encoder = device.create_command_encoder(&Default::default());
+    g.pass.record_grid(&mut encoder, &g.groups, &grid);
+    {
+        let mut timed = TimedEncoder::new(&mut encoder, None);
+        pass.record_classify(&mut timed, &bind, &g.solid, &field, cells as u32);
+    }
+    pass.record_boundary(&mut encoder, &bind, faces as u32);
+    pass.record_rhs(&mut encoder, &bind, cells as u32);
+    pass.record_max_partial(&mut encoder, &bind, cells as u32);
+    divergence.record_max_final(&mut encoder, &div_bind);
+    queue.submit([encoder.finish()]);
+
+    let types: Vec<u32> = read(device, queue, &field.cell_type, cells).unwrap();
+    let mut cpu_types = vec![CellType::Air; cells];
+    cpu.classify(&grid, &bins, &mut cpu_types);
+    let code = |t: &CellType| match t {
+        CellType::Air => 0u32,
+        CellType::Fluid => 1,
+        CellType::Solid => 2,
+    };
+    assert_eq!(types, cpu_types.iter().map(code).collect::<Vec<_>>(), "cell types");
+    assert!(types.contains(&2), "no solid cell");
+    let fluid = types.iter().filter(|&&t| t == 1).count();
+    let filled = (0..cells).filter(|&c| types[c] == 1 && counts[c] == 0).count();
+    assert!(fluid > 20 && filled > 0, "{fluid} fluid cells, {filled} filled by the fill passes");
+
+    let mut cpu_v = split(&grid, &velocity);
+    cpu.enforce_boundary(&mut cpu_v);
+    let gpu_v: Vec<f32> = read(device, queue, &field.velocity, faces).unwrap();
+    assert_eq!(gpu_v, cpu_v.concat(), "boundary");
+
+    let mut cpu_rhs = Vec::new();
+    let cpu_div =
+        cpu.pressure_rhs(&grid, &cpu_v, &cpu_types, scene.physics.density, DT, &mut cpu_rhs);
+    let cpu_rhs: Vec<f32> = cpu_rhs.iter().map(|&b| b as f32).collect();
+    let gpu_rhs: Vec<f32> = read(device, queue, &g.scratch.rhs, cells).unwrap();
+    let err = max_abs_diff(&gpu_rhs, &cpu_rhs);
+    assert!(err <= 1e-5 * max_abs(&cpu_rhs), "rhs differs by {err}");
+    let scalars: Vec<f32> = read(device, queue, &g.scratch.scalars, 4).unwrap();
+    let gpu_div = f64::from(scalars[3]);
+    assert!(
+        (gpu_div - cpu_div).abs() <= 1e-5 * cpu_div,
+        "max divergence {gpu_div} on the GPU, {cpu_div} on the CPU"
+    );
+
+    // Projection of the boundary's output.
+    let mut encoder = device.create_command_encoder(&Default::default());
+    pass.record_project(&mut encoder, &bind, faces as u32);
+    queue.submit([encoder.finish()]);
+    let p64: Vec<f64> = pressure.iter().map(|&p| f64::from(p)).collect();
+    let mut valid = [0, 1, 2].map(|a| vec![0u8; grid.face_count(a)]);
+    cpu.project(&grid, &cpu_types, &p64, DT, scene.physics.density, &mut cpu_v, &mut valid);
+    let gpu_v: Vec<f32> = read(device, queue, &field.velocity, faces).unwrap();
+    let cpu_v = cpu_v.concat();
+    let err = max_abs_diff(&gpu_v, &cpu_v);
+    assert!(err <= 1e-5 * max_abs(&cpu_v), "projection differs by {err}");
+    let gpu_valid: Vec<u32> = read(device, queue, &field.valid, faces).unwrap();
+    let cpu_valid: Vec<u32> = valid.concat().iter().map(|&v| u32::from(v)).collect();
+    assert_eq!(gpu_valid, cpu_valid, "known faces");
 }

@@ -87,4 +87,11 @@ impl DivergencePass {
         // One workgroup folds the partials.
         self.max_final.record(encoder, bind_group, WORKGROUP_SIZE);
     }
+
+    /// Records only the final fold of the max divergence (one workgroup): partials already in
+    /// `scratch.reduce_partials` (the obstacles' weighted `max_partial`) into
+    /// `scratch.scalars[SCALAR_MAX_DIVERGENCE]`.
+    pub fn record_max_final(&self, encoder: &mut impl Encoder, bind_group: &wgpu::BindGroup) {
+        self.max_final.record(encoder, bind_group, WORKGROUP_SIZE);
+    }
 }

@@ -10,7 +10,9 @@
 use surge_core::Grid;
 use surge_core::gpu_obstacle::{GpuObstacle, GpuSolidInfo};
 
-use crate::buffers::ParticleBuffers;
+use std::ops::DerefMut;
+
+use crate::buffers::{FieldBuffers, ParticleBuffers, ScratchBuffers};
 use crate::kernel::{Binding, ChunkBindGroup, ComputeKernel};
 use crate::timestamps::Encoder;
 use crate::{shader, shader_source};
@@ -51,6 +53,8 @@ pub struct SolidBuffers {
     pub solid_velocity: wgpu::Buffer,
     /// Per particle chunk: the positions before advection (`array<vec4<f32>>`, chunk-sized).
     pub previous: Vec<wgpu::Buffer>,
+    /// Cell types before a fill pass of the classification (u32, cells).
+    pub cell_before: wgpu::Buffer,
     /// Obstacles the record buffer holds.
     pub count: u32,
 }
@@ -100,6 +104,7 @@ impl SolidBuffers {
                     )
                 })
                 .collect(),
+            cell_before: storage(device, "cell_type_before", nx * ny * nz * 4),
             count,
         }
     }
@@ -211,5 +216,131 @@ impl SolidPass {
     /// before it).
     pub fn record_constrain(&self, encoder: &mut impl Encoder, groups: &[ChunkBindGroup]) {
         self.constrain.record_chunks(encoder, groups);
+    }
+}
+
+/// The one bind group layout of `solid_grid.wgsl`, in `@binding` order: params, open fractions,
+/// solid velocities, node φ, bin counts, cell types, cell types before a fill pass, face
+/// velocities, rhs, reduction partials, pressure, known-face flags.
+const GRID_BINDINGS: [Binding; 12] = [
+    Binding::Uniform,
+    Binding::ReadOnly,
+    Binding::ReadOnly,
+    Binding::ReadOnly,
+    Binding::ReadOnly,
+    Binding::ReadWrite,
+    Binding::ReadWrite,
+    Binding::ReadWrite,
+    Binding::ReadWrite,
+    Binding::ReadWrite,
+    Binding::ReadOnly,
+    Binding::ReadWrite,
+];
+
+/// Pipelines of the grid passes with face weights (`shaders/solid_grid.wgsl`): what a scene with
+/// obstacles runs in place of classify, boundary, the divergence's rhs and max, and project.
+#[derive(Debug)]
+pub struct SolidGridPass {
+    classify: ComputeKernel,
+    fill: ComputeKernel,
+    boundary: ComputeKernel,
+    rhs: ComputeKernel,
+    max_partial: ComputeKernel,
+    project: ComputeKernel,
+}
+
+impl SolidGridPass {
+    /// Compiles the pass.
+    pub fn new(device: &wgpu::Device) -> Self {
+        let module = shader::module(device, "solid_grid", shader_source!("solid_grid.wgsl"));
+        let kernel =
+            |entry| ComputeKernel::new(device, &module, "solid_grid", entry, &GRID_BINDINGS);
+        Self {
+            classify: kernel("classify"),
+            fill: kernel("fill"),
+            boundary: kernel("boundary"),
+            rhs: kernel("rhs_main"),
+            max_partial: kernel("max_partial"),
+            project: kernel("project"),
+        }
+    }
+
+    /// The one bind group of every entry point.
+    pub fn bind(
+        &self,
+        device: &wgpu::Device,
+        params: &wgpu::Buffer,
+        solid: &SolidBuffers,
+        field: &FieldBuffers,
+        scratch: &ScratchBuffers,
+    ) -> wgpu::BindGroup {
+        self.classify.bind(
+            device,
+            &[
+                params,
+                &solid.open,
+                &solid.solid_velocity,
+                &solid.node_phi,
+                &scratch.cell_count,
+                &field.cell_type,
+                &solid.cell_before,
+                &field.velocity,
+                &scratch.rhs,
+                &scratch.reduce_partials,
+                &field.pressure,
+                &field.valid,
+            ],
+        )
+    }
+
+    /// Records pass 4 over `cells` cells: the classification, then its
+    /// [`surge_cpu::solid::LIQUID_FILL_PASSES`] fill passes (each after a copy of the cell types
+    /// into `solid.cell_before`).
+    pub fn record_classify<E: Encoder + DerefMut<Target = wgpu::CommandEncoder>>(
+        &self,
+        encoder: &mut E,
+        bind_group: &wgpu::BindGroup,
+        solid: &SolidBuffers,
+        field: &FieldBuffers,
+        cells: u32,
+    ) {
+        self.classify.record(encoder, bind_group, cells);
+        for _ in 0..surge_cpu::solid::LIQUID_FILL_PASSES {
+            encoder.copy_buffer_to_buffer(
+                &field.cell_type,
+                0,
+                &solid.cell_before,
+                0,
+                u64::from(cells) * 4,
+            );
+            self.fill.record(encoder, bind_group, cells);
+        }
+    }
+
+    /// Records pass 7 over `faces` faces: closed faces take the solid velocity.
+    pub fn record_boundary(&self, encoder: &mut impl Encoder, bind_group: &wgpu::BindGroup, faces: u32) {
+        self.boundary.record(encoder, bind_group, faces);
+    }
+
+    /// Records pass 8 over `cells` cells: the weighted right-hand side.
+    pub fn record_rhs(&self, encoder: &mut impl Encoder, bind_group: &wgpu::BindGroup, cells: u32) {
+        self.rhs.record(encoder, bind_group, cells);
+    }
+
+    /// Records pass 10 over `faces` faces: the weighted projection.
+    pub fn record_project(&self, encoder: &mut impl Encoder, bind_group: &wgpu::BindGroup, faces: u32) {
+        self.project.record(encoder, bind_group, faces);
+    }
+
+    /// Records the per-workgroup max of the weighted |outflow| over `cells` cells into
+    /// `scratch.reduce_partials`; fold it with
+    /// [`crate::passes::divergence::DivergencePass::record_max_final`].
+    pub fn record_max_partial(
+        &self,
+        encoder: &mut impl Encoder,
+        bind_group: &wgpu::BindGroup,
+        cells: u32,
+    ) {
+        self.max_partial.record(encoder, bind_group, cells);
     }
 }
