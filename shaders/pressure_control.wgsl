@@ -47,6 +47,7 @@ const NON_FINITE: u32 = 0x7f800000u; // bits of +inf; |x| bits at or above it ar
 @group(0) @binding(7) var<storage, read_write> y: array<f32>;
 @group(0) @binding(8) var<storage, read_write> status: array<atomic<u32>>;
 @group(0) @binding(9) var<storage, read_write> lo: array<f32>;
+@group(0) @binding(10) var<storage, read> face_open: array<f32>; // face weights (see side_open)
 
 var<workgroup> tree: array<u32, WG>;
 var<workgroup> wg_flag: u32;
@@ -64,13 +65,13 @@ fn scalar_f32(word: u32) -> f32 {
 
 // One neighbour's term of (A·x)_c in difference form, and its share of the diagonal: fluid → (x_c − x_n, 1),
 // air → (x_c, 1) (p = 0 there), solid → nothing.
-fn term(n: u32, xc: f32) -> vec2<f32> {
+fn term(n: u32, xc: f32, w: f32) -> vec2<f32> {
     let t = cell_type[n];
     if t == CELL_FLUID {
-        return vec2<f32>(xc - x[n], 1.0);
+        return vec2<f32>(w * (xc - x[n]), w);
     }
     if t == CELL_AIR {
-        return vec2<f32>(xc, 1.0);
+        return vec2<f32>(w * xc, w);
     }
     return vec2<f32>(0.0, 0.0);
 }
@@ -83,12 +84,12 @@ fn stencil(c: u32) -> vec2<f32> {
     let q = cell_coords(d, c);
     let xc = x[c];
     var a = vec2<f32>(0.0, 0.0);
-    if q.x + 1u < d.x { a += term(c + 1u, xc); }
-    if q.x > 0u { a += term(c - 1u, xc); }
-    if q.y + 1u < d.y { a += term(c + d.x, xc); }
-    if q.y > 0u { a += term(c - d.x, xc); }
-    if q.z + 1u < d.z { a += term(c + d.x * d.y, xc); }
-    if q.z > 0u { a += term(c - d.x * d.y, xc); }
+    if q.x + 1u < d.x { a += term(c + 1u, xc, side_open(q, 0u)); }
+    if q.x > 0u { a += term(c - 1u, xc, side_open(q, 1u)); }
+    if q.y + 1u < d.y { a += term(c + d.x, xc, side_open(q, 2u)); }
+    if q.y > 0u { a += term(c - d.x, xc, side_open(q, 3u)); }
+    if q.z + 1u < d.z { a += term(c + d.x * d.y, xc, side_open(q, 4u)); }
+    if q.z > 0u { a += term(c - d.x * d.y, xc, side_open(q, 5u)); }
     return a;
 }
 
@@ -98,21 +99,21 @@ fn stencil_lo(c: u32) -> f32 {
     let q = cell_coords(d, c);
     let lc = lo[c];
     var a = 0.0;
-    if q.x + 1u < d.x { a += term_lo(c + 1u, lc); }
-    if q.x > 0u { a += term_lo(c - 1u, lc); }
-    if q.y + 1u < d.y { a += term_lo(c + d.x, lc); }
-    if q.y > 0u { a += term_lo(c - d.x, lc); }
-    if q.z + 1u < d.z { a += term_lo(c + d.x * d.y, lc); }
-    if q.z > 0u { a += term_lo(c - d.x * d.y, lc); }
+    if q.x + 1u < d.x { a += term_lo(c + 1u, lc, side_open(q, 0u)); }
+    if q.x > 0u { a += term_lo(c - 1u, lc, side_open(q, 1u)); }
+    if q.y + 1u < d.y { a += term_lo(c + d.x, lc, side_open(q, 2u)); }
+    if q.y > 0u { a += term_lo(c - d.x, lc, side_open(q, 3u)); }
+    if q.z + 1u < d.z { a += term_lo(c + d.x * d.y, lc, side_open(q, 4u)); }
+    if q.z > 0u { a += term_lo(c - d.x * d.y, lc, side_open(q, 5u)); }
     return a;
 }
 
-fn term_lo(n: u32, lc: f32) -> f32 {
+fn term_lo(n: u32, lc: f32, w: f32) -> f32 {
     let t = cell_type[n];
     if t == CELL_FLUID {
-        return lc - lo[n];
+        return w * (lc - lo[n]);
     }
-    return select(0.0, lc, t == CELL_AIR);
+    return select(0.0, w * lc, t == CELL_AIR);
 }
 
 // (non-solid neighbours, air neighbours) of cell c.
@@ -129,7 +130,7 @@ fn open_air(c: u32) -> vec2<u32> {
     var open = 0u;
     var air = 0u;
     for (var i = 0u; i < 6u; i++) {
-        if n[i] != NO_CELL {
+        if n[i] != NO_CELL && side_open(q, i) > 0.0 {
             let t = cell_type[n[i]];
             open += select(0u, 1u, t != CELL_SOLID);
             air += select(0u, 1u, t == CELL_AIR);
@@ -139,6 +140,18 @@ fn open_air(c: u32) -> vec2<u32> {
 }
 
 const NO_CELL: u32 = 0xffffffffu;
+
+// Open fraction of side `side` (0 +x, 1 −x, 2 +y, 3 −y, 4 +z, 5 −z) of cell q: the obstacles' face weight
+// (surge_cpu::solid, Batty et al. 2007), 1 on every interior face of a scene without obstacles, so that
+// w·t = t and Σ w counts the neighbours exactly as the unweighted stencil does.
+fn side_open(q: vec3<u32>, side: u32) -> f32 {
+    let axis = side / 2u;
+    var f = q;
+    if side % 2u == 0u { f[axis] += 1u; }
+    let fd = face_dims(params.dims, axis);
+    return face_open[face_base(params.face_counts, axis) + f.x + fd.x * (f.y + fd.y * f.z)];
+}
+
 
 // Whether cell c is an unknown: fluid with at least one non-solid neighbour (else diag = 0, p = 0).
 fn is_unknown(c: u32) -> bool {

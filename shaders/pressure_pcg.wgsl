@@ -38,6 +38,18 @@ struct Solver {
 @group(0) @binding(7) var<storage, read_write> partials: array<u32>;
 @group(0) @binding(8) var<storage, read_write> scalars: array<u32>;
 @group(0) @binding(9) var<uniform> solver: Solver;
+@group(0) @binding(10) var<storage, read> face_open: array<f32>; // face weights (see side_open)
+
+// Open fraction of side `side` (0 +x, 1 −x, 2 +y, 3 −y, 4 +z, 5 −z) of cell q: the obstacles' face weight
+// (surge_cpu::solid, Batty et al. 2007), 1 on every interior face of a scene without obstacles, so that
+// w·t = t and Σ w counts the neighbours exactly as the unweighted stencil does.
+fn side_open(q: vec3<u32>, side: u32) -> f32 {
+    let axis = side / 2u;
+    var f = q;
+    if side % 2u == 0u { f[axis] += 1u; }
+    let fd = face_dims(params.dims, axis);
+    return face_open[face_base(params.face_counts, axis) + f.x + fd.x * (f.y + fd.y * f.z)];
+}
 
 var<workgroup> tree: array<f32, WG>;
 var<workgroup> wg_flag: u32;
@@ -47,13 +59,13 @@ fn scalar_f32(word: u32) -> f32 {
 }
 
 // One neighbour's term of (A·s)_c in difference form (see pressure_control.wgsl) and its share of the diagonal.
-fn term(n: u32, vc: f32) -> vec2<f32> {
+fn term(n: u32, vc: f32, w: f32) -> vec2<f32> {
     let t = cell_type[n];
     if t == CELL_FLUID {
-        return vec2<f32>(vc - s[n], 1.0);
+        return vec2<f32>(w * (vc - s[n]), w);
     }
     if t == CELL_AIR {
-        return vec2<f32>(vc, 1.0);
+        return vec2<f32>(w * vc, w);
     }
     return vec2<f32>(0.0, 0.0);
 }
@@ -63,12 +75,12 @@ fn stencil(c: u32, vc: f32) -> vec2<f32> {
     let d = params.dims;
     let p = cell_coords(d, c);
     var a = vec2<f32>(0.0, 0.0);
-    if p.x + 1u < d.x { a += term(c + 1u, vc); }
-    if p.x > 0u { a += term(c - 1u, vc); }
-    if p.y + 1u < d.y { a += term(c + d.x, vc); }
-    if p.y > 0u { a += term(c - d.x, vc); }
-    if p.z + 1u < d.z { a += term(c + d.x * d.y, vc); }
-    if p.z > 0u { a += term(c - d.x * d.y, vc); }
+    if p.x + 1u < d.x { a += term(c + 1u, vc, side_open(p, 0u)); }
+    if p.x > 0u { a += term(c - 1u, vc, side_open(p, 1u)); }
+    if p.y + 1u < d.y { a += term(c + d.x, vc, side_open(p, 2u)); }
+    if p.y > 0u { a += term(c - d.x, vc, side_open(p, 3u)); }
+    if p.z + 1u < d.z { a += term(c + d.x * d.y, vc, side_open(p, 4u)); }
+    if p.z > 0u { a += term(c - d.x * d.y, vc, side_open(p, 5u)); }
     return a;
 }
 
@@ -127,14 +139,14 @@ fn inv_diag(c: u32) -> f32 {
     }
     let d = params.dims;
     let p = cell_coords(d, c);
-    var open = 0u;
-    if p.x + 1u < d.x { open += select(0u, 1u, cell_type[c + 1u] != CELL_SOLID); }
-    if p.x > 0u { open += select(0u, 1u, cell_type[c - 1u] != CELL_SOLID); }
-    if p.y + 1u < d.y { open += select(0u, 1u, cell_type[c + d.x] != CELL_SOLID); }
-    if p.y > 0u { open += select(0u, 1u, cell_type[c - d.x] != CELL_SOLID); }
-    if p.z + 1u < d.z { open += select(0u, 1u, cell_type[c + d.x * d.y] != CELL_SOLID); }
-    if p.z > 0u { open += select(0u, 1u, cell_type[c - d.x * d.y] != CELL_SOLID); }
-    return select(0.0, 1.0 / f32(open), open > 0u);
+    var diag = 0.0;
+    if p.x + 1u < d.x && cell_type[c + 1u] != CELL_SOLID { diag += side_open(p, 0u); }
+    if p.x > 0u && cell_type[c - 1u] != CELL_SOLID { diag += side_open(p, 1u); }
+    if p.y + 1u < d.y && cell_type[c + d.x] != CELL_SOLID { diag += side_open(p, 2u); }
+    if p.y > 0u && cell_type[c - d.x] != CELL_SOLID { diag += side_open(p, 3u); }
+    if p.z + 1u < d.z && cell_type[c + d.x * d.y] != CELL_SOLID { diag += side_open(p, 4u); }
+    if p.z > 0u && cell_type[c - d.x * d.y] != CELL_SOLID { diag += side_open(p, 5u); }
+    return select(0.0, 1.0 / diag, diag > 0.0);
 }
 
 // x, unchanged, in a form the compiler cannot see through: OR-ing the bits with a uniform that is always 0 keeps

@@ -422,6 +422,49 @@ fn weighted_grid_passes_match_cpu_twin() {
         "max divergence {gpu_div} on the GPU, {cpu_div} on the CPU"
     );
 
+    // The weighted pressure solve, PCG and MGPCG, on these cell types and this rhs.
+    let mut system = surge_cpu::pressure::PoissonSystem::default();
+    cpu.rebuild_system(&grid, &cpu_types, &mut system);
+    let unweighted = surge_cpu::pressure::PoissonSystem::from_cell_types(&grid, &cpu_types);
+    let b64: Vec<f64> = gpu_rhs.iter().map(|&b| f64::from(b)).collect();
+    let relative = |sys: &surge_cpu::pressure::PoissonSystem, p: &[f32]| {
+        let p: Vec<f64> = p.iter().map(|&v| f64::from(v)).collect();
+        let mut ap = vec![0.0; p.len()];
+        sys.apply(&p, &mut ap);
+        let (mut r, mut bn) = (0.0f64, 0.0f64);
+        for c in 0..p.len() {
+            if sys.diag[c] > 0.0 {
+                r = r.max((b64[c] - ap[c]).abs());
+                bn = bn.max(b64[c].abs());
+            }
+        }
+        r / bn
+    };
+    let pressure_pass = surge_gpu::passes::pressure::PressurePass::new(device);
+    let pressure_bind =
+        pressure_pass.bind_weighted(device, &params, &field, &g.scratch, &g.solid.open);
+    for method in [
+        surge_core::PressureSolver::Pcg,
+        surge_core::PressureSolver::Mgpcg,
+    ] {
+        pressure_pass
+            .set_solver(queue, method, 1e-5, 1.5)
+            .expect("a GPU method");
+        queue.write_buffer(&field.pressure, 0, bytemuck::cast_slice(&vec![0.0f32; cells]));
+        let mut encoder = device.create_command_encoder(&Default::default());
+        pressure_pass.record(&mut encoder, &pressure_bind, 400, cells as u32);
+        queue.submit([encoder.finish()]);
+        let p: Vec<f32> = read(device, queue, &field.pressure, cells).unwrap();
+        let report =
+            surge_gpu::passes::pressure::read_report(device, queue, &g.scratch).unwrap();
+        assert!(report.converged, "{method:?}: {report:?}");
+        let r = relative(&system, &p);
+        assert!(r <= 1e-4, "{method:?}: weighted residual {r}");
+        let r0 = relative(&unweighted, &p);
+        assert!(r0 > 1e-2, "{method:?}: the unweighted residual {r0} is small: no weights?");
+    }
+    queue.write_buffer(&field.pressure, 0, bytemuck::cast_slice(&pressure));
+
     // Projection of the boundary's output.
     let mut encoder = device.create_command_encoder(&Default::default());
     pass.record_project(&mut encoder, &bind, faces as u32);

@@ -246,8 +246,8 @@ pub struct PressureReport {
 /// Bindings of `reduce.wgsl`: level uniform, params, partials.
 const REDUCE: [Binding; 3] = [Binding::Uniform, Binding::Uniform, Binding::ReadWrite];
 /// Bindings of `pressure_control.wgsl`: params, solver, cell type, rhs, x (read), partials,
-/// scalars, y (written), status, lo (the iterate's low part).
-const CONTROL: [Binding; 10] = [
+/// scalars, y (written), status, lo (the iterate's low part), face open fractions.
+const CONTROL: [Binding; 11] = [
     Binding::Uniform,
     Binding::Uniform,
     Binding::ReadOnly,
@@ -258,6 +258,7 @@ const CONTROL: [Binding; 10] = [
     Binding::ReadWrite,
     Binding::ReadWrite,
     Binding::ReadWrite,
+    Binding::ReadOnly,
 ];
 /// Bindings of `pressure_jacobi.wgsl`: params, cell type, rhs, src, src_lo, dst, dst_lo, scalars,
 /// solver.
@@ -282,8 +283,9 @@ const RBGS: [Binding; 7] = [
     Binding::ReadWrite,
     Binding::ReadWrite,
 ];
-/// Bindings of `pressure_pcg.wgsl`: params, cell type, x, x_lo, r, s, q, partials, scalars, solver.
-const PCG: [Binding; 10] = [
+/// Bindings of `pressure_pcg.wgsl`: params, cell type, x, x_lo, r, s, q, partials, scalars, solver,
+/// face open fractions.
+const PCG: [Binding; 11] = [
     Binding::Uniform,
     Binding::ReadOnly,
     Binding::ReadWrite,
@@ -294,6 +296,7 @@ const PCG: [Binding; 10] = [
     Binding::ReadWrite,
     Binding::ReadWrite,
     Binding::Uniform,
+    Binding::ReadOnly,
 ];
 
 /// Bindings of `pressure_mg.wgsl`: level uniform, cell type, this level's matrix, x, b, the next
@@ -544,6 +547,29 @@ impl PressurePass {
         field: &FieldBuffers,
         scratch: &ScratchBuffers,
     ) -> PressureBindings {
+        // Every face open: the weighted stencil is then the unweighted one, bit for bit.
+        let faces = (field.velocity.size() / 4) as usize;
+        let ones = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("surge.face_open_all"),
+            contents: bytemuck::cast_slice(&vec![1.0f32; faces]),
+            usage: wgpu::BufferUsages::STORAGE,
+        });
+        self.bind_weighted(device, params, field, scratch, &ones)
+    }
+
+    /// [`Self::bind`] with the obstacles' face open fractions `open` (f32 per face, u then v then
+    /// w; `passes::solid`): the CG solvers (`pcg`, and `mgpcg`'s CG with its unweighted multigrid
+    /// preconditioner) and every residual check then solve the weighted system of Batty et al.
+    /// (2007), as `surge_cpu::solid::SolidField::rebuild_system` assembles it. Jacobi and RBGS
+    /// sweeps stay unweighted: the backend refuses them with obstacles.
+    pub fn bind_weighted(
+        &self,
+        device: &wgpu::Device,
+        params: &wgpu::Buffer,
+        field: &FieldBuffers,
+        scratch: &ScratchBuffers,
+        open: &wgpu::Buffer,
+    ) -> PressureBindings {
         let solver = &self.solver;
         let reduce = (1..=REDUCE_LEVELS as u32)
             .map(|level| {
@@ -571,6 +597,7 @@ impl PressurePass {
                     y,
                     &scratch.status,
                     &scratch.precond,
+                    open,
                 ],
             )
         };
@@ -623,6 +650,7 @@ impl PressurePass {
                 &scratch.reduce_partials,
                 &scratch.scalars,
                 solver,
+                open,
             ],
         );
         let mg = self.bind_multigrid(device, field, scratch);
