@@ -112,6 +112,7 @@ use crate::passes::viscosity::Viscosity;
 use crate::readback::FrameSource;
 use crate::timestamps::{Encoder, TimedEncoder};
 
+mod obstacles;
 mod profile;
 
 /// Most substeps one frame may take (as on the CPU backend): more means runaway speeds.
@@ -142,8 +143,9 @@ pub const GPU_PASSES: [&str; 15] = [
 const ROW: u64 = 32;
 /// Bytes of a row in a viscous scene: [`ROW`], then the viscosity solve's report words 0..4.
 const VISCOUS_ROW: u64 = ROW + 16;
-/// Status words reset at the start of a frame: no NaN, no bad particle (u32::MAX), speed 0.
-const STATUS_INIT: [u32; 4] = [0, 0, u32::MAX, 0];
+/// Status words reset at the start of a frame: no NaN, no bad particle (u32::MAX), speed 0, no
+/// particle in a solid.
+const STATUS_INIT: [u32; 5] = [0, 0, u32::MAX, 0, 0];
 
 /// Every pipeline of the step: one small struct per pass.
 #[derive(Debug)]
@@ -240,6 +242,8 @@ pub struct GpuSimulation {
     viscosity_recorded: u32,
     /// Bytes of a frame-block row: [`ROW`], or [`VISCOUS_ROW`] with viscosity.
     row: u64,
+    /// The obstacles' fields and passes, for a scene with obstacles only (`sim/obstacles.rs`).
+    obstacles: Option<obstacles::Obstacles>,
 }
 
 impl GpuSimulation {
@@ -300,6 +304,9 @@ impl GpuSimulation {
         let params_buffer = params_buffer(device);
         let pipelines = Pipelines::new(device);
         let pb = &params_buffer;
+        let obstacles = obstacles::Obstacles::new(
+            device, queue, scene, &grid, pb, &particles, &field, &scratch,
+        )?;
         let bind = BindGroups {
             advect: pipelines
                 .advect
@@ -313,7 +320,16 @@ impl GpuSimulation {
                 .bind(device, pb, &field.weight, &field.velocity),
             boundary: pipelines.boundary.bind(device, pb, &field),
             divergence: pipelines.divergence.bind(device, pb, &field, &scratch),
-            pressure: pipelines.pressure.bind(device, pb, &field, &scratch),
+            pressure: match &obstacles {
+                Some(o) => pipelines.pressure.bind_weighted(
+                    device,
+                    pb,
+                    &field,
+                    &scratch,
+                    &o.buffers.open,
+                ),
+                None => pipelines.pressure.bind(device, pb, &field, &scratch),
+            },
             project: pipelines.project.bind(device, pb, &field),
             extrapolate: pipelines.extrapolate.bind(device, pb, &field, &scratch),
             g2p: pipelines.g2p.bind(device, pb, &particles, &field, &scratch),
@@ -415,6 +431,7 @@ impl GpuSimulation {
             viscosity,
             viscosity_recorded: scene.solver.max_iterations,
             row,
+            obstacles,
         })
     }
 
@@ -423,7 +440,13 @@ impl GpuSimulation {
     /// then [`Self::end_frame`], submit, and [`Self::finish_frame`].
     pub fn begin_frame(&mut self, queue: &wgpu::Queue) -> Result<u32, GpuError> {
         let frame_time = 1.0 / self.scene.time.fps;
-        let n = surge_core::timestep::frame_substeps(&self.scene, self.max_speed);
+        let target = f64::from(self.frame + 1) / self.scene.time.fps;
+        // The CFL speed includes the obstacles' (a fast wall must not cross a cell per substep).
+        let solid_speed = self
+            .obstacles
+            .as_ref()
+            .map_or(0.0, |o| o.max_speed(self.time, target));
+        let n = surge_core::timestep::frame_substeps(&self.scene, self.max_speed.max(solid_speed));
         if n > f64::from(MAX_SUBSTEPS_PER_FRAME) {
             return Err(GpuError::Unstable {
                 frame: self.frame + 1,
@@ -436,6 +459,9 @@ impl GpuSimulation {
         }
         let n = n as u32;
         self.params.gravity_dt[3] = (frame_time / f64::from(n)) as f32;
+        if let Some(o) = &self.obstacles {
+            o.plan_frame(queue, self.time, (target - self.time) / f64::from(n), n);
+        }
         queue.write_buffer(&self.params_buffer, 0, bytemuck::bytes_of(&self.params));
         queue.write_buffer(&self.scratch.status, 0, bytemuck::cast_slice(&STATUS_INIT));
         self.substeps_planned = n;
@@ -477,8 +503,19 @@ impl GpuSimulation {
         let n = self.particle_count;
         let cells = self.sizes.cells as u32;
         let faces = self.sizes.faces as u32;
+        let obstacles = self.obstacles.as_ref();
         match pass {
-            0 => p.advect.record(encoder, &b.advect),
+            0 => match obstacles {
+                // Save the positions, advect, the solid at the substep's end, the constraint.
+                Some(o) => {
+                    o.record_substep_records(encoder, self.substeps_recorded);
+                    o.pass.record_save(encoder, &o.buffers, &self.particles);
+                    p.advect.record(encoder, &b.advect);
+                    o.pass.record_grid(encoder, &o.groups, &self.grid);
+                    o.pass.record_constrain(encoder, &o.groups);
+                }
+                None => p.advect.record(encoder, &b.advect),
+            },
             1 => p.bin.record(encoder, &b.bin, n, cells),
             2 => {
                 if let Some(r) = b.reorder.as_ref().filter(|_| self.reorder) {
@@ -486,7 +523,16 @@ impl GpuSimulation {
                 }
             }
             3 => p.p2g.record(encoder, &b.p2g, faces),
-            4 => p.classify.record(encoder, &b.classify, cells),
+            4 => match obstacles {
+                Some(o) => o.grid_pass.record_classify(
+                    encoder,
+                    &o.grid_bind,
+                    &o.buffers,
+                    &self.field,
+                    cells,
+                ),
+                None => p.classify.record(encoder, &b.classify, cells),
+            },
             5 => encoder.copy_buffer_to_buffer(
                 &self.field.velocity,
                 0,
@@ -500,16 +546,29 @@ impl GpuSimulation {
                     v.record(encoder, self.viscosity_recorded);
                 }
             }
-            8 => p.boundary.record(encoder, &b.boundary, faces),
-            9 => p.divergence.record(encoder, &b.divergence, cells),
+            8 => match obstacles {
+                Some(o) => o.grid_pass.record_boundary(encoder, &o.grid_bind, faces),
+                None => p.boundary.record(encoder, &b.boundary, faces),
+            },
+            9 => match obstacles {
+                Some(o) => o.grid_pass.record_rhs(encoder, &o.grid_bind, cells),
+                None => p.divergence.record(encoder, &b.divergence, cells),
+            },
             10 => p
                 .pressure
                 .record(encoder, &b.pressure, self.recorded_iterations, cells),
-            11 => {
-                p.project.record(encoder, &b.project, faces);
-                p.divergence
-                    .record_max_divergence(encoder, &b.divergence, cells);
-            }
+            11 => match obstacles {
+                Some(o) => {
+                    o.grid_pass.record_project(encoder, &o.grid_bind, faces);
+                    o.grid_pass.record_max_partial(encoder, &o.grid_bind, cells);
+                    p.divergence.record_max_final(encoder, &b.divergence);
+                }
+                None => {
+                    p.project.record(encoder, &b.project, faces);
+                    p.divergence
+                        .record_max_divergence(encoder, &b.divergence, cells);
+                }
+            },
             12 => p
                 .extrapolate
                 .record(encoder, &b.extrapolate, faces, self.layers),
@@ -639,6 +698,10 @@ impl GpuSimulation {
             });
         }
         self.max_speed = f64::from(f32::from_bits(status[3]));
+        if self.obstacles.is_some() {
+            // The frame's total over its substeps (the CPU reports the largest substep's): 0 both.
+            stats.particles_in_solid = u64::from(status[4]);
+        }
         self.frame = frame;
         self.time = f64::from(frame) / self.scene.time.fps;
         stats.time = self.time;

@@ -1,0 +1,126 @@
+//! The step's obstacle hooks (issue 5): what a scene with `[[obstacle]]`s records in addition to,
+//! or in place of, the plain passes. Without obstacles none of this exists and the step is the
+//! unweighted one, bit for bit.
+//!
+//! Poses change per substep while `params` is per frame, so [`Obstacles::plan_frame`] writes the
+//! records of every substep of the frame into `frame_records` (the host knows n and Δt then), and
+//! each substep copies its slice into the current record buffer before the solid pass. Static
+//! obstacles are written once.
+
+use surge_core::gpu_obstacle::{GpuObstacle, GpuSolidInfo, gpu_obstacles};
+use surge_core::{Grid, ObstacleSet, Scene};
+
+use crate::GpuError;
+use crate::buffers::{FieldBuffers, ParticleBuffers, ScratchBuffers};
+use crate::kernel::ChunkBindGroup;
+use crate::passes::solid::{SolidBuffers, SolidGridPass, SolidPass};
+use crate::sim::MAX_SUBSTEPS_PER_FRAME;
+
+const RECORD: u64 = std::mem::size_of::<GpuObstacle>() as u64;
+const INFO: u64 = std::mem::size_of::<GpuSolidInfo>() as u64;
+
+/// The obstacles of a GPU simulation: their fields, pipelines, bind groups and per-substep records.
+#[derive(Debug)]
+pub(crate) struct Obstacles {
+    pub(crate) set: ObstacleSet,
+    pub(crate) buffers: SolidBuffers,
+    pub(crate) pass: SolidPass,
+    pub(crate) grid_pass: SolidGridPass,
+    pub(crate) groups: Vec<ChunkBindGroup>,
+    pub(crate) grid_bind: wgpu::BindGroup,
+    /// Every substep's records of the current frame (moving obstacles only), then their infos.
+    frame_records: Option<wgpu::Buffer>,
+    moving: bool,
+}
+
+impl Obstacles {
+    /// The obstacles of `scene` (`None` without any), with the records of time 0 written.
+    pub(crate) fn new(
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        scene: &Scene,
+        grid: &Grid,
+        params: &wgpu::Buffer,
+        particles: &ParticleBuffers,
+        field: &FieldBuffers,
+        scratch: &ScratchBuffers,
+    ) -> Result<Option<Self>, GpuError> {
+        if scene.obstacles.is_empty() {
+            return Ok(None);
+        }
+        let set = ObstacleSet::new(&scene.obstacles, scene.domain.cell_size);
+        let records = gpu_obstacles(&set, 0.0, 0.0).ok_or(GpuError::Unsupported(
+            "mesh obstacles ([[obstacle]] shape = \"mesh\")",
+        ))?;
+        let count = records.len() as u32;
+        let buffers = SolidBuffers::new(device, grid, count, particles);
+        buffers.write(queue, &records);
+        let pass = SolidPass::new(device);
+        let grid_pass = SolidGridPass::new(device);
+        let groups = pass.bind(device, params, &buffers, particles, &scratch.status);
+        let grid_bind = grid_pass.bind(device, params, &buffers, field, scratch);
+        let moving = set.any_moving();
+        let frame_records = moving.then(|| {
+            let per = u64::from(count) * RECORD + INFO;
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("surge.obstacle_frame_records"),
+                size: per * u64::from(MAX_SUBSTEPS_PER_FRAME),
+                usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::COPY_SRC,
+                mapped_at_creation: false,
+            })
+        });
+        Ok(Some(Self {
+            set,
+            buffers,
+            pass,
+            grid_pass,
+            groups,
+            grid_bind,
+            frame_records,
+            moving,
+        }))
+    }
+
+    /// Largest solid speed during `[t0, t1]`, m/s.
+    pub(crate) fn max_speed(&self, t0: f64, t1: f64) -> f64 {
+        self.set.max_speed(t0, t1)
+    }
+
+    /// Writes the records of the frame's `n` substeps of `dt` from `time` (as the CPU backend
+    /// steps: substep s runs from `time + s·dt`, accumulated, to that plus `dt`).
+    pub(crate) fn plan_frame(&self, queue: &wgpu::Queue, time: f64, dt: f64, n: u32) {
+        let Some(buffer) = &self.frame_records else {
+            return;
+        };
+        let count = self.buffers.count as usize;
+        let mut bytes: Vec<u8> = Vec::with_capacity(n as usize * (count * RECORD as usize + 16));
+        let mut t = time;
+        for _ in 0..n.min(MAX_SUBSTEPS_PER_FRAME) {
+            let records = gpu_obstacles(&self.set, t, t + dt).unwrap_or_default();
+            let info = GpuSolidInfo {
+                count: count as u32,
+                moving: u32::from(records.iter().any(|r| r.kind[2] != 0)),
+                min_open: surge_cpu::solid::MIN_OPEN,
+                margin: surge_cpu::solid::PUSH_MARGIN,
+            };
+            bytes.extend_from_slice(bytemuck::cast_slice(&records));
+            bytes.extend_from_slice(bytemuck::bytes_of(&info));
+            t += dt;
+        }
+        queue.write_buffer(buffer, 0, &bytes);
+    }
+
+    /// Records substep `s`'s copy of its records into the current buffers (moving obstacles).
+    pub(crate) fn record_substep_records(&self, encoder: &mut wgpu::CommandEncoder, s: u32) {
+        let Some(buffer) = &self.frame_records else {
+            return;
+        };
+        if !self.moving {
+            return;
+        }
+        let records = u64::from(self.buffers.count) * RECORD;
+        let at = u64::from(s.min(MAX_SUBSTEPS_PER_FRAME - 1)) * (records + INFO);
+        encoder.copy_buffer_to_buffer(buffer, at, &self.buffers.obstacles, 0, records);
+        encoder.copy_buffer_to_buffer(buffer, at + records, &self.buffers.info, 0, INFO);
+    }
+}
