@@ -38,10 +38,10 @@ fn boxed(center: [f64; 3], size: [f64; 3]) -> Obstacle {
 fn fast_dam_break_never_crosses_a_one_cell_wall_on_the_gpu() {
     let Some(ctx) = test_context() else { return };
     let (device, queue) = (&ctx.device, &ctx.queue);
-    let dx = 1.0 / 32.0;
-    let mut scene = tank([0.5, 0.25, 0.0625], dx, [0.2, 0.2, 0.0625]);
+    let dx = 1.0 / 64.0;
+    let mut scene = tank([0.375, 0.25, 0.0625], dx, [0.2, 0.2, 0.0625]);
     scene.time.cfl = 3.0;
-    let wall_lo = 12.0 * dx;
+    let wall_lo = 20.0 * dx;
     scene.obstacles = vec![boxed([wall_lo + 0.5 * dx, 0.125, 0.03125], [dx, 0.5, 0.2])];
     let positions = surge_cpu::seed::seed_particles(&scene);
     let velocities = vec![Vec3::new(4.0, 0.0, 0.0); positions.len()];
