@@ -872,11 +872,11 @@ fn bad_obstacles_exit_2_naming_file_key_and_line() {
     assert!(failures.is_empty(), "{}", failures.join("\n\n"));
 }
 
-/// A scene with obstacles runs on the CPU backend with `--backend auto`, which says why, and writes
+/// A scene with a mesh obstacle runs on the CPU backend with `--backend auto`, which says why, and writes
 /// `particles_in_solid` = 0 in every stats row; `--backend gpu` refuses it with exit 2 (before
 /// looking for an adapter, so this holds on machines without one too).
 #[test]
-fn obstacle_scenes_run_on_the_cpu_and_the_gpu_refuses_them() {
+fn mesh_obstacles_run_on_the_cpu_and_the_gpu_refuses_them() {
     let dir = TestDir::new("obstacle-run");
     fs::copy(
         Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/cube.obj"),
@@ -893,7 +893,7 @@ fn obstacle_scenes_run_on_the_cpu_and_the_gpu_refuses_them() {
     assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
     assert!(
         text(&o.stderr)
-            .contains("backend: cpu (auto: obstacle geometry ([[obstacle]]) is not supported by the GPU backend yet"),
+            .contains("backend: cpu (auto: mesh obstacles ([[obstacle]] shape = \"mesh\") is not supported by the GPU backend yet"),
         "{}",
         describe(&o)
     );
@@ -914,11 +914,41 @@ fn obstacle_scenes_run_on_the_cpu_and_the_gpu_refuses_them() {
     assert_eq!(o.status.code(), Some(2), "{}", describe(&o));
     assert!(
         text(&o.stderr)
-            .contains("obstacle geometry ([[obstacle]]) is not supported by the GPU backend yet; run with --backend cpu"),
+            .contains("mesh obstacles ([[obstacle]] shape = \"mesh\") is not supported by the GPU backend yet; run with --backend cpu"),
         "{}",
         describe(&o)
     );
     assert!(!gpu_out.join(frame_name(0)).exists());
+}
+
+/// Analytic obstacles (a box and a moving sphere) run on the GPU backend: exit 0, every frame
+/// written, no particle in a solid in any row.
+#[test]
+fn analytic_obstacles_run_on_the_gpu() {
+    let dir = TestDir::new("obstacle-gpu");
+    let tail = "shape = \"box\"\nsize = [0.03, 0.03, 0.03]\ncenter = [0.1, 0.015, 0.02]\n\
+                [[obstacle]]\nshape = \"sphere\"\nradius = 0.015\ncenter = [0.13, 0.05, 0.02]\n\
+                [[obstacle.keyframe]]\ntime = 0.0\nposition = [0.13, 0.05, 0.02]\n\
+                [[obstacle.keyframe]]\ntime = 0.1\nposition = [0.1, 0.05, 0.02]\n\
+                [time]\nframes = 2\n";
+    let path = write_scene(&dir, "shapes.toml", &format!("{OBSTACLE_HEAD}{tail}"));
+    let out = dir.path().join("out");
+    let o = surge(&[
+        "run",
+        path.to_str().expect("utf-8 path"),
+        "--out",
+        out.to_str().expect("utf-8 path"),
+        "--backend",
+        "gpu",
+        "--quiet",
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
+    let stats = fs::read_to_string(out.join("stats.jsonl")).expect("stats");
+    assert_eq!(stats.lines().count(), 3, "{stats}");
+    for row in stats.lines() {
+        assert!(row.contains("\"particles_in_solid\":0,"), "{row}");
+    }
+    assert!(out.join(frame_name(2)).exists());
 }
 
 /// The shipped obstacle example validates.

@@ -321,13 +321,11 @@ impl GpuSimulation {
             boundary: pipelines.boundary.bind(device, pb, &field),
             divergence: pipelines.divergence.bind(device, pb, &field, &scratch),
             pressure: match &obstacles {
-                Some(o) => pipelines.pressure.bind_weighted(
-                    device,
-                    pb,
-                    &field,
-                    &scratch,
-                    &o.buffers.open,
-                ),
+                Some(o) => {
+                    pipelines
+                        .pressure
+                        .bind_weighted(device, pb, &field, &scratch, &o.buffers.open)
+                }
                 None => pipelines.pressure.bind(device, pb, &field, &scratch),
             },
             project: pipelines.project.bind(device, pb, &field),

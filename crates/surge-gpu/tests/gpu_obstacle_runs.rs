@@ -112,7 +112,10 @@ fn fast_paddle_never_holds_a_particle_on_the_gpu() {
         push = push.max(ahead.iter().sum::<f32>() / ahead.len().max(1) as f32);
     }
     // 0.3 m in 0.1 s = 3 m/s: at CFL 1 with dx = 1/32 at least 0.1·3·32 ≈ 10 substeps.
-    assert!(substeps >= 10, "the solid speed limits the substep: {substeps} substeps");
+    assert!(
+        substeps >= 10,
+        "the solid speed limits the substep: {substeps} substeps"
+    );
     assert!(push > 1.0, "liquid ahead of the paddle moves at {push} m/s");
 }
 
@@ -181,9 +184,7 @@ fn obstacle_run_agrees_with_cpu_and_repeats_bit_for_bit() {
     let l = scene.domain.size[0];
     let com = |x: &[Vec3]| {
         let n = x.len() as f64;
-        let s = x
-            .iter()
-            .fold(glam::DVec3::ZERO, |a, p| a + p.as_dvec3());
+        let s = x.iter().fold(glam::DVec3::ZERO, |a, p| a + p.as_dvec3());
         s / n
     };
     for solver in [PressureSolver::Pcg, PressureSolver::Mgpcg] {
@@ -202,7 +203,11 @@ fn obstacle_run_agrees_with_cpu_and_repeats_bit_for_bit() {
                     gs.pressure_residual
                 );
                 let (x, _) = gpu.read_particles(device, queue).expect("readback");
-                assert_eq!(violations(&scene, &x, gpu.time()), 0, "{solver:?} frame {frame}");
+                assert_eq!(
+                    violations(&scene, &x, gpu.time()),
+                    0,
+                    "{solver:?} frame {frame}"
+                );
                 let d = (com(&x) - com(cpu.positions())).abs();
                 assert!(
                     d.x <= 0.01 * l && d.y <= 0.01 * l,

@@ -4,19 +4,17 @@
 //! constraint's leak test: fast particles never end inside a one-cell wall or beyond it.
 
 use glam::Vec3;
+use surge_core::CellType;
 use surge_core::gpu_obstacle::gpu_obstacles;
 use surge_core::{Axis, FluidBox, Keyframe, Obstacle, ObstacleShape, Scene};
 use surge_cpu::solid::{MIN_OPEN, SolidField};
 use surge_gpu::GpuContext;
-use surge_gpu::buffers::{ParticleBuffers, STATUS_WORDS, ScratchBuffers, Sizes};
-use surge_core::CellType;
 use surge_gpu::buffers::FieldBuffers;
+use surge_gpu::buffers::{ParticleBuffers, STATUS_WORDS, ScratchBuffers, Sizes};
 use surge_gpu::passes::divergence::DivergencePass;
-use surge_gpu::passes::solid::{
-    STATUS_PARTICLES_IN_SOLID, SolidBuffers, SolidGridPass, SolidPass,
-};
-use surge_gpu::timestamps::TimedEncoder;
+use surge_gpu::passes::solid::{STATUS_PARTICLES_IN_SOLID, SolidBuffers, SolidGridPass, SolidPass};
 use surge_gpu::testing::{params_uniform, read, test_context};
+use surge_gpu::timestamps::TimedEncoder;
 
 /// Substep of every test, s, starting at `T0`.
 const DT: f64 = 0.01;
@@ -68,7 +66,11 @@ fn scene() -> Scene {
             [1.03, 0.22, 0.27],
             [20.0, 35.0, -10.0],
         ),
-        obstacle(ObstacleShape::Sphere { radius: 0.17 }, [0.62, 0.51, 0.23], [0.0; 3]),
+        obstacle(
+            ObstacleShape::Sphere { radius: 0.17 },
+            [0.62, 0.51, 0.23],
+            [0.0; 3],
+        ),
         obstacle(
             ObstacleShape::Cylinder {
                 radius: 0.12,
@@ -163,7 +165,10 @@ fn solid_pass_matches_cpu_twin() {
     let mut cut = 0;
     for (f, (&a, &b)) in open.iter().zip(&cpu_open).enumerate() {
         let close = (a - b).abs() <= 1e-5 || (a.min(b) == 0.0 && a.max(b) < MIN_OPEN + 1e-5);
-        assert!(close, "face {f}: open fraction {a} on the GPU, {b} on the CPU");
+        assert!(
+            close,
+            "face {f}: open fraction {a} on the GPU, {b} on the CPU"
+        );
         cut += usize::from(b > 0.0 && b < 1.0);
     }
     let closed = cpu_open.iter().filter(|&&w| w == 0.0).count();
@@ -177,7 +182,10 @@ fn solid_pass_matches_cpu_twin() {
 
     let cpu_us = concat(&cpu.solid_velocity);
     let scale = cpu_us.iter().fold(0.0f32, |m, v| m.max(v.abs()));
-    assert!(scale > 0.1, "no moving face (largest solid velocity {scale} m/s)");
+    assert!(
+        scale > 0.1,
+        "no moving face (largest solid velocity {scale} m/s)"
+    );
     let us_err = us
         .iter()
         .zip(&cpu_us)
@@ -226,8 +234,7 @@ fn gpu_constrain(g: &Gpu, before: &[Vec3], after: &[Vec3]) -> (Vec<Vec3>, u32) {
         bytemuck::cast_slice(&[0u32; STATUS_WORDS as usize]),
     );
     let mut encoder = g.ctx.device.create_command_encoder(&Default::default());
-    g.pass
-        .record_save(&mut encoder, &g.solid, &g.particles);
+    g.pass.record_save(&mut encoder, &g.solid, &g.particles);
     q.submit([encoder.finish()]);
     q.write_buffer(&chunk.positions, 0, bytemuck::cast_slice(&to4(after)));
     let mut encoder = g.ctx.device.create_command_encoder(&Default::default());
@@ -285,7 +292,10 @@ fn particle_constraint_matches_cpu_twin() {
     let set = surge_core::ObstacleSet::new(&scene.obstacles, scene.domain.cell_size);
     let st = set.state(T0, T0 + DT);
     let inside = gpu_x.iter().filter(|&&x| st.phi(x) < 0.0).count();
-    assert_eq!(inside, 0, "{inside} particles inside a solid after the GPU constraint");
+    assert_eq!(
+        inside, 0,
+        "{inside} particles inside a solid after the GPU constraint"
+    );
 }
 
 /// The leak test of the constraint: particles thrown 6 cells across a static wall one cell thick
@@ -308,13 +318,22 @@ fn fast_particles_never_cross_a_one_cell_wall_on_the_gpu() {
     };
     let r = |i: u64, a: u32| surge_cpu::seed::jitter(11, i, 0, a);
     let before: Vec<Vec3> = (0..n as u64)
-        .map(|i| Vec3::new(0.1 + r(i, 0) * 0.45, 0.01 + r(i, 1) * 0.68, 0.01 + r(i, 2) * 0.48))
+        .map(|i| {
+            Vec3::new(
+                0.1 + r(i, 0) * 0.45,
+                0.01 + r(i, 1) * 0.68,
+                0.01 + r(i, 2) * 0.48,
+            )
+        })
         .collect();
     let after: Vec<Vec3> = before.iter().map(|x| *x + Vec3::X * 6.0 * dx).collect();
     let (x, count) = gpu_constrain(&g, &before, &after);
     assert_eq!(count, 0, "the GPU counted particles in the wall");
     let crossed = x.iter().filter(|p| p.x >= wall_lo).count();
-    assert_eq!(crossed, 0, "{crossed} of {n} particles entered or crossed the wall");
+    assert_eq!(
+        crossed, 0,
+        "{crossed} of {n} particles entered or crossed the wall"
+    );
     // They were stopped at the wall, not left behind: within a cell of it.
     let far = x.iter().filter(|p| p.x < wall_lo - dx).count();
     assert_eq!(far, 0, "{far} particles stopped short of the wall");
@@ -323,11 +342,18 @@ fn fast_particles_never_cross_a_one_cell_wall_on_the_gpu() {
 fn split(grid: &surge_core::Grid, v: &[f32]) -> [Vec<f32>; 3] {
     let nu = grid.face_count(0);
     let nv = grid.face_count(1);
-    [v[..nu].to_vec(), v[nu..nu + nv].to_vec(), v[nu + nv..].to_vec()]
+    [
+        v[..nu].to_vec(),
+        v[nu..nu + nv].to_vec(),
+        v[nu + nv..].to_vec(),
+    ]
 }
 
 fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
-    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max)
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f32::max)
 }
 
 fn max_abs(a: &[f32]) -> f32 {
@@ -397,11 +423,20 @@ fn weighted_grid_passes_match_cpu_twin() {
         CellType::Fluid => 1,
         CellType::Solid => 2,
     };
-    assert_eq!(types, cpu_types.iter().map(code).collect::<Vec<_>>(), "cell types");
+    assert_eq!(
+        types,
+        cpu_types.iter().map(code).collect::<Vec<_>>(),
+        "cell types"
+    );
     assert!(types.contains(&2), "no solid cell");
     let fluid = types.iter().filter(|&&t| t == 1).count();
-    let filled = (0..cells).filter(|&c| types[c] == 1 && counts[c] == 0).count();
-    assert!(fluid > 20 && filled > 0, "{fluid} fluid cells, {filled} filled by the fill passes");
+    let filled = (0..cells)
+        .filter(|&c| types[c] == 1 && counts[c] == 0)
+        .count();
+    assert!(
+        fluid > 20 && filled > 0,
+        "{fluid} fluid cells, {filled} filled by the fill passes"
+    );
 
     let mut cpu_v = split(&grid, &velocity);
     cpu.enforce_boundary(&mut cpu_v);
@@ -409,8 +444,14 @@ fn weighted_grid_passes_match_cpu_twin() {
     assert_eq!(gpu_v, cpu_v.concat(), "boundary");
 
     let mut cpu_rhs = Vec::new();
-    let cpu_div =
-        cpu.pressure_rhs(&grid, &cpu_v, &cpu_types, scene.physics.density, DT, &mut cpu_rhs);
+    let cpu_div = cpu.pressure_rhs(
+        &grid,
+        &cpu_v,
+        &cpu_types,
+        scene.physics.density,
+        DT,
+        &mut cpu_rhs,
+    );
     let cpu_rhs: Vec<f32> = cpu_rhs.iter().map(|&b| b as f32).collect();
     let gpu_rhs: Vec<f32> = read(device, queue, &g.scratch.rhs, cells).unwrap();
     let err = max_abs_diff(&gpu_rhs, &cpu_rhs);
@@ -450,18 +491,24 @@ fn weighted_grid_passes_match_cpu_twin() {
         pressure_pass
             .set_solver(queue, method, 1e-5, 1.5)
             .expect("a GPU method");
-        queue.write_buffer(&field.pressure, 0, bytemuck::cast_slice(&vec![0.0f32; cells]));
+        queue.write_buffer(
+            &field.pressure,
+            0,
+            bytemuck::cast_slice(&vec![0.0f32; cells]),
+        );
         let mut encoder = device.create_command_encoder(&Default::default());
         pressure_pass.record(&mut encoder, &pressure_bind, 400, cells as u32);
         queue.submit([encoder.finish()]);
         let p: Vec<f32> = read(device, queue, &field.pressure, cells).unwrap();
-        let report =
-            surge_gpu::passes::pressure::read_report(device, queue, &g.scratch).unwrap();
+        let report = surge_gpu::passes::pressure::read_report(device, queue, &g.scratch).unwrap();
         assert!(report.converged, "{method:?}: {report:?}");
         let r = relative(&system, &p);
         assert!(r <= 1e-4, "{method:?}: weighted residual {r}");
         let r0 = relative(&unweighted, &p);
-        assert!(r0 > 1e-2, "{method:?}: the unweighted residual {r0} is small: no weights?");
+        assert!(
+            r0 > 1e-2,
+            "{method:?}: the unweighted residual {r0} is small: no weights?"
+        );
     }
     queue.write_buffer(&field.pressure, 0, bytemuck::cast_slice(&pressure));
 
@@ -471,7 +518,15 @@ fn weighted_grid_passes_match_cpu_twin() {
     queue.submit([encoder.finish()]);
     let p64: Vec<f64> = pressure.iter().map(|&p| f64::from(p)).collect();
     let mut valid = [0, 1, 2].map(|a| vec![0u8; grid.face_count(a)]);
-    cpu.project(&grid, &cpu_types, &p64, DT, scene.physics.density, &mut cpu_v, &mut valid);
+    cpu.project(
+        &grid,
+        &cpu_types,
+        &p64,
+        DT,
+        scene.physics.density,
+        &mut cpu_v,
+        &mut valid,
+    );
     let gpu_v: Vec<f32> = read(device, queue, &field.velocity, faces).unwrap();
     let cpu_v = cpu_v.concat();
     let err = max_abs_diff(&gpu_v, &cpu_v);

@@ -318,7 +318,12 @@ impl SolidGridPass {
     }
 
     /// Records pass 7 over `faces` faces: closed faces take the solid velocity.
-    pub fn record_boundary(&self, encoder: &mut impl Encoder, bind_group: &wgpu::BindGroup, faces: u32) {
+    pub fn record_boundary(
+        &self,
+        encoder: &mut impl Encoder,
+        bind_group: &wgpu::BindGroup,
+        faces: u32,
+    ) {
         self.boundary.record(encoder, bind_group, faces);
     }
 
@@ -328,7 +333,12 @@ impl SolidGridPass {
     }
 
     /// Records pass 10 over `faces` faces: the weighted projection.
-    pub fn record_project(&self, encoder: &mut impl Encoder, bind_group: &wgpu::BindGroup, faces: u32) {
+    pub fn record_project(
+        &self,
+        encoder: &mut impl Encoder,
+        bind_group: &wgpu::BindGroup,
+        faces: u32,
+    ) {
         self.project.record(encoder, bind_group, faces);
     }
 
