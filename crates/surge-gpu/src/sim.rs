@@ -304,9 +304,8 @@ impl GpuSimulation {
         let params_buffer = params_buffer(device);
         let pipelines = Pipelines::new(device);
         let pb = &params_buffer;
-        let obstacles = obstacles::Obstacles::new(
-            device, queue, scene, &grid, pb, &particles, &field, &scratch,
-        )?;
+        let obstacles =
+            obstacles::Obstacles::new(device, queue, scene, pb, &particles, &field, &scratch)?;
         let bind = BindGroups {
             advect: pipelines
                 .advect

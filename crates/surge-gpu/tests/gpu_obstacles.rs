@@ -150,9 +150,11 @@ fn solid_pass_matches_cpu_twin() {
     g.ctx.queue.submit([encoder.finish()]);
     let nodes = cpu.node_phi.len();
     let faces: usize = (0..3).map(|a| grid.face_count(a)).sum();
-    let phi: Vec<f32> = read(&g.ctx.device, &g.ctx.queue, &g.solid.node_phi, nodes).unwrap();
-    let open: Vec<f32> = read(&g.ctx.device, &g.ctx.queue, &g.solid.open, faces).unwrap();
-    let us: Vec<f32> = read(&g.ctx.device, &g.ctx.queue, &g.solid.solid_velocity, faces).unwrap();
+    let phi: Vec<f32> =
+        read(&g.ctx.device, &g.ctx.queue, &g.solid.node_phi, nodes).expect("readback");
+    let open: Vec<f32> = read(&g.ctx.device, &g.ctx.queue, &g.solid.open, faces).expect("readback");
+    let us: Vec<f32> =
+        read(&g.ctx.device, &g.ctx.queue, &g.solid.solid_velocity, faces).expect("readback");
 
     let phi_err = phi
         .iter()
@@ -240,9 +242,10 @@ fn gpu_constrain(g: &Gpu, before: &[Vec3], after: &[Vec3]) -> (Vec<Vec3>, u32) {
     let mut encoder = g.ctx.device.create_command_encoder(&Default::default());
     g.pass.record_constrain(&mut encoder, &g.groups);
     q.submit([encoder.finish()]);
-    let x: Vec<[f32; 4]> = read(&g.ctx.device, q, &chunk.positions, before.len()).unwrap();
+    let x: Vec<[f32; 4]> =
+        read(&g.ctx.device, q, &chunk.positions, before.len()).expect("readback");
     let status: Vec<u32> =
-        read(&g.ctx.device, q, &g.scratch.status, STATUS_WORDS as usize).unwrap();
+        read(&g.ctx.device, q, &g.scratch.status, STATUS_WORDS as usize).expect("readback");
     (
         x.iter().map(|w| Vec3::new(w[0], w[1], w[2])).collect(),
         status[STATUS_PARTICLES_IN_SOLID as usize],
@@ -415,7 +418,7 @@ fn weighted_grid_passes_match_cpu_twin() {
     divergence.record_max_final(&mut encoder, &div_bind);
     queue.submit([encoder.finish()]);
 
-    let types: Vec<u32> = read(device, queue, &field.cell_type, cells).unwrap();
+    let types: Vec<u32> = read(device, queue, &field.cell_type, cells).expect("readback");
     let mut cpu_types = vec![CellType::Air; cells];
     cpu.classify(&grid, &bins, &mut cpu_types);
     let code = |t: &CellType| match t {
@@ -440,7 +443,7 @@ fn weighted_grid_passes_match_cpu_twin() {
 
     let mut cpu_v = split(&grid, &velocity);
     cpu.enforce_boundary(&mut cpu_v);
-    let gpu_v: Vec<f32> = read(device, queue, &field.velocity, faces).unwrap();
+    let gpu_v: Vec<f32> = read(device, queue, &field.velocity, faces).expect("readback");
     assert_eq!(gpu_v, cpu_v.concat(), "boundary");
 
     let mut cpu_rhs = Vec::new();
@@ -453,10 +456,10 @@ fn weighted_grid_passes_match_cpu_twin() {
         &mut cpu_rhs,
     );
     let cpu_rhs: Vec<f32> = cpu_rhs.iter().map(|&b| b as f32).collect();
-    let gpu_rhs: Vec<f32> = read(device, queue, &g.scratch.rhs, cells).unwrap();
+    let gpu_rhs: Vec<f32> = read(device, queue, &g.scratch.rhs, cells).expect("readback");
     let err = max_abs_diff(&gpu_rhs, &cpu_rhs);
     assert!(err <= 1e-5 * max_abs(&cpu_rhs), "rhs differs by {err}");
-    let scalars: Vec<f32> = read(device, queue, &g.scratch.scalars, 4).unwrap();
+    let scalars: Vec<f32> = read(device, queue, &g.scratch.scalars, 4).expect("readback");
     let gpu_div = f64::from(scalars[3]);
     assert!(
         (gpu_div - cpu_div).abs() <= 1e-5 * cpu_div,
@@ -499,8 +502,9 @@ fn weighted_grid_passes_match_cpu_twin() {
         let mut encoder = device.create_command_encoder(&Default::default());
         pressure_pass.record(&mut encoder, &pressure_bind, 400, cells as u32);
         queue.submit([encoder.finish()]);
-        let p: Vec<f32> = read(device, queue, &field.pressure, cells).unwrap();
-        let report = surge_gpu::passes::pressure::read_report(device, queue, &g.scratch).unwrap();
+        let p: Vec<f32> = read(device, queue, &field.pressure, cells).expect("readback");
+        let report =
+            surge_gpu::passes::pressure::read_report(device, queue, &g.scratch).expect("report");
         assert!(report.converged, "{method:?}: {report:?}");
         let r = relative(&system, &p);
         assert!(r <= 1e-4, "{method:?}: weighted residual {r}");
@@ -527,11 +531,11 @@ fn weighted_grid_passes_match_cpu_twin() {
         &mut cpu_v,
         &mut valid,
     );
-    let gpu_v: Vec<f32> = read(device, queue, &field.velocity, faces).unwrap();
+    let gpu_v: Vec<f32> = read(device, queue, &field.velocity, faces).expect("readback");
     let cpu_v = cpu_v.concat();
     let err = max_abs_diff(&gpu_v, &cpu_v);
     assert!(err <= 1e-5 * max_abs(&cpu_v), "projection differs by {err}");
-    let gpu_valid: Vec<u32> = read(device, queue, &field.valid, faces).unwrap();
+    let gpu_valid: Vec<u32> = read(device, queue, &field.valid, faces).expect("readback");
     let cpu_valid: Vec<u32> = valid.concat().iter().map(|&v| u32::from(v)).collect();
     assert_eq!(gpu_valid, cpu_valid, "known faces");
 }

@@ -8,7 +8,7 @@
 //! obstacles are written once.
 
 use surge_core::gpu_obstacle::{GpuObstacle, GpuSolidInfo, gpu_obstacles};
-use surge_core::{Grid, ObstacleSet, Scene};
+use surge_core::{ObstacleSet, Scene};
 
 use crate::GpuError;
 use crate::buffers::{FieldBuffers, ParticleBuffers, ScratchBuffers};
@@ -39,7 +39,6 @@ impl Obstacles {
         device: &wgpu::Device,
         queue: &wgpu::Queue,
         scene: &Scene,
-        grid: &Grid,
         params: &wgpu::Buffer,
         particles: &ParticleBuffers,
         field: &FieldBuffers,
@@ -53,7 +52,7 @@ impl Obstacles {
             "mesh obstacles ([[obstacle]] shape = \"mesh\")",
         ))?;
         let count = records.len() as u32;
-        let buffers = SolidBuffers::new(device, grid, count, particles);
+        let buffers = SolidBuffers::new(device, &scene.grid(), count, particles);
         buffers.write(queue, &records);
         let pass = SolidPass::new(device);
         let grid_pass = SolidGridPass::new(device);
