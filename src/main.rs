@@ -408,9 +408,7 @@ impl Backend {
     fn state(&self) -> Result<SimState, anyhow::Error> {
         match self {
             Backend::Cpu(sim) => Ok(sim.state()),
-            Backend::Gpu { .. } => Err(anyhow::anyhow!(
-                "checkpoints are not supported by the GPU backend yet; run with --backend cpu"
-            )),
+            Backend::Gpu { ctx, sim, .. } => Ok(sim.state(&ctx.device, &ctx.queue)?),
         }
     }
 
@@ -422,9 +420,11 @@ impl Backend {
                     .map_err(|e| Failure::Usage(format!("cannot resume: {e}")))?;
                 Ok(())
             }
-            Backend::Gpu { .. } => Err(Failure::Usage(
-                "--resume is not supported by the GPU backend yet; run with --backend cpu".into(),
-            )),
+            Backend::Gpu { ctx, sim, .. } => {
+                **sim = GpuSimulation::restore(&ctx.device, &ctx.queue, scene, state)
+                    .map_err(|e| Failure::Usage(format!("cannot resume: {e}")))?;
+                Ok(())
+            }
         }
     }
 
@@ -491,12 +491,6 @@ fn run(args: RunArgs) -> Result<(), Failure> {
         }
     }
     checkpoint::poison_from_env(&mut backend);
-    if plan.every > 0 {
-        // Refused up front rather than at the first checkpoint.
-        if let Backend::Gpu { .. } = backend {
-            backend.state().map_err(|e| Failure::Usage(e.to_string()))?;
-        }
-    }
     // The simulation never waits on disk: a writer thread writes each frame (PLY, then stats).
     let writer = FrameWriter::spawn_resumed(out, !args.no_frames, stats_rows, |frame, time| {
         format!(

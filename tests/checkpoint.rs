@@ -368,3 +368,47 @@ fn a_nan_stops_the_run_in_its_substep_and_keeps_what_came_before() {
     run_ok(&[&["run", s, "--out", p, "--resume"][..], &common].concat());
     assert_same_bake(&reference, &poisoned, 6);
 }
+
+#[test]
+fn a_resumed_bake_equals_the_uninterrupted_one_on_the_gpu() {
+    if std::env::var("SURGE_SKIP_GPU_TESTS").is_ok_and(|v| v == "1") {
+        eprintln!("SURGE_SKIP_GPU_TESTS=1: skipping");
+        return;
+    }
+    let dir = TestDir::new("gpu");
+    let s = scene(dir.path(), "s.toml", "transfer = \"apic\"");
+    let s = s.to_str().expect("utf-8");
+    let (reference, resumed) = (dir.path().join("ref"), dir.path().join("res"));
+    let (r, q) = (
+        reference.to_str().expect("utf-8"),
+        resumed.to_str().expect("utf-8"),
+    );
+    let common = ["--backend", "gpu", "--checkpoint-every", "2", "--keep", "2"];
+    run_ok(&[&["run", s, "--out", r, "--frames", "4"][..], &common].concat());
+    run_ok(&[&["run", s, "--out", q, "--frames", "3"][..], &common].concat());
+    run_ok(
+        &[
+            &["run", s, "--out", q, "--frames", "4", "--resume"][..],
+            &common,
+        ]
+        .concat(),
+    );
+    assert_same_bake(&reference, &resumed, 4);
+    // A GPU checkpoint is refused by the CPU backend (byte identity holds per backend).
+    let o = surge(
+        &[
+            "run",
+            s,
+            "--out",
+            q,
+            "--backend",
+            "cpu",
+            "--frames",
+            "6",
+            "--resume",
+        ],
+        &[],
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", describe(&o));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("same program and backend"));
+}

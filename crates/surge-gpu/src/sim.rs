@@ -113,6 +113,7 @@ use crate::readback::FrameSource;
 use crate::timestamps::{Encoder, TimedEncoder};
 
 mod profile;
+mod state;
 
 /// Most substeps one frame may take (as on the CPU backend): more means runaway speeds.
 pub const MAX_SUBSTEPS_PER_FRAME: u32 = surge_cpu::MAX_SUBSTEPS_PER_FRAME;

@@ -1,0 +1,144 @@
+//! Checkpoint support of the GPU backend: [`GpuSimulation::state`] and [`GpuSimulation::restore`].
+//!
+//! The state read back: the particles in their original order (positions, velocities and, with
+//! APIC, the affine vectors, un-permuted through `ids`), the face velocities the next advection
+//! reads, the pressure (the warm start, `f32`, stored exactly as `f64`), the clock, and three
+//! backend words: `[0]` the pressure iterations the next frame records (`plan_iterations`),
+//! `[1]` the viscosity iterations likewise, `[2]` the bits of the `f64` max speed that plans the
+//! next frame's substeps. A restored simulation starts with the particles in their original
+//! order and `ids` the identity; the bins are sorted by original id, so the results do not
+//! depend on the slot order (`passes::reorder`).
+
+use glam::Vec3;
+use surge_core::{Scene, SimState, Transfer};
+
+use super::GpuSimulation;
+use crate::GpuError;
+
+impl GpuSimulation {
+    /// The state at the current frame boundary (blocking reads; see the module docs).
+    pub fn state(&self, device: &wgpu::Device, queue: &wgpu::Queue) -> Result<SimState, GpuError> {
+        let (positions, velocities) = self.read_particles(device, queue)?;
+        let n = self.particle_count as usize;
+        let mut affine: [Vec<Vec3>; 3] = Default::default();
+        if self.scene.solver.transfer == Transfer::Apic {
+            let ids: Vec<u32> = if self.permuted {
+                self.read_ids(device, queue)?
+            } else {
+                (0..self.particle_count).collect()
+            };
+            for a in &mut affine {
+                *a = vec![Vec3::ZERO; n];
+            }
+            for chunk in &self.particles.chunks {
+                let c = chunk.count as usize;
+                let words: Vec<[f32; 4]> =
+                    crate::testing::read(device, queue, &chunk.affine, 3 * c)?;
+                for (axis, a) in affine.iter_mut().enumerate() {
+                    for l in 0..c {
+                        let w = words[axis * c + l];
+                        let id = ids[chunk.first as usize + l] as usize;
+                        a[id] = Vec3::new(w[0], w[1], w[2]);
+                    }
+                }
+            }
+        }
+        let faces: Vec<f32> = crate::testing::read(
+            device,
+            queue,
+            &self.field.velocity,
+            self.sizes.faces as usize,
+        )?;
+        let mut face_velocity: [Vec<f32>; 3] = Default::default();
+        let mut at = 0;
+        for (axis, f) in face_velocity.iter_mut().enumerate() {
+            let len = self.grid.face_count(axis);
+            *f = faces[at..at + len].to_vec();
+            at += len;
+        }
+        let pressure: Vec<f32> = crate::testing::read(
+            device,
+            queue,
+            &self.field.pressure,
+            self.sizes.cells as usize,
+        )?;
+        Ok(SimState {
+            frame: self.frame,
+            time: self.time,
+            substeps: 0,
+            max_particles: u64::from(self.particle_count),
+            positions,
+            velocities,
+            affine,
+            face_velocity,
+            pressure: pressure.into_iter().map(f64::from).collect(),
+            backend_words: vec![
+                u64::from(self.recorded_iterations),
+                u64::from(self.viscosity_recorded),
+                self.max_speed.to_bits(),
+            ],
+        })
+    }
+
+    /// A simulation of `scene` continuing from `state` (taken by [`Self::state`] with the same
+    /// scene on the same device). Array lengths are checked first ([`GpuError::InvalidScene`]).
+    pub fn restore(
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        scene: &Scene,
+        state: SimState,
+    ) -> Result<Self, GpuError> {
+        let bad = |m: String| Err(GpuError::InvalidScene(format!("checkpoint state: {m}")));
+        let grid = scene.grid();
+        let n = state.positions.len();
+        let apic = scene.solver.transfer == Transfer::Apic;
+        if state.backend_words.len() != 3 {
+            return bad(format!(
+                "{} backend words, expected 3",
+                state.backend_words.len()
+            ));
+        }
+        if state
+            .affine
+            .iter()
+            .any(|a| a.len() != if apic { n } else { 0 })
+        {
+            return bad(format!("APIC vectors do not match the {n} particles"));
+        }
+        for (axis, f) in state.face_velocity.iter().enumerate() {
+            if f.len() != grid.face_count(axis) {
+                return bad(format!("{} face velocities on axis {axis}", f.len()));
+            }
+        }
+        if state.pressure.len() != grid.cell_count() {
+            return bad(format!("{} pressures", state.pressure.len()));
+        }
+        let mut sim =
+            Self::from_particles(device, queue, scene, &state.positions, &state.velocities)?;
+        queue.write_buffer(
+            &sim.field.velocity,
+            0,
+            bytemuck::cast_slice(&state.face_velocity.concat()),
+        );
+        let pressure: Vec<f32> = state.pressure.iter().map(|&p| p as f32).collect();
+        queue.write_buffer(&sim.field.pressure, 0, bytemuck::cast_slice(&pressure));
+        if apic {
+            for chunk in &sim.particles.chunks {
+                let r = chunk.first as usize..chunk.range().end as usize;
+                let words: Vec<[f32; 4]> = state
+                    .affine
+                    .iter()
+                    .flat_map(|a| a[r.clone()].iter().map(|x| [x.x, x.y, x.z, 0.0]))
+                    .collect();
+                queue.write_buffer(&chunk.affine, 0, bytemuck::cast_slice(&words));
+            }
+        }
+        let w = &state.backend_words;
+        sim.recorded_iterations = u32::try_from(w[0]).unwrap_or(u32::MAX);
+        sim.viscosity_recorded = u32::try_from(w[1]).unwrap_or(u32::MAX);
+        sim.max_speed = f64::from_bits(w[2]);
+        sim.frame = state.frame;
+        sim.time = state.time;
+        Ok(sim)
+    }
+}
