@@ -1,5 +1,6 @@
 //! Long runs (issue 7): a 10,000-substep soak on a tiny closed box, and the sloshing tank's volume
-//! drift over 10 s simulated (`#[ignore]`d: minutes on two cores; its figure is in the report).
+//! drift over 10 s simulated (`#[ignore]`d: it measures -7.4 % against the < 1 % target, which
+//! needs a volume correction the solver does not have yet).
 
 use glam::Vec3;
 use surge_core::reference::{Sloshing, tank};
@@ -59,7 +60,7 @@ fn ten_thousand_substeps_in_a_closed_box_stay_finite_and_keep_every_particle() {
 }
 
 #[test]
-#[ignore = "10 s of sloshing at 400 fps: minutes in release on two cores"]
+#[ignore = "fails today: -7.4 % particle-volume drift over 10 s (9 s to run); FLIP needs the density correction of ALGORITHMS.md \"Volume\", not implemented yet"]
 fn sloshing_tank_volume_drifts_under_one_percent_over_ten_seconds() {
     let case = Sloshing::new(32, 0.005);
     let velocities = vec![Vec3::ZERO; case.positions.len()];
