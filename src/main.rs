@@ -29,8 +29,8 @@ macro_rules! say {
 }
 
 mod bench;
-mod mesh;
 mod checkpoint;
+mod mesh;
 
 /// Where `surge run` writes when `--out` is not given.
 const DEFAULT_OUT: &str = "out/";
@@ -505,12 +505,17 @@ fn run(args: RunArgs) -> Result<(), Failure> {
     checkpoint::poison_from_env(&mut backend);
     // The simulation never waits on disk: a writer thread writes each frame (PLY, then stats).
     let domain = mesh::domain_comment(&scene);
-    let writer = FrameWriter::spawn_resumed(out, !args.no_frames, stats_rows, move |frame, time| {
-        format!(
-            "surge {} frame {frame} time {time} s\nx y z in metres, vx vy vz in m/s, y up\n{domain}",
-            env!("CARGO_PKG_VERSION")
-        )
-    });
+    let writer = FrameWriter::spawn_resumed(
+        out,
+        !args.no_frames,
+        stats_rows,
+        move |frame, time| {
+            format!(
+                "surge {} frame {frame} time {time} s\nx y z in metres, vx vy vz in m/s, y up\n{domain}",
+                env!("CARGO_PKG_VERSION")
+            )
+        },
+    );
     let mesher = if args.mesh {
         Some(mesh::Mesher::spawn(
             out_path.clone(),

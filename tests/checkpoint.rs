@@ -412,3 +412,77 @@ fn a_resumed_bake_equals_the_uninterrupted_one_on_the_gpu() {
     assert_eq!(o.status.code(), Some(2), "{}", describe(&o));
     assert!(String::from_utf8_lossy(&o.stderr).contains("same program and backend"));
 }
+
+/// Resume identity with every scene feature that changes the particle set or the grid: an
+/// emitter, a sink and a moving obstacle (APIC, so the affine vectors of a growing particle list
+/// are saved and restored too), on the CPU and the GPU backend.
+#[test]
+fn a_resumed_bake_with_emitters_sinks_and_obstacles_equals_the_uninterrupted_one() {
+    let dir = TestDir::new("features");
+    let extra = "\
+[[emitter]]
+min = [0.10, 0.05, 0.01]
+max = [0.12, 0.07, 0.03]
+velocity = [0.0, -0.5, 0.0]
+[[sink]]
+min = [0.0, 0.0, 0.0]
+max = [0.03, 0.02, 0.04]
+[[obstacle]]
+shape = \"sphere\"
+center = [0.09, 0.02, 0.02]
+radius = 0.012
+[[obstacle.keyframe]]
+time = 0.0
+position = [0.09, 0.02, 0.02]
+[[obstacle.keyframe]]
+time = 0.2
+position = [0.12, 0.02, 0.02]
+";
+    let p = dir.path().join("s.toml");
+    // A declared capacity: the default one counts what the emitters can add over `time.frames`,
+    // so the interrupted run below (`--frames 3`) would write its checkpoint with a smaller one.
+    let solver = "transfer = \"apic\"\nmax_particles = 5000";
+    fs::write(&p, format!("{}{extra}", TINY.replace("SOLVER", solver))).expect("write scene");
+    let s = p.to_str().expect("utf-8");
+    let backends: &[&str] = if std::env::var("SURGE_SKIP_GPU_TESTS").is_ok_and(|v| v == "1") {
+        &["cpu"]
+    } else {
+        &["cpu", "gpu"]
+    };
+    for backend in backends {
+        let (reference, resumed) = (
+            dir.path().join(format!("ref-{backend}")),
+            dir.path().join(format!("res-{backend}")),
+        );
+        let (r, q) = (
+            reference.to_str().expect("utf-8"),
+            resumed.to_str().expect("utf-8"),
+        );
+        let common = [
+            "--backend",
+            backend,
+            "--checkpoint-every",
+            "2",
+            "--keep",
+            "2",
+        ];
+        run_ok(&[&["run", s, "--out", r, "--frames", "5"][..], &common].concat());
+        run_ok(&[&["run", s, "--out", q, "--frames", "3"][..], &common].concat());
+        run_ok(
+            &[
+                &["run", s, "--out", q, "--frames", "5", "--resume"][..],
+                &common,
+            ]
+            .concat(),
+        );
+        assert_same_bake(&reference, &resumed, 5);
+        // The bake did emit and remove particles.
+        let rows = stats_without_clock(&reference);
+        assert!(
+            rows.iter()
+                .any(|r| r.contains("\"particles_emitted\":")
+                    && !r.contains("\"particles_emitted\":0,")),
+            "{backend}: {rows:?}"
+        );
+    }
+}

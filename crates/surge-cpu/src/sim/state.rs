@@ -86,7 +86,13 @@ impl CpuSimulation {
         sim.frame = state.frame;
         sim.time = state.time;
         sim.substeps_total = state.substeps;
-        sim.max_particles = state.max_particles;
+        // The capacity a fresh run of this scene has (declared, else the seeded particles plus
+        // what the emitters can add over `time.frames`), so that a resumed bake's checkpoints
+        // equal the uninterrupted bake's; never below the checkpoint's, which held these particles.
+        let fresh = scene.solver.max_particles.unwrap_or_else(|| {
+            (crate::seed::seed_particles(scene).len() as u64).saturating_add(scene.emission_bound())
+        });
+        sim.max_particles = fresh.max(state.max_particles);
         sim.scratch.sampled_valid = false;
         Ok(sim)
     }

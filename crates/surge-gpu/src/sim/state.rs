@@ -34,8 +34,10 @@ impl GpuSimulation {
                 let c = chunk.count as usize;
                 let words: Vec<[f32; 4]> =
                     crate::testing::read(device, queue, &chunk.affine, 3 * c)?;
+                // Slots past the live particles (capacity for emitters) hold nothing.
+                let live = c.min(n.saturating_sub(chunk.first as usize));
                 for (axis, a) in affine.iter_mut().enumerate() {
-                    for l in 0..c {
+                    for l in 0..live {
                         let w = words[axis * c + l];
                         let id = ids[chunk.first as usize + l] as usize;
                         a[id] = Vec3::new(w[0], w[1], w[2]);
@@ -124,13 +126,15 @@ impl GpuSimulation {
         queue.write_buffer(&sim.field.pressure, 0, bytemuck::cast_slice(&pressure));
         if apic {
             for chunk in &sim.particles.chunks {
-                let r = chunk.first as usize..chunk.range().end as usize;
-                let words: Vec<[f32; 4]> = state
-                    .affine
-                    .iter()
-                    .flat_map(|a| a[r.clone()].iter().map(|x| [x.x, x.y, x.z, 0.0]))
-                    .collect();
-                queue.write_buffer(&chunk.affine, 0, bytemuck::cast_slice(&words));
+                // A chunk's slots may run past the live particles (capacity for emitters); its
+                // affine buffer holds three blocks of `chunk.count` slots each.
+                let r = (chunk.first as usize).min(n)..(chunk.range().end as usize).min(n);
+                for (axis, a) in state.affine.iter().enumerate() {
+                    let words: Vec<[f32; 4]> =
+                        a[r.clone()].iter().map(|x| [x.x, x.y, x.z, 0.0]).collect();
+                    let offset = axis as u64 * u64::from(chunk.count) * 16;
+                    queue.write_buffer(&chunk.affine, offset, bytemuck::cast_slice(&words));
+                }
             }
         }
         let w = &state.backend_words;
