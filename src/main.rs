@@ -29,6 +29,7 @@ macro_rules! say {
 
 mod bench;
 mod mesh;
+mod render;
 
 /// Where `surge run` writes when `--out` is not given.
 const DEFAULT_OUT: &str = "out/";
@@ -62,6 +63,9 @@ enum Command {
     /// Mesh the liquid surface of every frame_*.ply in an output directory into mesh_NNNNNN.obj
     /// (or .ply) beside it, without re-simulating.
     Mesh(mesh::MeshArgs),
+    /// Draw each frame of an output directory into render_NNNNNN.png (the mesh where one exists,
+    /// else the particles), headless on a GPU adapter (lavapipe works).
+    Render(render::RenderArgs),
 }
 
 #[derive(Args)]
@@ -149,6 +153,7 @@ fn main() -> ExitCode {
         Some(Command::Info) => info(),
         Some(Command::Bench(args)) => bench::bench(args, memory_budget()),
         Some(Command::Mesh(args)) => mesh::mesh(args),
+        Some(Command::Render(args)) => render::render_dir(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

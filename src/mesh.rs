@@ -47,7 +47,7 @@ impl Domain {
     }
 
     /// Parses [`domain_comment`]'s line among a frame's comments.
-    fn from_comments(comments: &[String]) -> Option<Self> {
+    pub(crate) fn from_comments(comments: &[String]) -> Option<Self> {
         comments.iter().find_map(|c| {
             let w: Vec<&str> = c.split_whitespace().collect();
             match w[..] {

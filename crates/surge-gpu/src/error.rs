@@ -60,4 +60,7 @@ pub enum GpuError {
     /// wgpu rejected a call (shader, pipeline or command validation).
     #[error("GPU validation error: {0}")]
     Validation(String),
+    /// Rendering a preview image failed (waiting for the GPU or mapping the image).
+    #[error("rendering failed: {0}")]
+    Render(String),
 }

@@ -20,6 +20,7 @@ pub mod kernel;
 mod params;
 pub mod passes;
 pub mod readback;
+pub mod render;
 pub mod shader;
 mod sim;
 mod support;
