@@ -1,0 +1,244 @@
+//! `examples/viewer.rs` runs in a window under Xvfb and is driven with real key presses
+//! (`xdotool`): it presents frames, pauses on Space, advances exactly one frame on S, restarts at
+//! frame 0 on R and quits cleanly (exit 0) on Q. Needs `Xvfb` and `xdotool` (`scripts/test` installs
+//! them); like the adapter, a missing display server is a failure, skipped only with
+//! `SURGE_SKIP_GPU_TESTS=1`.
+
+use std::io::{BufRead, BufReader, Read};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc::{Receiver, channel};
+use std::time::{Duration, Instant};
+
+/// How long the viewer may take to answer one step of the script (lavapipe compiles every pipeline
+/// at start and again at reset).
+const PATIENCE: Duration = Duration::from_secs(60);
+
+/// A tiny dam break: 16 × 8 × 4 cells, 1120 particles.
+const SCENE: &str = r#"
+[domain]
+size = [0.32, 0.16, 0.08]
+cell_size = 0.02
+
+[time]
+fps = 30
+frames = 1000
+
+[[fluid]]
+min = [0.0, 0.0, 0.0]
+max = [0.1, 0.14, 0.08]
+"#;
+
+/// Kills the child (Xvfb or a viewer left running by a failed assertion) when the test ends.
+struct Reap(Child);
+
+impl Drop for Reap {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// `tool` from `PATH`, or a failure saying how to install it.
+fn require(tool: &str) -> PathBuf {
+    std::env::var_os("PATH")
+        .iter()
+        .flat_map(std::env::split_paths)
+        .map(|dir| dir.join(tool))
+        .find(|p| p.is_file())
+        .unwrap_or_else(|| {
+            panic!(
+                "`{tool}` not found: the viewer test needs a display server and key presses \
+                 (on Debian/Ubuntu: apt-get install xvfb xdotool; scripts/test does it), \
+                 or set SURGE_SKIP_GPU_TESTS=1"
+            )
+        })
+}
+
+/// Builds the example with the profile of this test binary and returns its path.
+fn build_viewer() -> PathBuf {
+    let exe = std::env::current_exe().expect("test binary path");
+    // target/<profile>/deps/viewer-<hash>
+    let profile = exe
+        .parent()
+        .and_then(Path::parent)
+        .and_then(Path::file_name)
+        .and_then(|n| n.to_str())
+        .expect("target/<profile> above the test binary");
+    let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
+    let mut build = Command::new(cargo);
+    build.args([
+        "build",
+        "--example",
+        "viewer",
+        "--message-format=json-render-diagnostics",
+    ]);
+    match profile {
+        "debug" => {}
+        "release" => {
+            build.arg("--release");
+        }
+        other => {
+            build.args(["--profile", other]);
+        }
+    }
+    let out = build.stderr(Stdio::inherit()).output().expect("cargo runs");
+    assert!(out.status.success(), "cargo build --example viewer failed");
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .filter(|m| m["reason"] == "compiler-artifact" && m["target"]["name"] == "viewer")
+        .find_map(|m| m["executable"].as_str().map(PathBuf::from))
+        .expect("cargo names the viewer's executable")
+}
+
+/// Starts Xvfb on a display it picks itself (`-displayfd`) and returns it with its number.
+fn start_xvfb() -> (Reap, String) {
+    let mut xvfb = Command::new(require("Xvfb"))
+        .args([
+            "-displayfd",
+            "1",
+            "-screen",
+            "0",
+            "640x480x24",
+            "-nolisten",
+            "tcp",
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("Xvfb starts");
+    let mut stdout = xvfb.stdout.take().expect("Xvfb's stdout");
+    let xvfb = Reap(xvfb);
+    let mut number = String::new();
+    let mut byte = [0u8];
+    while stdout.read(&mut byte).expect("Xvfb's display number") == 1 && byte[0] != b'\n' {
+        number.push(char::from(byte[0]));
+    }
+    assert!(
+        !number.is_empty() && number.chars().all(|c| c.is_ascii_digit()),
+        "Xvfb did not report a display (got {number:?})"
+    );
+    (xvfb, format!(":{number}"))
+}
+
+/// Waits for a line of the viewer's stdout that `wanted` accepts; returns what `wanted` made of it.
+fn wait_for<T>(lines: &Receiver<String>, what: &str, wanted: impl Fn(&str) -> Option<T>) -> T {
+    let deadline = Instant::now() + PATIENCE;
+    loop {
+        let left = deadline.saturating_duration_since(Instant::now());
+        match lines.recv_timeout(left) {
+            Ok(line) => {
+                if let Some(v) = wanted(&line) {
+                    return v;
+                }
+            }
+            Err(e) => panic!("the viewer never printed {what} ({e})"),
+        }
+    }
+}
+
+/// The number after `prefix` at the start of `line`.
+fn number_after(line: &str, prefix: &str) -> Option<u64> {
+    line.strip_prefix(prefix)?
+        .split(|c: char| !c.is_ascii_digit())
+        .next()?
+        .parse()
+        .ok()
+}
+
+#[test]
+fn viewer_renders_under_xvfb_and_obeys_real_keys() {
+    if std::env::var("SURGE_SKIP_GPU_TESTS").is_ok_and(|v| v == "1") {
+        eprintln!("SURGE_SKIP_GPU_TESTS=1: skipping");
+        return;
+    }
+    let xdotool = require("xdotool");
+    let viewer = build_viewer();
+    let (_xvfb, display) = start_xvfb();
+    let dir = std::env::temp_dir().join(format!("surge-viewer-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let scene = dir.join("tiny.toml");
+    std::fs::write(&scene, SCENE).expect("scene file");
+
+    let mut child = Command::new(&viewer)
+        .arg(&scene)
+        .args(["--width", "320", "--height", "200"])
+        .env("DISPLAY", &display)
+        .env_remove("WAYLAND_DISPLAY")
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("the viewer starts");
+    let stdout = child.stdout.take().expect("the viewer's stdout");
+    let mut child = Reap(child);
+    let (tx, lines) = channel();
+    let reader = std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+            eprintln!("viewer> {line}");
+            let _ = tx.send(line);
+        }
+    });
+    let key = |name: &str| {
+        // Focus the viewer's window (there is no window manager), then press the key through
+        // XTEST, as a keyboard would (a separate call: `key` after `search` in one call would
+        // send the window a synthetic event instead).
+        let xdotool = |args: &[&str]| {
+            let ok = Command::new(&xdotool)
+                .env("DISPLAY", &display)
+                .args(args)
+                .status()
+                .expect("xdotool runs")
+                .success();
+            assert!(ok, "xdotool {args:?} failed");
+        };
+        xdotool(&[
+            "search",
+            "--sync",
+            "--name",
+            "^Surge viewer",
+            "windowfocus",
+            "--sync",
+            "%1",
+        ]);
+        xdotool(&["key", name]);
+    };
+
+    // A few seconds of frames (the first at once, then one line every half second).
+    let presented = wait_for(&lines, "10 presented frames", |l| {
+        number_after(l, "presented ").filter(|&n| n >= 10)
+    });
+    assert!(presented >= 10);
+
+    key("space");
+    let paused_at = wait_for(&lines, "the pause", |l| {
+        number_after(l, "key: paused at frame ")
+    });
+    assert!(paused_at > 0, "frames advanced before the pause");
+    key("s");
+    let stepped = wait_for(&lines, "the single step", |l| {
+        number_after(l, "key: stepped to frame ")
+    });
+    assert_eq!(stepped, paused_at + 1, "S advances exactly one frame");
+    key("r");
+    let reset = wait_for(&lines, "the reset", |l| {
+        number_after(l, "key: reset to frame ")
+    });
+    assert_eq!(reset, 0);
+    key("q");
+    let total = wait_for(&lines, "the quit summary", |l| {
+        number_after(l, "viewer: quit after presenting ")
+    });
+    assert!(total >= presented, "{total} frames presented in all");
+
+    let deadline = Instant::now() + PATIENCE;
+    let status = loop {
+        if let Some(status) = child.0.try_wait().expect("wait for the viewer") {
+            break status;
+        }
+        assert!(Instant::now() < deadline, "the viewer did not exit after Q");
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    assert!(status.success(), "the viewer exited with {status}");
+    reader.join().expect("stdout reader");
+    std::fs::remove_dir_all(&dir).ok();
+}
