@@ -4,7 +4,7 @@
 // surge_core::obstacle (ShapeSdf::eval, SolidState, face_open_fraction), written operation for
 // operation in the same f32 order. The records (surge_core::gpu_obstacle::GpuObstacle) hold both
 // poses of the substep and its rigid motion; every grid entry sees the solid at the substep's end.
-// All entry points share one bind group layout (bindings 0-10); each uses a subset.
+// All entry points share one bind group layout (bindings 0-11); each uses a subset.
 // - `nodes`: node_phi[i + (nx+1)(j + (ny+1)k)] = φ of the union at node (i, j, k)·Δx, metres.
 // - `faces`: open[f] ∈ {0} ∪ [min_open, 1] (0 on the domain walls), solid_velocity[f] = the
 //   nearest obstacle's velocity component at the face centre on faces not fully open while
@@ -15,7 +15,9 @@
 
 struct Obstacle {
     kind: vec4<u32>,   // shape (SHAPE_*), cylinder axis, moving, 0
-    shape: vec4<f32>,  // box half extents; sphere radius (x); cylinder radius (x), half height (y)
+    shape: vec4<f32>,  // box half extents; sphere radius (x); cylinder radius (x), half height (y);
+                       // mesh: local position of lattice node 0 (xyz), node spacing (w)
+    lattice: vec4<u32>, // mesh: nodes along x, y, z, offset of its values in mesh_values
     inv_rot1_x: vec4<f32>, // columns of R1ᵀ (world to local at the substep's end)
     inv_rot1_y: vec4<f32>,
     inv_rot1_z: vec4<f32>,
@@ -43,6 +45,7 @@ struct SolidInfo {
 const SHAPE_BOX: u32 = 0u;
 const SHAPE_SPHERE: u32 = 1u;
 const SHAPE_CYLINDER: u32 = 2u;
+const SHAPE_MESH: u32 = 3u;
 const FACE_INFLATE: f32 = 1e-3;      // surge_core::obstacle::FACE_INFLATE
 const WALL_MARGIN: f32 = 1e-3;       // surge_cpu::advect::WALL_MARGIN
 const PUSH_ITERATIONS: u32 = 8u;     // surge_cpu::solid::PUSH_ITERATIONS
@@ -61,6 +64,7 @@ const FAR: f32 = 3.4028235e38;       // φ of no obstacle (the CPU's f32::INFINI
 @group(0) @binding(8) var<storage, read_write> status: array<atomic<u32>>;
 @group(0) @binding(9) var<uniform> chunk: Chunk;
 @group(0) @binding(10) var<storage, read> ids: array<u32>;
+@group(0) @binding(11) var<storage, read> mesh_values: array<f32>; // every mesh's φ lattice, x fastest
 
 // glam's Mat3 · Vec3 (columns c): (c.x·v.x + c.y·v.y) + c.z·v.z, component by component.
 fn mat_mul(cx: vec4<f32>, cy: vec4<f32>, cz: vec4<f32>, v: vec3<f32>) -> vec3<f32> {
@@ -87,10 +91,41 @@ fn to_world1(o: u32, l: vec3<f32>) -> vec3<f32> {
     return mat_mul(ob.rot1_x, ob.rot1_y, ob.rot1_z, l) + ob.trans1.xyz;
 }
 
+// φ of a mesh's lattice at local point l (MeshSdf::eval): trilinear inside the lattice; outside it, φ at the
+// nearest lattice point plus the distance to it.
+fn mesh_eval(ob: Obstacle, l: vec3<f32>) -> f32 {
+    let n = ob.lattice.xyz;
+    let h = ob.shape.w;
+    let g = (l - ob.shape.xyz) / h;
+    let top = vec3<f32>(n - vec3<u32>(1u));
+    let gc = clamp(g, vec3<f32>(0.0), top);
+    let extra = len3(g - gc) * h;
+    let base = min(floor(gc), top - vec3<f32>(1.0));
+    let f = gc - base;
+    let b = vec3<u32>(base);
+    let o = ob.lattice.w;
+    let i00 = o + b.x + n.x * (b.y + n.y * b.z);
+    let sy = n.x;
+    let sz = n.x * n.y;
+    let x00 = mix_exact(mesh_values[i00], mesh_values[i00 + 1u], f.x);
+    let x10 = mix_exact(mesh_values[i00 + sy], mesh_values[i00 + sy + 1u], f.x);
+    let x01 = mix_exact(mesh_values[i00 + sz], mesh_values[i00 + sz + 1u], f.x);
+    let x11 = mix_exact(mesh_values[i00 + sy + sz], mesh_values[i00 + sy + sz + 1u], f.x);
+    return mix_exact(mix_exact(x00, x10, f.y), mix_exact(x01, x11, f.y), f.z) + extra;
+}
+
+// a + (b − a)·t, the twin's lerp (WGSL's mix may be evaluated as a·(1 − t) + b·t).
+fn mix_exact(a: f32, b: f32, t: f32) -> f32 {
+    return a + (b - a) * t;
+}
+
 // Signed distance of obstacle o's shape at local point l, metres (ShapeSdf::eval).
 fn shape_eval(o: u32, l: vec3<f32>) -> f32 {
     let ob = obstacles[o];
     let kind = ob.kind.x;
+    if kind == SHAPE_MESH {
+        return mesh_eval(ob, l);
+    }
     if kind == SHAPE_BOX {
         let q = abs(l) - ob.shape.xyz;
         return len3(max(q, vec3<f32>(0.0))) + min(max(q.x, max(q.y, q.z)), 0.0);

@@ -872,11 +872,10 @@ fn bad_obstacles_exit_2_naming_file_key_and_line() {
     assert!(failures.is_empty(), "{}", failures.join("\n\n"));
 }
 
-/// A scene with a mesh obstacle runs on the CPU backend with `--backend auto`, which says why, and writes
-/// `particles_in_solid` = 0 in every stats row; `--backend gpu` refuses it with exit 2 (before
-/// looking for an adapter, so this holds on machines without one too).
+/// A scene with a mesh obstacle runs on both backends: `auto`, `--backend cpu` and `--backend gpu`
+/// each exit 0 and write `particles_in_solid` = 0 in every stats row.
 #[test]
-fn mesh_obstacles_run_on_the_cpu_and_the_gpu_refuses_them() {
+fn mesh_obstacles_run_on_both_backends() {
     let dir = TestDir::new("obstacle-run");
     fs::copy(
         Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/cube.obj"),
@@ -886,43 +885,33 @@ fn mesh_obstacles_run_on_the_cpu_and_the_gpu_refuses_them() {
     let tail = "shape = \"mesh\"\nfile = \"cube.obj\"\nscale = 0.03\ncenter = [0.1, 0.02, 0.02]\n\
                 [time]\nframes = 2\n";
     let path = write_scene(&dir, "mesh.toml", &format!("{OBSTACLE_HEAD}{tail}"));
-    let out = dir.path().join("out");
     let scene = path.to_str().expect("utf-8 path");
-    let out_arg = out.to_str().expect("utf-8 path");
-    let o = surge(&["run", scene, "--out", out_arg, "--quiet"]);
-    assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
-    assert!(
-        text(&o.stderr)
-            .contains("backend: cpu (auto: mesh obstacles ([[obstacle]] shape = \"mesh\") is not supported by the GPU backend yet"),
-        "{}",
-        describe(&o)
-    );
-    let stats = fs::read_to_string(out.join("stats.jsonl")).expect("stats");
-    assert_eq!(stats.lines().count(), 3, "{stats}");
-    for row in stats.lines() {
-        assert!(row.contains("\"particles_in_solid\":0,"), "{row}");
+    for backend in ["cpu", "gpu"] {
+        let out = dir.path().join(backend);
+        let out_arg = out.to_str().expect("utf-8 path");
+        let o = surge(&[
+            "run",
+            scene,
+            "--out",
+            out_arg,
+            "--backend",
+            backend,
+            "--quiet",
+        ]);
+        assert_eq!(o.status.code(), Some(0), "{backend}: {}", describe(&o));
+        let stats = fs::read_to_string(out.join("stats.jsonl")).expect("stats");
+        assert_eq!(stats.lines().count(), 3, "{backend}: {stats}");
+        for row in stats.lines() {
+            assert!(
+                row.contains("\"particles_in_solid\":0,"),
+                "{backend}: {row}"
+            );
+        }
     }
-    let gpu_out = dir.path().join("gpu");
-    let o = surge(&[
-        "run",
-        scene,
-        "--out",
-        gpu_out.to_str().expect("utf-8"),
-        "--backend",
-        "gpu",
-    ]);
-    assert_eq!(o.status.code(), Some(2), "{}", describe(&o));
-    assert!(
-        text(&o.stderr)
-            .contains("mesh obstacles ([[obstacle]] shape = \"mesh\") is not supported by the GPU backend yet; run with --backend cpu"),
-        "{}",
-        describe(&o)
-    );
-    assert!(!gpu_out.join(frame_name(0)).exists());
 }
 
 /// Analytic obstacles (a box and a moving sphere) run on the GPU backend: exit 0, every frame
-/// written, no particle in a solid in any row.
+/// written, no particle in a solid in any row; with the Jacobi solver the GPU refuses them (exit 2).
 #[test]
 fn analytic_obstacles_run_on_the_gpu() {
     let dir = TestDir::new("obstacle-gpu");
@@ -949,6 +938,29 @@ fn analytic_obstacles_run_on_the_gpu() {
         assert!(row.contains("\"particles_in_solid\":0,"), "{row}");
     }
     assert!(out.join(frame_name(2)).exists());
+    // Jacobi and RBGS sweeps have no face weights on the GPU: refused up front, exit 2.
+    let path = write_scene(
+        &dir,
+        "jacobi.toml",
+        &format!("{OBSTACLE_HEAD}{tail}[solver]\npressure = \"jacobi\"\n"),
+    );
+    let o = surge(&[
+        "run",
+        path.to_str().expect("utf-8 path"),
+        "--out",
+        dir.path().join("jacobi").to_str().expect("utf-8 path"),
+        "--backend",
+        "gpu",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", describe(&o));
+    assert!(
+        text(&o.stderr).contains(
+            "obstacles with the jacobi or rbgs pressure solver (use pcg or mgpcg) is not supported \
+             by the GPU backend yet; run with --backend cpu"
+        ),
+        "{}",
+        describe(&o)
+    );
 }
 
 /// The shipped obstacle example validates.

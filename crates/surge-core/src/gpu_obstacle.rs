@@ -3,8 +3,8 @@
 //! motion, formed on the host exactly as [`crate::obstacle::SolidState`] forms them, so the
 //! shader's f32 arithmetic reads the same operands as the CPU backend's.
 //!
-//! Meshes have no record yet: [`gpu_obstacles`] returns `None` for a scene with a mesh obstacle,
-//! and the GPU backend refuses it.
+//! A mesh's sampled field ([`crate::mesh_sdf::MeshSdf`]) goes into one shared value buffer
+//! ([`gpu_mesh_values`]); its record holds the lattice and the offset of its values there.
 
 use bytemuck::{Pod, Zeroable};
 
@@ -16,6 +16,8 @@ pub const SHAPE_BOX: u32 = 0;
 pub const SHAPE_SPHERE: u32 = 1;
 /// A cylinder.
 pub const SHAPE_CYLINDER: u32 = 2;
+/// A mesh's sampled distance field.
+pub const SHAPE_MESH: u32 = 3;
 
 /// One obstacle during one substep (`Obstacle` in WGSL). Matrices are stored as their columns
 /// (xyz of a `vec4`, w unused); `to_local(x) = rot1ᵀ·(x − trans1)` as in [`Pose::to_local`].
@@ -25,9 +27,11 @@ pub struct GpuObstacle {
     /// `[kind, cylinder axis, moving (0/1), 0]`: `SHAPE_*`, the axis 0..3, and whether the
     /// obstacle moves during the substep (`motion_*` are then its velocity field).
     pub kind: [u32; 4],
-    /// Box: half extents xyz; sphere: radius in x; cylinder: radius in x, half height in y.
-    /// Metres.
+    /// Box: half extents xyz; sphere: radius in x; cylinder: radius in x, half height in y;
+    /// mesh: the local position of lattice node 0 in xyz and the node spacing in w. Metres.
     pub shape: [f32; 4],
+    /// Mesh: nodes along x, y, z, and the offset of its values in [`gpu_mesh_values`]; else 0.
+    pub lattice: [u32; 4],
     /// Columns of the rotation's transpose at the substep's end (world to local).
     pub inv_rot1: [[f32; 4]; 3],
     /// Rotation at the substep's end (local to world), columns.
@@ -52,14 +56,31 @@ fn vec4(v: glam::Vec3) -> [f32; 4] {
     [v.x, v.y, v.z, 0.0]
 }
 
-/// The records of `set` for the substep `[t0, t1]`, in scene order, or `None` when an obstacle
-/// is a mesh (no GPU record yet).
+/// Every mesh obstacle's sampled φ, in scene order, concatenated (the records' `lattice[3]`
+/// offsets point into it); a single 0 when there is no mesh (a buffer is never empty).
+pub fn gpu_mesh_values(set: &ObstacleSet) -> Vec<f32> {
+    let mut values = Vec::new();
+    for shape in &set.shapes {
+        if let ShapeSdf::Mesh(m) = shape {
+            values.extend_from_slice(&m.values);
+        }
+    }
+    if values.is_empty() {
+        values.push(0.0);
+    }
+    values
+}
+
+/// The records of `set` for the substep `[t0, t1]`, in scene order (`None` is not returned for
+/// any shape of today; kept for shapes without a record).
 pub fn gpu_obstacles(set: &ObstacleSet, t0: f64, t1: f64) -> Option<Vec<GpuObstacle>> {
     let st = set.state(t0, t1);
+    let mut offset = 0u32;
     st.shapes
         .iter()
         .enumerate()
         .map(|(o, shape)| {
+            let mut lattice = [0u32; 4];
             let (kind, params) = match shape {
                 ShapeSdf::Box { half } => ([SHAPE_BOX, 0], [half.x, half.y, half.z, 0.0]),
                 ShapeSdf::Sphere { radius } => ([SHAPE_SPHERE, 0], [*radius, 0.0, 0.0, 0.0]),
@@ -71,7 +92,12 @@ pub fn gpu_obstacles(set: &ObstacleSet, t0: f64, t1: f64) -> Option<Vec<GpuObsta
                     [SHAPE_CYLINDER, *axis as u32],
                     [*radius, *half_height, 0.0, 0.0],
                 ),
-                ShapeSdf::Mesh(_) => return None,
+                ShapeSdf::Mesh(m) => {
+                    let d = m.dims.map(|n| n as u32);
+                    lattice = [d[0], d[1], d[2], offset];
+                    offset += u32::try_from(m.values.len()).ok()?;
+                    ([SHAPE_MESH, 0], [m.origin.x, m.origin.y, m.origin.z, m.h])
+                }
             };
             let (p0, p1): (&Pose, &Pose) = (&st.poses0[o], &st.poses1[o]);
             let (a, b, moving) = match st.motion[o] {
@@ -81,6 +107,7 @@ pub fn gpu_obstacles(set: &ObstacleSet, t0: f64, t1: f64) -> Option<Vec<GpuObsta
             Some(GpuObstacle {
                 kind: [kind[0], kind[1], moving, 0],
                 shape: params,
+                lattice,
                 inv_rot1: columns(p1.rotation.transpose()),
                 rot1: columns(p1.rotation),
                 trans1: vec4(p1.translation),

@@ -8,13 +8,6 @@ use crate::GpuError;
 /// [`GpuError::Unsupported`] (`"emission ([[emitter]])"`), or `None` when it can run the scene.
 pub fn unsupported_feature(scene: &Scene) -> Option<&'static str> {
     if !scene.obstacles.is_empty() {
-        if scene
-            .obstacles
-            .iter()
-            .any(|o| matches!(o.shape, surge_core::ObstacleShape::Mesh(_)))
-        {
-            return Some("mesh obstacles ([[obstacle]] shape = \"mesh\")");
-        }
         // The Jacobi and RBGS sweeps apply the unweighted matrix; the CG solvers the weighted one.
         if matches!(
             scene.solver.pressure.on_gpu(),

@@ -5,7 +5,7 @@
 
 use glam::Vec3;
 use surge_core::CellType;
-use surge_core::gpu_obstacle::gpu_obstacles;
+use surge_core::gpu_obstacle::{gpu_mesh_values, gpu_obstacles};
 use surge_core::{Axis, FluidBox, Keyframe, Obstacle, ObstacleShape, Scene};
 use surge_cpu::solid::{MIN_OPEN, SolidField};
 use surge_gpu::GpuContext;
@@ -29,8 +29,24 @@ fn obstacle(shape: ObstacleShape, center: [f64; 3], rotation: [f64; 3]) -> Obsta
     }
 }
 
-/// 13×7×5 cells of 0.1 m with a rotated box, a sphere, a cylinder along z, and a one-cell wall
-/// that moves (and turns) through `[T0, T0 + DT]`.
+/// A turned cube as a mesh obstacle (`tests/data/cube.obj`, edge `scale` metres).
+fn mesh_cube(center: [f64; 3], scale: f64) -> Obstacle {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/data/cube.obj");
+    let text = std::fs::read_to_string(&path).expect("tests/data/cube.obj");
+    let triangles = surge_core::obj::parse_obj(&text).expect("an OBJ");
+    obstacle(
+        ObstacleShape::Mesh(surge_core::MeshShape {
+            file: path,
+            scale,
+            triangles: std::sync::Arc::new(triangles),
+        }),
+        center,
+        [10.0, 20.0, 30.0],
+    )
+}
+
+/// 13×7×5 cells of 0.1 m with a rotated box, a sphere, a cylinder along z, a turned mesh cube,
+/// and a one-cell wall that moves (and turns) through `[T0, T0 + DT]`.
 fn scene() -> Scene {
     let mut s = Scene::dam_break();
     s.domain.size = [1.3, 0.7, 0.5];
@@ -80,6 +96,7 @@ fn scene() -> Scene {
             [1.12, 0.55, 0.2],
             [0.0, 0.0, 15.0],
         ),
+        mesh_cube([0.2, 0.52, 0.25], 0.18),
         wall,
     ];
     s
@@ -104,7 +121,13 @@ fn gpu(scene: &Scene, particles: u32) -> Option<Gpu> {
     let scratch = ScratchBuffers::new(&ctx.device, &sizes);
     let set = surge_core::ObstacleSet::new(&scene.obstacles, scene.domain.cell_size);
     let records = gpu_obstacles(&set, T0, T0 + DT).expect("analytic shapes have records");
-    let solid = SolidBuffers::new(&ctx.device, &grid, records.len() as u32, &particle_buffers);
+    let solid = SolidBuffers::new(
+        &ctx.device,
+        &grid,
+        records.len() as u32,
+        &particle_buffers,
+        &gpu_mesh_values(&set),
+    );
     solid.write(&ctx.queue, &records);
     let params = params_uniform(
         &ctx.device,
@@ -156,6 +179,22 @@ fn solid_pass_matches_cpu_twin() {
     let us: Vec<f32> =
         read(&g.ctx.device, &g.ctx.queue, &g.solid.solid_velocity, faces).expect("readback");
 
+    // The mesh (obstacle 3) holds nodes: its sampled field is compared, not only the analytic ones.
+    let set = surge_core::ObstacleSet::new(&scene.obstacles, scene.domain.cell_size);
+    let st = set.state(T0, T0 + DT);
+    let [nx, ny, _] = grid.dims;
+    let in_mesh = (0..nodes)
+        .filter(|&n| {
+            let (i, j, k) = (
+                n % (nx + 1),
+                (n / (nx + 1)) % (ny + 1),
+                n / ((nx + 1) * (ny + 1)),
+            );
+            let x = glam::Vec3::new(i as f32, j as f32, k as f32) * grid.dx;
+            st.phi_of(3, x) < 0.0
+        })
+        .count();
+    assert!(in_mesh > 0, "no node inside the mesh");
     let phi_err = phi
         .iter()
         .zip(&cpu.node_phi)
@@ -538,4 +577,60 @@ fn weighted_grid_passes_match_cpu_twin() {
     let gpu_valid: Vec<u32> = read(device, queue, &field.valid, faces).expect("readback");
     let cpu_valid: Vec<u32> = valid.concat().iter().map(|&v| u32::from(v)).collect();
     assert_eq!(gpu_valid, cpu_valid, "known faces");
+}
+
+/// `GpuObstacle` matches the WGSL `Obstacle` of `solid.wgsl` (size and member offsets; a Rust
+/// 3-column matrix is three WGSL `vec4` members), and `GpuSolidInfo` matches `SolidInfo`.
+#[test]
+fn obstacle_structs_match_wgsl_layout() {
+    use std::mem::{offset_of, size_of};
+    use surge_core::gpu_obstacle::{GpuObstacle, GpuSolidInfo};
+    let source = surge_gpu::shader::with_prelude(include_str!("../../../shaders/solid.wgsl"));
+    let module = naga::front::wgsl::parse_str(&source).expect("solid.wgsl parses");
+    let mut layouter = naga::proc::Layouter::default();
+    layouter.update(module.to_ctx()).expect("layout");
+    let check = |name: &str, size: usize, members: &[(&str, usize)]| {
+        let (handle, ty) = module
+            .types
+            .iter()
+            .find(|(_, t)| t.name.as_deref() == Some(name))
+            .unwrap_or_else(|| panic!("struct {name}"));
+        assert_eq!(layouter[handle].size as usize, size, "{name}: size");
+        let naga::TypeInner::Struct { members: wgsl, .. } = &ty.inner else {
+            panic!("{name} is not a struct")
+        };
+        for (member, offset) in members {
+            let m = wgsl
+                .iter()
+                .find(|m| m.name.as_deref() == Some(*member))
+                .unwrap_or_else(|| panic!("{name}.{member}"));
+            assert_eq!(m.offset as usize, *offset, "{name}.{member}");
+        }
+    };
+    check(
+        "Obstacle",
+        size_of::<GpuObstacle>(),
+        &[
+            ("kind", offset_of!(GpuObstacle, kind)),
+            ("shape", offset_of!(GpuObstacle, shape)),
+            ("lattice", offset_of!(GpuObstacle, lattice)),
+            ("inv_rot1_x", offset_of!(GpuObstacle, inv_rot1)),
+            ("rot1_x", offset_of!(GpuObstacle, rot1)),
+            ("trans1", offset_of!(GpuObstacle, trans1)),
+            ("inv_rot0_x", offset_of!(GpuObstacle, inv_rot0)),
+            ("trans0", offset_of!(GpuObstacle, trans0)),
+            ("motion_a_x", offset_of!(GpuObstacle, motion_a)),
+            ("motion_b", offset_of!(GpuObstacle, motion_b)),
+        ],
+    );
+    check(
+        "SolidInfo",
+        size_of::<GpuSolidInfo>(),
+        &[
+            ("count", offset_of!(GpuSolidInfo, count)),
+            ("moving", offset_of!(GpuSolidInfo, moving)),
+            ("min_open", offset_of!(GpuSolidInfo, min_open)),
+            ("margin", offset_of!(GpuSolidInfo, margin)),
+        ],
+    );
 }

@@ -12,6 +12,8 @@ use surge_core::gpu_obstacle::{GpuObstacle, GpuSolidInfo};
 
 use std::ops::DerefMut;
 
+use wgpu::util::DeviceExt;
+
 use crate::buffers::{FieldBuffers, ParticleBuffers, ScratchBuffers};
 use crate::kernel::{Binding, ChunkBindGroup, ComputeKernel};
 use crate::timestamps::Encoder;
@@ -23,8 +25,8 @@ pub const STATUS_PARTICLES_IN_SOLID: u64 = 4;
 
 /// The one bind group layout of every entry point of `solid.wgsl`, in `@binding` order: params,
 /// solid info, obstacle records, node φ, open fractions, solid velocities, the chunk's positions,
-/// its positions before advection, status, the chunk's info, particle ids.
-const BINDINGS: [Binding; 11] = [
+/// its positions before advection, status, the chunk's info, particle ids, mesh φ values.
+const BINDINGS: [Binding; 12] = [
     Binding::Uniform,
     Binding::Uniform,
     Binding::ReadOnly,
@@ -35,6 +37,7 @@ const BINDINGS: [Binding; 11] = [
     Binding::ReadOnly,
     Binding::ReadWrite,
     Binding::Uniform,
+    Binding::ReadOnly,
     Binding::ReadOnly,
 ];
 
@@ -55,6 +58,8 @@ pub struct SolidBuffers {
     pub previous: Vec<wgpu::Buffer>,
     /// Cell types before a fill pass of the classification (u32, cells).
     pub cell_before: wgpu::Buffer,
+    /// Every mesh obstacle's φ lattice ([`surge_core::gpu_obstacle::gpu_mesh_values`]), f32.
+    pub mesh_values: wgpu::Buffer,
     /// Obstacles the record buffer holds.
     pub count: u32,
 }
@@ -71,12 +76,14 @@ fn storage(device: &wgpu::Device, name: &str, bytes: u64) -> wgpu::Buffer {
 }
 
 impl SolidBuffers {
-    /// Room for `count` obstacles on `grid` and the positions of every chunk of `particles`.
+    /// Room for `count` obstacles on `grid` and the positions of every chunk of `particles`, with
+    /// the meshes' φ values `mesh_values` uploaded.
     pub fn new(
         device: &wgpu::Device,
         grid: &Grid,
         count: u32,
         particles: &ParticleBuffers,
+        mesh_values: &[f32],
     ) -> Self {
         let [nx, ny, nz] = grid.dims.map(|n| n as u64);
         let faces: u64 = (0..3).map(|a| grid.face_count(a) as u64).sum();
@@ -105,6 +112,11 @@ impl SolidBuffers {
                 })
                 .collect(),
             cell_before: storage(device, "cell_type_before", nx * ny * nz * 4),
+            mesh_values: device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("surge.obstacle_mesh_values"),
+                contents: bytemuck::cast_slice(mesh_values),
+                usage: wgpu::BufferUsages::STORAGE,
+            }),
             count,
         }
     }
@@ -176,6 +188,7 @@ impl SolidPass {
                         status,
                         &chunk.info,
                         &particles.ids,
+                        &solid.mesh_values,
                     ],
                 ),
                 count: chunk.count,

@@ -7,7 +7,7 @@
 //! each substep copies its slice into the current record buffer before the solid pass. Static
 //! obstacles are written once.
 
-use surge_core::gpu_obstacle::{GpuObstacle, GpuSolidInfo, gpu_obstacles};
+use surge_core::gpu_obstacle::{GpuObstacle, GpuSolidInfo, gpu_mesh_values, gpu_obstacles};
 use surge_core::{ObstacleSet, Scene};
 
 use crate::GpuError;
@@ -48,11 +48,14 @@ impl Obstacles {
             return Ok(None);
         }
         let set = ObstacleSet::new(&scene.obstacles, scene.domain.cell_size);
-        let records = gpu_obstacles(&set, 0.0, 0.0).ok_or(GpuError::Unsupported(
-            "mesh obstacles ([[obstacle]] shape = \"mesh\")",
-        ))?;
+        let records = gpu_obstacles(&set, 0.0, 0.0).ok_or(GpuError::Limit {
+            what: "obstacle mesh samples",
+            need: "more than 2^32 values".into(),
+            limit: format!("{}", u32::MAX),
+        })?;
         let count = records.len() as u32;
-        let buffers = SolidBuffers::new(device, &scene.grid(), count, particles);
+        let mesh_values = gpu_mesh_values(&set);
+        let buffers = SolidBuffers::new(device, &scene.grid(), count, particles, &mesh_values);
         buffers.write(queue, &records);
         let pass = SolidPass::new(device);
         let grid_pass = SolidGridPass::new(device);
