@@ -24,16 +24,29 @@ struct Solver {
 @group(0) @binding(6) var<storage, read_write> dst_lo: array<f32>;
 @group(0) @binding(7) var<storage, read_write> scalars: array<u32>;
 @group(0) @binding(8) var<uniform> solver: Solver;
+@group(0) @binding(9) var<storage, read> face_open: array<f32>; // face weights (see side_open)
+
+// Open fraction of side `side` (0 +x, 1 −x, 2 +y, 3 −y, 4 +z, 5 −z) of cell q: the obstacles' face weight
+// (surge_cpu::solid, Batty et al. 2007), 1 on every interior face of a scene without obstacles, so that
+// w·t = t and Σ w counts the neighbours exactly as the unweighted stencil does.
+fn side_open(q: vec3<u32>, side: u32) -> f32 {
+    let axis = side / 2u;
+    var f = q;
+    if side % 2u == 0u { f[axis] += 1u; }
+    let fd = face_dims(params.dims, axis);
+    return face_open[face_base(params.face_counts, axis) + f.x + fd.x * (f.y + fd.y * f.z)];
+}
+
 
 // One neighbour's term of (A·src)_c in difference form, hi and lo parts each (see pressure_control.wgsl), and
 // its share of the diagonal.
-fn term(n: u32, v: vec2<f32>) -> vec2<f32> {
+fn term(n: u32, v: vec2<f32>, w: f32) -> vec2<f32> {
     let t = cell_type[n];
     if t == CELL_FLUID {
-        return vec2<f32>((v.x - src[n]) + (v.y - src_lo[n]), 1.0);
+        return vec2<f32>(w * ((v.x - src[n]) + (v.y - src_lo[n])), w);
     }
     if t == CELL_AIR {
-        return vec2<f32>(v.x + v.y, 1.0);
+        return vec2<f32>(w * (v.x + v.y), w);
     }
     return vec2<f32>(0.0, 0.0);
 }
@@ -43,12 +56,12 @@ fn stencil(c: u32, v: vec2<f32>) -> vec2<f32> {
     let d = params.dims;
     let q = cell_coords(d, c);
     var a = vec2<f32>(0.0, 0.0);
-    if q.x + 1u < d.x { a += term(c + 1u, v); }
-    if q.x > 0u { a += term(c - 1u, v); }
-    if q.y + 1u < d.y { a += term(c + d.x, v); }
-    if q.y > 0u { a += term(c - d.x, v); }
-    if q.z + 1u < d.z { a += term(c + d.x * d.y, v); }
-    if q.z > 0u { a += term(c - d.x * d.y, v); }
+    if q.x + 1u < d.x { a += term(c + 1u, v, side_open(q, 0u)); }
+    if q.x > 0u { a += term(c - 1u, v, side_open(q, 1u)); }
+    if q.y + 1u < d.y { a += term(c + d.x, v, side_open(q, 2u)); }
+    if q.y > 0u { a += term(c - d.x, v, side_open(q, 3u)); }
+    if q.z + 1u < d.z { a += term(c + d.x * d.y, v, side_open(q, 4u)); }
+    if q.z > 0u { a += term(c - d.x * d.y, v, side_open(q, 5u)); }
     return a;
 }
 

@@ -911,7 +911,7 @@ fn mesh_obstacles_run_on_both_backends() {
 }
 
 /// Analytic obstacles (a box and a moving sphere) run on the GPU backend: exit 0, every frame
-/// written, no particle in a solid in any row; with the Jacobi solver the GPU refuses them (exit 2).
+/// written, no particle in a solid in any row, with PCG and with Jacobi.
 #[test]
 fn analytic_obstacles_run_on_the_gpu() {
     let dir = TestDir::new("obstacle-gpu");
@@ -938,29 +938,27 @@ fn analytic_obstacles_run_on_the_gpu() {
         assert!(row.contains("\"particles_in_solid\":0,"), "{row}");
     }
     assert!(out.join(frame_name(2)).exists());
-    // Jacobi and RBGS sweeps have no face weights on the GPU: refused up front, exit 2.
+    // Every GPU solver has the face weights: Jacobi too.
     let path = write_scene(
         &dir,
         "jacobi.toml",
         &format!("{OBSTACLE_HEAD}{tail}[solver]\npressure = \"jacobi\"\n"),
     );
+    let out = dir.path().join("jacobi");
     let o = surge(&[
         "run",
         path.to_str().expect("utf-8 path"),
         "--out",
-        dir.path().join("jacobi").to_str().expect("utf-8 path"),
+        out.to_str().expect("utf-8 path"),
         "--backend",
         "gpu",
+        "--quiet",
     ]);
-    assert_eq!(o.status.code(), Some(2), "{}", describe(&o));
-    assert!(
-        text(&o.stderr).contains(
-            "obstacles with the jacobi or rbgs pressure solver (use pcg or mgpcg) is not supported \
-             by the GPU backend yet; run with --backend cpu"
-        ),
-        "{}",
-        describe(&o)
-    );
+    assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
+    let stats = fs::read_to_string(out.join("stats.jsonl")).expect("stats");
+    for row in stats.lines() {
+        assert!(row.contains("\"particles_in_solid\":0,"), "{row}");
+    }
 }
 
 /// The shipped obstacle example validates.

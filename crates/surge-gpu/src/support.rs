@@ -7,15 +7,6 @@ use crate::GpuError;
 /// The first feature of `scene` the GPU backend lacks, named as in
 /// [`GpuError::Unsupported`] (`"emission ([[emitter]])"`), or `None` when it can run the scene.
 pub fn unsupported_feature(scene: &Scene) -> Option<&'static str> {
-    if !scene.obstacles.is_empty() {
-        // The Jacobi and RBGS sweeps apply the unweighted matrix; the CG solvers the weighted one.
-        if matches!(
-            scene.solver.pressure.on_gpu(),
-            surge_core::PressureSolver::Jacobi | surge_core::PressureSolver::Rbgs
-        ) {
-            return Some("obstacles with the jacobi or rbgs pressure solver (use pcg or mgpcg)");
-        }
-    }
     if !scene.emitter.is_empty() {
         return Some("emission ([[emitter]])");
     }

@@ -404,7 +404,8 @@ fn max_abs(a: &[f32]) -> f32 {
 
 /// The weighted grid passes (`solid_grid.wgsl`) against `SolidField`'s: classification with the
 /// fill passes and the boundary exactly, the weighted rhs, max divergence and projection within
-/// 1e-5 of their scale (f32 on the GPU, f64 in the twin).
+/// 1e-5 of their scale (f32 on the GPU, f64 in the twin); every GPU pressure solver reaches the
+/// tolerance on the CPU's weighted system (and not on the unweighted one).
 #[test]
 fn weighted_grid_passes_match_cpu_twin() {
     let scene = scene();
@@ -529,6 +530,8 @@ fn weighted_grid_passes_match_cpu_twin() {
     for method in [
         surge_core::PressureSolver::Pcg,
         surge_core::PressureSolver::Mgpcg,
+        surge_core::PressureSolver::Rbgs,
+        surge_core::PressureSolver::Jacobi,
     ] {
         pressure_pass
             .set_solver(queue, method, 1e-5, 1.5)
@@ -539,7 +542,7 @@ fn weighted_grid_passes_match_cpu_twin() {
             bytemuck::cast_slice(&vec![0.0f32; cells]),
         );
         let mut encoder = device.create_command_encoder(&Default::default());
-        pressure_pass.record(&mut encoder, &pressure_bind, 400, cells as u32);
+        pressure_pass.record(&mut encoder, &pressure_bind, 4000, cells as u32);
         queue.submit([encoder.finish()]);
         let p: Vec<f32> = read(device, queue, &field.pressure, cells).expect("readback");
         let report =

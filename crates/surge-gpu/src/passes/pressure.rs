@@ -261,8 +261,8 @@ const CONTROL: [Binding; 11] = [
     Binding::ReadOnly,
 ];
 /// Bindings of `pressure_jacobi.wgsl`: params, cell type, rhs, src, src_lo, dst, dst_lo, scalars,
-/// solver.
-const JACOBI: [Binding; 9] = [
+/// solver, face open fractions.
+const JACOBI: [Binding; 10] = [
     Binding::Uniform,
     Binding::ReadOnly,
     Binding::ReadOnly,
@@ -272,9 +272,11 @@ const JACOBI: [Binding; 9] = [
     Binding::ReadWrite,
     Binding::ReadWrite,
     Binding::Uniform,
+    Binding::ReadOnly,
 ];
-/// Bindings of `pressure_rbgs.wgsl`: params, solver, cell type, rhs, pressure, lo, scalars.
-const RBGS: [Binding; 7] = [
+/// Bindings of `pressure_rbgs.wgsl`: params, solver, cell type, rhs, pressure, lo, scalars, face
+/// open fractions.
+const RBGS: [Binding; 8] = [
     Binding::Uniform,
     Binding::Uniform,
     Binding::ReadOnly,
@@ -282,6 +284,7 @@ const RBGS: [Binding; 7] = [
     Binding::ReadWrite,
     Binding::ReadWrite,
     Binding::ReadWrite,
+    Binding::ReadOnly,
 ];
 /// Bindings of `pressure_pcg.wgsl`: params, cell type, x, x_lo, r, s, q, partials, scalars, solver,
 /// face open fractions.
@@ -558,10 +561,9 @@ impl PressurePass {
     }
 
     /// [`Self::bind`] with the obstacles' face open fractions `open` (f32 per face, u then v then
-    /// w; `passes::solid`): the CG solvers (`pcg`, and `mgpcg`'s CG with its unweighted multigrid
-    /// preconditioner) and every residual check then solve the weighted system of Batty et al.
-    /// (2007), as `surge_cpu::solid::SolidField::rebuild_system` assembles it. Jacobi and RBGS
-    /// sweeps stay unweighted: the backend refuses them with obstacles.
+    /// w; `passes::solid`): every solver (Jacobi, RBGS, PCG, and `mgpcg`'s CG with its unweighted
+    /// multigrid preconditioner) and every residual check then solve the weighted system of Batty
+    /// et al. (2007), as `surge_cpu::solid::SolidField::rebuild_system` assembles it.
     pub fn bind_weighted(
         &self,
         device: &wgpu::Device,
@@ -617,6 +619,7 @@ impl PressurePass {
                     dst[1],
                     &scratch.scalars,
                     solver,
+                    open,
                 ],
             )
         };
@@ -635,6 +638,7 @@ impl PressurePass {
                 &field.pressure,
                 &scratch.precond,
                 &scratch.scalars,
+                open,
             ],
         );
         let pcg = self.pcg.matvec.bind(
