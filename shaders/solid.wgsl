@@ -12,6 +12,8 @@
 // - `constrain`: per particle of the chunk, the path check from previous (before advection) to
 //   positions (after it) in each obstacle's frame, the push-out along ∇φ_s, the domain clamp, and
 //   atomicAdd of status[STATUS_PARTICLES_IN_SOLID] for a particle still inside a solid or outside.
+// - `most_in_solid` (one thread, after `constrain`): status[STATUS_MOST_IN_SOLID] = max of itself and the
+//   substep's count (the host clears the count before each substep).
 
 struct Obstacle {
     kind: vec4<u32>,   // shape (SHAPE_*), cylinder axis, moving, 0
@@ -50,7 +52,8 @@ const FACE_INFLATE: f32 = 1e-3;      // surge_core::obstacle::FACE_INFLATE
 const WALL_MARGIN: f32 = 1e-3;       // surge_cpu::advect::WALL_MARGIN
 const PUSH_ITERATIONS: u32 = 8u;     // surge_cpu::solid::PUSH_ITERATIONS
 const BISECTIONS: u32 = 8u;          // surge_cpu::solid::BISECTIONS
-const STATUS_PARTICLES_IN_SOLID: u32 = 4u; // u32 count of particles left in a solid or outside
+const STATUS_PARTICLES_IN_SOLID: u32 = 4u; // u32 count of particles left in a solid or outside, this substep
+const STATUS_MOST_IN_SOLID: u32 = 5u;      // u32 largest such count of any substep of the frame
 const FAR: f32 = 3.4028235e38;       // φ of no obstacle (the CPU's f32::INFINITY only ever loses a min)
 
 @group(0) @binding(0) var<uniform> params: Params;
@@ -369,4 +372,9 @@ fn constrain(@builtin(global_invocation_id) gid: vec3<u32>) {
     if phi(x) < 0.0 || any(x < vec3<f32>(0.0)) || any(x > ext) {
         atomicAdd(&status[STATUS_PARTICLES_IN_SOLID], 1u);
     }
+}
+
+@compute @workgroup_size(1)
+fn most_in_solid() {
+    atomicMax(&status[STATUS_MOST_IN_SOLID], atomicLoad(&status[STATUS_PARTICLES_IN_SOLID]));
 }

@@ -144,8 +144,8 @@ const ROW: u64 = 32;
 /// Bytes of a row in a viscous scene: [`ROW`], then the viscosity solve's report words 0..4.
 const VISCOUS_ROW: u64 = ROW + 16;
 /// Status words reset at the start of a frame: no NaN, no bad particle (u32::MAX), speed 0, no
-/// particle in a solid.
-const STATUS_INIT: [u32; 5] = [0, 0, u32::MAX, 0, 0];
+/// particle in a solid (this substep's count, the frame's largest).
+const STATUS_INIT: [u32; 6] = [0, 0, u32::MAX, 0, 0, 0];
 
 /// Every pipeline of the step: one small struct per pass.
 #[derive(Debug)]
@@ -508,8 +508,11 @@ impl GpuSimulation {
                     o.record_substep_records(encoder, self.substeps_recorded);
                     o.pass.record_save(encoder, &o.buffers, &self.particles);
                     p.advect.record(encoder, &b.advect);
-                    o.pass.record_grid(encoder, &o.groups, &self.grid);
-                    o.pass.record_constrain(encoder, &o.groups);
+                    if o.moving {
+                        o.pass.record_grid(encoder, &o.groups, &self.grid);
+                    }
+                    o.pass
+                        .record_constrain_counted(encoder, &o.groups, &self.scratch.status);
                 }
                 None => p.advect.record(encoder, &b.advect),
             },
@@ -696,8 +699,8 @@ impl GpuSimulation {
         }
         self.max_speed = f64::from(f32::from_bits(status[3]));
         if self.obstacles.is_some() {
-            // The frame's total over its substeps (the CPU reports the largest substep's): 0 both.
-            stats.particles_in_solid = u64::from(status[4]);
+            // The largest substep's count, as on the CPU.
+            stats.particles_in_solid = u64::from(status[5]);
         }
         self.frame = frame;
         self.time = f64::from(frame) / self.scene.time.fps;

@@ -144,6 +144,8 @@ fn pool_around_a_sphere_stays_at_rest_on_the_gpu() {
         let s = sim.frame(device, queue, None).expect("stable");
         worst = worst.max(s.max_speed);
         assert_eq!(s.particles_in_solid, 0);
+        // A real solve ran (a grid closed everywhere would be at rest trivially).
+        assert!(s.pressure_iterations > 0, "{s:?}");
     }
     let (x, _) = sim.read_particles(device, queue).expect("readback");
     assert_eq!(violations(&scene, &x, sim.time()), 0);

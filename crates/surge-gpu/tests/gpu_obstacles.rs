@@ -12,7 +12,9 @@ use surge_gpu::GpuContext;
 use surge_gpu::buffers::FieldBuffers;
 use surge_gpu::buffers::{ParticleBuffers, STATUS_WORDS, ScratchBuffers, Sizes};
 use surge_gpu::passes::divergence::DivergencePass;
-use surge_gpu::passes::solid::{STATUS_PARTICLES_IN_SOLID, SolidBuffers, SolidGridPass, SolidPass};
+use surge_gpu::passes::solid::{
+    STATUS_MOST_IN_SOLID, STATUS_PARTICLES_IN_SOLID, SolidBuffers, SolidGridPass, SolidPass,
+};
 use surge_gpu::testing::{params_uniform, read, test_context};
 use surge_gpu::timestamps::TimedEncoder;
 
@@ -635,5 +637,53 @@ fn obstacle_structs_match_wgsl_layout() {
             ("min_open", offset_of!(GpuSolidInfo, min_open)),
             ("margin", offset_of!(GpuSolidInfo, margin)),
         ],
+    );
+}
+
+/// The in-solid count can count: inside a box that fills the domain no particle can be pushed out,
+/// so every one is counted; two counted substeps report the largest substep's count, not the sum.
+#[test]
+fn particles_left_in_a_solid_are_counted_per_substep() {
+    let mut scene = scene();
+    scene.obstacles = vec![obstacle(
+        ObstacleShape::Box {
+            size: [2.0, 1.0, 1.0],
+        },
+        [0.65, 0.35, 0.25],
+        [0.0; 3],
+    )];
+    let n = 500;
+    let Some(g) = gpu(&scene, n as u32) else {
+        return;
+    };
+    let r = |i: u64, a: u32| surge_cpu::seed::jitter(5, i, 0, a);
+    let x: Vec<Vec3> = (0..n as u64)
+        .map(|i| Vec3::new(r(i, 0) * 1.3, r(i, 1) * 0.7, r(i, 2) * 0.5))
+        .collect();
+    let (device, queue) = (&g.ctx.device, &g.ctx.queue);
+    let chunk = &g.particles.chunks[0];
+    queue.write_buffer(&chunk.positions, 0, bytemuck::cast_slice(&to4(&x)));
+    queue.write_buffer(
+        &g.scratch.status,
+        0,
+        bytemuck::cast_slice(&[0u32; STATUS_WORDS as usize]),
+    );
+    let mut encoder = device.create_command_encoder(&Default::default());
+    g.pass.record_save(&mut encoder, &g.solid, &g.particles);
+    for _ in 0..2 {
+        let mut timed = TimedEncoder::new(&mut encoder, None);
+        g.pass
+            .record_constrain_counted(&mut timed, &g.groups, &g.scratch.status);
+    }
+    queue.submit([encoder.finish()]);
+    let status: Vec<u32> =
+        read(device, queue, &g.scratch.status, STATUS_WORDS as usize).expect("readback");
+    assert_eq!(
+        status[STATUS_PARTICLES_IN_SOLID as usize], n as u32,
+        "this substep's count"
+    );
+    assert_eq!(
+        status[STATUS_MOST_IN_SOLID as usize], n as u32,
+        "the largest substep's count"
     );
 }

@@ -22,6 +22,9 @@ use crate::{shader, shader_source};
 /// Word of `ScratchBuffers::status` that the constraint counts particles left inside a solid or
 /// outside the domain in (`STATUS_PARTICLES_IN_SOLID` in `solid.wgsl`).
 pub const STATUS_PARTICLES_IN_SOLID: u64 = 4;
+/// Word of `ScratchBuffers::status` holding the largest [`STATUS_PARTICLES_IN_SOLID`] count of
+/// any substep since it was cleared (`STATUS_MOST_IN_SOLID` in `solid.wgsl`).
+pub const STATUS_MOST_IN_SOLID: u64 = 5;
 
 /// The one bind group layout of every entry point of `solid.wgsl`, in `@binding` order: params,
 /// solid info, obstacle records, node φ, open fractions, solid velocities, the chunk's positions,
@@ -144,6 +147,7 @@ pub struct SolidPass {
     nodes: ComputeKernel,
     faces: ComputeKernel,
     constrain: ComputeKernel,
+    most_in_solid: ComputeKernel,
 }
 
 impl SolidPass {
@@ -155,6 +159,7 @@ impl SolidPass {
             nodes: kernel("nodes"),
             faces: kernel("faces"),
             constrain: kernel("constrain"),
+            most_in_solid: kernel("most_in_solid"),
         }
     }
 
@@ -226,9 +231,24 @@ impl SolidPass {
     }
 
     /// Records the particle constraint over every chunk (after advection and [`Self::record_save`]
-    /// before it).
+    /// before it). It adds the particles left in a solid to `status[STATUS_PARTICLES_IN_SOLID]`.
     pub fn record_constrain(&self, encoder: &mut impl Encoder, groups: &[ChunkBindGroup]) {
         self.constrain.record_chunks(encoder, groups);
+    }
+
+    /// Records the substep's constraint with its own count: clears
+    /// `status[STATUS_PARTICLES_IN_SOLID]`, constrains every chunk, and folds the count into
+    /// `status[STATUS_MOST_IN_SOLID]` (the largest substep's, as the CPU reports it).
+    pub fn record_constrain_counted<E: Encoder + DerefMut<Target = wgpu::CommandEncoder>>(
+        &self,
+        encoder: &mut E,
+        groups: &[ChunkBindGroup],
+        status: &wgpu::Buffer,
+    ) {
+        let Some(first) = groups.first() else { return };
+        encoder.clear_buffer(status, STATUS_PARTICLES_IN_SOLID * 4, Some(4));
+        self.constrain.record_chunks(encoder, groups);
+        self.most_in_solid.record(encoder, &first.group, 1);
     }
 }
 

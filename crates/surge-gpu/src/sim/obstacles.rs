@@ -30,7 +30,8 @@ pub(crate) struct Obstacles {
     pub(crate) grid_bind: wgpu::BindGroup,
     /// Every substep's records of the current frame (moving obstacles only), then their infos.
     frame_records: Option<wgpu::Buffer>,
-    moving: bool,
+    /// Whether any obstacle moves: static ones have their grid fields computed once, here.
+    pub(crate) moving: bool,
 }
 
 impl Obstacles {
@@ -62,6 +63,18 @@ impl Obstacles {
         let groups = pass.bind(device, params, &buffers, particles, &scratch.status);
         let grid_bind = grid_pass.bind(device, params, &buffers, field, scratch);
         let moving = set.any_moving();
+        if !moving {
+            // The solid never changes: its node φ, open fractions (and zero solid velocities)
+            // once, for every substep. The grid passes read dims and Δx from params, which the
+            // host otherwise writes first at `begin_frame`.
+            let grid_params = crate::gpu_params(scene, &scene.grid(), 0, 0.0);
+            queue.write_buffer(params, 0, bytemuck::bytes_of(&grid_params));
+            let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("surge.solid_static"),
+            });
+            pass.record_grid(&mut encoder, &groups, &scene.grid());
+            queue.submit([encoder.finish()]);
+        }
         let frame_records = moving.then(|| {
             let per = u64::from(count) * RECORD + INFO;
             device.create_buffer(&wgpu::BufferDescriptor {
