@@ -9,7 +9,7 @@ use surge_core::reference::tank;
 use surge_core::{Keyframe, Obstacle, ObstacleSet, ObstacleShape, PressureSolver, Scene};
 use surge_cpu::CpuSimulation;
 use surge_gpu::GpuSimulation;
-use surge_gpu::testing::test_context;
+use surge_gpu::testing::{test_context, test_context_with_buffer_limits};
 
 /// Particles inside an obstacle (φ < 0 at time `t`) or outside the domain.
 fn violations(scene: &Scene, positions: &[Vec3], t: f64) -> usize {
@@ -224,5 +224,68 @@ fn obstacle_run_agrees_with_cpu_and_repeats_bit_for_bit() {
         };
         let one = run();
         assert!(one == run(), "{solver:?}: two GPU runs differ");
+    }
+}
+
+/// Obstacles with the particles split into chunks (a device with a 64 KiB binding limit, as in
+/// `gpu_chunks.rs`): a dam break into a static box and sphere keeps every particle out of them and
+/// follows the one-chunk run within `gpu_chunks.rs`'s tolerances (positions 1e-5 m, velocities
+/// 1e-4 m/s: the chunks only change P2G's summation order). A chunk bound to the wrong saved
+/// positions would move particles by centimetres.
+#[test]
+fn chunked_obstacle_run_matches_one_chunk() {
+    let Some(full) = test_context() else { return };
+    let Some(small) = test_context_with_buffer_limits(64 << 10, 384 << 10) else {
+        return;
+    };
+    let mut scene = tank([0.64, 0.32, 0.16], 0.02, [0.3, 0.28, 0.16]);
+    scene.obstacles = vec![
+        boxed([0.4, 0.04, 0.08], [0.06, 0.08, 0.08]),
+        Obstacle {
+            shape: ObstacleShape::Sphere { radius: 0.04 },
+            center: [0.52, 0.1, 0.07],
+            rotation: [0.0; 3],
+            keyframes: vec![],
+        },
+    ];
+    let mut one = GpuSimulation::new(&full.device, &full.queue, &scene).expect("one chunk");
+    let mut split = GpuSimulation::new(&small.device, &small.queue, &scene).expect("chunks");
+    assert_eq!(one.particles().len(), 1);
+    assert!(
+        split.particles().len() >= 3,
+        "{} chunks",
+        split.particles().len()
+    );
+    for frame in 1..=2 {
+        let a = one.frame(&full.device, &full.queue, None).expect("stable");
+        let b = split
+            .frame(&small.device, &small.queue, None)
+            .expect("stable");
+        assert_eq!(
+            (a.particles_in_solid, b.particles_in_solid),
+            (0, 0),
+            "frame {frame}"
+        );
+        let (xa, va) = one
+            .read_particles(&full.device, &full.queue)
+            .expect("readback");
+        let (xb, vb) = split
+            .read_particles(&small.device, &small.queue)
+            .expect("readback");
+        let dx = xa
+            .iter()
+            .zip(&xb)
+            .map(|(p, q)| (*p - *q).length())
+            .fold(0.0, f32::max);
+        let dv = va
+            .iter()
+            .zip(&vb)
+            .map(|(p, q)| (*p - *q).length())
+            .fold(0.0, f32::max);
+        assert!(
+            dx <= 1e-5 && dv <= 1e-4,
+            "frame {frame}: positions {dx} m, velocities {dv} m/s"
+        );
+        assert_eq!(violations(&scene, &xb, split.time()), 0, "frame {frame}");
     }
 }

@@ -75,11 +75,19 @@ impl Obstacles {
             pass.record_grid(&mut encoder, &groups, &scene.grid());
             queue.submit([encoder.finish()]);
         }
+        let bytes = (u64::from(count) * RECORD + INFO) * u64::from(MAX_SUBSTEPS_PER_FRAME);
+        let limit = device.limits().max_buffer_size;
+        if moving && bytes > limit {
+            return Err(GpuError::Limit {
+                what: "moving obstacles' records (one per obstacle and substep of a frame)",
+                need: format!("{bytes} bytes for {count} obstacles"),
+                limit: format!("max_buffer_size {limit} bytes"),
+            });
+        }
         let frame_records = moving.then(|| {
-            let per = u64::from(count) * RECORD + INFO;
             device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("surge.obstacle_frame_records"),
-                size: per * u64::from(MAX_SUBSTEPS_PER_FRAME),
+                size: bytes,
                 usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::COPY_SRC,
                 mapped_at_creation: false,
             })
