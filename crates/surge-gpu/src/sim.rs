@@ -70,6 +70,14 @@
 //!   one submission and wait per pass. [`GpuSimulation::read_particles`] and the other `read_*`
 //!   helpers block.
 //!
+//! - **Obstacles** (`sim/obstacles.rs`, `passes::solid`): `begin_frame` also writes every
+//!   substep's obstacle records (poses at the substep's start and end); each substep copies its
+//!   own, saves the positions, advects, computes the solid at its end (node φ, face open
+//!   fractions, solid velocities; once at creation for static obstacles) and constrains the
+//!   particles, and runs the face-weighted classify, boundary, divergence, pressure and project.
+//!   Without obstacles none of it is recorded and every solver binds all-open weights, which
+//!   leaves its results bit-identical.
+//!
 //! # Particle order
 //! With one particle chunk the `reorder` pass moves the particles into cell order every substep
 //! ([`crate::passes::reorder`]), so the live buffers ([`GpuSimulation::particles`]) are in cell

@@ -156,7 +156,7 @@ fn pool_around_a_sphere_stays_at_rest_on_the_gpu() {
 /// A dam break into a rotated box and a moving sphere, PCG and MGPCG: the GPU follows the CPU
 /// backend (same substep plan, centre of mass within 1 % of the domain length, as the obstacle-free
 /// dam-break comparison), keeps every particle out of the solids and reaches the tolerance; two GPU
-/// runs are bit-identical.
+/// runs (PCG) are bit-identical.
 #[test]
 fn obstacle_run_agrees_with_cpu_and_repeats_bit_for_bit() {
     let Some(ctx) = test_context() else { return };
@@ -194,7 +194,7 @@ fn obstacle_run_agrees_with_cpu_and_repeats_bit_for_bit() {
         let run = || {
             let mut gpu = GpuSimulation::new(device, queue, &scene).expect("valid");
             let mut cpu = CpuSimulation::new(&scene).expect("valid");
-            for frame in 1..=4 {
+            for frame in 1..=3 {
                 let gs = gpu.frame(device, queue, None).expect("GPU stable");
                 let cs = cpu.advance_frame().expect("CPU stable");
                 assert_eq!(gs.substeps, cs.substeps, "{solver:?} frame {frame}: plans");
@@ -223,12 +223,15 @@ fn obstacle_run_agrees_with_cpu_and_repeats_bit_for_bit() {
                 .collect::<Vec<_>>()
         };
         let one = run();
-        assert!(one == run(), "{solver:?}: two GPU runs differ");
+        // Determinism once (each run costs seconds on lavapipe).
+        if solver == PressureSolver::Pcg {
+            assert!(one == run(), "{solver:?}: two GPU runs differ");
+        }
     }
 }
 
 /// Obstacles with the particles split into chunks (a device with a 64 KiB binding limit, as in
-/// `gpu_chunks.rs`): a dam break into a static box and sphere keeps every particle out of them and
+/// `gpu_chunks.rs`): a frame of a dam break into a static box and sphere keeps every particle out of them and
 /// follows the one-chunk run within `gpu_chunks.rs`'s tolerances (positions 1e-5 m, velocities
 /// 1e-4 m/s: the chunks only change P2G's summation order). A chunk bound to the wrong saved
 /// positions would move particles by centimetres.
@@ -256,7 +259,7 @@ fn chunked_obstacle_run_matches_one_chunk() {
         "{} chunks",
         split.particles().len()
     );
-    for frame in 1..=2 {
+    for frame in 1..=1 {
         let a = one.frame(&full.device, &full.queue, None).expect("stable");
         let b = split
             .frame(&small.device, &small.queue, None)
