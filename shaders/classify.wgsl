@@ -1,7 +1,7 @@
 // Pass 4, classify: a cell is FLUID when its particle bin is non-empty, else AIR (u32 cell types).
 //
-// No obstacles exist inside the domain yet, so no cell is SOLID here; the domain walls lie outside
-// the grid and every pass treats them as solid itself (twin: surge_cpu::classify::classify_cells).
+// A scene with obstacles runs solid_grid.wgsl's `classify` instead, so no cell is SOLID here; the
+// domain walls lie outside the grid and every pass treats them as solid itself (twin: surge_cpu::classify::classify_cells).
 
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> cell_count: array<u32>;
