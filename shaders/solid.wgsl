@@ -316,7 +316,8 @@ fn path_eval(o: u32, l0: vec3<f32>, l1: vec3<f32>, s: f32) -> f32 {
 @compute @workgroup_size(WG)
 fn constrain(@builtin(global_invocation_id) gid: vec3<u32>) {
     let p = thread_index(gid);
-    if p >= chunk.count {
+    // chunk.count is the chunk's capacity; params.particle_count the live particles (emitters, sinks).
+    if p >= chunk.count || chunk.first + p >= params.particle_count {
         return;
     }
     let dx = params.dx;

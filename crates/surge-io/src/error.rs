@@ -54,6 +54,14 @@ pub enum IoError {
         /// What is wrong, with the offending header line or byte offset.
         message: String,
     },
+    /// A mesh file (OBJ or PLY) was read but is not one this crate understands.
+    #[error("{}: not a readable mesh file: {message}", .path.display())]
+    Mesh {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong, with the offending line or count.
+        message: String,
+    },
     /// Particle arrays handed to a writer disagree in length.
     #[error("cannot write {}: {positions} positions but {velocities} velocities", .path.display())]
     LengthMismatch {
@@ -71,6 +79,22 @@ pub enum IoError {
         path: PathBuf,
         /// The encoder's error.
         source: serde_json::Error,
+    },
+    /// A checkpoint file was read but is not a valid checkpoint (corrupt, truncated, other version).
+    #[error("{}: not a valid checkpoint: {message}", .path.display())]
+    Checkpoint {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// `stats.jsonl` could not be continued (a resumed run).
+    #[error("{}: cannot resume the statistics: {message}", .path.display())]
+    Stats {
+        /// The statistics file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
     },
     /// The frame writer thread died unexpectedly (a bug, not a user error).
     #[error("the frame writer thread stopped unexpectedly")]
