@@ -70,6 +70,14 @@
 //!   one submission and wait per pass. [`GpuSimulation::read_particles`] and the other `read_*`
 //!   helpers block.
 //!
+//! - **Obstacles** (`sim/obstacles.rs`, `passes::solid`): `begin_frame` also writes every
+//!   substep's obstacle records (poses at the substep's start and end); each substep copies its
+//!   own, saves the positions, advects, computes the solid at its end (node φ, face open
+//!   fractions, solid velocities; once at creation for static obstacles) and constrains the
+//!   particles, and runs the face-weighted classify, boundary, divergence, pressure and project.
+//!   Without obstacles none of it is recorded and every solver binds all-open weights, which
+//!   leaves its results bit-identical.
+//!
 //! # Particle order
 //! With one particle chunk the `reorder` pass moves the particles into cell order every substep
 //! ([`crate::passes::reorder`]), so the live buffers ([`GpuSimulation::particles`]) are in cell
@@ -146,8 +154,8 @@ const ROW: u64 = 32;
 /// Bytes of a row in a viscous scene: [`ROW`], then the viscosity solve's report words 0..4.
 const VISCOUS_ROW: u64 = ROW + 16;
 /// Status words reset at the start of a frame: no NaN, no bad particle (u32::MAX), speed 0, no
-/// particle in a solid.
-const STATUS_INIT: [u32; 5] = [0, 0, u32::MAX, 0, 0];
+/// particle in a solid (this substep's count, the frame's largest).
+const STATUS_INIT: [u32; 6] = [0, 0, u32::MAX, 0, 0, 0];
 
 /// Every pipeline of the step: one small struct per pass.
 #[derive(Debug)]
@@ -540,8 +548,11 @@ impl GpuSimulation {
                     o.record_substep_records(encoder, self.substeps_recorded);
                     o.pass.record_save(encoder, &o.buffers, &self.particles);
                     p.advect.record(encoder, &b.advect);
-                    o.pass.record_grid(encoder, &o.groups, &self.grid);
-                    o.pass.record_constrain(encoder, &o.groups);
+                    if o.moving {
+                        o.pass.record_grid(encoder, &o.groups, &self.grid);
+                    }
+                    o.pass
+                        .record_constrain_counted(encoder, &o.groups, &self.scratch.status);
                 }
                 None => p.advect.record(encoder, &b.advect),
             },
@@ -759,8 +770,8 @@ impl GpuSimulation {
         }
         self.max_speed = f64::from(f32::from_bits(status[3]));
         if self.obstacles.is_some() {
-            // The frame's total over its substeps (the CPU reports the largest substep's): 0 both.
-            stats.particles_in_solid = u64::from(status[4]);
+            // The largest substep's count, as on the CPU.
+            stats.particles_in_solid = u64::from(status[5]);
         }
         self.frame = frame;
         self.time = f64::from(frame) / self.scene.time.fps;

@@ -7,7 +7,7 @@
 //! each substep copies its slice into the current record buffer before the solid pass. Static
 //! obstacles are written once.
 
-use surge_core::gpu_obstacle::{GpuObstacle, GpuSolidInfo, gpu_obstacles};
+use surge_core::gpu_obstacle::{GpuObstacle, GpuSolidInfo, gpu_mesh_values, gpu_obstacles};
 use surge_core::{ObstacleSet, Scene};
 
 use crate::GpuError;
@@ -30,7 +30,8 @@ pub(crate) struct Obstacles {
     pub(crate) grid_bind: wgpu::BindGroup,
     /// Every substep's records of the current frame (moving obstacles only), then their infos.
     frame_records: Option<wgpu::Buffer>,
-    moving: bool,
+    /// Whether any obstacle moves: static ones have their grid fields computed once, here.
+    pub(crate) moving: bool,
 }
 
 impl Obstacles {
@@ -48,22 +49,45 @@ impl Obstacles {
             return Ok(None);
         }
         let set = ObstacleSet::new(&scene.obstacles, scene.domain.cell_size);
-        let records = gpu_obstacles(&set, 0.0, 0.0).ok_or(GpuError::Unsupported(
-            "mesh obstacles ([[obstacle]] shape = \"mesh\")",
-        ))?;
+        let records = gpu_obstacles(&set, 0.0, 0.0).ok_or(GpuError::Limit {
+            what: "obstacle mesh samples",
+            need: "more than 2^32 values".into(),
+            limit: format!("{}", u32::MAX),
+        })?;
         let count = records.len() as u32;
-        let buffers = SolidBuffers::new(device, &scene.grid(), count, particles);
+        let mesh_values = gpu_mesh_values(&set);
+        let buffers = SolidBuffers::new(device, &scene.grid(), count, particles, &mesh_values);
         buffers.write(queue, &records);
         let pass = SolidPass::new(device);
         let grid_pass = SolidGridPass::new(device);
         let groups = pass.bind(device, params, &buffers, particles, &scratch.status);
         let grid_bind = grid_pass.bind(device, params, &buffers, field, scratch);
         let moving = set.any_moving();
+        if !moving {
+            // The solid never changes: its node φ, open fractions (and zero solid velocities)
+            // once, for every substep. The grid passes read dims and Δx from params, which the
+            // host otherwise writes first at `begin_frame`.
+            let grid_params = crate::gpu_params(scene, &scene.grid(), 0, 0.0);
+            queue.write_buffer(params, 0, bytemuck::bytes_of(&grid_params));
+            let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("surge.solid_static"),
+            });
+            pass.record_grid(&mut encoder, &groups, &scene.grid());
+            queue.submit([encoder.finish()]);
+        }
+        let bytes = (u64::from(count) * RECORD + INFO) * u64::from(MAX_SUBSTEPS_PER_FRAME);
+        let limit = device.limits().max_buffer_size;
+        if moving && bytes > limit {
+            return Err(GpuError::Limit {
+                what: "moving obstacles' records (one per obstacle and substep of a frame)",
+                need: format!("{bytes} bytes for {count} obstacles"),
+                limit: format!("max_buffer_size {limit} bytes"),
+            });
+        }
         let frame_records = moving.then(|| {
-            let per = u64::from(count) * RECORD + INFO;
             device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("surge.obstacle_frame_records"),
-                size: per * u64::from(MAX_SUBSTEPS_PER_FRAME),
+                size: bytes,
                 usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::COPY_SRC,
                 mapped_at_creation: false,
             })
