@@ -217,11 +217,15 @@ pub fn decode_mesh_ply(bytes: &[u8]) -> Result<Mesh, String> {
     }
     let (nv, nf) = (vertices.ok_or("no vertex element")?, faces.unwrap_or(0));
     let body = &bytes[end..];
-    if body.len() != 24 * nv + 13 * nf {
+    // Checked: hostile counts must not wrap round to the body's length (and then index past it).
+    let expected = nv
+        .checked_mul(24)
+        .zip(nf.checked_mul(13))
+        .and_then(|(v, f)| v.checked_add(f));
+    if expected != Some(body.len()) {
         return Err(format!(
-            "{} bytes of data, expected {} for {nv} vertices and {nf} triangles",
+            "{} bytes of data, expected 24 × {nv} + 13 × {nf} for {nv} vertices and {nf} triangles",
             body.len(),
-            24 * nv + 13 * nf
         ));
     }
     let f = |o: usize| f32::from_le_bytes([body[o], body[o + 1], body[o + 2], body[o + 3]]);
@@ -297,5 +301,13 @@ mod tests {
         assert!(e.contains("line 1"), "{e}");
         let e = decode_obj(b"v 0 0 0\nf 1 2 3\n").expect_err("index past the end");
         assert!(e.contains("past"), "{e}");
+    }
+
+    #[test]
+    fn a_count_that_wraps_round_is_refused() {
+        // 24 × 2^61 wraps to 0 in 64-bit arithmetic: the empty body must not pass the size check.
+        let header = b"ply\nformat binary_little_endian 1.0\nelement vertex 2305843009213693952\nproperty float x\nproperty float y\nproperty float z\nproperty float nx\nproperty float ny\nproperty float nz\nend_header\n";
+        let e = decode_mesh_ply(header).expect_err("wrapping count");
+        assert!(e.contains("0 bytes of data"), "{e}");
     }
 }
