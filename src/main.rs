@@ -30,6 +30,7 @@ macro_rules! say {
 
 mod bench;
 mod checkpoint;
+mod limits;
 mod mesh;
 mod render;
 
@@ -56,6 +57,10 @@ enum Command {
     Check {
         /// The scene file (TOML).
         scene: PathBuf,
+        /// Host memory cap (bytes, or with a suffix K, M, G, T: `512M`, `4G`); the smaller of it
+        /// and the machine's available memory bounds the scene's estimate.
+        #[arg(long, value_name = "SIZE", value_parser = limits::parse_size)]
+        max_memory: Option<u64>,
     },
     /// List the GPU adapters wgpu finds (honours WGPU_BACKEND), with the limits that bound scenes.
     Info,
@@ -108,6 +113,11 @@ struct RunArgs {
     /// frames come out byte-identical to an uninterrupted run on the same backend.
     #[arg(long)]
     resume: bool,
+    /// Host memory cap (bytes, or with a suffix K, M, G, T: `512M`, `4G`); the smaller of it and
+    /// the machine's available memory bounds the scene's estimate, which is checked before
+    /// anything is allocated (exit 2 when it does not fit).
+    #[arg(long, value_name = "SIZE", value_parser = limits::parse_size)]
+    max_memory: Option<u64>,
 }
 
 impl Default for RunArgs {
@@ -125,6 +135,7 @@ impl Default for RunArgs {
             checkpoint_every: 0,
             keep: 2,
             resume: false,
+            max_memory: None,
         }
     }
 }
@@ -165,7 +176,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         None => run(RunArgs::default()),
         Some(Command::Run(args)) => run(args),
-        Some(Command::Check { scene }) => check(&scene),
+        Some(Command::Check { scene, max_memory }) => check(&scene, max_memory),
         Some(Command::Info) => info(),
         Some(Command::Bench(args)) => bench::bench(args, memory_budget()),
         Some(Command::Mesh(args)) => mesh::mesh(args),
@@ -196,9 +207,10 @@ fn memory_budget() -> Option<u64> {
     }
 }
 
-/// Loads and validates the scene, or the built-in dam break when `path` is `None`.
-fn load(path: Option<&Path>) -> Result<Scene, Failure> {
-    let budget = memory_budget();
+/// Loads and validates the scene, or the built-in dam break when `path` is `None`; `max_memory`
+/// (`--max-memory`) lowers the host budget below the available memory.
+fn load(path: Option<&Path>, max_memory: Option<u64>) -> Result<Scene, Failure> {
+    let budget = limits::host_budget(max_memory, memory_budget());
     match path {
         Some(p) => load_scene(p, budget).map_err(|e| Failure::Usage(e.to_string())),
         None => {
@@ -217,8 +229,8 @@ fn load(path: Option<&Path>) -> Result<Scene, Failure> {
     }
 }
 
-fn check(path: &Path) -> Result<(), Failure> {
-    let scene = load(Some(path))?;
+fn check(path: &Path, max_memory: Option<u64>) -> Result<(), Failure> {
+    let scene = load(Some(path), max_memory)?;
     let [nx, ny, nz] = scene.cells();
     // The exact count is known only after seeding; the estimate is an upper bound.
     // With emitters or a declared capacity, the capacity too (`solver.max_particles`).
@@ -470,7 +482,7 @@ fn pair(ready: Vec<FrameData>, waiting: &mut VecDeque<FrameStats>) -> Vec<FrameR
 }
 
 fn run(args: RunArgs) -> Result<(), Failure> {
-    let mut scene = load(args.scene.as_deref())?;
+    let mut scene = load(args.scene.as_deref(), args.max_memory)?;
     if let Some(frames) = args.frames {
         scene.time.frames = frames;
     }

@@ -157,7 +157,7 @@ pub(crate) fn frames_in(dir: &Path) -> Result<Vec<(u32, PathBuf)>, Failure> {
 pub(crate) fn mesh(args: MeshArgs) -> Result<(), Failure> {
     let frames = frames_in(&args.dir)?;
     let from_scene = match &args.scene {
-        Some(p) => Some(Domain::of_scene(&load(Some(p))?)),
+        Some(p) => Some(Domain::of_scene(&load(Some(p), None)?)),
         None => None,
     };
     let format = MeshFormat::from(args.surface.format);

@@ -491,11 +491,11 @@ impl Scene {
                     p.push(Problem::new(
                         "domain.cell_size",
                         format!(
-                            "the scene needs about {:.1} GiB of memory ({} particles, {} cells), more than the {:.1} GiB available",
-                            need as f64 / GIB,
+                            "the scene needs about {} of memory ({} particles, {} cells), more than the memory budget of {}",
+                            human_bytes(need),
                             max,
                             self.cells().iter().product::<usize>(),
-                            budget as f64 / GIB
+                            human_bytes(budget)
                         ),
                     ));
                 }
@@ -506,6 +506,16 @@ impl Scene {
 }
 
 const GIB: f64 = 1024.0 * 1024.0 * 1024.0;
+
+/// `bytes` in GiB, or MiB below 1 GiB, so that small budgets do not print as 0.0 GiB.
+fn human_bytes(bytes: u64) -> String {
+    let b = bytes as f64;
+    if b >= GIB {
+        format!("{:.1} GiB", b / GIB)
+    } else {
+        format!("{:.1} MiB", b / (1024.0 * 1024.0))
+    }
+}
 
 pub(crate) fn finite(p: &mut Vec<Problem>, key: &str, x: f64) -> bool {
     if x.is_finite() {

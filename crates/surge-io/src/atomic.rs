@@ -48,6 +48,12 @@ fn write_then_rename(tmp: &Path, path: &Path, bytes: &[u8]) -> Result<(), IoErro
         .truncate(true)
         .open(tmp)
         .map_err(err("cannot create temporary file"))?;
+    if let Some(e) = injected_fault(path) {
+        // Half the bytes land in the temporary, as when a disk fills up mid-file.
+        file.write_all(&bytes[..bytes.len() / 2])
+            .map_err(err("write failed"))?;
+        return Err(err("write failed")(e));
+    }
     file.write_all(bytes).map_err(err("write failed"))?;
     file.flush().map_err(err("flush failed"))?;
     // The data must be on disk before the rename makes it visible under the final name; otherwise a
@@ -57,6 +63,14 @@ fn write_then_rename(tmp: &Path, path: &Path, bytes: &[u8]) -> Result<(), IoErro
     fs::rename(tmp, path).map_err(err("rename onto the final name failed"))?;
     sync_parent(path);
     Ok(())
+}
+
+/// Test-only fault injection: when the environment variable `SURGE_TEST_WRITE_FAIL_AT` names this
+/// file (its file name, e.g. `frame_000004.ply`), the write fails with ENOSPC ("no space left on
+/// device"), so the disk-full path can be tested without mounting a tiny file system.
+fn injected_fault(path: &Path) -> Option<std::io::Error> {
+    let target = std::env::var_os("SURGE_TEST_WRITE_FAIL_AT")?;
+    (path.file_name() == Some(target.as_os_str())).then(|| std::io::Error::from_raw_os_error(28))
 }
 
 /// Makes the rename itself durable. Best effort: some file systems refuse to fsync a directory, and
