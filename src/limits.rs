@@ -26,7 +26,9 @@ pub fn parse_size(text: &str) -> Result<u64, String> {
         .map_err(|_| format!("`{text}` is not a size: expected a number such as 4G or 512M"))?;
     let bytes = value * (1u64 << shift) as f64;
     if !(bytes >= 1.0 && bytes < u64::MAX as f64) {
-        return Err(format!("`{text}` is not a usable size: it must be at least 1 byte"));
+        return Err(format!(
+            "`{text}` is not a usable size: it must be at least 1 byte"
+        ));
     }
     Ok(bytes as u64)
 }

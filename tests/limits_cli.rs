@@ -62,8 +62,11 @@ fn max_memory_below_the_estimate_is_refused_with_the_figures() {
         let e = stderr(&o);
         assert_eq!(o.status.code(), Some(2), "{cmd}: {e}");
         assert!(e.contains("tiny.toml"), "{cmd} names the file: {e}");
-        assert!(e.contains("memory budget of 0.1 MiB"), "{cmd} names the budget: {e}");
-        assert!(e.contains("MiB of memory"), "{cmd} names the estimate: {e}");
+        assert!(
+            e.contains("memory budget of 64.0 KiB"),
+            "{cmd} names the budget: {e}"
+        );
+        assert!(e.contains("KiB of memory"), "{cmd} names the estimate: {e}");
         assert!(!e.contains("panicked"), "{e}");
         // Refused before anything is written.
         assert!(!Path::new(out.as_ref()).join("frame_000000.ply").exists());
@@ -83,7 +86,15 @@ fn disk_full_while_writing_a_frame_exits_1_and_tears_nothing() {
     let scene = scene_in(&dir);
     let out = dir.0.join("out");
     let o = surge(
-        &["run", &scene, "--backend", "cpu", "--quiet", "--out", &out.to_string_lossy()],
+        &[
+            "run",
+            &scene,
+            "--backend",
+            "cpu",
+            "--quiet",
+            "--out",
+            &out.to_string_lossy(),
+        ],
         &[("SURGE_TEST_WRITE_FAIL_AT", "frame_000004.ply")],
     );
     let e = stderr(&o);

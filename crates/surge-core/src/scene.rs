@@ -507,13 +507,16 @@ impl Scene {
 
 const GIB: f64 = 1024.0 * 1024.0 * 1024.0;
 
-/// `bytes` in GiB, or MiB below 1 GiB, so that small budgets do not print as 0.0 GiB.
+/// `bytes` in GiB, MiB or KiB, whichever keeps the figure at least 1, so that a small budget and
+/// an estimate just above it do not print as the same number.
 fn human_bytes(bytes: u64) -> String {
     let b = bytes as f64;
     if b >= GIB {
-        format!("{:.1} GiB", b / GIB)
-    } else {
+        format!("{:.2} GiB", b / GIB)
+    } else if b >= 1024.0 * 1024.0 {
         format!("{:.1} MiB", b / (1024.0 * 1024.0))
+    } else {
+        format!("{:.1} KiB", b / 1024.0)
     }
 }
 
