@@ -207,6 +207,16 @@ fn placeholder_triangle() -> Vec<[[f64; 3]; 3]> {
 
 /// Reads and parses an OBJ file, or says why not (naming the file and, for a parse error, its line).
 fn load_obj(path: &Path) -> Result<Vec<[[f64; 3]; 3]>, String> {
+    // Hostile input: a device (`/dev/zero`) or a huge file must not be read without bound.
+    const MAX_OBJ_BYTES: u64 = 1 << 30;
+    let meta = std::fs::metadata(path)
+        .map_err(|e| format!("cannot read OBJ file {}: {e}", path.display()))?;
+    if !meta.is_file() || meta.len() > MAX_OBJ_BYTES {
+        return Err(format!(
+            "OBJ file {} is not a regular file of at most 1 GiB",
+            path.display()
+        ));
+    }
     let text = std::fs::read_to_string(path)
         .map_err(|e| format!("cannot read OBJ file {}: {e}", path.display()))?;
     crate::obj::parse_obj(&text).map_err(|e| {
