@@ -67,8 +67,12 @@ fn build_viewer() -> PathBuf {
         .expect("target/<profile> above the test binary");
     let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
     let mut build = Command::new(cargo);
+    // `--workspace` resolves features as `cargo test --workspace` does, so inside the test suite
+    // this reuses the example and dependencies it already built instead of rebuilding them with
+    // the root package's own feature set (79 s of a CI run).
     build.args([
         "build",
+        "--workspace",
         "--example",
         "viewer",
         "--message-format=json-render-diagnostics",
