@@ -6,7 +6,7 @@ use std::fs;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use surge_io::checkpoint::{decode_checkpoint, list_checkpoints};
 
@@ -206,15 +206,20 @@ fn a_bake_killed_at_random_moments_resumes_to_the_same_files() {
         "--frames",
         frames,
     ];
+    let started = Instant::now();
     run_ok(&[&["run", s, "--out", r][..], &common].concat());
-    // Seeded kill times (xorshift), 5 to 255 ms after the start.
+    // Kill times relative to the uninterrupted bake's duration T, so that the test does not depend
+    // on the machine's speed: seeded (xorshift) in [2 %, 20 %] of T. The first three runs are then
+    // killed for sure (each resumes having lost at most 40 % of T, and waits at most 20 %).
+    let whole = started.elapsed().as_secs_f64();
     let mut rng = 0x2545_F491_4F6C_DD1Du64;
     let mut kills = 0;
     for round in 0..8 {
         rng ^= rng << 13;
         rng ^= rng >> 7;
         rng ^= rng << 17;
-        let wait = Duration::from_millis(5 + rng % 250);
+        let fraction = 0.02 + 0.18 * (rng % 1000) as f64 / 1000.0;
+        let wait = Duration::from_secs_f64(whole * fraction);
         let mut args = vec!["run", s, "--out", k, "--quiet"];
         args.extend(common);
         if round > 0 {
@@ -235,6 +240,7 @@ fn a_bake_killed_at_random_moments_resumes_to_the_same_files() {
         child.wait().expect("reap");
         assert_nothing_torn(&killed);
     }
+    eprintln!("{kills} of 8 runs killed mid-bake (bake {whole:.3} s)");
     assert!(kills >= 3, "only {kills} runs were killed mid-bake");
     run_ok(&[&["run", s, "--out", k, "--resume"][..], &common].concat());
     assert_nothing_torn(&killed);
