@@ -10,7 +10,7 @@ use std::time::Instant;
 
 use glam::Vec3;
 use surge_core::reference::{
-    BoxMode, G, Sloshing, kinetic_energy, period_from_zero_crossings, tank as tank_scene,
+    BoxMode, G, Sloshing, kinetic_energy, period_from_n_zero_crossings, tank as tank_scene,
 };
 use surge_core::{CellType, Kernel, PressureSolver, Scene, Transfer};
 use surge_cpu::CpuSimulation;
@@ -506,11 +506,18 @@ fn storage_binding_limit_is_checked_before_allocation() {
 /// REFERENCE.md §3 on the GPU, the CPU test's case (`surge-cpu/tests/physics.rs`): 0.1 m tank,
 /// 0.05 m deep, surface η = a cos(kx) with a = 5 mm on 96 cells across, released from rest; the
 /// period of the centre of mass x must be within 3 % of linear theory, T = 0.37372 s.
+///
+/// Cost on lavapipe (the CI machine has no GPU) decides two things here: the solver is pinned to
+/// PCG, which is what `auto` picks on the CPU at this size (6,912 unknowns) and which took 0.6 of
+/// MGPCG's wall time a frame on this thin tank (measured: 12 frames, 16.7 vs 25.9 s, lavapipe on a
+/// 2-core VM); and the period is measured over one whole period (three zero crossings, at T/4,
+/// 3T/4 and 5T/4) rather than the CPU test's one and a half.
 #[test]
 fn sloshing_first_mode_period_matches_linear_theory() {
     let Some(ctx) = test_context() else { return };
     let t0 = Instant::now();
-    let case = Sloshing::new(96, 0.005);
+    let mut case = Sloshing::new(96, 0.005);
+    case.scene.solver.pressure = PressureSolver::Pcg;
     let velocities = vec![Vec3::ZERO; case.positions.len()];
     let mut sim = GpuSimulation::from_particles(
         &ctx.device,
@@ -520,18 +527,17 @@ fn sloshing_first_mode_period_matches_linear_theory() {
         &velocities,
     )
     .expect("valid scene");
+    let theory = case.linear_period();
     let mut samples = vec![(0.0, case.signal(&case.positions))];
-    // Four zero crossings (at T/4, 3T/4, 5T/4, 7T/4 ≈ 0.67 s) are enough for the period; lavapipe
-    // takes about a second per substep here, so the run stops there.
-    while sim.time() < 0.72 {
+    // Past the third crossing (5T/4 ≈ 0.467 s) by a margin for a period up to 3 % long.
+    while sim.time() < 1.3 * theory {
         sim.frame(&ctx.device, &ctx.queue, None).expect("stable");
         let (p, _) = sim
             .read_particles(&ctx.device, &ctx.queue)
             .expect("readback");
         samples.push((sim.time(), case.signal(&p)));
     }
-    let period = period_from_zero_crossings(&samples).expect("at least four zero crossings");
-    let theory = case.linear_period();
+    let period = period_from_n_zero_crossings(&samples, 3).expect("at least three zero crossings");
     let err = (period - theory).abs() / theory;
     eprintln!(
         "GPU sloshing: period {period:.5} s, theory {theory:.5} s, error {:.2} % ({:.1} s)",
