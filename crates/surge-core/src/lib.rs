@@ -6,6 +6,7 @@
 pub mod emitter;
 pub mod gpu;
 pub mod gpu_obstacle;
+pub mod gpu_surface;
 pub mod grid;
 pub mod mesh_sdf;
 pub mod obj;

@@ -24,6 +24,7 @@ pub mod render;
 pub mod shader;
 mod sim;
 mod support;
+pub mod surface;
 pub mod testing;
 pub mod timestamps;
 

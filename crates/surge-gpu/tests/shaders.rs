@@ -130,3 +130,50 @@ fn chunk_struct_matches_wgsl_layout() {
     ];
     assert_prelude_layout("Chunk", std::mem::size_of::<ChunkUniform>(), &rust);
 }
+
+/// The `Surface` block, declared in each `surface_*.wgsl` (WGSL has no includes): every copy
+/// matches `GpuSurfaceParams`.
+#[test]
+fn surface_struct_matches_wgsl_layout_in_every_surface_shader() {
+    use surge_core::gpu_surface::GpuSurfaceParams as S;
+    let rust = [
+        ("nodes", std::mem::offset_of!(S, nodes)),
+        ("bins", std::mem::offset_of!(S, bins)),
+        ("origin_spacing", std::mem::offset_of!(S, origin_spacing)),
+        ("domain_radius", std::mem::offset_of!(S, domain_radius)),
+        ("bin_size_kernel", std::mem::offset_of!(S, bin_size_kernel)),
+        ("particle_count", std::mem::offset_of!(S, particle_count)),
+        ("pad0", std::mem::offset_of!(S, pad0)),
+        ("pad1", std::mem::offset_of!(S, pad1)),
+        ("pad2", std::mem::offset_of!(S, pad2)),
+    ];
+    let mut checked = 0;
+    for name in ["surface_bin.wgsl", "surface_phi.wgsl", "surface_mesh.wgsl"] {
+        let body = std::fs::read_to_string(shader_dir().join(name)).expect("surface shader");
+        let source = with_prelude(&body);
+        let module = validate(name, &source).expect("validates");
+        let (handle, ty) = module
+            .types
+            .iter()
+            .find(|(_, t)| t.name.as_deref() == Some("Surface"))
+            .unwrap_or_else(|| panic!("struct Surface in {name}"));
+        let mut layouter = naga::proc::Layouter::default();
+        layouter.update(module.to_ctx()).expect("layout");
+        let naga::TypeInner::Struct {
+            members: wgsl,
+            span,
+        } = &ty.inner
+        else {
+            panic!("Surface is not a struct")
+        };
+        assert_eq!(*span as usize, std::mem::size_of::<S>(), "{name}: size");
+        assert_eq!(layouter[handle].size as usize, std::mem::size_of::<S>());
+        assert_eq!(wgsl.len(), rust.len(), "{name}: member count");
+        for (m, (member, offset)) in wgsl.iter().zip(&rust) {
+            assert_eq!(m.name.as_deref(), Some(*member), "{name}: member order");
+            assert_eq!(m.offset as usize, *offset, "{name}: offset of {member}");
+        }
+        checked += 1;
+    }
+    assert_eq!(checked, 3);
+}

@@ -46,7 +46,7 @@ pub struct BinBindings {
 
 /// The pipeline of `entry` at scan level `level`, sharing `base`'s bind group layout so that one
 /// bind group serves every level.
-fn level_kernel(
+pub(crate) fn level_kernel(
     device: &wgpu::Device,
     module: &wgpu::ShaderModule,
     base: &ComputeKernel,
