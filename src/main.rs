@@ -457,6 +457,14 @@ impl Backend {
         }
     }
 
+    /// The GPU backend's device and simulation (for the GPU mesher), `None` on the CPU.
+    fn gpu(&self) -> Option<(&GpuContext, &GpuSimulation)> {
+        match self {
+            Backend::Cpu(_) => None,
+            Backend::Gpu { ctx, sim, .. } => Some((ctx, sim)),
+        }
+    }
+
     fn particles(&self) -> u64 {
         match self {
             Backend::Cpu(sim) => sim.positions().len() as u64,
@@ -538,6 +546,7 @@ fn run(args: RunArgs) -> Result<(), Failure> {
             out_path.clone(),
             &scene,
             &args.surface,
+            backend.gpu(),
         )?)
     } else {
         None
@@ -549,8 +558,16 @@ fn run(args: RunArgs) -> Result<(), Failure> {
         }
         writer.submit(record)
     };
-    if first == 0 && !submit(&writer, backend.initial()?) {
-        return Err(writer_failure(writer, &out_path));
+    // The GPU mesher meshes the simulation's buffers after frame 0 and after every frame.
+    let gpu_mesh = |backend: &Backend| match &mesher {
+        Some(m) => m.gpu_frame(backend.gpu()),
+        None => Ok(()),
+    };
+    if first == 0 {
+        gpu_mesh(&backend)?;
+        if !submit(&writer, backend.initial()?) {
+            return Err(writer_failure(writer, &out_path));
+        }
     }
 
     let bar = progress_bar(u64::from(frames), args.quiet);
@@ -581,6 +598,7 @@ fn run(args: RunArgs) -> Result<(), Failure> {
                 .into());
             }
         };
+        gpu_mesh(&backend).inspect_err(|_| bar.abandon())?;
         if stats.wall_ms <= 0.0 {
             stats.wall_ms = t0.elapsed().as_secs_f64() * 1e3;
         }

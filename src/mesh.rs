@@ -1,8 +1,12 @@
 //! Surface meshes of particle frames (issue 6, item 1): `surge mesh DIR` re-meshes the
-//! `frame_*.ply` files of an existing output directory, and `surge run --mesh` meshes each frame on
-//! a worker thread as it is written. The reconstruction is [`surge_io::surface`]; each mesh is
-//! written atomically beside its frame as `mesh_NNNNNN.obj` (or `.ply`).
+//! `frame_*.ply` files of an existing output directory, and `surge run --mesh` meshes each frame
+//! as it is written. The reconstruction is [`surge_io::surface`] on the CPU (on a worker thread)
+//! or its twin [`surge_gpu::surface`] on the GPU: `surge run --mesh` on the GPU backend meshes
+//! from the simulation's own particle buffer after each frame (reading back only the mesh), and
+//! `surge mesh --backend gpu` uploads each frame's particles. Each mesh is written atomically
+//! beside its frame as `mesh_NNNNNN.obj` (or `.ply`) by the worker thread.
 
+use std::cell::RefCell;
 use std::path::{Path, PathBuf};
 use std::sync::mpsc::{SyncSender, sync_channel};
 use std::thread::JoinHandle;
@@ -10,7 +14,9 @@ use std::thread::JoinHandle;
 use clap::{Args, ValueEnum};
 use glam::Vec3;
 use surge_core::Scene;
-use surge_io::surface::{SurfaceParams, mesh_particles};
+use surge_gpu::surface::{GpuSurface, ParticleSource};
+use surge_gpu::{GpuContext, GpuSimulation};
+use surge_io::surface::{Mesh, SurfaceParams, mesh_particles};
 use surge_io::{MeshFormat, mesh_name, read_ply, write_mesh};
 
 use crate::{Failure, load};
@@ -127,6 +133,19 @@ pub(crate) struct MeshArgs {
     scene: Option<PathBuf>,
     #[command(flatten)]
     surface: SurfaceArgs,
+    /// Where to reconstruct: `cpu`, or `gpu` (the same meshes to float rounding; needs an adapter,
+    /// lavapipe included).
+    #[arg(long, value_enum, default_value_t = MeshBackend::Cpu)]
+    backend: MeshBackend,
+}
+
+/// `surge mesh --backend`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub(crate) enum MeshBackend {
+    /// surge_io::surface, on every core.
+    Cpu,
+    /// surge_gpu::surface, on the adapter `surge run --backend gpu` would use.
+    Gpu,
 }
 
 /// The `frame_NNNNNN.ply` files of `dir`, in frame order.
@@ -161,6 +180,14 @@ pub(crate) fn mesh(args: MeshArgs) -> Result<(), Failure> {
         None => None,
     };
     let format = MeshFormat::from(args.surface.format);
+    let mut gpu = match args.backend {
+        MeshBackend::Cpu => None,
+        MeshBackend::Gpu => {
+            let ctx = GpuContext::headless().map_err(|e| Failure::Run(e.into()))?;
+            eprintln!("mesh: gpu on {}", ctx.describe());
+            Some(Uploads::new(ctx))
+        }
+    };
     let mut triangles = 0usize;
     for (frame, path) in &frames {
         let ply = read_ply(path).map_err(|e| Failure::Usage(e.to_string()))?;
@@ -175,7 +202,10 @@ pub(crate) fn mesh(args: MeshArgs) -> Result<(), Failure> {
             }
         };
         let params = args.surface.params(&domain)?;
-        let m = mesh_particles(&ply.positions, domain.size, &params);
+        let m = match &mut gpu {
+            Some(g) => g.mesh(&ply.positions, domain.size, &params)?,
+            None => mesh_particles(&ply.positions, domain.size, &params),
+        };
         triangles += m.triangles.len();
         let out = args.dir.join(mesh_name(*frame, format));
         write_mesh(&out, &m, format, &mesh_comment(*frame, &params))?;
@@ -186,6 +216,63 @@ pub(crate) fn mesh(args: MeshArgs) -> Result<(), Failure> {
         args.dir.display()
     );
     Ok(())
+}
+
+/// `surge mesh --backend gpu`: a device, and the reconstruction of the last frame's domain,
+/// parameters and particle capacity (rebuilt when a frame needs another).
+struct Uploads {
+    ctx: GpuContext,
+    last: Option<(Vec3, SurfaceParams, u32, wgpu::Buffer, GpuSurface)>,
+}
+
+impl Uploads {
+    fn new(ctx: GpuContext) -> Self {
+        Self { ctx, last: None }
+    }
+
+    /// Uploads `positions` and meshes them on the GPU.
+    fn mesh(
+        &mut self,
+        positions: &[Vec3],
+        domain: Vec3,
+        params: &SurfaceParams,
+    ) -> Result<Mesh, Failure> {
+        let (device, queue) = (&self.ctx.device, &self.ctx.queue);
+        let gpu = |e: surge_gpu::GpuError| Failure::Run(e.into());
+        let n = u32::try_from(positions.len())
+            .map_err(|_| Failure::Usage(format!("{} particles: too many", positions.len())))?;
+        let last = match self.last.take() {
+            Some(l) if l.0 == domain && l.1 == *params && l.2 >= n => l,
+            _ => {
+                let capacity = n.max(1);
+                let buffer = device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some("surge.mesh_positions"),
+                    size: u64::from(capacity) * 16,
+                    usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+                    mapped_at_creation: false,
+                });
+                let source = ParticleSource {
+                    positions: &buffer,
+                    ids: None,
+                    capacity,
+                };
+                let surface =
+                    GpuSurface::new(device, queue, domain, params, source).map_err(gpu)?;
+                (domain, *params, capacity, buffer, surface)
+            }
+        };
+        let (.., buffer, surface) = self.last.insert(last);
+        // array<vec4<f32>>: x y z 1, little-endian as the GPU reads it.
+        let bytes: Vec<u8> = positions
+            .iter()
+            .flat_map(|p| [p.x, p.y, p.z, 1.0])
+            .flat_map(f32::to_le_bytes)
+            .collect();
+        if !bytes.is_empty() {
+            queue.write_buffer(buffer, 0, &bytes);
+        }
+        surface.mesh(device, queue, n).map_err(gpu)
+    }
 }
 
 fn mesh_comment(frame: u32, p: &SurfaceParams) -> String {
@@ -199,25 +286,60 @@ fn mesh_comment(frame: u32, p: &SurfaceParams) -> String {
     )
 }
 
-/// `surge run --mesh`: a worker that meshes each frame as it is handed over, so the simulation does
-/// not wait for it (two frames may queue, then it applies back-pressure like the frame writer).
+/// What the mesher thread is handed for a frame.
+enum Job {
+    /// Particles to mesh on the CPU.
+    Particles(Vec<Vec3>),
+    /// A mesh made on the GPU, to write.
+    Mesh(Mesh),
+}
+
+/// `surge run --mesh`: a worker that meshes (CPU) or writes (GPU meshes) each frame as it is
+/// handed over, so the simulation does not wait for it (two frames may queue, then it applies
+/// back-pressure like the frame writer). On the GPU backend the mesh is made on the GPU from the
+/// simulation's particle buffer by [`Self::gpu_frame`], right after each frame.
 pub(crate) struct Mesher {
-    tx: Option<SyncSender<(u32, Vec<Vec3>)>>,
+    tx: Option<SyncSender<(u32, Job)>>,
     handle: Option<JoinHandle<Result<u32, surge_io::IoError>>>,
+    /// The GPU reconstruction on the simulation's buffers (GPU backend), else `None`.
+    gpu: Option<RefCell<GpuSurface>>,
 }
 
 impl Mesher {
-    pub(crate) fn spawn(dir: PathBuf, scene: &Scene, args: &SurfaceArgs) -> Result<Self, Failure> {
+    /// Starts the worker; with `gpu` (the GPU backend's device and simulation, after any resume)
+    /// the frames are meshed on the GPU, unless its surface pass cannot bind the particles (then
+    /// on the CPU from the frames' particles, saying so).
+    pub(crate) fn spawn(
+        dir: PathBuf,
+        scene: &Scene,
+        args: &SurfaceArgs,
+        gpu: Option<(&GpuContext, &GpuSimulation)>,
+    ) -> Result<Self, Failure> {
         let params = args.params(&Domain::of_scene(scene))?;
         let size = Domain::of_scene(scene).size;
         let format = MeshFormat::from(args.format);
-        let (tx, rx) = sync_channel::<(u32, Vec<Vec3>)>(2);
+        let gpu = match gpu {
+            Some((ctx, sim)) => {
+                match GpuSurface::for_simulation(&ctx.device, &ctx.queue, sim, &params) {
+                    Ok(s) => Some(RefCell::new(s)),
+                    Err(e) => {
+                        eprintln!("mesh: on the CPU ({e})");
+                        None
+                    }
+                }
+            }
+            None => None,
+        };
+        let (tx, rx) = sync_channel::<(u32, Job)>(2);
         let handle = std::thread::Builder::new()
             .name("surge-mesher".into())
             .spawn(move || {
                 let mut n = 0;
-                for (frame, positions) in rx {
-                    let m = mesh_particles(&positions, size, &params);
+                for (frame, job) in rx {
+                    let m = match job {
+                        Job::Particles(positions) => mesh_particles(&positions, size, &params),
+                        Job::Mesh(m) => m,
+                    };
                     let path = dir.join(mesh_name(frame, format));
                     write_mesh(&path, &m, format, &mesh_comment(frame, &params))?;
                     n += 1;
@@ -228,14 +350,41 @@ impl Mesher {
         Ok(Self {
             tx: Some(tx),
             handle: Some(handle),
+            gpu,
         })
     }
 
-    /// Queues a frame; `false` when the worker stopped on an error ([`Self::finish`] returns it).
+    /// Queues a frame's particles for the CPU; `false` when the worker stopped on an error
+    /// ([`Self::finish`] returns it). Ignored (`true`) when the GPU meshes.
     pub(crate) fn submit(&self, frame: u32, positions: Vec<Vec3>) -> bool {
+        if self.gpu.is_some() {
+            return true;
+        }
+        self.send(frame, Job::Particles(positions))
+    }
+
+    /// Meshes the simulation's current frame on the GPU and queues the mesh, when this mesher runs
+    /// on the GPU (call it after frame 0 and after each frame, before the next). A worker that
+    /// stopped refuses the mesh; [`Self::finish`] reports why.
+    pub(crate) fn gpu_frame(
+        &self,
+        gpu: Option<(&GpuContext, &GpuSimulation)>,
+    ) -> Result<(), Failure> {
+        let (Some(surface), Some((ctx, sim))) = (&self.gpu, gpu) else {
+            return Ok(());
+        };
+        let m = surface
+            .borrow_mut()
+            .mesh(&ctx.device, &ctx.queue, sim.particle_count())
+            .map_err(|e| Failure::Run(e.into()))?;
+        self.send(sim.frame_index(), Job::Mesh(m));
+        Ok(())
+    }
+
+    fn send(&self, frame: u32, job: Job) -> bool {
         self.tx
             .as_ref()
-            .is_some_and(|tx| tx.send((frame, positions)).is_ok())
+            .is_some_and(|tx| tx.send((frame, job)).is_ok())
     }
 
     /// Waits for every queued mesh; the number written or the first error.

@@ -95,3 +95,123 @@ fn bad_directories_and_frames_exit_2_naming_the_file() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("frame_000000.ply"), "{}", stderr(&o));
 }
+
+/// A 16 × 8 × 4-cell tank with a 6 × 6 × 4-cell column (1152 particles): seconds on lavapipe.
+const TINY: &str = "\
+[domain]
+size = [0.16, 0.08, 0.04]
+cell_size = 0.01
+[time]
+fps = 30
+frames = 2
+[solver]
+max_iterations = 200
+[[fluid]]
+min = [0.0, 0.0, 0.0]
+max = [0.06, 0.06, 0.04]
+";
+
+fn gpu_tests_skipped() -> bool {
+    let skip = std::env::var("SURGE_SKIP_GPU_TESTS").is_ok_and(|v| v == "1");
+    if skip {
+        eprintln!("SURGE_SKIP_GPU_TESTS=1: skipping a GPU test");
+    }
+    skip
+}
+
+/// Same vertex and face counts, volumes within 0.1 %, both closed (the GPU mesh is the CPU's to
+/// float rounding).
+fn assert_twins(gpu: &surge_io::surface::Mesh, cpu: &surge_io::surface::Mesh, what: &str) {
+    assert_eq!(gpu.positions.len(), cpu.positions.len(), "{what}: vertices");
+    assert_eq!(gpu.triangles.len(), cpu.triangles.len(), "{what}: faces");
+    assert!(!cpu.triangles.is_empty(), "{what}: empty");
+    assert!(
+        gpu.topology().is_closed_manifold(),
+        "{what}: {:?}",
+        gpu.topology()
+    );
+    let (vg, vc) = (gpu.volume(), cpu.volume());
+    assert!(
+        vc > 0.0 && (vg - vc).abs() < 1e-3 * vc,
+        "{what}: GPU volume {vg} vs CPU {vc}"
+    );
+}
+
+/// `surge run --mesh --backend gpu` meshes on the GPU from the simulation's own particle buffer:
+/// frame 0 (the seeded state, the same on both backends) matches the CPU backend's mesh, every
+/// frame's mesh matches the CPU reconstruction of the GPU's own frame files, `--no-frames` still
+/// writes the meshes, and `surge mesh --backend gpu` agrees with `surge mesh`.
+#[test]
+fn gpu_run_mesh_matches_the_cpu_reconstruction() {
+    if gpu_tests_skipped() {
+        return;
+    }
+    let dir = TestDir::new("gpu");
+    let scene = dir.0.join("tiny.toml");
+    fs::write(&scene, TINY).expect("scene");
+    let scene = scene.to_str().expect("utf-8 path");
+    let run = |backend: &str, name: &str, extra: &[&str]| {
+        let out = dir.0.join(name);
+        let mut args = vec![
+            "run",
+            scene,
+            "--backend",
+            backend,
+            "--quiet",
+            "--mesh",
+            "--out",
+            out.to_str().expect("utf-8 path"),
+        ];
+        args.extend(extra);
+        let o = surge(&args);
+        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+        out
+    };
+    let mesh = |dir: &PathBuf, f: u32| {
+        read_mesh(&dir.join(format!("mesh_{f:06}.obj"))).expect("mesh beside frame")
+    };
+    let gpu = run("gpu", "gpu", &[]);
+    let cpu = run("cpu", "cpu", &[]);
+    assert_twins(
+        &mesh(&gpu, 0),
+        &mesh(&cpu, 0),
+        "frame 0, GPU vs CPU backend",
+    );
+
+    // The CPU reconstruction of the GPU run's frames (its own particles).
+    let again = dir.0.join("again");
+    fs::create_dir_all(&again).expect("mkdir");
+    for f in 0..=2 {
+        let name = format!("frame_{f:06}.ply");
+        fs::copy(gpu.join(&name), again.join(&name)).expect("copy frame");
+    }
+    let o = surge(&["mesh", again.to_str().expect("utf-8 path")]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    for f in 0..=2 {
+        assert_twins(&mesh(&gpu, f), &mesh(&again, f), &format!("frame {f}"));
+    }
+    // `surge mesh --backend gpu` on the same frames.
+    let o = surge(&[
+        "mesh",
+        again.to_str().expect("utf-8 path"),
+        "--backend",
+        "gpu",
+        "--format",
+        "ply",
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    for f in 0..=2 {
+        let m = read_mesh(&again.join(format!("mesh_{f:06}.ply"))).expect("ply mesh");
+        assert_twins(
+            &m,
+            &mesh(&again, f),
+            &format!("surge mesh --backend gpu, frame {f}"),
+        );
+    }
+    // Without frame files the GPU still meshes every frame (nothing is read back but meshes).
+    let bare = run("gpu", "bare", &["--no-frames"]);
+    assert!(!bare.join("frame_000000.ply").exists());
+    for f in 0..=2 {
+        assert_eq!(mesh(&bare, f), mesh(&gpu, f), "frame {f} with --no-frames");
+    }
+}

@@ -361,8 +361,12 @@ impl GpuSurface {
             &vertex_count,
             &vertex_offset,
         );
-        let scan_triangles =
-            scan_group("surface_scan_triangles", u.nodes[3], &tri_count, &tri_offset);
+        let scan_triangles = scan_group(
+            "surface_scan_triangles",
+            u.nodes[3],
+            &tri_count,
+            &tri_offset,
+        );
         let mesh_group = Self::bind_mesh(
             &pipelines,
             device,
@@ -510,7 +514,11 @@ impl GpuSurface {
         let u = &self.uniform;
         let phi = crate::testing::read(device, queue, &self.phi, u.nodes[3] as usize)?;
         Ok(LevelSet {
-            origin: Vec3::new(u.origin_spacing[0], u.origin_spacing[1], u.origin_spacing[2]),
+            origin: Vec3::new(
+                u.origin_spacing[0],
+                u.origin_spacing[1],
+                u.origin_spacing[2],
+            ),
             spacing: u.origin_spacing[3],
             dims: [
                 u.nodes[0] as usize,
@@ -595,19 +603,16 @@ impl GpuSurface {
             label: Some("surge.surface.emit"),
         });
         let p = &self.pipelines;
-        p.mesh_vertices.record(&mut encoder, &self.mesh_group, nodes);
+        p.mesh_vertices
+            .record(&mut encoder, &self.mesh_group, nodes);
         p.mesh_triangles
             .record(&mut encoder, &self.mesh_group, nodes);
         queue.submit([encoder.finish()]);
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(GpuError::Validation(e.to_string()));
         }
-        let floats: Vec<f32> = crate::testing::read(
-            device,
-            queue,
-            &self.vertices,
-            (v * VERTEX_FLOATS) as usize,
-        )?;
+        let floats: Vec<f32> =
+            crate::testing::read(device, queue, &self.vertices, (v * VERTEX_FLOATS) as usize)?;
         let indices: Vec<u32> =
             crate::testing::read(device, queue, &self.triangles, (t * 3) as usize)?;
         let (positions, normals) = floats

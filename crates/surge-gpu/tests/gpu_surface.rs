@@ -150,7 +150,13 @@ fn seeded_box_level_set_and_mesh_match_the_cpu() {
         // Marching alone: the GPU mesh of its own φ is the CPU's march of that φ.
         let gpu_mesh = gpu.mesh(device, queue, n).expect("mesh");
         let same_phi = march(&gpu_ls);
-        assert_same_mesh(&gpu_mesh, &same_phi, p.spacing, 1e-5, &format!("{what}, same φ"));
+        assert_same_mesh(
+            &gpu_mesh,
+            &same_phi,
+            p.spacing,
+            1e-5,
+            &format!("{what}, same φ"),
+        );
         // The whole pipeline against the CPU's.
         let cpu_mesh = march(&cpu_ls);
         assert_same_mesh(&gpu_mesh, &cpu_mesh, p.spacing, VERTEX_TOLERANCE, &what);
@@ -235,7 +241,13 @@ fn dam_break_frame_from_the_simulation_buffers_matches_the_cpu() {
     let gpu_ls = gpu.level_set(device, queue, n).expect("level set");
     assert_phi_close(&gpu_ls, &cpu_ls, "dam break frame 3");
     let gpu_mesh = gpu.mesh(device, queue, n).expect("mesh");
-    assert_same_mesh(&gpu_mesh, &march(&gpu_ls), p.spacing, 1e-5, "dam break, same φ");
+    assert_same_mesh(
+        &gpu_mesh,
+        &march(&gpu_ls),
+        p.spacing,
+        1e-5,
+        "dam break, same φ",
+    );
     assert_same_mesh(
         &gpu_mesh,
         &march(&cpu_ls),
