@@ -22,8 +22,9 @@ pub(crate) struct RenderArgs {
     #[arg(long, default_value = "640x360", value_parser = parse_size)]
     size: (u32, u32),
     /// Camera: `AZIMUTH,ELEVATION[,DISTANCE]` in degrees (azimuth about +y from +z) and metres
-    /// around the domain's centre (default 30,25 at a distance that frames the domain).
-    #[arg(long, value_parser = parse_camera)]
+    /// around the domain's centre (default 30,25 at a distance that frames the domain). Negative
+    /// angles may follow the option directly: `--camera -60,-10`.
+    #[arg(long, value_parser = parse_camera, allow_hyphen_values = true)]
     camera: Option<(f32, f32, Option<f32>)>,
 }
 
