@@ -11,6 +11,9 @@
 //! no result. Frames ([`readback::FrameRing`]), [`GpuSimulation::read_particles`] and the
 //! statistics use the original order; [`GpuSimulation::ids`] maps the buffers' slots to it. The
 //! step's sync points are described in `sim.rs` (see [`GpuSimulation`]).
+//!
+//! [`surface`] reconstructs the liquid surface (a particle level set meshed by marching
+//! tetrahedra) from the simulation's particle buffer, the twin of `surge_io::surface`.
 
 pub mod bandwidth;
 pub mod buffers;

@@ -5,8 +5,9 @@
 //! - marching tetrahedra on the same φ (the GPU's, read back): the CPU's mesh exactly — the same
 //!   triangles, vertices in the same order, positions and normals to float rounding;
 //! - the whole pipeline: the same vertex and face counts, the same vertices to [`VERTEX_TOLERANCE`]
-//!   · h, volumes within 0.1 %, closed manifolds;
-//! on a seeded box of particles (its own upload) and on a dam-break frame simulated on the GPU
+//!   · h, volumes within 0.1 %, closed manifolds.
+//!
+//! On a seeded box of particles (its own upload) and on a dam-break frame simulated on the GPU
 //! (the simulation's own, reordered particle buffer), and bit-identical when run twice.
 
 use glam::Vec3;
