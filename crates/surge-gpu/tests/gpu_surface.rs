@@ -257,3 +257,48 @@ fn dam_break_frame_from_the_simulation_buffers_matches_the_cpu() {
         "dam break frame 3",
     );
 }
+
+/// Where the device's binding limit splits the particles into chunks, or the sample grid's node
+/// buffers exceed it, the reconstruction refuses with a `Limit` error naming the limit (the CLI
+/// then meshes on the CPU) instead of binding part of the data.
+#[test]
+fn refuses_chunked_particles_and_oversized_grids() {
+    let Some(ctx) = surge_gpu::testing::test_context_with_buffer_limits(64 << 10, 384 << 10) else {
+        return;
+    };
+    let (device, queue) = (&ctx.device, &ctx.queue);
+    // 32 × 16 × 8 cells of 2 cm with 13 440 particles: 4 chunks of at most 4096.
+    let mut scene = Scene::dam_break();
+    scene.domain.size = [0.64, 0.32, 0.16];
+    scene.domain.cell_size = 0.02;
+    scene.fluid = vec![FluidBox {
+        min: [0.0; 3],
+        max: [0.3, 0.28, 0.16],
+    }];
+    let sim = GpuSimulation::new(device, queue, &scene).expect("simulation");
+    assert!(sim.particles().len() > 1, "several chunks");
+    let p = params(&scene, 1);
+    let e = GpuSurface::for_simulation(device, queue, &sim, &p).expect_err("chunked");
+    assert!(
+        matches!(e, surge_gpu::GpuError::Limit { .. }) && e.to_string().contains("chunk"),
+        "{e}"
+    );
+    // 4 samples a cell: 130 × 66 × 34 nodes, 1.2 MB of φ, beyond the 64 KiB binding.
+    let buffer = upload(device, queue, "positions", &[[0.1f32, 0.1, 0.1, 1.0]]);
+    let e = GpuSurface::new(
+        device,
+        queue,
+        domain(&scene),
+        &params(&scene, 4),
+        ParticleSource {
+            positions: &buffer,
+            ids: None,
+            capacity: 1,
+        },
+    )
+    .expect_err("grid too large");
+    assert!(
+        e.to_string().contains("max_storage_buffer_binding_size"),
+        "{e}"
+    );
+}
