@@ -74,8 +74,19 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let v2 = sample_velocity(mid);
     let moved = x.xyz + v2 * dt;
     if any_non_finite(moved) {
-        atomicOr(&status[STATUS_NAN_VELOCITY], 1u);
+        atomicOr(&status[STATUS_NAN_VELOCITY], FLAG_NAN);
         atomicMin(&status[STATUS_FIRST_BAD_PARTICLE], ids[chunk.first + p]);
+        note_pass(PASS_ADVECT);
     }
     positions[p] = vec4<f32>(clamp(moved, lo, hi), x.w);
+}
+
+// The first failed check of the frame names its pass: only the first writer's code sticks.
+fn note_pass(code: u32) {
+    loop {
+        let r = atomicCompareExchangeWeak(&status[STATUS_FIRST_PASS], 0u, code);
+        if r.exchanged || r.old_value != 0u {
+            break;
+        }
+    }
 }

@@ -154,10 +154,36 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
             }
         }
     }
+    let id = ids[chunk.first + p];
+    // The test-only fault of sim/fault.rs: as if G2P had produced words 9..11 for this particle.
+    if atomicLoad(&status[STATUS_FAULT]) == id + 1u {
+        v = bitcast<vec3<f32>>(vec3<u32>(
+            atomicLoad(&status[STATUS_FAULT + 1u]),
+            atomicLoad(&status[STATUS_FAULT + 2u]),
+            atomicLoad(&status[STATUS_FAULT + 3u]),
+        ));
+    }
     bad = bad || any_non_finite(v);
     if bad {
-        atomicOr(&status[STATUS_NAN_VELOCITY], 1u);
-        atomicMin(&status[STATUS_FIRST_BAD_PARTICLE], ids[chunk.first + p]);
+        atomicOr(&status[STATUS_NAN_VELOCITY], FLAG_NAN);
+        atomicMin(&status[STATUS_FIRST_BAD_PARTICLE], id);
+        note_pass(PASS_G2P);
+    } else if params.runaway_speed > 0.0 && length(v) > params.runaway_speed {
+        // Faster than the CFL plan can explain (surge_cpu::runaway_speed): blown up.
+        atomicOr(&status[STATUS_NAN_VELOCITY], FLAG_RUNAWAY);
+        atomicMin(&status[STATUS_FIRST_BAD_PARTICLE], id);
+        atomicMax(&status[STATUS_RUNAWAY_SPEED], bitcast<u32>(length(v)));
+        note_pass(PASS_G2P);
     }
     velocities[p] = vec4<f32>(v, old.w);
+}
+
+// The first failed check of the frame names its pass: only the first writer's code sticks.
+fn note_pass(code: u32) {
+    loop {
+        let r = atomicCompareExchangeWeak(&status[STATUS_FIRST_PASS], 0u, code);
+        if r.exchanged || r.old_value != 0u {
+            break;
+        }
+    }
 }

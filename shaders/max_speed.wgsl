@@ -22,8 +22,9 @@ fn main(
         s = length(velocities[p].xyz);
         // NaN compares false everywhere: flag it instead of letting it vanish from the max.
         if !(s <= 3.0e38) {
-            atomicOr(&status[STATUS_NAN_VELOCITY], 1u);
+            atomicOr(&status[STATUS_NAN_VELOCITY], FLAG_NAN);
             atomicMin(&status[STATUS_FIRST_BAD_PARTICLE], ids[chunk.first + p]);
+            note_pass(PASS_MAX_SPEED);
             s = 0.0;
         }
     }
@@ -37,5 +38,15 @@ fn main(
     }
     if lid == 0u {
         atomicMax(&status[STATUS_MAX_SPEED], bitcast<u32>(partial[0]));
+    }
+}
+
+// The first failed check of the frame names its pass: only the first writer's code sticks.
+fn note_pass(code: u32) {
+    loop {
+        let r = atomicCompareExchangeWeak(&status[STATUS_FIRST_PASS], 0u, code);
+        if r.exchanged || r.old_value != 0u {
+            break;
+        }
     }
 }

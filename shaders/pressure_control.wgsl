@@ -216,6 +216,7 @@ fn stop_non_finite(bits: u32) {
     atomicStore(&scalars[SCALAR_DONE], 1u);
     atomicStore(&scalars[SCALAR_RESIDUAL], bits);
     atomicOr(&status[STATUS_NAN_PRESSURE], 1u);
+    note_pass(PASS_PRESSURE);
 }
 
 // Setup, per cell: zero p where it is not an unknown (y = pressure) and the low part lo everywhere; level-1
@@ -533,5 +534,15 @@ fn x_mean(@builtin(local_invocation_index) lid: u32) {
     if lid == 0u {
         let mean = total / f32(atomicLoad(&scalars[SCALAR_UNKNOWNS]));
         atomicStore(&scalars[SCALAR_X_MEAN], bitcast<u32>(mean));
+    }
+}
+
+// The first failed check of the frame names its pass: only the first writer's code sticks.
+fn note_pass(code: u32) {
+    loop {
+        let r = atomicCompareExchangeWeak(&status[STATUS_FIRST_PASS], 0u, code);
+        if r.exchanged || r.old_value != 0u {
+            break;
+        }
     }
 }

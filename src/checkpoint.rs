@@ -75,18 +75,34 @@ pub fn newest(dir: &Path, scene_hash: u64, identity: &str) -> Result<Option<Chec
     Ok(None)
 }
 
-/// The test-only fault `SURGE_TEST_POISON=FRAME,SUBSTEP,PARTICLE`: that particle's velocity turns
-/// NaN at the end of G2P in that substep (CPU backend), for the tests of instability detection.
-/// Ignored when unset or malformed.
+/// The test-only fault `SURGE_TEST_POISON=FRAME,SUBSTEP,PARTICLE[,SPEED]`: at the end of G2P in
+/// that substep (0-based) of that frame, that particle's velocity (by original index) turns NaN,
+/// or `(SPEED, 0, 0)` m/s when SPEED is given (a huge finite speed tests the runaway bound), on
+/// either backend, for the tests of instability detection. Ignored when unset or malformed.
 pub fn poison_from_env(backend: &mut crate::Backend) {
     let Ok(text) = std::env::var("SURGE_TEST_POISON") else {
         return;
     };
-    let v: Vec<u64> = text
-        .split(',')
-        .filter_map(|w| w.trim().parse().ok())
-        .collect();
-    if let ([f, s, p], crate::Backend::Cpu(sim)) = (v.as_slice(), backend) {
-        sim.poison_velocity(*f as u32, *s as u32, *p as usize);
+    let words: Vec<&str> = text.split(',').map(str::trim).collect();
+    let (Some(f), Some(s), Some(p)) = (
+        words.first().and_then(|w| w.parse::<u32>().ok()),
+        words.get(1).and_then(|w| w.parse::<u32>().ok()),
+        words.get(2).and_then(|w| w.parse::<u32>().ok()),
+    ) else {
+        return;
+    };
+    let velocity = match words.get(3) {
+        None => glam::Vec3::NAN,
+        Some(w) => match w.parse::<f32>() {
+            Ok(speed) if words.len() == 4 => glam::Vec3::new(speed, 0.0, 0.0),
+            _ => return,
+        },
+    };
+    if words.len() > 4 {
+        return;
+    }
+    match backend {
+        crate::Backend::Cpu(sim) => sim.poison_velocity_with(f, s, p as usize, velocity),
+        crate::Backend::Gpu { ctx, sim, .. } => sim.poison_velocity(&ctx.device, f, s, p, velocity),
     }
 }

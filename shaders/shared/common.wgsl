@@ -12,7 +12,7 @@ struct Params {
     particle_count: u32,
     kernel: u32,            // 0 linear, 1 quadratic B-spline
     transfer: u32,          // 0 PIC, 1 FLIP, 2 APIC
-    reserved: u32,
+    runaway_speed: f32,     // m/s: G2P flags a particle faster than this (surge_cpu::runaway_speed); 0: no bound
 }
 
 // One particle chunk (buffers::ChunkUniform): the particle passes bind the chunk's own positions,
@@ -141,11 +141,25 @@ fn stencil_len(kernel: u32) -> i32 {
 
 // Words of the status block (ScratchBuffers::status), set with atomicOr/atomicMax by any pass and
 // read back once per frame by the host, which turns them into typed errors.
-const STATUS_NAN_VELOCITY: u32 = 0u;  // a particle velocity or position became NaN/Inf (advect, g2p)
+const STATUS_NAN_VELOCITY: u32 = 0u;  // bit FLAG_NAN: a particle velocity or position became NaN/Inf
+                                      // (advect, g2p, max_speed); bit FLAG_RUNAWAY: a particle's speed
+                                      // after G2P exceeds params.runaway_speed
 const STATUS_NAN_PRESSURE: u32 = 1u;  // the pressure solve produced NaN/Inf
 const STATUS_FIRST_BAD_PARTICLE: u32 = 2u; // atomicMin of the first bad particle's original index (init 0xffffffff)
 const STATUS_MAX_SPEED: u32 = 3u;     // atomicMax of the f32 bits of the largest particle speed, m/s
                                       // (bits of non-negative floats order like the floats)
+// Words 4 and 5 belong to the obstacles (solid.wgsl).
+const STATUS_FIRST_PASS: u32 = 6u;    // PASS_* of the first check that failed this frame (first writer, 0 none)
+const STATUS_RUNAWAY_SPEED: u32 = 7u; // atomicMax of the f32 bits of the speeds G2P flagged as runaway, m/s
+const STATUS_FAULT: u32 = 8u;         // test-only fault (sim/fault.rs): original index + 1 of the particle
+                                      // whose G2P velocity becomes words 9..11 (f32 bits); 0: none
+const FLAG_NAN: u32 = 1u;
+const FLAG_RUNAWAY: u32 = 2u;
+// Check points that name the pass of a failure (surge_gpu's CHECK_PASSES, index = code).
+const PASS_ADVECT: u32 = 1u;
+const PASS_PRESSURE: u32 = 2u;
+const PASS_G2P: u32 = 3u;
+const PASS_MAX_SPEED: u32 = 4u;
 
 // Words of the solver scalar block (ScratchBuffers::scalars) that the host reads after a solve.
 const SCALAR_ITERATIONS: u32 = 0u;    // u32: iterations actually performed

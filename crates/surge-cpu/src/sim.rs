@@ -151,7 +151,7 @@ pub struct CpuSimulation {
     /// The particle capacity, fixed at the start (see [`Self::max_particles`]).
     max_particles: u64,
     /// A test-only fault: (frame, substep, particle) whose velocity G2P "makes" NaN.
-    poison: Option<(u32, u32, usize)>,
+    poison: Option<(u32, u32, usize, Vec3)>,
 }
 
 impl CpuSimulation {
@@ -571,11 +571,11 @@ impl CpuSimulation {
         self.substeps_total += 1;
         if let Some(p) = self
             .poison
-            .filter(|&(f, s, _)| f == self.frame + 1 && s == substep)
+            .filter(|&(f, s, _, _)| f == self.frame + 1 && s == substep)
         {
-            // The test-only fault of `poison_velocity`: as if G2P had produced a NaN.
+            // The test-only fault of `poison_velocity_with`: as if G2P had produced that velocity.
             if let Some(v) = self.particles.velocities.get_mut(p.2) {
-                *v = Vec3::NAN;
+                *v = p.3;
             }
         }
         let bound = runaway_speed(&self.scene, dt);
@@ -630,7 +630,20 @@ impl CpuSimulation {
     /// caught in the substep it appears in and reported with its frame, substep and pass.
     #[doc(hidden)]
     pub fn poison_velocity(&mut self, frame: u32, substep: u32, particle: usize) {
-        self.poison = Some((frame, substep, particle));
+        self.poison_velocity_with(frame, substep, particle, Vec3::NAN);
+    }
+
+    /// [`Self::poison_velocity`] with a given velocity instead of NaN: a huge finite one tests
+    /// the runaway bound ([`runaway_speed`]).
+    #[doc(hidden)]
+    pub fn poison_velocity_with(
+        &mut self,
+        frame: u32,
+        substep: u32,
+        particle: usize,
+        velocity: Vec3,
+    ) {
+        self.poison = Some((frame, substep, particle, velocity));
     }
 
     /// The particle capacity: `solver.max_particles` when declared, else the initial particles

@@ -45,12 +45,15 @@ pub enum GpuError {
     #[error("invalid scene: {0}")]
     InvalidScene(String),
     /// The simulation became unstable (NaN/Inf, runaway time step).
-    #[error("simulation unstable at frame {frame}, substep {substep}: {what}")]
+    #[error("simulation unstable at frame {frame}, substep {substep}, after pass `{pass}`: {what}")]
     Unstable {
         /// Frame being computed.
         frame: u32,
-        /// Substep within the frame.
+        /// Substep within the frame (0-based).
         substep: u32,
+        /// The check point that detected it ([`crate::CHECK_PASSES`], or `cfl` for a step
+        /// that would need more than the substep cap).
+        pass: &'static str,
         /// What was seen.
         what: String,
     },

@@ -30,5 +30,5 @@ pub mod timestamps;
 pub use context::GpuContext;
 pub use error::GpuError;
 pub use params::gpu_params;
-pub use sim::{GPU_PASSES, GpuSimulation, MAX_SUBSTEPS_PER_FRAME, Pipelines};
+pub use sim::{CHECK_PASSES, GPU_PASSES, GpuSimulation, MAX_SUBSTEPS_PER_FRAME, Pipelines};
 pub use support::{check_supported, unsupported_feature};

@@ -32,6 +32,7 @@ pub fn gpu_params(scene: &Scene, grid: &Grid, particles: u32, dt: f32) -> GpuPar
             Transfer::Flip => TRANSFER_FLIP,
             Transfer::Apic => TRANSFER_APIC,
         },
-        reserved: 0,
+        // Set per frame from Δt by the simulation (`GpuSimulation::begin_frame`); 0: no bound.
+        runaway_speed: 0.0,
     }
 }

@@ -121,9 +121,12 @@ use crate::passes::viscosity::Viscosity;
 use crate::readback::FrameSource;
 use crate::timestamps::{Encoder, TimedEncoder};
 
+mod checks;
 mod obstacles;
 mod profile;
 mod state;
+
+pub use checks::CHECK_PASSES;
 
 /// Most substeps one frame may take (as on the CPU backend): more means runaway speeds.
 pub const MAX_SUBSTEPS_PER_FRAME: u32 = surge_cpu::MAX_SUBSTEPS_PER_FRAME;
@@ -154,8 +157,9 @@ const ROW: u64 = 32;
 /// Bytes of a row in a viscous scene: [`ROW`], then the viscosity solve's report words 0..4.
 const VISCOUS_ROW: u64 = ROW + 16;
 /// Status words reset at the start of a frame: no NaN, no bad particle (u32::MAX), speed 0, no
-/// particle in a solid (this substep's count, the frame's largest).
-const STATUS_INIT: [u32; 6] = [0, 0, u32::MAX, 0, 0, 0];
+/// particle in a solid (this substep's count, the frame's largest), no failed check, no runaway
+/// speed (`sim/checks.rs`).
+const STATUS_INIT: [u32; 8] = [0, 0, u32::MAX, 0, 0, 0, 0, 0];
 
 /// Every pipeline of the step: one small struct per pass.
 #[derive(Debug)]
@@ -256,6 +260,8 @@ pub struct GpuSimulation {
     emit: Option<EmitState>,
     /// The obstacles' fields and passes, for a scene with obstacles only (`sim/obstacles.rs`).
     obstacles: Option<obstacles::Obstacles>,
+    /// A test-only fault to inject (`sim/checks.rs`).
+    fault: Option<checks::Fault>,
 }
 
 impl GpuSimulation {
@@ -464,6 +470,7 @@ impl GpuSimulation {
             row,
             emit,
             obstacles,
+            fault: None,
         })
     }
 
@@ -483,6 +490,7 @@ impl GpuSimulation {
             return Err(GpuError::Unstable {
                 frame: self.frame + 1,
                 substep: 0,
+                pass: "cfl",
                 what: format!(
                     "the CFL limit (max speed {:.3e} m/s) asks for {n:.0} substeps in this frame, beyond the cap of {MAX_SUBSTEPS_PER_FRAME}",
                     self.max_speed
@@ -494,7 +502,10 @@ impl GpuSimulation {
             e.plan_frame(queue, &self.scene, self.frame, n, self.particle_count)?;
         }
         self.params.particle_count = self.particle_count;
-        self.params.gravity_dt[3] = (frame_time / f64::from(n)) as f32;
+        let dt = frame_time / f64::from(n);
+        self.params.gravity_dt[3] = dt as f32;
+        // The CPU backend's runaway bound for this Δt (G2P checks it, `sim/checks.rs`).
+        self.params.runaway_speed = surge_cpu::runaway_speed(&self.scene, dt) as f32;
         if let Some(o) = &self.obstacles {
             o.plan_frame(queue, self.time, (target - self.time) / f64::from(n), n);
         }
@@ -613,7 +624,9 @@ impl GpuSimulation {
                 .extrapolate
                 .record(encoder, &b.extrapolate, faces, self.layers),
             13 => {
+                self.record_fault_arm(encoder);
                 p.g2p.record(encoder, &b.g2p);
+                self.record_fault_disarm(encoder);
                 // The end of the substep (sinks, emitters, nozzles), timed with G2P.
                 if let Some(e) = &self.emit {
                     e.record(encoder, self.substeps_recorded);
@@ -712,32 +725,13 @@ impl GpuSimulation {
             substeps: self.substeps_recorded,
             ..Default::default()
         };
+        if let Some(e) = self.instability(frame, &words, status) {
+            return Err(e);
+        }
         for s in 0..self.substeps_recorded.min(MAX_SUBSTEPS_PER_FRAME) as usize {
             let row = &words[s * (self.row / 4) as usize..][..(self.row / 4) as usize];
             let residual = f64::from(f32::from_bits(row[1]));
-            if row[4] != 0 {
-                let p = row[6];
-                return Err(GpuError::Unstable {
-                    frame,
-                    substep: s as u32,
-                    what: format!("particle {p} has a NaN/Inf position or velocity (advect/g2p)"),
-                });
-            }
-            if !residual.is_finite() || row[5] != 0 {
-                return Err(GpuError::Unstable {
-                    frame,
-                    substep: s as u32,
-                    what: "the pressure solve diverged (NaN residual)".into(),
-                });
-            }
             if self.viscosity.is_some() {
-                if !f32::from_bits(row[9]).is_finite() {
-                    return Err(GpuError::Unstable {
-                        frame,
-                        substep: s as u32,
-                        what: "the viscosity solve diverged (NaN residual)".into(),
-                    });
-                }
                 stats.viscosity_iterations += u64::from(row[8]);
             }
             stats.pressure_iterations += u64::from(row[0]);
@@ -745,13 +739,6 @@ impl GpuSimulation {
             stats.max_divergence = stats.max_divergence.max(f64::from(f32::from_bits(row[3])));
         }
         self.plan_iterations(&words);
-        if status[0] != 0 {
-            return Err(GpuError::Unstable {
-                frame,
-                substep: self.substeps_recorded.saturating_sub(1),
-                what: format!("particle {} has a NaN/Inf velocity", status[2]),
-            });
-        }
         if let Some(e) = &self.emit {
             let state = &words[tail + STATUS_WORDS as usize..][..4];
             if state[1] != 0 {

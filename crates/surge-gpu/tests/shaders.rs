@@ -115,7 +115,10 @@ fn params_struct_matches_wgsl_layout() {
         ),
         ("kernel", std::mem::offset_of!(GpuParams, kernel)),
         ("transfer", std::mem::offset_of!(GpuParams, transfer)),
-        ("reserved", std::mem::offset_of!(GpuParams, reserved)),
+        (
+            "runaway_speed",
+            std::mem::offset_of!(GpuParams, runaway_speed),
+        ),
     ];
     assert_prelude_layout("Params", std::mem::size_of::<GpuParams>(), &rust);
 }

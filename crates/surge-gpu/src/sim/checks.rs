@@ -1,0 +1,170 @@
+//! Instability checks of the GPU step, and the test-only fault that exercises them.
+//!
+//! The step checks itself on the GPU, inside the substep, with no readback of its own: advection
+//! flags a NaN/Inf position, the pressure solve a NaN/Inf residual, G2P a NaN/Inf velocity or a
+//! speed beyond the runaway bound [`surge_cpu::runaway_speed`] (`RUNAWAY_CELLS · cfl · Δx / Δt`, the
+//! CPU backend's bound, set per frame in the parameter block), and the end-of-frame max-speed
+//! reduction a NaN/Inf velocity. Each sets a flag word of the status block and, first writer
+//! only, the code of its check point ([`CHECK_PASSES`]); every substep copies the flags into its
+//! row of the frame block, so the host, at the frame's one wait, finds the first substep whose
+//! row has a flag and names frame, substep and pass ([`GpuSimulation::instability`]).
+//!
+//! The fault ([`GpuSimulation::poison_velocity`], the CLI's `SURGE_TEST_POISON`): before G2P of
+//! the chosen substep a copy puts a particle's original index and a velocity into status words
+//! 8..11, G2P writes that velocity for that particle (and checks it like any other), and a clear
+//! after G2P removes it, so the real checks catch it in that substep.
+
+use glam::Vec3;
+use wgpu::util::DeviceExt;
+
+use super::{GpuSimulation, MAX_SUBSTEPS_PER_FRAME};
+use crate::GpuError;
+use crate::timestamps::TimedEncoder;
+
+/// Check points of the GPU step by code (`PASS_*` in `shaders/shared/common.wgsl`; 0: none).
+pub const CHECK_PASSES: [&str; 5] = ["", "advect", "pressure", "g2p", "max_speed"];
+
+/// Status word of the first failed check's code (`STATUS_FIRST_PASS`).
+const STATUS_FIRST_PASS: usize = 6;
+/// Status word of the largest runaway speed's f32 bits (`STATUS_RUNAWAY_SPEED`).
+const STATUS_RUNAWAY_SPEED: usize = 7;
+/// Byte offset of the fault record in the status block (`STATUS_FAULT`, 4 words).
+const FAULT_OFFSET: u64 = 8 * 4;
+/// Bits of the flag word (`FLAG_NAN`, `FLAG_RUNAWAY`).
+const FLAG_NAN: u32 = 1;
+const FLAG_RUNAWAY: u32 = 2;
+
+/// A planned fault: frame (1-based), substep, and the 16-byte record G2P reads.
+pub(super) struct Fault {
+    frame: u32,
+    substep: u32,
+    record: wgpu::Buffer,
+}
+
+impl GpuSimulation {
+    /// Test-only fault injection: in substep `substep` (0-based) of frame `frame`, G2P gives the
+    /// particle of original index `particle` the velocity `velocity` (NaN, or a huge finite one
+    /// for the runaway bound), so tests can check that the GPU's checks catch it in that substep
+    /// and name frame, substep and pass (`g2p`), as on the CPU backend
+    /// (`surge_cpu::CpuSimulation::poison_velocity_with`).
+    #[doc(hidden)]
+    pub fn poison_velocity(
+        &mut self,
+        device: &wgpu::Device,
+        frame: u32,
+        substep: u32,
+        particle: u32,
+        velocity: Vec3,
+    ) {
+        let words = [
+            particle.wrapping_add(1),
+            velocity.x.to_bits(),
+            velocity.y.to_bits(),
+            velocity.z.to_bits(),
+        ];
+        let record = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("surge.fault"),
+            contents: bytemuck::cast_slice(&words),
+            usage: wgpu::BufferUsages::COPY_SRC,
+        });
+        self.fault = Some(Fault {
+            frame,
+            substep,
+            record,
+        });
+    }
+
+    /// The fault for the substep being recorded, if one is planned there.
+    fn fault_now(&self) -> Option<&Fault> {
+        self.fault
+            .as_ref()
+            .filter(|f| f.frame == self.frame + 1 && f.substep == self.substeps_recorded)
+    }
+
+    /// Before G2P: arms the fault planned for this substep (nothing otherwise).
+    pub(super) fn record_fault_arm(&self, encoder: &mut TimedEncoder<'_>) {
+        if let Some(f) = self.fault_now() {
+            encoder.copy_buffer_to_buffer(&f.record, 0, &self.scratch.status, FAULT_OFFSET, 16);
+        }
+    }
+
+    /// After G2P: disarms it.
+    pub(super) fn record_fault_disarm(&self, encoder: &mut TimedEncoder<'_>) {
+        if self.fault_now().is_some() {
+            encoder.clear_buffer(&self.scratch.status, FAULT_OFFSET, Some(16));
+        }
+    }
+
+    /// The frame's first instability from the frame block `words` (rows, then `status`): the
+    /// first substep whose row has a flag, the earliest check point that failed in it (advect,
+    /// viscosity, pressure, G2P in step order), and what was seen; `None` when the frame is sound.
+    pub(super) fn instability(&self, frame: u32, words: &[u32], status: &[u32]) -> Option<GpuError> {
+        let row_words = (self.row / 4) as usize;
+        let first_pass = CHECK_PASSES
+            .get(status[STATUS_FIRST_PASS] as usize)
+            .copied()
+            .unwrap_or("");
+        let speed = f32::from_bits(status[STATUS_RUNAWAY_SPEED]);
+        let bound = self.params.runaway_speed;
+        // The first flagged particle (by original index) as of a row's substep.
+        let particle_what = |flags: u32, particle: u32| {
+            if flags & FLAG_NAN != 0 {
+                format!("particle {particle} has a NaN/Inf position or velocity")
+            } else {
+                debug_assert!(flags & FLAG_RUNAWAY != 0);
+                format!(
+                    "particle {particle} has a speed (up to {speed:.4e} m/s) beyond the runaway \
+                     bound {bound:.4e} m/s ({} cells per substep)",
+                    surge_cpu::RUNAWAY_CELLS
+                )
+            }
+        };
+        let recorded = self.substeps_recorded.min(MAX_SUBSTEPS_PER_FRAME) as usize;
+        for s in 0..recorded {
+            let row = &words[s * row_words..][..row_words];
+            let pressure_bad = !f32::from_bits(row[1]).is_finite() || row[5] != 0;
+            let viscosity_bad = self.viscosity.is_some() && !f32::from_bits(row[9]).is_finite();
+            let particles_bad = row[4] != 0;
+            if !(pressure_bad || viscosity_bad || particles_bad) {
+                continue;
+            }
+            // Several checks may have failed in this substep: the earliest in step order names
+            // it. The GPU's own first-writer code covers advect, pressure and G2P; the viscosity
+            // residual is checked here, between advection and the pressure solve.
+            let unstable = |pass: &'static str, what: String| GpuError::Unstable {
+                frame,
+                substep: s as u32,
+                pass,
+                what,
+            };
+            // The first-writer code is this substep's when the GPU flagged something in it.
+            let gpu_pass = if particles_bad || row[5] != 0 {
+                first_pass
+            } else {
+                ""
+            };
+            let pass = match gpu_pass {
+                "advect" => "advect",
+                _ if viscosity_bad => "viscosity",
+                "" if pressure_bad => "pressure",
+                "" => "g2p",
+                p => p,
+            };
+            return Some(match pass {
+                "viscosity" => unstable(pass, "the viscosity solve diverged (NaN residual)".into()),
+                "pressure" => unstable(pass, "the pressure solve diverged (NaN residual)".into()),
+                _ => unstable(pass, particle_what(row[4], row[6])),
+            });
+        }
+        if status[0] != 0 {
+            // Flagged after the last substep's row: the end-of-frame max-speed reduction.
+            return Some(GpuError::Unstable {
+                frame,
+                substep: self.substeps_recorded.saturating_sub(1),
+                pass: "max_speed",
+                what: particle_what(status[0], status[2]),
+            });
+        }
+        None
+    }
+}
