@@ -1,4 +1,11 @@
-//! Host memory limits of a run: `--max-memory SIZE` and the machine's available memory.
+//! Memory limits of a run: `--max-memory SIZE`, the machine's available memory, and the
+//! estimates `surge run` checks against them before allocating (exit 2 when they do not fit):
+//! host memory ([`run_host_estimate`]) on either backend, device memory ([`check_device`]) on
+//! the GPU backend.
+
+use surge_core::Scene;
+use surge_core::memory::MemoryEstimate;
+use surge_core::scene::human_bytes;
 
 /// Parses a memory size: plain bytes (`1048576`) or a number with a binary suffix `K`, `M`, `G`
 /// or `T` (powers of 1024; `KiB`, `MB`, `GiB`… are read the same), e.g. `512M`, `4G`, `1.5G`.
@@ -40,6 +47,106 @@ pub fn host_budget(cap: Option<u64>, available: Option<u64>) -> Option<u64> {
         (Some(a), Some(b)) => Some(a.min(b)),
         (a, b) => a.or(b),
     }
+}
+
+/// Frames of particles the writer thread holds (its queue of two, and the one being written):
+/// positions and velocities, 24 bytes a particle each.
+const OUTPUT_FRAMES: f64 = 3.0;
+
+/// The host memory of `surge run`: the scene's state ([`surge_core::memory::host_estimate`] at
+/// the particle capacity), the frames in the writer's hands (unless `--no-frames`) and, with
+/// `--mesh`, the mesher's buffers (`mesher`, bytes). On the GPU backend the same state is built on
+/// the host once, to seed and prime the grid.
+pub fn run_host_estimate(scene: &Scene, frames: bool, mesher: Option<f64>) -> MemoryEstimate {
+    let particles = scene.max_particles();
+    let mut e = surge_core::memory::host_estimate(scene, particles);
+    if frames {
+        e.push("frame output", OUTPUT_FRAMES * 24.0 * particles as f64);
+    }
+    if let Some(bytes) = mesher {
+        e.push("surface mesher", bytes);
+    }
+    e
+}
+
+/// Refuses (the message, for exit 2) an estimate `need` beyond `budget`, naming both.
+pub fn check(
+    what: &str,
+    memory: &str,
+    estimate: &MemoryEstimate,
+    budget: Option<u64>,
+    budget_name: &str,
+) -> Result<(), String> {
+    match budget {
+        Some(b) if estimate.total() > b => Err(format!(
+            "{what}: the run needs about {} of {memory} ({}), more than the {budget_name} of {}",
+            human_bytes(estimate.total()),
+            estimate.describe(),
+            human_bytes(b)
+        )),
+        _ => Ok(()),
+    }
+}
+
+/// Checks the GPU backend's device estimate before anything is allocated on the device: its
+/// largest buffer against `max_buffer_size` and `max_storage_buffer_binding_size` (the particle
+/// buffers are split into chunks that fit, the rest must fit one buffer), and the total against
+/// `--max-memory` (`cap`). wgpu does not report a device's total memory, so that is not checked
+/// for a hardware adapter (the message of a refusal says so); a software adapter (lavapipe)
+/// allocates from host memory, so there the device estimate plus `host` must also fit the
+/// available host memory (`available`).
+pub fn check_device(
+    scene: &Scene,
+    limits: &wgpu::Limits,
+    software: bool,
+    ring_slots: usize,
+    cap: Option<u64>,
+    available: Option<u64>,
+    host: &MemoryEstimate,
+) -> Result<MemoryEstimate, String> {
+    let particles = scene.max_particles();
+    let estimate = surge_gpu::memory::device_estimate(scene, particles, limits, ring_slots);
+    let largest = surge_gpu::memory::largest_buffer(scene, particles, limits);
+    let bound = limits
+        .max_buffer_size
+        .min(limits.max_storage_buffer_binding_size);
+    if largest > bound {
+        return Err(format!(
+            "the scene needs a GPU buffer of {} ({} device memory in all: {}), more than the device's \
+             buffer limit of {} (max_buffer_size {}, max_storage_buffer_binding_size {})",
+            human_bytes(largest),
+            human_bytes(estimate.total()),
+            estimate.describe(),
+            human_bytes(bound),
+            human_bytes(limits.max_buffer_size),
+            human_bytes(limits.max_storage_buffer_binding_size),
+        ));
+    }
+    let unknown = if software {
+        ""
+    } else {
+        "; the device's total memory is unknown to wgpu"
+    };
+    check(
+        "GPU backend",
+        "device memory",
+        &estimate,
+        cap,
+        &format!("--max-memory cap{unknown}"),
+    )?;
+    if software {
+        let mut both = estimate.clone();
+        both.parts
+            .extend(host.parts.iter().map(|&(w, b)| (w, b)));
+        check(
+            "GPU backend on a software adapter (device memory is host memory)",
+            "host and device memory",
+            &both,
+            host_budget(cap, available),
+            "memory budget",
+        )?;
+    }
+    Ok(estimate)
 }
 
 #[cfg(test)]

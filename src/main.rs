@@ -318,7 +318,12 @@ fn set_threads(threads: Option<NonZeroUsize>) -> Result<(), Failure> {
 }
 
 /// Starts the backend `choice` picks (see [`pick_gpu`]), saying on stderr which it chose.
-fn start_backend(choice: BackendChoice, scene: &Scene, frames: bool) -> Result<Backend, Failure> {
+fn start_backend(
+    choice: BackendChoice,
+    scene: &Scene,
+    frames: bool,
+    memory: (Option<u64>, &surge_core::memory::MemoryEstimate),
+) -> Result<Backend, Failure> {
     let ctx = match pick_gpu_for(choice, Some(scene))? {
         Ok(ctx) => ctx,
         Err(why) => {
@@ -331,6 +336,19 @@ fn start_backend(choice: BackendChoice, scene: &Scene, frames: bool) -> Result<B
         }
     };
     eprintln!("backend: gpu on {}", ctx.describe());
+    // Before anything is allocated on the device (issue 7 item 5).
+    let software = ctx.adapter.get_info().device_type == wgpu::DeviceType::Cpu;
+    let slots = if frames { RING_SLOTS } else { 0 };
+    limits::check_device(
+        scene,
+        &ctx.device.limits(),
+        software,
+        slots,
+        memory.0,
+        memory_budget(),
+        memory.1,
+    )
+    .map_err(Failure::Usage)?;
     let sim = GpuSimulation::new(&ctx.device, &ctx.queue, scene).map_err(|e| match e {
         GpuError::InvalidScene(_) | GpuError::Limit { .. } | GpuError::Unsupported(_) => {
             Failure::Usage(e.to_string())
@@ -487,12 +505,37 @@ fn run(args: RunArgs) -> Result<(), Failure> {
         scene.time.frames = frames;
     }
     set_threads(args.threads)?;
+    // The whole run's host memory (the scene's state, frame output, the mesher), before any of it
+    // is allocated; the scene's state alone was checked with the scene.
+    let mesher = if args.mesh {
+        Some(args.surface.mesher_bytes(&scene, scene.max_particles())?)
+    } else {
+        None
+    };
+    let host = limits::run_host_estimate(&scene, !args.no_frames, mesher);
+    let scene_name = args.scene.as_ref().map_or_else(
+        || "built-in dam break scene".to_owned(),
+        |p| p.display().to_string(),
+    );
+    limits::check(
+        &scene_name,
+        "host memory",
+        &host,
+        limits::host_budget(args.max_memory, memory_budget()),
+        "memory budget",
+    )
+    .map_err(Failure::Usage)?;
     // Before any simulating, so that an unwritable --out costs nothing.
     let out = OutputDir::create(&args.out)?;
     let out_path = out.path().to_owned();
 
     let started = Instant::now();
-    let mut backend = start_backend(args.backend, &scene, !args.no_frames)?;
+    let mut backend = start_backend(
+        args.backend,
+        &scene,
+        !args.no_frames,
+        (args.max_memory, &host),
+    )?;
     let frames = scene.time.frames;
     let plan = checkpoint::Plan {
         every: args.checkpoint_every,
@@ -739,6 +782,15 @@ fn info() -> Result<(), Failure> {
         say!(
             "  max_storage_buffers_per_shader_stage: {}",
             l.max_storage_buffers_per_shader_stage
+        );
+        // wgpu has no query for it; `surge run` checks its device estimate against --max-memory.
+        say!(
+            "  total memory: {}",
+            if info.device_type == wgpu::DeviceType::Cpu {
+                "host memory (software adapter)"
+            } else {
+                "unknown (wgpu does not report it; --max-memory caps the device estimate)"
+            }
         );
         let f = adapter.features();
         let yes = |feature| if f.contains(feature) { "yes" } else { "no" };

@@ -100,6 +100,18 @@ pub(crate) struct SurfaceArgs {
 }
 
 impl SurfaceArgs {
+    /// Host bytes the mesher of `surge run --mesh` needs for `scene` with `particles` particles:
+    /// the level-set lattice (φ, f32) and marching tetrahedra's edge-vertex table (7 × u32 a
+    /// node), the binned copy of the particles with their bin keys, and the frames queued for it
+    /// (two) and in hand (one). The output mesh itself is not counted (it grows with the surface).
+    pub(crate) fn mesher_bytes(&self, scene: &Scene, particles: u64) -> Result<f64, Failure> {
+        let domain = Domain::of_scene(scene);
+        let p = self.params(&domain)?;
+        let (_, dims) = surge_io::surface::LevelSet::grid_for_domain(domain.size, p.spacing);
+        let nodes: f64 = dims.iter().map(|&n| n as f64).product();
+        Ok(nodes * (4.0 + 7.0 * 4.0) + particles as f64 * (12.0 + 8.0 + 12.0 + 3.0 * 12.0))
+    }
+
     fn params(&self, domain: &Domain) -> Result<SurfaceParams, Failure> {
         let mut p =
             SurfaceParams::for_grid(domain.cell_size, domain.particles_per_cell, self.resolution);

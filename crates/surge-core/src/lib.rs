@@ -7,6 +7,7 @@ pub mod emitter;
 pub mod gpu;
 pub mod gpu_obstacle;
 pub mod grid;
+pub mod memory;
 pub mod mesh_sdf;
 pub mod obj;
 pub mod obstacle;

@@ -11,12 +11,6 @@ use crate::obstacle::Obstacle;
 pub const MAX_PARTICLES: u64 = 1 << 31;
 /// Largest cell count a scene may ask for (cell indices are `u32` on the GPU).
 pub const MAX_CELLS: u64 = 1 << 31;
-/// Host bytes one particle costs the CPU backend: position, velocity, three APIC vectors
-/// (4 × 3 × 4 bytes + 3 × 12), its bin index and sort scratch.
-pub const HOST_BYTES_PER_PARTICLE: u64 = 12 + 12 + 36 + 4 + 4 + 12;
-/// Host bytes one cell costs the CPU backend: three face velocities, their saved copies, weights,
-/// validity flags, cell type, pressure and the solver's vectors (f64), bin offsets.
-pub const HOST_BYTES_PER_CELL: u64 = 3 * (4 + 4 + 4 + 1) + 1 + 8 * 6 + 4 * 4 + 8;
 
 /// A complete scene: the box domain, time stepping, physics, solver settings and the initial liquid.
 #[derive(Clone, Debug, PartialEq, Default)]
@@ -333,12 +327,10 @@ impl Scene {
         (cells * f64::from(self.solver.particles_per_cell)).min(u64::MAX as f64) as u64
     }
 
-    /// Host memory the CPU backend needs for this scene, bytes.
+    /// Host memory the CPU backend needs for this scene, bytes: [`crate::memory::host_estimate`]
+    /// at the particle capacity [`Self::max_particles`].
     pub fn estimated_host_bytes(&self) -> u64 {
-        let cells: f64 = self.cells().iter().map(|&c| c as f64 + 1.0).product();
-        let bytes = cells * HOST_BYTES_PER_CELL as f64
-            + self.max_particles() as f64 * HOST_BYTES_PER_PARTICLE as f64;
-        bytes.min(u64::MAX as f64) as u64
+        crate::memory::host_estimate(self, self.max_particles()).total()
     }
 
     /// Every problem of the scene, in key order; empty when it is valid.
@@ -486,15 +478,17 @@ impl Scene {
                     ),
                 ));
             } else if let Some(budget) = memory_budget {
-                let need = self.estimated_host_bytes();
+                let estimate = crate::memory::host_estimate(self, max);
+                let need = estimate.total();
                 if need > budget {
                     p.push(Problem::new(
                         "domain.cell_size",
                         format!(
-                            "the scene needs about {} of memory ({} particles, {} cells), more than the memory budget of {}",
+                            "the scene needs about {} of memory ({} particles, {} cells: {}), more than the memory budget of {}",
                             human_bytes(need),
                             max,
                             self.cells().iter().product::<usize>(),
+                            estimate.describe(),
                             human_bytes(budget)
                         ),
                     ));
@@ -509,7 +503,7 @@ const GIB: f64 = 1024.0 * 1024.0 * 1024.0;
 
 /// `bytes` in GiB, MiB or KiB, whichever keeps the figure at least 1, so that a small budget and
 /// an estimate just above it do not print as the same number.
-fn human_bytes(bytes: u64) -> String {
+pub fn human_bytes(bytes: u64) -> String {
     let b = bytes as f64;
     if b >= GIB {
         format!("{:.2} GiB", b / GIB)

@@ -118,7 +118,7 @@ pub fn measure_copy_bandwidth(
     let memory = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
     let validation = device.push_error_scope(wgpu::ErrorFilter::Validation);
     let buffer = |name: &str| {
-        device.create_buffer(&wgpu::BufferDescriptor {
+        crate::alloc::buffer(device, &wgpu::BufferDescriptor {
             label: Some(&format!("surge.{name}")),
             size: bytes,
             usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,

@@ -27,7 +27,6 @@ use std::ops::Range;
 use surge_core::Grid;
 use surge_core::gpu::WORKGROUP_SIZE;
 
-use wgpu::util::DeviceExt;
 
 use crate::GpuError;
 
@@ -276,7 +275,7 @@ fn storage(
     bytes: u64,
     extra: wgpu::BufferUsages,
 ) -> wgpu::Buffer {
-    device.create_buffer(&wgpu::BufferDescriptor {
+    crate::alloc::buffer(device, &wgpu::BufferDescriptor {
         label: Some(&format!("surge.{name}")),
         size: bytes.max(16).next_multiple_of(16),
         usage: wgpu::BufferUsages::STORAGE
@@ -293,7 +292,7 @@ fn identity(device: &wgpu::Device, name: &str, n: u64) -> wgpu::Buffer {
     let contents: Vec<u32> = (0..words as u32)
         .map(|i| if u64::from(i) < n { i } else { 0 })
         .collect();
-    device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+    crate::alloc::buffer_init(device, &wgpu::util::BufferInitDescriptor {
         label: Some(&format!("surge.{name}")),
         contents: bytemuck::cast_slice(&contents),
         usage: wgpu::BufferUsages::STORAGE
@@ -401,7 +400,7 @@ impl ParticleBuffers {
                     positions: storage(device, &name("positions"), count * VEC4, vertex),
                     velocities: storage(device, &name("velocities"), count * VEC4, vertex),
                     affine: storage(device, &name("affine"), 3 * affine * VEC4, none),
-                    info: device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                    info: crate::alloc::buffer_init(device, &wgpu::util::BufferInitDescriptor {
                         label: Some(&format!("surge.{}", name("chunk"))),
                         contents: bytemuck::bytes_of(&uniform),
                         usage: wgpu::BufferUsages::UNIFORM,
@@ -620,7 +619,7 @@ impl ScratchBuffers {
 
 /// The uniform parameter block ([`surge_core::gpu::GpuParams`]).
 pub fn params_buffer(device: &wgpu::Device) -> wgpu::Buffer {
-    device.create_buffer(&wgpu::BufferDescriptor {
+    crate::alloc::buffer(device, &wgpu::BufferDescriptor {
         label: Some("surge.params"),
         size: std::mem::size_of::<surge_core::gpu::GpuParams>() as u64,
         usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,

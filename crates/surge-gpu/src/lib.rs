@@ -13,9 +13,11 @@
 //! step's sync points are described in `sim.rs` (see [`GpuSimulation`]).
 
 pub mod bandwidth;
+pub mod alloc;
 pub mod buffers;
 mod context;
 mod error;
+pub mod memory;
 pub mod kernel;
 mod params;
 pub mod passes;

@@ -133,7 +133,7 @@ impl FrameRing {
                         } else {
                             format!("surge.frame_staging_{i}")
                         };
-                        device.create_buffer(&wgpu::BufferDescriptor {
+                        crate::alloc::buffer(device, &wgpu::BufferDescriptor {
                             label: Some(&label),
                             size: size.max(16),
                             usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,

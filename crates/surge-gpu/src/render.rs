@@ -4,7 +4,6 @@
 
 use bytemuck::{Pod, Zeroable};
 use glam::{Mat4, Vec3};
-use wgpu::util::DeviceExt;
 
 use crate::GpuError;
 
@@ -114,7 +113,7 @@ pub fn render(
         light: [light.x, light.y, light.z, radius],
         ramp: [max_speed, 0.0, 0.0, 0.0],
     };
-    let ubuf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+    let ubuf = crate::alloc::buffer_init(device, &wgpu::util::BufferInitDescriptor {
         label: Some("surge.render_view"),
         contents: bytemuck::bytes_of(&uniform),
         usage: wgpu::BufferUsages::UNIFORM,
@@ -233,7 +232,7 @@ pub fn render(
             (3 * triangles.len() as u32, 1),
         ),
     };
-    let vbuf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+    let vbuf = crate::alloc::buffer_init(device, &wgpu::util::BufferInitDescriptor {
         label: Some("surge.render_vertices"),
         contents: bytemuck::cast_slice(if vertices.is_empty() {
             &[0.0f32; 6]
@@ -243,7 +242,7 @@ pub fn render(
         usage: wgpu::BufferUsages::VERTEX,
     });
     let ibuf = indices.as_ref().map(|ix| {
-        device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+        crate::alloc::buffer_init(device, &wgpu::util::BufferInitDescriptor {
             label: Some("surge.render_indices"),
             contents: bytemuck::cast_slice(if ix.is_empty() { &[0u32; 3] } else { ix }),
             usage: wgpu::BufferUsages::INDEX,
@@ -282,7 +281,7 @@ pub fn render(
     let row = 4 * width;
     let padded =
         row.div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
-    let readback = device.create_buffer(&wgpu::BufferDescriptor {
+    let readback = crate::alloc::buffer(device, &wgpu::BufferDescriptor {
         label: Some("surge.render_readback"),
         size: u64::from(padded) * u64::from(height),
         usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,

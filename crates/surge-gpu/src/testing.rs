@@ -10,7 +10,7 @@ pub fn upload<T: bytemuck::Pod>(
     data: &[T],
 ) -> wgpu::Buffer {
     let bytes: &[u8] = bytemuck::cast_slice(data);
-    let buffer = device.create_buffer(&wgpu::BufferDescriptor {
+    let buffer = crate::alloc::buffer(device, &wgpu::BufferDescriptor {
         label: Some(label),
         size: (bytes.len() as u64).max(16).next_multiple_of(16),
         usage: wgpu::BufferUsages::STORAGE
@@ -33,7 +33,7 @@ pub fn read<T: bytemuck::Pod>(
     if bytes == 0 {
         return Ok(Vec::new());
     }
-    let staging = device.create_buffer(&wgpu::BufferDescriptor {
+    let staging = crate::alloc::buffer(device, &wgpu::BufferDescriptor {
         label: Some("surge.readback"),
         size: bytes.next_multiple_of(4),
         usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,

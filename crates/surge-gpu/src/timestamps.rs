@@ -193,7 +193,7 @@ impl PassTimer {
             return readback;
         };
         let bytes = u64::from(SET_QUERIES) * u64::from(wgpu::QUERY_SIZE) * self.sets.len() as u64;
-        let resolved = self.device.create_buffer(&wgpu::BufferDescriptor {
+        let resolved = crate::alloc::buffer(&self.device, &wgpu::BufferDescriptor {
             label: Some("surge.timestamps_resolved"),
             size: bytes,
             usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
@@ -205,7 +205,7 @@ impl PassTimer {
             let offset = i as u64 * u64::from(SET_QUERIES) * u64::from(wgpu::QUERY_SIZE);
             encoder.resolve_query_set(set, 0..count, &resolved, offset);
         }
-        let staging = self.device.create_buffer(&wgpu::BufferDescriptor {
+        let staging = crate::alloc::buffer(&self.device, &wgpu::BufferDescriptor {
             label: Some("surge.timestamps_staging"),
             size: bytes,
             usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,

@@ -32,7 +32,6 @@ use glam::Vec3;
 use surge_core::Scene;
 use surge_core::emitter::{Region, active_window};
 use surge_core::gpu::{GpuParams, WORKGROUP_SIZE};
-use wgpu::util::DeviceExt;
 
 use crate::buffers::ParticleBuffers;
 use crate::kernel::{Binding, ComputeKernel};
@@ -149,7 +148,7 @@ const BINDINGS: [Binding; 13] = {
 };
 
 fn storage(device: &wgpu::Device, name: &str, bytes: u64) -> wgpu::Buffer {
-    device.create_buffer(&wgpu::BufferDescriptor {
+    crate::alloc::buffer(device, &wgpu::BufferDescriptor {
         label: Some(&format!("surge.{name}")),
         size: bytes.max(16).next_multiple_of(16),
         usage: wgpu::BufferUsages::STORAGE
@@ -192,7 +191,7 @@ impl EmitState {
             )
             .chain(std::iter::once(RegionRow::default()))
             .collect();
-        let regions = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+        let regions = crate::alloc::buffer_init(device, &wgpu::util::BufferInitDescriptor {
             label: Some("surge.emit_regions"),
             contents: bytemuck::cast_slice(&regions),
             usage: wgpu::BufferUsages::STORAGE,
@@ -211,27 +210,7 @@ impl EmitState {
             (cap.div_ceil(u64::from(WORKGROUP_SIZE)) + 1) * 4,
         );
         let state = storage(device, "emit_state", STATE_BYTES);
-        // Room for one frame's batches: the emitted lattice points of any window of one frame
-        // lie in the set its region sweeps in that time (Emitter::capacity_bound with T = 1/fps).
-        let frame_time = 1.0 / scene.time.fps;
-        let room: f64 = scene
-            .emitter
-            .iter()
-            .map(|e| {
-                let open = surge_core::emitter::Emitter {
-                    start: 0.0,
-                    stop: None,
-                    ..e.clone()
-                };
-                open.capacity_bound(
-                    scene.domain.cell_size,
-                    scene.solver.particles_per_cell,
-                    frame_time,
-                )
-            })
-            .sum::<f64>()
-            .ceil();
-        let batch_room = (room.max(1.0) as u64).min(u64::from(u32::MAX));
+        let batch_room = batch_room(scene);
         let batch = storage(device, "emit_batch", batch_room * 32);
         let bindings = vec![
             params.clone(),
@@ -416,4 +395,29 @@ impl EmitState {
             self.nozzle.record(encoder, &self.group, bound);
         }
     }
+}
+
+/// Entries of the batch buffer (32 bytes each): room for one frame's batches. The emitted lattice
+/// points of any window of one frame lie in the set its region sweeps in that time
+/// (`Emitter::capacity_bound` with T = 1/fps).
+pub(crate) fn batch_room(scene: &surge_core::Scene) -> u64 {
+    let frame_time = 1.0 / scene.time.fps;
+    let room: f64 = scene
+        .emitter
+        .iter()
+        .map(|e| {
+            let open = surge_core::emitter::Emitter {
+                start: 0.0,
+                stop: None,
+                ..e.clone()
+            };
+            open.capacity_bound(
+                scene.domain.cell_size,
+                scene.solver.particles_per_cell,
+                frame_time,
+            )
+        })
+        .sum::<f64>()
+        .ceil();
+    (room.max(1.0) as u64).min(u64::from(u32::MAX))
 }

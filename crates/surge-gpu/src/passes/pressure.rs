@@ -123,7 +123,6 @@ use std::sync::atomic::{AtomicU32, Ordering};
 
 use surge_core::PressureSolver;
 use surge_core::gpu::WORKGROUP_SIZE;
-use wgpu::util::DeviceExt;
 
 use crate::GpuError;
 use crate::buffers::{FieldBuffers, ScratchBuffers};
@@ -483,7 +482,7 @@ impl PressurePass {
         let p = |entry| ComputeKernel::new(device, &pcg, "pressure_pcg", entry, &PCG);
         let settings = SolverUniform::default();
         Self {
-            solver: device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            solver: crate::alloc::buffer_init(device, &wgpu::util::BufferInitDescriptor {
                 label: Some("surge.pressure_solver"),
                 contents: bytemuck::bytes_of(&settings),
                 usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
@@ -552,7 +551,7 @@ impl PressurePass {
     ) -> PressureBindings {
         // Every face open: the weighted stencil is then the unweighted one, bit for bit.
         let faces = (field.velocity.size() / 4) as usize;
-        let ones = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+        let ones = crate::alloc::buffer_init(device, &wgpu::util::BufferInitDescriptor {
             label: Some("surge.face_open_all"),
             contents: bytemuck::cast_slice(&vec![1.0f32; faces]),
             usage: wgpu::BufferUsages::STORAGE,
@@ -575,7 +574,7 @@ impl PressurePass {
         let solver = &self.solver;
         let reduce = (1..=REDUCE_LEVELS as u32)
             .map(|level| {
-                let uniform = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                let uniform = crate::alloc::buffer_init(device, &wgpu::util::BufferInitDescriptor {
                     label: Some("surge.reduce_level"),
                     contents: bytemuck::bytes_of(&[level, 0, 0, 0]),
                     usage: wgpu::BufferUsages::UNIFORM,
@@ -697,7 +696,7 @@ impl PressurePass {
                     Some(&(d, bufs)) => (d, bufs),
                     None => ([0; 3], [&h.spare[0], &h.spare[1], &h.spare[2]]),
                 };
-                let uniform = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                let uniform = crate::alloc::buffer_init(device, &wgpu::util::BufferInitDescriptor {
                     label: Some("surge.pressure_mg_level"),
                     contents: bytemuck::cast_slice(&[
                         dims[0],

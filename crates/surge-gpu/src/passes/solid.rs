@@ -12,7 +12,6 @@ use surge_core::gpu_obstacle::{GpuObstacle, GpuSolidInfo};
 
 use std::ops::DerefMut;
 
-use wgpu::util::DeviceExt;
 
 use crate::buffers::{FieldBuffers, ParticleBuffers, ScratchBuffers};
 use crate::kernel::{Binding, ChunkBindGroup, ComputeKernel};
@@ -68,7 +67,7 @@ pub struct SolidBuffers {
 }
 
 fn storage(device: &wgpu::Device, name: &str, bytes: u64) -> wgpu::Buffer {
-    device.create_buffer(&wgpu::BufferDescriptor {
+    crate::alloc::buffer(device, &wgpu::BufferDescriptor {
         label: Some(&format!("surge.{name}")),
         size: bytes.max(16).next_multiple_of(16),
         usage: wgpu::BufferUsages::STORAGE
@@ -92,7 +91,7 @@ impl SolidBuffers {
         let faces: u64 = (0..3).map(|a| grid.face_count(a) as u64).sum();
         let record = std::mem::size_of::<GpuObstacle>() as u64;
         Self {
-            info: device.create_buffer(&wgpu::BufferDescriptor {
+            info: crate::alloc::buffer(device, &wgpu::BufferDescriptor {
                 label: Some("surge.solid_info"),
                 size: std::mem::size_of::<GpuSolidInfo>() as u64,
                 usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
@@ -115,7 +114,7 @@ impl SolidBuffers {
                 })
                 .collect(),
             cell_before: storage(device, "cell_type_before", nx * ny * nz * 4),
-            mesh_values: device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            mesh_values: crate::alloc::buffer_init(device, &wgpu::util::BufferInitDescriptor {
                 label: Some("surge.obstacle_mesh_values"),
                 contents: bytemuck::cast_slice(mesh_values),
                 usage: wgpu::BufferUsages::STORAGE,

@@ -13,7 +13,6 @@
 //! belong to the scratch set but are allocated only for a viscous scene, by [`Viscosity::new`].
 
 use surge_core::WallSlip;
-use wgpu::util::DeviceExt;
 
 use crate::buffers::FieldBuffers;
 use crate::kernel::{Binding, ComputeKernel};
@@ -122,7 +121,7 @@ impl ViscosityBuffers {
     /// Allocates the buffers for `faces` faces.
     pub fn new(device: &wgpu::Device, faces: u64, uniform: ViscosityUniform) -> Self {
         let storage = |name: &str, bytes: u64| {
-            device.create_buffer(&wgpu::BufferDescriptor {
+            crate::alloc::buffer(device, &wgpu::BufferDescriptor {
                 label: Some(&format!("surge.viscosity_{name}")),
                 size: bytes.max(16).next_multiple_of(16),
                 usage: wgpu::BufferUsages::STORAGE
@@ -145,7 +144,7 @@ impl ViscosityBuffers {
             product: storage("product", faces * 4),
             partials: storage("partials", words * 8),
             scalars: storage("scalars", SCALAR_WORDS * 4),
-            uniform: device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            uniform: crate::alloc::buffer_init(device, &wgpu::util::BufferInitDescriptor {
                 label: Some("surge.viscosity_settings"),
                 contents: bytemuck::bytes_of(&uniform),
                 usage: wgpu::BufferUsages::UNIFORM,
@@ -194,7 +193,7 @@ impl Viscosity {
         let buffers = ViscosityBuffers::new(device, u64::from(faces), uniform);
         let levels = (0..=REDUCE_LEVELS)
             .map(|level| {
-                let level_uniform = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                let level_uniform = crate::alloc::buffer_init(device, &wgpu::util::BufferInitDescriptor {
                     label: Some("surge.viscosity_level"),
                     contents: bytemuck::bytes_of(&[level, 0, 0, 0]),
                     usage: wgpu::BufferUsages::UNIFORM,

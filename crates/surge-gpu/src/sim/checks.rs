@@ -15,7 +15,6 @@
 //! after G2P removes it, so the real checks catch it in that substep.
 
 use glam::Vec3;
-use wgpu::util::DeviceExt;
 
 use super::{GpuSimulation, MAX_SUBSTEPS_PER_FRAME};
 use crate::GpuError;
@@ -62,7 +61,7 @@ impl GpuSimulation {
             velocity.y.to_bits(),
             velocity.z.to_bits(),
         ];
-        let record = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+        let record = crate::alloc::buffer_init(device, &wgpu::util::BufferInitDescriptor {
             label: Some("surge.fault"),
             contents: bytemuck::cast_slice(&words),
             usage: wgpu::BufferUsages::COPY_SRC,

@@ -85,7 +85,7 @@ impl Obstacles {
             });
         }
         let frame_records = moving.then(|| {
-            device.create_buffer(&wgpu::BufferDescriptor {
+            crate::alloc::buffer(device, &wgpu::BufferDescriptor {
                 label: Some("surge.obstacle_frame_records"),
                 size: bytes,
                 usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::COPY_SRC,
