@@ -149,6 +149,28 @@ pub fn check_device(
     Ok(estimate)
 }
 
+/// The test-only report `SURGE_TEST_PEAK_RSS=1`: at the end of a run, `peak rss: N bytes, host
+/// estimate: M bytes` on stderr (`VmHWM` of /proc/self/status, and the run's [`run_host_estimate`]),
+/// for the test that checks one against the other.
+pub fn report_peak_rss(estimate: &MemoryEstimate) {
+    if std::env::var_os("SURGE_TEST_PEAK_RSS").is_none() {
+        return;
+    }
+    let text = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+    let kib = text
+        .lines()
+        .find_map(|l| l.strip_prefix("VmHWM:"))
+        .and_then(|v| v.split_whitespace().next()?.parse::<u64>().ok());
+    if let Some(kib) = kib {
+        eprintln!(
+            "peak rss: {} bytes, host estimate: {} bytes ({})",
+            kib * 1024,
+            estimate.total(),
+            estimate.describe()
+        );
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -672,6 +672,7 @@ fn run(args: RunArgs) -> Result<(), Failure> {
         m.finish()?;
     }
     bar.finish_and_clear();
+    limits::report_peak_rss(&host);
 
     let wall = started.elapsed().as_secs_f64();
     let sim_s = simulating_ms * 1e-3;

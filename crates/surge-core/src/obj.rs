@@ -94,6 +94,26 @@ pub fn parse_obj(text: &str) -> Result<Vec<[[f64; 3]; 3]>, ObjError> {
     Ok(triangles)
 }
 
+/// Edges (vertex pairs, by position) that an odd number of triangles share, `None` when there
+/// are none: every edge of a closed surface borders an even number of faces (two, on a
+/// manifold), and a file cut short loses faces and leaves edges with one.
+pub fn open_edges(triangles: &[[[f64; 3]; 3]]) -> Option<usize> {
+    use std::collections::HashMap;
+    let key = |v: [f64; 3]| v.map(f64::to_bits);
+    let mut count: HashMap<([u64; 3], [u64; 3]), u32> = HashMap::new();
+    for t in triangles {
+        for e in 0..3 {
+            let (a, b) = (key(t[e]), key(t[(e + 1) % 3]));
+            if a == b {
+                continue; // a degenerate edge bounds nothing
+            }
+            *count.entry(if a < b { (a, b) } else { (b, a) }).or_insert(0) += 1;
+        }
+    }
+    let open = count.values().filter(|&&n| n % 2 == 1).count();
+    (open > 0).then_some(open)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -118,5 +138,14 @@ mod tests {
         assert_eq!(e.line, 1);
         let e = parse_obj("v 0 0 0\n\n").expect_err("no faces");
         assert!(e.message.contains("no faces"), "{e}");
+    }
+
+    #[test]
+    fn open_edges_find_a_missing_face() {
+        let tetrahedron = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 2 3 4\nf 3 1 4\n";
+        let t = parse_obj(tetrahedron).expect("valid");
+        assert_eq!(open_edges(&t), None);
+        // Cut short: the last face is gone and its three edges border one face each.
+        assert_eq!(open_edges(&t[..3]), Some(3));
     }
 }

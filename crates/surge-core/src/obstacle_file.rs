@@ -219,14 +219,23 @@ fn load_obj(path: &Path) -> Result<Vec<[[f64; 3]; 3]>, String> {
     }
     let text = std::fs::read_to_string(path)
         .map_err(|e| format!("cannot read OBJ file {}: {e}", path.display()))?;
-    crate::obj::parse_obj(&text).map_err(|e| {
+    let triangles = crate::obj::parse_obj(&text).map_err(|e| {
         format!(
             "{}:{}: not a valid OBJ file: {}",
             path.display(),
             e.line,
             e.message
         )
-    })
+    })?;
+    // A file cut short still parses when it ends at a line break: its surface is then open.
+    if let Some(open) = crate::obj::open_edges(&triangles) {
+        return Err(format!(
+            "{}: the mesh is not closed ({open} edges border an odd number of faces; a truncated \
+             file?): a mesh obstacle needs a closed triangle mesh",
+            path.display()
+        ));
+    }
+    Ok(triangles)
 }
 
 /// Problems of the obstacles, keyed `obstacle[n].key` (called by `Scene::validate`).

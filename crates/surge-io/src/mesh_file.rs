@@ -45,7 +45,12 @@ pub fn mesh_name(frame: u32, format: MeshFormat) -> String {
     format!("mesh_{frame:06}.{}", format.extension())
 }
 
-/// Encodes `mesh` as OBJ; each line of `comment` becomes a `#` line.
+/// The last line of an OBJ that Surge writes: `# end: N vertices, M triangles`, so that a file cut
+/// short (OBJ has no counts of its own) is refused by [`decode_obj`].
+const OBJ_END: &str = "# end: ";
+
+/// Encodes `mesh` as OBJ; each line of `comment` becomes a `#` line, and a last comment line
+/// gives the counts ([`decode_obj`] checks them).
 pub fn encode_obj(mesh: &Mesh, comment: &str) -> Vec<u8> {
     let mut s = String::with_capacity(64 * mesh.positions.len() + 32 * mesh.triangles.len());
     for line in comment.lines() {
@@ -61,6 +66,12 @@ pub fn encode_obj(mesh: &Mesh, comment: &str) -> Vec<u8> {
         let [a, b, c] = t.map(|i| i + 1);
         let _ = writeln!(s, "f {a}//{a} {b}//{b} {c}//{c}");
     }
+    let _ = writeln!(
+        s,
+        "{OBJ_END}{} vertices, {} triangles",
+        mesh.positions.len(),
+        mesh.triangles.len()
+    );
     s.into_bytes()
 }
 
@@ -125,11 +136,35 @@ pub fn read_mesh(path: &Path) -> Result<Mesh, IoError> {
     })
 }
 
-/// Decodes an OBJ of triangles with `v`, optional `vn` (one per vertex) and `f` lines.
+/// Decodes an OBJ of triangles with `v`, optional `vn` (one per vertex) and `f` lines. A face
+/// index is `v`, `v/vt`, `v//vn` or `v/vt/vn` (only `v` is used; a token cut short, `3//` or
+/// `3/`, is refused). A file that Surge wrote (first line `# surge …`) must end with the
+/// `# end: N vertices, M triangles` line of [`encode_obj`], and its counts must match: a
+/// truncated file is refused, not read as a smaller mesh.
 pub fn decode_obj(bytes: &[u8]) -> Result<Mesh, String> {
     let text = std::str::from_utf8(bytes).map_err(|e| format!("not UTF-8 text: {e}"))?;
     let mut mesh = Mesh::default();
+    let mut end: Option<(usize, usize)> = None;
+    let from_surge = text.starts_with("# surge ");
     for (n, line) in text.lines().enumerate() {
+        if end.is_some() && !line.trim().is_empty() {
+            return Err(format!(
+                "line {}: text after the `{}` line",
+                n + 1,
+                OBJ_END.trim_end()
+            ));
+        }
+        if let Some(counts) = line.strip_prefix(OBJ_END) {
+            let w: Vec<&str> = counts.split_whitespace().collect();
+            let parsed = match w[..] {
+                [v, "vertices,", t, "triangles"] => v.parse().ok().zip(t.parse().ok()),
+                _ => None,
+            };
+            end = Some(parsed.ok_or_else(|| {
+                format!("line {}: malformed `{}` line (truncated?)", n + 1, line.trim_end())
+            })?);
+            continue;
+        }
         let line_no = n + 1;
         let mut words = line.split_whitespace();
         let floats = |words: std::str::SplitWhitespace<'_>| -> Result<Vec3, String> {
@@ -151,8 +186,12 @@ pub fn decode_obj(bytes: &[u8]) -> Result<Mesh, String> {
             Some("f") => {
                 let idx: Vec<u32> = words
                     .map(|w| {
-                        w.split('/')
-                            .next()
+                        let parts: Vec<&str> = w.split('/').collect();
+                        // `v`, `v/vt`, `v//vn`, `v/vt/vn`: the last part is never empty.
+                        let whole = parts.len() <= 3 && parts.last().is_some_and(|p| !p.is_empty());
+                        parts
+                            .first()
+                            .filter(|_| whole)
                             .and_then(|i| i.parse::<u32>().ok())
                             .filter(|&i| i >= 1)
                             .map(|i| i - 1)
@@ -168,6 +207,25 @@ pub fn decode_obj(bytes: &[u8]) -> Result<Mesh, String> {
             None => {}
             Some(w) => return Err(format!("line {line_no}: unknown statement `{w}`")),
         }
+    }
+    match end {
+        Some((v, t)) if (v, t) != (mesh.positions.len(), mesh.triangles.len()) => {
+            return Err(format!(
+                "the `{}` line declares {v} vertices and {t} triangles, the file has {} and {} \
+                 (truncated?)",
+                OBJ_END.trim_end(),
+                mesh.positions.len(),
+                mesh.triangles.len()
+            ));
+        }
+        None if from_surge => {
+            return Err(format!(
+                "written by surge but without its last line `{}N vertices, M triangles` \
+                 (truncated?)",
+                OBJ_END
+            ));
+        }
+        _ => {}
     }
     finish(mesh)
 }
@@ -301,6 +359,19 @@ mod tests {
         assert!(e.contains("line 1"), "{e}");
         let e = decode_obj(b"v 0 0 0\nf 1 2 3\n").expect_err("index past the end");
         assert!(e.contains("past"), "{e}");
+        // Cut anywhere, an OBJ that Surge wrote is refused (it ends with its counts).
+        let obj = encode_obj(&m, "surge test");
+        assert!(decode_obj(&obj).is_ok());
+        // (From the end of the first line on: it marks the file as Surge's.)
+        let first = obj.iter().position(|&b| b == b'\n').expect("a first line");
+        for cut in first..obj.len() {
+            if cut + 1 == obj.len() {
+                continue; // only the final newline is gone: nothing is lost
+            }
+            assert!(decode_obj(&obj[..cut]).is_err(), "cut at {cut} of {}", obj.len());
+        }
+        let e = decode_obj(b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1//1 2//2 3//\n").expect_err("cut token");
+        assert!(e.contains("bad face index"), "{e}");
     }
 
     #[test]
