@@ -118,3 +118,135 @@ fn disk_full_while_writing_a_frame_exits_1_and_tears_nothing() {
         .collect();
     assert!(leftovers.is_empty(), "temporaries left: {leftovers:?}");
 }
+
+/// A scene of `cells` (x, y, z metres at 1 cm cells) with liquid in `fluid`, plus `extra` tables.
+fn sized_scene(dir: &TestDir, name: &str, size: &str, fluid: &str, extra: &str) -> String {
+    let p = dir.0.join(format!("{name}.toml"));
+    let text = format!(
+        "[domain]\nsize = [{size}]\ncell_size = 0.01\n[time]\nfps = 30\nframes = 1\n[[fluid]]\n\
+         min = [0.0, 0.0, 0.0]\nmax = [{fluid}]\n{extra}"
+    );
+    fs::write(&p, text).expect("write scene");
+    p.to_string_lossy().into_owned()
+}
+
+/// `(peak RSS, host estimate)` in bytes of a run with `SURGE_TEST_PEAK_RSS=1`.
+fn peak_and_estimate(args: &[&str]) -> (f64, f64) {
+    let o = surge(args, &[("SURGE_TEST_PEAK_RSS", "1")]);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(0), "{args:?}: {e}");
+    let line = e
+        .lines()
+        .find_map(|l| l.strip_prefix("peak rss: "))
+        .unwrap_or_else(|| panic!("no peak rss line: {e}"));
+    let w: Vec<&str> = line.split_whitespace().collect();
+    let number = |s: &str| s.parse::<f64>().unwrap_or_else(|_| panic!("{line}"));
+    eprintln!("{}: {line}", args[1]);
+    (number(w[0]), number(w[4]))
+}
+
+/// The host estimate (`surge_core::memory::host_estimate` plus frame output and the mesher)
+/// against the peak RSS of CPU runs, less the RSS of a run of a nearly empty scene (the binary,
+/// its threads and libraries): within a factor [0.8, 1.6] for scenes of 65 536 cells and up to
+/// 300 000 particles, with viscosity, an obstacle or `--mesh` (measured: 0.97 to 1.42).
+#[test]
+fn host_estimate_bounds_the_peak_rss_of_cpu_runs() {
+    let dir = TestDir::new("rss");
+    let out = dir.0.join("out");
+    let out = out.to_string_lossy().into_owned();
+    let run = |scene: &str, more: &[&str]| {
+        let mut args = vec![
+            "run",
+            scene,
+            "--backend",
+            "cpu",
+            "--threads",
+            "2",
+            "--quiet",
+            "--out",
+            &out,
+        ];
+        args.extend(more);
+        peak_and_estimate(&args)
+    };
+    let tiny = sized_scene(&dir, "tiny", "0.1, 0.05, 0.05", "0.03, 0.03, 0.05", "");
+    let (base, _) = run(&tiny, &[]);
+    let (size, water) = ("0.64, 0.32, 0.32", "0.32, 0.32, 0.32");
+    let cases = [
+        ("plain", sized_scene(&dir, "plain", size, water, ""), false),
+        (
+            "viscous",
+            sized_scene(&dir, "viscous", size, water, "[physics]\nviscosity = 0.01\n"),
+            false,
+        ),
+        (
+            "obstacle",
+            sized_scene(
+                &dir,
+                "obstacle",
+                size,
+                water,
+                "[[obstacle]]\nshape = \"sphere\"\nradius = 0.05\ncenter = [0.45, 0.05, 0.16]\n",
+            ),
+            false,
+        ),
+        ("mesh", sized_scene(&dir, "mesh", size, water, ""), true),
+    ];
+    for (name, scene, mesh) in &cases {
+        let more: &[&str] = if *mesh { &["--mesh"] } else { &[] };
+        let (peak, estimate) = run(scene, more);
+        let ratio = estimate / (peak - base);
+        eprintln!("{name}: estimate / (peak − base) = {ratio:.3}");
+        assert!(
+            (0.8..=1.6).contains(&ratio),
+            "{name}: estimate {estimate} B, peak RSS {peak} B, base {base} B"
+        );
+    }
+}
+
+#[test]
+fn mesh_buffers_count_toward_the_host_budget() {
+    let dir = TestDir::new("meshmem");
+    let scene = sized_scene(&dir, "s", "0.64, 0.32, 0.32", "0.32, 0.32, 0.32", "");
+    let out = dir.0.join("out");
+    let out = out.to_string_lossy().into_owned();
+    let base = ["run", &scene, "--backend", "cpu", "--quiet", "--out", &out];
+    let (_, without) = peak_and_estimate(&base);
+    // A cap just above the run without meshes: that run fits, with --mesh it does not.
+    let cap = format!("{}", without as u64 + (1 << 20));
+    let o = surge(&[&base[..], &["--max-memory", &cap]].concat(), &[]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let o = surge(&[&base[..], &["--max-memory", &cap, "--mesh"]].concat(), &[]);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert!(e.contains("s.toml: the run needs about"), "names the scene: {e}");
+    assert!(e.contains("surface mesher"), "names the part: {e}");
+    assert!(e.contains("more than the memory budget of"), "names the budget: {e}");
+}
+
+#[test]
+fn gpu_device_estimate_is_checked_against_max_memory() {
+    if std::env::var("SURGE_SKIP_GPU_TESTS").is_ok_and(|v| v == "1") {
+        return;
+    }
+    let dir = TestDir::new("devmem");
+    let scene = scene_in(&dir);
+    let out = dir.0.join("out");
+    let out = out.to_string_lossy().into_owned();
+    // The tiny scene needs about 140 KiB of host memory and about 790 KiB on the device (most of
+    // it the frame block of 10 000 substep rows and its staging copy).
+    let args = ["run", &scene, "--backend", "gpu", "--quiet", "--out", &out];
+    let o = surge(&[&args[..], &["--max-memory", "400K"]].concat(), &[]);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert!(
+        e.contains("GPU backend: the run needs about") && e.contains("of device memory"),
+        "names the figure: {e}"
+    );
+    assert!(e.contains("frame block"), "names the parts: {e}");
+    assert!(e.contains("--max-memory cap"), "names the limit: {e}");
+    assert!(e.contains("400.0 KiB"), "names the limit's value: {e}");
+    assert!(!Path::new(&out).join("frame_000000.ply").exists());
+    let o = surge(&[&args[..], &["--max-memory", "64M"]].concat(), &[]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+}
