@@ -136,8 +136,7 @@ pub fn check_device(
     )?;
     if software {
         let mut both = estimate.clone();
-        both.parts
-            .extend(host.parts.iter().map(|&(w, b)| (w, b)));
+        both.parts.extend(host.parts.iter().map(|&(w, b)| (w, b)));
         check(
             "GPU backend on a software adapter (device memory is host memory)",
             "host and device memory",

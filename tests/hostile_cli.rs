@@ -134,10 +134,9 @@ fn a_truncated_surface_mesh_is_refused_by_render() {
 #[test]
 fn a_truncated_obstacle_obj_is_refused_before_running() {
     let dir = TestDir::new("obj");
-    let cube = fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/cube.obj"),
-    )
-    .expect("cube.obj");
+    let cube =
+        fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/cube.obj"))
+            .expect("cube.obj");
     let scene = dir.0.join("obstacle.toml");
     fs::write(
         &scene,

@@ -176,7 +176,13 @@ fn host_estimate_bounds_the_peak_rss_of_cpu_runs() {
         ("plain", sized_scene(&dir, "plain", size, water, ""), false),
         (
             "viscous",
-            sized_scene(&dir, "viscous", size, water, "[physics]\nviscosity = 0.01\n"),
+            sized_scene(
+                &dir,
+                "viscous",
+                size,
+                water,
+                "[physics]\nviscosity = 0.01\n",
+            ),
             false,
         ),
         (
@@ -216,12 +222,21 @@ fn mesh_buffers_count_toward_the_host_budget() {
     let cap = format!("{}", without as u64 + (1 << 20));
     let o = surge(&[&base[..], &["--max-memory", &cap]].concat(), &[]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
-    let o = surge(&[&base[..], &["--max-memory", &cap, "--mesh"]].concat(), &[]);
+    let o = surge(
+        &[&base[..], &["--max-memory", &cap, "--mesh"]].concat(),
+        &[],
+    );
     let e = stderr(&o);
     assert_eq!(o.status.code(), Some(2), "{e}");
-    assert!(e.contains("s.toml: the run needs about"), "names the scene: {e}");
+    assert!(
+        e.contains("s.toml: the run needs about"),
+        "names the scene: {e}"
+    );
     assert!(e.contains("surface mesher"), "names the part: {e}");
-    assert!(e.contains("more than the memory budget of"), "names the budget: {e}");
+    assert!(
+        e.contains("more than the memory budget of"),
+        "names the budget: {e}"
+    );
 }
 
 #[test]

@@ -2,8 +2,8 @@
 //! (issue 7 item 5): what the CPU backend holds (the GPU backend builds the same state on the host
 //! once, to seed and prime its grid, before uploading it), sized from the grid and the particle
 //! capacity with the element sizes of the CPU backend's arrays. `surge run` adds the surface
-//! mesher's buffers with `--mesh` (`surge::limits`), and the GPU backend's device memory is
-//! `surge_gpu::memory`. `tests/memory.rs` checks the total against the peak RSS of real runs.
+//! mesher's buffers with `--mesh` (`src/limits.rs`), and the GPU backend's device memory is
+//! `surge_gpu::memory`. `tests/limits_cli.rs` checks the total against the peak RSS of real runs.
 
 use crate::{PressureSolver, Scene, Transfer};
 

@@ -107,7 +107,9 @@ pub fn open_edges(triangles: &[[[f64; 3]; 3]]) -> Option<usize> {
             if a == b {
                 continue; // a degenerate edge bounds nothing
             }
-            *count.entry(if a < b { (a, b) } else { (b, a) }).or_insert(0) += 1;
+            *count
+                .entry(if a < b { (a, b) } else { (b, a) })
+                .or_insert(0) += 1;
         }
     }
     let open = count.values().filter(|&&n| n % 2 == 1).count();
@@ -142,7 +144,8 @@ mod tests {
 
     #[test]
     fn open_edges_find_a_missing_face() {
-        let tetrahedron = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 2 3 4\nf 3 1 4\n";
+        let tetrahedron =
+            "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 2 3 4\nf 3 1 4\n";
         let t = parse_obj(tetrahedron).expect("valid");
         assert_eq!(open_edges(&t), None);
         // Cut short: the last face is gone and its three edges border one face each.

@@ -1,5 +1,5 @@
-//! Buffer creation with a byte counter: every buffer the crate creates goes through [`buffer`] or
-//! [`buffer_init`], which add its size to a process-wide total, so tests can check the device
+//! Buffer creation with a byte counter: every buffer the crate creates goes through `buffer` or
+//! `buffer_init`, which add its size to a process-wide total, so tests can check the device
 //! memory estimate ([`crate::memory`]) against what a simulation really allocates.
 
 use std::sync::atomic::{AtomicU64, Ordering};

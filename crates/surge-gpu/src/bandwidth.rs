@@ -118,12 +118,15 @@ pub fn measure_copy_bandwidth(
     let memory = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
     let validation = device.push_error_scope(wgpu::ErrorFilter::Validation);
     let buffer = |name: &str| {
-        crate::alloc::buffer(device, &wgpu::BufferDescriptor {
-            label: Some(&format!("surge.{name}")),
-            size: bytes,
-            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        })
+        crate::alloc::buffer(
+            device,
+            &wgpu::BufferDescriptor {
+                label: Some(&format!("surge.{name}")),
+                size: bytes,
+                usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            },
+        )
     };
     let src = buffer("bandwidth_src");
     let dst = buffer("bandwidth_dst");

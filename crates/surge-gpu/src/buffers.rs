@@ -27,7 +27,6 @@ use std::ops::Range;
 use surge_core::Grid;
 use surge_core::gpu::WORKGROUP_SIZE;
 
-
 use crate::GpuError;
 
 /// Bytes of one particle's `vec4<f32>`.
@@ -275,15 +274,18 @@ fn storage(
     bytes: u64,
     extra: wgpu::BufferUsages,
 ) -> wgpu::Buffer {
-    crate::alloc::buffer(device, &wgpu::BufferDescriptor {
-        label: Some(&format!("surge.{name}")),
-        size: bytes.max(16).next_multiple_of(16),
-        usage: wgpu::BufferUsages::STORAGE
-            | wgpu::BufferUsages::COPY_SRC
-            | wgpu::BufferUsages::COPY_DST
-            | extra,
-        mapped_at_creation: false,
-    })
+    crate::alloc::buffer(
+        device,
+        &wgpu::BufferDescriptor {
+            label: Some(&format!("surge.{name}")),
+            size: bytes.max(16).next_multiple_of(16),
+            usage: wgpu::BufferUsages::STORAGE
+                | wgpu::BufferUsages::COPY_SRC
+                | wgpu::BufferUsages::COPY_DST
+                | extra,
+            mapped_at_creation: false,
+        },
+    )
 }
 
 /// A storage buffer like [`storage`]'s holding 0, 1, … `n` − 1 (`u32`), padded with zeros.
@@ -292,13 +294,16 @@ fn identity(device: &wgpu::Device, name: &str, n: u64) -> wgpu::Buffer {
     let contents: Vec<u32> = (0..words as u32)
         .map(|i| if u64::from(i) < n { i } else { 0 })
         .collect();
-    crate::alloc::buffer_init(device, &wgpu::util::BufferInitDescriptor {
-        label: Some(&format!("surge.{name}")),
-        contents: bytemuck::cast_slice(&contents),
-        usage: wgpu::BufferUsages::STORAGE
-            | wgpu::BufferUsages::COPY_SRC
-            | wgpu::BufferUsages::COPY_DST,
-    })
+    crate::alloc::buffer_init(
+        device,
+        &wgpu::util::BufferInitDescriptor {
+            label: Some(&format!("surge.{name}")),
+            contents: bytemuck::cast_slice(&contents),
+            usage: wgpu::BufferUsages::STORAGE
+                | wgpu::BufferUsages::COPY_SRC
+                | wgpu::BufferUsages::COPY_DST,
+        },
+    )
 }
 
 /// One chunk of the particles: `count` particles from global index `first`, in buffers of their own.
@@ -400,11 +405,14 @@ impl ParticleBuffers {
                     positions: storage(device, &name("positions"), count * VEC4, vertex),
                     velocities: storage(device, &name("velocities"), count * VEC4, vertex),
                     affine: storage(device, &name("affine"), 3 * affine * VEC4, none),
-                    info: crate::alloc::buffer_init(device, &wgpu::util::BufferInitDescriptor {
-                        label: Some(&format!("surge.{}", name("chunk"))),
-                        contents: bytemuck::bytes_of(&uniform),
-                        usage: wgpu::BufferUsages::UNIFORM,
-                    }),
+                    info: crate::alloc::buffer_init(
+                        device,
+                        &wgpu::util::BufferInitDescriptor {
+                            label: Some(&format!("surge.{}", name("chunk"))),
+                            contents: bytemuck::bytes_of(&uniform),
+                            usage: wgpu::BufferUsages::UNIFORM,
+                        },
+                    ),
                     first: uniform.first,
                     count: uniform.count,
                 }
@@ -619,12 +627,15 @@ impl ScratchBuffers {
 
 /// The uniform parameter block ([`surge_core::gpu::GpuParams`]).
 pub fn params_buffer(device: &wgpu::Device) -> wgpu::Buffer {
-    crate::alloc::buffer(device, &wgpu::BufferDescriptor {
-        label: Some("surge.params"),
-        size: std::mem::size_of::<surge_core::gpu::GpuParams>() as u64,
-        usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-        mapped_at_creation: false,
-    })
+    crate::alloc::buffer(
+        device,
+        &wgpu::BufferDescriptor {
+            label: Some("surge.params"),
+            size: std::mem::size_of::<surge_core::gpu::GpuParams>() as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        },
+    )
 }
 
 #[cfg(test)]

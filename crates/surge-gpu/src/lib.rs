@@ -12,13 +12,13 @@
 //! statistics use the original order; [`GpuSimulation::ids`] maps the buffers' slots to it. The
 //! step's sync points are described in `sim.rs` (see [`GpuSimulation`]).
 
-pub mod bandwidth;
 pub mod alloc;
+pub mod bandwidth;
 pub mod buffers;
 mod context;
 mod error;
-pub mod memory;
 pub mod kernel;
+pub mod memory;
 mod params;
 pub mod passes;
 pub mod readback;

@@ -50,7 +50,11 @@ pub fn device_estimate(
     } else {
         0
     };
-    add(&mut e, "frame block and uniforms", 2 * block + 256 + open_all);
+    add(
+        &mut e,
+        "frame block and uniforms",
+        2 * block + 256 + open_all,
+    );
     if !scene.obstacles.is_empty() {
         // Node φ, face open fractions and solid velocities, the saved positions, the classify's
         // cell types, the mesh obstacles' φ lattices (at most one value per node each), and the

@@ -133,12 +133,15 @@ impl FrameRing {
                         } else {
                             format!("surge.frame_staging_{i}")
                         };
-                        crate::alloc::buffer(device, &wgpu::BufferDescriptor {
-                            label: Some(&label),
-                            size: size.max(16),
-                            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-                            mapped_at_creation: false,
-                        })
+                        crate::alloc::buffer(
+                            device,
+                            &wgpu::BufferDescriptor {
+                                label: Some(&label),
+                                size: size.max(16),
+                                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                                mapped_at_creation: false,
+                            },
+                        )
                     })
                     .collect(),
                 pending: None,

@@ -113,11 +113,14 @@ pub fn render(
         light: [light.x, light.y, light.z, radius],
         ramp: [max_speed, 0.0, 0.0, 0.0],
     };
-    let ubuf = crate::alloc::buffer_init(device, &wgpu::util::BufferInitDescriptor {
-        label: Some("surge.render_view"),
-        contents: bytemuck::bytes_of(&uniform),
-        usage: wgpu::BufferUsages::UNIFORM,
-    });
+    let ubuf = crate::alloc::buffer_init(
+        device,
+        &wgpu::util::BufferInitDescriptor {
+            label: Some("surge.render_view"),
+            contents: bytemuck::bytes_of(&uniform),
+            usage: wgpu::BufferUsages::UNIFORM,
+        },
+    );
     let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
         label: Some("surge.render_view"),
         entries: &[wgpu::BindGroupLayoutEntry {
@@ -232,21 +235,27 @@ pub fn render(
             (3 * triangles.len() as u32, 1),
         ),
     };
-    let vbuf = crate::alloc::buffer_init(device, &wgpu::util::BufferInitDescriptor {
-        label: Some("surge.render_vertices"),
-        contents: bytemuck::cast_slice(if vertices.is_empty() {
-            &[0.0f32; 6]
-        } else {
-            &vertices
-        }),
-        usage: wgpu::BufferUsages::VERTEX,
-    });
+    let vbuf = crate::alloc::buffer_init(
+        device,
+        &wgpu::util::BufferInitDescriptor {
+            label: Some("surge.render_vertices"),
+            contents: bytemuck::cast_slice(if vertices.is_empty() {
+                &[0.0f32; 6]
+            } else {
+                &vertices
+            }),
+            usage: wgpu::BufferUsages::VERTEX,
+        },
+    );
     let ibuf = indices.as_ref().map(|ix| {
-        crate::alloc::buffer_init(device, &wgpu::util::BufferInitDescriptor {
-            label: Some("surge.render_indices"),
-            contents: bytemuck::cast_slice(if ix.is_empty() { &[0u32; 3] } else { ix }),
-            usage: wgpu::BufferUsages::INDEX,
-        })
+        crate::alloc::buffer_init(
+            device,
+            &wgpu::util::BufferInitDescriptor {
+                label: Some("surge.render_indices"),
+                contents: bytemuck::cast_slice(if ix.is_empty() { &[0u32; 3] } else { ix }),
+                usage: wgpu::BufferUsages::INDEX,
+            },
+        )
     });
 
     let extent = wgpu::Extent3d {
@@ -281,12 +290,15 @@ pub fn render(
     let row = 4 * width;
     let padded =
         row.div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
-    let readback = crate::alloc::buffer(device, &wgpu::BufferDescriptor {
-        label: Some("surge.render_readback"),
-        size: u64::from(padded) * u64::from(height),
-        usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
-        mapped_at_creation: false,
-    });
+    let readback = crate::alloc::buffer(
+        device,
+        &wgpu::BufferDescriptor {
+            label: Some("surge.render_readback"),
+            size: u64::from(padded) * u64::from(height),
+            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+            mapped_at_creation: false,
+        },
+    );
 
     let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
         label: Some("surge.render"),

@@ -387,18 +387,24 @@ impl GpuSimulation {
         let rows_bytes = u64::from(MAX_SUBSTEPS_PER_FRAME) * row
             + STATUS_WORDS * 4
             + crate::passes::emit::STATE_BYTES;
-        let frame_rows = crate::alloc::buffer(device, &wgpu::BufferDescriptor {
-            label: Some("surge.frame_rows"),
-            size: rows_bytes,
-            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::COPY_SRC,
-            mapped_at_creation: false,
-        });
-        let frame_staging = crate::alloc::buffer(device, &wgpu::BufferDescriptor {
-            label: Some("surge.frame_rows_staging"),
-            size: rows_bytes,
-            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
-            mapped_at_creation: false,
-        });
+        let frame_rows = crate::alloc::buffer(
+            device,
+            &wgpu::BufferDescriptor {
+                label: Some("surge.frame_rows"),
+                size: rows_bytes,
+                usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::COPY_SRC,
+                mapped_at_creation: false,
+            },
+        );
+        let frame_staging = crate::alloc::buffer(
+            device,
+            &wgpu::BufferDescriptor {
+                label: Some("surge.frame_rows_staging"),
+                size: rows_bytes,
+                usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+                mapped_at_creation: false,
+            },
+        );
 
         let to4 = |v: &[Vec3], w: f32| -> Vec<[f32; 4]> {
             v.iter().map(|x| [x.x, x.y, x.z, w]).collect()

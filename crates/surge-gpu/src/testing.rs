@@ -10,14 +10,17 @@ pub fn upload<T: bytemuck::Pod>(
     data: &[T],
 ) -> wgpu::Buffer {
     let bytes: &[u8] = bytemuck::cast_slice(data);
-    let buffer = crate::alloc::buffer(device, &wgpu::BufferDescriptor {
-        label: Some(label),
-        size: (bytes.len() as u64).max(16).next_multiple_of(16),
-        usage: wgpu::BufferUsages::STORAGE
-            | wgpu::BufferUsages::COPY_SRC
-            | wgpu::BufferUsages::COPY_DST,
-        mapped_at_creation: false,
-    });
+    let buffer = crate::alloc::buffer(
+        device,
+        &wgpu::BufferDescriptor {
+            label: Some(label),
+            size: (bytes.len() as u64).max(16).next_multiple_of(16),
+            usage: wgpu::BufferUsages::STORAGE
+                | wgpu::BufferUsages::COPY_SRC
+                | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        },
+    );
     queue.write_buffer(&buffer, 0, bytes);
     buffer
 }
@@ -33,12 +36,15 @@ pub fn read<T: bytemuck::Pod>(
     if bytes == 0 {
         return Ok(Vec::new());
     }
-    let staging = crate::alloc::buffer(device, &wgpu::BufferDescriptor {
-        label: Some("surge.readback"),
-        size: bytes.next_multiple_of(4),
-        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-        mapped_at_creation: false,
-    });
+    let staging = crate::alloc::buffer(
+        device,
+        &wgpu::BufferDescriptor {
+            label: Some("surge.readback"),
+            size: bytes.next_multiple_of(4),
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        },
+    );
     let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
         label: Some("surge.readback"),
     });

@@ -193,24 +193,30 @@ impl PassTimer {
             return readback;
         };
         let bytes = u64::from(SET_QUERIES) * u64::from(wgpu::QUERY_SIZE) * self.sets.len() as u64;
-        let resolved = crate::alloc::buffer(&self.device, &wgpu::BufferDescriptor {
-            label: Some("surge.timestamps_resolved"),
-            size: bytes,
-            usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
-            mapped_at_creation: false,
-        });
+        let resolved = crate::alloc::buffer(
+            &self.device,
+            &wgpu::BufferDescriptor {
+                label: Some("surge.timestamps_resolved"),
+                size: bytes,
+                usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
+                mapped_at_creation: false,
+            },
+        );
         for (i, set) in self.sets.iter().enumerate() {
             // Only queries that were written: every one of a full set, the taken ones of the last.
             let count = if i == last { self.used } else { SET_QUERIES };
             let offset = i as u64 * u64::from(SET_QUERIES) * u64::from(wgpu::QUERY_SIZE);
             encoder.resolve_query_set(set, 0..count, &resolved, offset);
         }
-        let staging = crate::alloc::buffer(&self.device, &wgpu::BufferDescriptor {
-            label: Some("surge.timestamps_staging"),
-            size: bytes,
-            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
-            mapped_at_creation: false,
-        });
+        let staging = crate::alloc::buffer(
+            &self.device,
+            &wgpu::BufferDescriptor {
+                label: Some("surge.timestamps_staging"),
+                size: bytes,
+                usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+                mapped_at_creation: false,
+            },
+        );
         encoder.copy_buffer_to_buffer(&resolved, 0, &staging, 0, bytes);
         readback.staging = Some(staging);
         readback

@@ -24,7 +24,10 @@ max = [0.1, 0.1, 0.08]
 
 const EXTRAS: [(&str, &str); 5] = [
     ("flip", ""),
-    ("apic, viscous", "[solver]\ntransfer = \"apic\"\n[physics]\nviscosity = 0.01\n"),
+    (
+        "apic, viscous",
+        "[solver]\ntransfer = \"apic\"\n[physics]\nviscosity = 0.01\n",
+    ),
     (
         "static obstacle",
         "[[obstacle]]\nshape = \"box\"\ncenter = [0.2, 0.04, 0.04]\nsize = [0.04, 0.08, 0.04]\n",

@@ -161,7 +161,11 @@ pub fn decode_obj(bytes: &[u8]) -> Result<Mesh, String> {
                 _ => None,
             };
             end = Some(parsed.ok_or_else(|| {
-                format!("line {}: malformed `{}` line (truncated?)", n + 1, line.trim_end())
+                format!(
+                    "line {}: malformed `{}` line (truncated?)",
+                    n + 1,
+                    line.trim_end()
+                )
             })?);
             continue;
         }
@@ -368,7 +372,11 @@ mod tests {
             if cut + 1 == obj.len() {
                 continue; // only the final newline is gone: nothing is lost
             }
-            assert!(decode_obj(&obj[..cut]).is_err(), "cut at {cut} of {}", obj.len());
+            assert!(
+                decode_obj(&obj[..cut]).is_err(),
+                "cut at {cut} of {}",
+                obj.len()
+            );
         }
         let e = decode_obj(b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1//1 2//2 3//\n").expect_err("cut token");
         assert!(e.contains("bad face index"), "{e}");

@@ -148,14 +148,17 @@ const BINDINGS: [Binding; 13] = {
 };
 
 fn storage(device: &wgpu::Device, name: &str, bytes: u64) -> wgpu::Buffer {
-    crate::alloc::buffer(device, &wgpu::BufferDescriptor {
-        label: Some(&format!("surge.{name}")),
-        size: bytes.max(16).next_multiple_of(16),
-        usage: wgpu::BufferUsages::STORAGE
-            | wgpu::BufferUsages::COPY_SRC
-            | wgpu::BufferUsages::COPY_DST,
-        mapped_at_creation: false,
-    })
+    crate::alloc::buffer(
+        device,
+        &wgpu::BufferDescriptor {
+            label: Some(&format!("surge.{name}")),
+            size: bytes.max(16).next_multiple_of(16),
+            usage: wgpu::BufferUsages::STORAGE
+                | wgpu::BufferUsages::COPY_SRC
+                | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        },
+    )
 }
 
 impl EmitState {
@@ -191,11 +194,14 @@ impl EmitState {
             )
             .chain(std::iter::once(RegionRow::default()))
             .collect();
-        let regions = crate::alloc::buffer_init(device, &wgpu::util::BufferInitDescriptor {
-            label: Some("surge.emit_regions"),
-            contents: bytemuck::cast_slice(&regions),
-            usage: wgpu::BufferUsages::STORAGE,
-        });
+        let regions = crate::alloc::buffer_init(
+            device,
+            &wgpu::util::BufferInitDescriptor {
+                label: Some("surge.emit_regions"),
+                contents: bytemuck::cast_slice(&regions),
+                usage: wgpu::BufferUsages::STORAGE,
+            },
+        );
         let step = storage(device, "emit_step", std::mem::size_of::<StepRow>() as u64);
         let rows = storage(
             device,

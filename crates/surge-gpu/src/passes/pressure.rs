@@ -482,11 +482,14 @@ impl PressurePass {
         let p = |entry| ComputeKernel::new(device, &pcg, "pressure_pcg", entry, &PCG);
         let settings = SolverUniform::default();
         Self {
-            solver: crate::alloc::buffer_init(device, &wgpu::util::BufferInitDescriptor {
-                label: Some("surge.pressure_solver"),
-                contents: bytemuck::bytes_of(&settings),
-                usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-            }),
+            solver: crate::alloc::buffer_init(
+                device,
+                &wgpu::util::BufferInitDescriptor {
+                    label: Some("surge.pressure_solver"),
+                    contents: bytemuck::bytes_of(&settings),
+                    usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+                },
+            ),
             method: AtomicU32::new(settings.method),
             tolerance: AtomicU32::new(settings.tolerance.to_bits()),
             omega: AtomicU32::new(settings.omega.to_bits()),
@@ -551,11 +554,14 @@ impl PressurePass {
     ) -> PressureBindings {
         // Every face open: the weighted stencil is then the unweighted one, bit for bit.
         let faces = (field.velocity.size() / 4) as usize;
-        let ones = crate::alloc::buffer_init(device, &wgpu::util::BufferInitDescriptor {
-            label: Some("surge.face_open_all"),
-            contents: bytemuck::cast_slice(&vec![1.0f32; faces]),
-            usage: wgpu::BufferUsages::STORAGE,
-        });
+        let ones = crate::alloc::buffer_init(
+            device,
+            &wgpu::util::BufferInitDescriptor {
+                label: Some("surge.face_open_all"),
+                contents: bytemuck::cast_slice(&vec![1.0f32; faces]),
+                usage: wgpu::BufferUsages::STORAGE,
+            },
+        );
         self.bind_weighted(device, params, field, scratch, &ones)
     }
 
@@ -574,11 +580,14 @@ impl PressurePass {
         let solver = &self.solver;
         let reduce = (1..=REDUCE_LEVELS as u32)
             .map(|level| {
-                let uniform = crate::alloc::buffer_init(device, &wgpu::util::BufferInitDescriptor {
-                    label: Some("surge.reduce_level"),
-                    contents: bytemuck::bytes_of(&[level, 0, 0, 0]),
-                    usage: wgpu::BufferUsages::UNIFORM,
-                });
+                let uniform = crate::alloc::buffer_init(
+                    device,
+                    &wgpu::util::BufferInitDescriptor {
+                        label: Some("surge.reduce_level"),
+                        contents: bytemuck::bytes_of(&[level, 0, 0, 0]),
+                        usage: wgpu::BufferUsages::UNIFORM,
+                    },
+                );
                 self.reduce
                     .sum
                     .bind(device, &[&uniform, params, &scratch.reduce_partials])
@@ -696,24 +705,27 @@ impl PressurePass {
                     Some(&(d, bufs)) => (d, bufs),
                     None => ([0; 3], [&h.spare[0], &h.spare[1], &h.spare[2]]),
                 };
-                let uniform = crate::alloc::buffer_init(device, &wgpu::util::BufferInitDescriptor {
-                    label: Some("surge.pressure_mg_level"),
-                    contents: bytemuck::cast_slice(&[
-                        dims[0],
-                        dims[1],
-                        dims[2],
-                        cells(dims),
-                        cdims[0],
-                        cdims[1],
-                        cdims[2],
-                        cells(cdims),
-                        u32::from(l == 0),
-                        0,
-                        0,
-                        0,
-                    ]),
-                    usage: wgpu::BufferUsages::UNIFORM,
-                });
+                let uniform = crate::alloc::buffer_init(
+                    device,
+                    &wgpu::util::BufferInitDescriptor {
+                        label: Some("surge.pressure_mg_level"),
+                        contents: bytemuck::cast_slice(&[
+                            dims[0],
+                            dims[1],
+                            dims[2],
+                            cells(dims),
+                            cdims[0],
+                            cdims[1],
+                            cdims[2],
+                            cells(cdims),
+                            u32::from(l == 0),
+                            0,
+                            0,
+                            0,
+                        ]),
+                        usage: wgpu::BufferUsages::UNIFORM,
+                    },
+                );
                 MgLevelBinding {
                     group: self.mg.fine_matrix.bind(
                         device,

@@ -12,7 +12,6 @@ use surge_core::gpu_obstacle::{GpuObstacle, GpuSolidInfo};
 
 use std::ops::DerefMut;
 
-
 use crate::buffers::{FieldBuffers, ParticleBuffers, ScratchBuffers};
 use crate::kernel::{Binding, ChunkBindGroup, ComputeKernel};
 use crate::timestamps::Encoder;
@@ -67,14 +66,17 @@ pub struct SolidBuffers {
 }
 
 fn storage(device: &wgpu::Device, name: &str, bytes: u64) -> wgpu::Buffer {
-    crate::alloc::buffer(device, &wgpu::BufferDescriptor {
-        label: Some(&format!("surge.{name}")),
-        size: bytes.max(16).next_multiple_of(16),
-        usage: wgpu::BufferUsages::STORAGE
-            | wgpu::BufferUsages::COPY_SRC
-            | wgpu::BufferUsages::COPY_DST,
-        mapped_at_creation: false,
-    })
+    crate::alloc::buffer(
+        device,
+        &wgpu::BufferDescriptor {
+            label: Some(&format!("surge.{name}")),
+            size: bytes.max(16).next_multiple_of(16),
+            usage: wgpu::BufferUsages::STORAGE
+                | wgpu::BufferUsages::COPY_SRC
+                | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        },
+    )
 }
 
 impl SolidBuffers {
@@ -91,12 +93,15 @@ impl SolidBuffers {
         let faces: u64 = (0..3).map(|a| grid.face_count(a) as u64).sum();
         let record = std::mem::size_of::<GpuObstacle>() as u64;
         Self {
-            info: crate::alloc::buffer(device, &wgpu::BufferDescriptor {
-                label: Some("surge.solid_info"),
-                size: std::mem::size_of::<GpuSolidInfo>() as u64,
-                usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-                mapped_at_creation: false,
-            }),
+            info: crate::alloc::buffer(
+                device,
+                &wgpu::BufferDescriptor {
+                    label: Some("surge.solid_info"),
+                    size: std::mem::size_of::<GpuSolidInfo>() as u64,
+                    usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+                    mapped_at_creation: false,
+                },
+            ),
             obstacles: storage(device, "obstacles", u64::from(count.max(1)) * record),
             node_phi: storage(device, "solid_node_phi", (nx + 1) * (ny + 1) * (nz + 1) * 4),
             open: storage(device, "face_open", faces * 4),
@@ -114,11 +119,14 @@ impl SolidBuffers {
                 })
                 .collect(),
             cell_before: storage(device, "cell_type_before", nx * ny * nz * 4),
-            mesh_values: crate::alloc::buffer_init(device, &wgpu::util::BufferInitDescriptor {
-                label: Some("surge.obstacle_mesh_values"),
-                contents: bytemuck::cast_slice(mesh_values),
-                usage: wgpu::BufferUsages::STORAGE,
-            }),
+            mesh_values: crate::alloc::buffer_init(
+                device,
+                &wgpu::util::BufferInitDescriptor {
+                    label: Some("surge.obstacle_mesh_values"),
+                    contents: bytemuck::cast_slice(mesh_values),
+                    usage: wgpu::BufferUsages::STORAGE,
+                },
+            ),
             count,
         }
     }

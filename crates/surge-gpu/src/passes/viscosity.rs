@@ -121,14 +121,17 @@ impl ViscosityBuffers {
     /// Allocates the buffers for `faces` faces.
     pub fn new(device: &wgpu::Device, faces: u64, uniform: ViscosityUniform) -> Self {
         let storage = |name: &str, bytes: u64| {
-            crate::alloc::buffer(device, &wgpu::BufferDescriptor {
-                label: Some(&format!("surge.viscosity_{name}")),
-                size: bytes.max(16).next_multiple_of(16),
-                usage: wgpu::BufferUsages::STORAGE
-                    | wgpu::BufferUsages::COPY_SRC
-                    | wgpu::BufferUsages::COPY_DST,
-                mapped_at_creation: false,
-            })
+            crate::alloc::buffer(
+                device,
+                &wgpu::BufferDescriptor {
+                    label: Some(&format!("surge.viscosity_{name}")),
+                    size: bytes.max(16).next_multiple_of(16),
+                    usage: wgpu::BufferUsages::STORAGE
+                        | wgpu::BufferUsages::COPY_SRC
+                        | wgpu::BufferUsages::COPY_DST,
+                    mapped_at_creation: false,
+                },
+            )
         };
         let wg = u64::from(surge_core::gpu::WORKGROUP_SIZE);
         let (mut words, mut level) = (0, faces.div_ceil(wg));
@@ -144,11 +147,14 @@ impl ViscosityBuffers {
             product: storage("product", faces * 4),
             partials: storage("partials", words * 8),
             scalars: storage("scalars", SCALAR_WORDS * 4),
-            uniform: crate::alloc::buffer_init(device, &wgpu::util::BufferInitDescriptor {
-                label: Some("surge.viscosity_settings"),
-                contents: bytemuck::bytes_of(&uniform),
-                usage: wgpu::BufferUsages::UNIFORM,
-            }),
+            uniform: crate::alloc::buffer_init(
+                device,
+                &wgpu::util::BufferInitDescriptor {
+                    label: Some("surge.viscosity_settings"),
+                    contents: bytemuck::bytes_of(&uniform),
+                    usage: wgpu::BufferUsages::UNIFORM,
+                },
+            ),
         }
     }
 }
@@ -193,11 +199,14 @@ impl Viscosity {
         let buffers = ViscosityBuffers::new(device, u64::from(faces), uniform);
         let levels = (0..=REDUCE_LEVELS)
             .map(|level| {
-                let level_uniform = crate::alloc::buffer_init(device, &wgpu::util::BufferInitDescriptor {
-                    label: Some("surge.viscosity_level"),
-                    contents: bytemuck::bytes_of(&[level, 0, 0, 0]),
-                    usage: wgpu::BufferUsages::UNIFORM,
-                });
+                let level_uniform = crate::alloc::buffer_init(
+                    device,
+                    &wgpu::util::BufferInitDescriptor {
+                        label: Some("surge.viscosity_level"),
+                        contents: bytemuck::bytes_of(&[level, 0, 0, 0]),
+                        usage: wgpu::BufferUsages::UNIFORM,
+                    },
+                );
                 let b = &buffers;
                 pass.setup.bind(
                     device,

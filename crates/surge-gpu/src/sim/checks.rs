@@ -61,11 +61,14 @@ impl GpuSimulation {
             velocity.y.to_bits(),
             velocity.z.to_bits(),
         ];
-        let record = crate::alloc::buffer_init(device, &wgpu::util::BufferInitDescriptor {
-            label: Some("surge.fault"),
-            contents: bytemuck::cast_slice(&words),
-            usage: wgpu::BufferUsages::COPY_SRC,
-        });
+        let record = crate::alloc::buffer_init(
+            device,
+            &wgpu::util::BufferInitDescriptor {
+                label: Some("surge.fault"),
+                contents: bytemuck::cast_slice(&words),
+                usage: wgpu::BufferUsages::COPY_SRC,
+            },
+        );
         self.fault = Some(Fault {
             frame,
             substep,
@@ -97,7 +100,12 @@ impl GpuSimulation {
     /// The frame's first instability from the frame block `words` (rows, then `status`): the
     /// first substep whose row has a flag, the earliest check point that failed in it (advect,
     /// viscosity, pressure, G2P in step order), and what was seen; `None` when the frame is sound.
-    pub(super) fn instability(&self, frame: u32, words: &[u32], status: &[u32]) -> Option<GpuError> {
+    pub(super) fn instability(
+        &self,
+        frame: u32,
+        words: &[u32],
+        status: &[u32],
+    ) -> Option<GpuError> {
         let row_words = (self.row / 4) as usize;
         let first_pass = CHECK_PASSES
             .get(status[STATUS_FIRST_PASS] as usize)

@@ -85,12 +85,15 @@ impl Obstacles {
             });
         }
         let frame_records = moving.then(|| {
-            crate::alloc::buffer(device, &wgpu::BufferDescriptor {
-                label: Some("surge.obstacle_frame_records"),
-                size: bytes,
-                usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::COPY_SRC,
-                mapped_at_creation: false,
-            })
+            crate::alloc::buffer(
+                device,
+                &wgpu::BufferDescriptor {
+                    label: Some("surge.obstacle_frame_records"),
+                    size: bytes,
+                    usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::COPY_SRC,
+                    mapped_at_creation: false,
+                },
+            )
         });
         Ok(Some(Self {
             set,
