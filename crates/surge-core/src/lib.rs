@@ -8,6 +8,7 @@ pub mod gpu;
 pub mod gpu_obstacle;
 pub mod gpu_surface;
 pub mod grid;
+pub mod memory;
 pub mod mesh_sdf;
 pub mod obj;
 pub mod obstacle;

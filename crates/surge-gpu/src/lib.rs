@@ -15,11 +15,13 @@
 //! [`surface`] reconstructs the liquid surface (a particle level set meshed by marching
 //! tetrahedra) from the simulation's particle buffer, the twin of `surge_io::surface`.
 
+pub mod alloc;
 pub mod bandwidth;
 pub mod buffers;
 mod context;
 mod error;
 pub mod kernel;
+pub mod memory;
 mod params;
 pub mod passes;
 pub mod readback;
@@ -34,5 +36,5 @@ pub mod timestamps;
 pub use context::GpuContext;
 pub use error::GpuError;
 pub use params::gpu_params;
-pub use sim::{GPU_PASSES, GpuSimulation, MAX_SUBSTEPS_PER_FRAME, Pipelines};
+pub use sim::{CHECK_PASSES, GPU_PASSES, GpuSimulation, MAX_SUBSTEPS_PER_FRAME, Pipelines};
 pub use support::{check_supported, unsupported_feature};
