@@ -238,14 +238,17 @@ fn storage(
             limit: format!("{limit} bytes"),
         });
     }
-    Ok(device.create_buffer(&wgpu::BufferDescriptor {
-        label: Some(&format!("surge.{name}")),
-        size,
-        usage: wgpu::BufferUsages::STORAGE
-            | wgpu::BufferUsages::COPY_SRC
-            | wgpu::BufferUsages::COPY_DST,
-        mapped_at_creation: false,
-    }))
+    Ok(crate::alloc::buffer(
+        device,
+        &wgpu::BufferDescriptor {
+            label: Some(&format!("surge.{name}")),
+            size,
+            usage: wgpu::BufferUsages::STORAGE
+                | wgpu::BufferUsages::COPY_SRC
+                | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        },
+    ))
 }
 
 /// A uniform buffer holding `data`.
@@ -255,12 +258,15 @@ fn uniform<T: bytemuck::Pod>(
     name: &str,
     data: &T,
 ) -> wgpu::Buffer {
-    let buffer = device.create_buffer(&wgpu::BufferDescriptor {
-        label: Some(&format!("surge.{name}")),
-        size: std::mem::size_of::<T>() as u64,
-        usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-        mapped_at_creation: false,
-    });
+    let buffer = crate::alloc::buffer(
+        device,
+        &wgpu::BufferDescriptor {
+            label: Some(&format!("surge.{name}")),
+            size: std::mem::size_of::<T>() as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        },
+    );
     queue.write_buffer(&buffer, 0, bytemuck::bytes_of(data));
     buffer
 }
@@ -548,12 +554,15 @@ impl GpuSurface {
         p.mesh_count.record(&mut encoder, &self.mesh_group, nodes);
         p.record_scan(&mut encoder, &self.scan_vertices, nodes);
         p.record_scan(&mut encoder, &self.scan_triangles, nodes);
-        let totals = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("surge.surface_totals"),
-            size: 2 * WORD,
-            usage: wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
+        let totals = crate::alloc::buffer(
+            device,
+            &wgpu::BufferDescriptor {
+                label: Some("surge.surface_totals"),
+                size: 2 * WORD,
+                usage: wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            },
+        );
         let end = u64::from(nodes) * WORD;
         encoder.copy_buffer_to_buffer(&self.vertex_offset, end, &totals, 0, WORD);
         encoder.copy_buffer_to_buffer(&self.tri_offset, end, &totals, WORD, WORD);
