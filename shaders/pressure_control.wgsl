@@ -33,6 +33,10 @@ const SCALAR_X_MEAN: u32 = 13u;     // f32: mean of the solution removed at the 
 const SCALAR_BEST: u32 = 14u;       // f32: smallest relative residual of any check so far
 const SCALAR_STALE: u32 = 15u;      // u32: checks since the last new smallest residual
 const SCALAR_Z_MEAN: u32 = 16u;     // f32: mean of MGPCG's z = M⁻¹r over the unknowns (singular solves only)
+const SCALAR_OVER: u32 = 17u;       // u32: 1 when the last residual pass met a cell above its allowance (see `allowance`)
+const CONVERGED_TOLERANCE: u32 = 1u; // SCALAR_CONVERGED: ‖r‖∞ ≤ tolerance·‖b‖∞
+const CONVERGED_FLOOR: u32 = 2u;     // SCALAR_CONVERGED: not that, but every cell within its f32 floor
+const EPS: f32 = 1.1920929e-7;       // 2⁻²³, f32 machine epsilon
 // Checks without a new smallest residual after which the iteration is declared stalled (see `check`).
 const STALL_CHECKS: u32 = 16u;
 const NON_FINITE: u32 = 0x7f800000u; // bits of +inf; |x| bits at or above it are inf or NaN
@@ -53,6 +57,7 @@ var<workgroup> tree: array<u32, WG>;
 var<workgroup> wg_flag: u32;
 var<workgroup> wg_unknowns: atomic<u32>;
 var<workgroup> wg_open: atomic<u32>;
+var<workgroup> wg_over: atomic<u32>;
 
 // Bits of |v|: non-negative floats order like their bits, NaN above +inf.
 fn abs_bits(v: f32) -> u32 {
@@ -114,6 +119,48 @@ fn term_lo(n: u32, lc: f32, w: f32) -> f32 {
         return w * (lc - lo[n]);
     }
     return select(0.0, w * lc, t == CELL_AIR);
+}
+
+// Spacing of the f32 values around |v| (exact for normal v; 0 for 0 and subnormals, inf for inf and NaN).
+fn ulp(v: f32) -> f32 {
+    return bitcast<f32>(bitcast<u32>(v) & 0x7f800000u) * EPS;
+}
+
+// The f32 floor of row c for the iterate x, in the units of b: rounding the exact solution p* to f32 moves every
+// p by at most half its ulp, so its residual in row c is at most F_c = Σ_{open n} w·(ulp(x_c) + ulp(x_n))/2
+// (an air neighbour holds p = 0 exactly); evaluating the residual in f32 adds at most E_c = 4ε·(|b_c| + Σ |w·(x_c −
+// x_n)|) (each term rounded once or twice, six terms summed, then subtracted from b_c). No f32 vector can be
+// promised a smaller residual, so a check accepts row c at |r_c| ≤ max(tolerance·‖b‖∞, F_c + E_c) (see `check`).
+fn floor_of(c: u32, b: f32) -> f32 {
+    let d = params.dims;
+    let q = cell_coords(d, c);
+    let xc = x[c];
+    let uc = ulp(xc);
+    var f = 0.0;
+    var t = abs(b);
+    var n = array<u32, 6>(NO_CELL, NO_CELL, NO_CELL, NO_CELL, NO_CELL, NO_CELL);
+    if q.x + 1u < d.x { n[0] = c + 1u; }
+    if q.x > 0u { n[1] = c - 1u; }
+    if q.y + 1u < d.y { n[2] = c + d.x; }
+    if q.y > 0u { n[3] = c - d.x; }
+    if q.z + 1u < d.z { n[4] = c + d.x * d.y; }
+    if q.z > 0u { n[5] = c - d.x * d.y; }
+    for (var i = 0u; i < 6u; i++) {
+        if n[i] == NO_CELL {
+            continue;
+        }
+        let w = side_open(q, i);
+        let kind = cell_type[n[i]];
+        if kind == CELL_FLUID {
+            let xn = x[n[i]];
+            f += w * (uc + ulp(xn));
+            t += abs(w * (xc - xn));
+        } else if kind == CELL_AIR {
+            f += w * uc;
+            t += abs(w * xc);
+        }
+    }
+    return 0.5 * f + 4.0 * EPS * t;
 }
 
 // (non-solid neighbours, air neighbours) of cell c.
@@ -329,14 +376,20 @@ fn residual_pass(gid: vec3<u32>, lid: u32, wid: vec3<u32>, replace: bool) {
     }
     let c = thread_index(gid);
     let mean = scalar_f32(SCALAR_B_MEAN);
+    let bound = solver.tolerance * scalar_f32(SCALAR_BNORM);
     var v = 0u;
     if c < params.dims.w {
         var r = 0.0;
         if cell_type[c] == CELL_FLUID {
             let a = stencil(c);
             if a.y > 0.0 {
-                r = (rhs[c] - mean) - a.x;
+                let b = rhs[c] - mean;
+                r = b - a.x;
                 v = abs_bits(r);
+                // Written so that a NaN residual counts as over.
+                if !(abs(r) <= max(bound, floor_of(c, b))) {
+                    atomicOr(&wg_over, 1u);
+                }
                 if replace {
                     r = r - stencil_lo(c);
                 }
@@ -346,7 +399,11 @@ fn residual_pass(gid: vec3<u32>, lid: u32, wid: vec3<u32>, replace: bool) {
             y[c] = r;
         }
     }
+    // tree_max's barriers make every thread's wg_over visible to thread 0.
     write_partial(lid, wid, tree_max(lid, v));
+    if lid == 0u && atomicLoad(&wg_over) != 0u {
+        atomicOr(&scalars[SCALAR_OVER], 1u);
+    }
 }
 
 // The true residual's norm of x (Jacobi, RBGS checks; final reports).
@@ -369,15 +426,21 @@ fn residual_replace(
     residual_pass(gid, lid, wid, true);
 }
 
-// Single workgroup: the convergence check every K iterations. Reads the residual pass's partials, stores the
-// relative residual (of hi, the f32 solution), and stops the iteration when it meets the tolerance (or is not
-// finite), or when it has stalled: no check set a new smallest residual for STALL_CHECKS checks. Rounding the
-// exact solution to f32 leaves a residual of about ulp(max|p|)/‖b‖∞, which in a deep tank (max|p| ≫ ‖b‖∞) can
-// lie above the tolerance; the report then says not converged, with the residual reached, and the rest of the
-// recorded iterations are skipped instead of burnt. (hi alone standing still says nothing: the progress may be
-// in lo.)
+// Single workgroup: the convergence check every K iterations. Reads the residual pass's partials and its over flag
+// (clearing it for the next pass), stores the relative residual (of hi, the f32 solution), and stops the iteration
+// when it meets the tolerance (CONVERGED_TOLERANCE), or when every row is within its allowance
+// max(tolerance·‖b‖∞, f32 floor) (CONVERGED_FLOOR, see `floor_of`): in a deep, nearly still tank (max|p| ≫ ‖b‖∞) the
+// f32 floor lies above tolerance·‖b‖∞ in the deep rows, the tolerance cannot be met, and further iterations only
+// shuffle rounding. It also stops on a residual that is not finite, and when the solve has stalled (no check set
+// a new smallest residual for STALL_CHECKS checks) above its allowance: the report then says not converged, with
+// the residual reached, and the rest of the recorded iterations are skipped instead of burnt. (hi alone standing
+// still says nothing: the progress may be in lo.)
 @compute @workgroup_size(WG)
 fn check(@builtin(local_invocation_index) lid: u32) {
+    var over = 0u;
+    if lid == 0u {
+        over = atomicExchange(&scalars[SCALAR_OVER], 0u);
+    }
     if flag_set(lid, SCALAR_DONE) {
         return;
     }
@@ -394,8 +457,11 @@ fn check(@builtin(local_invocation_index) lid: u32) {
             stop_non_finite(bits);
         } else {
             atomicStore(&scalars[SCALAR_RESIDUAL], bits);
-            if rel <= solver.tolerance {
-                atomicStore(&scalars[SCALAR_CONVERGED], 1u);
+            if rel <= solver.tolerance || over == 0u {
+                atomicStore(
+                    &scalars[SCALAR_CONVERGED],
+                    select(CONVERGED_FLOOR, CONVERGED_TOLERANCE, rel <= solver.tolerance),
+                );
                 atomicStore(&scalars[SCALAR_DONE], 1u);
                 return;
             }
@@ -411,9 +477,13 @@ fn check(@builtin(local_invocation_index) lid: u32) {
 }
 
 // Single workgroup: the final report of a solve that did not converge at a check (iteration cap, breakdown):
-// the relative residual of what is returned, and whether it meets the tolerance after all.
+// the relative residual of what is returned, and whether it meets the tolerance, or its f32 floor, after all.
 @compute @workgroup_size(WG)
 fn finish(@builtin(local_invocation_index) lid: u32) {
+    var over = 1u;
+    if lid == 0u {
+        over = atomicExchange(&scalars[SCALAR_OVER], 0u);
+    }
     if flag_set(lid, SCALAR_CONVERGED) {
         return;
     }
@@ -429,7 +499,11 @@ fn finish(@builtin(local_invocation_index) lid: u32) {
             stop_non_finite(abs_bits(rel));
         } else {
             atomicStore(&scalars[SCALAR_RESIDUAL], bitcast<u32>(rel));
-            atomicStore(&scalars[SCALAR_CONVERGED], select(0u, 1u, rel <= solver.tolerance));
+            var converged = select(0u, CONVERGED_FLOOR, over == 0u);
+            if rel <= solver.tolerance {
+                converged = CONVERGED_TOLERANCE;
+            }
+            atomicStore(&scalars[SCALAR_CONVERGED], converged);
             atomicStore(&scalars[SCALAR_DONE], 1u);
         }
     }

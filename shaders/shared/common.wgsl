@@ -150,6 +150,6 @@ const STATUS_MAX_SPEED: u32 = 3u;     // atomicMax of the f32 bits of the larges
 // Words of the solver scalar block (ScratchBuffers::scalars) that the host reads after a solve.
 const SCALAR_ITERATIONS: u32 = 0u;    // u32: iterations actually performed
 const SCALAR_RESIDUAL: u32 = 1u;      // f32: final relative residual ||r||inf / ||b||inf
-const SCALAR_CONVERGED: u32 = 2u;     // u32: 1 once the residual met the tolerance
+const SCALAR_CONVERGED: u32 = 2u;     // u32: 1 once the residual met the tolerance (pressure: 2 at its f32 floor)
 const SCALAR_MAX_DIVERGENCE: u32 = 3u; // f32: max |div u| over fluid cells after projection, 1/s
 // Words 4.. belong to the pressure solvers (alpha, beta, rho ...).

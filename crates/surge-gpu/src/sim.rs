@@ -1014,6 +1014,11 @@ impl GpuSimulation {
         &self.field
     }
 
+    /// Scratch buffers (the last substep's pressure rhs and solver scalars, for tests and tools).
+    pub fn scratch(&self) -> &ScratchBuffers {
+        &self.scratch
+    }
+
     /// Live particles (as of the last finished frame).
     pub fn particle_count(&self) -> u32 {
         self.particle_count

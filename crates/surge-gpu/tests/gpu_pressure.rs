@@ -746,7 +746,8 @@ fn zero_rhs_gives_zero_pressure() {
             PressureReport {
                 iterations: 0,
                 residual: 0.0,
-                converged: true
+                converged: true,
+                at_floor: false,
             },
             "{method:?}"
         );

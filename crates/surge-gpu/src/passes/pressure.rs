@@ -116,7 +116,7 @@
 //! setup use u32 atomics (order-free). Results are bit-identical run to run on one adapter.
 //!
 //! # Solver scalars (`scratch.scalars`, u32/f32 words)
-//! 0..=2 as in `common.wgsl`; word 3 (max divergence) is left alone; words 4..=15 are this pass's,
+//! 0..=2 as in `common.wgsl`; word 3 (max divergence) is left alone; words 4..=17 are this pass's,
 //! see the `SCALAR_*` constants below.
 
 use std::sync::atomic::{AtomicU32, Ordering};
@@ -189,11 +189,20 @@ pub const SCALAR_STALE: u32 = 15;
 /// Scalar word: f32, the mean of MGPCG's z over the unknowns, removed every iteration of a
 /// singular solve.
 pub const SCALAR_Z_MEAN: u32 = 16;
+/// Scalar word: u32, 1 when the last residual pass met a row whose residual exceeds its allowance
+/// `max(tolerance·‖b‖∞, f32 floor)` (see [the module docs](self)); read and cleared by each check.
+pub const SCALAR_OVER: u32 = 17;
 /// Checks without a new smallest residual after which a solve is declared stalled
 /// (`STALL_CHECKS` in `pressure_control.wgsl`).
 pub const STALL_CHECKS: u32 = 16;
 /// Words 4.. of `scratch.scalars` this pass owns (cleared at the start of every solve).
-const OWN_WORDS: u64 = 13;
+const OWN_WORDS: u64 = 14;
+/// `SCALAR_CONVERGED` (word 2) of a solve that met `‖b − A·p‖∞ ≤ tolerance·‖b‖∞`.
+pub const CONVERGED_TOLERANCE: u32 = 1;
+/// `SCALAR_CONVERGED` (word 2) of a solve stopped at its f32 floor: every row's residual within
+/// `max(tolerance·‖b‖∞, F_c + E_c)` though not the whole within `tolerance·‖b‖∞` (see
+/// [the module docs](self)).
+pub const CONVERGED_FLOOR: u32 = 2;
 
 /// The solver's uniform block (`Solver` in the pressure shaders), written by
 /// [`PressurePass::set_solver`].
@@ -239,8 +248,13 @@ pub struct PressureReport {
     /// Relative residual `‖b − A·p‖∞ / ‖b‖∞` of the returned p (0 when b = 0; NaN or inf if the
     /// solve blew up).
     pub residual: f32,
-    /// Whether `residual ≤ tolerance`.
+    /// Whether the stopping rule was met: `residual ≤ tolerance`, or (with [`Self::at_floor`])
+    /// every row's residual within its f32 floor.
     pub converged: bool,
+    /// Whether the solve converged at its f32 floor rather than at the tolerance
+    /// ([`CONVERGED_FLOOR`]): `residual` may then exceed the tolerance, by no more than rounding
+    /// the exact solution to f32 could leave.
+    pub at_floor: bool,
 }
 
 /// Bindings of `reduce.wgsl`: level uniform, params, partials.
@@ -540,7 +554,7 @@ impl PressurePass {
 
     /// Binds the params uniform (dims), `field.cell_type` (read), `field.pressure` (warm start in,
     /// solution out), `scratch.rhs` (read) and the solver work buffers `scratch.residual`,
-    /// `search`, `product`, `precond`, `reduce_partials`, `scalars` (words 0..=2 and 4..=15) and
+    /// `search`, `product`, `precond`, `reduce_partials`, `scalars` (words 0..=2 and 4..=17) and
     /// `status` (`STATUS_NAN_PRESSURE`), and the pass's solver uniform. Nothing needs clearing
     /// first.
     pub fn bind(
@@ -757,7 +771,7 @@ impl PressurePass {
     /// about a microsecond per dispatch.
     ///
     /// Writes `field.pressure` (the solution; 0 where not an unknown), the solver work buffers and
-    /// scalar words 0..=2 and 4..=15; ORs `STATUS_NAN_PRESSURE` into `scratch.status` when the
+    /// scalar words 0..=2 and 4..=17; ORs `STATUS_NAN_PRESSURE` into `scratch.status` when the
     /// solve produced a NaN or inf. Reads `scratch.rhs` and `field.cell_type` only.
     pub fn record(
         &self,
@@ -1005,6 +1019,7 @@ pub fn read_report(
         iterations: words[0],
         residual: f32::from_bits(words[1]),
         converged: words[2] != 0,
+        at_floor: words[2] == CONVERGED_FLOOR,
     })
 }
 
