@@ -3,7 +3,8 @@
 // The system (ALGORITHMS.md "Pressure projection", twin surge_cpu::pressure): one unknown per fluid cell that has a
 // non-solid neighbour; row c reads Σ_{open n} (p_c − p_n) = b_c, air neighbours holding p_n = 0, solid neighbours
 // and the domain walls (outside the grid) dropping out. It is applied on the fly from the cell types; b is
-// scratch.rhs (already scaled so that p is in Pa). Stopping rule: ‖b − A·p‖∞ ≤ tolerance·‖b‖∞ over the unknowns.
+// scratch.rhs (already scaled so that p is in Pa). Stopping rule: ‖b − A·p‖∞ ≤ tolerance·‖b‖∞ over the unknowns, or
+// every row's residual within its f32 floor where that lies higher (see `floor_of` and `check`).
 //
 // Every solver carries its iterate as an unevaluated sum hi + lo of two f32 (double-float): hi is field.pressure
 // (what is returned), lo = scratch.precond holds the rounding error of each update (|lo| ≤ ulp(hi)/2). Plain
@@ -33,7 +34,7 @@ const SCALAR_X_MEAN: u32 = 13u;     // f32: mean of the solution removed at the 
 const SCALAR_BEST: u32 = 14u;       // f32: smallest relative residual of any check so far
 const SCALAR_STALE: u32 = 15u;      // u32: checks since the last new smallest residual
 const SCALAR_Z_MEAN: u32 = 16u;     // f32: mean of MGPCG's z = M⁻¹r over the unknowns (singular solves only)
-const SCALAR_OVER: u32 = 17u;       // u32: 1 when the last residual pass met a cell above its allowance (see `allowance`)
+const SCALAR_OVER: u32 = 17u;       // u32: 1 when the last residual pass met a row above its allowance (see `floor_of`)
 const CONVERGED_TOLERANCE: u32 = 1u; // SCALAR_CONVERGED: ‖r‖∞ ≤ tolerance·‖b‖∞
 const CONVERGED_FLOOR: u32 = 2u;     // SCALAR_CONVERGED: not that, but every cell within its f32 floor
 const EPS: f32 = 1.1920929e-7;       // 2⁻²³, f32 machine epsilon

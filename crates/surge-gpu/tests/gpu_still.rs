@@ -137,8 +137,11 @@ fn still_liquid_report() {
             let (mut total, mut cpu_sim_total, mut cpu_same_total) = (0, 0, 0);
             let mut diag_total = 0u64;
             let mut warm: Vec<f32> = vec![0.0; n];
+            let mut gpu_seconds = 0.0;
             for frame in 1..=12 {
+                let t = Instant::now();
                 let stats = sim.frame(&ctx.device, &ctx.queue, None).expect("stable");
+                gpu_seconds += t.elapsed().as_secs_f64();
                 let cs = cpu.advance_frame().expect("stable");
                 let words: Vec<u32> =
                     read(&ctx.device, &ctx.queue, &sim.scratch().scalars, 17).expect("read");
@@ -207,7 +210,7 @@ fn still_liquid_report() {
             eprintln!(
                 "== {name} {solver:?}: GPU {total} iterations in 12 frames, CPU on the same \
                  systems {cpu_same_total} (f64 diagonal PCG {diag_total}), CPU sim {cpu_sim_total}; \
-                 {:.1} s",
+                 GPU frames {gpu_seconds:.2} s, all {:.1} s",
                 start.elapsed().as_secs_f64()
             );
         }

@@ -37,10 +37,40 @@
 //! compiler can see through. If a compiler defeated even that, the result would be that of plain
 //! f32 updates, not wrong.
 //!
-//! Where the floor exceeds the tolerance (hydrostatic columns deeper than about 128 cells at 1e-5),
-//! the rule cannot be met in f32. Rather than burn the remaining iterations, a check declares the
-//! solve stalled when no check set a new smallest residual for [`STALL_CHECKS`] checks: the
-//! iteration stops, and the report says not converged, with the residual reached.
+//! # Stopping at the f32 floor (the GPU's refinement of the stopping rule)
+//! Where the floor exceeds the tolerance the rule cannot be met in f32, and that is common: not
+//! only in very deep columns, but in any deep, nearly still liquid whose pressure varies along the
+//! rows too. The sloshing tank of REFERENCE.md §3 (96×72×2 cells, 48 deep, released from rest:
+//! max|p| ≈ 508 Pa, ‖b‖∞ ≈ 10 Pa) has a floor of 0.9–1.4e-5 (the residual of the exact solution
+//! rounded to f32, measured by `gpu_still`'s report). Without a floor-aware rule every such solve
+//! ran until the stall detector below gave up: MGPCG 1432 iterations in its first 12 substeps,
+//! nearly all of them reported not converged, against the CPU twin's 62.
+//!
+//! So a row whose residual exceeds `tolerance·‖b‖∞` is still accepted when it lies within its own
+//! f32 floor. Rounding the exact solution p* to f32 moves every p by at most half its ulp, which
+//! leaves a residual in row c of at most `F_c = ½ Σ_{open n} w_n·(ulp(p_c) + ulp(p_n))` (an air
+//! neighbour holds p = 0 exactly; w the face weight, 1 without obstacles), and evaluating the
+//! residual in f32 adds at most `E_c = 4ε·(|b_c| + Σ |w_n·(p_c − p_n)|)`. No f32 vector can be
+//! promised a smaller residual in that row. Each residual pass (`floor_of` in
+//! `pressure_control.wgsl`, from the iterate hi itself) flags a row with
+//! `|r_c| > max(tolerance·‖b‖∞, F_c + E_c)`, and a check stops the solve as converged when no row
+//! is flagged: [`CONVERGED_TOLERANCE`] when `‖r‖∞ ≤ tolerance·‖b‖∞` (the rule of ALGORITHMS.md,
+//! unchanged wherever it can be met), else [`CONVERGED_FLOOR`] ([`PressureReport::at_floor`]), the
+//! reported residual then being above the tolerance by at most the floor. Physically: a residual
+//! of `F_c` in Pa-scaled units leaves the divergence `Δt/(ρΔx²)·F_c`, which is what storing the
+//! returned p in f32 leaves anyway (each face's pressure difference is rounded by up to the same
+//! half-ulps), so iterating on cannot improve the projected velocity.
+//!
+//! The rule admits no more error than the tolerance rule does with the same method in f64
+//! (measured on the sloshing tank, `gpu_still`, in ulps of max|p*| against p* solved to 1e-13):
+//! MGPCG stops in one check (8 iterations; CPU MGPCG 4–7) at 0.5 ulp, i.e. at the exact solution
+//! rounded, where f64 MGPCG stopped by the tolerance leaves 0.3–2.9 ulp; PCG stops at 33–75 ulp
+//! where f64 diagonal PCG at 1e-5 leaves 33–189 (CG leaves the smooth error modes of a residual
+//! rule, whichever floor stops it).
+//!
+//! A safety net stays: when no check set a new smallest residual for [`STALL_CHECKS`] checks and
+//! some row is still above its allowance, the solve is declared stalled: the iteration stops, and
+//! the report says not converged, with the residual reached.
 //!
 //! # Methods
 //! - **Jacobi**: `p ← p + D⁻¹(b − A·p)`, ping-ponging (`field.pressure`, `scratch.precond`) and
