@@ -508,16 +508,18 @@ fn storage_binding_limit_is_checked_before_allocation() {
 /// period of the centre of mass x must be within 3 % of linear theory, T = 0.37372 s.
 ///
 /// Cost on lavapipe (the CI machine has no GPU) decides two things here: the solver is pinned to
-/// PCG, which is what `auto` picks on the CPU at this size (6,912 unknowns) and which took 0.6 of
-/// MGPCG's wall time a frame on this thin tank (measured: 12 frames, 16.7 vs 25.9 s, lavapipe on a
-/// 2-core VM); and the period is measured over one whole period (three zero crossings, at T/4,
-/// 3T/4 and 5T/4) rather than the CPU test's one and a half.
+/// MGPCG (what `auto` picks on the GPU), which since its solves stop at their f32 floor takes
+/// 8 iterations a substep on this nearly still tank and 0.22 of PCG's wall time a frame
+/// (measured, `gpu_still`'s report: 12 frames, 4.3 vs 19.8 s, lavapipe on a 2-core VM; before,
+/// when both ran into the stall detector, PCG was the faster, 16.7 vs 25.9 s); and the period is
+/// measured over one whole period (three zero crossings, at T/4, 3T/4 and 5T/4) rather than the
+/// CPU test's one and a half.
 #[test]
 fn sloshing_first_mode_period_matches_linear_theory() {
     let Some(ctx) = test_context() else { return };
     let t0 = Instant::now();
     let mut case = Sloshing::new(96, 0.005);
-    case.scene.solver.pressure = PressureSolver::Pcg;
+    case.scene.solver.pressure = PressureSolver::Mgpcg;
     let velocities = vec![Vec3::ZERO; case.positions.len()];
     let mut sim = GpuSimulation::from_particles(
         &ctx.device,
