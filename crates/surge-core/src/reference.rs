@@ -89,11 +89,6 @@ impl Sloshing {
 /// The period of a signal sampled as (time, value) pairs, from its zero crossings (linearly
 /// interpolated; successive crossings are half a period apart). `None` with fewer than four.
 pub fn period_from_zero_crossings(samples: &[(f64, f64)]) -> Option<f64> {
-    period_from_n_zero_crossings(samples, 4)
-}
-
-/// [`period_from_zero_crossings`] needing only `min_crossings` (at least 3: one whole period).
-pub fn period_from_n_zero_crossings(samples: &[(f64, f64)], min_crossings: usize) -> Option<f64> {
     let mut crossings = Vec::new();
     for w in samples.windows(2) {
         let ((t0, x0), (t1, x1)) = (w[0], w[1]);
@@ -101,7 +96,7 @@ pub fn period_from_n_zero_crossings(samples: &[(f64, f64)], min_crossings: usize
             crossings.push(t0 + (t1 - t0) * x0 / (x0 - x1));
         }
     }
-    (crossings.len() >= min_crossings.max(3)).then(|| {
+    (crossings.len() >= 4).then(|| {
         2.0 * (crossings[crossings.len() - 1] - crossings[0]) / (crossings.len() - 1) as f64
     })
 }

@@ -10,7 +10,7 @@ use std::time::Instant;
 
 use glam::Vec3;
 use surge_core::reference::{
-    BoxMode, G, Sloshing, kinetic_energy, period_from_n_zero_crossings, tank as tank_scene,
+    BoxMode, G, Sloshing, kinetic_energy, period_from_zero_crossings, tank as tank_scene,
 };
 use surge_core::{CellType, Kernel, PressureSolver, Scene, Transfer};
 use surge_cpu::CpuSimulation;
@@ -507,13 +507,9 @@ fn storage_binding_limit_is_checked_before_allocation() {
 /// 0.05 m deep, surface η = a cos(kx) with a = 5 mm on 96 cells across, released from rest; the
 /// period of the centre of mass x must be within 3 % of linear theory, T = 0.37372 s.
 ///
-/// Cost on lavapipe (the CI machine has no GPU) decides two things here: the solver is pinned to
-/// MGPCG (what `auto` picks on the GPU), which since its solves stop at their f32 floor takes
-/// 8 iterations a substep on this nearly still tank and 0.22 of PCG's wall time a frame
-/// (measured, `gpu_still`'s report: 12 frames, 4.3 vs 19.8 s, lavapipe on a 2-core VM; before,
-/// when both ran into the stall detector, PCG was the faster, 16.7 vs 25.9 s); and the period is
-/// measured over one whole period (three zero crossings, at T/4, 3T/4 and 5T/4) rather than the
-/// CPU test's one and a half.
+/// The solver is pinned to MGPCG (what `auto` picks on the GPU): its solves stop at their f32
+/// floor, 8 iterations a substep on this nearly still tank, 0.22 of PCG's wall time a frame
+/// (measured, `gpu_still`'s report: 12 frames, 4.3 vs 19.8 s, lavapipe on a 2-core VM).
 #[test]
 fn sloshing_first_mode_period_matches_linear_theory() {
     let Some(ctx) = test_context() else { return };
@@ -531,15 +527,16 @@ fn sloshing_first_mode_period_matches_linear_theory() {
     .expect("valid scene");
     let theory = case.linear_period();
     let mut samples = vec![(0.0, case.signal(&case.positions))];
-    // Past the third crossing (5T/4 ≈ 0.467 s) by a margin for a period up to 3 % long.
-    while sim.time() < 1.3 * theory {
+    // Four zero crossings (at T/4, 3T/4, 5T/4, 7T/4 ≈ 0.65 s), as the CPU test, with a margin for
+    // a period up to 3 % long.
+    while sim.time() < 0.72 {
         sim.frame(&ctx.device, &ctx.queue, None).expect("stable");
         let (p, _) = sim
             .read_particles(&ctx.device, &ctx.queue)
             .expect("readback");
         samples.push((sim.time(), case.signal(&p)));
     }
-    let period = period_from_n_zero_crossings(&samples, 3).expect("at least three zero crossings");
+    let period = period_from_zero_crossings(&samples).expect("at least four zero crossings");
     let err = (period - theory).abs() / theory;
     eprintln!(
         "GPU sloshing: period {period:.5} s, theory {theory:.5} s, error {:.2} % ({:.1} s)",
