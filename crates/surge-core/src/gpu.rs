@@ -21,6 +21,20 @@ pub const TRANSFER_FLIP: u32 = 1;
 /// APIC.
 pub const TRANSFER_APIC: u32 = 2;
 
+/// The volume correction's uniform block (`Volume` in `shaders/volume.wgsl`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct VolumeParams {
+    /// κ, the scene's `physics.volume_correction`.
+    pub kappa: f32,
+    /// The rest count, `solver.particles_per_cell`.
+    pub particles_per_cell: u32,
+    /// 1 when the pass reads the obstacles' face open fractions, else 0.
+    pub has_open: u32,
+    /// Unused; keeps the block 16 bytes.
+    pub reserved: u32,
+}
+
 /// The uniform block every pass reads (`Params` in WGSL). Positions are world metres in buffers;
 /// shaders convert to grid space (cells) with `inv_dx`.
 #[repr(C)]

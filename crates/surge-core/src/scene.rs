@@ -78,6 +78,11 @@ impl Default for TimeSettings {
     }
 }
 
+/// The default `physics.volume_correction` κ: the smallest that keeps the 10 s sloshing tank
+/// within its < 1 % volume target with margin (−0.38 % at 0.01) while leaving the sloshing period
+/// as it was (larger κ move so many particles per substep that the fine 96-cell wave is damped).
+pub const DEFAULT_VOLUME_CORRECTION: f64 = 0.01;
+
 /// Body force and material.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Physics {
@@ -90,6 +95,12 @@ pub struct Physics {
     pub viscosity: f64,
     /// How viscous liquid meets the domain walls and solid cells (ignored when `viscosity` is 0).
     pub viscous_walls: WallSlip,
+    /// Volume correction stiffness κ in [0, 1] (0 = off; default [`DEFAULT_VOLUME_CORRECTION`]):
+    /// each substep, after G2P, the particles of cells holding more than
+    /// `solver.particles_per_cell` are spread out by the fraction κ of their excess, by a second
+    /// pressure-like solve whose gradient moves positions, not velocities (ALGORITHMS.md
+    /// "Volume"; `surge_cpu::volume`), so FLIP keeps its volume.
+    pub volume_correction: f64,
 }
 
 /// The tangential boundary condition of viscous flow at solids. The normal velocity at a solid is
@@ -111,6 +122,7 @@ impl Default for Physics {
             density: 1000.0,
             viscosity: 0.0,
             viscous_walls: WallSlip::NoSlip,
+            volume_correction: DEFAULT_VOLUME_CORRECTION,
         }
     }
 }
@@ -390,6 +402,14 @@ impl Scene {
             p.push(Problem::new(
                 "physics.viscosity",
                 format!("must not be negative, got {}", ph.viscosity),
+            ));
+        }
+        if finite(&mut p, "physics.volume_correction", ph.volume_correction)
+            && !(0.0..=1.0).contains(&ph.volume_correction)
+        {
+            p.push(Problem::new(
+                "physics.volume_correction",
+                format!("must lie in [0, 1], got {}", ph.volume_correction),
             ));
         }
 

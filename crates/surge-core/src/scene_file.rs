@@ -264,6 +264,7 @@ struct RawPhysics {
     density: Option<S<f64>>,
     viscosity: Option<S<f64>>,
     viscous_walls: Option<S<RawWallSlip>>,
+    volume_correction: Option<S<f64>>,
 }
 
 #[derive(Deserialize)]
@@ -371,6 +372,12 @@ impl RawScene {
                         RawWallSlip::FreeSlip => WallSlip::FreeSlip,
                     }
                 }),
+                volume_correction: take_or(
+                    spans,
+                    "physics.volume_correction",
+                    p.volume_correction,
+                    pd.volume_correction,
+                ),
             },
             None => pd,
         };

@@ -65,4 +65,6 @@ pub struct ScratchBuffers {
     pub sampled_valid: bool,
     /// The viscosity solve's system and vectors (empty while the liquid is inviscid).
     pub viscosity: ViscosityScratch,
+    /// The volume correction's vectors (empty while it is off).
+    pub volume: crate::volume::VolumeScratch,
 }

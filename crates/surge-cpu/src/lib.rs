@@ -24,6 +24,7 @@ pub mod seed;
 mod sim;
 pub mod solid;
 pub mod viscosity;
+pub mod volume;
 
 pub use sim::{
     CpuError, CpuSimulation, MAX_SUBSTEPS_PER_FRAME, PASSES, ParticleBuffers, RUNAWAY_CELLS,

@@ -567,6 +567,7 @@ impl CpuSimulation {
             keep.then_some(&mut sampled[..]),
         );
         self.scratch.sampled_valid = keep;
+        self.correct_volume(&s);
         lap(&mut self.pass_ms, 12);
         self.substeps_total += 1;
         if let Some(p) = self
@@ -638,6 +639,32 @@ impl CpuSimulation {
     /// the exact initial count, which may come from [`Self::from_particles`]).
     pub fn max_particles(&self) -> u64 {
         self.max_particles
+    }
+
+    /// Pass 12b, the volume correction ([`crate::volume`]), timed with G2P: nothing when
+    /// `physics.volume_correction` is 0.
+    fn correct_volume(&mut self, s: &surge_core::SolverSettings) {
+        let kappa = self.scene.physics.volume_correction;
+        let moved = crate::volume::correct_volume(
+            &self.grid,
+            &self.scratch.bins,
+            &self.field.cell_type,
+            [kappa, f64::from(s.particles_per_cell)],
+            &self.scratch.system,
+            &SolveParams {
+                method: s.pressure,
+                tolerance: s.tolerance,
+                max_iterations: s.max_iterations,
+                sor_omega: s.sor_omega,
+            },
+            self.solids.as_ref().map(|o| &o.open),
+            (&mut self.scratch.volume, &mut self.scratch.solver),
+            &mut self.particles.positions,
+        );
+        if moved.is_some() {
+            // G2P's samples belong to the positions before the displacement.
+            self.scratch.sampled_valid = false;
+        }
     }
 
     /// Pass 6b, implicit viscosity ([`crate::viscosity`]); nothing for an inviscid liquid.

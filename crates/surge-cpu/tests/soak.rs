@@ -62,7 +62,7 @@ fn ten_thousand_substeps_in_a_closed_box_stay_finite_and_keep_every_particle() {
 #[test]
 #[ignore = "fails today: -7.4 % particle-volume drift over 10 s (9 s to run); FLIP needs the density correction of ALGORITHMS.md \"Volume\", not implemented yet"]
 fn sloshing_tank_volume_drifts_under_one_percent_over_ten_seconds() {
-    let case = Sloshing::new(32, 0.005);
+    let mut case = Sloshing::new(32, 0.005);
     let velocities = vec![Vec3::ZERO; case.positions.len()];
     let mut sim = CpuSimulation::from_particles(&case.scene, case.positions.clone(), velocities)
         .expect("valid");
@@ -81,3 +81,4 @@ fn sloshing_tank_volume_drifts_under_one_percent_over_ten_seconds() {
     );
     assert!(drift.abs() < 0.01, "volume drift {:.3} %", drift * 100.0);
 }
+

@@ -118,6 +118,7 @@ use crate::passes::pressure::{CHECK_INTERVAL, PressureBindings, PressurePass, de
 use crate::passes::project::ProjectPass;
 use crate::passes::reorder::{ReorderBindings, ReorderPass};
 use crate::passes::viscosity::Viscosity;
+use crate::passes::volume::VolumePass;
 use crate::readback::FrameSource;
 use crate::timestamps::{Encoder, TimedEncoder};
 
@@ -256,6 +257,8 @@ pub struct GpuSimulation {
     emit: Option<EmitState>,
     /// The obstacles' fields and passes, for a scene with obstacles only (`sim/obstacles.rs`).
     obstacles: Option<obstacles::Obstacles>,
+    /// The volume correction (`passes::volume`), when `physics.volume_correction` > 0.
+    volume: Option<VolumePass>,
 }
 
 impl GpuSimulation {
@@ -372,6 +375,12 @@ impl GpuSimulation {
         } else {
             ROW
         };
+        let volume = (ph.volume_correction > 0.0).then(|| {
+            let ppc = f64::from(scene.solver.particles_per_cell);
+            let open = obstacles.as_ref().map(|o| &o.buffers.open);
+            let k = [ph.volume_correction, ppc];
+            VolumePass::new(device, pb, k, &particles, &field, &scratch, open)
+        });
         let emit = if emits {
             Some(EmitState::new(device, pb, scene, &particles)?)
         } else {
@@ -464,6 +473,7 @@ impl GpuSimulation {
             row,
             emit,
             obstacles,
+            volume,
         })
     }
 
@@ -614,6 +624,12 @@ impl GpuSimulation {
                 .record(encoder, &b.extrapolate, faces, self.layers),
             13 => {
                 p.g2p.record(encoder, &b.g2p);
+                // The volume correction (pass 12b), timed with G2P, before emitters change the
+                // particle list.
+                if let Some(v) = &self.volume {
+                    let it = self.recorded_iterations;
+                    v.record(encoder, &p.pressure, &b.pressure, &self.field, &self.scratch, it, cells);
+                }
                 // The end of the substep (sinks, emitters, nozzles), timed with G2P.
                 if let Some(e) = &self.emit {
                     e.record(encoder, self.substeps_recorded);

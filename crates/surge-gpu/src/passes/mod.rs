@@ -17,3 +17,4 @@ pub mod project;
 pub mod reorder;
 pub mod solid;
 pub mod viscosity;
+pub mod volume;

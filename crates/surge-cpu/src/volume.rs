@@ -1,0 +1,195 @@
+//! Pass 12b: volume (density) correction by particle displacement (ALGORITHMS.md "Volume").
+//!
+//! FLIP particles drift: they cluster in some cells and thin out in others, and the liquid's volume
+//! (Σ over cells of min(1, n/ppc)·Δx³) shrinks by what the clustered cells hold beyond their rest
+//! count. After G2P, while the particles still sit where binning counted them, this pass solves a
+//! second Poisson problem on the substep's pressure system (the same matrix `A`, a density right-hand
+//! side) and moves the particles, not their velocities, down its gradient (positional drift
+//! correction in the spirit of Kugelstadt et al. 2019's density projection):
+//!
+//! - a fluid cell holding `n` particles where the seeding put `ppc` has the excess
+//!   `e = min(max(n/ppc − 1, 0), MAX_EXCESS)`; under-dense cells get none, so the free surface is
+//!   never pulled inwards;
+//! - `A q = b` with `b_c = κ·e_c·Δx²` (A the unit Laplacian of the pressure system, q = 0 in air,
+//!   solved from q = 0 with the scene's pressure solver and tolerance);
+//! - the face displacement `D_f = −w_f (q_hi − q_lo)/Δx` (metres) on faces between a fluid cell and
+//!   a fluid or air cell, 0 on walls and faces of solid cells (`w_f` the obstacles' open fraction,
+//!   1 without obstacles), so the net outflow of `D` from cell c is `κ·e_c·Δx`: the cell's
+//!   particles spread over the fraction κ of its excess;
+//! - each particle moves by `D` interpolated inside its own cell (linear along each axis between
+//!   the cell's two faces of that axis, a divergence-conforming field, so only the cell's own faces
+//!   are read and no extrapolation is needed), each component clamped to ±[`MAX_SHIFT`] cells, and
+//!   is clamped into the domain as advection does.
+//!
+//! The velocities, and so the momentum and the FLIP history, are untouched; nothing persists
+//! between substeps (q starts from 0), so checkpoints carry no extra state. κ = 0 switches the pass
+//! off: nothing is solved or moved and the step is the uncorrected one, bit for bit. The counts
+//! are integers, so the GPU twin (`shaders/volume.wgsl`, from the binning pass's `cell_count`) sees
+//! the same ones; its solve and displacement run in f32, this one's solve in f64.
+
+use glam::Vec3;
+use rayon::prelude::*;
+use surge_core::{CellType, Grid};
+
+use crate::advect::WALL_MARGIN;
+use crate::bin::CellBins;
+use crate::field::FaceArrays;
+use crate::pressure::{PoissonSystem, SolveParams, SolveReport, SolverWorkspace, solve};
+
+/// The largest density excess n/ppc − 1 a cell's right-hand side uses (a cell packed three times
+/// over spreads as one packed twice).
+pub const MAX_EXCESS: f64 = 1.0;
+
+/// The largest displacement of a particle per substep along each axis, cells.
+pub const MAX_SHIFT: f32 = 0.5;
+
+/// The density excess of a cell holding `count` particles, `min(max(n/ppc − 1, 0), MAX_EXCESS)`.
+#[inline]
+pub fn excess(count: u32, particles_per_cell: u32) -> f64 {
+    let rest = f64::from(particles_per_cell.max(1));
+    (f64::from(count) / rest - 1.0).clamp(0.0, MAX_EXCESS)
+}
+
+/// Work vectors of the pass (empty while it is off).
+#[derive(Clone, Debug, Default)]
+pub struct VolumeScratch {
+    /// Right-hand side `κ·e·Δx²`, m².
+    pub rhs: Vec<f64>,
+    /// Solution q, m² (its gradient is the displacement).
+    pub q: Vec<f64>,
+}
+
+/// Fills `rhs` with `b_c = κ·e_c·Δx²` for fluid cells (0 elsewhere); returns whether any is > 0.
+pub fn volume_rhs(
+    grid: &Grid,
+    bins: &CellBins,
+    cell_type: &[CellType],
+    kappa: f64,
+    particles_per_cell: u32,
+    rhs: &mut Vec<f64>,
+) -> bool {
+    let dx = f64::from(grid.dx);
+    let scale = kappa * dx * dx;
+    rhs.clear();
+    rhs.resize(grid.cell_count(), 0.0);
+    rhs.par_iter_mut()
+        .enumerate()
+        .map(|(c, b)| {
+            if cell_type[c] == CellType::Fluid {
+                *b = scale * excess(bins.count(c), particles_per_cell);
+            }
+            *b > 0.0
+        })
+        .reduce(|| false, |a, b| a || b)
+}
+
+/// Displacement of face `(i, j, k)` of component `axis`, metres (module docs): `−w (q_hi − q_lo)/Δx`
+/// between a fluid cell and a fluid or air cell, else 0.
+#[inline]
+fn face_shift(
+    grid: &Grid,
+    cell_type: &[CellType],
+    q: &[f64],
+    open: Option<&FaceArrays>,
+    axis: usize,
+    [i, j, k]: [usize; 3],
+) -> f64 {
+    let f = [i, j, k];
+    if f[axis] == 0 || f[axis] == grid.dims[axis] {
+        return 0.0;
+    }
+    let hi = grid.cell_index(i, j, k);
+    let mut lo_ijk = f;
+    lo_ijk[axis] -= 1;
+    let lo = grid.cell_index(lo_ijk[0], lo_ijk[1], lo_ijk[2]);
+    let (a, b) = (cell_type[lo], cell_type[hi]);
+    if a == CellType::Solid || b == CellType::Solid {
+        return 0.0;
+    }
+    if a != CellType::Fluid && b != CellType::Fluid {
+        return 0.0;
+    }
+    let w = open.map_or(1.0, |o| f64::from(o[axis][grid.face_index(axis, i, j, k)]));
+    -w * (q[hi] - q[lo]) / f64::from(grid.dx)
+}
+
+/// Moves each particle by the displacement field of `q` interpolated inside its cell (module docs)
+/// and clamps it into the domain. Particles in a cell that is not fluid stay.
+pub fn displace_particles(
+    grid: &Grid,
+    cell_type: &[CellType],
+    q: &[f64],
+    open: Option<&FaceArrays>,
+    positions: &mut [Vec3],
+) {
+    let margin = WALL_MARGIN * grid.dx;
+    let ext = grid.extent();
+    let lo = Vec3::splat(margin);
+    let hi = Vec3::new(ext[0], ext[1], ext[2]) - Vec3::splat(margin);
+    let limit = MAX_SHIFT * grid.dx;
+    let inv = 1.0 / grid.dx;
+    positions.par_iter_mut().for_each(|x| {
+        let c = crate::bin::cell_of(grid, *x);
+        if cell_type[c] != CellType::Fluid {
+            return;
+        }
+        let ijk = grid.cell_coords(c);
+        let mut d = Vec3::ZERO;
+        for axis in 0..3 {
+            let mut up = ijk;
+            up[axis] += 1;
+            let d0 = face_shift(grid, cell_type, q, open, axis, ijk) as f32;
+            let d1 = face_shift(grid, cell_type, q, open, axis, up) as f32;
+            let t = (x[axis] * inv - ijk[axis] as f32).clamp(0.0, 1.0);
+            d[axis] = ((1.0 - t) * d0 + t * d1).clamp(-limit, limit);
+        }
+        *x = (*x + d).clamp(lo, hi);
+    });
+}
+
+/// The whole pass on the substep's `system` (already built for these cell types): the right-hand
+/// side, the solve from q = 0 with `params`, the displacement. `kappa` is the scene's
+/// `physics.volume_correction`; returns the solve's report, or `None` when nothing was to be
+/// corrected (κ = 0 or no over-dense cell: nothing moved).
+#[allow(clippy::too_many_arguments)]
+pub fn correct_volume(
+    grid: &Grid,
+    bins: &CellBins,
+    cell_type: &[CellType],
+    [kappa, particles_per_cell]: [f64; 2],
+    system: &PoissonSystem,
+    params: &SolveParams,
+    open: Option<&FaceArrays>,
+    work: (&mut VolumeScratch, &mut SolverWorkspace),
+    positions: &mut [Vec3],
+) -> Option<SolveReport> {
+    if kappa <= 0.0 {
+        return None;
+    }
+    let (scratch, solver) = work;
+    let ppc = particles_per_cell as u32;
+    if !volume_rhs(grid, bins, cell_type, kappa, ppc, &mut scratch.rhs) {
+        return None;
+    }
+    scratch.q.clear();
+    scratch.q.resize(grid.cell_count(), 0.0);
+    let report = solve(system, &scratch.rhs, &mut scratch.q, params, solver);
+    if report.residual.is_finite() {
+        displace_particles(grid, cell_type, &scratch.q, open, positions);
+    }
+    Some(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn excess_is_clamped_and_zero_at_or_below_rest() {
+        assert_eq!(excess(0, 8), 0.0);
+        assert_eq!(excess(8, 8), 0.0);
+        assert_eq!(excess(10, 8), 0.25);
+        assert_eq!(excess(16, 8), 1.0);
+        assert_eq!(excess(40, 8), MAX_EXCESS);
+    }
+}

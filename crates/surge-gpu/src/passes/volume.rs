@@ -1,0 +1,151 @@
+//! Pass 12b: the volume (density) correction, recorded after G2P (`shaders/volume.wgsl`; CPU twin
+//! `surge_cpu::volume::correct_volume`): the density right-hand side, a second solve of the
+//! substep's pressure system (the pressure pass itself, on `scratch.rhs` and `field.pressure`), the
+//! particle displacement down the solution's gradient. The substep's pressure (the next solve's
+//! warm start) and solver report are saved before and restored after, so the rest of the step
+//! sees them as if the pass had not run.
+
+use wgpu::util::DeviceExt;
+
+use crate::buffers::{FieldBuffers, ParticleBuffers, ScratchBuffers};
+use crate::kernel::{Binding, ChunkBindGroup, ComputeKernel};
+use crate::passes::pressure::{PressureBindings, PressurePass};
+use crate::timestamps::Encoder;
+use crate::{shader, shader_source};
+
+/// The one bind group layout of both entry points, in `@binding` order: params, the pass's own
+/// block, cell counts, cell types, rhs, pressure (q), the chunk's positions, the chunk's info, face
+/// open fractions.
+const BINDINGS: [Binding; 9] = [
+    Binding::Uniform,
+    Binding::Uniform,
+    Binding::ReadOnly,
+    Binding::ReadOnly,
+    Binding::ReadWrite,
+    Binding::ReadOnly,
+    Binding::ReadWrite,
+    Binding::Uniform,
+    Binding::ReadOnly,
+];
+
+/// Bytes of the solver report words (`scratch.scalars[0..4]`) the pass saves and restores.
+const REPORT_BYTES: u64 = 16;
+
+/// The pass: pipelines, bind groups and the buffers it saves into.
+#[derive(Debug)]
+pub struct VolumePass {
+    rhs: ComputeKernel,
+    displace: ComputeKernel,
+    /// One per particle chunk (`rhs_main` uses the first).
+    groups: Vec<ChunkBindGroup>,
+    /// The substep's pressure while q occupies `field.pressure`.
+    saved_pressure: wgpu::Buffer,
+    /// The substep's solver report words while the second solve writes its own.
+    saved_report: wgpu::Buffer,
+    pressure_bytes: u64,
+}
+
+impl VolumePass {
+    /// Compiles the pass and binds it: params (Δx, particle count), κ and the rest count
+    /// (`kappa`, `particles_per_cell`), `scratch.cell_count` (binning's counts), `field.cell_type`,
+    /// `scratch.rhs` (written), `field.pressure` (read: q), every chunk's positions (moved) and
+    /// `open`, the obstacles' open fractions (`None` without obstacles: every face open).
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        device: &wgpu::Device,
+        params: &wgpu::Buffer,
+        [kappa, particles_per_cell]: [f64; 2],
+        particles: &ParticleBuffers,
+        field: &FieldBuffers,
+        scratch: &ScratchBuffers,
+        open: Option<&wgpu::Buffer>,
+    ) -> Self {
+        let module = shader::module(device, "volume", shader_source!("volume.wgsl"));
+        let kernel = |entry| ComputeKernel::new(device, &module, "volume", entry, &BINDINGS);
+        let (rhs, displace) = (kernel("rhs_main"), kernel("displace"));
+        let block = surge_core::gpu::VolumeParams {
+            kappa: kappa as f32,
+            particles_per_cell: particles_per_cell as u32,
+            has_open: u32::from(open.is_some()),
+            reserved: 0,
+        };
+        let uniform = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("surge.volume"),
+            contents: bytemuck::bytes_of(&block),
+            usage: wgpu::BufferUsages::UNIFORM,
+        });
+        // Without obstacles `open` is never read: any face-sized buffer fills the slot.
+        let open = open.unwrap_or(&field.weight);
+        let groups = displace.bind_chunks(device, &particles.chunks, |chunk| {
+            vec![
+                params,
+                &uniform,
+                &scratch.cell_count,
+                &field.cell_type,
+                &scratch.rhs,
+                &field.pressure,
+                &chunk.positions,
+                &chunk.info,
+                open,
+            ]
+        });
+        let pressure_bytes = field.pressure.size();
+        let buffer = |label: &str, size| {
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size,
+                usage: wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            })
+        };
+        Self {
+            rhs,
+            displace,
+            groups,
+            saved_pressure: buffer("surge.volume.saved_pressure", pressure_bytes),
+            saved_report: buffer("surge.volume.saved_report", REPORT_BYTES),
+            pressure_bytes,
+        }
+    }
+
+    /// Records the pass over `cells` cells: saves `field.pressure` and the report words of
+    /// `scratch.scalars`, writes the density right-hand side into `scratch.rhs`, solves from q = 0
+    /// with `pressure` (`iterations` recorded, as the substep's own solve), moves the particles,
+    /// and restores what it saved.
+    #[allow(clippy::too_many_arguments)]
+    pub fn record(
+        &self,
+        encoder: &mut impl Encoder,
+        pressure: &PressurePass,
+        bindings: &PressureBindings,
+        field: &FieldBuffers,
+        scratch: &ScratchBuffers,
+        iterations: u32,
+        cells: u32,
+    ) {
+        let encoder = &mut encoder.timed();
+        let Some(first) = self.groups.first() else {
+            return;
+        };
+        encoder.copy_buffer_to_buffer(
+            &field.pressure,
+            0,
+            &self.saved_pressure,
+            0,
+            self.pressure_bytes,
+        );
+        encoder.copy_buffer_to_buffer(&scratch.scalars, 0, &self.saved_report, 0, REPORT_BYTES);
+        self.rhs.record(encoder, &first.group, cells);
+        encoder.clear_buffer(&field.pressure, 0, None);
+        pressure.record(encoder, bindings, iterations, cells);
+        self.displace.record_chunks(encoder, &self.groups);
+        encoder.copy_buffer_to_buffer(
+            &self.saved_pressure,
+            0,
+            &field.pressure,
+            0,
+            self.pressure_bytes,
+        );
+        encoder.copy_buffer_to_buffer(&self.saved_report, 0, &scratch.scalars, 0, REPORT_BYTES);
+    }
+}

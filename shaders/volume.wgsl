@@ -1,0 +1,111 @@
+// Pass 12b, volume correction: the density right-hand side, then (after a second pressure solve) the particle displacement down its gradient.
+//
+// Twin: surge_cpu::volume (see its module docs). All entry points share one bind group layout
+// (bindings 0-8); the host records, after G2P: save pressure and the solver report, `rhs_main`,
+// clear pressure, the pressure solve (into `pressure`: q), `displace` per particle chunk, restore.
+// - `rhs_main`: rhs[c] = kappa·min(max(n/ppc − 1, 0), MAX_EXCESS)·dx^2 for FLUID cells (n from the
+//   binning pass's integer counts, the same as the CPU's), 0 elsewhere (m^2).
+// - `displace`: each particle in a FLUID cell moves by D = −w (q_hi − q_lo)/dx, interpolated
+//   linearly along each axis between its cell's two faces of that axis (0 on walls, on faces of
+//   SOLID cells and on faces between two non-fluid cells; w the obstacles' open fraction when
+//   volume.has_open is 1), each component clamped to ±MAX_SHIFT cells, then clamped into the
+//   domain like advection.
+
+struct Volume {
+    kappa: f32,              // physics.volume_correction
+    particles_per_cell: u32, // solver.particles_per_cell, the rest count
+    has_open: u32,           // 1: `open` holds the obstacles' face open fractions
+    reserved: u32,
+}
+
+@group(0) @binding(0) var<uniform> params: Params;
+@group(0) @binding(1) var<uniform> volume: Volume;
+@group(0) @binding(2) var<storage, read> cell_count: array<u32>;
+@group(0) @binding(3) var<storage, read> cell_type: array<u32>;
+@group(0) @binding(4) var<storage, read_write> rhs: array<f32>;
+@group(0) @binding(5) var<storage, read> pressure: array<f32>;          // q, m^2
+@group(0) @binding(6) var<storage, read_write> positions: array<vec4<f32>>; // the chunk's, world metres
+@group(0) @binding(7) var<uniform> chunk: Chunk;
+@group(0) @binding(8) var<storage, read> open: array<f32>;              // faces (u, v, w)
+
+// surge_cpu::volume::MAX_EXCESS and MAX_SHIFT.
+const MAX_EXCESS: f32 = 1.0;
+const MAX_SHIFT: f32 = 0.5;
+// surge_cpu::advect::WALL_MARGIN.
+const WALL_MARGIN: f32 = 1e-3;
+
+@compute @workgroup_size(WG)
+fn rhs_main(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let c = thread_index(gid);
+    if c >= params.dims.w {
+        return;
+    }
+    var b = 0.0;
+    if cell_type[c] == CELL_FLUID {
+        let rest = f32(max(volume.particles_per_cell, 1u));
+        let e = clamp(f32(cell_count[c]) / rest - 1.0, 0.0, MAX_EXCESS);
+        b = volume.kappa * params.dx * params.dx * e;
+    }
+    rhs[c] = b;
+}
+
+// Displacement of face f (lattice coordinates of component `axis`), metres.
+fn face_shift(axis: u32, f: vec3<u32>) -> f32 {
+    if f[axis] == 0u || f[axis] == params.dims[axis] {
+        return 0.0;
+    }
+    var lo = f;
+    lo[axis] = lo[axis] - 1u;
+    let hi_c = cell_index(params.dims, f);
+    let lo_c = cell_index(params.dims, lo);
+    let a = cell_type[lo_c];
+    let b = cell_type[hi_c];
+    if a == CELL_SOLID || b == CELL_SOLID {
+        return 0.0;
+    }
+    if a != CELL_FLUID && b != CELL_FLUID {
+        return 0.0;
+    }
+    var w = 1.0;
+    if volume.has_open == 1u {
+        let fd = face_dims(params.dims, axis);
+        w = open[face_base(params.face_counts, axis) + f.x + fd.x * (f.y + fd.y * f.z)];
+    }
+    return -w * (pressure[hi_c] - pressure[lo_c]) / params.dx;
+}
+
+// floor(x·inv_dx) clamped into [0, n − 1] (bin_count.wgsl's cell_coord).
+fn cell_coord(x: f32, n: u32) -> u32 {
+    let g = max(floor(x * params.inv_dx), 0.0);
+    return min(u32(min(g, 4294967040.0)), n - 1u);
+}
+
+@compute @workgroup_size(WG)
+fn displace(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let l = thread_index(gid);
+    if l >= chunk.count || chunk.first + l >= params.particle_count {
+        return;
+    }
+    let x = positions[l].xyz;
+    let ijk = vec3<u32>(
+        cell_coord(x.x, params.dims.x),
+        cell_coord(x.y, params.dims.y),
+        cell_coord(x.z, params.dims.z),
+    );
+    if cell_type[cell_index(params.dims, ijk)] != CELL_FLUID {
+        return;
+    }
+    let limit = MAX_SHIFT * params.dx;
+    var d = vec3<f32>(0.0);
+    for (var axis = 0u; axis < 3u; axis++) {
+        var up = ijk;
+        up[axis] = up[axis] + 1u;
+        let d0 = face_shift(axis, ijk);
+        let d1 = face_shift(axis, up);
+        let t = clamp(x[axis] * params.inv_dx - f32(ijk[axis]), 0.0, 1.0);
+        d[axis] = clamp((1.0 - t) * d0 + t * d1, -limit, limit);
+    }
+    let margin = WALL_MARGIN * params.dx;
+    let hi = vec3<f32>(params.dims.xyz) * params.dx - vec3<f32>(margin);
+    positions[l] = vec4<f32>(clamp(x + d, vec3<f32>(margin), hi), positions[l].w);
+}
