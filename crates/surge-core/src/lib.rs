@@ -22,8 +22,8 @@ pub use emitter::{Emitter, Region, Sink};
 pub use grid::{CellType, Grid};
 pub use obstacle::{Axis, Keyframe, MeshShape, Obstacle, ObstacleSet, ObstacleShape};
 pub use scene::{
-    AUTO_MGPCG_UNKNOWNS, Domain, FluidBox, Kernel, Physics, PressureSolver, Problem, Scene,
-    SolverSettings, TimeSettings, Transfer, WallSlip,
+    AUTO_MGPCG_UNKNOWNS, DEFAULT_VOLUME_CORRECTION, Domain, FluidBox, Kernel, Physics,
+    PressureSolver, Problem, Scene, SolverSettings, TimeSettings, Transfer, WallSlip,
 };
 pub use scene_file::{SceneError, SceneFileError, load_scene, parse_scene};
 pub use state::{SimState, scene_hash};

@@ -550,6 +550,30 @@ mod tests {
     }
 
     #[test]
+    fn volume_correction_parses_and_is_checked() {
+        let s = parse_scene(GOOD, Path::new("t.toml"), None).expect("valid");
+        assert_eq!(
+            s.physics.volume_correction,
+            crate::scene::DEFAULT_VOLUME_CORRECTION
+        );
+        let text = format!("{GOOD}[physics]\nvolume_correction = 0.0\n");
+        let s = parse_scene(&text, Path::new("t.toml"), None).expect("valid");
+        assert_eq!(s.physics.volume_correction, 0.0);
+        let text = format!("{GOOD}[physics]\nvolume_correction = 0.5\n");
+        let s = parse_scene(&text, Path::new("t.toml"), None).expect("valid");
+        assert_eq!(s.physics.volume_correction, 0.5);
+        for bad in ["1.5", "-0.1", "nan"] {
+            let text = format!("{GOOD}[physics]\nvolume_correction = {bad}\n");
+            let e = errors(&text);
+            assert_eq!(e[0].key, "physics.volume_correction", "{bad}: {e:?}");
+            assert_eq!(e[0].line, Some(8), "{bad}: {e:?}");
+        }
+        let text = format!("{GOOD}[physics]\nvolume_correction = true\n");
+        let e = errors(&text);
+        assert_eq!(e[0].key, "physics.volume_correction", "{e:?}");
+    }
+
+    #[test]
     fn display_names_file_line_and_key() {
         let text = format!("{GOOD}[solver]\nflip_ratio = 2.0\n");
         let err = parse_scene(&text, Path::new("scene.toml"), None).expect_err("invalid");

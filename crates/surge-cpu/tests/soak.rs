@@ -1,6 +1,6 @@
 //! Long runs (issue 7): a 10,000-substep soak on a tiny closed box, and the sloshing tank's volume
-//! drift over 10 s simulated (`#[ignore]`d: it measures -7.4 % against the < 1 % target, which
-//! needs a volume correction the solver does not have yet).
+//! drift over 10 s simulated, both with the default volume correction (`physics.volume_correction`,
+//! `surge_cpu::volume`) and, for the record, without it.
 
 use glam::Vec3;
 use surge_core::reference::{Sloshing, tank};
@@ -50,19 +50,20 @@ fn ten_thousand_substeps_in_a_closed_box_stay_finite_and_keep_every_particle() {
     }
     let drift = particle_volume(&sim) / v0 - 1.0;
     eprintln!(
-        "soak: {} substeps, {frames} frames, {:.2} s simulated, volume drift {:+.2} %",
+        "soak: {} substeps, {frames} frames, {:.2} s simulated, volume drift {:+.3} %",
         sim.substeps(),
         sim.time(),
         drift * 100.0
     );
-    // A coarse box loses some surface cells to splashing; what must not happen is a collapse.
-    assert!(drift.abs() < 0.25, "volume drift {:.1} %", drift * 100.0);
+    // Measured: −0.000 % with the default correction (−6.86 % without it).
+    assert!(drift.abs() < 0.005, "volume drift {:.2} %", drift * 100.0);
 }
 
-#[test]
-#[ignore = "fails today: -7.4 % particle-volume drift over 10 s (9 s to run); FLIP needs the density correction of ALGORITHMS.md \"Volume\", not implemented yet"]
-fn sloshing_tank_volume_drifts_under_one_percent_over_ten_seconds() {
+/// Runs the 32-cell sloshing tank for 10 s with volume correction `kappa`; returns the drift at the
+/// end and the worst during the run (fractions).
+fn sloshing_ten_seconds(kappa: f64) -> (f64, f64) {
     let mut case = Sloshing::new(32, 0.005);
+    case.scene.physics.volume_correction = kappa;
     let velocities = vec![Vec3::ZERO; case.positions.len()];
     let mut sim = CpuSimulation::from_particles(&case.scene, case.positions.clone(), velocities)
         .expect("valid");
@@ -74,11 +75,31 @@ fn sloshing_tank_volume_drifts_under_one_percent_over_ten_seconds() {
     }
     let drift = particle_volume(&sim) / v0 - 1.0;
     eprintln!(
-        "sloshing 10 s: {} substeps, volume drift {:+.3} % at the end, worst {:.3} %",
+        "sloshing 10 s, volume_correction = {kappa}: {} substeps, volume drift {:+.3} % at the end, worst {:.3} %",
         sim.substeps(),
         drift * 100.0,
         worst * 100.0
     );
+    (drift, worst)
+}
+
+#[test]
+fn sloshing_tank_volume_drifts_under_one_percent_over_ten_seconds() {
+    // Measured with the default κ = 0.01: −0.38 % at the end (−7.41 % uncorrected). The worst
+    // moment (~6.7 %) is the first tenths of a second, while the released wave shuffles particles
+    // between cells faster than a 1 %-per-substep correction evens them out.
+    let (drift, _) = sloshing_ten_seconds(surge_core::DEFAULT_VOLUME_CORRECTION);
     assert!(drift.abs() < 0.01, "volume drift {:.3} %", drift * 100.0);
+}
+
+/// For the record (`-- --ignored --nocapture`): the drift without the correction and with a stiff
+/// one.
+#[test]
+#[ignore = "report, run by hand (20 s)"]
+fn sloshing_tank_volume_drift_report() {
+    let (off, _) = sloshing_ten_seconds(0.0);
+    let (stiff, _) = sloshing_ten_seconds(0.5);
+    assert!(off < -0.01, "uncorrected drift {off}");
+    assert!(stiff.abs() < 0.01, "κ = 0.5 drift {stiff}");
 }
 
