@@ -5,16 +5,16 @@
 // clear pressure, the pressure solve (into `pressure`: q), `displace` per particle chunk, restore.
 // - `rhs_main`: rhs[c] = kappa·min(max(n/ppc − 1, 0), MAX_EXCESS)·dx^2 for FLUID cells (n from the
 //   binning pass's integer counts, the same as the CPU's), 0 elsewhere (m^2).
-// - `displace`: each particle in a FLUID cell moves by D = −w (q_hi − q_lo)/dx, interpolated
+// - `displace`: each particle in a FLUID cell moves by D = −(q_hi − q_lo)/dx, interpolated
 //   linearly along each axis between its cell's two faces of that axis (0 on walls, on faces of
-//   SOLID cells and on faces between two non-fluid cells; w the obstacles' open fraction when
-//   volume.has_open is 1), each component clamped to ±MAX_SHIFT cells, then clamped into the
-//   domain like advection.
+//   SOLID cells and on faces between two non-fluid cells), each component clamped to ±MAX_SHIFT
+//   cells, then clamped into the domain like advection. With obstacles (volume.has_solids = 1)
+//   the particles of a cell with a corner node φ_s below SOLID_CLEARANCE cells stay.
 
 struct Volume {
     kappa: f32,              // physics.volume_correction
     particles_per_cell: u32, // solver.particles_per_cell, the rest count
-    has_open: u32,           // 1: `open` holds the obstacles' face open fractions
+    has_solids: u32,         // 1: `node_phi` holds the obstacles' node distances
     reserved: u32,
 }
 
@@ -26,11 +26,12 @@ struct Volume {
 @group(0) @binding(5) var<storage, read> pressure: array<f32>;          // q, m^2
 @group(0) @binding(6) var<storage, read_write> positions: array<vec4<f32>>; // the chunk's, world metres
 @group(0) @binding(7) var<uniform> chunk: Chunk;
-@group(0) @binding(8) var<storage, read> open: array<f32>;              // faces (u, v, w)
+@group(0) @binding(8) var<storage, read> node_phi: array<f32>;          // (nx+1)(ny+1)(nz+1), m
 
 // surge_cpu::volume::MAX_EXCESS and MAX_SHIFT.
 const MAX_EXCESS: f32 = 1.0;
 const MAX_SHIFT: f32 = 0.5;
+const SOLID_CLEARANCE: f32 = 2.0;
 // surge_cpu::advect::WALL_MARGIN.
 const WALL_MARGIN: f32 = 1e-3;
 
@@ -66,12 +67,23 @@ fn face_shift(axis: u32, f: vec3<u32>) -> f32 {
     if a != CELL_FLUID && b != CELL_FLUID {
         return 0.0;
     }
-    var w = 1.0;
-    if volume.has_open == 1u {
-        let fd = face_dims(params.dims, axis);
-        w = open[face_base(params.face_counts, axis) + f.x + fd.x * (f.y + fd.y * f.z)];
+    return -(pressure[hi_c] - pressure[lo_c]) / params.dx;
+}
+
+// Whether every corner node of cell c is at least SOLID_CLEARANCE cells from the solids.
+fn clear_of_solids(c: vec3<u32>) -> bool {
+    let clearance = SOLID_CLEARANCE * params.dx;
+    let sx = params.dims.x + 1u;
+    let sy = params.dims.y + 1u;
+    for (var n = 0u; n < 8u; n++) {
+        let a = c.x + (n & 1u);
+        let b = c.y + ((n >> 1u) & 1u);
+        let d = c.z + (n >> 2u);
+        if !(node_phi[a + sx * (b + sy * d)] >= clearance) {
+            return false;
+        }
     }
-    return -w * (pressure[hi_c] - pressure[lo_c]) / params.dx;
+    return true;
 }
 
 // floor(x·inv_dx) clamped into [0, n − 1] (bin_count.wgsl's cell_coord).
@@ -93,6 +105,9 @@ fn displace(@builtin(global_invocation_id) gid: vec3<u32>) {
         cell_coord(x.z, params.dims.z),
     );
     if cell_type[cell_index(params.dims, ijk)] != CELL_FLUID {
+        return;
+    }
+    if volume.has_solids == 1u && !clear_of_solids(ijk) {
         return;
     }
     let limit = MAX_SHIFT * params.dx;

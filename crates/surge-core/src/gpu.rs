@@ -29,8 +29,8 @@ pub struct VolumeParams {
     pub kappa: f32,
     /// The rest count, `solver.particles_per_cell`.
     pub particles_per_cell: u32,
-    /// 1 when the pass reads the obstacles' face open fractions, else 0.
-    pub has_open: u32,
+    /// 1 when the scene has obstacles (the pass reads their node distances), else 0.
+    pub has_solids: u32,
     /// Unused; keeps the block 16 bytes.
     pub reserved: u32,
 }

@@ -657,7 +657,7 @@ impl CpuSimulation {
                 max_iterations: s.max_iterations,
                 sor_omega: s.sor_omega,
             },
-            self.solids.as_ref().map(|o| &o.open),
+            self.solids.as_ref().map(|o| &o.node_phi[..]),
             (&mut self.scratch.volume, &mut self.scratch.solver),
             &mut self.particles.positions,
         );

@@ -12,14 +12,17 @@
 //!   never pulled inwards;
 //! - `A q = b` with `b_c = κ·e_c·Δx²` (A the unit Laplacian of the pressure system, q = 0 in air,
 //!   solved from q = 0 with the scene's pressure solver and tolerance);
-//! - the face displacement `D_f = −w_f (q_hi − q_lo)/Δx` (metres) on faces between a fluid cell and
-//!   a fluid or air cell, 0 on walls and faces of solid cells (`w_f` the obstacles' open fraction,
-//!   1 without obstacles), so the net outflow of `D` from cell c is `κ·e_c·Δx`: the cell's
-//!   particles spread over the fraction κ of its excess;
+//! - the face displacement `D_f = −(q_hi − q_lo)/Δx` (metres) on faces between a fluid cell and
+//!   a fluid or air cell, 0 on walls and faces of solid cells, so the net outflow of `D` from cell
+//!   c is `κ·e_c·Δx`: the cell's particles spread over the fraction κ of its excess;
 //! - each particle moves by `D` interpolated inside its own cell (linear along each axis between
 //!   the cell's two faces of that axis, a divergence-conforming field, so only the cell's own faces
 //!   are read and no extrapolation is needed), each component clamped to ±[`MAX_SHIFT`] cells, and
-//!   is clamped into the domain as advection does.
+//!   is clamped into the domain as advection does;
+//! - with obstacles, particles of a cell with a corner node closer than [`SOLID_CLEARANCE`] cells
+//!   to a solid (node φ_s, at the substep's end) stay where they are: a particle moves at most
+//!   √3·[`MAX_SHIFT`] cells from its cell, which then cannot reach a solid (φ_s is a distance, or
+//!   close to one), so the correction never undoes the obstacles' push-out.
 //!
 //! The velocities, and so the momentum and the FLIP history, are untouched; nothing persists
 //! between substeps (q starts from 0), so checkpoints carry no extra state. κ = 0 switches the pass
@@ -33,7 +36,6 @@ use surge_core::{CellType, Grid};
 
 use crate::advect::WALL_MARGIN;
 use crate::bin::CellBins;
-use crate::field::FaceArrays;
 use crate::pressure::{PoissonSystem, SolveParams, SolveReport, SolverWorkspace, solve};
 
 /// The largest density excess n/ppc − 1 a cell's right-hand side uses (a cell packed three times
@@ -42,6 +44,10 @@ pub const MAX_EXCESS: f64 = 1.0;
 
 /// The largest displacement of a particle per substep along each axis, cells.
 pub const MAX_SHIFT: f32 = 0.5;
+
+/// With obstacles, the particles of a cell move only when every corner node of the cell is at least
+/// this far from the solids (φ_s), cells.
+pub const SOLID_CLEARANCE: f32 = 2.0;
 
 /// The density excess of a cell holding `count` particles, `min(max(n/ppc − 1, 0), MAX_EXCESS)`.
 #[inline]
@@ -83,14 +89,13 @@ pub fn volume_rhs(
         .reduce(|| false, |a, b| a || b)
 }
 
-/// Displacement of face `(i, j, k)` of component `axis`, metres (module docs): `−w (q_hi − q_lo)/Δx`
+/// Displacement of face `(i, j, k)` of component `axis`, metres (module docs): `−(q_hi − q_lo)/Δx`
 /// between a fluid cell and a fluid or air cell, else 0.
 #[inline]
 fn face_shift(
     grid: &Grid,
     cell_type: &[CellType],
     q: &[f64],
-    open: Option<&FaceArrays>,
     axis: usize,
     [i, j, k]: [usize; 3],
 ) -> f64 {
@@ -109,17 +114,29 @@ fn face_shift(
     if a != CellType::Fluid && b != CellType::Fluid {
         return 0.0;
     }
-    let w = open.map_or(1.0, |o| f64::from(o[axis][grid.face_index(axis, i, j, k)]));
-    -w * (q[hi] - q[lo]) / f64::from(grid.dx)
+    -(q[hi] - q[lo]) / f64::from(grid.dx)
+}
+
+/// Whether every corner node of cell `(i, j, k)` is at least [`SOLID_CLEARANCE`] cells from the
+/// solids (`node_phi`: φ_s at the nodes, x fastest, metres).
+#[inline]
+fn clear_of_solids(grid: &Grid, node_phi: &[f32], [i, j, k]: [usize; 3]) -> bool {
+    let [nx, ny, _] = grid.dims;
+    let clearance = SOLID_CLEARANCE * grid.dx;
+    (0..8).all(|c| {
+        let (a, b, d) = (i + (c & 1), j + ((c >> 1) & 1), k + (c >> 2));
+        node_phi[a + (nx + 1) * (b + (ny + 1) * d)] >= clearance
+    })
 }
 
 /// Moves each particle by the displacement field of `q` interpolated inside its cell (module docs)
-/// and clamps it into the domain. Particles in a cell that is not fluid stay.
+/// and clamps it into the domain. Particles in a cell that is not fluid, or (with obstacles,
+/// `node_phi` given) not clear of the solids, stay.
 pub fn displace_particles(
     grid: &Grid,
     cell_type: &[CellType],
     q: &[f64],
-    open: Option<&FaceArrays>,
+    node_phi: Option<&[f32]>,
     positions: &mut [Vec3],
 ) {
     let margin = WALL_MARGIN * grid.dx;
@@ -134,12 +151,15 @@ pub fn displace_particles(
             return;
         }
         let ijk = grid.cell_coords(c);
+        if node_phi.is_some_and(|phi| !clear_of_solids(grid, phi, ijk)) {
+            return;
+        }
         let mut d = Vec3::ZERO;
         for axis in 0..3 {
             let mut up = ijk;
             up[axis] += 1;
-            let d0 = face_shift(grid, cell_type, q, open, axis, ijk) as f32;
-            let d1 = face_shift(grid, cell_type, q, open, axis, up) as f32;
+            let d0 = face_shift(grid, cell_type, q, axis, ijk) as f32;
+            let d1 = face_shift(grid, cell_type, q, axis, up) as f32;
             let t = (x[axis] * inv - ijk[axis] as f32).clamp(0.0, 1.0);
             d[axis] = ((1.0 - t) * d0 + t * d1).clamp(-limit, limit);
         }
@@ -148,9 +168,10 @@ pub fn displace_particles(
 }
 
 /// The whole pass on the substep's `system` (already built for these cell types): the right-hand
-/// side, the solve from q = 0 with `params`, the displacement. `kappa` is the scene's
-/// `physics.volume_correction`; returns the solve's report, or `None` when nothing was to be
-/// corrected (κ = 0 or no over-dense cell: nothing moved).
+/// side, the solve from q = 0 with `params`, the displacement (`node_phi`: the obstacles' node
+/// distances, `None` without obstacles). `kappa` is the scene's `physics.volume_correction`;
+/// returns the solve's report, or `None` when nothing was to be corrected (κ = 0 or no over-dense
+/// cell: nothing moved).
 #[allow(clippy::too_many_arguments)]
 pub fn correct_volume(
     grid: &Grid,
@@ -159,7 +180,7 @@ pub fn correct_volume(
     [kappa, particles_per_cell]: [f64; 2],
     system: &PoissonSystem,
     params: &SolveParams,
-    open: Option<&FaceArrays>,
+    node_phi: Option<&[f32]>,
     work: (&mut VolumeScratch, &mut SolverWorkspace),
     positions: &mut [Vec3],
 ) -> Option<SolveReport> {
@@ -175,7 +196,7 @@ pub fn correct_volume(
     scratch.q.resize(grid.cell_count(), 0.0);
     let report = solve(system, &scratch.rhs, &mut scratch.q, params, solver);
     if report.residual.is_finite() {
-        displace_particles(grid, cell_type, &scratch.q, open, positions);
+        displace_particles(grid, cell_type, &scratch.q, node_phi, positions);
     }
     Some(report)
 }

@@ -377,9 +377,9 @@ impl GpuSimulation {
         };
         let volume = (ph.volume_correction > 0.0).then(|| {
             let ppc = f64::from(scene.solver.particles_per_cell);
-            let open = obstacles.as_ref().map(|o| &o.buffers.open);
+            let phi = obstacles.as_ref().map(|o| &o.buffers.node_phi);
             let k = [ph.volume_correction, ppc];
-            VolumePass::new(device, pb, k, &particles, &field, &scratch, open)
+            VolumePass::new(device, pb, k, &particles, &field, &scratch, phi)
         });
         let emit = if emits {
             Some(EmitState::new(device, pb, scene, &particles)?)

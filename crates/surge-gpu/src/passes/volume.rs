@@ -14,8 +14,8 @@ use crate::timestamps::Encoder;
 use crate::{shader, shader_source};
 
 /// The one bind group layout of both entry points, in `@binding` order: params, the pass's own
-/// block, cell counts, cell types, rhs, pressure (q), the chunk's positions, the chunk's info, face
-/// open fractions.
+/// block, cell counts, cell types, rhs, pressure (q), the chunk's positions, the chunk's info, the
+/// obstacles' node distances.
 const BINDINGS: [Binding; 9] = [
     Binding::Uniform,
     Binding::Uniform,
@@ -49,7 +49,7 @@ impl VolumePass {
     /// Compiles the pass and binds it: params (Δx, particle count), κ and the rest count
     /// (`kappa`, `particles_per_cell`), `scratch.cell_count` (binning's counts), `field.cell_type`,
     /// `scratch.rhs` (written), `field.pressure` (read: q), every chunk's positions (moved) and
-    /// `open`, the obstacles' open fractions (`None` without obstacles: every face open).
+    /// `node_phi`, the obstacles' node distances (`None` without obstacles).
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         device: &wgpu::Device,
@@ -58,7 +58,7 @@ impl VolumePass {
         particles: &ParticleBuffers,
         field: &FieldBuffers,
         scratch: &ScratchBuffers,
-        open: Option<&wgpu::Buffer>,
+        node_phi: Option<&wgpu::Buffer>,
     ) -> Self {
         let module = shader::module(device, "volume", shader_source!("volume.wgsl"));
         let kernel = |entry| ComputeKernel::new(device, &module, "volume", entry, &BINDINGS);
@@ -66,7 +66,7 @@ impl VolumePass {
         let block = surge_core::gpu::VolumeParams {
             kappa: kappa as f32,
             particles_per_cell: particles_per_cell as u32,
-            has_open: u32::from(open.is_some()),
+            has_solids: u32::from(node_phi.is_some()),
             reserved: 0,
         };
         let uniform = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -74,8 +74,8 @@ impl VolumePass {
             contents: bytemuck::bytes_of(&block),
             usage: wgpu::BufferUsages::UNIFORM,
         });
-        // Without obstacles `open` is never read: any face-sized buffer fills the slot.
-        let open = open.unwrap_or(&field.weight);
+        // Without obstacles `node_phi` is never read: any buffer fills the slot.
+        let node_phi = node_phi.unwrap_or(&field.weight);
         let groups = displace.bind_chunks(device, &particles.chunks, |chunk| {
             vec![
                 params,
@@ -86,7 +86,7 @@ impl VolumePass {
                 &field.pressure,
                 &chunk.positions,
                 &chunk.info,
-                open,
+                node_phi,
             ]
         });
         let pressure_bytes = field.pressure.size();
