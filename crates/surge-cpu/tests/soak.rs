@@ -102,4 +102,3 @@ fn sloshing_tank_volume_drift_report() {
     assert!(off < -0.01, "uncorrected drift {off}");
     assert!(stiff.abs() < 0.01, "κ = 0.5 drift {stiff}");
 }
-

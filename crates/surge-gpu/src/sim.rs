@@ -628,7 +628,15 @@ impl GpuSimulation {
                 // particle list.
                 if let Some(v) = &self.volume {
                     let it = self.recorded_iterations;
-                    v.record(encoder, &p.pressure, &b.pressure, &self.field, &self.scratch, it, cells);
+                    v.record(
+                        encoder,
+                        &p.pressure,
+                        &b.pressure,
+                        &self.field,
+                        &self.scratch,
+                        it,
+                        cells,
+                    );
                 }
                 // The end of the substep (sinks, emitters, nozzles), timed with G2P.
                 if let Some(e) = &self.emit {
