@@ -76,11 +76,22 @@ fn every_shader_parses_and_validates() {
 /// Rust offsets.
 fn assert_prelude_layout(name: &str, size: usize, members: &[(&str, usize)]) {
     let module = validate("common.wgsl", surge_gpu::shader::COMMON).expect("prelude validates");
+    assert_module_layout(&module, name, size, members);
+}
+
+/// As [`assert_prelude_layout`], for struct `name` of pass shader `file` (prelude prepended).
+fn assert_pass_layout(file: &str, name: &str, size: usize, members: &[(&str, usize)]) {
+    let body = std::fs::read_to_string(shader_dir().join(file)).expect("readable shader");
+    let module = validate(file, &with_prelude(&body)).expect("shader validates");
+    assert_module_layout(&module, name, size, members);
+}
+
+fn assert_module_layout(module: &naga::Module, name: &str, size: usize, members: &[(&str, usize)]) {
     let (handle, ty) = module
         .types
         .iter()
         .find(|(_, t)| t.name.as_deref() == Some(name))
-        .unwrap_or_else(|| panic!("struct {name} in the prelude"));
+        .unwrap_or_else(|| panic!("struct {name} in the module"));
     let mut layouter = naga::proc::Layouter::default();
     layouter.update(module.to_ctx()).expect("layout");
     let naga::TypeInner::Struct {
@@ -129,4 +140,24 @@ fn chunk_struct_matches_wgsl_layout() {
         ("chunks", std::mem::offset_of!(ChunkUniform, chunks)),
     ];
     assert_prelude_layout("Chunk", std::mem::size_of::<ChunkUniform>(), &rust);
+}
+
+#[test]
+fn volume_struct_matches_wgsl_layout() {
+    use surge_core::gpu::VolumeParams;
+    let rust = [
+        ("kappa", std::mem::offset_of!(VolumeParams, kappa)),
+        (
+            "particles_per_cell",
+            std::mem::offset_of!(VolumeParams, particles_per_cell),
+        ),
+        ("has_solids", std::mem::offset_of!(VolumeParams, has_solids)),
+        ("reserved", std::mem::offset_of!(VolumeParams, reserved)),
+    ];
+    assert_pass_layout(
+        "volume.wgsl",
+        "Volume",
+        std::mem::size_of::<VolumeParams>(),
+        &rust,
+    );
 }
