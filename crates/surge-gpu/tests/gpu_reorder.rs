@@ -249,7 +249,10 @@ fn cell_of(grid: &Grid, x: Vec3) -> usize {
 #[test]
 fn ids_are_a_permutation_and_slots_are_in_cell_order() {
     let Some(ctx) = test_context() else { return };
-    let scene = scene(Transfer::Apic, Kernel::Linear);
+    let mut scene = scene(Transfer::Apic, Kernel::Linear);
+    // The volume correction moves particles after G2P, past the last binning; this checks the
+    // binning's order, so positions must change only in advection.
+    scene.physics.volume_correction = 0.0;
     let grid = scene.grid();
     let start = shuffled(&scene);
     let r = run(&ctx, &scene, &start, true, 2);
@@ -269,8 +272,8 @@ fn ids_are_a_permutation_and_slots_are_in_cell_order() {
         assert_eq!(x[slot], frame.positions[id as usize], "slot {slot}");
         assert_eq!(v[slot], frame.velocities[id as usize], "slot {slot}");
     }
-    // Positions change only in advection, before the last binning: the slots are in that binning's
-    // order.
+    // Positions change only in advection (the volume correction is off), before the last binning:
+    // the slots are in that binning's order.
     let key = |slot: usize| (cell_of(&grid, x[slot]), ids[slot]);
     for slot in 1..n {
         assert!(
