@@ -213,4 +213,100 @@ mod tests {
         assert_eq!(excess(16, 8), 1.0);
         assert_eq!(excess(40, 8), MAX_EXCESS);
     }
+
+    /// A 5×5×5 box of liquid under one layer of air with one cell holding twice its rest count:
+    /// the displacement's net outflow is κ·e·Δx from that cell and 0 from every other liquid
+    /// cell (to the solver tolerance), the particles of the packed cell move outwards, and with
+    /// κ = 0 nothing moves.
+    #[test]
+    fn displacement_spreads_exactly_the_excess() {
+        use surge_core::PressureSolver;
+        let grid = Grid::new([5, 6, 5], 0.1);
+        let ppc = 8;
+        let mut cell_type = vec![CellType::Fluid; grid.cell_count()];
+        let mut positions = Vec::new();
+        let packed = grid.cell_index(2, 2, 2);
+        for c in 0..grid.cell_count() {
+            let [i, j, k] = grid.cell_coords(c);
+            if j == 5 {
+                cell_type[c] = CellType::Air;
+                continue;
+            }
+            let n = if c == packed { 2 * ppc } else { ppc };
+            for p in 0..n {
+                let f = |m: u32| ((p * 7 + m * 3) % 16) as f32 / 16.0 + 1.0 / 32.0;
+                positions.push(Vec3::new(
+                    (i as f32 + f(1)) * grid.dx,
+                    (j as f32 + f(2)) * grid.dx,
+                    (k as f32 + f(5)) * grid.dx,
+                ));
+            }
+        }
+        let mut bins = CellBins::default();
+        crate::bin::bin_particles(&grid, &positions, &mut bins);
+        let mut system = PoissonSystem::default();
+        system.rebuild(&grid, &cell_type);
+        let params = SolveParams {
+            method: PressureSolver::Pcg,
+            tolerance: 1e-10,
+            max_iterations: 1000,
+            sor_omega: None,
+        };
+        let mut scratch = VolumeScratch::default();
+        let mut solver = SolverWorkspace::default();
+        let kappa = 0.5;
+        let before = positions.clone();
+        let off = correct_volume(
+            &grid,
+            &bins,
+            &cell_type,
+            [0.0, f64::from(ppc)],
+            &system,
+            &params,
+            None,
+            (&mut scratch, &mut solver),
+            &mut positions,
+        );
+        assert!(off.is_none());
+        assert_eq!(positions, before);
+        let report = correct_volume(
+            &grid,
+            &bins,
+            &cell_type,
+            [kappa, f64::from(ppc)],
+            &system,
+            &params,
+            None,
+            (&mut scratch, &mut solver),
+            &mut positions,
+        )
+        .expect("solved");
+        assert!(report.residual <= 1e-10, "{report:?}");
+        let dx = f64::from(grid.dx);
+        for c in 0..grid.cell_count() {
+            if cell_type[c] != CellType::Fluid {
+                continue;
+            }
+            let [i, j, k] = grid.cell_coords(c);
+            let shift = |axis, f| face_shift(&grid, &cell_type, &scratch.q, axis, f);
+            let outflow = (shift(0, [i + 1, j, k]) - shift(0, [i, j, k]))
+                + (shift(1, [i, j + 1, k]) - shift(1, [i, j, k]))
+                + (shift(2, [i, j, k + 1]) - shift(2, [i, j, k]));
+            let want = if c == packed { kappa * 1.0 * dx } else { 0.0 };
+            assert!(
+                (outflow - want).abs() < 1e-8 * dx,
+                "cell {:?}: outflow {outflow}, want {want}",
+                [i, j, k]
+            );
+        }
+        // The packed cell's particles moved away from its centre, on average.
+        let centre = Vec3::splat(2.5 * grid.dx);
+        let spread = |x: &[Vec3]| -> f32 {
+            bins.cell(packed)
+                .iter()
+                .map(|&p| (x[p as usize] - centre).length())
+                .sum()
+        };
+        assert!(spread(&positions) > spread(&before));
+    }
 }
