@@ -226,10 +226,10 @@ mod tests {
         let mut cell_type = vec![CellType::Fluid; grid.cell_count()];
         let mut positions = Vec::new();
         let packed = grid.cell_index(2, 2, 2);
-        for c in 0..grid.cell_count() {
+        for (c, t) in cell_type.iter_mut().enumerate() {
             let [i, j, k] = grid.cell_coords(c);
             if j == 5 {
-                cell_type[c] = CellType::Air;
+                *t = CellType::Air;
                 continue;
             }
             let n = if c == packed { 2 * ppc } else { ppc };
@@ -283,8 +283,8 @@ mod tests {
         .expect("solved");
         assert!(report.residual <= 1e-10, "{report:?}");
         let dx = f64::from(grid.dx);
-        for c in 0..grid.cell_count() {
-            if cell_type[c] != CellType::Fluid {
+        for (c, &t) in cell_type.iter().enumerate() {
+            if t != CellType::Fluid {
                 continue;
             }
             let [i, j, k] = grid.cell_coords(c);
