@@ -264,6 +264,7 @@ struct RawPhysics {
     density: Option<S<f64>>,
     viscosity: Option<S<f64>>,
     viscous_walls: Option<S<RawWallSlip>>,
+    volume_correction: Option<S<f64>>,
 }
 
 #[derive(Deserialize)]
@@ -371,6 +372,12 @@ impl RawScene {
                         RawWallSlip::FreeSlip => WallSlip::FreeSlip,
                     }
                 }),
+                volume_correction: take_or(
+                    spans,
+                    "physics.volume_correction",
+                    p.volume_correction,
+                    pd.volume_correction,
+                ),
             },
             None => pd,
         };
@@ -540,6 +547,30 @@ mod tests {
         let e = errors(&text);
         assert_eq!(e[0].key, "physics.viscosity", "{e:?}");
         assert_eq!(e[0].line, Some(8), "{e:?}");
+    }
+
+    #[test]
+    fn volume_correction_parses_and_is_checked() {
+        let s = parse_scene(GOOD, Path::new("t.toml"), None).expect("valid");
+        assert_eq!(
+            s.physics.volume_correction,
+            crate::scene::DEFAULT_VOLUME_CORRECTION
+        );
+        let text = format!("{GOOD}[physics]\nvolume_correction = 0.0\n");
+        let s = parse_scene(&text, Path::new("t.toml"), None).expect("valid");
+        assert_eq!(s.physics.volume_correction, 0.0);
+        let text = format!("{GOOD}[physics]\nvolume_correction = 0.5\n");
+        let s = parse_scene(&text, Path::new("t.toml"), None).expect("valid");
+        assert_eq!(s.physics.volume_correction, 0.5);
+        for bad in ["1.5", "-0.1", "nan"] {
+            let text = format!("{GOOD}[physics]\nvolume_correction = {bad}\n");
+            let e = errors(&text);
+            assert_eq!(e[0].key, "physics.volume_correction", "{bad}: {e:?}");
+            assert_eq!(e[0].line, Some(8), "{bad}: {e:?}");
+        }
+        let text = format!("{GOOD}[physics]\nvolume_correction = true\n");
+        let e = errors(&text);
+        assert_eq!(e[0].key, "physics.volume_correction", "{e:?}");
     }
 
     #[test]

@@ -118,6 +118,7 @@ use crate::passes::pressure::{CHECK_INTERVAL, PressureBindings, PressurePass, de
 use crate::passes::project::ProjectPass;
 use crate::passes::reorder::{ReorderBindings, ReorderPass};
 use crate::passes::viscosity::Viscosity;
+use crate::passes::volume::VolumePass;
 use crate::readback::FrameSource;
 use crate::timestamps::{Encoder, TimedEncoder};
 
@@ -262,6 +263,8 @@ pub struct GpuSimulation {
     obstacles: Option<obstacles::Obstacles>,
     /// A test-only fault to inject (`sim/checks.rs`).
     fault: Option<checks::Fault>,
+    /// The volume correction (`passes::volume`), when `physics.volume_correction` > 0.
+    volume: Option<VolumePass>,
 }
 
 impl GpuSimulation {
@@ -378,6 +381,12 @@ impl GpuSimulation {
         } else {
             ROW
         };
+        let volume = (ph.volume_correction > 0.0).then(|| {
+            let ppc = f64::from(scene.solver.particles_per_cell);
+            let phi = obstacles.as_ref().map(|o| &o.buffers.node_phi);
+            let k = [ph.volume_correction, ppc];
+            VolumePass::new(device, pb, k, &particles, &field, &scratch, phi)
+        });
         let emit = if emits {
             Some(EmitState::new(device, pb, scene, &particles)?)
         } else {
@@ -477,6 +486,7 @@ impl GpuSimulation {
             emit,
             obstacles,
             fault: None,
+            volume,
         })
     }
 
@@ -633,6 +643,20 @@ impl GpuSimulation {
                 self.record_fault_arm(encoder);
                 p.g2p.record(encoder, &b.g2p);
                 self.record_fault_disarm(encoder);
+                // The volume correction (pass 12b), timed with G2P, before emitters change the
+                // particle list.
+                if let Some(v) = &self.volume {
+                    let it = self.recorded_iterations;
+                    v.record(
+                        encoder,
+                        &p.pressure,
+                        &b.pressure,
+                        &self.field,
+                        &self.scratch,
+                        it,
+                        cells,
+                    );
+                }
                 // The end of the substep (sinks, emitters, nozzles), timed with G2P.
                 if let Some(e) = &self.emit {
                     e.record(encoder, self.substeps_recorded);

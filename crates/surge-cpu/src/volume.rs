@@ -1,0 +1,312 @@
+//! Pass 12b: volume (density) correction by particle displacement (ALGORITHMS.md "Volume").
+//!
+//! FLIP particles drift: they cluster in some cells and thin out in others, and the liquid's volume
+//! (Σ over cells of min(1, n/ppc)·Δx³) shrinks by what the clustered cells hold beyond their rest
+//! count. After G2P, while the particles still sit where binning counted them, this pass solves a
+//! second Poisson problem on the substep's pressure system (the same matrix `A`, a density right-hand
+//! side) and moves the particles, not their velocities, down its gradient (positional drift
+//! correction in the spirit of Kugelstadt et al. 2019's density projection):
+//!
+//! - a fluid cell holding `n` particles where the seeding put `ppc` has the excess
+//!   `e = min(max(n/ppc − 1, 0), MAX_EXCESS)`; under-dense cells get none, so the free surface is
+//!   never pulled inwards;
+//! - `A q = b` with `b_c = κ·e_c·Δx²` (A the unit Laplacian of the pressure system, q = 0 in air,
+//!   solved from q = 0 with the scene's pressure solver and tolerance);
+//! - the face displacement `D_f = −(q_hi − q_lo)/Δx` (metres) on faces between a fluid cell and
+//!   a fluid or air cell, 0 on walls and faces of solid cells, so the net outflow of `D` from cell
+//!   c is `κ·e_c·Δx`: the cell's particles spread over the fraction κ of its excess;
+//! - each particle moves by `D` interpolated inside its own cell (linear along each axis between
+//!   the cell's two faces of that axis, a divergence-conforming field, so only the cell's own faces
+//!   are read and no extrapolation is needed), each component clamped to ±[`MAX_SHIFT`] cells, and
+//!   is clamped into the domain as advection does;
+//! - with obstacles, particles of a cell with a corner node closer than [`SOLID_CLEARANCE`] cells
+//!   to a solid (node φ_s, at the substep's end) stay where they are: a particle moves at most
+//!   √3·[`MAX_SHIFT`] cells from its cell, which then cannot reach a solid (φ_s is a distance, or
+//!   close to one), so the correction never undoes the obstacles' push-out.
+//!
+//! The velocities, and so the momentum and the FLIP history, are untouched; nothing persists
+//! between substeps (q starts from 0), so checkpoints carry no extra state. κ = 0 switches the pass
+//! off: nothing is solved or moved and the step is the uncorrected one, bit for bit. The counts
+//! are integers, so the GPU twin (`shaders/volume.wgsl`, from the binning pass's `cell_count`) sees
+//! the same ones; its solve and displacement run in f32, this one's solve in f64.
+
+use glam::Vec3;
+use rayon::prelude::*;
+use surge_core::{CellType, Grid};
+
+use crate::advect::WALL_MARGIN;
+use crate::bin::CellBins;
+use crate::pressure::{PoissonSystem, SolveParams, SolveReport, SolverWorkspace, solve};
+
+/// The largest density excess n/ppc − 1 a cell's right-hand side uses (a cell packed three times
+/// over spreads as one packed twice).
+pub const MAX_EXCESS: f64 = 1.0;
+
+/// The largest displacement of a particle per substep along each axis, cells.
+pub const MAX_SHIFT: f32 = 0.5;
+
+/// With obstacles, the particles of a cell move only when every corner node of the cell is at least
+/// this far from the solids (φ_s), cells.
+pub const SOLID_CLEARANCE: f32 = 2.0;
+
+/// The density excess of a cell holding `count` particles, `min(max(n/ppc − 1, 0), MAX_EXCESS)`.
+#[inline]
+pub fn excess(count: u32, particles_per_cell: u32) -> f64 {
+    let rest = f64::from(particles_per_cell.max(1));
+    (f64::from(count) / rest - 1.0).clamp(0.0, MAX_EXCESS)
+}
+
+/// Work vectors of the pass (empty while it is off).
+#[derive(Clone, Debug, Default)]
+pub struct VolumeScratch {
+    /// Right-hand side `κ·e·Δx²`, m².
+    pub rhs: Vec<f64>,
+    /// Solution q, m² (its gradient is the displacement).
+    pub q: Vec<f64>,
+}
+
+/// Fills `rhs` with `b_c = κ·e_c·Δx²` for fluid cells (0 elsewhere); returns whether any is > 0.
+pub fn volume_rhs(
+    grid: &Grid,
+    bins: &CellBins,
+    cell_type: &[CellType],
+    kappa: f64,
+    particles_per_cell: u32,
+    rhs: &mut Vec<f64>,
+) -> bool {
+    let dx = f64::from(grid.dx);
+    let scale = kappa * dx * dx;
+    rhs.clear();
+    rhs.resize(grid.cell_count(), 0.0);
+    rhs.par_iter_mut()
+        .enumerate()
+        .map(|(c, b)| {
+            if cell_type[c] == CellType::Fluid {
+                *b = scale * excess(bins.count(c), particles_per_cell);
+            }
+            *b > 0.0
+        })
+        .reduce(|| false, |a, b| a || b)
+}
+
+/// Displacement of face `(i, j, k)` of component `axis`, metres (module docs): `−(q_hi − q_lo)/Δx`
+/// between a fluid cell and a fluid or air cell, else 0.
+#[inline]
+fn face_shift(
+    grid: &Grid,
+    cell_type: &[CellType],
+    q: &[f64],
+    axis: usize,
+    [i, j, k]: [usize; 3],
+) -> f64 {
+    let f = [i, j, k];
+    if f[axis] == 0 || f[axis] == grid.dims[axis] {
+        return 0.0;
+    }
+    let hi = grid.cell_index(i, j, k);
+    let mut lo_ijk = f;
+    lo_ijk[axis] -= 1;
+    let lo = grid.cell_index(lo_ijk[0], lo_ijk[1], lo_ijk[2]);
+    let (a, b) = (cell_type[lo], cell_type[hi]);
+    if a == CellType::Solid || b == CellType::Solid {
+        return 0.0;
+    }
+    if a != CellType::Fluid && b != CellType::Fluid {
+        return 0.0;
+    }
+    -(q[hi] - q[lo]) / f64::from(grid.dx)
+}
+
+/// Whether every corner node of cell `(i, j, k)` is at least [`SOLID_CLEARANCE`] cells from the
+/// solids (`node_phi`: φ_s at the nodes, x fastest, metres).
+#[inline]
+fn clear_of_solids(grid: &Grid, node_phi: &[f32], [i, j, k]: [usize; 3]) -> bool {
+    let [nx, ny, _] = grid.dims;
+    let clearance = SOLID_CLEARANCE * grid.dx;
+    (0..8).all(|c| {
+        let (a, b, d) = (i + (c & 1), j + ((c >> 1) & 1), k + (c >> 2));
+        node_phi[a + (nx + 1) * (b + (ny + 1) * d)] >= clearance
+    })
+}
+
+/// Moves each particle by the displacement field of `q` interpolated inside its cell (module docs)
+/// and clamps it into the domain. Particles in a cell that is not fluid, or (with obstacles,
+/// `node_phi` given) not clear of the solids, stay.
+pub fn displace_particles(
+    grid: &Grid,
+    cell_type: &[CellType],
+    q: &[f64],
+    node_phi: Option<&[f32]>,
+    positions: &mut [Vec3],
+) {
+    let margin = WALL_MARGIN * grid.dx;
+    let ext = grid.extent();
+    let lo = Vec3::splat(margin);
+    let hi = Vec3::new(ext[0], ext[1], ext[2]) - Vec3::splat(margin);
+    let limit = MAX_SHIFT * grid.dx;
+    let inv = 1.0 / grid.dx;
+    positions.par_iter_mut().for_each(|x| {
+        let c = crate::bin::cell_of(grid, *x);
+        if cell_type[c] != CellType::Fluid {
+            return;
+        }
+        let ijk = grid.cell_coords(c);
+        if node_phi.is_some_and(|phi| !clear_of_solids(grid, phi, ijk)) {
+            return;
+        }
+        let mut d = Vec3::ZERO;
+        for axis in 0..3 {
+            let mut up = ijk;
+            up[axis] += 1;
+            let d0 = face_shift(grid, cell_type, q, axis, ijk) as f32;
+            let d1 = face_shift(grid, cell_type, q, axis, up) as f32;
+            let t = (x[axis] * inv - ijk[axis] as f32).clamp(0.0, 1.0);
+            d[axis] = ((1.0 - t) * d0 + t * d1).clamp(-limit, limit);
+        }
+        *x = (*x + d).clamp(lo, hi);
+    });
+}
+
+/// The whole pass on the substep's `system` (already built for these cell types): the right-hand
+/// side, the solve from q = 0 with `params`, the displacement (`node_phi`: the obstacles' node
+/// distances, `None` without obstacles). `kappa` is the scene's `physics.volume_correction`;
+/// returns the solve's report, or `None` when nothing was to be corrected (κ = 0 or no over-dense
+/// cell: nothing moved).
+#[allow(clippy::too_many_arguments)]
+pub fn correct_volume(
+    grid: &Grid,
+    bins: &CellBins,
+    cell_type: &[CellType],
+    [kappa, particles_per_cell]: [f64; 2],
+    system: &PoissonSystem,
+    params: &SolveParams,
+    node_phi: Option<&[f32]>,
+    work: (&mut VolumeScratch, &mut SolverWorkspace),
+    positions: &mut [Vec3],
+) -> Option<SolveReport> {
+    if kappa <= 0.0 {
+        return None;
+    }
+    let (scratch, solver) = work;
+    let ppc = particles_per_cell as u32;
+    if !volume_rhs(grid, bins, cell_type, kappa, ppc, &mut scratch.rhs) {
+        return None;
+    }
+    scratch.q.clear();
+    scratch.q.resize(grid.cell_count(), 0.0);
+    let report = solve(system, &scratch.rhs, &mut scratch.q, params, solver);
+    if report.residual.is_finite() {
+        displace_particles(grid, cell_type, &scratch.q, node_phi, positions);
+    }
+    Some(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn excess_is_clamped_and_zero_at_or_below_rest() {
+        assert_eq!(excess(0, 8), 0.0);
+        assert_eq!(excess(8, 8), 0.0);
+        assert_eq!(excess(10, 8), 0.25);
+        assert_eq!(excess(16, 8), 1.0);
+        assert_eq!(excess(40, 8), MAX_EXCESS);
+    }
+
+    /// A 5×5×5 box of liquid under one layer of air with one cell holding twice its rest count:
+    /// the displacement's net outflow is κ·e·Δx from that cell and 0 from every other liquid
+    /// cell (to the solver tolerance), the particles of the packed cell move outwards, and with
+    /// κ = 0 nothing moves.
+    #[test]
+    fn displacement_spreads_exactly_the_excess() {
+        use surge_core::PressureSolver;
+        let grid = Grid::new([5, 6, 5], 0.1);
+        let ppc = 8;
+        let mut cell_type = vec![CellType::Fluid; grid.cell_count()];
+        let mut positions = Vec::new();
+        let packed = grid.cell_index(2, 2, 2);
+        for (c, t) in cell_type.iter_mut().enumerate() {
+            let [i, j, k] = grid.cell_coords(c);
+            if j == 5 {
+                *t = CellType::Air;
+                continue;
+            }
+            let n = if c == packed { 2 * ppc } else { ppc };
+            for p in 0..n {
+                let f = |m: u32| ((p * 7 + m * 3) % 16) as f32 / 16.0 + 1.0 / 32.0;
+                positions.push(Vec3::new(
+                    (i as f32 + f(1)) * grid.dx,
+                    (j as f32 + f(2)) * grid.dx,
+                    (k as f32 + f(5)) * grid.dx,
+                ));
+            }
+        }
+        let mut bins = CellBins::default();
+        crate::bin::bin_particles(&grid, &positions, &mut bins);
+        let mut system = PoissonSystem::default();
+        system.rebuild(&grid, &cell_type);
+        let params = SolveParams {
+            method: PressureSolver::Pcg,
+            tolerance: 1e-10,
+            max_iterations: 1000,
+            sor_omega: None,
+        };
+        let mut scratch = VolumeScratch::default();
+        let mut solver = SolverWorkspace::default();
+        let kappa = 0.5;
+        let before = positions.clone();
+        let off = correct_volume(
+            &grid,
+            &bins,
+            &cell_type,
+            [0.0, f64::from(ppc)],
+            &system,
+            &params,
+            None,
+            (&mut scratch, &mut solver),
+            &mut positions,
+        );
+        assert!(off.is_none());
+        assert_eq!(positions, before);
+        let report = correct_volume(
+            &grid,
+            &bins,
+            &cell_type,
+            [kappa, f64::from(ppc)],
+            &system,
+            &params,
+            None,
+            (&mut scratch, &mut solver),
+            &mut positions,
+        )
+        .expect("solved");
+        assert!(report.residual <= 1e-10, "{report:?}");
+        let dx = f64::from(grid.dx);
+        for (c, &t) in cell_type.iter().enumerate() {
+            if t != CellType::Fluid {
+                continue;
+            }
+            let [i, j, k] = grid.cell_coords(c);
+            let shift = |axis, f| face_shift(&grid, &cell_type, &scratch.q, axis, f);
+            let outflow = (shift(0, [i + 1, j, k]) - shift(0, [i, j, k]))
+                + (shift(1, [i, j + 1, k]) - shift(1, [i, j, k]))
+                + (shift(2, [i, j, k + 1]) - shift(2, [i, j, k]));
+            let want = if c == packed { kappa * 1.0 * dx } else { 0.0 };
+            assert!(
+                (outflow - want).abs() < 1e-8 * dx,
+                "cell {:?}: outflow {outflow}, want {want}",
+                [i, j, k]
+            );
+        }
+        // The packed cell's particles moved away from its centre, on average.
+        let centre = Vec3::splat(2.5 * grid.dx);
+        let spread = |x: &[Vec3]| -> f32 {
+            bins.cell(packed)
+                .iter()
+                .map(|&p| (x[p as usize] - centre).length())
+                .sum()
+        };
+        assert!(spread(&positions) > spread(&before));
+    }
+}
