@@ -28,7 +28,16 @@ fn cases() -> Vec<(&'static str, Scene, Option<Vec<Vec3>>)> {
     ]
 }
 
+/// The scene as these tests solve it: without the volume correction, whose second solve of the
+/// pressure system would leave its own right-hand side in the scratch buffers these tests read.
+fn without_volume_correction(scene: &Scene) -> Scene {
+    let mut scene = scene.clone();
+    scene.physics.volume_correction = 0.0;
+    scene
+}
+
 fn gpu_sim(ctx: &surge_gpu::GpuContext, scene: &Scene, p: &Option<Vec<Vec3>>) -> GpuSimulation {
+    let scene = &without_volume_correction(scene);
     match p {
         Some(p) => {
             let v = vec![Vec3::ZERO; p.len()];
@@ -40,6 +49,7 @@ fn gpu_sim(ctx: &surge_gpu::GpuContext, scene: &Scene, p: &Option<Vec<Vec3>>) ->
 }
 
 fn cpu_sim(scene: &Scene, p: &Option<Vec<Vec3>>) -> CpuSimulation {
+    let scene = &without_volume_correction(scene);
     match p {
         Some(p) => CpuSimulation::from_particles(scene, p.clone(), vec![Vec3::ZERO; p.len()]),
         None => CpuSimulation::new(scene),
