@@ -108,6 +108,10 @@ pub fn device_estimate(
                 + 64 * (scene.emitter.len() + scene.sink.len()) as u64,
         );
     }
+    if scene.physics.volume_correction > 0.0 {
+        // The saved pressure (f32 a cell), the saved solver report and the pass's uniform.
+        add(&mut e, "volume correction", cells * 4 + 16 + 16);
+    }
     // Each staging slot holds positions and velocities (16 bytes each a particle).
     add(&mut e, "frame ring", ring_slots as u64 * n * 32);
     e

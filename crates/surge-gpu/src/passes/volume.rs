@@ -5,8 +5,6 @@
 //! warm start) and solver report are saved before and restored after, so the rest of the step
 //! sees them as if the pass had not run.
 
-use wgpu::util::DeviceExt;
-
 use crate::buffers::{FieldBuffers, ParticleBuffers, ScratchBuffers};
 use crate::kernel::{Binding, ChunkBindGroup, ComputeKernel};
 use crate::passes::pressure::{PressureBindings, PressurePass};
@@ -69,11 +67,14 @@ impl VolumePass {
             has_solids: u32::from(node_phi.is_some()),
             reserved: 0,
         };
-        let uniform = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("surge.volume"),
-            contents: bytemuck::bytes_of(&block),
-            usage: wgpu::BufferUsages::UNIFORM,
-        });
+        let uniform = crate::alloc::buffer_init(
+            device,
+            &wgpu::util::BufferInitDescriptor {
+                label: Some("surge.volume"),
+                contents: bytemuck::bytes_of(&block),
+                usage: wgpu::BufferUsages::UNIFORM,
+            },
+        );
         // Without obstacles `node_phi` is never read: any buffer fills the slot.
         let node_phi = node_phi.unwrap_or(&field.weight);
         let groups = displace.bind_chunks(device, &particles.chunks, |chunk| {
@@ -91,12 +92,15 @@ impl VolumePass {
         });
         let pressure_bytes = field.pressure.size();
         let buffer = |label: &str, size| {
-            device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some(label),
-                size,
-                usage: wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
-                mapped_at_creation: false,
-            })
+            crate::alloc::buffer(
+                device,
+                &wgpu::BufferDescriptor {
+                    label: Some(label),
+                    size,
+                    usage: wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
+                    mapped_at_creation: false,
+                },
+            )
         };
         Self {
             rhs,
