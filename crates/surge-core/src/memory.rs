@@ -117,5 +117,10 @@ pub fn host_estimate(scene: &Scene, particles: u64) -> MemoryEstimate {
             nodes * 4.0 + faces * 8.0 + cells * 1.0 + meshes * nodes * 4.0,
         );
     }
+    if scene.physics.volume_correction > 0.0 {
+        // The correction's right-hand side and solution (f64 a cell); its solve reuses the
+        // pressure solver's vectors.
+        e.push("volume correction", cells * 16.0);
+    }
     e
 }
