@@ -4,36 +4,13 @@
 
 use std::fs;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
-use std::sync::atomic::{AtomicU32, Ordering};
+use std::process::{Output, Stdio};
 use std::time::{Duration, Instant};
 
 use surge_io::checkpoint::{decode_checkpoint, list_checkpoints};
 
-/// A scratch directory removed on drop.
-struct TestDir(PathBuf);
-
-impl TestDir {
-    fn new(name: &str) -> Self {
-        static NEXT: AtomicU32 = AtomicU32::new(0);
-        let n = NEXT.fetch_add(1, Ordering::Relaxed);
-        let path =
-            std::env::temp_dir().join(format!("surge-ckpt-test-{}-{n}-{name}", std::process::id()));
-        let _ = fs::remove_dir_all(&path);
-        fs::create_dir_all(&path).expect("create test directory");
-        Self(path)
-    }
-
-    fn path(&self) -> &Path {
-        &self.0
-    }
-}
-
-impl Drop for TestDir {
-    fn drop(&mut self) {
-        let _ = fs::remove_dir_all(&self.0);
-    }
-}
+mod common;
+use common::{TestDir, assert_same_frames, describe, surge_command, surge_env, write_scene};
 
 /// 16 × 8 × 4 cells, 1152 particles, a small dam break.
 const TINY: &str = "\
@@ -51,27 +28,12 @@ max = [0.06, 0.06, 0.04]
 ";
 
 fn scene(dir: &Path, name: &str, solver: &str) -> PathBuf {
-    let p = dir.join(name);
-    fs::write(&p, TINY.replace("SOLVER", solver)).expect("write scene");
-    p
+    write_scene(dir, name, &TINY.replace("SOLVER", solver))
 }
 
+/// `surge ARGS --quiet` with the extra environment `env`.
 fn surge(args: &[&str], env: &[(&str, &str)]) -> Output {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_surge"));
-    c.args(args).arg("--quiet");
-    for (k, v) in env {
-        c.env(k, v);
-    }
-    c.output().expect("run the surge binary")
-}
-
-fn describe(o: &Output) -> String {
-    format!(
-        "status {:?}\n--- stdout\n{}\n--- stderr\n{}",
-        o.status.code(),
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
+    surge_env(&[args, &["--quiet"]].concat(), env)
 }
 
 fn run_ok(args: &[&str]) {
@@ -95,16 +57,7 @@ fn stats_without_clock(dir: &Path) -> Vec<String> {
 
 /// Every frame file, stats row (minus wall clock) and checkpoint of `b` equals `a`'s.
 fn assert_same_bake(a: &Path, b: &Path, frames: u32) {
-    for f in 0..=frames {
-        let name = format!("frame_{f:06}.ply");
-        let (x, y) = (fs::read(a.join(&name)), fs::read(b.join(&name)));
-        assert!(
-            x.as_ref().ok() == y.as_ref().ok() && x.is_ok(),
-            "{name} differs between {} and {}",
-            a.display(),
-            b.display()
-        );
-    }
+    assert_same_frames(a, b, 0..=frames);
     assert_eq!(stats_without_clock(a), stats_without_clock(b));
     let names = |d: &Path| -> Vec<(u32, Vec<u8>)> {
         list_checkpoints(d)
@@ -118,7 +71,7 @@ fn assert_same_bake(a: &Path, b: &Path, frames: u32) {
 
 #[test]
 fn a_resumed_bake_equals_the_uninterrupted_one_on_the_cpu() {
-    let dir = TestDir::new("identity");
+    let dir = TestDir::new("ckpt-test", "identity");
     for (i, solver) in [
         "transfer = \"flip\"",
         "transfer = \"apic\"\nkernel = \"quadratic\"\npressure = \"mgpcg\"",
@@ -189,7 +142,7 @@ fn assert_nothing_torn(dir: &Path) {
 
 #[test]
 fn a_bake_killed_at_random_moments_resumes_to_the_same_files() {
-    let dir = TestDir::new("kill");
+    let dir = TestDir::new("ckpt-test", "kill");
     let s = scene(dir.path(), "s.toml", "transfer = \"flip\"");
     let s = s.to_str().expect("utf-8");
     let (reference, killed) = (dir.path().join("ref"), dir.path().join("killed"));
@@ -225,7 +178,7 @@ fn a_bake_killed_at_random_moments_resumes_to_the_same_files() {
         if round > 0 {
             args.push("--resume");
         }
-        let mut child = Command::new(env!("CARGO_BIN_EXE_surge"))
+        let mut child = surge_command()
             .args(&args)
             .stdout(Stdio::null())
             .stderr(Stdio::null())
@@ -249,7 +202,7 @@ fn a_bake_killed_at_random_moments_resumes_to_the_same_files() {
 
 #[test]
 fn corrupt_and_foreign_checkpoints_are_refused_with_exit_2() {
-    let dir = TestDir::new("refuse");
+    let dir = TestDir::new("ckpt-test", "refuse");
     let s = scene(dir.path(), "s.toml", "transfer = \"flip\"");
     let s = s.to_str().expect("utf-8");
     let out = dir.path().join("out");
@@ -328,7 +281,7 @@ fn corrupt_and_foreign_checkpoints_are_refused_with_exit_2() {
 
 #[test]
 fn a_nan_stops_the_run_in_its_substep_and_keeps_what_came_before() {
-    let dir = TestDir::new("nan");
+    let dir = TestDir::new("ckpt-test", "nan");
     let s = scene(dir.path(), "s.toml", "transfer = \"flip\"");
     let s = s.to_str().expect("utf-8");
     let (reference, poisoned) = (dir.path().join("ref"), dir.path().join("nan"));
@@ -381,7 +334,7 @@ fn a_resumed_bake_equals_the_uninterrupted_one_on_the_gpu() {
         eprintln!("SURGE_SKIP_GPU_TESTS=1: skipping");
         return;
     }
-    let dir = TestDir::new("gpu");
+    let dir = TestDir::new("ckpt-test", "gpu");
     let s = scene(dir.path(), "s.toml", "transfer = \"apic\"");
     let s = s.to_str().expect("utf-8");
     let (reference, resumed) = (dir.path().join("ref"), dir.path().join("res"));
@@ -424,7 +377,7 @@ fn a_resumed_bake_equals_the_uninterrupted_one_on_the_gpu() {
 /// are saved and restored too), on the CPU and the GPU backend.
 #[test]
 fn a_resumed_bake_with_emitters_sinks_and_obstacles_equals_the_uninterrupted_one() {
-    let dir = TestDir::new("features");
+    let dir = TestDir::new("ckpt-test", "features");
     let extra = "\
 [[emitter]]
 min = [0.10, 0.05, 0.01]

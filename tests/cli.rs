@@ -3,61 +3,11 @@
 use std::fs;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
-use std::sync::atomic::{AtomicU32, Ordering};
 
 use surge_core::{Scene, load_scene};
 
-/// A scratch directory removed on drop.
-struct TestDir(PathBuf);
-
-impl TestDir {
-    fn new(name: &str) -> Self {
-        static NEXT: AtomicU32 = AtomicU32::new(0);
-        let n = NEXT.fetch_add(1, Ordering::Relaxed);
-        let path =
-            std::env::temp_dir().join(format!("surge-cli-test-{}-{n}-{name}", std::process::id()));
-        let _ = fs::remove_dir_all(&path);
-        fs::create_dir_all(&path).expect("create test directory");
-        Self(path)
-    }
-
-    fn path(&self) -> &Path {
-        &self.0
-    }
-}
-
-impl Drop for TestDir {
-    fn drop(&mut self) {
-        // A read-only directory made by a test must be writable again to be removed.
-        let _ = Command::new("chmod")
-            .arg("-R")
-            .arg("u+w")
-            .arg(&self.0)
-            .status();
-        let _ = fs::remove_dir_all(&self.0);
-    }
-}
-
-fn surge(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_surge"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("run the surge binary")
-}
-
-fn text(bytes: &[u8]) -> String {
-    String::from_utf8_lossy(bytes).into_owned()
-}
-
-fn describe(o: &Output) -> String {
-    format!(
-        "status {:?}\n--- stdout\n{}\n--- stderr\n{}",
-        o.status.code(),
-        text(&o.stdout),
-        text(&o.stderr)
-    )
-}
+mod common;
+use common::{TestDir, describe, frame_name, gpu_skipped, surge, surge_command, text, write_scene};
 
 /// A small valid scene: 16 × 8 × 4 cells, 6 × 6 × 4 of them liquid, 3 frames. Line numbers matter:
 /// the bad-input cases below point at them.
@@ -86,12 +36,6 @@ fn tiny_with(line: usize, with: &str) -> String {
         .enumerate()
         .map(|(i, l)| if i + 1 == line { with } else { l })
         .fold(String::new(), |s, l| s + l + "\n")
-}
-
-fn write_scene(dir: &TestDir, name: &str, contents: &str) -> PathBuf {
-    let path = dir.path().join(name);
-    fs::write(&path, contents).expect("write scene");
-    path
 }
 
 struct Bad {
@@ -212,7 +156,7 @@ fn names_file_and_line(stderr: &str, path: &Path, line: usize) -> bool {
 
 #[test]
 fn bad_scenes_exit_2_naming_file_key_and_line() {
-    let dir = TestDir::new("bad");
+    let dir = TestDir::new("cli-test", "bad");
     let mut failures = Vec::new();
     for (n, case) in bad_scenes().iter().enumerate() {
         let path = write_scene(&dir, &format!("bad{n}.toml"), &case.scene);
@@ -290,7 +234,7 @@ fn shipped_dam_break_checks_ok_and_equals_the_built_in_scene() {
 
 #[test]
 fn unwritable_output_directory_exits_1_naming_it() {
-    let dir = TestDir::new("unwritable");
+    let dir = TestDir::new("cli-test", "unwritable");
     let scene = write_scene(&dir, "tiny.toml", TINY);
     let file = dir.path().join("plain-file");
     fs::write(&file, b"not a directory").expect("write");
@@ -348,11 +292,10 @@ fn tiny_gpu() -> String {
 /// give byte-identical frames. Without an adapter it must exit 1 naming what to install.
 #[test]
 fn gpu_backend_writes_frames_and_is_deterministic() {
-    if std::env::var("SURGE_SKIP_GPU_TESTS").is_ok_and(|v| v == "1") {
-        eprintln!("SURGE_SKIP_GPU_TESTS=1: skipping");
+    if gpu_skipped() {
         return;
     }
-    let dir = TestDir::new("gpu");
+    let dir = TestDir::new("cli-test", "gpu");
     let scene = write_scene(&dir, "tiny_gpu.toml", &tiny_gpu());
     let run = |name: &str| {
         let out = dir.path().join(name);
@@ -400,7 +343,7 @@ fn gpu_backend_writes_frames_and_is_deterministic() {
 /// `auto` says which backend it chose: a hardware adapter, else the CPU backend with the reason.
 #[test]
 fn auto_backend_says_what_it_chose() {
-    let dir = TestDir::new("auto");
+    let dir = TestDir::new("cli-test", "auto");
     let scene = write_scene(&dir, "tiny_gpu.toml", &tiny_gpu());
     let out = dir.path().join("out");
     let o = surge(&[
@@ -452,13 +395,9 @@ fn run_tiny(dir: &TestDir, name: &str, extra: &[&str]) -> PathBuf {
     out
 }
 
-fn frame_name(frame: u32) -> String {
-    format!("frame_{frame:06}.ply")
-}
-
 #[test]
 fn tiny_run_writes_every_frame_and_stats_row() {
-    let dir = TestDir::new("tiny");
+    let dir = TestDir::new("cli-test", "tiny");
     let out = run_tiny(&dir, "out", &[]);
     let mut count = None;
     for frame in 0..=3 {
@@ -514,7 +453,7 @@ fn tiny_run_writes_every_frame_and_stats_row() {
 
 #[test]
 fn frames_flag_overrides_the_scene() {
-    let dir = TestDir::new("frames");
+    let dir = TestDir::new("cli-test", "frames");
     let out = run_tiny(&dir, "out", &["--frames", "1"]);
     assert!(out.join(frame_name(1)).exists());
     assert!(!out.join(frame_name(2)).exists());
@@ -524,7 +463,7 @@ fn frames_flag_overrides_the_scene() {
 
 #[test]
 fn frames_are_byte_identical_across_runs_and_thread_counts() {
-    let dir = TestDir::new("determinism");
+    let dir = TestDir::new("cli-test", "determinism");
     let runs = [
         run_tiny(&dir, "a", &[]),
         run_tiny(&dir, "b", &[]),
@@ -549,10 +488,10 @@ fn frames_are_byte_identical_across_runs_and_thread_counts() {
 /// `--backend gpu` with no adapter matching `WGPU_ADAPTER_NAME` exits 1 naming it, writing nothing.
 #[test]
 fn gpu_backend_without_a_matching_adapter_exits_1() {
-    let dir = TestDir::new("no-adapter");
+    let dir = TestDir::new("cli-test", "no-adapter");
     let scene = write_scene(&dir, "tiny.toml", TINY);
     let out = dir.path().join("out");
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_surge"))
+    let o = surge_command()
         .args([
             "run",
             scene.to_str().expect("utf-8"),
@@ -582,13 +521,13 @@ fn gpu_backend_without_a_matching_adapter_exits_1() {
 /// stay complete (here frame 0), on both backends.
 #[test]
 fn unstable_run_exits_1_and_keeps_written_frames() {
-    let dir = TestDir::new("unstable");
+    let dir = TestDir::new("cli-test", "unstable");
     let scene = write_scene(
         &dir,
         "wild.toml",
         &TINY.replace("gravity = [0.0, -9.81, 0.0]", "gravity = [0.0, -1e30, 0.0]"),
     );
-    let gpu = !std::env::var("SURGE_SKIP_GPU_TESTS").is_ok_and(|v| v == "1");
+    let gpu = !gpu_skipped();
     for backend in ["cpu", "gpu"].into_iter().filter(|b| gpu || *b == "cpu") {
         let out = dir.path().join(backend);
         let o = surge(&[
@@ -714,10 +653,10 @@ fn bench_bad_arguments_exit_2() {
 /// `surge bench --backend gpu` without a matching adapter exits 1 with `surge run`'s message.
 #[test]
 fn bench_gpu_without_a_matching_adapter_exits_1_like_run() {
-    let dir = TestDir::new("bench-no-adapter");
+    let dir = TestDir::new("cli-test", "bench-no-adapter");
     let out = dir.path().join("out");
     let no_adapter = |args: &[&str]| {
-        let o = Command::new(env!("CARGO_BIN_EXE_surge"))
+        let o = surge_command()
             .args(args)
             .args(["--backend", "gpu"])
             .env("WGPU_ADAPTER_NAME", "no-such-adapter-anywhere")
@@ -739,8 +678,7 @@ fn bench_gpu_without_a_matching_adapter_exits_1_like_run() {
 /// the GPU and on the CPU in one run, both at the same fixed dt, each against its own copy bandwidth.
 #[test]
 fn bench_gpu_default_case_reports_both_backends() {
-    if std::env::var("SURGE_SKIP_GPU_TESTS").is_ok_and(|v| v == "1") {
-        eprintln!("SURGE_SKIP_GPU_TESTS=1: skipping");
+    if gpu_skipped() {
         return;
     }
     let (_, doc) = bench_json(&["--backend", "gpu", "--cases", "default", "--substeps", "1"]);
@@ -800,7 +738,7 @@ max = [0.06, 0.06, 0.04]
 /// for `check` and `run`, without a panic or output.
 #[test]
 fn bad_obstacles_exit_2_naming_file_key_and_line() {
-    let dir = TestDir::new("bad-obstacles");
+    let dir = TestDir::new("cli-test", "bad-obstacles");
     fs::write(
         dir.path().join("broken.obj"),
         "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n",
@@ -876,7 +814,7 @@ fn bad_obstacles_exit_2_naming_file_key_and_line() {
 /// each exit 0 and write `particles_in_solid` = 0 in every stats row.
 #[test]
 fn mesh_obstacles_run_on_both_backends() {
-    let dir = TestDir::new("obstacle-run");
+    let dir = TestDir::new("cli-test", "obstacle-run");
     fs::copy(
         Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/cube.obj"),
         dir.path().join("cube.obj"),
@@ -914,7 +852,7 @@ fn mesh_obstacles_run_on_both_backends() {
 /// written, no particle in a solid in any row, with PCG and with Jacobi.
 #[test]
 fn analytic_obstacles_run_on_the_gpu() {
-    let dir = TestDir::new("obstacle-gpu");
+    let dir = TestDir::new("cli-test", "obstacle-gpu");
     let tail = "shape = \"box\"\nsize = [0.03, 0.03, 0.03]\ncenter = [0.1, 0.015, 0.02]\n\
                 [[obstacle]]\nshape = \"sphere\"\nradius = 0.015\ncenter = [0.13, 0.05, 0.02]\n\
                 [[obstacle.keyframe]]\ntime = 0.0\nposition = [0.13, 0.05, 0.02]\n\
@@ -973,12 +911,12 @@ fn obstacle_example_scene_checks() {
 /// particle counts.
 #[test]
 fn faucet_example_fills_and_drains_on_both_backends() {
-    let dir = TestDir::new("faucet");
+    let dir = TestDir::new("cli-test", "faucet");
     let scene = "examples/scenes/faucet.toml";
     let o = surge(&["check", scene]);
     assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
     assert!(text(&o.stdout).contains(", capacity "), "{}", describe(&o));
-    let gpu = !std::env::var("SURGE_SKIP_GPU_TESTS").is_ok_and(|v| v == "1");
+    let gpu = !gpu_skipped();
     let mut counts = Vec::new();
     for backend in ["cpu", "gpu"].into_iter().filter(|b| gpu || *b == "cpu") {
         let out = dir.path().join(format!("out-{backend}"));
@@ -1040,7 +978,7 @@ fn faucet_example_fills_and_drains_on_both_backends() {
 /// the frames written before stay.
 #[test]
 fn full_particle_capacity_exits_1_naming_the_key() {
-    let dir = TestDir::new("full");
+    let dir = TestDir::new("cli-test", "full");
     let tiny = TINY.replace(
         "kernel = \"linear\"\n",
         "kernel = \"linear\"\nmax_particles = 1200\n",

@@ -5,15 +5,16 @@
 #[path = "../examples/embed.rs"]
 mod embed;
 
+mod common;
+use common::{TestDir, gpu_skipped};
+
 #[test]
 fn embedding_example_draws_the_particles() {
-    if std::env::var("SURGE_SKIP_GPU_TESTS").is_ok_and(|v| v == "1") {
-        eprintln!("SURGE_SKIP_GPU_TESTS=1: skipping");
+    if gpu_skipped() {
         return;
     }
-    let dir = std::env::temp_dir().join(format!("surge-embed-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("temp dir");
-    let png = dir.join("embed.png");
+    let dir = TestDir::new("embed", "one");
+    let png = dir.path().join("embed.png");
     let particles = embed::run(&png, 3).expect("the example runs");
     assert_eq!(particles, 10 * 12 * 4 * 8);
     let image = image::open(&png).expect("a PNG").to_rgba8();
@@ -29,7 +30,6 @@ fn embedding_example_draws_the_particles() {
         liquid < total / 2,
         "{liquid} of {total} pixels differ from the background"
     );
-    std::fs::remove_dir_all(&dir).ok();
 }
 
 /// The same run on a device whose storage bindings are limited to 32 KiB: the particles come in two
@@ -37,13 +37,11 @@ fn embedding_example_draws_the_particles() {
 /// differ by ~1e-7 m, P2G's sums running chunk by chunk; allow 0.5 % of the pixels to differ).
 #[test]
 fn embedding_example_draws_every_chunk() {
-    if std::env::var("SURGE_SKIP_GPU_TESTS").is_ok_and(|v| v == "1") {
-        eprintln!("SURGE_SKIP_GPU_TESTS=1: skipping");
+    if gpu_skipped() {
         return;
     }
-    let dir = std::env::temp_dir().join(format!("surge-embed-chunks-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("temp dir");
-    let (one_png, split_png) = (dir.join("one.png"), dir.join("split.png"));
+    let dir = TestDir::new("embed", "chunks");
+    let (one_png, split_png) = (dir.path().join("one.png"), dir.path().join("split.png"));
     let (n, chunks) = embed::run_with_limits(&one_png, 3, |l| l).expect("one chunk");
     assert_eq!(chunks, 1);
     // 32 KiB: 2048 particles a chunk; max_buffer_size must still hold the 313 KiB frame block.
@@ -74,5 +72,4 @@ fn embedding_example_draws_every_chunk() {
         "the chunked picture shows the liquid"
     );
     assert!(differ * 200 <= total, "{differ} of {total} pixels differ");
-    std::fs::remove_dir_all(&dir).ok();
 }

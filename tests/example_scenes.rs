@@ -5,47 +5,9 @@
 
 use std::fs;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
-/// A scratch directory removed on drop.
-struct TestDir(PathBuf);
-
-impl TestDir {
-    fn new(name: &str) -> Self {
-        let path =
-            std::env::temp_dir().join(format!("surge-example-test-{}-{name}", std::process::id()));
-        let _ = fs::remove_dir_all(&path);
-        fs::create_dir_all(&path).expect("create test directory");
-        Self(path)
-    }
-}
-
-impl Drop for TestDir {
-    fn drop(&mut self) {
-        let _ = fs::remove_dir_all(&self.0);
-    }
-}
-
-fn surge(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_surge"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("run the surge binary")
-}
-
-fn describe(o: &Output) -> String {
-    format!(
-        "status {:?}\n--- stdout\n{}\n--- stderr\n{}",
-        o.status.code(),
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
-
-fn gpu_tests() -> bool {
-    !std::env::var("SURGE_SKIP_GPU_TESTS").is_ok_and(|v| v == "1")
-}
+mod common;
+use common::{TestDir, describe, gpu_skipped, surge, write_scene};
 
 /// Every scene file shipped in `examples/scenes/` validates (exit 0, "ok").
 #[test]
@@ -152,8 +114,7 @@ fn half_resolution(dir: &TestDir, scene: &str) -> String {
         fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join(scene)).expect("scene");
     let coarse = text.replace("\ncell_size = 0.01\n", "\ncell_size = 0.02\n");
     assert_ne!(coarse, text, "{scene}: no `cell_size = 0.01` line");
-    let path = dir.0.join("half.toml");
-    fs::write(&path, coarse).expect("write scene");
+    let path = write_scene(dir.path(), "half.toml", &coarse);
     path.to_str().expect("utf-8 path").to_owned()
 }
 
@@ -163,7 +124,7 @@ fn half_resolution(dir: &TestDir, scene: &str) -> String {
 /// lost, at full resolution on the CPU and at half resolution on both backends (same counts).
 #[test]
 fn sphere_splash_example_runs_on_both_backends() {
-    let dir = TestDir::new("splash");
+    let dir = TestDir::new("example-test", "splash");
     let scene = "examples/scenes/sphere_splash.toml";
     let rows = run_two_frames(&dir, scene, "cpu", "full");
     let ball = 552 * 8;
@@ -189,7 +150,7 @@ fn sphere_splash_example_runs_on_both_backends() {
     let half = half_resolution(&dir, scene);
     let backends = ["cpu", "gpu"]
         .into_iter()
-        .filter(|b| gpu_tests() || *b == "cpu");
+        .filter(|b| !gpu_skipped() || *b == "cpu");
     let mut counts = Vec::new();
     for backend in backends {
         let rows = run_two_frames(&dir, &half, backend, &format!("half-{backend}"));
@@ -211,7 +172,7 @@ fn sphere_splash_example_runs_on_both_backends() {
 /// and at half resolution on both backends, with the same particle counts.
 #[test]
 fn rotating_paddle_example_runs_on_both_backends() {
-    let dir = TestDir::new("paddle");
+    let dir = TestDir::new("example-test", "paddle");
     let scene = "examples/scenes/rotating_paddle.toml";
     let check = |rows: &[serde_json::Value], what: &str| {
         for w in rows.windows(2) {
@@ -231,7 +192,7 @@ fn rotating_paddle_example_runs_on_both_backends() {
     let half = half_resolution(&dir, scene);
     let backends = ["cpu", "gpu"]
         .into_iter()
-        .filter(|b| gpu_tests() || *b == "cpu");
+        .filter(|b| !gpu_skipped() || *b == "cpu");
     let mut counts = Vec::new();
     for backend in backends {
         let rows = run_two_frames(&dir, &half, backend, &format!("half-{backend}"));

@@ -4,35 +4,12 @@
 //! in the substep it appears in, naming frame, substep and pass; the frames before are
 //! byte-identical to an uninterrupted run's and the last checkpoint resumes the bake identically.
 
-use std::fs;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-use std::sync::atomic::{AtomicU32, Ordering};
+use std::process::Output;
 
 use surge_io::checkpoint::list_checkpoints;
 
-/// A scratch directory removed on drop.
-struct TestDir(PathBuf);
-
-impl TestDir {
-    fn new(name: &str) -> Self {
-        static NEXT: AtomicU32 = AtomicU32::new(0);
-        let n = NEXT.fetch_add(1, Ordering::Relaxed);
-        let path = std::env::temp_dir().join(format!(
-            "surge-fault-test-{}-{n}-{name}",
-            std::process::id()
-        ));
-        let _ = fs::remove_dir_all(&path);
-        fs::create_dir_all(&path).expect("create test directory");
-        Self(path)
-    }
-}
-
-impl Drop for TestDir {
-    fn drop(&mut self) {
-        let _ = fs::remove_dir_all(&self.0);
-    }
-}
+mod common;
+use common::{TestDir, assert_same_frames, describe, gpu_skipped, surge_env, write_scene};
 
 /// 16 × 8 × 4 cells, 1152 particles, a small dam break (FLIP).
 const TINY: &str = "\
@@ -47,48 +24,36 @@ min = [0.0, 0.0, 0.0]
 max = [0.06, 0.06, 0.04]
 ";
 
+/// `surge ARGS --quiet` with the extra environment `env`.
 fn surge(args: &[&str], env: &[(&str, &str)]) -> Output {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_surge"));
-    c.args(args).arg("--quiet");
-    for (k, v) in env {
-        c.env(k, v);
-    }
-    c.output().expect("run the surge binary")
+    surge_env(&[args, &["--quiet"]].concat(), env)
 }
 
-fn describe(o: &Output) -> String {
-    format!(
-        "status {:?}\n--- stdout\n{}\n--- stderr\n{}",
-        o.status.code(),
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
+/// `surge run` of the tiny scene in `dir` for two frames on `backend` with `SURGE_TEST_POISON=fault`.
+fn poisoned_two_frames(dir: &TestDir, backend: &str, fault: &str) -> Output {
+    let s = write_scene(dir.path(), "s.toml", TINY);
+    let out = dir.0.join("out");
+    surge(
+        &[
+            "run",
+            s.to_str().expect("utf-8"),
+            "--backend",
+            backend,
+            "--frames",
+            "2",
+            "--out",
+            out.to_str().expect("utf-8"),
+        ],
+        &[("SURGE_TEST_POISON", fault)],
     )
-}
-
-fn gpu_skipped() -> bool {
-    let skip = std::env::var("SURGE_SKIP_GPU_TESTS").is_ok_and(|v| v == "1");
-    if skip {
-        eprintln!("SURGE_SKIP_GPU_TESTS=1: skipping");
-    }
-    skip
-}
-
-fn assert_same_frames(a: &Path, b: &Path, frames: std::ops::RangeInclusive<u32>) {
-    for f in frames {
-        let name = format!("frame_{f:06}.ply");
-        let (x, y) = (fs::read(a.join(&name)).ok(), fs::read(b.join(&name)).ok());
-        assert!(x.is_some(), "{name} missing from the reference");
-        assert!(x == y, "{name} differs from the uninterrupted run's");
-    }
 }
 
 /// Runs the uninterrupted bake and, for each fault, a poisoned one: exit 1 with `expect` in the
 /// message, frames 0..=3 identical, frame 4 absent, checkpoint 2 kept and resumable to the
 /// uninterrupted bake.
 fn faults_are_caught(backend: &str, faults: &[(&str, &str)]) {
-    let dir = TestDir::new(backend);
-    let s = dir.0.join("s.toml");
-    fs::write(&s, TINY).expect("write scene");
+    let dir = TestDir::new("fault-test", backend);
+    let s = write_scene(dir.path(), "s.toml", TINY);
     let s = s.to_str().expect("utf-8");
     let common = ["--backend", backend, "--checkpoint-every", "2"];
     let reference = dir.0.join("ref");
@@ -137,23 +102,8 @@ const RUNAWAY_AT_4_1: (&str, &str) = (
 fn cpu_catches_a_runaway_speed_in_its_substep() {
     faults_are_caught("cpu", &[RUNAWAY_AT_4_1]);
     // The message says which bound was crossed.
-    let dir = TestDir::new("cpu-msg");
-    let s = dir.0.join("s.toml");
-    fs::write(&s, TINY).expect("write scene");
-    let out = dir.0.join("out");
-    let o = surge(
-        &[
-            "run",
-            s.to_str().expect("utf-8"),
-            "--backend",
-            "cpu",
-            "--frames",
-            "2",
-            "--out",
-            out.to_str().expect("utf-8"),
-        ],
-        &[("SURGE_TEST_POISON", "2,0,5,1e5")],
-    );
+    let dir = TestDir::new("fault-test", "cpu-msg");
+    let o = poisoned_two_frames(&dir, "cpu", "2,0,5,1e5");
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{}", describe(&o));
     assert!(
@@ -175,9 +125,7 @@ fn gpu_messages_name_what_was_seen() {
     if gpu_skipped() {
         return;
     }
-    let dir = TestDir::new("gpu-msg");
-    let s = dir.0.join("s.toml");
-    fs::write(&s, TINY).expect("write scene");
+    let dir = TestDir::new("fault-test", "gpu-msg");
     for (fault, expect) in [
         (
             "2,0,5",
@@ -194,20 +142,7 @@ fn gpu_messages_name_what_was_seen() {
             "frame 1, substep 2, after pass `g2p`: particle 1000 has a speed (up to 1.0000e4 m/s)",
         ),
     ] {
-        let out = dir.0.join("out");
-        let o = surge(
-            &[
-                "run",
-                s.to_str().expect("utf-8"),
-                "--backend",
-                "gpu",
-                "--frames",
-                "2",
-                "--out",
-                out.to_str().expect("utf-8"),
-            ],
-            &[("SURGE_TEST_POISON", fault)],
-        );
+        let o = poisoned_two_frames(&dir, "gpu", fault);
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(1), "{fault}: {}", describe(&o));
         assert!(err.contains(expect), "{fault}: {err}");

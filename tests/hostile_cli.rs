@@ -7,49 +7,12 @@
 
 use std::fs;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-use std::sync::atomic::{AtomicU32, Ordering};
+use std::process::Output;
 
-/// A scratch directory removed on drop.
-struct TestDir(PathBuf);
-
-impl TestDir {
-    fn new(name: &str) -> Self {
-        static NEXT: AtomicU32 = AtomicU32::new(0);
-        let n = NEXT.fetch_add(1, Ordering::Relaxed);
-        let path = std::env::temp_dir().join(format!(
-            "surge-hostile-test-{}-{n}-{name}",
-            std::process::id()
-        ));
-        let _ = fs::remove_dir_all(&path);
-        fs::create_dir_all(&path).expect("create test directory");
-        Self(path)
-    }
-}
-
-impl Drop for TestDir {
-    fn drop(&mut self) {
-        let _ = fs::remove_dir_all(&self.0);
-    }
-}
+mod common;
+use common::{TestDir, describe, gpu_skipped, surge, write_scene};
 
 const TINY: &str = "[domain]\nsize = [0.1, 0.05, 0.05]\ncell_size = 0.01\n[time]\nfps = 30\nframes = 2\n[[fluid]]\nmin = [0.0, 0.0, 0.0]\nmax = [0.03, 0.03, 0.05]\n";
-
-fn surge(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_surge"))
-        .args(args)
-        .output()
-        .expect("run surge")
-}
-
-fn describe(o: &Output) -> String {
-    format!(
-        "status {:?}\n--- stdout\n{}\n--- stderr\n{}",
-        o.status.code(),
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
 
 /// Exit 2 with a message naming `file`, no panic.
 fn assert_refused(o: &Output, file: &str, what: &str) {
@@ -59,14 +22,9 @@ fn assert_refused(o: &Output, file: &str, what: &str) {
     assert!(!e.contains("panicked"), "{what}: {e}");
 }
 
-fn gpu_skipped() -> bool {
-    std::env::var("SURGE_SKIP_GPU_TESTS").is_ok_and(|v| v == "1")
-}
-
 /// A bake of the tiny scene with meshes in `format`, frames 0..=2.
 fn bake(dir: &TestDir, format: &str) -> PathBuf {
-    let scene = dir.0.join("tiny.toml");
-    fs::write(&scene, TINY).expect("write scene");
+    let scene = write_scene(dir.path(), "tiny.toml", TINY);
     let out = dir.0.join(format!("out-{format}"));
     let o = surge(&[
         "run",
@@ -92,7 +50,7 @@ fn cuts(len: usize) -> [usize; 4] {
 
 #[test]
 fn a_truncated_particle_ply_is_refused_by_mesh_and_render() {
-    let dir = TestDir::new("ply");
+    let dir = TestDir::new("hostile-test", "ply");
     let out = bake(&dir, "obj");
     let frame = out.join("frame_000001.ply");
     let whole = fs::read(&frame).expect("frame");
@@ -117,7 +75,7 @@ fn a_truncated_surface_mesh_is_refused_by_render() {
     if gpu_skipped() {
         return;
     }
-    let dir = TestDir::new("mesh");
+    let dir = TestDir::new("hostile-test", "mesh");
     for format in ["obj", "ply"] {
         let out = bake(&dir, format);
         let name = format!("mesh_000001.{format}");
@@ -133,18 +91,17 @@ fn a_truncated_surface_mesh_is_refused_by_render() {
 
 #[test]
 fn a_truncated_obstacle_obj_is_refused_before_running() {
-    let dir = TestDir::new("obj");
+    let dir = TestDir::new("hostile-test", "obj");
     let cube =
         fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/cube.obj"))
             .expect("cube.obj");
-    let scene = dir.0.join("obstacle.toml");
-    fs::write(
-        &scene,
+    let scene = write_scene(
+        dir.path(),
+        "obstacle.toml",
         "[domain]\nsize = [0.2, 0.1, 0.1]\ncell_size = 0.01\n[time]\nframes = 1\n[[fluid]]\n\
          min = [0.0, 0.0, 0.0]\nmax = [0.05, 0.05, 0.1]\n[[obstacle]]\nshape = \"mesh\"\n\
          file = \"cut.obj\"\nscale = 0.03\ncenter = [0.1, 0.02, 0.02]\n",
-    )
-    .expect("write scene");
+    );
     let scene = scene.to_str().expect("utf-8");
     // Every line break (a file that still parses, with faces missing) and a few mid-line cuts.
     let mut points: Vec<usize> = cube

@@ -3,53 +3,22 @@
 //! exit 1 and a clear message, leaving the earlier frames intact and no torn file.
 
 use std::fs;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::Path;
 
-/// A scratch directory removed on drop.
-struct TestDir(PathBuf);
-
-impl TestDir {
-    fn new(name: &str) -> Self {
-        let path =
-            std::env::temp_dir().join(format!("surge-limits-test-{}-{name}", std::process::id()));
-        let _ = fs::remove_dir_all(&path);
-        fs::create_dir_all(&path).expect("create test directory");
-        Self(path)
-    }
-}
-
-impl Drop for TestDir {
-    fn drop(&mut self) {
-        let _ = fs::remove_dir_all(&self.0);
-    }
-}
+mod common;
+use common::{TestDir, stderr, surge_env, write_scene};
 
 /// 10 × 5 × 5 cells, a few hundred particles: a run of a few frames takes well under a second.
 const TINY: &str = "[domain]\nsize = [0.1, 0.05, 0.05]\ncell_size = 0.01\n[time]\nfps = 30\nframes = 6\n[[fluid]]\nmin = [0.0, 0.0, 0.0]\nmax = [0.03, 0.03, 0.05]\n";
 
-fn surge(args: &[&str], env: &[(&str, &str)]) -> Output {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_surge"));
-    c.args(args);
-    for (k, v) in env {
-        c.env(k, v);
-    }
-    c.output().expect("run surge")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
 fn scene_in(dir: &TestDir) -> String {
-    let p = dir.0.join("tiny.toml");
-    fs::write(&p, TINY).expect("write scene");
+    let p = write_scene(dir.path(), "tiny.toml", TINY);
     p.to_string_lossy().into_owned()
 }
 
 #[test]
 fn max_memory_below_the_estimate_is_refused_with_the_figures() {
-    let dir = TestDir::new("maxmem");
+    let dir = TestDir::new("limits-test", "maxmem");
     let scene = scene_in(&dir);
     for cmd in ["check", "run"] {
         let out = dir.0.join("out");
@@ -58,7 +27,7 @@ fn max_memory_below_the_estimate_is_refused_with_the_figures() {
         if cmd == "run" {
             args.extend(["--backend", "cpu", "--out", &out]);
         }
-        let o = surge(&args, &[]);
+        let o = surge_env(&args, &[]);
         let e = stderr(&o);
         assert_eq!(o.status.code(), Some(2), "{cmd}: {e}");
         assert!(e.contains("tiny.toml"), "{cmd} names the file: {e}");
@@ -72,20 +41,20 @@ fn max_memory_below_the_estimate_is_refused_with_the_figures() {
         assert!(!Path::new(out.as_ref()).join("frame_000000.ply").exists());
     }
     // The same scene under a generous cap is fine.
-    let o = surge(&["check", &scene, "--max-memory", "1G"], &[]);
+    let o = surge_env(&["check", &scene, "--max-memory", "1G"], &[]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     // A malformed size is a usage error.
-    let o = surge(&["check", &scene, "--max-memory", "4X"], &[]);
+    let o = surge_env(&["check", &scene, "--max-memory", "4X"], &[]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("not a size"), "{}", stderr(&o));
 }
 
 #[test]
 fn disk_full_while_writing_a_frame_exits_1_and_tears_nothing() {
-    let dir = TestDir::new("diskfull");
+    let dir = TestDir::new("limits-test", "diskfull");
     let scene = scene_in(&dir);
     let out = dir.0.join("out");
-    let o = surge(
+    let o = surge_env(
         &[
             "run",
             &scene,
@@ -121,18 +90,17 @@ fn disk_full_while_writing_a_frame_exits_1_and_tears_nothing() {
 
 /// A scene of `cells` (x, y, z metres at 1 cm cells) with liquid in `fluid`, plus `extra` tables.
 fn sized_scene(dir: &TestDir, name: &str, size: &str, fluid: &str, extra: &str) -> String {
-    let p = dir.0.join(format!("{name}.toml"));
     let text = format!(
         "[domain]\nsize = [{size}]\ncell_size = 0.01\n[time]\nfps = 30\nframes = 1\n[[fluid]]\n\
          min = [0.0, 0.0, 0.0]\nmax = [{fluid}]\n{extra}"
     );
-    fs::write(&p, text).expect("write scene");
+    let p = write_scene(dir.path(), &format!("{name}.toml"), &text);
     p.to_string_lossy().into_owned()
 }
 
 /// `(peak RSS, host estimate)` in bytes of a run with `SURGE_TEST_PEAK_RSS=1`.
 fn peak_and_estimate(args: &[&str]) -> (f64, f64) {
-    let o = surge(args, &[("SURGE_TEST_PEAK_RSS", "1")]);
+    let o = surge_env(args, &[("SURGE_TEST_PEAK_RSS", "1")]);
     let e = stderr(&o);
     assert_eq!(o.status.code(), Some(0), "{args:?}: {e}");
     let line = e
@@ -151,7 +119,7 @@ fn peak_and_estimate(args: &[&str]) -> (f64, f64) {
 /// 300 000 particles, with viscosity, an obstacle or `--mesh` (measured: 0.97 to 1.42).
 #[test]
 fn host_estimate_bounds_the_peak_rss_of_cpu_runs() {
-    let dir = TestDir::new("rss");
+    let dir = TestDir::new("limits-test", "rss");
     let out = dir.0.join("out");
     let out = out.to_string_lossy().into_owned();
     let run = |scene: &str, more: &[&str]| {
@@ -212,7 +180,7 @@ fn host_estimate_bounds_the_peak_rss_of_cpu_runs() {
 
 #[test]
 fn mesh_buffers_count_toward_the_host_budget() {
-    let dir = TestDir::new("meshmem");
+    let dir = TestDir::new("limits-test", "meshmem");
     let scene = sized_scene(&dir, "s", "0.64, 0.32, 0.32", "0.32, 0.32, 0.32", "");
     let out = dir.0.join("out");
     let out = out.to_string_lossy().into_owned();
@@ -220,9 +188,9 @@ fn mesh_buffers_count_toward_the_host_budget() {
     let (_, without) = peak_and_estimate(&base);
     // A cap just above the run without meshes: that run fits, with --mesh it does not.
     let cap = format!("{}", without as u64 + (1 << 20));
-    let o = surge(&[&base[..], &["--max-memory", &cap]].concat(), &[]);
+    let o = surge_env(&[&base[..], &["--max-memory", &cap]].concat(), &[]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
-    let o = surge(
+    let o = surge_env(
         &[&base[..], &["--max-memory", &cap, "--mesh"]].concat(),
         &[],
     );
@@ -244,14 +212,14 @@ fn gpu_device_estimate_is_checked_against_max_memory() {
     if std::env::var("SURGE_SKIP_GPU_TESTS").is_ok_and(|v| v == "1") {
         return;
     }
-    let dir = TestDir::new("devmem");
+    let dir = TestDir::new("limits-test", "devmem");
     let scene = scene_in(&dir);
     let out = dir.0.join("out");
     let out = out.to_string_lossy().into_owned();
     // The tiny scene needs about 140 KiB of host memory and about 790 KiB on the device (most of
     // it the frame block of 10 000 substep rows and its staging copy).
     let args = ["run", &scene, "--backend", "gpu", "--quiet", "--out", &out];
-    let o = surge(&[&args[..], &["--max-memory", "400K"]].concat(), &[]);
+    let o = surge_env(&[&args[..], &["--max-memory", "400K"]].concat(), &[]);
     let e = stderr(&o);
     assert_eq!(o.status.code(), Some(2), "{e}");
     assert!(
@@ -262,6 +230,6 @@ fn gpu_device_estimate_is_checked_against_max_memory() {
     assert!(e.contains("--max-memory cap"), "names the limit: {e}");
     assert!(e.contains("400.0 KiB"), "names the limit's value: {e}");
     assert!(!Path::new(&out).join("frame_000000.ply").exists());
-    let o = surge(&[&args[..], &["--max-memory", "64M"]].concat(), &[]);
+    let o = surge_env(&[&args[..], &["--max-memory", "64M"]].concat(), &[]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
 }

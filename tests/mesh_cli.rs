@@ -3,41 +3,15 @@
 
 use std::fs;
 use std::path::PathBuf;
-use std::process::{Command, Output};
 
 use surge_io::read_mesh;
 
-struct TestDir(PathBuf);
-
-impl TestDir {
-    fn new(name: &str) -> Self {
-        let p = std::env::temp_dir().join(format!("surge-mesh-cli-{}-{name}", std::process::id()));
-        let _ = fs::remove_dir_all(&p);
-        fs::create_dir_all(&p).expect("mkdir");
-        Self(p)
-    }
-}
-
-impl Drop for TestDir {
-    fn drop(&mut self) {
-        let _ = fs::remove_dir_all(&self.0);
-    }
-}
-
-fn surge(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_surge"))
-        .args(args)
-        .output()
-        .expect("run surge")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
+mod common;
+use common::{TestDir, gpu_skipped, stderr, surge, write_scene};
 
 #[test]
 fn run_mesh_and_surge_mesh_agree_and_meshes_are_closed() {
-    let dir = TestDir::new("agree");
+    let dir = TestDir::new("mesh-cli", "agree");
     let out = dir.0.to_str().expect("utf-8 path");
     let o = surge(&[
         "run",
@@ -85,7 +59,7 @@ fn run_mesh_and_surge_mesh_agree_and_meshes_are_closed() {
 
 #[test]
 fn bad_directories_and_frames_exit_2_naming_the_file() {
-    let dir = TestDir::new("bad");
+    let dir = TestDir::new("mesh-cli", "bad");
     let out = dir.0.to_str().expect("utf-8 path");
     let o = surge(&["mesh", out]);
     assert_eq!(o.status.code(), Some(2));
@@ -111,14 +85,6 @@ min = [0.0, 0.0, 0.0]
 max = [0.06, 0.06, 0.04]
 ";
 
-fn gpu_tests_skipped() -> bool {
-    let skip = std::env::var("SURGE_SKIP_GPU_TESTS").is_ok_and(|v| v == "1");
-    if skip {
-        eprintln!("SURGE_SKIP_GPU_TESTS=1: skipping a GPU test");
-    }
-    skip
-}
-
 /// Same vertex and face counts, volumes within 0.1 %, both closed (the GPU mesh is the CPU's to
 /// float rounding).
 fn assert_twins(gpu: &surge_io::surface::Mesh, cpu: &surge_io::surface::Mesh, what: &str) {
@@ -143,12 +109,11 @@ fn assert_twins(gpu: &surge_io::surface::Mesh, cpu: &surge_io::surface::Mesh, wh
 /// writes the meshes, and `surge mesh --backend gpu` agrees with `surge mesh`.
 #[test]
 fn gpu_run_mesh_matches_the_cpu_reconstruction() {
-    if gpu_tests_skipped() {
+    if gpu_skipped() {
         return;
     }
-    let dir = TestDir::new("gpu");
-    let scene = dir.0.join("tiny.toml");
-    fs::write(&scene, TINY).expect("scene");
+    let dir = TestDir::new("mesh-cli", "gpu");
+    let scene = write_scene(dir.path(), "tiny.toml", TINY);
     let scene = scene.to_str().expect("utf-8 path");
     let run = |backend: &str, name: &str, extra: &[&str]| {
         let out = dir.0.join(name);

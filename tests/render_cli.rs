@@ -7,55 +7,21 @@
 
 use std::fs;
 use std::path::PathBuf;
-use std::process::Command;
 
-fn surge(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_surge"))
-        .args(args)
-        .output()
-        .expect("run surge")
-}
+mod common;
+use common::{gpu_skipped, stderr, surge};
 
 #[test]
 fn render_of_the_dam_break_matches_the_reference() {
     // Only SURGE_SKIP_GPU_TESTS=1 skips it (as every GPU test); a missing adapter fails.
-    if std::env::var("SURGE_SKIP_GPU_TESTS").is_ok_and(|v| v == "1") {
-        eprintln!("SURGE_SKIP_GPU_TESTS=1: skipping a GPU test");
+    if gpu_skipped() {
         return;
     }
-    let dir: PathBuf = std::env::temp_dir().join(format!("surge-render-{}", std::process::id()));
-    let _ = fs::remove_dir_all(&dir);
-    let out = dir.to_str().expect("utf-8");
-    let o = surge(&[
-        "run",
-        "--backend",
-        "cpu",
-        "--frames",
-        "0",
-        "--quiet",
-        "--out",
-        out,
-    ]);
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    let o = surge(&["render", out, "--size", "160x90"]);
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    let img = image::open(dir.join("render_000000.png"))
-        .expect("png")
-        .to_rgba8();
+    let dir = frame_zero("dam-break", false);
+    let img = render_image(&dir, &[]);
     let _ = fs::remove_dir_all(&dir);
     assert_eq!(img.dimensions(), (160, 90));
-    let background = surge_gpu::render::BACKGROUND;
-    let liquid = img.pixels().filter(|p| p.0 != background).count();
+    let liquid = not_background(&img);
     assert!(
         liquid > 300,
         "only {liquid} pixels differ from the background"
@@ -106,12 +72,7 @@ fn frame_zero(name: &str, mesh: bool) -> PathBuf {
         args.push("--mesh");
     }
     let o = surge(&args);
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     dir
 }
 
@@ -120,12 +81,7 @@ fn render_image(dir: &std::path::Path, extra: &[&str]) -> image::RgbaImage {
     let mut args = vec!["render", dir.to_str().expect("utf-8"), "--size", "160x90"];
     args.extend(extra);
     let o = surge(&args);
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{extra:?}: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    assert_eq!(o.status.code(), Some(0), "{extra:?}: {}", stderr(&o));
     image::open(dir.join("render_000000.png"))
         .expect("png")
         .to_rgba8()
@@ -142,20 +98,12 @@ fn not_background(img: &image::RgbaImage) -> usize {
     img.pixels().filter(|p| p.0 != background).count()
 }
 
-fn gpu_tests_skipped() -> bool {
-    let skip = std::env::var("SURGE_SKIP_GPU_TESTS").is_ok_and(|v| v == "1");
-    if skip {
-        eprintln!("SURGE_SKIP_GPU_TESTS=1: skipping a GPU test");
-    }
-    skip
-}
-
 /// `--camera AZIMUTH,ELEVATION[,DISTANCE]`: each valid value moves the camera (a different image,
 /// still showing the liquid; negative angles right after the option too); malformed ones exit 2
 /// with clap's message naming `--camera`, before any rendering.
 #[test]
 fn camera_option_moves_the_view_and_rejects_bad_values() {
-    if gpu_tests_skipped() {
+    if gpu_skipped() {
         return;
     }
     let dir = frame_zero("camera", false);
@@ -191,7 +139,7 @@ fn camera_option_moves_the_view_and_rejects_bad_values() {
 /// particle render of the same frame; removing the mesh brings the particle render back.
 #[test]
 fn directories_with_meshes_render_the_mesh() {
-    if gpu_tests_skipped() {
+    if gpu_skipped() {
         return;
     }
     let dir = frame_zero("mesh", true);
@@ -211,12 +159,7 @@ fn directories_with_meshes_render_the_mesh() {
     );
     // A PLY mesh is found as well, and draws the same surface.
     let o = surge(&["mesh", dir.to_str().expect("utf-8"), "--format", "ply"]);
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let ply = render_image(&dir, &[]);
     assert!(differing(&ply, &particles) > 300);
     let _ = fs::remove_dir_all(&dir);

@@ -10,6 +10,9 @@ use std::process::{Child, Command, Stdio};
 use std::sync::mpsc::{Receiver, channel};
 use std::time::{Duration, Instant};
 
+mod common;
+use common::{TestDir, gpu_skipped, write_scene};
+
 /// How long the viewer may take to answer one step of the script (lavapipe compiles every pipeline
 /// at start and again at reset).
 const PATIENCE: Duration = Duration::from_secs(60);
@@ -153,17 +156,14 @@ fn number_after(line: &str, prefix: &str) -> Option<u64> {
 
 #[test]
 fn viewer_renders_under_xvfb_and_obeys_real_keys() {
-    if std::env::var("SURGE_SKIP_GPU_TESTS").is_ok_and(|v| v == "1") {
-        eprintln!("SURGE_SKIP_GPU_TESTS=1: skipping");
+    if gpu_skipped() {
         return;
     }
     let xdotool = require("xdotool");
     let viewer = build_viewer();
     let (_xvfb, display) = start_xvfb();
-    let dir = std::env::temp_dir().join(format!("surge-viewer-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("temp dir");
-    let scene = dir.join("tiny.toml");
-    std::fs::write(&scene, SCENE).expect("scene file");
+    let dir = TestDir::new("viewer", "keys");
+    let scene = write_scene(&dir, "tiny.toml", SCENE);
 
     let mut child = Command::new(&viewer)
         .arg(&scene)
@@ -244,5 +244,4 @@ fn viewer_renders_under_xvfb_and_obeys_real_keys() {
     };
     assert!(status.success(), "the viewer exited with {status}");
     reader.join().expect("stdout reader");
-    std::fs::remove_dir_all(&dir).ok();
 }
