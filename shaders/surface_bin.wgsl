@@ -8,20 +8,9 @@
 // lists its particles as the CPU's `Bins` does for the particles in their original order, and the
 // float sums of surface_phi.wgsl run in the CPU's order whatever the slot order. bin_count and
 // bin_cursor must be zero on entry (the host clears them). One layout for the three entries.
+//
+// `Surface` (binding 0), bin_coord and the node helpers: shared/surface.wgsl, prepended by the host.
 
-struct Surface {
-    nodes: vec4<u32>,           // sample nodes nx, ny, nz, count
-    bins: vec4<u32>,            // bins bx, by, bz, count
-    origin_spacing: vec4<f32>,  // node (0,0,0), m; node spacing h, m
-    domain_radius: vec4<f32>,   // domain box extent, m; particle radius r, m
-    bin_size_kernel: vec4<f32>, // bin edge per axis, m; kernel radius R, m
-    particle_count: u32,
-    pad0: u32,
-    pad1: u32,
-    pad2: u32,
-}
-
-@group(0) @binding(0) var<uniform> surface: Surface;
 @group(0) @binding(1) var<storage, read> positions: array<vec4<f32>>;  // world metres, by slot
 @group(0) @binding(2) var<storage, read> ids: array<u32>;              // slot -> sort key
 @group(0) @binding(3) var<storage, read_write> bin_of: array<u32>;
@@ -29,14 +18,6 @@ struct Surface {
 @group(0) @binding(5) var<storage, read> bin_offset: array<u32>;
 @group(0) @binding(6) var<storage, read_write> bin_cursor: array<atomic<u32>>;
 @group(0) @binding(7) var<storage, read_write> sorted: array<u32>;     // slots, bin by bin
-
-// Bin coordinate along `axis`: floor(x / edge) clamped into [0, n − 1], as Rust's
-// `(c.max(0.0) as usize).min(n − 1)` does (NaN → 0, +Inf → n − 1).
-fn bin_coord(x: f32, axis: u32) -> u32 {
-    let c = floor(x / surface.bin_size_kernel[axis]);
-    let g = select(0.0, c, c > 0.0);
-    return min(u32(min(g, 4294967040.0)), surface.bins[axis] - 1u);
-}
 
 @compute @workgroup_size(WG)
 fn count(@builtin(global_invocation_id) gid: vec3<u32>) {

@@ -8,20 +8,9 @@
 // into vertex_offset and tri_offset, so the vertex of edge (node, d) is vertex_offset[node] plus
 // the crossed edges of the node below d, and the whole mesh comes out in the CPU's order, written
 // with no atomics. `vertices` and `triangles` then fill the outputs. One layout for the three entries.
+//
+// `Surface` (binding 0), bin_coord and the node helpers: shared/surface.wgsl, prepended by the host.
 
-struct Surface {
-    nodes: vec4<u32>,           // sample nodes nx, ny, nz, count
-    bins: vec4<u32>,            // bins bx, by, bz, count
-    origin_spacing: vec4<f32>,  // node (0,0,0), m; node spacing h, m
-    domain_radius: vec4<f32>,   // domain box extent, m; particle radius r, m
-    bin_size_kernel: vec4<f32>, // bin edge per axis, m; kernel radius R, m
-    particle_count: u32,
-    pad0: u32,
-    pad1: u32,
-    pad2: u32,
-}
-
-@group(0) @binding(0) var<uniform> surface: Surface;
 @group(0) @binding(1) var<storage, read> phi: array<f32>;                 // m, < 0 inside
 @group(0) @binding(2) var<storage, read_write> edge_mask: array<u32>;     // crossed edges, bit d − 1
 @group(0) @binding(3) var<storage, read_write> vertex_count: array<u32>;
@@ -30,20 +19,6 @@ struct Surface {
 @group(0) @binding(6) var<storage, read> tri_offset: array<u32>;          // nodes + 1
 @group(0) @binding(7) var<storage, read_write> vertices: array<f32>;      // x y z nx ny nz, m
 @group(0) @binding(8) var<storage, read_write> triangles: array<u32>;     // 3 vertex indices each
-
-fn node_coords(n: u32) -> vec3<u32> {
-    let nx = surface.nodes.x;
-    let ny = surface.nodes.y;
-    return vec3<u32>(n % nx, (n / nx) % ny, n / (nx * ny));
-}
-
-fn node_index(c: vec3<u32>) -> u32 {
-    return c.x + surface.nodes.x * (c.y + surface.nodes.y * c.z);
-}
-
-fn node_position(c: vec3<u32>) -> vec3<f32> {
-    return surface.origin_spacing.xyz + surface.origin_spacing.w * vec3<f32>(c);
-}
 
 fn bits(d: u32) -> vec3<u32> {
     return vec3<u32>(d & 1u, (d >> 1u) & 1u, (d >> 2u) & 1u);

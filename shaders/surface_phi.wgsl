@@ -6,31 +6,13 @@
 // φ ← max(φ, box(x)) with box(x) the max-norm signed distance to [0, domain]. A gather: each node
 // visits the bins its R-ball touches in z, y, x order and each bin's particles in their sorted
 // order (surface_bin.wgsl), the CPU's order, so no float is summed in scheduling order.
+//
+// `Surface` (binding 0), bin_coord and the node helpers: shared/surface.wgsl, prepended by the host.
 
-struct Surface {
-    nodes: vec4<u32>,           // sample nodes nx, ny, nz, count
-    bins: vec4<u32>,            // bins bx, by, bz, count
-    origin_spacing: vec4<f32>,  // node (0,0,0), m; node spacing h, m
-    domain_radius: vec4<f32>,   // domain box extent, m; particle radius r, m
-    bin_size_kernel: vec4<f32>, // bin edge per axis, m; kernel radius R, m
-    particle_count: u32,
-    pad0: u32,
-    pad1: u32,
-    pad2: u32,
-}
-
-@group(0) @binding(0) var<uniform> surface: Surface;
 @group(0) @binding(1) var<storage, read> positions: array<vec4<f32>>;  // world metres, by slot
 @group(0) @binding(2) var<storage, read> sorted: array<u32>;           // slots, bin by bin
 @group(0) @binding(3) var<storage, read> bin_offset: array<u32>;       // bins + 1
 @group(0) @binding(4) var<storage, read_write> phi: array<f32>;        // m, < 0 inside
-
-// As surface_bin.wgsl's: floor(x / edge) clamped into [0, n − 1].
-fn bin_coord(x: f32, axis: u32) -> u32 {
-    let c = floor(x / surface.bin_size_kernel[axis]);
-    let g = select(0.0, c, c > 0.0);
-    return min(u32(min(g, 4294967040.0)), surface.bins[axis] - 1u);
-}
 
 fn zhu_bridson(x: vec3<f32>) -> f32 {
     let r = surface.bin_size_kernel.w;
@@ -68,10 +50,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     if n >= surface.nodes.w {
         return;
     }
-    let nx = surface.nodes.x;
-    let ny = surface.nodes.y;
-    let ijk = vec3<u32>(n % nx, (n / nx) % ny, n / (nx * ny));
-    let x = surface.origin_spacing.xyz + surface.origin_spacing.w * vec3<f32>(ijk);
+    let x = node_position(node_coords(n));
     let domain = surface.domain_radius.xyz;
     let walls = max(-x, x - domain);
     phi[n] = max(zhu_bridson(x), max(walls.x, max(walls.y, walls.z)));

@@ -26,7 +26,7 @@ use surge_io::surface::{LevelSet, Mesh, SurfaceParams};
 use crate::GpuError;
 use crate::buffers::Sizes;
 use crate::kernel::{Binding, ComputeKernel};
-use crate::passes::bin::{MAX_SCAN_LEVELS, level_kernel, scan_levels};
+use crate::passes::bin::{MAX_SCAN_LEVELS, scan_kernels, scan_levels};
 use crate::{GpuSimulation, shader, shader_source};
 
 const WORD: u64 = 4;
@@ -105,7 +105,7 @@ impl SurfacePipelines {
     /// Compiles the three surface shaders and the scan.
     pub fn new(device: &wgpu::Device) -> Self {
         use Binding::{ReadOnly, ReadWrite, Uniform};
-        let bin = shader::module(device, "surface_bin", shader_source!("surface_bin.wgsl"));
+        let bin = shader::surface_module(device, "surface_bin", shader_source!("surface_bin.wgsl"));
         let bin_count = ComputeKernel::new(
             device,
             &bin,
@@ -117,28 +117,18 @@ impl SurfacePipelines {
         );
         let bin_scatter = sibling(device, &bin, &bin_count, "surface_bin", "scatter");
         let bin_sort = sibling(device, &bin, &bin_count, "surface_bin", "sort");
-        let scan_module = shader::module(device, "bin_scan", shader_source!("bin_scan.wgsl"));
-        let scan0 = ComputeKernel::new(
+        let (scan, add) = scan_kernels(device, "surface_scan");
+        let phi_module =
+            shader::surface_module(device, "surface_phi", shader_source!("surface_phi.wgsl"));
+        let phi = ComputeKernel::new(
             device,
-            &scan_module,
-            "surface_scan",
-            "scan",
-            &[Uniform, ReadOnly, ReadWrite, ReadWrite],
-        );
-        let add = (1..MAX_SCAN_LEVELS)
-            .map(|l| level_kernel(device, &scan_module, &scan0, "add", l))
-            .collect();
-        let upper: Vec<ComputeKernel> = (1..MAX_SCAN_LEVELS)
-            .map(|l| level_kernel(device, &scan_module, &scan0, "scan", l))
-            .collect();
-        let scan = std::iter::once(scan0).chain(upper).collect();
-        let phi = ComputeKernel::single(
-            device,
+            &phi_module,
             "surface_phi",
-            shader_source!("surface_phi.wgsl"),
+            "main",
             &[Uniform, ReadOnly, ReadOnly, ReadOnly, ReadWrite],
         );
-        let mesh = shader::module(device, "surface_mesh", shader_source!("surface_mesh.wgsl"));
+        let mesh =
+            shader::surface_module(device, "surface_mesh", shader_source!("surface_mesh.wgsl"));
         let mesh_count = ComputeKernel::new(
             device,
             &mesh,

@@ -1,11 +1,12 @@
-//! Every WGSL file in `shaders/` parses and validates with naga (prelude prepended), and every Rust
-//! struct shared with WGSL matches naga's reflected size and member offsets (STYLE.md 3, 4).
+//! Every WGSL file in `shaders/` parses and validates with naga (preludes prepended as the host
+//! does), and every Rust struct shared with WGSL matches naga's reflected size and member offsets
+//! (STYLE.md 3, 4).
 
 use std::path::{Path, PathBuf};
 
 use surge_core::gpu::GpuParams;
 use surge_gpu::buffers::ChunkUniform;
-use surge_gpu::shader::with_prelude;
+use surge_gpu::shader::{COMMON, SURFACE, pass_source, with_prelude, with_surface_prelude};
 
 fn shader_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shaders")
@@ -58,8 +59,15 @@ fn every_shader_parses_and_validates() {
                 path.display()
             ));
         }
-        // The prelude validates on its own; passes validate with it prepended, as the host builds them.
-        let source = if path.starts_with(shader_dir().join("shared")) {
+        // The prelude validates on its own, the surface header after it; passes validate with
+        // their preludes prepended, as the host builds them.
+        let file_name = path
+            .file_name()
+            .and_then(|n| n.to_str())
+            .expect("utf-8 name");
+        let source = if !path.starts_with(shader_dir().join("shared")) {
+            pass_source(file_name, &body)
+        } else if body == COMMON {
             body
         } else {
             with_prelude(&body)
@@ -72,15 +80,15 @@ fn every_shader_parses_and_validates() {
     eprintln!("validated {} shaders", files.len());
 }
 
-/// Asserts that struct `name` of the prelude has Rust's `size` and, in order, `members` at their
-/// Rust offsets.
-fn assert_prelude_layout(name: &str, size: usize, members: &[(&str, usize)]) {
-    let module = validate("common.wgsl", surge_gpu::shader::COMMON).expect("prelude validates");
+/// Asserts that struct `name` of `source` (called `what` in messages) has Rust's `size` and, in
+/// order, `members` at their Rust offsets.
+fn assert_layout(what: &str, source: &str, name: &str, size: usize, members: &[(&str, usize)]) {
+    let module = validate(what, source).expect("validates");
     let (handle, ty) = module
         .types
         .iter()
         .find(|(_, t)| t.name.as_deref() == Some(name))
-        .unwrap_or_else(|| panic!("struct {name} in the prelude"));
+        .unwrap_or_else(|| panic!("struct {name} in {what}"));
     let mut layouter = naga::proc::Layouter::default();
     layouter.update(module.to_ctx()).expect("layout");
     let naga::TypeInner::Struct {
@@ -90,13 +98,25 @@ fn assert_prelude_layout(name: &str, size: usize, members: &[(&str, usize)]) {
     else {
         panic!("{name} is not a struct")
     };
-    assert_eq!(*span as usize, size, "{name}: size");
-    assert_eq!(layouter[handle].size as usize, size, "{name}: size");
-    assert_eq!(wgsl.len(), members.len(), "{name}: member count");
+    assert_eq!(*span as usize, size, "{what}: {name}: size");
+    assert_eq!(layouter[handle].size as usize, size, "{what}: {name}: size");
+    assert_eq!(wgsl.len(), members.len(), "{what}: {name}: member count");
     for (m, (member, offset)) in wgsl.iter().zip(members) {
-        assert_eq!(m.name.as_deref(), Some(*member), "{name}: member order");
-        assert_eq!(m.offset as usize, *offset, "{name}: offset of {member}");
+        assert_eq!(
+            m.name.as_deref(),
+            Some(*member),
+            "{what}: {name}: member order"
+        );
+        assert_eq!(
+            m.offset as usize, *offset,
+            "{what}: {name}: offset of {member}"
+        );
     }
+}
+
+/// [`assert_layout`] of struct `name` in the prelude.
+fn assert_prelude_layout(name: &str, size: usize, members: &[(&str, usize)]) {
+    assert_layout("common.wgsl", COMMON, name, size, members);
 }
 
 #[test]
@@ -134,8 +154,8 @@ fn chunk_struct_matches_wgsl_layout() {
     assert_prelude_layout("Chunk", std::mem::size_of::<ChunkUniform>(), &rust);
 }
 
-/// The `Surface` block, declared in each `surface_*.wgsl` (WGSL has no includes): every copy
-/// matches `GpuSurfaceParams`.
+/// The `Surface` block of `shared/surface.wgsl` matches `GpuSurfaceParams` in every surface shader,
+/// each built as the host builds it (prelude, surface header, pass).
 #[test]
 fn surface_struct_matches_wgsl_layout_in_every_surface_shader() {
     use surge_core::gpu_surface::GpuSurfaceParams as S;
@@ -150,32 +170,19 @@ fn surface_struct_matches_wgsl_layout_in_every_surface_shader() {
         ("pad1", std::mem::offset_of!(S, pad1)),
         ("pad2", std::mem::offset_of!(S, pad2)),
     ];
+    assert!(
+        SURFACE.contains("struct Surface {"),
+        "shared/surface.wgsl declares Surface"
+    );
     let mut checked = 0;
     for name in ["surface_bin.wgsl", "surface_phi.wgsl", "surface_mesh.wgsl"] {
         let body = std::fs::read_to_string(shader_dir().join(name)).expect("surface shader");
-        let source = with_prelude(&body);
-        let module = validate(name, &source).expect("validates");
-        let (handle, ty) = module
-            .types
-            .iter()
-            .find(|(_, t)| t.name.as_deref() == Some("Surface"))
-            .unwrap_or_else(|| panic!("struct Surface in {name}"));
-        let mut layouter = naga::proc::Layouter::default();
-        layouter.update(module.to_ctx()).expect("layout");
-        let naga::TypeInner::Struct {
-            members: wgsl,
-            span,
-        } = &ty.inner
-        else {
-            panic!("Surface is not a struct")
-        };
-        assert_eq!(*span as usize, std::mem::size_of::<S>(), "{name}: size");
-        assert_eq!(layouter[handle].size as usize, std::mem::size_of::<S>());
-        assert_eq!(wgsl.len(), rust.len(), "{name}: member count");
-        for (m, (member, offset)) in wgsl.iter().zip(&rust) {
-            assert_eq!(m.name.as_deref(), Some(*member), "{name}: member order");
-            assert_eq!(m.offset as usize, *offset, "{name}: offset of {member}");
-        }
+        assert!(
+            !body.contains("struct Surface"),
+            "{name}: Surface comes from the header"
+        );
+        let source = with_surface_prelude(&body);
+        assert_layout(name, &source, "Surface", std::mem::size_of::<S>(), &rust);
         checked += 1;
     }
     assert_eq!(checked, 3);

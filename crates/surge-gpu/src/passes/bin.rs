@@ -46,7 +46,7 @@ pub struct BinBindings {
 
 /// The pipeline of `entry` at scan level `level`, sharing `base`'s bind group layout so that one
 /// bind group serves every level.
-pub(crate) fn level_kernel(
+fn level_kernel(
     device: &wgpu::Device,
     module: &wgpu::ShaderModule,
     base: &ComputeKernel,
@@ -78,6 +78,30 @@ pub(crate) fn level_kernel(
     }
 }
 
+/// `bin_scan.wgsl`'s kernels labelled `label`: `scan` at level 0 ..= 3, then `add` at level 1 ..= 3
+/// (index l − 1), all on the bind group layout of level 0's `scan`.
+pub(crate) fn scan_kernels(
+    device: &wgpu::Device,
+    label: &str,
+) -> (Vec<ComputeKernel>, Vec<ComputeKernel>) {
+    use Binding::{ReadOnly, ReadWrite, Uniform};
+    let module = shader::module(device, "bin_scan", shader_source!("bin_scan.wgsl"));
+    let scan0 = ComputeKernel::new(
+        device,
+        &module,
+        label,
+        "scan",
+        &[Uniform, ReadOnly, ReadWrite, ReadWrite],
+    );
+    let add = (1..MAX_SCAN_LEVELS)
+        .map(|l| level_kernel(device, &module, &scan0, "add", l))
+        .collect();
+    let upper: Vec<ComputeKernel> = (1..MAX_SCAN_LEVELS)
+        .map(|l| level_kernel(device, &module, &scan0, "scan", l))
+        .collect();
+    (std::iter::once(scan0).chain(upper).collect(), add)
+}
+
 /// Element counts of the scan levels of `cells` cells: n₀ = cells, n_(l+1) = ⌈n_l / 256⌉, up to
 /// and including the first level that fits one workgroup.
 pub fn scan_levels(cells: u32) -> Vec<u32> {
@@ -102,21 +126,7 @@ impl BinPass {
             "main",
             &[Uniform, ReadOnly, ReadWrite, ReadWrite, Uniform],
         );
-        let scan_module = shader::module(device, "bin_scan", shader_source!("bin_scan.wgsl"));
-        let scan0 = ComputeKernel::new(
-            device,
-            &scan_module,
-            "bin_scan",
-            "scan",
-            &[Uniform, ReadOnly, ReadWrite, ReadWrite],
-        );
-        let add = (1..MAX_SCAN_LEVELS)
-            .map(|l| level_kernel(device, &scan_module, &scan0, "add", l))
-            .collect();
-        let upper: Vec<ComputeKernel> = (1..MAX_SCAN_LEVELS)
-            .map(|l| level_kernel(device, &scan_module, &scan0, "scan", l))
-            .collect();
-        let scan = std::iter::once(scan0).chain(upper).collect();
+        let (scan, add) = scan_kernels(device, "bin_scan");
         let scatter_module =
             shader::module(device, "bin_scatter", shader_source!("bin_scatter.wgsl"));
         let scatter = ComputeKernel::new(
