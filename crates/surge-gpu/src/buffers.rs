@@ -268,6 +268,8 @@ impl Sizes {
     }
 }
 
+/// A storage buffer of `bytes` (rounded up to a multiple of 16, at least 16) labelled
+/// `surge.<name>`, copyable both ways and with the `extra` usages, from the counted allocator.
 fn storage(
     device: &wgpu::Device,
     name: &str,
@@ -286,6 +288,11 @@ fn storage(
             mapped_at_creation: false,
         },
     )
+}
+
+/// [`storage`] with no extra usages: the buffers the passes keep of their own.
+pub(crate) fn plain_storage(device: &wgpu::Device, name: &str, bytes: u64) -> wgpu::Buffer {
+    storage(device, name, bytes, wgpu::BufferUsages::empty())
 }
 
 /// A storage buffer like [`storage`]'s holding 0, 1, … `n` − 1 (`u32`), padded with zeros.

@@ -33,7 +33,7 @@ use surge_core::Scene;
 use surge_core::emitter::{Region, active_window};
 use surge_core::gpu::{GpuParams, WORKGROUP_SIZE};
 
-use crate::buffers::ParticleBuffers;
+use crate::buffers::{ParticleBuffers, plain_storage};
 use crate::kernel::{Binding, ComputeKernel};
 use crate::timestamps::{Encoder, TimedEncoder};
 use crate::{GpuError, MAX_SUBSTEPS_PER_FRAME, shader, shader_source};
@@ -147,20 +147,6 @@ const BINDINGS: [Binding; 13] = {
     ]
 };
 
-fn storage(device: &wgpu::Device, name: &str, bytes: u64) -> wgpu::Buffer {
-    crate::alloc::buffer(
-        device,
-        &wgpu::BufferDescriptor {
-            label: Some(&format!("surge.{name}")),
-            size: bytes.max(16).next_multiple_of(16),
-            usage: wgpu::BufferUsages::STORAGE
-                | wgpu::BufferUsages::COPY_SRC
-                | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        },
-    )
-}
-
 impl EmitState {
     /// Compiles the kernels and allocates the buffers for `scene` on the one chunk of `particles`
     /// (capacity `particles.capacity`). Refuses several chunks or more than [`MAX_REGIONS`]
@@ -202,22 +188,22 @@ impl EmitState {
                 usage: wgpu::BufferUsages::STORAGE,
             },
         );
-        let step = storage(device, "emit_step", std::mem::size_of::<StepRow>() as u64);
-        let rows = storage(
+        let step = plain_storage(device, "emit_step", std::mem::size_of::<StepRow>() as u64);
+        let rows = plain_storage(
             device,
             "emit_rows",
             u64::from(MAX_SUBSTEPS_PER_FRAME) * std::mem::size_of::<StepRow>() as u64,
         );
         let cap = u64::from(capacity);
-        let offsets = storage(device, "emit_offsets", cap * 4);
-        let block_sums = storage(
+        let offsets = plain_storage(device, "emit_offsets", cap * 4);
+        let block_sums = plain_storage(
             device,
             "emit_block_sums",
             (cap.div_ceil(u64::from(WORKGROUP_SIZE)) + 1) * 4,
         );
-        let state = storage(device, "emit_state", STATE_BYTES);
+        let state = plain_storage(device, "emit_state", STATE_BYTES);
         let batch_room = batch_room(scene);
-        let batch = storage(device, "emit_batch", batch_room * 32);
+        let batch = plain_storage(device, "emit_batch", batch_room * 32);
         let bindings = vec![
             params.clone(),
             step,

@@ -12,7 +12,7 @@ use surge_core::gpu_obstacle::{GpuObstacle, GpuSolidInfo};
 
 use std::ops::DerefMut;
 
-use crate::buffers::{FieldBuffers, ParticleBuffers, ScratchBuffers};
+use crate::buffers::{FieldBuffers, ParticleBuffers, ScratchBuffers, plain_storage};
 use crate::kernel::{Binding, ChunkBindGroup, ComputeKernel};
 use crate::timestamps::Encoder;
 use crate::{shader, shader_source};
@@ -65,20 +65,6 @@ pub struct SolidBuffers {
     pub count: u32,
 }
 
-fn storage(device: &wgpu::Device, name: &str, bytes: u64) -> wgpu::Buffer {
-    crate::alloc::buffer(
-        device,
-        &wgpu::BufferDescriptor {
-            label: Some(&format!("surge.{name}")),
-            size: bytes.max(16).next_multiple_of(16),
-            usage: wgpu::BufferUsages::STORAGE
-                | wgpu::BufferUsages::COPY_SRC
-                | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        },
-    )
-}
-
 impl SolidBuffers {
     /// Room for `count` obstacles on `grid` and the positions of every chunk of `particles`, with
     /// the meshes' φ values `mesh_values` uploaded.
@@ -102,23 +88,23 @@ impl SolidBuffers {
                     mapped_at_creation: false,
                 },
             ),
-            obstacles: storage(device, "obstacles", u64::from(count.max(1)) * record),
-            node_phi: storage(device, "solid_node_phi", (nx + 1) * (ny + 1) * (nz + 1) * 4),
-            open: storage(device, "face_open", faces * 4),
-            solid_velocity: storage(device, "face_solid_velocity", faces * 4),
+            obstacles: plain_storage(device, "obstacles", u64::from(count.max(1)) * record),
+            node_phi: plain_storage(device, "solid_node_phi", (nx + 1) * (ny + 1) * (nz + 1) * 4),
+            open: plain_storage(device, "face_open", faces * 4),
+            solid_velocity: plain_storage(device, "face_solid_velocity", faces * 4),
             previous: particles
                 .chunks
                 .iter()
                 .enumerate()
                 .map(|(c, chunk)| {
-                    storage(
+                    plain_storage(
                         device,
                         &format!("particle_previous_{c}"),
                         u64::from(chunk.count) * 16,
                     )
                 })
                 .collect(),
-            cell_before: storage(device, "cell_type_before", nx * ny * nz * 4),
+            cell_before: plain_storage(device, "cell_type_before", nx * ny * nz * 4),
             mesh_values: crate::alloc::buffer_init(
                 device,
                 &wgpu::util::BufferInitDescriptor {

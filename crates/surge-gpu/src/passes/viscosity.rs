@@ -121,17 +121,7 @@ impl ViscosityBuffers {
     /// Allocates the buffers for `faces` faces.
     pub fn new(device: &wgpu::Device, faces: u64, uniform: ViscosityUniform) -> Self {
         let storage = |name: &str, bytes: u64| {
-            crate::alloc::buffer(
-                device,
-                &wgpu::BufferDescriptor {
-                    label: Some(&format!("surge.viscosity_{name}")),
-                    size: bytes.max(16).next_multiple_of(16),
-                    usage: wgpu::BufferUsages::STORAGE
-                        | wgpu::BufferUsages::COPY_SRC
-                        | wgpu::BufferUsages::COPY_DST,
-                    mapped_at_creation: false,
-                },
-            )
+            crate::buffers::plain_storage(device, &format!("viscosity_{name}"), bytes)
         };
         let wg = u64::from(surge_core::gpu::WORKGROUP_SIZE);
         let (mut words, mut level) = (0, faces.div_ceil(wg));
