@@ -10,25 +10,19 @@ use std::time::{Duration, Instant};
 use surge_io::checkpoint::{decode_checkpoint, list_checkpoints};
 
 mod common;
-use common::{TestDir, assert_same_frames, describe, surge_command, surge_env, write_scene};
+use common::{
+    TestDir, assert_same_frames, describe, gpu_skipped, small_dam_break, surge_command, surge_env,
+    write_scene,
+};
 
-/// 16 × 8 × 4 cells, 1152 particles, a small dam break.
-const TINY: &str = "\
-[domain]
-size = [0.16, 0.08, 0.04]
-cell_size = 0.01
-[time]
-fps = 30
-frames = 3
-[solver]
-SOLVER
-[[fluid]]
-min = [0.0, 0.0, 0.0]
-max = [0.06, 0.06, 0.04]
-";
+/// 16 × 8 × 4 cells, 1152 particles, a small dam break of 3 frames with `solver` as its
+/// `[solver]` table.
+fn tiny(solver: &str) -> String {
+    small_dam_break(3, &format!("[solver]\n{solver}\n"))
+}
 
 fn scene(dir: &Path, name: &str, solver: &str) -> PathBuf {
-    write_scene(dir, name, &TINY.replace("SOLVER", solver))
+    write_scene(dir, name, &tiny(solver))
 }
 
 /// `surge ARGS --quiet` with the extra environment `env`.
@@ -224,8 +218,7 @@ fn corrupt_and_foreign_checkpoints_are_refused_with_exit_2() {
 
     // Another scene: gravity changed.
     let other = dir.path().join("other.toml");
-    let text =
-        TINY.replace("SOLVER", "transfer = \"flip\"") + "[physics]\ngravity = [0.0, -9.0, 0.0]\n";
+    let text = tiny("transfer = \"flip\"") + "[physics]\ngravity = [0.0, -9.0, 0.0]\n";
     fs::write(&other, text).expect("write");
     let resume = |scene: &str| {
         surge(
@@ -330,8 +323,7 @@ fn a_nan_stops_the_run_in_its_substep_and_keeps_what_came_before() {
 
 #[test]
 fn a_resumed_bake_equals_the_uninterrupted_one_on_the_gpu() {
-    if std::env::var("SURGE_SKIP_GPU_TESTS").is_ok_and(|v| v == "1") {
-        eprintln!("SURGE_SKIP_GPU_TESTS=1: skipping");
+    if gpu_skipped() {
         return;
     }
     let dir = TestDir::new("ckpt-test", "gpu");
@@ -397,13 +389,12 @@ position = [0.09, 0.02, 0.02]
 time = 0.2
 position = [0.12, 0.02, 0.02]
 ";
-    let p = dir.path().join("s.toml");
     // A declared capacity: the default one counts what the emitters can add over `time.frames`,
     // so the interrupted run below (`--frames 3`) would write its checkpoint with a smaller one.
     let solver = "transfer = \"apic\"\nmax_particles = 5000";
-    fs::write(&p, format!("{}{extra}", TINY.replace("SOLVER", solver))).expect("write scene");
+    let p = write_scene(dir.path(), "s.toml", &format!("{}{extra}", tiny(solver)));
     let s = p.to_str().expect("utf-8");
-    let backends: &[&str] = if std::env::var("SURGE_SKIP_GPU_TESTS").is_ok_and(|v| v == "1") {
+    let backends: &[&str] = if gpu_skipped() {
         &["cpu"]
     } else {
         &["cpu", "gpu"]

@@ -9,20 +9,14 @@ use std::process::Output;
 use surge_io::checkpoint::list_checkpoints;
 
 mod common;
-use common::{TestDir, assert_same_frames, describe, gpu_skipped, surge_env, write_scene};
+use common::{
+    TestDir, assert_same_frames, describe, gpu_skipped, small_dam_break, surge_env, write_scene,
+};
 
-/// 16 × 8 × 4 cells, 1152 particles, a small dam break (FLIP).
-const TINY: &str = "\
-[domain]
-size = [0.16, 0.08, 0.04]
-cell_size = 0.01
-[time]
-fps = 30
-frames = 6
-[[fluid]]
-min = [0.0, 0.0, 0.0]
-max = [0.06, 0.06, 0.04]
-";
+/// The tiny scene: a small dam break (FLIP), 6 frames.
+fn tiny() -> String {
+    small_dam_break(6, "")
+}
 
 /// `surge ARGS --quiet` with the extra environment `env`.
 fn surge(args: &[&str], env: &[(&str, &str)]) -> Output {
@@ -31,7 +25,7 @@ fn surge(args: &[&str], env: &[(&str, &str)]) -> Output {
 
 /// `surge run` of the tiny scene in `dir` for two frames on `backend` with `SURGE_TEST_POISON=fault`.
 fn poisoned_two_frames(dir: &TestDir, backend: &str, fault: &str) -> Output {
-    let s = write_scene(dir.path(), "s.toml", TINY);
+    let s = write_scene(dir.path(), "s.toml", &tiny());
     let out = dir.0.join("out");
     surge(
         &[
@@ -53,7 +47,7 @@ fn poisoned_two_frames(dir: &TestDir, backend: &str, fault: &str) -> Output {
 /// uninterrupted bake.
 fn faults_are_caught(backend: &str, faults: &[(&str, &str)]) {
     let dir = TestDir::new("fault-test", backend);
-    let s = write_scene(dir.path(), "s.toml", TINY);
+    let s = write_scene(dir.path(), "s.toml", &tiny());
     let s = s.to_str().expect("utf-8");
     let common = ["--backend", backend, "--checkpoint-every", "2"];
     let reference = dir.0.join("ref");

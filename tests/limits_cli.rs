@@ -6,7 +6,7 @@ use std::fs;
 use std::path::Path;
 
 mod common;
-use common::{TestDir, stderr, surge_env, write_scene};
+use common::{TestDir, gpu_skipped, stderr, surge_env, write_scene};
 
 /// 10 × 5 × 5 cells, a few hundred particles: a run of a few frames takes well under a second.
 const TINY: &str = "[domain]\nsize = [0.1, 0.05, 0.05]\ncell_size = 0.01\n[time]\nfps = 30\nframes = 6\n[[fluid]]\nmin = [0.0, 0.0, 0.0]\nmax = [0.03, 0.03, 0.05]\n";
@@ -209,7 +209,7 @@ fn mesh_buffers_count_toward_the_host_budget() {
 
 #[test]
 fn gpu_device_estimate_is_checked_against_max_memory() {
-    if std::env::var("SURGE_SKIP_GPU_TESTS").is_ok_and(|v| v == "1") {
+    if gpu_skipped() {
         return;
     }
     let dir = TestDir::new("limits-test", "devmem");

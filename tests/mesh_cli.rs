@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use surge_io::read_mesh;
 
 mod common;
-use common::{TestDir, gpu_skipped, stderr, surge, write_scene};
+use common::{TestDir, gpu_skipped, small_dam_break, stderr, surge, write_scene};
 
 #[test]
 fn run_mesh_and_surge_mesh_agree_and_meshes_are_closed() {
@@ -70,20 +70,11 @@ fn bad_directories_and_frames_exit_2_naming_the_file() {
     assert!(stderr(&o).contains("frame_000000.ply"), "{}", stderr(&o));
 }
 
-/// A 16 × 8 × 4-cell tank with a 6 × 6 × 4-cell column (1152 particles): seconds on lavapipe.
-const TINY: &str = "\
-[domain]
-size = [0.16, 0.08, 0.04]
-cell_size = 0.01
-[time]
-fps = 30
-frames = 2
-[solver]
-max_iterations = 200
-[[fluid]]
-min = [0.0, 0.0, 0.0]
-max = [0.06, 0.06, 0.04]
-";
+/// A 16 × 8 × 4-cell tank with a 6 × 6 × 4-cell column (1152 particles), 2 frames: seconds on
+/// lavapipe.
+fn tiny() -> String {
+    small_dam_break(2, "[solver]\nmax_iterations = 200\n")
+}
 
 /// Same vertex and face counts, volumes within 0.1 %, both closed (the GPU mesh is the CPU's to
 /// float rounding).
@@ -113,7 +104,7 @@ fn gpu_run_mesh_matches_the_cpu_reconstruction() {
         return;
     }
     let dir = TestDir::new("mesh-cli", "gpu");
-    let scene = write_scene(dir.path(), "tiny.toml", TINY);
+    let scene = write_scene(dir.path(), "tiny.toml", &tiny());
     let scene = scene.to_str().expect("utf-8 path");
     let run = |backend: &str, name: &str, extra: &[&str]| {
         let out = dir.0.join(name);

@@ -106,6 +106,15 @@ pub fn gpu_skipped() -> bool {
     skip
 }
 
+/// A small dam break: 16 × 8 × 4 cells of 1 cm, a 6 × 6 × 4-cell column (1152 particles), 30 fps
+/// for `frames` frames, with `tables` (TOML lines, each ending in a line break) before `[[fluid]]`.
+pub fn small_dam_break(frames: u32, tables: &str) -> String {
+    format!(
+        "[domain]\nsize = [0.16, 0.08, 0.04]\ncell_size = 0.01\n[time]\nfps = 30\nframes = {frames}\n\
+         {tables}[[fluid]]\nmin = [0.0, 0.0, 0.0]\nmax = [0.06, 0.06, 0.04]\n"
+    )
+}
+
 /// Writes `contents` to `dir/name` and returns that path.
 pub fn write_scene(dir: impl AsRef<Path>, name: &str, contents: &str) -> PathBuf {
     let path = dir.as_ref().join(name);
