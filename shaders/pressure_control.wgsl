@@ -139,13 +139,7 @@ fn floor_of(c: u32, b: f32) -> f32 {
     let uc = ulp(xc);
     var f = 0.0;
     var t = abs(b);
-    var n = array<u32, 6>(NO_CELL, NO_CELL, NO_CELL, NO_CELL, NO_CELL, NO_CELL);
-    if q.x + 1u < d.x { n[0] = c + 1u; }
-    if q.x > 0u { n[1] = c - 1u; }
-    if q.y + 1u < d.y { n[2] = c + d.x; }
-    if q.y > 0u { n[3] = c - d.x; }
-    if q.z + 1u < d.z { n[4] = c + d.x * d.y; }
-    if q.z > 0u { n[5] = c - d.x * d.y; }
+    var n = cell_neighbours(d, c, q);
     for (var i = 0u; i < 6u; i++) {
         if n[i] == NO_CELL {
             continue;
@@ -168,13 +162,7 @@ fn floor_of(c: u32, b: f32) -> f32 {
 fn open_air(c: u32) -> vec2<u32> {
     let d = params.dims;
     let q = cell_coords(d, c);
-    var n = array<u32, 6>(NO_CELL, NO_CELL, NO_CELL, NO_CELL, NO_CELL, NO_CELL);
-    if q.x + 1u < d.x { n[0] = c + 1u; }
-    if q.x > 0u { n[1] = c - 1u; }
-    if q.y + 1u < d.y { n[2] = c + d.x; }
-    if q.y > 0u { n[3] = c - d.x; }
-    if q.z + 1u < d.z { n[4] = c + d.x * d.y; }
-    if q.z > 0u { n[5] = c - d.x * d.y; }
+    var n = cell_neighbours(d, c, q);
     var open = 0u;
     var air = 0u;
     for (var i = 0u; i < 6u; i++) {
@@ -186,8 +174,6 @@ fn open_air(c: u32) -> vec2<u32> {
     }
     return vec2<u32>(open, air);
 }
-
-const NO_CELL: u32 = 0xffffffffu;
 
 // Open fraction of side `side` (0 +x, 1 −x, 2 +y, 3 −y, 4 +z, 5 −z) of cell q: the obstacles' face weight
 // (surge_cpu::solid, Batty et al. 2007), 1 on every interior face of a scene without obstacles, so that

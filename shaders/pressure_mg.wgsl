@@ -83,13 +83,7 @@ fn open_air(c: u32) -> vec2<u32> {
     let q = cell_coords(d, c);
     var open = 0u;
     var air = 0u;
-    var n = array<u32, 6>(NO_CELL, NO_CELL, NO_CELL, NO_CELL, NO_CELL, NO_CELL);
-    if q.x + 1u < d.x { n[0] = c + 1u; }
-    if q.x > 0u { n[1] = c - 1u; }
-    if q.y + 1u < d.y { n[2] = c + d.x; }
-    if q.y > 0u { n[3] = c - d.x; }
-    if q.z + 1u < d.z { n[4] = c + d.x * d.y; }
-    if q.z > 0u { n[5] = c - d.x * d.y; }
+    var n = cell_neighbours(d, c, q);
     for (var i = 0u; i < 6u; i++) {
         if n[i] != NO_CELL {
             let t = cell_type[n[i]];
@@ -99,8 +93,6 @@ fn open_air(c: u32) -> vec2<u32> {
     }
     return vec2<u32>(open, air);
 }
-
-const NO_CELL: u32 = 0xffffffffu;
 
 // Whether fine cell n is an unknown with an air neighbour (a Dirichlet contribution to its diagonal).
 fn excess(n: u32) -> bool {

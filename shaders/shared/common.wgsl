@@ -51,6 +51,22 @@ fn cell_coords(dims: vec4<u32>, index: u32) -> vec3<u32> {
     return vec3<u32>(index % dims.x, (index / dims.x) % dims.y, index / (dims.x * dims.y));
 }
 
+// No cell: a neighbour beyond the grid in a `cell_neighbours` list.
+const NO_CELL: u32 = 0xffffffffu;
+
+// The six face neighbours (+x, −x, +y, −y, +z, −z) of cell c at coordinates q, NO_CELL beyond
+// the grid.
+fn cell_neighbours(d: vec4<u32>, c: u32, q: vec3<u32>) -> array<u32, 6> {
+    var n = array<u32, 6>(NO_CELL, NO_CELL, NO_CELL, NO_CELL, NO_CELL, NO_CELL);
+    if q.x + 1u < d.x { n[0] = c + 1u; }
+    if q.x > 0u { n[1] = c - 1u; }
+    if q.y + 1u < d.y { n[2] = c + d.x; }
+    if q.y > 0u { n[3] = c - d.x; }
+    if q.z + 1u < d.z { n[4] = c + d.x * d.y; }
+    if q.z > 0u { n[5] = c - d.x * d.y; }
+    return n;
+}
+
 // Dimensions of the face lattice of component `axis`: one more along its own axis.
 fn face_dims(dims: vec4<u32>, axis: u32) -> vec3<u32> {
     var d = dims.xyz;

@@ -145,22 +145,7 @@ fn still_liquid_report() {
                 let cs = cpu.advance_frame().expect("stable");
                 let words: Vec<u32> =
                     read(&ctx.device, &ctx.queue, &sim.scratch().scalars, 17).expect("read");
-                let rhs: Vec<f32> =
-                    read(&ctx.device, &ctx.queue, &sim.scratch().rhs, n).expect("read");
-                let p: Vec<f32> =
-                    read(&ctx.device, &ctx.queue, &sim.field().pressure, n).expect("read");
-                let codes: Vec<u32> =
-                    read(&ctx.device, &ctx.queue, &sim.field().cell_type, n).expect("read");
-                let types: Vec<CellType> = codes
-                    .iter()
-                    .map(|&t| match t {
-                        0 => CellType::Air,
-                        1 => CellType::Fluid,
-                        _ => CellType::Solid,
-                    })
-                    .collect();
-                let sys = PoissonSystem::from_cell_types(&grid, &types);
-                let b: Vec<f64> = rhs.iter().map(|&v| f64::from(v)).collect();
+                let (sys, b, p) = gpu_system(&ctx, &sim);
                 let solve_cpu = |p0: &[f64], method, tol| {
                     let mut x = p0.to_vec();
                     let params = SolveParams {

@@ -48,6 +48,24 @@ fn small_dam_break() -> Scene {
     s
 }
 
+/// A [`GpuSurface`] of `scene`'s domain over the `capacity` particles in `positions` (slot order is
+/// the original order: no ids).
+fn surface_of(
+    device: &wgpu::Device,
+    queue: &wgpu::Queue,
+    scene: &Scene,
+    p: &SurfaceParams,
+    positions: &wgpu::Buffer,
+    capacity: u32,
+) -> Result<GpuSurface, surge_gpu::GpuError> {
+    let source = ParticleSource {
+        positions,
+        ids: None,
+        capacity,
+    };
+    GpuSurface::new(device, queue, domain(scene), p, source)
+}
+
 fn vec4s(positions: &[Vec3]) -> Vec<[f32; 4]> {
     positions.iter().map(|p| [p.x, p.y, p.z, 1.0]).collect()
 }
@@ -131,18 +149,7 @@ fn seeded_box_level_set_and_mesh_match_the_cpu() {
     let buffer = upload(device, queue, "positions", &vec4s(&positions));
     for resolution in [1, 2] {
         let p = params(&scene, resolution);
-        let mut gpu = GpuSurface::new(
-            device,
-            queue,
-            domain(&scene),
-            &p,
-            ParticleSource {
-                positions: &buffer,
-                ids: None,
-                capacity: n,
-            },
-        )
-        .expect("surface");
+        let mut gpu = surface_of(device, queue, &scene, &p, &buffer, n).expect("surface");
         let what = format!("box, resolution {resolution}");
         let cpu_ls = particle_level_set(&positions, domain(&scene), &p);
         let gpu_ls = gpu.level_set(device, queue, n).expect("level set");
@@ -193,18 +200,8 @@ fn empty_and_outside_particles() {
         })
         .collect();
     let buffer = upload(device, queue, "positions", &vec4s(&positions));
-    let mut gpu = GpuSurface::new(
-        device,
-        queue,
-        domain(&scene),
-        &p,
-        ParticleSource {
-            positions: &buffer,
-            ids: None,
-            capacity: positions.len() as u32,
-        },
-    )
-    .expect("surface");
+    let mut gpu =
+        surface_of(device, queue, &scene, &p, &buffer, positions.len() as u32).expect("surface");
     let empty = gpu.mesh(device, queue, 0).expect("mesh");
     assert_eq!(empty, Mesh::default());
     let ls = gpu.level_set(device, queue, 0).expect("level set");
@@ -285,18 +282,8 @@ fn refuses_chunked_particles_and_oversized_grids() {
     );
     // 4 samples a cell: 130 × 66 × 34 nodes, 1.2 MB of φ, beyond the 64 KiB binding.
     let buffer = upload(device, queue, "positions", &[[0.1f32, 0.1, 0.1, 1.0]]);
-    let e = GpuSurface::new(
-        device,
-        queue,
-        domain(&scene),
-        &params(&scene, 4),
-        ParticleSource {
-            positions: &buffer,
-            ids: None,
-            capacity: 1,
-        },
-    )
-    .expect_err("grid too large");
+    let e = surface_of(device, queue, &scene, &params(&scene, 4), &buffer, 1)
+        .expect_err("grid too large");
     assert!(
         e.to_string().contains("max_storage_buffer_binding_size"),
         "{e}"
