@@ -1,4 +1,4 @@
-//! GPU vs CPU on one scene, measured in one run: `cargo run --release -p surge-gpu --example profile
+//! GPU vs CPU on one scene, measured in one run: `cargo run --release -p surge-gpu --example gpu_profile
 //! -- [default | NX NY NZ] [FRAMES]`. Runs FRAMES frames on each backend (substeps/s), then one more
 //! frame on each with per-pass times (GPU: timestamp queries where the adapter has them, else one
 //! submission per pass, so each includes a round trip; the output says which).
