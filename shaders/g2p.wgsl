@@ -20,6 +20,10 @@
 @group(0) @binding(7) var<uniform> chunk: Chunk;
 @group(0) @binding(8) var<storage, read> ids: array<u32>;              // global slot -> original index
 
+// The test-only fault hook (sim/checks.rs): true only in the pipeline variant that
+// G2pPass::with_fault_hook builds for a planned fault's substep.
+override FAULT_HOOK: bool = false;
+
 // What one component's update produces.
 struct Component {
     v: f32,          // new particle velocity component, m/s
@@ -155,8 +159,9 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         }
     }
     let id = ids[chunk.first + p];
-    // The test-only fault of sim/fault.rs: as if G2P had produced words 9..11 for this particle.
-    if atomicLoad(&status[STATUS_FAULT]) == id + 1u {
+    // The test-only fault of sim/checks.rs: as if G2P had produced words 9..11 for this particle.
+    // Compiled in only for the substep a fault is planned in (FAULT_HOOK), so a real run reads none.
+    if FAULT_HOOK && atomicLoad(&status[STATUS_FAULT]) == id + 1u {
         v = bitcast<vec3<f32>>(vec3<u32>(
             atomicLoad(&status[STATUS_FAULT + 1u]),
             atomicLoad(&status[STATUS_FAULT + 2u]),

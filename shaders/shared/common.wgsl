@@ -167,7 +167,7 @@ const STATUS_MAX_SPEED: u32 = 3u;     // atomicMax of the f32 bits of the larges
 // Words 4 and 5 belong to the obstacles (solid.wgsl).
 const STATUS_FIRST_PASS: u32 = 6u;    // PASS_* of the first check that failed this frame (first writer, 0 none)
 const STATUS_RUNAWAY_SPEED: u32 = 7u; // atomicMax of the f32 bits of the speeds G2P flagged as runaway, m/s
-const STATUS_FAULT: u32 = 8u;         // test-only fault (sim/fault.rs): original index + 1 of the particle
+const STATUS_FAULT: u32 = 8u;         // test-only fault (sim/checks.rs): original index + 1 of the particle
                                       // whose G2P velocity becomes words 9..11 (f32 bits); 0: none
 const FLAG_NAN: u32 = 1u;
 const FLAG_RUNAWAY: u32 = 2u;

@@ -90,6 +90,40 @@ impl ComputeKernel {
         }
     }
 
+    /// Entry point `entry` of `module` again, with the pipeline-overridable constants
+    /// `constants` set, on this kernel's bind group layout: the bind groups made for this kernel
+    /// serve the variant too.
+    pub fn variant(
+        &self,
+        device: &wgpu::Device,
+        module: &wgpu::ShaderModule,
+        entry: &str,
+        constants: &[(&str, f64)],
+    ) -> Self {
+        let label = format!("{}+{}", self.label, constants.len());
+        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some(&label),
+            bind_group_layouts: &[Some(&self.layout)],
+            immediate_size: 0,
+        });
+        let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some(&label),
+            layout: Some(&pipeline_layout),
+            module,
+            entry_point: Some(entry),
+            compilation_options: wgpu::PipelineCompilationOptions {
+                constants,
+                ..Default::default()
+            },
+            cache: None,
+        });
+        Self {
+            label,
+            pipeline,
+            layout: self.layout.clone(),
+        }
+    }
+
     /// Compiles the pass shader `source` (prelude prepended, see [`crate::shader::module`]) and
     /// builds its single entry point `main`: what every one-kernel pass needs.
     pub fn single(device: &wgpu::Device, pass: &str, source: &str, bindings: &[Binding]) -> Self {

@@ -640,9 +640,10 @@ impl GpuSimulation {
                 .extrapolate
                 .record(encoder, &b.extrapolate, faces, self.layers),
             13 => {
-                self.record_fault_arm(encoder);
-                p.g2p.record(encoder, &b.g2p);
-                self.record_fault_disarm(encoder);
+                match self.fault_now() {
+                    None => p.g2p.record(encoder, &b.g2p),
+                    Some(f) => self.record_faulted_g2p(f, encoder),
+                }
                 // The volume correction (pass 12b), timed with G2P, before emitters change the
                 // particle list.
                 if let Some(v) = &self.volume {

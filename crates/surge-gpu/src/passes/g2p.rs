@@ -62,6 +62,15 @@ impl G2pPass {
         })
     }
 
+    /// The pass with the test-only fault hook compiled in (`FAULT_HOOK` of `g2p.wgsl`, see
+    /// `sim/checks.rs`); it takes the bind groups of [`Self::bind`]. The normal pass leaves the hook
+    /// out, so G2P reads no fault words in a real run.
+    pub fn with_fault_hook(&self, device: &wgpu::Device) -> ComputeKernel {
+        let module = crate::shader::module(device, "g2p", shader_source!("g2p.wgsl"));
+        self.kernel
+            .variant(device, &module, "main", &[("FAULT_HOOK", 1.0)])
+    }
+
     /// Records the pass over every chunk's particles, one dispatch per chunk.
     pub fn record(&self, encoder: &mut impl Encoder, groups: &[ChunkBindGroup]) {
         self.kernel.record_chunks(encoder, groups);

@@ -12,12 +12,15 @@
 //! The fault ([`GpuSimulation::poison_velocity`], the CLI's `SURGE_TEST_POISON`): before G2P of
 //! the chosen substep a copy puts a particle's original index and a velocity into status words
 //! 8..11, G2P writes that velocity for that particle (and checks it like any other), and a clear
-//! after G2P removes it, so the real checks catch it in that substep.
+//! after G2P removes it, so the real checks catch it in that substep. Only that substep runs the
+//! G2P variant that reads those words (`FAULT_HOOK` in `g2p.wgsl`); every other G2P, and every G2P
+//! of a run without a fault, is built without the hook and reads nothing more per particle.
 
 use glam::Vec3;
 
 use super::{GpuSimulation, MAX_SUBSTEPS_PER_FRAME};
 use crate::GpuError;
+use crate::kernel::ComputeKernel;
 use crate::timestamps::TimedEncoder;
 
 /// Check points of the GPU step by code (`PASS_*` in `shaders/shared/common.wgsl`; 0: none).
@@ -33,11 +36,13 @@ const FAULT_OFFSET: u64 = 8 * 4;
 const FLAG_NAN: u32 = 1;
 const FLAG_RUNAWAY: u32 = 2;
 
-/// A planned fault: frame (1-based), substep, and the 16-byte record G2P reads.
+/// A planned fault: frame (1-based), substep, the 16-byte record G2P reads, and the G2P variant
+/// that reads it ([`crate::passes::g2p::G2pPass::with_fault_hook`]), run in that substep only.
 pub(super) struct Fault {
     frame: u32,
     substep: u32,
     record: wgpu::Buffer,
+    pub(super) g2p: ComputeKernel,
 }
 
 impl GpuSimulation {
@@ -69,32 +74,28 @@ impl GpuSimulation {
                 usage: wgpu::BufferUsages::COPY_SRC,
             },
         );
+        let g2p = self.pipelines.g2p.with_fault_hook(device);
         self.fault = Some(Fault {
             frame,
             substep,
             record,
+            g2p,
         });
     }
 
     /// The fault for the substep being recorded, if one is planned there.
-    fn fault_now(&self) -> Option<&Fault> {
+    pub(super) fn fault_now(&self) -> Option<&Fault> {
         self.fault
             .as_ref()
             .filter(|f| f.frame == self.frame + 1 && f.substep == self.substeps_recorded)
     }
 
-    /// Before G2P: arms the fault planned for this substep (nothing otherwise).
-    pub(super) fn record_fault_arm(&self, encoder: &mut TimedEncoder<'_>) {
-        if let Some(f) = self.fault_now() {
-            encoder.copy_buffer_to_buffer(&f.record, 0, &self.scratch.status, FAULT_OFFSET, 16);
-        }
-    }
-
-    /// After G2P: disarms it.
-    pub(super) fn record_fault_disarm(&self, encoder: &mut TimedEncoder<'_>) {
-        if self.fault_now().is_some() {
-            encoder.clear_buffer(&self.scratch.status, FAULT_OFFSET, Some(16));
-        }
+    /// G2P of the substep fault `f` is planned in: arm its record, run the hooked G2P variant,
+    /// disarm.
+    pub(super) fn record_faulted_g2p(&self, f: &Fault, encoder: &mut TimedEncoder<'_>) {
+        encoder.copy_buffer_to_buffer(&f.record, 0, &self.scratch.status, FAULT_OFFSET, 16);
+        f.g2p.record_chunks(encoder, &self.bind.g2p);
+        encoder.clear_buffer(&self.scratch.status, FAULT_OFFSET, Some(16));
     }
 
     /// The frame's first instability from the frame block `words` (rows, then `status`): the
