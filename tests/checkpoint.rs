@@ -63,6 +63,52 @@ fn assert_same_bake(a: &Path, b: &Path, frames: u32) {
     assert_eq!(names(a), names(b), "checkpoints differ");
 }
 
+/// The bake of `scene` into `DIR/ref-TAG` uninterrupted for `frames` frames, and into
+/// `DIR/res-TAG` stopped after frame `stop` and then resumed to `frames`, both with `--backend
+/// backend --checkpoint-every 2 --keep keep`. Returns the two directories and the resumed run's
+/// output (asserted successful).
+fn bake_twice(
+    dir: &Path,
+    tag: &str,
+    scene: &str,
+    [backend, keep]: [&str; 2],
+    [stop, frames]: [u32; 2],
+) -> (PathBuf, PathBuf, Output) {
+    let (reference, resumed) = (
+        dir.join(format!("ref-{tag}")),
+        dir.join(format!("res-{tag}")),
+    );
+    let (r, q) = (
+        reference.to_str().expect("utf-8"),
+        resumed.to_str().expect("utf-8"),
+    );
+    let common = [
+        "--backend",
+        backend,
+        "--checkpoint-every",
+        "2",
+        "--keep",
+        keep,
+    ];
+    let (stop, frames) = (stop.to_string(), frames.to_string());
+    run_ok(
+        &[
+            &["run", scene, "--out", r, "--frames", &frames][..],
+            &common,
+        ]
+        .concat(),
+    );
+    run_ok(&[&["run", scene, "--out", q, "--frames", &stop][..], &common].concat());
+    let args = [
+        &["run", scene, "--out", q, "--frames", &frames, "--resume"][..],
+        &common,
+    ]
+    .concat();
+    let o = surge(&args, &[]);
+    assert!(o.status.success(), "{args:?}: {}", describe(&o));
+    (reference, resumed, o)
+}
+
 #[test]
 fn a_resumed_bake_equals_the_uninterrupted_one_on_the_cpu() {
     let dir = TestDir::new("ckpt-test", "identity");
@@ -76,28 +122,10 @@ fn a_resumed_bake_equals_the_uninterrupted_one_on_the_cpu() {
     {
         let s = scene(dir.path(), &format!("s{i}.toml"), solver);
         let s = s.to_str().expect("utf-8");
-        let (reference, resumed) = (
-            dir.path().join(format!("ref{i}")),
-            dir.path().join(format!("res{i}")),
-        );
-        let (r, q) = (
-            reference.to_str().expect("utf-8"),
-            resumed.to_str().expect("utf-8"),
-        );
-        let common = ["--backend", "cpu", "--checkpoint-every", "2", "--keep", "3"];
-        run_ok(&[&["run", s, "--out", r, "--frames", "9"][..], &common].concat());
         // Stopped after frame 5 (its last checkpoint: frame 4), then resumed to 9; frame 5 is
         // written again.
-        run_ok(&[&["run", s, "--out", q, "--frames", "5"][..], &common].concat());
-        let o = surge(
-            &[
-                &["run", s, "--out", q, "--frames", "9", "--resume"][..],
-                &common,
-            ]
-            .concat(),
-            &[],
-        );
-        assert!(o.status.success(), "{}", describe(&o));
+        let (reference, resumed, o) =
+            bake_twice(dir.path(), &i.to_string(), s, ["cpu", "3"], [5, 9]);
         assert!(
             String::from_utf8_lossy(&o.stderr).contains("from the checkpoint of frame 4"),
             "{}",
@@ -329,21 +357,8 @@ fn a_resumed_bake_equals_the_uninterrupted_one_on_the_gpu() {
     let dir = TestDir::new("ckpt-test", "gpu");
     let s = scene(dir.path(), "s.toml", "transfer = \"apic\"");
     let s = s.to_str().expect("utf-8");
-    let (reference, resumed) = (dir.path().join("ref"), dir.path().join("res"));
-    let (r, q) = (
-        reference.to_str().expect("utf-8"),
-        resumed.to_str().expect("utf-8"),
-    );
-    let common = ["--backend", "gpu", "--checkpoint-every", "2", "--keep", "2"];
-    run_ok(&[&["run", s, "--out", r, "--frames", "4"][..], &common].concat());
-    run_ok(&[&["run", s, "--out", q, "--frames", "3"][..], &common].concat());
-    run_ok(
-        &[
-            &["run", s, "--out", q, "--frames", "4", "--resume"][..],
-            &common,
-        ]
-        .concat(),
-    );
+    let (reference, resumed, _) = bake_twice(dir.path(), "gpu", s, ["gpu", "2"], [3, 4]);
+    let q = resumed.to_str().expect("utf-8");
     assert_same_bake(&reference, &resumed, 4);
     // A GPU checkpoint is refused by the CPU backend (byte identity holds per backend).
     let o = surge(
@@ -400,31 +415,7 @@ position = [0.12, 0.02, 0.02]
         &["cpu", "gpu"]
     };
     for backend in backends {
-        let (reference, resumed) = (
-            dir.path().join(format!("ref-{backend}")),
-            dir.path().join(format!("res-{backend}")),
-        );
-        let (r, q) = (
-            reference.to_str().expect("utf-8"),
-            resumed.to_str().expect("utf-8"),
-        );
-        let common = [
-            "--backend",
-            backend,
-            "--checkpoint-every",
-            "2",
-            "--keep",
-            "2",
-        ];
-        run_ok(&[&["run", s, "--out", r, "--frames", "5"][..], &common].concat());
-        run_ok(&[&["run", s, "--out", q, "--frames", "3"][..], &common].concat());
-        run_ok(
-            &[
-                &["run", s, "--out", q, "--frames", "5", "--resume"][..],
-                &common,
-            ]
-            .concat(),
-        );
+        let (reference, resumed, _) = bake_twice(dir.path(), backend, s, [backend, "2"], [3, 5]);
         assert_same_bake(&reference, &resumed, 5);
         // The bake did emit and remove particles.
         let rows = stats_without_clock(&reference);
