@@ -38,11 +38,13 @@ impl MemoryEstimate {
 
 /// Bytes of a particle on the host: position and velocity (f32 × 3 each), its cell index and bin
 /// slot (u32 each), the velocity G2P samples (f32 × 3; the linear kernel without APIC keeps it),
-/// the APIC vectors (3 × f32 × 3) and the position before advection (obstacles only).
+/// the APIC vectors (3 × f32 × 3), the position before advection (obstacles only), and the
+/// sort by cell of `surge_cpu::reorder`: each slot's original index and two gather targets (u32,
+/// u32, f32 × 3).
 fn particle_bytes(scene: &Scene) -> f64 {
     let s = &scene.solver;
     let apic = s.transfer == Transfer::Apic;
-    let mut b = 12.0 + 12.0 + 4.0 + 4.0;
+    let mut b = 12.0 + 12.0 + 4.0 + 4.0 + (4.0 + 4.0 + 12.0);
     if s.kernel == crate::Kernel::Linear && !apic {
         b += 12.0;
     }
@@ -118,9 +120,9 @@ pub fn host_estimate(scene: &Scene, particles: u64) -> MemoryEstimate {
         );
     }
     if scene.physics.volume_correction > 0.0 {
-        // The correction's right-hand side and solution (f64 a cell); its solve reuses the
-        // pressure solver's vectors.
-        e.push("volume correction", cells * 16.0);
+        // The correction's right-hand side and solution (f64 a cell) and its face displacements
+        // (f32 a face); its solve reuses the pressure solver's vectors.
+        e.push("volume correction", cells * 16.0 + faces * 4.0);
     }
     e
 }

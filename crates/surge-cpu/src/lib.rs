@@ -20,6 +20,7 @@ pub mod kernel;
 pub mod p2g;
 pub mod pressure;
 pub mod project;
+pub mod reorder;
 pub mod seed;
 mod sim;
 pub mod solid;

@@ -19,6 +19,7 @@ use crate::g2p::{G2pSettings, grid_to_particles_sampling, samples_trilinear};
 use crate::p2g::{P2gParticles, particles_to_grid};
 use crate::pressure::{SolveParams, solve};
 use crate::project::subtract_pressure_gradient;
+use crate::reorder::ParticleOrder;
 use crate::seed::seed_particles;
 use crate::solid::SolidField;
 use crate::viscosity::{ViscositySettings, apply_viscosity};
@@ -152,6 +153,12 @@ pub struct CpuSimulation {
     max_particles: u64,
     /// A test-only fault: (frame, substep, particle) whose velocity G2P "makes" NaN.
     poison: Option<(u32, u32, usize, Vec3)>,
+    /// The particles' order in memory ([`crate::reorder`]): sorted by cell inside a frame, the
+    /// original order whenever the particles are seen from outside.
+    order: ParticleOrder,
+    /// Whether binning sorts the particle arrays by cell (always, but for the tests that compare
+    /// with the unsorted step).
+    sort_particles: bool,
 }
 
 impl CpuSimulation {
@@ -223,6 +230,8 @@ impl CpuSimulation {
             solids: SolidField::new(scene, &grid),
             max_particles,
             poison: None,
+            order: ParticleOrder::default(),
+            sort_particles: true,
         };
         if let Some(s) = &mut sim.solids {
             s.update(&grid, 0.0, 0.0);
@@ -344,6 +353,23 @@ impl CpuSimulation {
     /// (the rule the GPU backend uses too), landing exactly on `(frame + 1) / fps`.
     pub fn advance_frame(&mut self) -> Result<FrameStats, CpuError> {
         let start = Instant::now();
+        let result = self.advance_frame_sorted(start);
+        self.restore_order();
+        result.map(|mut stats| {
+            stats.wall_ms = start.elapsed().as_secs_f64() * 1e3;
+            stats
+        })
+    }
+
+    /// Puts the particles back into their original order ([`crate::reorder`]), with G2P's cached
+    /// samples.
+    fn restore_order(&mut self) {
+        self.order
+            .restore(&mut self.particles, &mut self.scratch.sampled);
+    }
+
+    /// [`Self::advance_frame`] with the particles left in their sorted order.
+    fn advance_frame_sorted(&mut self, start: Instant) -> Result<FrameStats, CpuError> {
         let pass_before = self.pass_ms;
         let target = f64::from(self.frame + 1) / self.scene.time.fps;
         let mut stats = FrameStats {
@@ -403,10 +429,15 @@ impl CpuSimulation {
     /// Runs one substep of `dt` seconds outside the frame clock (for tests of single steps); the
     /// simulated time advances by `dt`.
     pub fn step(&mut self, dt: f64) -> Result<SubstepStats, CpuError> {
-        let mut s = self.step_inner(dt, 0)?;
-        self.end_substep(self.time + dt, &mut s)?;
-        self.time += dt;
-        Ok(s)
+        let result = self.step_inner(dt, 0).and_then(|mut s| {
+            self.end_substep(self.time + dt, &mut s)?;
+            Ok(s)
+        });
+        self.restore_order();
+        if result.is_ok() {
+            self.time += dt;
+        }
+        result
     }
 
     /// One substep, every pass of DESIGN.md §1 in order. The only reductions are the CFL speed (before
@@ -451,6 +482,9 @@ impl CpuSimulation {
         }
         lap(&mut self.pass_ms, 0);
         bin_particles(&g, &self.particles.positions, &mut self.scratch.bins);
+        if self.sort_particles {
+            self.order.sort(&mut self.scratch.bins, &mut self.particles);
+        }
         lap(&mut self.pass_ms, 1);
         self.p2g();
         lap(&mut self.pass_ms, 2);
@@ -575,18 +609,28 @@ impl CpuSimulation {
             .filter(|&(f, s, _, _)| f == self.frame + 1 && s == substep)
         {
             // The test-only fault of `poison_velocity_with`: as if G2P had produced that velocity.
-            if let Some(v) = self.particles.velocities.get_mut(p.2) {
+            if let Some(v) = self
+                .order
+                .slot(p.2)
+                .and_then(|s| self.particles.velocities.get_mut(s))
+            {
                 *v = p.3;
             }
         }
         let bound = runaway_speed(&self.scene, dt);
-        if let Some(p) = self
+        // The lowest original index among the runaway particles (the one an unsorted scan meets
+        // first), with its slot.
+        let order = &self.order;
+        if let Some((p, slot)) = self
             .particles
             .velocities
             .par_iter()
-            .position_first(|v| !v.is_finite() || f64::from(v.length()) > bound)
+            .enumerate()
+            .filter(|(_, v)| !v.is_finite() || f64::from(v.length()) > bound)
+            .map(|(s, _)| (order.id(s), s))
+            .min()
         {
-            let v = self.particles.velocities[p];
+            let v = self.particles.velocities[slot];
             let what = if v.is_finite() {
                 format!(
                     "particle {p} has speed {:.4e} m/s, beyond the runaway bound {bound:.4e} m/s \
@@ -604,6 +648,10 @@ impl CpuSimulation {
     /// Sinks, emitters and nozzles at the end of the substep from `self.time` to `t1`
     /// ([`crate::emit::end_of_substep`]).
     fn end_substep(&mut self, t1: f64, stats: &mut SubstepStats) -> Result<(), CpuError> {
+        if !self.scene.emitter.is_empty() || !self.scene.sink.is_empty() {
+            // Sinks compact and emitters append in the original order.
+            self.restore_order();
+        }
         let done = crate::emit::end_of_substep(
             &self.scene,
             self.time,
@@ -647,6 +695,13 @@ impl CpuSimulation {
         self.poison = Some((frame, substep, particle, velocity));
     }
 
+    /// Test-only: whether binning sorts the particle arrays by cell ([`crate::reorder`]; on by
+    /// default). Either way the results are the same bits; the tests that check it turn it off.
+    #[doc(hidden)]
+    pub fn set_sort_particles(&mut self, sort: bool) {
+        self.sort_particles = sort;
+    }
+
     /// The particle capacity: `solver.max_particles` when declared, else the initial particles
     /// plus [`Scene::emission_bound`] (the seeding bound of [`Scene::max_particles`] is replaced by
     /// the exact initial count, which may come from [`Self::from_particles`]).
@@ -666,7 +721,7 @@ impl CpuSimulation {
             &self.scratch.system,
             &SolveParams {
                 method: s.pressure,
-                tolerance: s.tolerance,
+                tolerance: s.tolerance.max(crate::volume::SOLVE_TOLERANCE),
                 max_iterations: s.max_iterations,
                 sor_omega: s.sor_omega,
             },

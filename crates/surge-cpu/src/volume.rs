@@ -11,7 +11,8 @@
 //!   `e = min(max(n/ppc − 1, 0), MAX_EXCESS)`; under-dense cells get none, so the free surface is
 //!   never pulled inwards;
 //! - `A q = b` with `b_c = κ·e_c·Δx²` (A the unit Laplacian of the pressure system, q = 0 in air,
-//!   solved from q = 0 with the scene's pressure solver and tolerance);
+//!   solved from q = 0 with the scene's pressure solver, to the looser of the scene's tolerance
+//!   and [`SOLVE_TOLERANCE`]);
 //! - the face displacement `D_f = −(q_hi − q_lo)/Δx` (metres) on faces between a fluid cell and
 //!   a fluid or air cell, 0 on walls and faces of solid cells, so the net outflow of `D` from cell
 //!   c is `κ·e_c·Δx`: the cell's particles spread over the fraction κ of its excess;
@@ -28,7 +29,9 @@
 //! between substeps (q starts from 0), so checkpoints carry no extra state. κ = 0 switches the pass
 //! off: nothing is solved or moved and the step is the uncorrected one, bit for bit. The counts
 //! are integers, so the GPU twin (`shaders/volume.wgsl`, from the binning pass's `cell_count`) sees
-//! the same ones; its solve and displacement run in f32, this one's solve in f64.
+//! the same ones; its solve and displacement run in f32, this one's solve in f64. The GPU solves to
+//! the scene's tolerance (its pressure pass has one tolerance uniform), tighter than this pass's
+//! [`SOLVE_TOLERANCE`]: the two agree to that tolerance, far inside what the twin tests compare.
 
 use glam::Vec3;
 use rayon::prelude::*;
@@ -44,6 +47,15 @@ pub const MAX_EXCESS: f64 = 1.0;
 
 /// The largest displacement of a particle per substep along each axis, cells.
 pub const MAX_SHIFT: f32 = 0.5;
+
+/// The loosest relative residual `‖b − Aq‖∞ / ‖b‖∞` the simulation's correction solve stops at (the
+/// scene's `solver.tolerance` when that is looser; [`correct_volume`] itself solves to the
+/// tolerance it is given). The correction is a gentle nudge (κ of a cell's excess
+/// per substep, at most [`MAX_SHIFT`] cells): an error of 1 % of the largest cell's nudge changes
+/// nothing that matters, and it halves the solve (peer64 dam break, PCG: 7.2 iterations a substep
+/// against 15.1 at 1e-5). Measured on the 32-cell sloshing tank over 10 s: volume drift −0.10 %
+/// at the end (−0.38 % at 1e-5, −0.01 % at 1e-1), the same worst moment (6.7 %).
+pub const SOLVE_TOLERANCE: f64 = 1e-2;
 
 /// With obstacles, the particles of a cell move only when every corner node of the cell is at least
 /// this far from the solids (φ_s), cells.
@@ -63,6 +75,8 @@ pub struct VolumeScratch {
     pub rhs: Vec<f64>,
     /// Solution q, m² (its gradient is the displacement).
     pub q: Vec<f64>,
+    /// Face displacements of q, metres, per component ([`face_shifts`]).
+    pub shift: [Vec<f32>; 3],
 }
 
 /// Fills `rhs` with `b_c = κ·e_c·Δx²` for fluid cells (0 elsewhere); returns whether any is > 0.
@@ -129,23 +143,52 @@ fn clear_of_solids(grid: &Grid, node_phi: &[f32], [i, j, k]: [usize; 3]) -> bool
     })
 }
 
+/// Fills `shift` (one array per component, the face lattices of `grid`) with [`face_shift`] of
+/// every face, rounded to `f32`: each face is computed once, not once per particle beside it.
+pub fn face_shifts(grid: &Grid, cell_type: &[CellType], q: &[f64], shift: &mut [Vec<f32>; 3]) {
+    for (axis, out) in shift.iter_mut().enumerate() {
+        let fd = grid.face_dims(axis);
+        out.clear();
+        out.resize(fd[0] * fd[1] * fd[2], 0.0);
+        out.par_chunks_mut(fd[0] * fd[1])
+            .enumerate()
+            .with_min_len(crate::pressure::min_items(fd[0] * fd[1]))
+            .for_each(|(k, slab)| {
+                for j in 0..fd[1] {
+                    for i in 0..fd[0] {
+                        slab[i + fd[0] * j] =
+                            face_shift(grid, cell_type, q, axis, [i, j, k]) as f32;
+                    }
+                }
+            });
+    }
+}
+
 /// Moves each particle by the displacement field of `q` interpolated inside its cell (module docs)
 /// and clamps it into the domain. Particles in a cell that is not fluid, or (with obstacles,
-/// `node_phi` given) not clear of the solids, stay.
+/// `node_phi` given) not clear of the solids, stay. `shift` is work space for the face
+/// displacements ([`face_shifts`]).
 pub fn displace_particles(
     grid: &Grid,
     cell_type: &[CellType],
     q: &[f64],
     node_phi: Option<&[f32]>,
+    shift: &mut [Vec<f32>; 3],
     positions: &mut [Vec3],
 ) {
+    face_shifts(grid, cell_type, q, shift);
+    let shift = &*shift;
     let margin = WALL_MARGIN * grid.dx;
     let ext = grid.extent();
     let lo = Vec3::splat(margin);
     let hi = Vec3::new(ext[0], ext[1], ext[2]) - Vec3::splat(margin);
     let limit = MAX_SHIFT * grid.dx;
     let inv = 1.0 / grid.dx;
-    positions.par_iter_mut().for_each(|x| {
+    let [nx, ny, _] = grid.dims;
+    // Per component: the flat index of a cell's lower face and the step to its upper face.
+    let lower = |axis: usize, [i, j, k]: [usize; 3]| grid.face_index(axis, i, j, k);
+    let step = [1, nx, nx * ny];
+    positions.par_iter_mut().with_min_len(1024).for_each(|x| {
         let c = crate::bin::cell_of(grid, *x);
         if cell_type[c] != CellType::Fluid {
             return;
@@ -156,10 +199,8 @@ pub fn displace_particles(
         }
         let mut d = Vec3::ZERO;
         for axis in 0..3 {
-            let mut up = ijk;
-            up[axis] += 1;
-            let d0 = face_shift(grid, cell_type, q, axis, ijk) as f32;
-            let d1 = face_shift(grid, cell_type, q, axis, up) as f32;
+            let f = lower(axis, ijk);
+            let (d0, d1) = (shift[axis][f], shift[axis][f + step[axis]]);
             let t = (x[axis] * inv - ijk[axis] as f32).clamp(0.0, 1.0);
             d[axis] = ((1.0 - t) * d0 + t * d1).clamp(-limit, limit);
         }
@@ -196,7 +237,14 @@ pub fn correct_volume(
     scratch.q.resize(grid.cell_count(), 0.0);
     let report = solve(system, &scratch.rhs, &mut scratch.q, params, solver);
     if report.residual.is_finite() {
-        displace_particles(grid, cell_type, &scratch.q, node_phi, positions);
+        displace_particles(
+            grid,
+            cell_type,
+            &scratch.q,
+            node_phi,
+            &mut scratch.shift,
+            positions,
+        );
     }
     Some(report)
 }
