@@ -238,9 +238,9 @@ mod tests {
         order.restore(&mut particles, &mut extra);
         assert!(!order.is_sorted());
         assert_eq!(particles.positions, positions(n, 3));
-        for p in 0..n {
-            assert_eq!(particles.velocities[p], Vec3::splat(p as f32));
-            assert_eq!(extra[p], Vec3::splat(p as f32));
+        for (p, (v, e)) in particles.velocities.iter().zip(&extra).enumerate() {
+            assert_eq!(*v, Vec3::splat(p as f32));
+            assert_eq!(*e, Vec3::splat(p as f32));
         }
     }
 }
