@@ -1,7 +1,7 @@
 // Pass 12b, volume correction: the density right-hand side, then (after a second pressure solve) the particle displacement down its gradient.
 //
 // Twin: surge_cpu::volume (see its module docs). All entry points share one bind group layout
-// (bindings 0-8); the host records, after G2P: save pressure and the solver report, `rhs_main`,
+// (bindings 0-8); the host records, just before G2P: save pressure and the solver report, `rhs_main`,
 // clear pressure, the pressure solve (into `pressure`: q), `displace` per particle chunk, restore.
 // - `rhs_main`: rhs[c] = kappa·min(max(n/ppc − 1, 0), MAX_EXCESS)·dx^2 for FLUID cells (n from the
 //   binning pass's integer counts, the same as the CPU's), 0 elsewhere (m^2).

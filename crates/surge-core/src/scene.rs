@@ -90,7 +90,7 @@ pub struct Physics {
     /// How viscous liquid meets the domain walls and solid cells (ignored when `viscosity` is 0).
     pub viscous_walls: WallSlip,
     /// Volume correction stiffness κ in [0, 1] (0 = off; default [`DEFAULT_VOLUME_CORRECTION`]):
-    /// each substep, after G2P, the particles of cells holding more than
+    /// each substep, just before G2P, the particles of cells holding more than
     /// `solver.particles_per_cell` are spread out by the fraction κ of their excess, by a second
     /// pressure-like solve whose gradient moves positions, not velocities (ALGORITHMS.md
     /// "Volume"; `surge_cpu::volume`), so FLIP keeps its volume.

@@ -130,14 +130,15 @@ pub fn grid_to_particles_sampling(
                 let st = Trilinear::all(grid, x);
                 let mut pic = Vec3::ZERO;
                 for axis in 0..3 {
-                    let p = st[axis].sample(&velocity[axis]);
-                    pic[axis] = p;
-                    v[axis] = if alpha > 0.0 {
-                        let old = st[axis].sample(&velocity_old[axis]);
-                        alpha * (v[axis] + (p - old)) + (1.0 - alpha) * p
+                    if alpha > 0.0 {
+                        let (p, old) = st[axis].sample_pair(&velocity[axis], &velocity_old[axis]);
+                        pic[axis] = p;
+                        v[axis] = alpha * (v[axis] + (p - old)) + (1.0 - alpha) * p;
                     } else {
-                        p
-                    };
+                        let p = st[axis].sample(&velocity[axis]);
+                        pic[axis] = p;
+                        v[axis] = p;
+                    }
                 }
                 pic
             };

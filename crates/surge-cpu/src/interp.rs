@@ -64,15 +64,20 @@ pub fn sample(grid: &Grid, kernel: Kernel, axis: usize, values: &[f32], x: Vec3)
     sum
 }
 
-/// The eight nodes and weights of trilinear interpolation of component `axis` at world position `x`:
-/// the linear-kernel stencil with the lattice coordinate clamped into the lattice, which gives the
-/// same constant extension at the walls as [`clamp_node`] (the fast path of advection and G2P).
+/// Trilinear interpolation of component `axis` at world position `x`: the linear-kernel stencil
+/// with the lattice coordinate clamped into the lattice, which gives the same constant extension at
+/// the walls as [`clamp_node`] (the fast path of advection and G2P). It holds the first node, the
+/// flat-index step to the next node along each dimension and the fractions; [`Self::sample`] forms
+/// the eight weights `w_x·w_y·w_z` (in that order of multiplication) and sums the terms node by
+/// node, x fastest.
 #[derive(Clone, Copy, Debug)]
 pub struct Trilinear {
-    /// Flat face indices.
-    pub index: [usize; 8],
-    /// Weights, summing to one.
-    pub weight: [f32; 8],
+    /// Flat index of the first node.
+    base: usize,
+    /// Flat-index step to the next node along x, y and z (0 on a one-node lattice).
+    step: [usize; 3],
+    /// Fraction towards the next node along x, y and z, in [0, 1].
+    t: [f32; 3],
 }
 
 /// One dimension of a trilinear stencil: first node, fraction towards the next, and the flat-index
@@ -90,7 +95,8 @@ impl Tap {
     #[inline(always)]
     fn new(x: f32, inv: f32, o: f32, n: usize, stride: usize) -> Self {
         let q = (x * inv - o).clamp(0.0, (n - 1) as f32);
-        let base = (q as usize).min(n.saturating_sub(2));
+        // q ≥ 0, so the i32 cast truncates like the floor (and is cheaper than a cast to usize).
+        let base = (q as i32 as usize).min(n.saturating_sub(2));
         Self {
             base,
             t: q - base as f32,
@@ -138,30 +144,73 @@ impl Trilinear {
 
     #[inline(always)]
     fn from_taps(fd: [usize; 3], taps: [Tap; 3]) -> Self {
-        let b = taps[0].base + fd[0] * (taps[1].base + fd[1] * taps[2].base);
-        let t = taps.map(|tap| tap.t);
-        let mut index = [0; 8];
-        let mut weight = [0.0; 8];
-        for c in 0..8 {
-            let (a, bb, cc) = (c & 1, (c >> 1) & 1, c >> 2);
-            index[c] = b + a * taps[0].step + bb * taps[1].step + cc * taps[2].step;
-            let wx = if a == 1 { t[0] } else { 1.0 - t[0] };
-            let wy = if bb == 1 { t[1] } else { 1.0 - t[1] };
-            let wz = if cc == 1 { t[2] } else { 1.0 - t[2] };
-            weight[c] = wx * wy * wz;
+        Self {
+            base: taps[0].base + fd[0] * (taps[1].base + fd[1] * taps[2].base),
+            step: taps.map(|tap| tap.step),
+            t: taps.map(|tap| tap.t),
         }
-        Self { index, weight }
+    }
+
+    /// The eight weights, x fastest (they sum to one).
+    #[inline(always)]
+    fn weights(&self) -> [f32; 8] {
+        let [tx, ty, tz] = self.t;
+        let (ux, uy, uz) = (1.0 - tx, 1.0 - ty, 1.0 - tz);
+        let xy = [ux * uy, tx * uy, ux * ty, tx * ty];
+        [
+            xy[0] * uz,
+            xy[1] * uz,
+            xy[2] * uz,
+            xy[3] * uz,
+            xy[0] * tz,
+            xy[1] * tz,
+            xy[2] * tz,
+            xy[3] * tz,
+        ]
+    }
+
+    /// The eight nodes' values of `values`, x fastest.
+    #[inline(always)]
+    fn corners(&self, values: &[f32]) -> [f32; 8] {
+        let [sx, sy, sz] = self.step;
+        let b = self.base;
+        let (y, z) = (b + sy, b + sz);
+        let yz = z + sy;
+        [
+            values[b],
+            values[b + sx],
+            values[y],
+            values[y + sx],
+            values[z],
+            values[z + sx],
+            values[yz],
+            values[yz + sx],
+        ]
     }
 
     /// Interpolated value of `values`.
-    #[inline]
+    #[inline(always)]
     pub fn sample(&self, values: &[f32]) -> f32 {
-        let mut s = 0.0;
-        for c in 0..8 {
-            s += self.weight[c] * values[self.index[c]];
-        }
-        s
+        dot8(&self.weights(), &self.corners(values))
     }
+
+    /// Interpolated values of two arrays on the same lattice (G2P's new and saved fields), the
+    /// weights formed once: the same values as two calls of [`Self::sample`].
+    #[inline(always)]
+    pub fn sample_pair(&self, a: &[f32], b: &[f32]) -> (f32, f32) {
+        let w = self.weights();
+        (dot8(&w, &self.corners(a)), dot8(&w, &self.corners(b)))
+    }
+}
+
+/// `Σ w[c]·v[c]` from +0.0, in order c = 0..8.
+#[inline(always)]
+fn dot8(w: &[f32; 8], v: &[f32; 8]) -> f32 {
+    let mut s = 0.0;
+    for c in 0..8 {
+        s += w[c] * v[c];
+    }
+    s
 }
 
 /// Velocity of the three face arrays at world position `x`, trilinear (used by advection).

@@ -293,8 +293,12 @@ fn scatter_layer_blocks(
                 let p = p as usize;
                 let xp = particles.positions[p];
                 let g = [xp.x * inv, xp.y * inv, xp.z * inv];
-                let mut node = [[0.0f32; 3]; 3];
-                let mut half = [[0.0f32; 3]; 3];
+                // Per dimension, the two non-zero weights of each alignment and where they start
+                // in the block's three nodes: node-aligned at 0 (origin, origin + 1), half-cell at
+                // 0 or 1 (the lattice node before the cell's centre, or the one at it).
+                let mut node = [[0.0f32; 2]; 3];
+                let mut half = [[0.0f32; 2]; 3];
+                let mut half_at = [0usize; 3];
                 for d in 0..3 {
                     let (b, w) = taps::<2>(g[d]);
                     let off = b - origin[d];
@@ -303,29 +307,37 @@ fn scatter_layer_blocks(
                     if off != 0 || !(0..=1).contains(&offh) {
                         inside = false;
                     }
-                    node[d] = [w[0], w[1], 0.0];
-                    half[d] = if offh == 1 {
-                        [0.0, wh[0], wh[1]]
-                    } else {
-                        [wh[0], wh[1], 0.0]
-                    };
+                    node[d] = w;
+                    half[d] = wh;
+                    half_at[d] = usize::from(offh == 1);
                 }
                 if !inside {
                     break;
                 }
                 let v = particles.velocities[p];
                 for axis in 0..3 {
-                    let pick = |d: usize| if d == axis { node[d] } else { half[d] };
-                    let (wx, wy, wz) = (pick(0), pick(1), pick(2));
+                    // Only the 2×2×2 non-zero products are added: the same products, in the
+                    // same order per block entry, as the full 3×3×3 outer product (whose other
+                    // terms add zeros that change no sum).
+                    let pick = |d: usize| {
+                        if d == axis {
+                            (node[d], 0)
+                        } else {
+                            (half[d], half_at[d])
+                        }
+                    };
+                    let ((wx, ox), (wy, oy), (wz, oz)) = (pick(0), pick(1), pick(2));
                     let (sv, sw) = sums.split_at_mut(3);
                     let (sv, sw) = (&mut sv[axis], &mut sw[axis]);
-                    for mz in 0..3 {
-                        for my in 0..3 {
-                            let wyz = wy[my] * wz[mz];
-                            for mx in 0..3 {
-                                let w = wx[mx] * wyz;
-                                sv[mz][my][mx] += w * v[axis];
-                                sw[mz][my][mx] += w;
+                    let va = v[axis];
+                    for c in 0..2 {
+                        for b in 0..2 {
+                            let wyz = wy[b] * wz[c];
+                            let (rv, rw) = (&mut sv[oz + c][oy + b], &mut sw[oz + c][oy + b]);
+                            for a in 0..2 {
+                                let w = wx[a] * wyz;
+                                rv[ox + a] += w * va;
+                                rw[ox + a] += w;
                             }
                         }
                     }

@@ -579,6 +579,10 @@ impl CpuSimulation {
         lap(&mut self.pass_ms, 10);
         self.extrapolate();
         lap(&mut self.pass_ms, 11);
+        // The volume correction moves the particles before G2P samples the grid, so that G2P's
+        // sample is taken where the particles end the substep and serves as the next
+        // advection's first stage.
+        self.correct_volume(&s);
         let affine = (s.transfer == Transfer::Apic).then_some(&mut self.particles.affine);
         let settings = G2pSettings {
             transfer: s.transfer,
@@ -601,7 +605,6 @@ impl CpuSimulation {
             keep.then_some(&mut sampled[..]),
         );
         self.scratch.sampled_valid = keep;
-        self.correct_volume(&s);
         lap(&mut self.pass_ms, 12);
         self.substeps_total += 1;
         if let Some(p) = self
@@ -709,11 +712,11 @@ impl CpuSimulation {
         self.max_particles
     }
 
-    /// Pass 12b, the volume correction ([`crate::volume`]), timed with G2P: nothing when
-    /// `physics.volume_correction` is 0.
+    /// Pass 12b, the volume correction ([`crate::volume`]), run just before G2P and timed with
+    /// it: nothing when `physics.volume_correction` is 0.
     fn correct_volume(&mut self, s: &surge_core::SolverSettings) {
         let kappa = self.scene.physics.volume_correction;
-        let moved = crate::volume::correct_volume(
+        crate::volume::correct_volume(
             &self.grid,
             &self.scratch.bins,
             &self.field.cell_type,
@@ -729,10 +732,6 @@ impl CpuSimulation {
             (&mut self.scratch.volume, &mut self.scratch.solver),
             &mut self.particles.positions,
         );
-        if moved.is_some() {
-            // G2P's samples belong to the positions before the displacement.
-            self.scratch.sampled_valid = false;
-        }
     }
 
     /// Pass 6b, implicit viscosity ([`crate::viscosity`]); nothing for an inviscid liquid.

@@ -2,8 +2,9 @@
 //!
 //! FLIP particles drift: they cluster in some cells and thin out in others, and the liquid's volume
 //! (Σ over cells of min(1, n/ppc)·Δx³) shrinks by what the clustered cells hold beyond their rest
-//! count. After G2P, while the particles still sit where binning counted them, this pass solves a
-//! second Poisson problem on the substep's pressure system (the same matrix `A`, a density right-hand
+//! count. After the projection and extrapolation, just before G2P (so that G2P samples the grid where
+//! the particles end the substep, and its sample serves as the next advection's first stage), while
+//! the particles still sit where binning counted them, this pass solves a second Poisson problem on the substep's pressure system (the same matrix `A`, a density right-hand
 //! side) and moves the particles, not their velocities, down its gradient (positional drift
 //! correction in the spirit of Kugelstadt et al. 2019's density projection):
 //!

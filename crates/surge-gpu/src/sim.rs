@@ -640,12 +640,8 @@ impl GpuSimulation {
                 .extrapolate
                 .record(encoder, &b.extrapolate, faces, self.layers),
             13 => {
-                match self.fault_now() {
-                    None => p.g2p.record(encoder, &b.g2p),
-                    Some(f) => self.record_faulted_g2p(f, encoder),
-                }
-                // The volume correction (pass 12b), timed with G2P, before emitters change the
-                // particle list.
+                // The volume correction (pass 12b), timed with G2P: it moves the particles just
+                // before G2P samples the grid (the CPU twin's order, `surge_cpu::volume`).
                 if let Some(v) = &self.volume {
                     let it = self.recorded_iterations;
                     v.record(
@@ -657,6 +653,10 @@ impl GpuSimulation {
                         it,
                         cells,
                     );
+                }
+                match self.fault_now() {
+                    None => p.g2p.record(encoder, &b.g2p),
+                    Some(f) => self.record_faulted_g2p(f, encoder),
                 }
                 // The end of the substep (sinks, emitters, nozzles), timed with G2P.
                 if let Some(e) = &self.emit {

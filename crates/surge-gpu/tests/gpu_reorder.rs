@@ -250,7 +250,7 @@ fn cell_of(grid: &Grid, x: Vec3) -> usize {
 fn ids_are_a_permutation_and_slots_are_in_cell_order() {
     let Some(ctx) = test_context() else { return };
     let mut scene = scene(Transfer::Apic, Kernel::Linear);
-    // The volume correction moves particles after G2P, past the last binning; this checks the
+    // The volume correction moves particles before G2P, past the last binning; this checks the
     // binning's order, so positions must change only in advection.
     scene.physics.volume_correction = 0.0;
     let grid = scene.grid();

@@ -1,4 +1,4 @@
-//! Pass 12b: the volume (density) correction, recorded after G2P (`shaders/volume.wgsl`; CPU twin
+//! Pass 12b: the volume (density) correction, recorded just before G2P (`shaders/volume.wgsl`; CPU twin
 //! `surge_cpu::volume::correct_volume`): the density right-hand side, a second solve of the
 //! substep's pressure system (the pressure pass itself, on `scratch.rhs` and `field.pressure`), the
 //! particle displacement down the solution's gradient. The substep's pressure (the next solve's
