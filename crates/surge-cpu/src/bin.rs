@@ -14,7 +14,8 @@ pub struct CellBins {
     pub offsets: Vec<u32>,
     /// Particle indices, ascending within each cell.
     pub indices: Vec<u32>,
-    /// Cell of each particle (scratch of the sort).
+    /// Cell of each particle (scratch of the sort: after [`crate::reorder::ParticleOrder::sort`]
+    /// it still describes the slots before the sort).
     pub cell_of: Vec<u32>,
 }
 

@@ -285,6 +285,7 @@ fn scatter_layer_blocks(
                 continue;
             }
             let origin = [i as i32, j as i32, k as i32];
+            let corner = [i as f32, j as f32, k as f32];
             // Per particle and dimension, the weights on the block's three nodes: node-aligned
             // (origin .. origin + 2) and half-cell (origin − 1 .. origin + 1).
             let mut inside = true;
@@ -295,21 +296,22 @@ fn scatter_layer_blocks(
                 let g = [xp.x * inv, xp.y * inv, xp.z * inv];
                 // Per dimension, the two non-zero weights of each alignment and where they start
                 // in the block's three nodes: node-aligned at 0 (origin, origin + 1), half-cell at
-                // 0 or 1 (the lattice node before the cell's centre, or the one at it).
+                // 0 or 1 (the lattice node before the cell's centre, or the one at it). These are
+                // `taps::<2>` of `g` and `g − 0.5` for a particle inside the cell (the floors are
+                // the cell's corner, or the corner and the one before), without the floors.
                 let mut node = [[0.0f32; 2]; 3];
                 let mut half = [[0.0f32; 2]; 3];
                 let mut half_at = [0usize; 3];
                 for d in 0..3 {
-                    let (b, w) = taps::<2>(g[d]);
-                    let off = b - origin[d];
-                    let (bh, wh) = taps::<2>(g[d] - 0.5);
-                    let offh = bh - (origin[d] - 1);
-                    if off != 0 || !(0..=1).contains(&offh) {
-                        inside = false;
-                    }
-                    node[d] = w;
-                    half[d] = wh;
-                    half_at[d] = usize::from(offh == 1);
+                    let c = corner[d];
+                    inside &= g[d] >= c && g[d] < c + 1.0;
+                    let t = g[d] - c;
+                    node[d] = [1.0 - t, t];
+                    let q = g[d] - 0.5;
+                    let upper = q >= c;
+                    let th = q - if upper { c } else { c - 1.0 };
+                    half[d] = [1.0 - th, th];
+                    half_at[d] = usize::from(upper);
                 }
                 if !inside {
                     break;
@@ -327,6 +329,8 @@ fn scatter_layer_blocks(
                         }
                     };
                     let ((wx, ox), (wy, oy), (wz, oz)) = (pick(0), pick(1), pick(2));
+                    // The offsets are 0 or 1: masked, the block indices below need no checks.
+                    let (ox, oy, oz) = (ox & 1, oy & 1, oz & 1);
                     let (sv, sw) = sums.split_at_mut(3);
                     let (sv, sw) = (&mut sv[axis], &mut sw[axis]);
                     let va = v[axis];

@@ -36,7 +36,7 @@ pub struct ParticleOrder {
 
 /// `out[s] = src[from[s]]` for every slot, in parallel (each slot is written once: deterministic).
 fn gather<T: Copy + Send + Sync>(src: &[T], from: &[u32], out: &mut Vec<T>, fill: T) {
-    out.clear();
+    // Every entry is overwritten: only a length change fills.
     out.resize(from.len(), fill);
     out.par_iter_mut()
         .zip(from.par_iter())
@@ -75,7 +75,8 @@ impl ParticleOrder {
 
     /// Sorts the particles by cell after `bins` was built from their current slots: each cell's list
     /// is put in original-index order (module docs), the particle arrays are gathered into that
-    /// order, and `bins` is rewritten to describe the sorted slots (its `indices` become `0..n`).
+    /// order, and `bins` is rewritten to describe the sorted slots (its `indices` become `0..n`;
+    /// its `cell_of`, the sort's scratch, is left describing the old slots).
     pub fn sort(&mut self, bins: &mut CellBins, particles: &mut ParticleBuffers) {
         let n = particles.positions.len();
         if n == 0 {
@@ -117,8 +118,6 @@ impl ParticleOrder {
         for a in &mut particles.affine {
             permute(a, from, &mut self.spare);
         }
-        gather(&bins.cell_of, from, &mut self.spare_ids, 0);
-        std::mem::swap(&mut bins.cell_of, &mut self.spare_ids);
         bins.indices
             .par_iter_mut()
             .enumerate()
@@ -136,7 +135,7 @@ impl ParticleOrder {
         let n = self.ids.len();
         debug_assert_eq!(particles.positions.len(), n);
         // inverse[id] = slot, then gathers.
-        self.spare_ids.clear();
+        // Every entry is overwritten: only a length change fills.
         self.spare_ids.resize(n, 0);
         for (s, &id) in self.ids.iter().enumerate() {
             self.spare_ids[id as usize] = s as u32;

@@ -104,7 +104,9 @@ pub fn volume_rhs(
         .reduce(|| false, |a, b| a || b)
 }
 
-/// Displacement of face `(i, j, k)` of component `axis`, metres (module docs): `−(q_hi − q_lo)/Δx`
+#[cfg(test)]
+/// Displacement of face `(i, j, k)` of component `axis`, metres (module docs; the plain definition
+/// that [`face_shifts`] computes row by row, kept for the tests): `−(q_hi − q_lo)/Δx`
 /// between a fluid cell and a fluid or air cell, else 0.
 #[inline]
 fn face_shift(
@@ -144,21 +146,50 @@ fn clear_of_solids(grid: &Grid, node_phi: &[f32], [i, j, k]: [usize; 3]) -> bool
     })
 }
 
-/// Fills `shift` (one array per component, the face lattices of `grid`) with [`face_shift`] of
-/// every face, rounded to `f32`: each face is computed once, not once per particle beside it.
+/// Fills `shift` (one array per component, the face lattices of `grid`) with the displacement of
+/// every face, rounded to `f32` (module docs: `−(q_hi − q_lo)/Δx` between a fluid cell and a fluid
+/// or air cell, else 0): each face is computed once, not once per particle beside it, row
+/// by row (the face row between two cell rows reads both rows in step).
 pub fn face_shifts(grid: &Grid, cell_type: &[CellType], q: &[f64], shift: &mut [Vec<f32>; 3]) {
+    let [nx, ny, nz] = grid.dims;
+    let dx = f64::from(grid.dx);
+    // `out[t]` = the shift of the face between cells `lo + t` and `hi + t`.
+    let row = |lo: usize, hi: usize, out: &mut [f32]| {
+        let (ta, tb) = (
+            &cell_type[lo..lo + out.len()],
+            &cell_type[hi..hi + out.len()],
+        );
+        let (qa, qb) = (&q[lo..lo + out.len()], &q[hi..hi + out.len()]);
+        for (t, o) in out.iter_mut().enumerate() {
+            let (a, b) = (ta[t], tb[t]);
+            let open = a != CellType::Solid
+                && b != CellType::Solid
+                && (a == CellType::Fluid || b == CellType::Fluid);
+            *o = if open {
+                (-(qb[t] - qa[t]) / dx) as f32
+            } else {
+                0.0
+            };
+        }
+    };
     for (axis, out) in shift.iter_mut().enumerate() {
         let fd = grid.face_dims(axis);
-        out.clear();
         out.resize(fd[0] * fd[1] * fd[2], 0.0);
         out.par_chunks_mut(fd[0] * fd[1])
             .enumerate()
             .with_min_len(crate::pressure::min_items(fd[0] * fd[1]))
             .for_each(|(k, slab)| {
-                for j in 0..fd[1] {
-                    for i in 0..fd[0] {
-                        slab[i + fd[0] * j] =
-                            face_shift(grid, cell_type, q, axis, [i, j, k]) as f32;
+                for (j, faces) in slab.chunks_mut(fd[0]).enumerate() {
+                    let cells = nx * (j + ny * k);
+                    match axis {
+                        0 => {
+                            faces[0] = 0.0;
+                            faces[nx] = 0.0;
+                            row(cells, cells + 1, &mut faces[1..nx]);
+                        }
+                        1 if j > 0 && j < ny => row(cells - nx, cells, faces),
+                        2 if k > 0 && k < nz => row(cells - nx * ny, cells, faces),
+                        _ => faces.fill(0.0),
                     }
                 }
             });
@@ -261,6 +292,41 @@ mod tests {
         assert_eq!(excess(10, 8), 0.25);
         assert_eq!(excess(16, 8), 1.0);
         assert_eq!(excess(40, 8), MAX_EXCESS);
+    }
+
+    /// The row-by-row face displacements are the plain definition's, bit for bit, on every face of
+    /// an awkward grid with every pair of cell types.
+    #[test]
+    fn face_shifts_match_the_plain_definition() {
+        let grid = Grid::new([7, 5, 4], 0.1);
+        let kinds = [CellType::Fluid, CellType::Air, CellType::Solid];
+        let cell_type: Vec<CellType> = (0..grid.cell_count())
+            .map(|c| kinds[(c * 7 + c / 5) % 3])
+            .collect();
+        let q: Vec<f64> = (0..grid.cell_count())
+            .map(|c| ((c * 37 % 101) as f64 - 50.0) * 1e-4)
+            .collect();
+        let mut shift: [Vec<f32>; 3] = Default::default();
+        face_shifts(&grid, &cell_type, &q, &mut shift);
+        for (axis, s) in shift.iter().enumerate() {
+            let fd = grid.face_dims(axis);
+            assert_eq!(s.len(), grid.face_count(axis));
+            for k in 0..fd[2] {
+                for j in 0..fd[1] {
+                    for i in 0..fd[0] {
+                        let want = face_shift(&grid, &cell_type, &q, axis, [i, j, k]) as f32;
+                        let got = s[grid.face_index(axis, i, j, k)];
+                        assert_eq!(
+                            got.to_bits(),
+                            want.to_bits(),
+                            "axis {axis} face {:?}",
+                            [i, j, k]
+                        );
+                    }
+                }
+            }
+        }
+        assert!(shift.iter().flatten().any(|&d| d != 0.0));
     }
 
     /// A 5×5×5 box of liquid under one layer of air with one cell holding twice its rest count:
