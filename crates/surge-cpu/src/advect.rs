@@ -6,7 +6,7 @@ use rayon::prelude::*;
 use surge_core::Grid;
 
 use crate::field::FaceArrays;
-use crate::interp::sample_velocity;
+use crate::interp::Lattices;
 
 /// Fraction of a cell that keeps clamped particles off the walls, so every particle lies strictly
 /// inside the domain.
@@ -31,9 +31,10 @@ pub fn advect_particles_from(
     let ext = grid.extent();
     let lo = Vec3::splat(margin);
     let hi = Vec3::new(ext[0], ext[1], ext[2]) - Vec3::splat(margin);
+    let lattices = Lattices::new(grid);
     let stage2 = |x: &mut Vec3, v1: Vec3| {
         let mid = (*x + v1 * (0.5 * dt)).clamp(lo, hi);
-        let v2 = sample_velocity(grid, velocity, mid);
+        let v2 = lattices.velocity(velocity, mid);
         *x = (*x + v2 * dt).clamp(lo, hi);
     };
     match start {
@@ -42,7 +43,7 @@ pub fn advect_particles_from(
             .zip(v.par_iter())
             .for_each(|(x, &v1)| stage2(x, v1)),
         None => positions.par_iter_mut().for_each(|x| {
-            let v1 = sample_velocity(grid, velocity, *x);
+            let v1 = lattices.velocity(velocity, *x);
             stage2(x, v1);
         }),
     }

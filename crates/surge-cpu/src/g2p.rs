@@ -10,7 +10,7 @@ use rayon::prelude::*;
 use surge_core::{Grid, Kernel, Transfer};
 
 use crate::field::FaceArrays;
-use crate::interp::{Trilinear, for_each_node};
+use crate::interp::{Lattices, for_each_node};
 
 /// Transfer settings of G2P.
 #[derive(Clone, Copy, Debug)]
@@ -24,7 +24,7 @@ pub struct G2pSettings {
 }
 
 /// Whether G2P with `settings` (and APIC affine vectors or not) samples the new field with
-/// [`Trilinear`], so that [`grid_to_particles`] can report that sample for the next advection.
+/// [`Trilinear`](crate::interp::Trilinear), so that [`grid_to_particles`] can report that sample for the next advection.
 pub fn samples_trilinear(settings: G2pSettings) -> bool {
     settings.kernel == Kernel::Linear && settings.transfer != Transfer::Apic
 }
@@ -126,8 +126,9 @@ pub fn grid_to_particles_sampling(
         None if kernel == Kernel::Linear => {
             // Fast path: one set of trilinear taps per particle for all three components, the
             // same weights for the new and the saved field.
+            let lattices = Lattices::new(grid);
             let blend = |x: Vec3, v: &mut Vec3| -> Vec3 {
-                let st = Trilinear::all(grid, x);
+                let st = lattices.all(x);
                 let mut pic = Vec3::ZERO;
                 for axis in 0..3 {
                     if alpha > 0.0 {

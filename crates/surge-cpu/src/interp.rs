@@ -121,25 +121,11 @@ impl Trilinear {
 
     /// The stencils of all three components at `x`: each dimension's taps are computed once per
     /// alignment (the component's own axis uses the node-aligned one, the other two the half-cell
-    /// one) and shared, the same values as three calls of [`Self::new`].
+    /// one) and shared, the same values as three calls of [`Self::new`]. A loop over particles
+    /// should build its [`Lattices`] once and call [`Lattices::all`].
     #[inline(always)]
     pub fn all(grid: &Grid, x: Vec3) -> [Self; 3] {
-        let inv = 1.0 / grid.dx;
-        let [nx, ny, nz] = grid.dims;
-        // Strides depend on the component's lattice: (nx + 1, ny, nz) for u and so on.
-        let node_x = Tap::new(x.x, inv, 0.0, nx + 1, 1);
-        let node_y = Tap::new(x.y, inv, 0.0, ny + 1, nx);
-        let node_z = Tap::new(x.z, inv, 0.0, nz + 1, nx * ny);
-        let half_x = Tap::new(x.x, inv, 0.5, nx, 1);
-        let half_y = |row: usize| Tap::new(x.y, inv, 0.5, ny, row);
-        let half_z = |slab: usize| Tap::new(x.z, inv, 0.5, nz, slab);
-        let u = Self::from_taps(
-            [nx + 1, ny, nz],
-            [node_x, half_y(nx + 1), half_z((nx + 1) * ny)],
-        );
-        let v = Self::from_taps([nx, ny + 1, nz], [half_x, node_y, half_z(nx * (ny + 1))]);
-        let w = Self::from_taps([nx, ny, nz + 1], [half_x, half_y(nx), node_z]);
-        [u, v, w]
+        Lattices::new(grid).all(x)
     }
 
     #[inline(always)]
@@ -213,15 +199,108 @@ fn dot8(w: &[f32; 8], v: &[f32; 8]) -> f32 {
     s
 }
 
+/// One dimension of one lattice alignment: what [`Tap::new`] needs besides the coordinate.
+#[derive(Clone, Copy, Debug)]
+struct Line {
+    /// Offset of the lattice's node 0, cells (0 node-aligned, ½ half-cell).
+    o: f32,
+    /// The largest lattice coordinate, `n − 1` (n nodes).
+    hi: f32,
+    /// The largest first node, `n − 2` (0 on a one-node lattice).
+    max_base: usize,
+    /// Whether there is a next node (n > 1).
+    steps: bool,
+}
+
+impl Line {
+    fn new(o: f32, n: usize) -> Self {
+        Self {
+            o,
+            hi: (n - 1) as f32,
+            max_base: n.saturating_sub(2),
+            steps: n > 1,
+        }
+    }
+
+    /// [`Tap::new`] on this line: the same arithmetic, with the lattice's constants prepared.
+    #[inline(always)]
+    fn tap(&self, x: f32, inv: f32, stride: usize) -> Tap {
+        // `f32::clamp` without its check that the bounds are ordered (they are, by construction);
+        // NaN passes through as it does there.
+        let mut q = x * inv - self.o;
+        if q < 0.0 {
+            q = 0.0;
+        }
+        if q > self.hi {
+            q = self.hi;
+        }
+        let base = (q as i32 as usize).min(self.max_base);
+        Tap {
+            base,
+            t: q - base as f32,
+            step: if self.steps { stride } else { 0 },
+        }
+    }
+}
+
+/// The trilinear lattices of a grid's three face arrays, prepared once per pass so that the
+/// per-particle [`Self::all`] is left with the arithmetic that depends on the position.
+#[derive(Clone, Copy, Debug)]
+pub struct Lattices {
+    inv: f32,
+    /// Node-aligned (`n + 1` nodes) and half-cell (`n` nodes) lines of x, y and z.
+    node: [Line; 3],
+    half: [Line; 3],
+    /// Face-array dimensions of u, v and w.
+    fd: [[usize; 3]; 3],
+}
+
+impl Lattices {
+    /// The lattices of `grid`.
+    pub fn new(grid: &Grid) -> Self {
+        let n = grid.dims;
+        Self {
+            inv: 1.0 / grid.dx,
+            node: [0, 1, 2].map(|d| Line::new(0.0, n[d] + 1)),
+            half: [0, 1, 2].map(|d| Line::new(0.5, n[d])),
+            fd: [0, 1, 2].map(|a| grid.face_dims(a)),
+        }
+    }
+
+    /// [`Trilinear::all`] at `x` (world metres).
+    #[inline(always)]
+    pub fn all(&self, x: Vec3) -> [Trilinear; 3] {
+        let inv = self.inv;
+        let [fu, fv, fw] = self.fd;
+        // Strides depend on the component's lattice: (nx + 1, ny, nz) for u and so on.
+        let node_x = self.node[0].tap(x.x, inv, 1);
+        let node_y = self.node[1].tap(x.y, inv, fv[0]);
+        let node_z = self.node[2].tap(x.z, inv, fw[0] * fw[1]);
+        let half_x = self.half[0].tap(x.x, inv, 1);
+        let half_y = |row: usize| self.half[1].tap(x.y, inv, row);
+        let half_z = |slab: usize| self.half[2].tap(x.z, inv, slab);
+        let u = Trilinear::from_taps(fu, [node_x, half_y(fu[0]), half_z(fu[0] * fu[1])]);
+        let v = Trilinear::from_taps(fv, [half_x, node_y, half_z(fv[0] * fv[1])]);
+        let w = Trilinear::from_taps(fw, [half_x, half_y(fw[0]), node_z]);
+        [u, v, w]
+    }
+
+    /// Velocity of the three face arrays at `x`, trilinear.
+    #[inline(always)]
+    pub fn velocity(&self, velocity: &[Vec<f32>; 3], x: Vec3) -> Vec3 {
+        let [u, v, w] = self.all(x);
+        Vec3::new(
+            u.sample(&velocity[0]),
+            v.sample(&velocity[1]),
+            w.sample(&velocity[2]),
+        )
+    }
+}
+
 /// Velocity of the three face arrays at world position `x`, trilinear (used by advection).
 #[inline]
 pub fn sample_velocity(grid: &Grid, velocity: &[Vec<f32>; 3], x: Vec3) -> Vec3 {
-    let [u, v, w] = Trilinear::all(grid, x);
-    Vec3::new(
-        u.sample(&velocity[0]),
-        v.sample(&velocity[1]),
-        w.sample(&velocity[2]),
-    )
+    Lattices::new(grid).velocity(velocity, x)
 }
 
 #[cfg(test)]
