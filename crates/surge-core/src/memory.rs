@@ -120,9 +120,13 @@ pub fn host_estimate(scene: &Scene, particles: u64) -> MemoryEstimate {
         );
     }
     if scene.physics.volume_correction > 0.0 {
-        // The correction's right-hand side and solution (f64 a cell) and its face displacements
-        // (f32 a face); its solve reuses the pressure solver's vectors.
-        e.push("volume correction", cells * 16.0 + faces * 4.0);
+        // The correction's right-hand side and solution (f64 a cell), its face displacements
+        // (f32 a face), and its own solver work space (it runs beside the pressure solve): the
+        // CG vectors, preconditioner and layout, and its own multigrid levels.
+        e.push(
+            "volume correction",
+            cells * 16.0 + faces * 4.0 + cells * (5.0 * 8.0 + 8.0 + 4.0) + multigrid,
+        );
     }
     e
 }

@@ -67,4 +67,6 @@ pub struct ScratchBuffers {
     pub viscosity: ViscosityScratch,
     /// The volume correction's vectors (empty while it is off).
     pub volume: crate::volume::VolumeScratch,
+    /// The volume correction's solver work vectors (its solve runs beside the pressure solve).
+    pub volume_solver: SolverWorkspace,
 }

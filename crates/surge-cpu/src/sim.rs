@@ -527,17 +527,42 @@ impl CpuSimulation {
             None => self.scratch.system.rebuild(&g, &self.field.cell_type),
         }
         let s = self.scene.solver.clone();
-        let report = solve(
-            &self.scratch.system,
-            &self.scratch.rhs,
-            &mut self.field.pressure,
-            &SolveParams {
-                method: s.pressure,
-                tolerance: s.tolerance,
-                max_iterations: s.max_iterations,
-                sor_omega: s.sor_omega,
+        // The volume correction's solve needs only the binning, the cell types and this system,
+        // so it runs beside the pressure solve (each solve's PCG is mostly serial); its
+        // displacement comes after the projection, just before G2P. Both are timed as pressure.
+        let kappa = self.scene.physics.volume_correction;
+        let sc = &mut self.scratch;
+        let (report, volume) = rayon::join(
+            || {
+                solve(
+                    &sc.system,
+                    &sc.rhs,
+                    &mut self.field.pressure,
+                    &SolveParams {
+                        method: s.pressure,
+                        tolerance: s.tolerance,
+                        max_iterations: s.max_iterations,
+                        sor_omega: s.sor_omega,
+                    },
+                    &mut sc.solver,
+                )
             },
-            &mut self.scratch.solver,
+            || {
+                crate::volume::solve_correction(
+                    &g,
+                    &sc.bins,
+                    &self.field.cell_type,
+                    [kappa, f64::from(s.particles_per_cell)],
+                    &sc.system,
+                    &SolveParams {
+                        method: s.pressure,
+                        tolerance: s.tolerance.max(crate::volume::SOLVE_TOLERANCE),
+                        max_iterations: s.max_iterations,
+                        sor_omega: s.sor_omega,
+                    },
+                    (&mut sc.volume, &mut sc.volume_solver),
+                )
+            },
         );
         stats.pressure_iterations = report.iterations;
         stats.pressure_residual = report.residual;
@@ -582,7 +607,14 @@ impl CpuSimulation {
         // The volume correction moves the particles before G2P samples the grid, so that G2P's
         // sample is taken where the particles end the substep and serves as the next
         // advection's first stage.
-        self.correct_volume(&s);
+        crate::volume::apply_correction(
+            &g,
+            &self.field.cell_type,
+            volume,
+            self.solids.as_ref().map(|o| &o.node_phi[..]),
+            &mut self.scratch.volume,
+            &mut self.particles.positions,
+        );
         let affine = (s.transfer == Transfer::Apic).then_some(&mut self.particles.affine);
         let settings = G2pSettings {
             transfer: s.transfer,
@@ -710,28 +742,6 @@ impl CpuSimulation {
     /// the exact initial count, which may come from [`Self::from_particles`]).
     pub fn max_particles(&self) -> u64 {
         self.max_particles
-    }
-
-    /// Pass 12b, the volume correction ([`crate::volume`]), run just before G2P and timed with
-    /// it: nothing when `physics.volume_correction` is 0.
-    fn correct_volume(&mut self, s: &surge_core::SolverSettings) {
-        let kappa = self.scene.physics.volume_correction;
-        crate::volume::correct_volume(
-            &self.grid,
-            &self.scratch.bins,
-            &self.field.cell_type,
-            [kappa, f64::from(s.particles_per_cell)],
-            &self.scratch.system,
-            &SolveParams {
-                method: s.pressure,
-                tolerance: s.tolerance.max(crate::volume::SOLVE_TOLERANCE),
-                max_iterations: s.max_iterations,
-                sor_omega: s.sor_omega,
-            },
-            self.solids.as_ref().map(|o| &o.node_phi[..]),
-            (&mut self.scratch.volume, &mut self.scratch.solver),
-            &mut self.particles.positions,
-        );
     }
 
     /// Pass 6b, implicit viscosity ([`crate::viscosity`]); nothing for an inviscid liquid.

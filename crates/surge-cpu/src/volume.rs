@@ -244,18 +244,45 @@ pub fn displace_particles(
 /// side, the solve from q = 0 with `params`, the displacement (`node_phi`: the obstacles' node
 /// distances, `None` without obstacles). `kappa` is the scene's `physics.volume_correction`;
 /// returns the solve's report, or `None` when nothing was to be corrected (κ = 0 or no over-dense
-/// cell: nothing moved).
+/// cell: nothing moved). [`solve_correction`] then [`apply_correction`].
 #[allow(clippy::too_many_arguments)]
 pub fn correct_volume(
+    grid: &Grid,
+    bins: &CellBins,
+    cell_type: &[CellType],
+    kappa_ppc: [f64; 2],
+    system: &PoissonSystem,
+    params: &SolveParams,
+    node_phi: Option<&[f32]>,
+    work: (&mut VolumeScratch, &mut SolverWorkspace),
+    positions: &mut [Vec3],
+) -> Option<SolveReport> {
+    let (scratch, solver) = work;
+    let report = solve_correction(
+        grid,
+        bins,
+        cell_type,
+        kappa_ppc,
+        system,
+        params,
+        (scratch, solver),
+    );
+    apply_correction(grid, cell_type, report, node_phi, scratch, positions);
+    report
+}
+
+/// The pass's solve: the right-hand side and q (in `work.0`), from the binning's counts, the cell
+/// types and the substep's system only. It reads neither the velocities nor the pressure, so the
+/// simulation runs it beside the pressure solve. Returns `None` when nothing is to be corrected
+/// (κ = 0 or no over-dense cell).
+pub fn solve_correction(
     grid: &Grid,
     bins: &CellBins,
     cell_type: &[CellType],
     [kappa, particles_per_cell]: [f64; 2],
     system: &PoissonSystem,
     params: &SolveParams,
-    node_phi: Option<&[f32]>,
     work: (&mut VolumeScratch, &mut SolverWorkspace),
-    positions: &mut [Vec3],
 ) -> Option<SolveReport> {
     if kappa <= 0.0 {
         return None;
@@ -267,8 +294,20 @@ pub fn correct_volume(
     }
     scratch.q.clear();
     scratch.q.resize(grid.cell_count(), 0.0);
-    let report = solve(system, &scratch.rhs, &mut scratch.q, params, solver);
-    if report.residual.is_finite() {
+    Some(solve(system, &scratch.rhs, &mut scratch.q, params, solver))
+}
+
+/// The pass's displacement of the particles by the q of [`solve_correction`] (whose `report` it
+/// takes): nothing when there was nothing to correct or the solve did not give a finite residual.
+pub fn apply_correction(
+    grid: &Grid,
+    cell_type: &[CellType],
+    report: Option<SolveReport>,
+    node_phi: Option<&[f32]>,
+    scratch: &mut VolumeScratch,
+    positions: &mut [Vec3],
+) {
+    if report.is_some_and(|r| r.residual.is_finite()) {
         displace_particles(
             grid,
             cell_type,
@@ -278,7 +317,6 @@ pub fn correct_volume(
             positions,
         );
     }
-    Some(report)
 }
 
 #[cfg(test)]
