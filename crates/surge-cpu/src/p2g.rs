@@ -12,7 +12,7 @@
 //! of cells; each cell's terms pre-summed); the GPU twin gathers term by term. Both are the same sums
 //! up to f32 rounding (the GPU test holds them within 1e-5).
 
-use glam::Vec3;
+use glam::{Vec3, Vec4};
 use rayon::prelude::*;
 use surge_core::{Grid, Kernel};
 
@@ -125,6 +125,9 @@ pub fn particles_to_grid(
             });
     }
 }
+
+/// Per component, its two half-cell dimensions (the other two axes), in dimension order.
+const HALF_DIMS: [(usize, usize); 3] = [(1, 2), (0, 2), (0, 1)];
 
 /// `q.floor()` for |q| < 2³¹ without the libm call that baseline x86-64 (no SSE4.1) makes for it.
 #[inline(always)]
@@ -289,7 +292,12 @@ fn scatter_layer_blocks(
             // Per particle and dimension, the weights on the block's three nodes: node-aligned
             // (origin .. origin + 2) and half-cell (origin − 1 .. origin + 1).
             let mut inside = true;
-            let mut sums = [[[[0.0f32; 3]; 3]; 3]; 6];
+            // Per component and octant (which half of the cell the particle is in along the
+            // component's two half-cell dimensions), the 2×2×2 sums as four Vec4s: values of the
+            // lower and upper node layer (x fastest, then y or the first half dimension), then the
+            // weights of both layers.
+            let mut acc = [[[Vec4::ZERO; 4]; 4]; 3];
+            let mut used = [0u8; 3];
             for &p in cell {
                 let p = p as usize;
                 let xp = particles.positions[p];
@@ -318,38 +326,48 @@ fn scatter_layer_blocks(
                 }
                 let v = particles.velocities[p];
                 for axis in 0..3 {
-                    // Only the 2×2×2 non-zero products are added: the same products, in the
-                    // same order per block entry, as the full 3×3×3 outer product (whose other
-                    // terms add zeros that change no sum).
-                    let pick = |d: usize| {
-                        if d == axis {
-                            (node[d], 0)
-                        } else {
-                            (half[d], half_at[d])
-                        }
-                    };
-                    let ((wx, ox), (wy, oy), (wz, oz)) = (pick(0), pick(1), pick(2));
-                    // The offsets are 0 or 1: masked, the block indices below need no checks.
-                    let (ox, oy, oz) = (ox & 1, oy & 1, oz & 1);
-                    let (sv, sw) = sums.split_at_mut(3);
-                    let (sv, sw) = (&mut sv[axis], &mut sw[axis]);
+                    let pick = |d: usize| if d == axis { node[d] } else { half[d] };
+                    let (wx, wy, wz) = (pick(0), pick(1), pick(2));
+                    // The octant: one bit per half-cell dimension, in dimension order.
+                    let (d1, d2) = HALF_DIMS[axis];
+                    let oct = (half_at[d1] | (half_at[d2] << 1)) & 3;
+                    used[axis] |= 1 << oct;
+                    let xy = Vec4::new(wx[0], wx[1], wx[0], wx[1])
+                        * Vec4::new(wy[0], wy[0], wy[1], wy[1]);
+                    let (lo, hi) = (xy * wz[0], xy * wz[1]);
                     let va = v[axis];
-                    for c in 0..2 {
-                        for b in 0..2 {
-                            let wyz = wy[b] * wz[c];
-                            let (rv, rw) = (&mut sv[oz + c][oy + b], &mut sw[oz + c][oy + b]);
-                            for a in 0..2 {
-                                let w = wx[a] * wyz;
-                                rv[ox + a] += w * va;
-                                rw[ox + a] += w;
-                            }
-                        }
-                    }
+                    let a = &mut acc[axis][oct];
+                    a[0] += lo * va;
+                    a[1] += hi * va;
+                    a[2] += lo;
+                    a[3] += hi;
                 }
             }
             if !inside {
                 scatter_cell::<2, false>(grid, fd, particles, cell, comps);
                 continue;
+            }
+            // The octants' 2×2×2 sums into each component's 3×3×3 block (values, then weights).
+            let mut sums = [[[[0.0f32; 3]; 3]; 3]; 6];
+            for axis in 0..3 {
+                let (d1, d2) = HALF_DIMS[axis];
+                for (oct, a) in acc[axis].iter().enumerate() {
+                    if used[axis] & (1 << oct) == 0 {
+                        continue;
+                    }
+                    let mut o = [0usize; 3];
+                    o[d1] = oct & 1;
+                    o[d2] = oct >> 1;
+                    for (layer, (val, wt)) in [(a[0], a[2]), (a[1], a[3])].into_iter().enumerate() {
+                        let (val, wt) = (val.to_array(), wt.to_array());
+                        for m in 0..4 {
+                            let (mx, my) = (o[0] + (m & 1), o[1] + (m >> 1));
+                            let mz = o[2] + layer;
+                            sums[axis][mz][my][mx] += val[m];
+                            sums[3 + axis][mz][my][mx] += wt[m];
+                        }
+                    }
+                }
             }
             for (axis, (vel, wts)) in comps.iter_mut().enumerate() {
                 let d = fd[axis];
