@@ -1,6 +1,6 @@
 //! Sampling a MAC face array at a point with a transfer kernel: shared by G2P and advection.
 
-use glam::Vec3;
+use glam::{Vec3, Vec4};
 use surge_core::{Grid, Kernel};
 
 use crate::kernel::Stencil;
@@ -69,7 +69,7 @@ pub fn sample(grid: &Grid, kernel: Kernel, axis: usize, values: &[f32], x: Vec3)
 /// the walls as [`clamp_node`] (the fast path of advection and G2P). It holds the first node, the
 /// flat-index step to the next node along each dimension and the fractions; [`Self::sample`] forms
 /// the eight weights `w_x·w_y·w_z` (in that order of multiplication) and sums the terms node by
-/// node, x fastest.
+/// node, x fastest (the products four at a time).
 #[derive(Clone, Copy, Debug)]
 pub struct Trilinear {
     /// Flat index of the first node.
@@ -137,47 +137,32 @@ impl Trilinear {
         }
     }
 
-    /// The eight weights, x fastest (they sum to one).
+    /// The eight weights, x fastest (they sum to one), as the lower and upper z layer.
     #[inline(always)]
-    fn weights(&self) -> [f32; 8] {
+    fn weights(&self) -> [Vec4; 2] {
         let [tx, ty, tz] = self.t;
         let (ux, uy, uz) = (1.0 - tx, 1.0 - ty, 1.0 - tz);
-        let xy = [ux * uy, tx * uy, ux * ty, tx * ty];
-        [
-            xy[0] * uz,
-            xy[1] * uz,
-            xy[2] * uz,
-            xy[3] * uz,
-            xy[0] * tz,
-            xy[1] * tz,
-            xy[2] * tz,
-            xy[3] * tz,
-        ]
+        let xy = Vec4::new(ux, tx, ux, tx) * Vec4::new(uy, uy, ty, ty);
+        [xy * uz, xy * tz]
     }
 
-    /// The eight nodes' values of `values`, x fastest.
+    /// The eight nodes' values of `values`, x fastest, as the lower and upper z layer.
     #[inline(always)]
-    fn corners(&self, values: &[f32]) -> [f32; 8] {
+    fn corners(&self, values: &[f32]) -> [Vec4; 2] {
         let [sx, sy, sz] = self.step;
         let b = self.base;
         let (y, z) = (b + sy, b + sz);
         let yz = z + sy;
         [
-            values[b],
-            values[b + sx],
-            values[y],
-            values[y + sx],
-            values[z],
-            values[z + sx],
-            values[yz],
-            values[yz + sx],
+            Vec4::new(values[b], values[b + sx], values[y], values[y + sx]),
+            Vec4::new(values[z], values[z + sx], values[yz], values[yz + sx]),
         ]
     }
 
     /// Interpolated value of `values`.
     #[inline(always)]
     pub fn sample(&self, values: &[f32]) -> f32 {
-        dot8(&self.weights(), &self.corners(values))
+        dot8(self.weights(), self.corners(values))
     }
 
     /// Interpolated values of two arrays on the same lattice (G2P's new and saved fields), the
@@ -185,16 +170,18 @@ impl Trilinear {
     #[inline(always)]
     pub fn sample_pair(&self, a: &[f32], b: &[f32]) -> (f32, f32) {
         let w = self.weights();
-        (dot8(&w, &self.corners(a)), dot8(&w, &self.corners(b)))
+        (dot8(w, self.corners(a)), dot8(w, self.corners(b)))
     }
 }
 
-/// `Σ w[c]·v[c]` from +0.0, in order c = 0..8.
+/// `Σ w[c]·v[c]` over the eight nodes from +0.0, node by node (x fastest): the products four at a
+/// time, the sum in the order of the GPU twin's, so the two stay within a few ulps.
 #[inline(always)]
-fn dot8(w: &[f32; 8], v: &[f32; 8]) -> f32 {
+fn dot8(w: [Vec4; 2], v: [Vec4; 2]) -> f32 {
+    let (lo, hi) = ((w[0] * v[0]).to_array(), (w[1] * v[1]).to_array());
     let mut s = 0.0;
-    for c in 0..8 {
-        s += w[c] * v[c];
+    for p in lo.into_iter().chain(hi) {
+        s += p;
     }
     s
 }
