@@ -640,7 +640,9 @@ fn dam_break(dims: [usize; 3], fx: usize, fy: usize) -> Vec<CellType> {
 /// The same solve in a 1-thread and in 2- and 3-thread rayon pools gives bit-identical pressure and
 /// the same report, for each solver. The grid must be large enough for the passes to be split at
 /// all (a task gets at least ~16k cells of work): 96×48×48 with a 60×36 dam break (~10⁵ unknowns,
-/// some made solid by an obstacle) spans 55 reduction chunks grouped into about 6 tasks.
+/// some made solid by an obstacle) spans 55 reduction chunks grouped into about 6 tasks, and PCG's
+/// MIC(0) splits it into two blocks and a separator slab (`pcg.rs`'s unit tests check that it
+/// does), so the parallel factor and sweeps are covered too.
 #[test]
 fn solves_are_bit_identical_across_thread_counts() {
     let dims = [96, 48, 48];
@@ -699,9 +701,10 @@ fn solves_are_bit_identical_across_thread_counts() {
 ///
 /// Measured on the 2-core development VM (Xeon at 2.6 GHz, other builds running beside it), best of
 /// 5: 128×64×64 (98 304 unknowns) 36 iterations, 81–93 ms (≈ 2.4 ms per iteration, about 40 % of
-/// it in the sequential MIC(0) sweeps); 62×30×30 (10 560 unknowns) 20 iterations, 2.7 ms. Within
-/// the simulation (`examples/profile.rs`, real divergence) the 62×30×30 dam break took 18.7 PCG
-/// iterations and 3.2 ms of pressure per substep (assembly included), mantaflow's MIC(0)-PCG ~12 ms.
+/// it in the MIC(0) sweeps, then sequential; see `pcg.rs` for the split that runs them on two
+/// threads); 62×30×30 (10 560 unknowns) 20 iterations, 2.7 ms. Within the simulation
+/// (`examples/profile.rs`, real divergence) the 62×30×30 dam break took 18.7 PCG iterations and
+/// 3.2 ms of pressure per substep (assembly included), mantaflow's MIC(0)-PCG ~12 ms.
 #[test]
 #[ignore = "timing report, run by hand"]
 fn pcg_timing() {

@@ -15,7 +15,8 @@
 //!
 //! Vectors are `f64` on the CPU: this backend is the accurate reference the GPU is compared with,
 //! and a relative residual of 1e-5 on a 128×64×64 grid needs more than `f32` sums. Every reduction
-//! sums fixed-size chunks in a fixed order, so results do not depend on the rayon thread count.
+//! sums fixed-size chunks in a fixed order, so results do not depend on the rayon thread count
+//! (MIC(0)'s `z·r` is summed along its sweeps instead, in parts fixed by the system: see `pcg.rs`).
 //!
 //! Beyond "0 where either is not an unknown", the couplings are 0 across the domain boundary too:
 //! `plus_x` of the last cell of every x-row, `plus_y` of the last row of every z-slab and `plus_z`
@@ -112,6 +113,8 @@ pub struct SolverWorkspace {
     pub(crate) sums: Vec<f64>,
     /// The MIC(0) factor of `pcg` (`1/e_c` per cell, see `pcg.rs`).
     pub(crate) precon: Vec<f64>,
+    /// The separator slab of `pcg`'s MIC(0) ordering, if it splits the system (see `pcg.rs`).
+    pub(crate) precon_separator: Option<usize>,
     /// The multigrid hierarchy of `mgpcg` (see `mgpcg.rs`).
     pub(crate) multigrid: mgpcg::Multigrid,
 }
