@@ -85,7 +85,7 @@ fn sloshing_ten_seconds(kappa: f64) -> (f64, f64) {
 
 #[test]
 fn sloshing_tank_volume_drifts_under_one_percent_over_ten_seconds() {
-    // Measured with the default κ = 0.01: −0.38 % at the end (−7.41 % uncorrected). The worst
+    // Measured with the default κ = 0.01: +0.000 % at the end (−7.41 % uncorrected). The worst
     // moment (~6.7 %) is the first tenths of a second, while the released wave shuffles particles
     // between cells faster than a 1 %-per-substep correction evens them out.
     let (drift, _) = sloshing_ten_seconds(surge_core::DEFAULT_VOLUME_CORRECTION);
