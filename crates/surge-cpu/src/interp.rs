@@ -179,11 +179,9 @@ impl Trilinear {
 #[inline(always)]
 fn dot8(w: [Vec4; 2], v: [Vec4; 2]) -> f32 {
     let (lo, hi) = ((w[0] * v[0]).to_array(), (w[1] * v[1]).to_array());
-    let mut s = 0.0;
-    for p in lo.into_iter().chain(hi) {
-        s += p;
-    }
-    s
+    // Written out: a loop over the chained arrays compiles to a real loop through the stack.
+    let s = 0.0 + lo[0] + lo[1] + lo[2] + lo[3];
+    s + hi[0] + hi[1] + hi[2] + hi[3]
 }
 
 /// One dimension of one lattice alignment: what [`Tap::new`] needs besides the coordinate.

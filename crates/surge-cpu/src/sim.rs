@@ -108,6 +108,18 @@ pub fn runaway_speed(scene: &Scene, dt: f64) -> f64 {
     RUNAWAY_CELLS * scene.time.cfl * scene.domain.cell_size / dt
 }
 
+/// Runs `f` on a worker thread of the current rayon pool (at once when already on one), so that the
+/// parallel loops inside it fork and join among the workers instead of each handing its work over
+/// from outside the pool and sleeping until it is done (two thread wake-ups per loop, dozens of
+/// loops a substep).
+fn on_pool<R: Send>(f: impl FnOnce() -> R + Send) -> R {
+    if rayon::current_thread_index().is_some() {
+        f()
+    } else {
+        rayon::scope(|_| f())
+    }
+}
+
 /// Names of the timed passes, in step order (DESIGN.md §1; binning is pass 2, classification 4 …).
 pub const PASSES: [&str; 13] = [
     "advect",
@@ -353,8 +365,14 @@ impl CpuSimulation {
     /// (the rule the GPU backend uses too), landing exactly on `(frame + 1) / fps`.
     pub fn advance_frame(&mut self) -> Result<FrameStats, CpuError> {
         let start = Instant::now();
-        let result = self.advance_frame_sorted(start);
-        self.restore_order();
+        // The whole frame runs on a worker of the current pool, so that each parallel loop inside it
+        // forks and joins there instead of handing its work over from outside the pool and sleeping
+        // until it is done (two thread wake-ups per loop, some hundred loops a substep).
+        let result = on_pool(|| {
+            let result = self.advance_frame_sorted(start);
+            self.restore_order();
+            result
+        });
         result.map(|mut stats| {
             stats.wall_ms = start.elapsed().as_secs_f64() * 1e3;
             stats
@@ -429,11 +447,14 @@ impl CpuSimulation {
     /// Runs one substep of `dt` seconds outside the frame clock (for tests of single steps); the
     /// simulated time advances by `dt`.
     pub fn step(&mut self, dt: f64) -> Result<SubstepStats, CpuError> {
-        let result = self.step_inner(dt, 0).and_then(|mut s| {
-            self.end_substep(self.time + dt, &mut s)?;
-            Ok(s)
+        let result = on_pool(|| {
+            let result = self.step_inner(dt, 0).and_then(|mut s| {
+                self.end_substep(self.time + dt, &mut s)?;
+                Ok(s)
+            });
+            self.restore_order();
+            result
         });
-        self.restore_order();
         if result.is_ok() {
             self.time += dt;
         }
