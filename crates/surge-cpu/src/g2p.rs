@@ -5,10 +5,11 @@
 //! per component, `c = Σ_f ∇w_pf u_f` for the linear kernel and `c = D⁻¹ Σ_f w_pf u_f (x_f − x_p)`,
 //! D = Δx²/4, for the quadratic B-spline.
 
-use glam::Vec3;
+use glam::{Vec3, Vec4};
 use rayon::prelude::*;
 use surge_core::{Grid, Kernel, Transfer};
 
+use crate::advect::QUADS_PER_TASK;
 use crate::field::FaceArrays;
 use crate::interp::{Lattices, for_each_node};
 
@@ -143,19 +144,55 @@ pub fn grid_to_particles_sampling(
                 }
                 pic
             };
-            match sampled {
-                Some(sampled) => velocities
-                    .par_iter_mut()
-                    .zip(positions.par_iter())
-                    .zip(sampled.par_iter_mut())
-                    .for_each(|((v, &x), s)| *s = blend(x, v)),
-                None => velocities
-                    .par_iter_mut()
-                    .zip(positions.par_iter())
-                    .for_each(|(v, &x)| {
-                        blend(x, v);
-                    }),
-            }
+            // Four particles at a time through the four-lane sampler: lane by lane the same
+            // operations as `blend`, so the same bits.
+            let blend4 = |x: [Vec3; 4], v: &mut [Vec3]| -> [Vec3; 4] {
+                let st = lattices.all4(x);
+                let mut pic = [Vec4::ZERO; 3];
+                for axis in 0..3 {
+                    let mut now = Vec4::new(v[0][axis], v[1][axis], v[2][axis], v[3][axis]);
+                    if alpha > 0.0 {
+                        let (p, old) = st[axis].sample_pair(&velocity[axis], &velocity_old[axis]);
+                        pic[axis] = p;
+                        now = alpha * (now + (p - old)) + (1.0 - alpha) * p;
+                    } else {
+                        let p = st[axis].sample(&velocity[axis]);
+                        pic[axis] = p;
+                        now = p;
+                    }
+                    for (l, n) in now.to_array().into_iter().enumerate() {
+                        v[l][axis] = n;
+                    }
+                }
+                [0, 1, 2, 3].map(|l| Vec3::new(pic[0][l], pic[1][l], pic[2][l]))
+            };
+            let n = QUADS_PER_TASK * 4;
+            let mut scratch = Vec::new();
+            let sampled = match sampled {
+                Some(s) => s,
+                // Without a caller's buffer the samples go to a throw-away one, so that both
+                // cases run one loop.
+                None => {
+                    scratch.resize(positions.len(), Vec3::ZERO);
+                    &mut scratch[..]
+                }
+            };
+            velocities
+                .par_chunks_mut(n)
+                .zip(positions.par_chunks(n))
+                .zip(sampled.par_chunks_mut(n))
+                .for_each(|((v, x), s)| {
+                    let mut vs = v.chunks_exact_mut(4);
+                    let mut xs = x.chunks_exact(4);
+                    let mut ss = s.chunks_exact_mut(4);
+                    for ((v, x), s) in (&mut vs).zip(&mut xs).zip(&mut ss) {
+                        s.copy_from_slice(&blend4([x[0], x[1], x[2], x[3]], v));
+                    }
+                    let rest = vs.into_remainder().iter_mut().zip(xs.remainder());
+                    for ((v, &x), s) in rest.zip(ss.into_remainder()) {
+                        *s = blend(x, v);
+                    }
+                });
         }
         None => velocities
             .par_iter_mut()

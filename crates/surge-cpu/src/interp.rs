@@ -282,6 +282,167 @@ impl Lattices {
     }
 }
 
+/// Trilinear stencils of one component at four positions at once, lane `l` for position `l`: the
+/// arithmetic of [`Trilinear`] lane by lane in SIMD registers (the same operations in the same
+/// order, so each lane gives exactly the value [`Trilinear::sample`] gives). Only the loads are
+/// per lane. Advection and G2P run their particles four at a time through it.
+#[derive(Clone, Copy, Debug)]
+pub struct Trilinear4 {
+    /// Flat index of each lane's first node.
+    base: [usize; 4],
+    /// Flat-index step to the next node along x, y and z (the lattice's, the same for every lane).
+    step: [usize; 3],
+    /// Per dimension, each lane's fraction towards the next node.
+    t: [Vec4; 3],
+}
+
+/// [`Line::tap`] of four coordinates: each lane's first node and fraction.
+#[inline(always)]
+fn taps4(line: &Line, x: Vec4, inv: f32) -> ([usize; 4], Vec4) {
+    // `if q < 0 { 0 }`, then `if q > hi { hi }`, lane by lane (NaN passes through both).
+    let q = x * inv - Vec4::splat(line.o);
+    let q = Vec4::select(q.cmplt(Vec4::ZERO), Vec4::ZERO, q);
+    let hi = Vec4::splat(line.hi);
+    let q = Vec4::select(q.cmpgt(hi), hi, q);
+    let a = q.to_array();
+    let base = a.map(|q| (q as i32 as usize).min(line.max_base));
+    let t = q - Vec4::new(
+        base[0] as f32,
+        base[1] as f32,
+        base[2] as f32,
+        base[3] as f32,
+    );
+    (base, t)
+}
+
+impl Trilinear4 {
+    #[inline(always)]
+    fn from_taps(fd: [usize; 3], taps: [([usize; 4], Vec4); 3], step: [usize; 3]) -> Self {
+        let [(bx, tx), (by, ty), (bz, tz)] = taps;
+        Self {
+            base: [0, 1, 2, 3].map(|l| bx[l] + fd[0] * (by[l] + fd[1] * bz[l])),
+            step,
+            t: [tx, ty, tz],
+        }
+    }
+
+    /// Each lane's interpolated value of `values`: lane `l` is [`Trilinear::sample`] at position
+    /// `l`, bit for bit.
+    #[inline(always)]
+    pub fn sample(&self, values: &[f32]) -> Vec4 {
+        let w = self.weights();
+        self.dot8(&w, values)
+    }
+
+    /// Each lane's interpolated values of two arrays on the same lattice, the weights formed once:
+    /// [`Trilinear::sample_pair`] lane by lane.
+    #[inline(always)]
+    pub fn sample_pair(&self, a: &[f32], b: &[f32]) -> (Vec4, Vec4) {
+        let w = self.weights();
+        (self.dot8(&w, a), self.dot8(&w, b))
+    }
+
+    /// The eight corner weights of every lane, corner order x fastest: `(w_x·w_y)·w_z`, the
+    /// order of [`Trilinear`]'s.
+    #[inline(always)]
+    fn weights(&self) -> [Vec4; 8] {
+        let [tx, ty, tz] = self.t;
+        let (ux, uy, uz) = (Vec4::ONE - tx, Vec4::ONE - ty, Vec4::ONE - tz);
+        let xy = [ux * uy, tx * uy, ux * ty, tx * ty];
+        [
+            xy[0] * uz,
+            xy[1] * uz,
+            xy[2] * uz,
+            xy[3] * uz,
+            xy[0] * tz,
+            xy[1] * tz,
+            xy[2] * tz,
+            xy[3] * tz,
+        ]
+    }
+
+    /// `Σ w·v` over the eight corners from +0.0 in corner order, every lane at once.
+    #[inline(always)]
+    fn dot8(&self, w: &[Vec4; 8], values: &[f32]) -> Vec4 {
+        let [sx, sy, sz] = self.step;
+        let off = [0, sx, sy, sy + sx, sz, sz + sx, sz + sy, sz + sy + sx];
+        let b = self.base;
+        let mut s = Vec4::ZERO;
+        for (c, &o) in off.iter().enumerate() {
+            let v = Vec4::new(
+                values[b[0] + o],
+                values[b[1] + o],
+                values[b[2] + o],
+                values[b[3] + o],
+            );
+            s += w[c] * v;
+        }
+        s
+    }
+}
+
+impl Lattices {
+    /// [`Self::all`] at four positions: lane `l` of each stencil is position `l`'s.
+    #[inline(always)]
+    pub fn all4(&self, x: [Vec3; 4]) -> [Trilinear4; 3] {
+        let inv = self.inv;
+        let [fu, fv, fw] = self.fd;
+        let lane = |d: usize| Vec4::new(x[0][d], x[1][d], x[2][d], x[3][d]);
+        let (xs, ys, zs) = (lane(0), lane(1), lane(2));
+        let node = [
+            taps4(&self.node[0], xs, inv),
+            taps4(&self.node[1], ys, inv),
+            taps4(&self.node[2], zs, inv),
+        ];
+        let half = [
+            taps4(&self.half[0], xs, inv),
+            taps4(&self.half[1], ys, inv),
+            taps4(&self.half[2], zs, inv),
+        ];
+        let step = |line: &Line, stride: usize| if line.steps { stride } else { 0 };
+        let u = Trilinear4::from_taps(
+            fu,
+            [node[0], half[1], half[2]],
+            [
+                step(&self.node[0], 1),
+                step(&self.half[1], fu[0]),
+                step(&self.half[2], fu[0] * fu[1]),
+            ],
+        );
+        let v = Trilinear4::from_taps(
+            fv,
+            [half[0], node[1], half[2]],
+            [
+                step(&self.half[0], 1),
+                step(&self.node[1], fv[0]),
+                step(&self.half[2], fv[0] * fv[1]),
+            ],
+        );
+        let w = Trilinear4::from_taps(
+            fw,
+            [half[0], half[1], node[2]],
+            [
+                step(&self.half[0], 1),
+                step(&self.half[1], fw[0]),
+                step(&self.node[2], fw[0] * fw[1]),
+            ],
+        );
+        [u, v, w]
+    }
+
+    /// [`Self::velocity`] at four positions.
+    #[inline(always)]
+    pub fn velocity4(&self, velocity: &[Vec<f32>; 3], x: [Vec3; 4]) -> [Vec3; 4] {
+        let [u, v, w] = self.all4(x);
+        let (a, b, c) = (
+            u.sample(&velocity[0]).to_array(),
+            v.sample(&velocity[1]).to_array(),
+            w.sample(&velocity[2]).to_array(),
+        );
+        [0, 1, 2, 3].map(|l| Vec3::new(a[l], b[l], c[l]))
+    }
+}
+
 /// Velocity of the three face arrays at world position `x`, trilinear (used by advection).
 #[inline]
 pub fn sample_velocity(grid: &Grid, velocity: &[Vec<f32>; 3], x: Vec3) -> Vec3 {
@@ -291,6 +452,53 @@ pub fn sample_velocity(grid: &Grid, velocity: &[Vec<f32>; 3], x: Vec3) -> Vec3 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The four-lane path gives every lane exactly the one-position path's bits, on a grid with
+    /// a one-cell dimension (zero steps) and at positions beyond the walls (clamped taps).
+    #[test]
+    fn four_lanes_give_the_bits_of_one() {
+        for dims in [[13, 7, 5], [6, 9, 1]] {
+            let grid = Grid::new(dims, 0.1);
+            let values: Vec<Vec<f32>> = (0..3)
+                .map(|a| {
+                    (0..grid.face_count(a))
+                        .map(|f| (f as f32 * 0.37 + a as f32).sin())
+                        .collect()
+                })
+                .collect();
+            let values: [Vec<f32>; 3] = [values[0].clone(), values[1].clone(), values[2].clone()];
+            let other = values
+                .clone()
+                .map(|v| v.iter().map(|x| x * 3.0 - 1.0).collect::<Vec<_>>());
+            let lattices = Lattices::new(&grid);
+            let ext = grid.extent();
+            let x: Vec<Vec3> = (0..400)
+                .map(|n| {
+                    let f = |m: f32, e: f32| ((n as f32 * m).fract() * 1.2 - 0.1) * e;
+                    Vec3::new(f(0.618, ext[0]), f(0.414, ext[1]), f(0.732, ext[2]))
+                })
+                .collect();
+            for q in x.chunks_exact(4) {
+                let q = [q[0], q[1], q[2], q[3]];
+                let four = lattices.velocity4(&values, q);
+                let st4 = lattices.all4(q);
+                for l in 0..4 {
+                    let one = lattices.velocity(&values, q[l]);
+                    assert_eq!(
+                        four[l].to_array().map(f32::to_bits),
+                        one.to_array().map(f32::to_bits)
+                    );
+                    let st = lattices.all(q[l]);
+                    for a in 0..3 {
+                        let (p4, o4) = st4[a].sample_pair(&values[a], &other[a]);
+                        let (p, o) = st[a].sample_pair(&values[a], &other[a]);
+                        assert_eq!(p4[l].to_bits(), p.to_bits());
+                        assert_eq!(o4[l].to_bits(), o.to_bits());
+                    }
+                }
+            }
+        }
+    }
 
     #[test]
     fn trilinear_fast_path_matches_the_kernel_stencil() {
