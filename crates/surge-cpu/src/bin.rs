@@ -17,6 +17,10 @@ pub struct CellBins {
     /// Cell of each particle (scratch of the sort: after [`crate::reorder::ParticleOrder::sort`]
     /// it still describes the slots before the sort).
     pub cell_of: Vec<u32>,
+    /// Whether `indices` is `0..n`: the particle arrays are sorted by cell
+    /// ([`crate::reorder::ParticleOrder::sort`]), so each cell's particles are one contiguous
+    /// range of slots, `offsets[c]..offsets[c + 1]`.
+    pub contiguous: bool,
 }
 
 impl CellBins {
@@ -61,6 +65,7 @@ pub fn bin_particles(grid: &Grid, positions: &[Vec3], bins: &mut CellBins) {
         bins.offsets[c + 1] += bins.offsets[c];
     }
     bins.indices.resize(positions.len(), 0);
+    bins.contiguous = false;
     // Scatter in particle order, with a moving cursor per cell: stable.
     let mut cursor: Vec<u32> = bins.offsets[..cells].to_vec();
     for (p, &c) in bins.cell_of.iter().enumerate() {

@@ -123,6 +123,7 @@ impl ParticleOrder {
             .enumerate()
             .with_min_len(4096)
             .for_each(|(s, i)| *i = s as u32);
+        bins.contiguous = true;
     }
 
     /// Puts the particle arrays back into original order (nothing when they are in it); `extra`

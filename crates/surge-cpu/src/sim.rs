@@ -630,6 +630,7 @@ impl CpuSimulation {
         // advection's first stage.
         crate::volume::apply_correction(
             &g,
+            &self.scratch.bins,
             &self.field.cell_type,
             volume,
             self.solids.as_ref().map(|o| &o.node_phi[..]),

@@ -208,36 +208,129 @@ pub fn displace_particles(
     shift: &mut [Vec<f32>; 3],
     positions: &mut [Vec3],
 ) {
-    face_shifts(grid, cell_type, q, shift);
-    let shift = &*shift;
-    let margin = WALL_MARGIN * grid.dx;
-    let ext = grid.extent();
-    let lo = Vec3::splat(margin);
-    let hi = Vec3::new(ext[0], ext[1], ext[2]) - Vec3::splat(margin);
-    let limit = MAX_SHIFT * grid.dx;
-    let inv = 1.0 / grid.dx;
-    let [nx, ny, _] = grid.dims;
-    // Per component: the flat index of a cell's lower face and the step to its upper face.
-    let lower = |axis: usize, [i, j, k]: [usize; 3]| grid.face_index(axis, i, j, k);
-    let step = [1, nx, nx * ny];
-    positions.par_iter_mut().with_min_len(1024).for_each(|x| {
-        let c = crate::bin::cell_of(grid, *x);
-        if cell_type[c] != CellType::Fluid {
-            return;
+    Displacement::new(grid, cell_type, q, node_phi, shift).displace(positions);
+}
+
+/// The face displacements of one correction and what moving a particle by them needs.
+struct Displacement<'a> {
+    grid: &'a Grid,
+    cell_type: &'a [CellType],
+    node_phi: Option<&'a [f32]>,
+    shift: &'a [Vec<f32>; 3],
+    /// The domain less the wall margin, as advection clamps.
+    lo: Vec3,
+    hi: Vec3,
+    /// [`MAX_SHIFT`] in metres.
+    limit: f32,
+    inv: f32,
+    /// Flat-index step from a cell's lower face of each component to its upper one.
+    step: [usize; 3],
+}
+
+impl<'a> Displacement<'a> {
+    fn new(
+        grid: &'a Grid,
+        cell_type: &'a [CellType],
+        q: &[f64],
+        node_phi: Option<&'a [f32]>,
+        shift: &'a mut [Vec<f32>; 3],
+    ) -> Self {
+        face_shifts(grid, cell_type, q, shift);
+        let margin = WALL_MARGIN * grid.dx;
+        let ext = grid.extent();
+        let [nx, ny, _] = grid.dims;
+        Self {
+            grid,
+            cell_type,
+            node_phi,
+            shift,
+            lo: Vec3::splat(margin),
+            hi: Vec3::new(ext[0], ext[1], ext[2]) - Vec3::splat(margin),
+            limit: MAX_SHIFT * grid.dx,
+            inv: 1.0 / grid.dx,
+            step: [1, nx, nx * ny],
         }
-        let ijk = grid.cell_coords(c);
-        if node_phi.is_some_and(|phi| !clear_of_solids(grid, phi, ijk)) {
-            return;
+    }
+
+    /// Per component, the displacements on the lower and upper face of cell `ijk`, or `None` when
+    /// the cell's particles stay (not fluid, or too close to a solid).
+    #[inline]
+    fn cell_faces(&self, c: usize, ijk: [usize; 3]) -> Option<[[f32; 2]; 3]> {
+        if self.cell_type[c] != CellType::Fluid {
+            return None;
         }
+        if self
+            .node_phi
+            .is_some_and(|phi| !clear_of_solids(self.grid, phi, ijk))
+        {
+            return None;
+        }
+        Some([0, 1, 2].map(|axis| {
+            let f = self.grid.face_index(axis, ijk[0], ijk[1], ijk[2]);
+            [self.shift[axis][f], self.shift[axis][f + self.step[axis]]]
+        }))
+    }
+
+    /// Moves the particle at `x`, inside cell `ijk` with the face displacements `faces`.
+    #[inline]
+    fn move_particle(&self, x: &mut Vec3, ijk: [usize; 3], faces: &[[f32; 2]; 3]) {
         let mut d = Vec3::ZERO;
         for axis in 0..3 {
-            let f = lower(axis, ijk);
-            let (d0, d1) = (shift[axis][f], shift[axis][f + step[axis]]);
-            let t = (x[axis] * inv - ijk[axis] as f32).clamp(0.0, 1.0);
-            d[axis] = ((1.0 - t) * d0 + t * d1).clamp(-limit, limit);
+            let [d0, d1] = faces[axis];
+            let t = (x[axis] * self.inv - ijk[axis] as f32).clamp(0.0, 1.0);
+            d[axis] = ((1.0 - t) * d0 + t * d1).clamp(-self.limit, self.limit);
         }
-        *x = (*x + d).clamp(lo, hi);
-    });
+        *x = (*x + d).clamp(self.lo, self.hi);
+    }
+
+    /// Moves every particle, finding each one's cell.
+    fn displace(&self, positions: &mut [Vec3]) {
+        positions.par_iter_mut().with_min_len(1024).for_each(|x| {
+            let c = crate::bin::cell_of(self.grid, *x);
+            let ijk = self.grid.cell_coords(c);
+            if let Some(faces) = self.cell_faces(c, ijk) {
+                self.move_particle(x, ijk, &faces);
+            }
+        });
+    }
+
+    /// [`Self::displace`] for particles sorted by cell (`bins.contiguous`, built from these
+    /// positions): cell by cell, each cell's faces read once for its run of slots. The cells are
+    /// the ones [`Self::displace`] finds (binning used the same [`crate::bin::cell_of`]), so the
+    /// particles move by the same bits.
+    fn displace_by_cell(&self, bins: &CellBins, positions: &mut [Vec3]) {
+        let [nx, ny, nz] = self.grid.dims;
+        let slab = nx * ny;
+        let offsets = &bins.offsets;
+        // One task per z-slab of cells: its particles are one contiguous run.
+        let mut rest = positions;
+        let mut done = 0usize;
+        let mut tasks = Vec::with_capacity(nz);
+        for k in 0..nz {
+            let end = offsets[(k + 1) * slab] as usize;
+            let (head, tail) = rest.split_at_mut(end - done);
+            tasks.push((k, head, done));
+            rest = tail;
+            done = end;
+        }
+        tasks.into_par_iter().for_each(|(k, run, base)| {
+            for j in 0..ny {
+                for i in 0..nx {
+                    let c = self.grid.cell_index(i, j, k);
+                    let (a, b) = (offsets[c] as usize - base, offsets[c + 1] as usize - base);
+                    if a == b {
+                        continue;
+                    }
+                    let ijk = [i, j, k];
+                    if let Some(faces) = self.cell_faces(c, ijk) {
+                        for x in &mut run[a..b] {
+                            self.move_particle(x, ijk, &faces);
+                        }
+                    }
+                }
+            }
+        });
+    }
 }
 
 /// The whole pass on the substep's `system` (already built for these cell types): the right-hand
@@ -267,7 +360,7 @@ pub fn correct_volume(
         params,
         (scratch, solver),
     );
-    apply_correction(grid, cell_type, report, node_phi, scratch, positions);
+    apply_correction(grid, bins, cell_type, report, node_phi, scratch, positions);
     report
 }
 
@@ -301,6 +394,7 @@ pub fn solve_correction(
 /// takes): nothing when there was nothing to correct or the solve did not give a finite residual.
 pub fn apply_correction(
     grid: &Grid,
+    bins: &CellBins,
     cell_type: &[CellType],
     report: Option<SolveReport>,
     node_phi: Option<&[f32]>,
@@ -308,14 +402,17 @@ pub fn apply_correction(
     positions: &mut [Vec3],
 ) {
     if report.is_some_and(|r| r.residual.is_finite()) {
-        displace_particles(
-            grid,
-            cell_type,
-            &scratch.q,
-            node_phi,
-            &mut scratch.shift,
-            positions,
-        );
+        let field = Displacement::new(grid, cell_type, &scratch.q, node_phi, &mut scratch.shift);
+        if bins.contiguous
+            && bins
+                .offsets
+                .last()
+                .is_some_and(|&n| n as usize == positions.len())
+        {
+            field.displace_by_cell(bins, positions);
+        } else {
+            field.displace(positions);
+        }
     }
 }
 
