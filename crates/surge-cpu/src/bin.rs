@@ -42,9 +42,10 @@ impl CellBins {
 pub fn cell_of(grid: &Grid, x: Vec3) -> usize {
     let inv = 1.0 / grid.dx;
     // floor(v/Δx) clamped into the grid: for v·inv ≥ 0 the truncating cast is the floor, and
-    // negative, NaN and infinite coordinates clamp exactly as floor-then-clamp would (without the
-    // libm call baseline x86-64 makes for `floor`).
-    let c = |a: usize, v: f32| ((v * inv).max(0.0) as usize).min(grid.dims[a] - 1);
+    // negative (truncated to 0 or below), NaN (cast to 0) and infinite coordinates clamp exactly
+    // as floor-then-clamp would (without the libm call baseline x86-64 makes for `floor`). The
+    // cast goes to i32, whose saturation costs a third of a cast to usize's.
+    let c = |a: usize, v: f32| ((v * inv) as i32).clamp(0, grid.dims[a] as i32 - 1) as usize;
     grid.cell_index(c(0, x.x), c(1, x.y), c(2, x.z))
 }
 
@@ -78,6 +79,52 @@ pub fn bin_particles(grid: &Grid, positions: &[Vec3], bins: &mut CellBins) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Coordinates outside the grid, NaN and infinities land in the cell that floor-then-clamp
+    /// gives (NaN as the lowest).
+    #[test]
+    fn cell_of_clamps_like_floor_then_clamp() {
+        let grid = Grid::new([5, 4, 3], 0.5);
+        let reference = |v: f32, n: usize| {
+            if v.is_nan() {
+                0
+            } else {
+                (v / 0.5).floor().clamp(0.0, (n - 1) as f32) as usize
+            }
+        };
+        let values = [
+            -1e30,
+            -3.0,
+            -0.7,
+            -0.2,
+            -0.0,
+            0.0,
+            0.2,
+            0.5,
+            1.49,
+            1.5,
+            2.4999,
+            2.5,
+            9.0,
+            1e30,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NAN,
+        ];
+        for &v in &values {
+            for (a, &n) in grid.dims.iter().enumerate() {
+                let mut x = Vec3::splat(0.2);
+                x[a] = v;
+                let mut want = [0, 0, 0];
+                want[a] = reference(v, n);
+                assert_eq!(
+                    cell_of(&grid, x),
+                    grid.cell_index(want[0], want[1], want[2]),
+                    "axis {a} at {v}"
+                );
+            }
+        }
+    }
 
     #[test]
     fn bins_are_stable_and_complete() {
