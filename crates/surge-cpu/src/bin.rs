@@ -21,6 +21,8 @@ pub struct CellBins {
     /// ([`crate::reorder::ParticleOrder::sort`]), so each cell's particles are one contiguous
     /// range of slots, `offsets[c]..offsets[c + 1]`.
     pub contiguous: bool,
+    /// Scratch of the scatter: one cursor per cell (kept, so a substep allocates nothing).
+    pub cursor: Vec<u32>,
 }
 
 impl CellBins {
@@ -68,9 +70,9 @@ pub fn bin_particles(grid: &Grid, positions: &[Vec3], bins: &mut CellBins) {
     bins.indices.resize(positions.len(), 0);
     bins.contiguous = false;
     // Scatter in particle order, with a moving cursor per cell: stable.
-    let mut cursor: Vec<u32> = bins.offsets[..cells].to_vec();
+    bins.cursor.clone_from(&bins.offsets);
     for (p, &c) in bins.cell_of.iter().enumerate() {
-        let slot = &mut cursor[c as usize];
+        let slot = &mut bins.cursor[c as usize];
         bins.indices[*slot as usize] = p as u32;
         *slot += 1;
     }
