@@ -6,7 +6,8 @@ use crate::GpuError;
 pub struct GpuContext {
     /// The adapter the device runs on.
     pub adapter: wgpu::Adapter,
-    /// The device, with the adapter's full limits (unless made by [`Self::headless_with_limits`]).
+    /// The device, with the limits of [`Self::limits_for`] (unless made by
+    /// [`Self::headless_with_limits`]).
     pub device: wgpu::Device,
     /// Its queue.
     pub queue: wgpu::Queue,
@@ -14,15 +15,27 @@ pub struct GpuContext {
 
 impl GpuContext {
     /// Picks an adapter (honouring `WGPU_BACKEND` and `WGPU_ADAPTER_NAME`, else the high-performance
-    /// one) and creates a device with the adapter's own limits: wgpu's defaults (256 MiB buffers)
-    /// would refuse scenes that fit.
+    /// one) and creates a device with the limits of [`Self::limits_for`].
     pub fn headless() -> Result<Self, GpuError> {
         Self::headless_with_limits(|limits| limits)
     }
 
-    /// [`Self::headless`] with the device's limits set by `limits` from the adapter's own: tests use
-    /// it to lower `max_storage_buffer_binding_size` and `max_buffer_size` (limits may only be
-    /// lowered; wgpu refuses a device asking for more than the adapter has).
+    /// The limits Surge's own devices ask for: [`crate::required_limits`] (buffers as large as the
+    /// adapter allows: wgpu's defaults of 256 MiB would refuse scenes that fit), each figure no
+    /// better than the adapter's, so that an adapter short of one still gives a device and only
+    /// the scenes that need more are refused ([`GpuError::Limit`]); and the adapter's own 2D
+    /// texture size, which [`crate::render`] needs for large preview images.
+    pub fn limits_for(adapter: &wgpu::Adapter) -> wgpu::Limits {
+        let own = adapter.limits();
+        wgpu::Limits {
+            max_texture_dimension_2d: own.max_texture_dimension_2d,
+            ..crate::required_limits(adapter).or_worse_values_from(&own)
+        }
+    }
+
+    /// [`Self::headless`] with the device's limits set by `limits` from [`Self::limits_for`]'s:
+    /// tests use it to lower `max_storage_buffer_binding_size`, `max_buffer_size` or another limit
+    /// (limits may only be lowered; wgpu refuses a device asking for more than the adapter has).
     pub fn headless_with_limits(
         limits: impl FnOnce(wgpu::Limits) -> wgpu::Limits,
     ) -> Result<Self, GpuError> {
@@ -47,8 +60,8 @@ impl GpuContext {
             )
             .map_err(|_| GpuError::NoAdapter)?,
         };
-        let limits = limits(adapter.limits());
-        Self::on(adapter, limits, wgpu::Features::empty())
+        let limits = limits(Self::limits_for(&adapter));
+        Self::on(adapter, limits, crate::required_features())
     }
 
     /// A new device on the same adapter with the same limits and, besides, the optional

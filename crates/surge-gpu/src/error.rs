@@ -20,10 +20,12 @@ pub enum GpuError {
         /// wgpu's message.
         reason: String,
     },
-    /// The scene needs more than the device allows.
-    #[error("the scene needs {need} but the device allows {limit} ({what})")]
+    /// The scene, or Surge's pipelines, need more than the device allows: a wgpu limit named by
+    /// `what` (`max_storage_buffers_per_shader_stage`, `max_storage_buffer_binding_size`, …; see
+    /// [`crate::required_limits`]) or another bound.
+    #[error("Surge needs {need} but the device allows {limit} ({what})")]
     Limit {
-        /// Which limit.
+        /// Which limit (wgpu's name of it where it is a device limit).
         what: &'static str,
         /// The scene's need, with units.
         need: String,
@@ -74,6 +76,9 @@ pub enum GpuError {
         /// Particles there would have been.
         needed: u64,
     },
+    /// [`crate::Pipelines`] made on one device were given to a simulation on another.
+    #[error("the shared pipelines were made on another device than the simulation's")]
+    OtherDevice,
     /// wgpu rejected a call (shader, pipeline or command validation).
     #[error("GPU validation error: {0}")]
     Validation(String),

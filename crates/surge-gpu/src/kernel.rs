@@ -2,10 +2,51 @@
 //! `@binding` order (STYLE.md 6), the 1D/2D dispatch every pass uses, and the per-chunk bind groups
 //! and dispatches of the particle passes.
 
+use std::sync::atomic::{AtomicU64, Ordering};
+
 use surge_core::gpu::{ROW_GROUPS, WORKGROUP_SIZE};
 
 use crate::buffers::ParticleChunk;
 use crate::timestamps::Encoder;
+
+static PIPELINES_CREATED: AtomicU64 = AtomicU64::new(0);
+
+/// Compute pipelines this crate has created in this process so far (every pass, variant and scan
+/// level, dropped ones included): tests read it to tell that simulations sharing
+/// [`crate::Pipelines`] compile nothing of their own.
+pub fn pipelines_created() -> u64 {
+    PIPELINES_CREATED.load(Ordering::Relaxed)
+}
+
+/// Entry point `entry` of `module` as a compute pipeline on bind group `layout` (group 0), with the
+/// pipeline-overridable `constants`: the one place the crate creates compute pipelines, counted by
+/// [`pipelines_created`].
+pub(crate) fn create_pipeline(
+    device: &wgpu::Device,
+    label: &str,
+    layout: &wgpu::BindGroupLayout,
+    module: &wgpu::ShaderModule,
+    entry: &str,
+    constants: &[(&str, f64)],
+) -> wgpu::ComputePipeline {
+    PIPELINES_CREATED.fetch_add(1, Ordering::Relaxed);
+    let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+        label: Some(label),
+        bind_group_layouts: &[Some(layout)],
+        immediate_size: 0,
+    });
+    device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+        label: Some(label),
+        layout: Some(&pipeline_layout),
+        module,
+        entry_point: Some(entry),
+        compilation_options: wgpu::PipelineCompilationOptions {
+            constants,
+            ..Default::default()
+        },
+        cache: None,
+    })
+}
 
 /// What a binding of group 0 holds.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -48,6 +89,7 @@ impl ComputeKernel {
         bindings: &[Binding],
     ) -> Self {
         let label = format!("surge.{pass}.{entry}");
+        crate::limits::note_layout(bindings);
         let entries: Vec<wgpu::BindGroupLayoutEntry> = bindings
             .iter()
             .enumerate()
@@ -70,19 +112,7 @@ impl ComputeKernel {
             label: Some(&label),
             entries: &entries,
         });
-        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some(&label),
-            bind_group_layouts: &[Some(&layout)],
-            immediate_size: 0,
-        });
-        let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-            label: Some(&label),
-            layout: Some(&pipeline_layout),
-            module,
-            entry_point: Some(entry),
-            compilation_options: Default::default(),
-            cache: None,
-        });
+        let pipeline = create_pipeline(device, &label, &layout, module, entry, &[]);
         Self {
             label,
             pipeline,
@@ -101,22 +131,7 @@ impl ComputeKernel {
         constants: &[(&str, f64)],
     ) -> Self {
         let label = format!("{}+{}", self.label, constants.len());
-        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some(&label),
-            bind_group_layouts: &[Some(&self.layout)],
-            immediate_size: 0,
-        });
-        let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-            label: Some(&label),
-            layout: Some(&pipeline_layout),
-            module,
-            entry_point: Some(entry),
-            compilation_options: wgpu::PipelineCompilationOptions {
-                constants,
-                ..Default::default()
-            },
-            cache: None,
-        });
+        let pipeline = create_pipeline(device, &label, &self.layout, module, entry, constants);
         Self {
             label,
             pipeline,

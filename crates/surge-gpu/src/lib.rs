@@ -2,9 +2,15 @@
 //! `shaders/`, run through wgpu on Vulkan, Metal, DX12 and lavapipe alike.
 //!
 //! The library borrows the caller's `Device` and `Queue` and never owns them; [`GpuContext::headless`]
-//! creates a device of its own for the CLI and the tests. Buffers live in three sets
-//! ([`buffers::ParticleBuffers`], [`buffers::FieldBuffers`], [`buffers::ScratchBuffers`]); each pass
-//! is a small struct holding only its pipelines ([`kernel::ComputeKernel`]), in [`passes`].
+//! creates a device of its own for the CLI and the tests. An app creates its device with
+//! [`required_limits`] (or [`required_limits_for_scene`]) and [`required_features`]; a device short
+//! of them is refused with [`GpuError::Limit`] naming the limit, before anything is created. The
+//! compiled pipelines of a device ([`Pipelines`]) are shared by every simulation built with
+//! [`GpuSimulation::with_pipelines`], so a second simulation or a reset compiles nothing.
+//!
+//! Buffers live in three sets ([`buffers::ParticleBuffers`], [`buffers::FieldBuffers`],
+//! [`buffers::ScratchBuffers`]); each pass is a small struct holding only its pipelines
+//! ([`kernel::ComputeKernel`]), in [`passes`].
 //!
 //! Particle order: with one particle chunk the simulation keeps the particles sorted by cell in
 //! its buffers ([`passes::reorder`]; [`GpuSimulation::set_reorder`] turns it off), which changes
@@ -21,9 +27,11 @@ pub mod buffers;
 mod context;
 mod error;
 pub mod kernel;
+pub mod limits;
 pub mod memory;
 mod params;
 pub mod passes;
+mod pipelines;
 pub mod readback;
 pub mod render;
 pub mod shader;
@@ -35,6 +43,8 @@ pub mod timestamps;
 
 pub use context::GpuContext;
 pub use error::GpuError;
+pub use limits::{required_features, required_limits, required_limits_for_scene};
 pub use params::gpu_params;
-pub use sim::{CHECK_PASSES, GPU_PASSES, GpuSimulation, MAX_SUBSTEPS_PER_FRAME, Pipelines};
+pub use pipelines::Pipelines;
+pub use sim::{CHECK_PASSES, GPU_PASSES, GpuSimulation, MAX_SUBSTEPS_PER_FRAME};
 pub use support::{check_supported, unsupported_feature};

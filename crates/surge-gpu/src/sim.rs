@@ -91,6 +91,7 @@
 //! [`surge_core::timestep::frame_substeps`] from the last frame's max speed — the rule the CPU
 //! backend uses too — so every frame lands exactly on k/fps without a per-substep round trip.
 
+use std::sync::Arc;
 use std::time::Instant;
 
 use glam::Vec3;
@@ -98,25 +99,17 @@ use surge_core::gpu::GpuParams;
 use surge_core::{FrameStats, Grid, PressureSolver, Scene};
 
 use crate::GpuError;
+use crate::Pipelines;
 use crate::buffers::{
     FieldBuffers, ParticleBuffers, ParticleChunk, STATUS_WORDS, ScratchBuffers, Sizes,
     params_buffer,
 };
 use crate::kernel::ChunkBindGroup;
-use crate::passes::advect::AdvectPass;
-use crate::passes::bin::{BinBindings, BinPass};
-use crate::passes::boundary::BoundaryPass;
-use crate::passes::classify::ClassifyPass;
-use crate::passes::divergence::DivergencePass;
+use crate::passes::bin::BinBindings;
 use crate::passes::emit::EmitState;
-use crate::passes::extrapolate::{ExtrapolateBindings, ExtrapolatePass};
-use crate::passes::g2p::G2pPass;
-use crate::passes::gravity::GravityPass;
-use crate::passes::max_speed::MaxSpeedPass;
-use crate::passes::p2g::P2gPass;
+use crate::passes::extrapolate::ExtrapolateBindings;
 use crate::passes::pressure::{CHECK_INTERVAL, PressureBindings, PressurePass, default_omega};
-use crate::passes::project::ProjectPass;
-use crate::passes::reorder::{ReorderBindings, ReorderPass};
+use crate::passes::reorder::ReorderBindings;
 use crate::passes::viscosity::Viscosity;
 use crate::passes::volume::VolumePass;
 use crate::readback::FrameSource;
@@ -162,45 +155,6 @@ const VISCOUS_ROW: u64 = ROW + 16;
 /// speed (`sim/checks.rs`).
 const STATUS_INIT: [u32; 8] = [0, 0, u32::MAX, 0, 0, 0, 0, 0];
 
-/// Every pipeline of the step: one small struct per pass.
-#[derive(Debug)]
-pub struct Pipelines {
-    advect: AdvectPass,
-    bin: BinPass,
-    reorder: ReorderPass,
-    p2g: P2gPass,
-    classify: ClassifyPass,
-    gravity: GravityPass,
-    boundary: BoundaryPass,
-    divergence: DivergencePass,
-    pressure: PressurePass,
-    project: ProjectPass,
-    extrapolate: ExtrapolatePass,
-    g2p: G2pPass,
-    max_speed: MaxSpeedPass,
-}
-
-impl Pipelines {
-    /// Compiles every pass.
-    pub fn new(device: &wgpu::Device) -> Self {
-        Self {
-            advect: AdvectPass::new(device),
-            bin: BinPass::new(device),
-            reorder: ReorderPass::new(device),
-            p2g: P2gPass::new(device),
-            classify: ClassifyPass::new(device),
-            gravity: GravityPass::new(device),
-            boundary: BoundaryPass::new(device),
-            divergence: DivergencePass::new(device),
-            pressure: PressurePass::new(device),
-            project: ProjectPass::new(device),
-            extrapolate: ExtrapolatePass::new(device),
-            g2p: G2pPass::new(device),
-            max_speed: MaxSpeedPass::new(device),
-        }
-    }
-}
-
 /// Bind groups, built once (the particle passes': one per particle chunk).
 struct BindGroups {
     advect: Vec<ChunkBindGroup>,
@@ -232,7 +186,10 @@ pub struct GpuSimulation {
     particles: ParticleBuffers,
     field: FieldBuffers,
     scratch: ScratchBuffers,
-    pipelines: Pipelines,
+    /// The device's shared pipelines.
+    pipelines: Arc<Pipelines>,
+    /// The pressure solve: the shared pipelines and this simulation's solver settings.
+    pressure: PressurePass,
     bind: BindGroups,
     /// Per-substep rows of the frame block, then the status words.
     frame_rows: wgpu::Buffer,
@@ -268,22 +225,50 @@ pub struct GpuSimulation {
 }
 
 impl GpuSimulation {
-    /// Seeds the scene's liquid (the same particles as the CPU backend) and uploads it.
+    /// Seeds the scene's liquid (the same particles as the CPU backend) and uploads it, compiling
+    /// a set of pipelines of its own ([`Self::with_pipelines`] shares one).
+    ///
+    /// A device short of the limits the scene needs ([`crate::required_limits_for_scene`]) is
+    /// refused with [`GpuError::Limit`] naming the limit, before anything is created.
     pub fn new(
         device: &wgpu::Device,
         queue: &wgpu::Queue,
         scene: &Scene,
     ) -> Result<Self, GpuError> {
+        Self::seeded(device, queue, scene, None)
+    }
+
+    /// [`Self::new`] on `pipelines` (made on `device` by [`Pipelines::new`], or taken from another
+    /// simulation with [`Self::pipelines`]): nothing of the step is compiled again, and an optional
+    /// pass (viscosity, volume correction, emitters, obstacles) only the first time a scene on the
+    /// device needs it. [`GpuError::OtherDevice`] when they belong to another device.
+    pub fn with_pipelines(
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        scene: &Scene,
+        pipelines: &Arc<Pipelines>,
+    ) -> Result<Self, GpuError> {
+        Self::seeded(device, queue, scene, Some(pipelines))
+    }
+
+    fn seeded(
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        scene: &Scene,
+        pipelines: Option<&Arc<Pipelines>>,
+    ) -> Result<Self, GpuError> {
         if let Some(p) = scene.validate(None).first() {
             return Err(GpuError::InvalidScene(p.to_string()));
         }
         crate::check_supported(scene)?;
+        crate::limits::check_scene(device, scene)?;
         let positions = surge_cpu::seed::seed_particles(scene);
         let velocities = vec![Vec3::ZERO; positions.len()];
-        Self::from_particles(device, queue, scene, &positions, &velocities)
+        Self::build(device, queue, scene, &positions, &velocities, pipelines)
     }
 
-    /// Starts from given particles (world metres, m/s), clamped into the domain like the CPU backend.
+    /// Starts from given particles (world metres, m/s), clamped into the domain like the CPU
+    /// backend, on pipelines of its own.
     pub fn from_particles(
         device: &wgpu::Device,
         queue: &wgpu::Queue,
@@ -291,9 +276,42 @@ impl GpuSimulation {
         positions: &[Vec3],
         velocities: &[Vec3],
     ) -> Result<Self, GpuError> {
-        // Refuse a solver or a feature the GPU lacks before building anything.
+        Self::build(device, queue, scene, positions, velocities, None)
+    }
+
+    /// [`Self::from_particles`] on shared `pipelines` (see [`Self::with_pipelines`]).
+    pub fn from_particles_with_pipelines(
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        scene: &Scene,
+        positions: &[Vec3],
+        velocities: &[Vec3],
+        pipelines: &Arc<Pipelines>,
+    ) -> Result<Self, GpuError> {
+        Self::build(device, queue, scene, positions, velocities, Some(pipelines))
+    }
+
+    /// The device's pipelines this simulation records: hand them to the next simulation on the
+    /// device ([`Self::with_pipelines`]) so that it compiles nothing.
+    pub fn pipelines(&self) -> &Arc<Pipelines> {
+        &self.pipelines
+    }
+
+    fn build(
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        scene: &Scene,
+        positions: &[Vec3],
+        velocities: &[Vec3],
+        pipelines: Option<&Arc<Pipelines>>,
+    ) -> Result<Self, GpuError> {
+        // Refuse a solver, a feature or a device limit the GPU lacks before building anything.
         crate::check_supported(scene)?;
         crate::passes::pressure::method_code(scene.solver.pressure)?;
+        crate::limits::check_scene(device, scene)?;
+        if let Some(p) = pipelines {
+            p.check_device(device)?;
+        }
         let ph = &scene.physics;
         // The CPU backend validates and clamps; its initial state is the GPU's too.
         let cpu = surge_cpu::CpuSimulation::from_particles(
@@ -328,6 +346,10 @@ impl GpuSimulation {
             .with_affine(apic)
             .with_limits(&limits);
         sizes.check(&limits)?;
+        let pipelines = match pipelines {
+            Some(p) => p.clone(),
+            None => Pipelines::new(device)?,
+        };
 
         // Validation errors (a driver refusing a shader, say) become typed errors, not panics.
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
@@ -335,10 +357,11 @@ impl GpuSimulation {
         let field = FieldBuffers::new(device, &sizes);
         let scratch = ScratchBuffers::new(device, &sizes);
         let params_buffer = params_buffer(device);
-        let pipelines = Pipelines::new(device);
+        let pressure = pipelines.pressure_pass();
         let pb = &params_buffer;
-        let obstacles =
-            obstacles::Obstacles::new(device, queue, scene, pb, &particles, &field, &scratch)?;
+        let obstacles = obstacles::Obstacles::new(
+            device, queue, &pipelines, scene, pb, &particles, &field, &scratch,
+        )?;
         let bind = BindGroups {
             advect: pipelines
                 .advect
@@ -353,42 +376,52 @@ impl GpuSimulation {
             boundary: pipelines.boundary.bind(device, pb, &field),
             divergence: pipelines.divergence.bind(device, pb, &field, &scratch),
             pressure: match &obstacles {
-                Some(o) => {
-                    pipelines
-                        .pressure
-                        .bind_weighted(device, pb, &field, &scratch, &o.buffers.open)
-                }
-                None => pipelines.pressure.bind(device, pb, &field, &scratch),
+                Some(o) => pressure.bind_weighted(device, pb, &field, &scratch, &o.buffers.open),
+                None => pressure.bind(device, pb, &field, &scratch),
             },
             project: pipelines.project.bind(device, pb, &field),
             extrapolate: pipelines.extrapolate.bind(device, pb, &field, &scratch),
             g2p: pipelines.g2p.bind(device, pb, &particles, &field, &scratch),
             max_speed: pipelines.max_speed.bind(device, pb, &particles, &scratch),
         };
-        let viscosity = (ph.viscosity > 0.0).then(|| {
-            Viscosity::new(
+        let viscosity = if ph.viscosity > 0.0 {
+            Some(Viscosity::with_pass(
                 device,
+                pipelines.viscosity()?,
                 pb,
                 &field,
                 sizes.faces as u32,
                 ph.viscosity,
                 ph.viscous_walls,
                 scene.solver.tolerance,
-            )
-        });
+            ))
+        } else {
+            None
+        };
         let row = if viscosity.is_some() {
             VISCOUS_ROW
         } else {
             ROW
         };
-        let volume = (ph.volume_correction > 0.0).then(|| {
+        let volume = if ph.volume_correction > 0.0 {
             let ppc = f64::from(scene.solver.particles_per_cell);
             let phi = obstacles.as_ref().map(|o| &o.buffers.node_phi);
             let k = [ph.volume_correction, ppc];
-            VolumePass::new(device, pb, k, &particles, &field, &scratch, phi)
-        });
+            let kernels = pipelines.volume()?;
+            Some(VolumePass::new(
+                device, kernels, pb, k, &particles, &field, &scratch, phi,
+            ))
+        } else {
+            None
+        };
         let emit = if emits {
-            Some(EmitState::new(device, pb, scene, &particles)?)
+            Some(EmitState::new(
+                device,
+                pipelines.emit()?,
+                pb,
+                scene,
+                &particles,
+            )?)
         } else {
             None
         };
@@ -440,11 +473,11 @@ impl GpuSimulation {
             0,
             bytemuck::cast_slice(&f.velocity.concat()),
         );
-        let pressure: Vec<f32> = f.pressure.iter().map(|&p| p as f32).collect();
-        queue.write_buffer(&field.pressure, 0, bytemuck::cast_slice(&pressure));
+        let primed: Vec<f32> = f.pressure.iter().map(|&p| p as f32).collect();
+        queue.write_buffer(&field.pressure, 0, bytemuck::cast_slice(&primed));
 
         let s = &scene.solver;
-        pipelines.pressure.set_solver(
+        pressure.set_solver(
             queue,
             s.pressure,
             s.tolerance as f32,
@@ -466,6 +499,7 @@ impl GpuSimulation {
             field,
             scratch,
             pipelines,
+            pressure,
             bind,
             frame_rows,
             frame_staging,
@@ -621,7 +655,7 @@ impl GpuSimulation {
                 Some(o) => o.grid_pass.record_rhs(encoder, &o.grid_bind, cells),
                 None => p.divergence.record(encoder, &b.divergence, cells),
             },
-            10 => p
+            10 => self
                 .pressure
                 .record(encoder, &b.pressure, self.recorded_iterations, cells),
             11 => match obstacles {
@@ -646,7 +680,7 @@ impl GpuSimulation {
                     let it = self.recorded_iterations;
                     v.record(
                         encoder,
-                        &p.pressure,
+                        &self.pressure,
                         &b.pressure,
                         &self.field,
                         &self.scratch,

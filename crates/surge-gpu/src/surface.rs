@@ -18,6 +18,8 @@
 //! the CPU's order, and every output slot comes from a scan. [`GpuSurface::mesh`] waits twice: for
 //! the vertex and triangle totals (8 bytes, to size the outputs), then for the mesh itself.
 
+use std::sync::Arc;
+
 use glam::Vec3;
 use surge_core::gpu::GpuParams;
 use surge_core::gpu_surface::GpuSurfaceParams;
@@ -27,7 +29,7 @@ use crate::GpuError;
 use crate::buffers::Sizes;
 use crate::kernel::{Binding, ComputeKernel};
 use crate::passes::bin::{MAX_SCAN_LEVELS, scan_kernels, scan_levels};
-use crate::{GpuSimulation, shader, shader_source};
+use crate::{GpuSimulation, Pipelines, shader, shader_source};
 
 const WORD: u64 = 4;
 /// Floats of one output vertex: position x y z (m), then the unit outward normal.
@@ -57,6 +59,27 @@ pub fn surface_uniform(domain: Vec3, params: &SurfaceParams) -> GpuSurfaceParams
     }
 }
 
+/// Bind group 0 of `surface_bin.wgsl` (every entry point), in `@binding` order.
+pub(crate) const BIN: [Binding; 8] = {
+    use Binding::{ReadOnly, ReadWrite, Uniform};
+    [
+        Uniform, ReadOnly, ReadOnly, ReadWrite, ReadWrite, ReadOnly, ReadWrite, ReadWrite,
+    ]
+};
+/// Bind group 0 of `surface_phi.wgsl`, in `@binding` order.
+pub(crate) const PHI: [Binding; 5] = {
+    use Binding::{ReadOnly, ReadWrite, Uniform};
+    [Uniform, ReadOnly, ReadOnly, ReadOnly, ReadWrite]
+};
+/// Bind group 0 of `surface_mesh.wgsl` (every entry point), in `@binding` order.
+pub(crate) const MESH: [Binding; 9] = {
+    use Binding::{ReadOnly, ReadWrite, Uniform};
+    [
+        Uniform, ReadOnly, ReadWrite, ReadWrite, ReadWrite, ReadOnly, ReadOnly, ReadWrite,
+        ReadWrite,
+    ]
+};
+
 /// The pipelines of the reconstruction: binning, φ, marching tetrahedra, and the scan they share.
 #[derive(Debug)]
 pub struct SurfacePipelines {
@@ -81,19 +104,7 @@ fn sibling(
     entry: &str,
 ) -> ComputeKernel {
     let label = format!("surge.{pass}.{entry}");
-    let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-        label: Some(&label),
-        bind_group_layouts: &[Some(&base.layout)],
-        immediate_size: 0,
-    });
-    let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-        label: Some(&label),
-        layout: Some(&layout),
-        module,
-        entry_point: Some(entry),
-        compilation_options: Default::default(),
-        cache: None,
-    });
+    let pipeline = crate::kernel::create_pipeline(device, &label, &base.layout, module, entry, &[]);
     ComputeKernel {
         label,
         pipeline,
@@ -104,41 +115,17 @@ fn sibling(
 impl SurfacePipelines {
     /// Compiles the three surface shaders and the scan.
     pub fn new(device: &wgpu::Device) -> Self {
-        use Binding::{ReadOnly, ReadWrite, Uniform};
         let bin = shader::surface_module(device, "surface_bin", shader_source!("surface_bin.wgsl"));
-        let bin_count = ComputeKernel::new(
-            device,
-            &bin,
-            "surface_bin",
-            "count",
-            &[
-                Uniform, ReadOnly, ReadOnly, ReadWrite, ReadWrite, ReadOnly, ReadWrite, ReadWrite,
-            ],
-        );
+        let bin_count = ComputeKernel::new(device, &bin, "surface_bin", "count", &BIN);
         let bin_scatter = sibling(device, &bin, &bin_count, "surface_bin", "scatter");
         let bin_sort = sibling(device, &bin, &bin_count, "surface_bin", "sort");
         let (scan, add) = scan_kernels(device, "surface_scan");
         let phi_module =
             shader::surface_module(device, "surface_phi", shader_source!("surface_phi.wgsl"));
-        let phi = ComputeKernel::new(
-            device,
-            &phi_module,
-            "surface_phi",
-            "main",
-            &[Uniform, ReadOnly, ReadOnly, ReadOnly, ReadWrite],
-        );
+        let phi = ComputeKernel::new(device, &phi_module, "surface_phi", "main", &PHI);
         let mesh =
             shader::surface_module(device, "surface_mesh", shader_source!("surface_mesh.wgsl"));
-        let mesh_count = ComputeKernel::new(
-            device,
-            &mesh,
-            "surface_mesh",
-            "count",
-            &[
-                Uniform, ReadOnly, ReadWrite, ReadWrite, ReadWrite, ReadOnly, ReadOnly, ReadWrite,
-                ReadWrite,
-            ],
-        );
+        let mesh_count = ComputeKernel::new(device, &mesh, "surface_mesh", "count", &MESH);
         let mesh_vertices = sibling(device, &mesh, &mesh_count, "surface_mesh", "emit_vertices");
         let mesh_triangles = sibling(device, &mesh, &mesh_count, "surface_mesh", "emit_triangles");
         Self {
@@ -184,7 +171,7 @@ pub struct ParticleSource<'a> {
 /// The reconstruction's bind groups and buffers for one domain, parameter set and particle source.
 #[derive(Debug)]
 pub struct GpuSurface {
-    pipelines: SurfacePipelines,
+    pipelines: Arc<SurfacePipelines>,
     uniform: GpuSurfaceParams,
     capacity: u32,
     surface_buffer: wgpu::Buffer,
@@ -271,10 +258,37 @@ fn scan_params(n: u32) -> GpuParams {
 
 impl GpuSurface {
     /// Prepares the reconstruction of particles in the box `[0, domain]` (m) with `params` (the
-    /// CPU's [`surge_io::surface::particle_level_set`] parameters) from `source`. Refuses, with
-    /// [`GpuError::Limit`], a sample grid or particle count whose buffers exceed the device's
-    /// binding limit.
+    /// CPU's [`surge_io::surface::particle_level_set`] parameters) from `source`, compiling its
+    /// pipelines ([`Self::with_pipelines`] shares a device's). Refuses, with [`GpuError::Limit`],
+    /// a device short of the limits its pipelines need, and a sample grid or particle count whose
+    /// buffers exceed the device's binding limit.
     pub fn new(
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        domain: Vec3,
+        params: &SurfaceParams,
+        source: ParticleSource<'_>,
+    ) -> Result<Self, GpuError> {
+        crate::limits::check_set(device, crate::limits::PassSet::Surface)?;
+        let pipelines = Arc::new(SurfacePipelines::new(device));
+        Self::on(pipelines, device, queue, domain, params, source)
+    }
+
+    /// [`Self::new`] on the device's shared `pipelines` (compiled there the first time).
+    pub fn with_pipelines(
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        domain: Vec3,
+        params: &SurfaceParams,
+        source: ParticleSource<'_>,
+        pipelines: &Pipelines,
+    ) -> Result<Self, GpuError> {
+        pipelines.check_device(device)?;
+        Self::on(pipelines.surface()?, device, queue, domain, params, source)
+    }
+
+    fn on(
+        pipelines: Arc<SurfacePipelines>,
         device: &wgpu::Device,
         queue: &wgpu::Queue,
         domain: Vec3,
@@ -322,7 +336,6 @@ impl GpuSurface {
             }
         };
         let surface_buffer = uniform(device, queue, "surface_params", &u);
-        let pipelines = SurfacePipelines::new(device);
         let bin_group = pipelines.bin_count.bind(
             device,
             &[
@@ -405,8 +418,9 @@ impl GpuSurface {
     }
 
     /// [`Self::new`] on `sim`'s own particle buffers (live slots, in cell order while reordered,
-    /// with [`GpuSimulation::ids`] as the bin order) in its scene's domain: meshing a frame then
-    /// reads nothing back but the mesh. The simulation must keep its particles in one chunk (a
+    /// with [`GpuSimulation::ids`] as the bin order) in its scene's domain, and on its device's
+    /// shared pipelines ([`GpuSimulation::pipelines`]): meshing a frame then reads nothing back but
+    /// the mesh. The simulation must keep its particles in one chunk (a
     /// [`GpuError::Limit`] otherwise; the caller may read the particles back and mesh on the CPU).
     pub fn for_simulation(
         device: &wgpu::Device,
@@ -423,7 +437,7 @@ impl GpuSurface {
             });
         };
         let [x, y, z] = sim.scene().domain.size.map(|s| s as f32);
-        Self::new(
+        Self::with_pipelines(
             device,
             queue,
             Vec3::new(x, y, z),
@@ -433,6 +447,7 @@ impl GpuSurface {
                 ids: Some(sim.ids()),
                 capacity: chunk.count,
             },
+            sim.pipelines(),
         )
     }
 

@@ -209,3 +209,92 @@ fn volume_struct_matches_wgsl_layout() {
         &rust,
     );
 }
+
+/// The pipeline figures `surge_gpu::required_limits` is computed from ([`surge_gpu::limits::SHADERS`])
+/// against naga's reflection of the WGSL: every compute shader the simulation and the surface
+/// reconstruction build is listed; each listed file's bindings match its layout's kinds (a uniform
+/// where the layout has one, storage where it has storage, read-only where it is read-only) and
+/// fit in it; every entry point runs at most 256×1×1 threads; and the table's workgroup memory is
+/// that of the file's most demanding entry point, to the byte.
+#[test]
+fn limit_table_matches_the_shaders() {
+    use surge_gpu::kernel::Binding;
+    use surge_gpu::limits::SHADERS;
+    let wg = surge_core::gpu::WORKGROUP_SIZE;
+    // Compute shaders that are not part of a simulation or a surface: `surge bench`'s bandwidth
+    // probe (two bindings) and the preview renderer (a render pipeline).
+    let tools = ["bandwidth_copy", "render"];
+    let mut files = Vec::new();
+    wgsl_files(&shader_dir(), &mut files);
+    for path in files
+        .iter()
+        .filter(|p| !p.starts_with(shader_dir().join("shared")))
+    {
+        let stem = path.file_stem().and_then(|s| s.to_str()).expect("name");
+        assert!(
+            tools.contains(&stem) || SHADERS.iter().any(|s| s.shader == stem),
+            "{stem}.wgsl is missing from surge_gpu::limits::SHADERS"
+        );
+    }
+    let mut failures = Vec::new();
+    for entry in SHADERS {
+        let file = format!("{}.wgsl", entry.shader);
+        let body = std::fs::read_to_string(shader_dir().join(&file)).expect("readable shader");
+        let source = pass_source(&file, &body);
+        let module = naga::front::wgsl::parse_str(&source).expect("parses");
+        let info = naga::valid::Validator::new(
+            naga::valid::ValidationFlags::all(),
+            naga::valid::Capabilities::empty(),
+        )
+        .validate(&module)
+        .expect("validates");
+        for (_, var) in module.global_variables.iter() {
+            let Some(rb) = &var.binding else { continue };
+            let name = var.name.as_deref().unwrap_or("?");
+            assert_eq!(rb.group, 0, "{file}: {name} is not in group 0");
+            let Some(layout) = entry.bindings.get(rb.binding as usize) else {
+                failures.push(format!(
+                    "{file}: {name} at binding {} beyond the layout",
+                    rb.binding
+                ));
+                continue;
+            };
+            let ok = match (var.space, layout) {
+                (naga::AddressSpace::Uniform, Binding::Uniform) => true,
+                (naga::AddressSpace::Storage { access }, Binding::ReadOnly) => {
+                    !access.contains(naga::StorageAccess::STORE)
+                }
+                (naga::AddressSpace::Storage { .. }, Binding::ReadWrite) => true,
+                _ => false,
+            };
+            if !ok {
+                failures.push(format!(
+                    "{file}: {name} ({:?}) at binding {} is {layout:?} in the layout",
+                    var.space, rb.binding
+                ));
+            }
+        }
+        let mut most = 0;
+        for (i, ep) in module.entry_points.iter().enumerate() {
+            let [x, y, z] = ep.workgroup_size;
+            if x > wg || y > 1 || z > 1 {
+                failures.push(format!("{file}: {} runs {x}×{y}×{z} threads", ep.name));
+            }
+            let uses = info.get_entry_point(i);
+            let bytes: u32 = module
+                .global_variables
+                .iter()
+                .filter(|(h, v)| v.space == naga::AddressSpace::WorkGroup && !uses[*h].is_empty())
+                .map(|(_, v)| module.types[v.ty].inner.size(module.to_ctx()))
+                .sum();
+            most = most.max(bytes);
+        }
+        if most != entry.workgroup_bytes {
+            failures.push(format!(
+                "{file}: its entry points use up to {most} bytes of workgroup memory, the table says {}",
+                entry.workgroup_bytes
+            ));
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}

@@ -6,6 +6,16 @@ use crate::kernel::{Binding, ChunkBindGroup, ComputeKernel};
 use crate::shader_source;
 use crate::timestamps::Encoder;
 
+/// Bind group 0 of `advect.wgsl`, in `@binding` order.
+pub(crate) const BINDINGS: [Binding; 6] = [
+    Binding::Uniform,
+    Binding::ReadOnly,
+    Binding::ReadWrite,
+    Binding::ReadWrite,
+    Binding::Uniform,
+    Binding::ReadOnly,
+];
+
 /// Pipelines of the advection pass.
 #[derive(Debug)]
 pub struct AdvectPass {
@@ -15,19 +25,8 @@ pub struct AdvectPass {
 impl AdvectPass {
     /// Compiles the pass.
     pub fn new(device: &wgpu::Device) -> Self {
-        let kernel = ComputeKernel::single(
-            device,
-            "advect",
-            shader_source!("advect.wgsl"),
-            &[
-                Binding::Uniform,
-                Binding::ReadOnly,
-                Binding::ReadWrite,
-                Binding::ReadWrite,
-                Binding::Uniform,
-                Binding::ReadOnly,
-            ],
-        );
+        let kernel =
+            ComputeKernel::single(device, "advect", shader_source!("advect.wgsl"), &BINDINGS);
         Self { kernel }
     }
 

@@ -20,6 +20,27 @@ use crate::{shader, shader_source};
 /// any `u32` cell count (256⁴ = 2³²).
 pub const MAX_SCAN_LEVELS: usize = 4;
 
+/// Bind group 0 of `bin_count.wgsl`, in `@binding` order.
+pub(crate) const COUNT: [Binding; 5] = {
+    use Binding::{ReadOnly, ReadWrite, Uniform};
+    [Uniform, ReadOnly, ReadWrite, ReadWrite, Uniform]
+};
+/// Bind group 0 of `bin_scan.wgsl` (every level), in `@binding` order.
+pub(crate) const SCAN: [Binding; 4] = {
+    use Binding::{ReadOnly, ReadWrite, Uniform};
+    [Uniform, ReadOnly, ReadWrite, ReadWrite]
+};
+/// Bind group 0 of `bin_scatter.wgsl`, in `@binding` order.
+pub(crate) const SCATTER: [Binding; 5] = {
+    use Binding::{ReadOnly, ReadWrite, Uniform};
+    [Uniform, ReadOnly, ReadOnly, ReadWrite, ReadWrite]
+};
+/// Bind group 0 of `bin_sort.wgsl`, in `@binding` order.
+pub(crate) const SORT: [Binding; 4] = {
+    use Binding::{ReadOnly, ReadWrite, Uniform};
+    [Uniform, ReadOnly, ReadWrite, ReadOnly]
+};
+
 /// Pipelines of the binning pass.
 #[derive(Debug)]
 pub struct BinPass {
@@ -54,23 +75,9 @@ fn level_kernel(
     level: usize,
 ) -> ComputeKernel {
     let label = format!("surge.bin.{entry}.level{level}");
-    let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-        label: Some(&label),
-        bind_group_layouts: &[Some(&base.layout)],
-        immediate_size: 0,
-    });
     let constants = [("LEVEL", level as f64)];
-    let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-        label: Some(&label),
-        layout: Some(&pipeline_layout),
-        module,
-        entry_point: Some(entry),
-        compilation_options: wgpu::PipelineCompilationOptions {
-            constants: &constants,
-            ..Default::default()
-        },
-        cache: None,
-    });
+    let pipeline =
+        crate::kernel::create_pipeline(device, &label, &base.layout, module, entry, &constants);
     ComputeKernel {
         label,
         pipeline,
@@ -84,15 +91,8 @@ pub(crate) fn scan_kernels(
     device: &wgpu::Device,
     label: &str,
 ) -> (Vec<ComputeKernel>, Vec<ComputeKernel>) {
-    use Binding::{ReadOnly, ReadWrite, Uniform};
     let module = shader::module(device, "bin_scan", shader_source!("bin_scan.wgsl"));
-    let scan0 = ComputeKernel::new(
-        device,
-        &module,
-        label,
-        "scan",
-        &[Uniform, ReadOnly, ReadWrite, ReadWrite],
-    );
+    let scan0 = ComputeKernel::new(device, &module, label, "scan", &SCAN);
     let add = (1..MAX_SCAN_LEVELS)
         .map(|l| level_kernel(device, &module, &scan0, "add", l))
         .collect();
@@ -117,33 +117,14 @@ pub fn scan_levels(cells: u32) -> Vec<u32> {
 impl BinPass {
     /// Compiles the pass (its five shaders, the scan at every level).
     pub fn new(device: &wgpu::Device) -> Self {
-        use Binding::{ReadOnly, ReadWrite, Uniform};
         let count_module = shader::module(device, "bin_count", shader_source!("bin_count.wgsl"));
-        let count = ComputeKernel::new(
-            device,
-            &count_module,
-            "bin_count",
-            "main",
-            &[Uniform, ReadOnly, ReadWrite, ReadWrite, Uniform],
-        );
+        let count = ComputeKernel::new(device, &count_module, "bin_count", "main", &COUNT);
         let (scan, add) = scan_kernels(device, "bin_scan");
         let scatter_module =
             shader::module(device, "bin_scatter", shader_source!("bin_scatter.wgsl"));
-        let scatter = ComputeKernel::new(
-            device,
-            &scatter_module,
-            "bin_scatter",
-            "main",
-            &[Uniform, ReadOnly, ReadOnly, ReadWrite, ReadWrite],
-        );
+        let scatter = ComputeKernel::new(device, &scatter_module, "bin_scatter", "main", &SCATTER);
         let sort_module = shader::module(device, "bin_sort", shader_source!("bin_sort.wgsl"));
-        let sort = ComputeKernel::new(
-            device,
-            &sort_module,
-            "bin_sort",
-            "main",
-            &[Uniform, ReadOnly, ReadWrite, ReadOnly],
-        );
+        let sort = ComputeKernel::new(device, &sort_module, "bin_sort", "main", &SORT);
         Self {
             count,
             scan,

@@ -6,6 +6,9 @@ use crate::kernel::{Binding, ComputeKernel};
 use crate::shader_source;
 use crate::timestamps::Encoder;
 
+/// Bind group 0 of `boundary.wgsl`, in `@binding` order.
+pub(crate) const BINDINGS: [Binding; 3] = [Binding::Uniform, Binding::ReadOnly, Binding::ReadWrite];
+
 /// Pipelines of the boundary pass.
 #[derive(Debug)]
 pub struct BoundaryPass {
@@ -19,7 +22,7 @@ impl BoundaryPass {
             device,
             "boundary",
             shader_source!("boundary.wgsl"),
-            &[Binding::Uniform, Binding::ReadOnly, Binding::ReadWrite],
+            &BINDINGS,
         );
         Self { kernel }
     }

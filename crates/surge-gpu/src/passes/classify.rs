@@ -6,6 +6,9 @@ use crate::kernel::{Binding, ComputeKernel};
 use crate::shader_source;
 use crate::timestamps::Encoder;
 
+/// Bind group 0 of `classify.wgsl`, in `@binding` order.
+pub(crate) const BINDINGS: [Binding; 3] = [Binding::Uniform, Binding::ReadOnly, Binding::ReadWrite];
+
 /// Pipelines of the classify pass.
 #[derive(Debug)]
 pub struct ClassifyPass {
@@ -19,7 +22,7 @@ impl ClassifyPass {
             device,
             "classify",
             shader_source!("classify.wgsl"),
-            &[Binding::Uniform, Binding::ReadOnly, Binding::ReadWrite],
+            &BINDINGS,
         );
         Self { kernel }
     }

@@ -11,7 +11,7 @@ use crate::{shader, shader_source};
 
 /// The one bind group layout of every entry point of `divergence.wgsl`, in `@binding` order:
 /// params, face velocity, cell type, rhs, reduction partials, solver scalars.
-const BINDINGS: [Binding; 6] = [
+pub(crate) const BINDINGS: [Binding; 6] = [
     Binding::Uniform,
     Binding::ReadOnly,
     Binding::ReadOnly,

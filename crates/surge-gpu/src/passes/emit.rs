@@ -109,15 +109,38 @@ struct Planned {
     t1: f64,
 }
 
-/// The pipelines, buffers and per-frame plan of emitters and sinks.
+/// The pipelines of emitters and sinks (`emit.wgsl`'s entry points): what simulations on one
+/// device share ([`crate::Pipelines`]).
 #[derive(Debug)]
-pub struct EmitState {
+pub struct EmitKernels {
     flag_scan: ComputeKernel,
     scan_top: ComputeKernel,
     scatter: ComputeKernel,
     append: ComputeKernel,
     append_count: ComputeKernel,
     nozzle: ComputeKernel,
+}
+
+impl EmitKernels {
+    /// Compiles the entry points.
+    pub fn new(device: &wgpu::Device) -> Self {
+        let module = shader::module(device, "emit", shader_source!("emit.wgsl"));
+        let kernel = |entry: &str| ComputeKernel::new(device, &module, "emit", entry, &BINDINGS);
+        Self {
+            flag_scan: kernel("flag_scan"),
+            scan_top: kernel("scan_top"),
+            scatter: kernel("scatter"),
+            append: kernel("append"),
+            append_count: kernel("append_count"),
+            nozzle: kernel("nozzle"),
+        }
+    }
+}
+
+/// The buffers and per-frame plan of a simulation's emitters and sinks, on shared pipelines.
+#[derive(Debug)]
+pub struct EmitState {
+    kernels: std::sync::Arc<EmitKernels>,
     bindings: Vec<wgpu::Buffer>,
     group: wgpu::BindGroup,
     /// `StepRow`s of the frame (MAX_SUBSTEPS_PER_FRAME rows).
@@ -139,7 +162,7 @@ pub struct EmitState {
     pub planned_emitted: u64,
 }
 
-const BINDINGS: [Binding; 13] = {
+pub(crate) const BINDINGS: [Binding; 13] = {
     use Binding::{ReadOnly, ReadWrite, Uniform};
     [
         Uniform, ReadOnly, ReadOnly, ReadWrite, ReadWrite, ReadWrite, ReadWrite, ReadWrite,
@@ -148,11 +171,12 @@ const BINDINGS: [Binding; 13] = {
 };
 
 impl EmitState {
-    /// Compiles the kernels and allocates the buffers for `scene` on the one chunk of `particles`
-    /// (capacity `particles.capacity`). Refuses several chunks or more than [`MAX_REGIONS`]
-    /// emitters or sinks.
+    /// Allocates the buffers for `scene` on the one chunk of `particles` (capacity
+    /// `particles.capacity`), to be recorded with `kernels`. Refuses several chunks or more than
+    /// [`MAX_REGIONS`] emitters or sinks.
     pub fn new(
         device: &wgpu::Device,
+        kernels: std::sync::Arc<EmitKernels>,
         params: &wgpu::Buffer,
         scene: &Scene,
         particles: &ParticleBuffers,
@@ -166,8 +190,6 @@ impl EmitState {
             ));
         };
         let capacity = chunk.count;
-        let module = shader::module(device, "emit", shader_source!("emit.wgsl"));
-        let kernel = |entry: &str| ComputeKernel::new(device, &module, "emit", entry, &BINDINGS);
         let regions: Vec<RegionRow> = scene
             .sink
             .iter()
@@ -219,15 +241,11 @@ impl EmitState {
             state.clone(),
             batch,
         ];
-        let flag_scan = kernel("flag_scan");
-        let group = flag_scan.bind(device, &bindings.iter().collect::<Vec<_>>());
+        let group = kernels
+            .flag_scan
+            .bind(device, &bindings.iter().collect::<Vec<_>>());
         Ok(Self {
-            scan_top: kernel("scan_top"),
-            scatter: kernel("scatter"),
-            append: kernel("append"),
-            append_count: kernel("append_count"),
-            nozzle: kernel("nozzle"),
-            flag_scan,
+            kernels,
             bindings,
             group,
             rows,
@@ -355,9 +373,11 @@ impl EmitState {
         let row = std::mem::size_of::<StepRow>() as u64;
         encoder.copy_buffer_to_buffer(&self.rows, u64::from(s) * row, &self.bindings[1], 0, row);
         if p.row.sink_mask != 0 && p.bound > 0 {
-            self.flag_scan.record(encoder, &self.group, p.bound);
-            self.scan_top.record(encoder, &self.group, WORKGROUP_SIZE);
-            self.scatter.record(encoder, &self.group, p.bound);
+            self.kernels.flag_scan.record(encoder, &self.group, p.bound);
+            self.kernels
+                .scan_top
+                .record(encoder, &self.group, WORKGROUP_SIZE);
+            self.kernels.scatter.record(encoder, &self.group, p.bound);
             let bytes = u64::from(p.bound) * 16;
             encoder.copy_buffer_to_buffer(&self.spare[0], 0, &self.positions, 0, bytes);
             encoder.copy_buffer_to_buffer(&self.spare[1], 0, &self.velocities, 0, bytes);
@@ -376,15 +396,17 @@ impl EmitState {
             self.copy_count(encoder);
         }
         if p.row.batch_len > 0 {
-            self.append.record(encoder, &self.group, p.row.batch_len);
+            self.kernels
+                .append
+                .record(encoder, &self.group, p.row.batch_len);
             // One thread: ComputeKernel::dispatch rounds up to one workgroup of the kernel's size.
-            self.append_count.record(encoder, &self.group, 1);
+            self.kernels.append_count.record(encoder, &self.group, 1);
             self.copy_count(encoder);
         }
         if p.row.emitter_mask != 0 {
             let bound = (u64::from(p.bound) + u64::from(p.row.batch_len))
                 .min(u64::from(self.capacity)) as u32;
-            self.nozzle.record(encoder, &self.group, bound);
+            self.kernels.nozzle.record(encoder, &self.group, bound);
         }
     }
 }

@@ -8,7 +8,7 @@ use crate::{shader, shader_source};
 
 /// The one bind group layout of every entry point of `extrapolate.wgsl`, in `@binding` order:
 /// params, source velocity and flags (read), destination velocity and flags (written).
-const BINDINGS: [Binding; 5] = [
+pub(crate) const BINDINGS: [Binding; 5] = [
     Binding::Uniform,
     Binding::ReadOnly,
     Binding::ReadOnly,

@@ -6,6 +6,19 @@ use crate::kernel::{Binding, ChunkBindGroup, ComputeKernel};
 use crate::shader_source;
 use crate::timestamps::Encoder;
 
+/// Bind group 0 of `g2p.wgsl`, in `@binding` order.
+pub(crate) const BINDINGS: [Binding; 9] = [
+    Binding::Uniform,
+    Binding::ReadOnly,
+    Binding::ReadOnly,
+    Binding::ReadOnly,
+    Binding::ReadWrite,
+    Binding::ReadWrite,
+    Binding::ReadWrite,
+    Binding::Uniform,
+    Binding::ReadOnly,
+];
+
 /// Pipelines of the G2P pass.
 #[derive(Debug)]
 pub struct G2pPass {
@@ -15,22 +28,7 @@ pub struct G2pPass {
 impl G2pPass {
     /// Compiles the pass.
     pub fn new(device: &wgpu::Device) -> Self {
-        let kernel = ComputeKernel::single(
-            device,
-            "g2p",
-            shader_source!("g2p.wgsl"),
-            &[
-                Binding::Uniform,
-                Binding::ReadOnly,
-                Binding::ReadOnly,
-                Binding::ReadOnly,
-                Binding::ReadWrite,
-                Binding::ReadWrite,
-                Binding::ReadWrite,
-                Binding::Uniform,
-                Binding::ReadOnly,
-            ],
-        );
+        let kernel = ComputeKernel::single(device, "g2p", shader_source!("g2p.wgsl"), &BINDINGS);
         Self { kernel }
     }
 

@@ -4,6 +4,9 @@ use crate::kernel::{Binding, ComputeKernel};
 use crate::shader_source;
 use crate::timestamps::Encoder;
 
+/// Bind group 0 of `gravity.wgsl`, in `@binding` order.
+pub(crate) const BINDINGS: [Binding; 3] = [Binding::Uniform, Binding::ReadOnly, Binding::ReadWrite];
+
 /// Pipelines of the gravity pass.
 #[derive(Debug)]
 pub struct GravityPass {
@@ -13,12 +16,8 @@ pub struct GravityPass {
 impl GravityPass {
     /// Compiles the pass.
     pub fn new(device: &wgpu::Device) -> Self {
-        let kernel = ComputeKernel::single(
-            device,
-            "gravity",
-            shader_source!("gravity.wgsl"),
-            &[Binding::Uniform, Binding::ReadOnly, Binding::ReadWrite],
-        );
+        let kernel =
+            ComputeKernel::single(device, "gravity", shader_source!("gravity.wgsl"), &BINDINGS);
         Self { kernel }
     }
 

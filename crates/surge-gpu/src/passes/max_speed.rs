@@ -6,6 +6,15 @@ use crate::kernel::{Binding, ChunkBindGroup, ComputeKernel};
 use crate::shader_source;
 use crate::timestamps::Encoder;
 
+/// Bind group 0 of `max_speed.wgsl`, in `@binding` order.
+pub(crate) const BINDINGS: [Binding; 5] = [
+    Binding::Uniform,
+    Binding::ReadOnly,
+    Binding::ReadWrite,
+    Binding::Uniform,
+    Binding::ReadOnly,
+];
+
 /// Pipeline of the max-speed reduction.
 #[derive(Debug)]
 pub struct MaxSpeedPass {
@@ -19,13 +28,7 @@ impl MaxSpeedPass {
             device,
             "max_speed",
             shader_source!("max_speed.wgsl"),
-            &[
-                Binding::Uniform,
-                Binding::ReadOnly,
-                Binding::ReadWrite,
-                Binding::Uniform,
-                Binding::ReadOnly,
-            ],
+            &BINDINGS,
         );
         Self { kernel }
     }

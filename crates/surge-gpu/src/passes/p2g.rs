@@ -10,6 +10,19 @@ use crate::kernel::{Binding, ChunkBindGroup, ComputeKernel};
 use crate::shader_source;
 use crate::timestamps::Encoder;
 
+/// Bind group 0 of `p2g.wgsl`, in `@binding` order.
+pub(crate) const BINDINGS: [Binding; 9] = [
+    Binding::Uniform,
+    Binding::ReadOnly,
+    Binding::ReadOnly,
+    Binding::ReadOnly,
+    Binding::ReadOnly,
+    Binding::ReadOnly,
+    Binding::ReadWrite,
+    Binding::ReadWrite,
+    Binding::Uniform,
+];
+
 /// Pipelines of the P2G pass.
 #[derive(Debug)]
 pub struct P2gPass {
@@ -19,22 +32,7 @@ pub struct P2gPass {
 impl P2gPass {
     /// Compiles the pass.
     pub fn new(device: &wgpu::Device) -> Self {
-        let kernel = ComputeKernel::single(
-            device,
-            "p2g",
-            shader_source!("p2g.wgsl"),
-            &[
-                Binding::Uniform,
-                Binding::ReadOnly,
-                Binding::ReadOnly,
-                Binding::ReadOnly,
-                Binding::ReadOnly,
-                Binding::ReadOnly,
-                Binding::ReadWrite,
-                Binding::ReadWrite,
-                Binding::Uniform,
-            ],
-        );
+        let kernel = ComputeKernel::single(device, "p2g", shader_source!("p2g.wgsl"), &BINDINGS);
         Self { kernel }
     }
 

@@ -287,10 +287,10 @@ pub struct PressureReport {
 }
 
 /// Bindings of `reduce.wgsl`: level uniform, params, partials.
-const REDUCE: [Binding; 3] = [Binding::Uniform, Binding::Uniform, Binding::ReadWrite];
+pub(crate) const REDUCE: [Binding; 3] = [Binding::Uniform, Binding::Uniform, Binding::ReadWrite];
 /// Bindings of `pressure_control.wgsl`: params, solver, cell type, rhs, x (read), partials,
 /// scalars, y (written), status, lo (the iterate's low part), face open fractions.
-const CONTROL: [Binding; 11] = [
+pub(crate) const CONTROL: [Binding; 11] = [
     Binding::Uniform,
     Binding::Uniform,
     Binding::ReadOnly,
@@ -305,7 +305,7 @@ const CONTROL: [Binding; 11] = [
 ];
 /// Bindings of `pressure_jacobi.wgsl`: params, cell type, rhs, src, src_lo, dst, dst_lo, scalars,
 /// solver, face open fractions.
-const JACOBI: [Binding; 10] = [
+pub(crate) const JACOBI: [Binding; 10] = [
     Binding::Uniform,
     Binding::ReadOnly,
     Binding::ReadOnly,
@@ -319,7 +319,7 @@ const JACOBI: [Binding; 10] = [
 ];
 /// Bindings of `pressure_rbgs.wgsl`: params, solver, cell type, rhs, pressure, lo, scalars, face
 /// open fractions.
-const RBGS: [Binding; 8] = [
+pub(crate) const RBGS: [Binding; 8] = [
     Binding::Uniform,
     Binding::Uniform,
     Binding::ReadOnly,
@@ -331,7 +331,7 @@ const RBGS: [Binding; 8] = [
 ];
 /// Bindings of `pressure_pcg.wgsl`: params, cell type, x, x_lo, r, s, q, partials, scalars, solver,
 /// face open fractions.
-const PCG: [Binding; 11] = [
+pub(crate) const PCG: [Binding; 11] = [
     Binding::Uniform,
     Binding::ReadOnly,
     Binding::ReadWrite,
@@ -347,7 +347,7 @@ const PCG: [Binding; 11] = [
 
 /// Bindings of `pressure_mg.wgsl`: level uniform, cell type, this level's matrix, x, b, the next
 /// coarser level's matrix, x, b, scalars.
-const MG: [Binding; 9] = [
+pub(crate) const MG: [Binding; 9] = [
     Binding::Uniform,
     Binding::ReadOnly,
     Binding::ReadWrite,
@@ -424,17 +424,11 @@ struct MgLevelBinding {
     coarse_cells: u32,
 }
 
-/// Pipelines of the pressure solve (all four methods) and the solver uniform they read: the
-/// method, tolerance and ω are settings of the pass ([`Self::set_solver`]), shared by every buffer
-/// set bound with it.
+/// The pipelines of the pressure solve (all four methods): what every simulation on a device can
+/// share ([`crate::Pipelines`] holds one set). They hold no settings; a [`PressurePass`] adds its
+/// own solver uniform.
 #[derive(Debug)]
-pub struct PressurePass {
-    /// The solver uniform every bind group of this pass reads.
-    solver: wgpu::Buffer,
-    /// Host copy of the uniform's method, tolerance and ω (f32 bits): `record` needs the method.
-    method: AtomicU32,
-    tolerance: AtomicU32,
-    omega: AtomicU32,
+pub struct PressureKernels {
     reduce: Reduce,
     control: Control,
     jacobi: ComputeKernel,
@@ -442,6 +436,21 @@ pub struct PressurePass {
     rbgs_black: ComputeKernel,
     pcg: Pcg,
     mg: Mg,
+}
+
+/// The pressure solve of one simulation: the shared pipelines ([`PressureKernels`]) and the solver
+/// uniform they read. The method, tolerance and ω are settings of the pass ([`Self::set_solver`]),
+/// shared by every buffer set bound with it, so each simulation has a pass of its own while
+/// simulations on one device share the pipelines.
+#[derive(Debug)]
+pub struct PressurePass {
+    kernels: std::sync::Arc<PressureKernels>,
+    /// The solver uniform every bind group of this pass reads.
+    solver: wgpu::Buffer,
+    /// Host copy of the uniform's method, tolerance and ω (f32 bits): `record` needs the method.
+    method: AtomicU32,
+    tolerance: AtomicU32,
+    omega: AtomicU32,
 }
 
 /// Bind groups of one buffer set, built once by [`PressurePass::bind`]. Every entry point of one
@@ -465,42 +474,8 @@ pub struct PressureBindings {
     mg: Vec<MgLevelBinding>,
 }
 
-impl PressurePass {
-    /// Selects the method and writes the solver uniform (before recording: the write lands at the
-    /// next submit, ahead of the recorded solve). `tolerance` is the relative residual
-    /// `‖b − A·p‖∞ / ‖b‖∞` to reach; `omega` RBGS's SOR factor (see [`default_omega`]). A method the
-    /// GPU does not have is refused ([`method_code`]) and changes nothing.
-    pub fn set_solver(
-        &self,
-        queue: &wgpu::Queue,
-        method: PressureSolver,
-        tolerance: f32,
-        omega: f32,
-    ) -> Result<(), GpuError> {
-        let settings = SolverUniform {
-            tolerance,
-            omega,
-            method: method_code(method)?,
-            zero: 0,
-        };
-        self.method.store(settings.method, Ordering::Relaxed);
-        self.tolerance.store(tolerance.to_bits(), Ordering::Relaxed);
-        self.omega.store(omega.to_bits(), Ordering::Relaxed);
-        queue.write_buffer(&self.solver, 0, bytemuck::bytes_of(&settings));
-        Ok(())
-    }
-
-    /// The settings last written by [`Self::set_solver`] (PCG to 1e-5, ω = 1 before that).
-    pub fn settings(&self) -> SolverUniform {
-        SolverUniform {
-            tolerance: f32::from_bits(self.tolerance.load(Ordering::Relaxed)),
-            omega: f32::from_bits(self.omega.load(Ordering::Relaxed)),
-            method: self.method.load(Ordering::Relaxed),
-            zero: 0,
-        }
-    }
-
-    /// Compiles the pass (all three methods).
+impl PressureKernels {
+    /// Compiles the pipelines of all four methods.
     pub fn new(device: &wgpu::Device) -> Self {
         let reduce = shader::module(device, "reduce", shader_source!("reduce.wgsl"));
         let r = |entry| ComputeKernel::new(device, &reduce, "reduce", entry, &REDUCE);
@@ -524,19 +499,7 @@ impl PressurePass {
         let mg = shader::module(device, "pressure_mg", shader_source!("pressure_mg.wgsl"));
         let m = |entry| ComputeKernel::new(device, &mg, "pressure_mg", entry, &MG);
         let p = |entry| ComputeKernel::new(device, &pcg, "pressure_pcg", entry, &PCG);
-        let settings = SolverUniform::default();
         Self {
-            solver: crate::alloc::buffer_init(
-                device,
-                &wgpu::util::BufferInitDescriptor {
-                    label: Some("surge.pressure_solver"),
-                    contents: bytemuck::bytes_of(&settings),
-                    usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-                },
-            ),
-            method: AtomicU32::new(settings.method),
-            tolerance: AtomicU32::new(settings.tolerance.to_bits()),
-            omega: AtomicU32::new(settings.omega.to_bits()),
             reduce: Reduce {
                 sum: r("reduce_sum"),
                 max: r("reduce_max"),
@@ -582,6 +545,73 @@ impl PressurePass {
                 coarsest: m("coarsest"),
             },
         }
+    }
+}
+
+impl PressurePass {
+    /// Selects the method and writes the solver uniform (before recording: the write lands at the
+    /// next submit, ahead of the recorded solve). `tolerance` is the relative residual
+    /// `‖b − A·p‖∞ / ‖b‖∞` to reach; `omega` RBGS's SOR factor (see [`default_omega`]). A method the
+    /// GPU does not have is refused ([`method_code`]) and changes nothing.
+    pub fn set_solver(
+        &self,
+        queue: &wgpu::Queue,
+        method: PressureSolver,
+        tolerance: f32,
+        omega: f32,
+    ) -> Result<(), GpuError> {
+        let settings = SolverUniform {
+            tolerance,
+            omega,
+            method: method_code(method)?,
+            zero: 0,
+        };
+        self.method.store(settings.method, Ordering::Relaxed);
+        self.tolerance.store(tolerance.to_bits(), Ordering::Relaxed);
+        self.omega.store(omega.to_bits(), Ordering::Relaxed);
+        queue.write_buffer(&self.solver, 0, bytemuck::bytes_of(&settings));
+        Ok(())
+    }
+
+    /// The settings last written by [`Self::set_solver`] (PCG to 1e-5, ω = 1 before that).
+    pub fn settings(&self) -> SolverUniform {
+        SolverUniform {
+            tolerance: f32::from_bits(self.tolerance.load(Ordering::Relaxed)),
+            omega: f32::from_bits(self.omega.load(Ordering::Relaxed)),
+            method: self.method.load(Ordering::Relaxed),
+            zero: 0,
+        }
+    }
+
+    /// Compiles the pass (all four methods) for this pass alone; simulations share theirs with
+    /// [`Self::with_kernels`].
+    pub fn new(device: &wgpu::Device) -> Self {
+        Self::with_kernels(device, std::sync::Arc::new(PressureKernels::new(device)))
+    }
+
+    /// A pass on `kernels` (compiled on `device`) with a solver uniform of its own (PCG to 1e-5,
+    /// ω = 1 until [`Self::set_solver`]).
+    pub fn with_kernels(device: &wgpu::Device, kernels: std::sync::Arc<PressureKernels>) -> Self {
+        let settings = SolverUniform::default();
+        Self {
+            kernels,
+            solver: crate::alloc::buffer_init(
+                device,
+                &wgpu::util::BufferInitDescriptor {
+                    label: Some("surge.pressure_solver"),
+                    contents: bytemuck::bytes_of(&settings),
+                    usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+                },
+            ),
+            method: AtomicU32::new(settings.method),
+            tolerance: AtomicU32::new(settings.tolerance.to_bits()),
+            omega: AtomicU32::new(settings.omega.to_bits()),
+        }
+    }
+
+    /// The pipelines this pass records.
+    pub fn kernels(&self) -> &std::sync::Arc<PressureKernels> {
+        &self.kernels
     }
 
     /// Binds the params uniform (dims), `field.cell_type` (read), `field.pressure` (warm start in,
@@ -632,13 +662,14 @@ impl PressurePass {
                         usage: wgpu::BufferUsages::UNIFORM,
                     },
                 );
-                self.reduce
+                self.kernels
+                    .reduce
                     .sum
                     .bind(device, &[&uniform, params, &scratch.reduce_partials])
             })
             .collect();
         let control = |x: &wgpu::Buffer, y: &wgpu::Buffer| {
-            self.control.prepare.bind(
+            self.kernels.control.prepare.bind(
                 device,
                 &[
                     params,
@@ -659,7 +690,7 @@ impl PressurePass {
         let control_write_p = control(&scratch.residual, &field.pressure);
         let control_read_z = control(&scratch.product, &scratch.search);
         let jacobi = |src: [&wgpu::Buffer; 2], dst: [&wgpu::Buffer; 2]| {
-            self.jacobi.bind(
+            self.kernels.jacobi.bind(
                 device,
                 &[
                     params,
@@ -680,7 +711,7 @@ impl PressurePass {
             [&scratch.residual, &scratch.search],
         );
         let jacobi = [jacobi(even, odd), jacobi(odd, even)];
-        let rbgs = self.rbgs_red.bind(
+        let rbgs = self.kernels.rbgs_red.bind(
             device,
             &[
                 params,
@@ -693,7 +724,7 @@ impl PressurePass {
                 open,
             ],
         );
-        let pcg = self.pcg.matvec.bind(
+        let pcg = self.kernels.pcg.matvec.bind(
             device,
             &[
                 params,
@@ -771,7 +802,7 @@ impl PressurePass {
                     },
                 );
                 MgLevelBinding {
-                    group: self.mg.fine_matrix.bind(
+                    group: self.kernels.mg.fine_matrix.bind(
                         device,
                         &[
                             &uniform,
@@ -836,7 +867,7 @@ impl PressurePass {
         let mut run = Recorder {
             pass: &mut pass,
             b: bindings,
-            reduce: &self.reduce,
+            reduce: &self.kernels.reduce,
             cells,
         };
         self.record_setup(&mut run);
@@ -854,7 +885,7 @@ impl PressurePass {
     /// Zeroes p off the unknowns, detects a singular system, and computes `‖b − mean‖∞` (b = 0
     /// ends the solve right there).
     fn record_setup(&self, run: &mut Recorder<'_, '_>) {
-        let c = &self.control;
+        let c = &self.kernels.control;
         let (read_p, write_p) = (&run.b.control_read_p, &run.b.control_write_p);
         run.cells(&c.prepare, write_p);
         run.levels(false);
@@ -867,7 +898,7 @@ impl PressurePass {
     /// The true residual of p, its norm reduced, and `then` (check or finish) reading it.
     fn record_residual(&self, run: &mut Recorder<'_, '_>, then: &ComputeKernel) {
         let read_p = &run.b.control_read_p;
-        run.cells(&self.control.residual_norm, read_p);
+        run.cells(&self.kernels.control.residual_norm, read_p);
         run.levels(true);
         run.one(then, read_p);
     }
@@ -877,12 +908,12 @@ impl PressurePass {
         for t in 0..max_iterations {
             // Iterate t is in `pressure` for even t (CHECK_INTERVAL is even).
             if t % CHECK_INTERVAL == 0 {
-                self.record_residual(run, &self.control.check);
+                self.record_residual(run, &self.kernels.control.check);
             }
-            run.cells(&self.jacobi, &b.jacobi[(t % 2) as usize]);
+            run.cells(&self.kernels.jacobi, &b.jacobi[(t % 2) as usize]);
         }
         if max_iterations % 2 == 1 {
-            run.cells(&self.control.finalize_copy, &b.control_write_p);
+            run.cells(&self.kernels.control.finalize_copy, &b.control_write_p);
         }
         self.record_finish(run);
     }
@@ -891,11 +922,11 @@ impl PressurePass {
         let b = run.b;
         for t in 0..max_iterations {
             if t % CHECK_INTERVAL == 0 {
-                self.record_residual(run, &self.control.check);
+                self.record_residual(run, &self.kernels.control.check);
             }
             // One colour needs ny·nz·ceil(nx/2) ≤ cells threads; the rest return at once.
-            run.cells(&self.rbgs_red, &b.rbgs);
-            run.cells(&self.rbgs_black, &b.rbgs);
+            run.cells(&self.kernels.rbgs_red, &b.rbgs);
+            run.cells(&self.kernels.rbgs_black, &b.rbgs);
         }
         self.record_finish(run);
     }
@@ -903,7 +934,7 @@ impl PressurePass {
     /// The hierarchy of `mgpcg` from the cell types: the fine matrix, then each coarse level's
     /// classes and diagonals and its couplings (1 + 2 dispatches a coarse level).
     fn record_multigrid_setup(&self, run: &mut Recorder<'_, '_>) {
-        let (m, levels) = (&self.mg, &run.b.mg);
+        let (m, levels) = (&self.kernels.mg, &run.b.mg);
         m.fine_matrix
             .dispatch(run.pass, &levels[0].group, levels[0].cells);
         for l in &levels[..levels.len() - 1] {
@@ -919,7 +950,7 @@ impl PressurePass {
     /// black, red) and 1 for the coarsest level (one workgroup): `10·L + 1` for L coarse levels
     /// (31 at 32³, 41 at 64³).
     fn record_vcycle(&self, run: &mut Recorder<'_, '_>) {
-        let (m, levels) = (&self.mg, &run.b.mg);
+        let (m, levels) = (&self.kernels.mg, &run.b.mg);
         let last = levels.len() - 1;
         for l in &levels[..last] {
             let (g, n) = (&l.group, l.cells);
@@ -941,14 +972,14 @@ impl PressurePass {
         }
         // A singular system: z's mean (removed by `rho`); both return at once otherwise.
         let z = &run.b.control_read_z;
-        run.cells(&self.control.z_sum, z);
+        run.cells(&self.kernels.control.z_sum, z);
         run.levels(false);
-        run.one(&self.control.z_mean, z);
+        run.one(&self.kernels.control.z_mean, z);
     }
 
     /// CG, preconditioned by the diagonal or (`multigrid`) by one V-cycle per iteration.
     fn record_pcg(&self, run: &mut Recorder<'_, '_>, max_iterations: u32, multigrid: bool) {
-        let (c, p, b) = (&self.control, &self.pcg, run.b);
+        let (c, p, b) = (&self.kernels.control, &self.kernels.pcg, run.b);
         // Start (and every check): r = b − A·x, its norm checked, then z = M⁻¹r and ρ = z·r.
         let fresh_residual = |run: &mut Recorder<'_, '_>| {
             run.cells(&c.residual_replace, &b.control_read_p);
@@ -1006,8 +1037,8 @@ impl PressurePass {
     /// Clean-up of p (b = 0, singular mean) and, unless a check already accepted it, the true
     /// residual of the result into the report.
     fn record_finish(&self, run: &mut Recorder<'_, '_>) {
-        run.cells(&self.control.finalize, &run.b.control_write_p);
-        self.record_residual(run, &self.control.finish);
+        run.cells(&self.kernels.control.finalize, &run.b.control_write_p);
+        self.record_residual(run, &self.kernels.control.finish);
     }
 }
 

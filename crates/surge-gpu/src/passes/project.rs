@@ -6,6 +6,15 @@ use crate::kernel::{Binding, ComputeKernel};
 use crate::shader_source;
 use crate::timestamps::Encoder;
 
+/// Bind group 0 of `project.wgsl`, in `@binding` order.
+pub(crate) const BINDINGS: [Binding; 5] = [
+    Binding::Uniform,
+    Binding::ReadOnly,
+    Binding::ReadOnly,
+    Binding::ReadWrite,
+    Binding::ReadWrite,
+];
+
 /// Pipelines of the projection update.
 #[derive(Debug)]
 pub struct ProjectPass {
@@ -15,18 +24,8 @@ pub struct ProjectPass {
 impl ProjectPass {
     /// Compiles the pass.
     pub fn new(device: &wgpu::Device) -> Self {
-        let kernel = ComputeKernel::single(
-            device,
-            "project",
-            shader_source!("project.wgsl"),
-            &[
-                Binding::Uniform,
-                Binding::ReadOnly,
-                Binding::ReadOnly,
-                Binding::ReadWrite,
-                Binding::ReadWrite,
-            ],
-        );
+        let kernel =
+            ComputeKernel::single(device, "project", shader_source!("project.wgsl"), &BINDINGS);
         Self { kernel }
     }
 

@@ -44,6 +44,24 @@ use crate::kernel::{Binding, ComputeKernel};
 use crate::shader_source;
 use crate::timestamps::Encoder;
 
+/// Bind group 0 of `reorder.wgsl`, in `@binding` order.
+pub(crate) const GATHER: [Binding; 8] = {
+    use Binding::{ReadOnly, ReadWrite, Uniform};
+    [
+        Uniform, ReadOnly, ReadOnly, ReadOnly, ReadOnly, ReadWrite, ReadWrite, ReadWrite,
+    ]
+};
+/// Bind group 0 of `reorder_affine.wgsl`, in `@binding` order.
+pub(crate) const AFFINE: [Binding; 4] = {
+    use Binding::{ReadOnly, ReadWrite, Uniform};
+    [Uniform, ReadWrite, ReadOnly, ReadWrite]
+};
+/// Bind group 0 of `reorder_restore.wgsl`, in `@binding` order.
+pub(crate) const RESTORE: [Binding; 6] = {
+    use Binding::{ReadOnly, ReadWrite, Uniform};
+    [Uniform, ReadOnly, ReadOnly, ReadOnly, ReadWrite, ReadWrite]
+};
+
 /// Pipelines of the reorder pass and of the frame-output restore.
 #[derive(Debug)]
 pub struct ReorderPass {
@@ -74,26 +92,19 @@ pub struct ReorderBindings {
 impl ReorderPass {
     /// Compiles the pass (three shaders).
     pub fn new(device: &wgpu::Device) -> Self {
-        use Binding::{ReadOnly, ReadWrite, Uniform};
-        let gather = ComputeKernel::single(
-            device,
-            "reorder",
-            shader_source!("reorder.wgsl"),
-            &[
-                Uniform, ReadOnly, ReadOnly, ReadOnly, ReadOnly, ReadWrite, ReadWrite, ReadWrite,
-            ],
-        );
+        let gather =
+            ComputeKernel::single(device, "reorder", shader_source!("reorder.wgsl"), &GATHER);
         let affine = ComputeKernel::single(
             device,
             "reorder_affine",
             shader_source!("reorder_affine.wgsl"),
-            &[Uniform, ReadWrite, ReadOnly, ReadWrite],
+            &AFFINE,
         );
         let restore = ComputeKernel::single(
             device,
             "reorder_restore",
             shader_source!("reorder_restore.wgsl"),
-            &[Uniform, ReadOnly, ReadOnly, ReadOnly, ReadWrite, ReadWrite],
+            &RESTORE,
         );
         Self {
             gather,

@@ -27,7 +27,7 @@ pub const STATUS_MOST_IN_SOLID: u64 = 5;
 /// The one bind group layout of every entry point of `solid.wgsl`, in `@binding` order: params,
 /// solid info, obstacle records, node φ, open fractions, solid velocities, the chunk's positions,
 /// its positions before advection, status, the chunk's info, particle ids, mesh φ values.
-const BINDINGS: [Binding; 12] = [
+pub(crate) const BINDINGS: [Binding; 12] = [
     Binding::Uniform,
     Binding::Uniform,
     Binding::ReadOnly,
@@ -248,7 +248,7 @@ impl SolidPass {
 /// The one bind group layout of `solid_grid.wgsl`, in `@binding` order: params, open fractions,
 /// solid velocities, node φ, bin counts, cell types, cell types before a fill pass, face
 /// velocities, rhs, reduction partials, pressure, known-face flags.
-const GRID_BINDINGS: [Binding; 12] = [
+pub(crate) const GRID_BINDINGS: [Binding; 12] = [
     Binding::Uniform,
     Binding::ReadOnly,
     Binding::ReadOnly,

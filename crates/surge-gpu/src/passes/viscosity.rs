@@ -62,7 +62,7 @@ pub struct ViscosityPass {
 
 /// Bindings of `viscosity.wgsl`, in `@binding` order: params, the pass uniform, the level uniform,
 /// cell types, velocity (the iterate), b, diag, r, s, q, partials, scalars.
-const BINDINGS: [Binding; 12] = [
+pub(crate) const BINDINGS: [Binding; 12] = [
     Binding::Uniform,
     Binding::Uniform,
     Binding::Uniform,
@@ -159,8 +159,8 @@ pub struct ViscosityBindings {
 /// viscous scene).
 #[derive(Debug)]
 pub struct Viscosity {
-    /// Pipelines.
-    pub pass: ViscosityPass,
+    /// Pipelines (shared by the simulations on a device, see [`crate::Pipelines`]).
+    pub pass: std::sync::Arc<ViscosityPass>,
     /// Work buffers.
     pub buffers: ViscosityBuffers,
     bind: ViscosityBindings,
@@ -169,7 +169,7 @@ pub struct Viscosity {
 
 impl Viscosity {
     /// Builds the pass for `faces` faces of `field`, with the scene's viscosity `nu` (m²/s), wall
-    /// condition and tolerance.
+    /// condition and tolerance, on pipelines of its own.
     pub fn new(
         device: &wgpu::Device,
         params: &wgpu::Buffer,
@@ -179,7 +179,22 @@ impl Viscosity {
         walls: WallSlip,
         tolerance: f64,
     ) -> Self {
-        let pass = ViscosityPass::new(device);
+        let pass = std::sync::Arc::new(ViscosityPass::new(device));
+        Self::with_pass(device, pass, params, field, faces, nu, walls, tolerance)
+    }
+
+    /// [`Self::new`] on shared pipelines `pass` (compiled on `device`).
+    #[allow(clippy::too_many_arguments)]
+    pub fn with_pass(
+        device: &wgpu::Device,
+        pass: std::sync::Arc<ViscosityPass>,
+        params: &wgpu::Buffer,
+        field: &FieldBuffers,
+        faces: u32,
+        nu: f64,
+        walls: WallSlip,
+        tolerance: f64,
+    ) -> Self {
         let uniform = ViscosityUniform {
             nu: nu as f32,
             no_slip: u32::from(walls == WallSlip::NoSlip),

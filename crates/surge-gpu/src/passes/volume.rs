@@ -14,7 +14,7 @@ use crate::{shader, shader_source};
 /// The one bind group layout of both entry points, in `@binding` order: params, the pass's own
 /// block, cell counts, cell types, rhs, pressure (q), the chunk's positions, the chunk's info, the
 /// obstacles' node distances.
-const BINDINGS: [Binding; 9] = [
+pub(crate) const BINDINGS: [Binding; 9] = [
     Binding::Uniform,
     Binding::Uniform,
     Binding::ReadOnly,
@@ -29,11 +29,30 @@ const BINDINGS: [Binding; 9] = [
 /// Bytes of the solver report words (`scratch.scalars[0..4]`) the pass saves and restores.
 const REPORT_BYTES: u64 = 16;
 
-/// The pass: pipelines, bind groups and the buffers it saves into.
+/// The pass's pipelines: what simulations on one device share ([`crate::Pipelines`]).
 #[derive(Debug)]
-pub struct VolumePass {
+pub struct VolumeKernels {
     rhs: ComputeKernel,
     displace: ComputeKernel,
+}
+
+impl VolumeKernels {
+    /// Compiles the pass's two entry points.
+    pub fn new(device: &wgpu::Device) -> Self {
+        let module = shader::module(device, "volume", shader_source!("volume.wgsl"));
+        let kernel = |entry| ComputeKernel::new(device, &module, "volume", entry, &BINDINGS);
+        Self {
+            rhs: kernel("rhs_main"),
+            displace: kernel("displace"),
+        }
+    }
+}
+
+/// The pass of one simulation: the shared pipelines, its bind groups and the buffers it saves
+/// into.
+#[derive(Debug)]
+pub struct VolumePass {
+    kernels: std::sync::Arc<VolumeKernels>,
     /// One per particle chunk (`rhs_main` uses the first).
     groups: Vec<ChunkBindGroup>,
     /// The substep's pressure while q occupies `field.pressure`.
@@ -44,13 +63,14 @@ pub struct VolumePass {
 }
 
 impl VolumePass {
-    /// Compiles the pass and binds it: params (Δx, particle count), κ and the rest count
+    /// Binds the pass on `kernels`: params (Δx, particle count), κ and the rest count
     /// (`kappa`, `particles_per_cell`), `scratch.cell_count` (binning's counts), `field.cell_type`,
     /// `scratch.rhs` (written), `field.pressure` (read: q), every chunk's positions (moved) and
     /// `node_phi`, the obstacles' node distances (`None` without obstacles).
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         device: &wgpu::Device,
+        kernels: std::sync::Arc<VolumeKernels>,
         params: &wgpu::Buffer,
         [kappa, particles_per_cell]: [f64; 2],
         particles: &ParticleBuffers,
@@ -58,9 +78,6 @@ impl VolumePass {
         scratch: &ScratchBuffers,
         node_phi: Option<&wgpu::Buffer>,
     ) -> Self {
-        let module = shader::module(device, "volume", shader_source!("volume.wgsl"));
-        let kernel = |entry| ComputeKernel::new(device, &module, "volume", entry, &BINDINGS);
-        let (rhs, displace) = (kernel("rhs_main"), kernel("displace"));
         let block = surge_core::gpu::VolumeParams {
             kappa: kappa as f32,
             particles_per_cell: particles_per_cell as u32,
@@ -77,19 +94,21 @@ impl VolumePass {
         );
         // Without obstacles `node_phi` is never read: any buffer fills the slot.
         let node_phi = node_phi.unwrap_or(&field.weight);
-        let groups = displace.bind_chunks(device, &particles.chunks, |chunk| {
-            vec![
-                params,
-                &uniform,
-                &scratch.cell_count,
-                &field.cell_type,
-                &scratch.rhs,
-                &field.pressure,
-                &chunk.positions,
-                &chunk.info,
-                node_phi,
-            ]
-        });
+        let groups = kernels
+            .displace
+            .bind_chunks(device, &particles.chunks, |chunk| {
+                vec![
+                    params,
+                    &uniform,
+                    &scratch.cell_count,
+                    &field.cell_type,
+                    &scratch.rhs,
+                    &field.pressure,
+                    &chunk.positions,
+                    &chunk.info,
+                    node_phi,
+                ]
+            });
         let pressure_bytes = field.pressure.size();
         let buffer = |label: &str, size| {
             crate::alloc::buffer(
@@ -103,8 +122,7 @@ impl VolumePass {
             )
         };
         Self {
-            rhs,
-            displace,
+            kernels,
             groups,
             saved_pressure: buffer("surge.volume.saved_pressure", pressure_bytes),
             saved_report: buffer("surge.volume.saved_report", REPORT_BYTES),
@@ -139,10 +157,10 @@ impl VolumePass {
             self.pressure_bytes,
         );
         encoder.copy_buffer_to_buffer(&scratch.scalars, 0, &self.saved_report, 0, REPORT_BYTES);
-        self.rhs.record(encoder, &first.group, cells);
+        self.kernels.rhs.record(encoder, &first.group, cells);
         encoder.clear_buffer(&field.pressure, 0, None);
         pressure.record(encoder, bindings, iterations, cells);
-        self.displace.record_chunks(encoder, &self.groups);
+        self.kernels.displace.record_chunks(encoder, &self.groups);
         encoder.copy_buffer_to_buffer(
             &self.saved_pressure,
             0,

@@ -16,6 +16,8 @@
 //! G2P variant that reads those words (`FAULT_HOOK` in `g2p.wgsl`); every other G2P, and every G2P
 //! of a run without a fault, is built without the hook and reads nothing more per particle.
 
+use std::sync::Arc;
+
 use glam::Vec3;
 
 use super::{GpuSimulation, MAX_SUBSTEPS_PER_FRAME};
@@ -42,7 +44,7 @@ pub(super) struct Fault {
     frame: u32,
     substep: u32,
     record: wgpu::Buffer,
-    pub(super) g2p: ComputeKernel,
+    pub(super) g2p: Arc<ComputeKernel>,
 }
 
 impl GpuSimulation {
@@ -74,7 +76,7 @@ impl GpuSimulation {
                 usage: wgpu::BufferUsages::COPY_SRC,
             },
         );
-        let g2p = self.pipelines.g2p.with_fault_hook(device);
+        let g2p = self.pipelines.g2p_fault_hook();
         self.fault = Some(Fault {
             frame,
             substep,

@@ -7,14 +7,16 @@
 //! each substep copies its slice into the current record buffer before the solid pass. Static
 //! obstacles are written once.
 
+use std::sync::Arc;
+
 use surge_core::gpu_obstacle::{GpuObstacle, GpuSolidInfo, gpu_mesh_values, gpu_obstacles};
 use surge_core::{ObstacleSet, Scene};
 
-use crate::GpuError;
 use crate::buffers::{FieldBuffers, ParticleBuffers, ScratchBuffers};
 use crate::kernel::ChunkBindGroup;
 use crate::passes::solid::{SolidBuffers, SolidGridPass, SolidPass};
 use crate::sim::MAX_SUBSTEPS_PER_FRAME;
+use crate::{GpuError, Pipelines};
 
 const RECORD: u64 = std::mem::size_of::<GpuObstacle>() as u64;
 const INFO: u64 = std::mem::size_of::<GpuSolidInfo>() as u64;
@@ -24,8 +26,8 @@ const INFO: u64 = std::mem::size_of::<GpuSolidInfo>() as u64;
 pub(crate) struct Obstacles {
     pub(crate) set: ObstacleSet,
     pub(crate) buffers: SolidBuffers,
-    pub(crate) pass: SolidPass,
-    pub(crate) grid_pass: SolidGridPass,
+    pub(crate) pass: Arc<SolidPass>,
+    pub(crate) grid_pass: Arc<SolidGridPass>,
     pub(crate) groups: Vec<ChunkBindGroup>,
     pub(crate) grid_bind: wgpu::BindGroup,
     /// Every substep's records of the current frame (moving obstacles only), then their infos.
@@ -35,10 +37,13 @@ pub(crate) struct Obstacles {
 }
 
 impl Obstacles {
-    /// The obstacles of `scene` (`None` without any), with the records of time 0 written.
+    /// The obstacles of `scene` (`None` without any), with the records of time 0 written, on the
+    /// device's shared solid pipelines from `pipelines` (compiled at the first scene with obstacles).
+    #[allow(clippy::too_many_arguments)]
     pub(crate) fn new(
         device: &wgpu::Device,
         queue: &wgpu::Queue,
+        pipelines: &Pipelines,
         scene: &Scene,
         params: &wgpu::Buffer,
         particles: &ParticleBuffers,
@@ -58,8 +63,7 @@ impl Obstacles {
         let mesh_values = gpu_mesh_values(&set);
         let buffers = SolidBuffers::new(device, &scene.grid(), count, particles, &mesh_values);
         buffers.write(queue, &records);
-        let pass = SolidPass::new(device);
-        let grid_pass = SolidGridPass::new(device);
+        let (pass, grid_pass) = pipelines.obstacles()?;
         let groups = pass.bind(device, params, &buffers, particles, &scratch.status);
         let grid_bind = grid_pass.bind(device, params, &buffers, field, scratch);
         let moving = set.any_moving();

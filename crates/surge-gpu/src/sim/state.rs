@@ -9,11 +9,13 @@
 //! order and `ids` the identity; the bins are sorted by original id, so the results do not
 //! depend on the slot order (`passes::reorder`).
 
+use std::sync::Arc;
+
 use glam::Vec3;
 use surge_core::{Scene, SimState, Transfer};
 
 use super::GpuSimulation;
-use crate::GpuError;
+use crate::{GpuError, Pipelines};
 
 impl GpuSimulation {
     /// The state at the current frame boundary (blocking reads; see the module docs).
@@ -83,12 +85,34 @@ impl GpuSimulation {
     }
 
     /// A simulation of `scene` continuing from `state` (taken by [`Self::state`] with the same
-    /// scene on the same device). Array lengths are checked first ([`GpuError::InvalidScene`]).
+    /// scene on the same device), on pipelines of its own. Array lengths are checked first
+    /// ([`GpuError::InvalidScene`]).
     pub fn restore(
         device: &wgpu::Device,
         queue: &wgpu::Queue,
         scene: &Scene,
         state: SimState,
+    ) -> Result<Self, GpuError> {
+        Self::restored(device, queue, scene, state, None)
+    }
+
+    /// [`Self::restore`] on the device's shared `pipelines` (see [`Self::with_pipelines`]).
+    pub fn restore_with_pipelines(
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        scene: &Scene,
+        state: SimState,
+        pipelines: &Arc<Pipelines>,
+    ) -> Result<Self, GpuError> {
+        Self::restored(device, queue, scene, state, Some(pipelines))
+    }
+
+    fn restored(
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        scene: &Scene,
+        state: SimState,
+        pipelines: Option<&Arc<Pipelines>>,
     ) -> Result<Self, GpuError> {
         let bad = |m: String| Err(GpuError::InvalidScene(format!("checkpoint state: {m}")));
         let grid = scene.grid();
@@ -115,8 +139,11 @@ impl GpuSimulation {
         if state.pressure.len() != grid.cell_count() {
             return bad(format!("{} pressures", state.pressure.len()));
         }
-        let mut sim =
-            Self::from_particles(device, queue, scene, &state.positions, &state.velocities)?;
+        let (x, v) = (&state.positions, &state.velocities);
+        let mut sim = match pipelines {
+            Some(p) => Self::from_particles_with_pipelines(device, queue, scene, x, v, p)?,
+            None => Self::from_particles(device, queue, scene, x, v)?,
+        };
         queue.write_buffer(
             &sim.field.velocity,
             0,
