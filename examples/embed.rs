@@ -76,14 +76,15 @@ pub fn run(out: &Path, frames: u32) -> anyhow::Result<u32> {
     run_with_limits(out, frames, |limits| limits).map(|(particles, _)| particles)
 }
 
-/// [`run`] on a device whose limits `limits` derives from the adapter's (an app that asks for
-/// less, say). Returns the particle count and the number of particle chunks drawn.
+/// [`run`] on a device whose limits `limits` derives from the ones Surge asks for (an app that
+/// asks for less, say). Returns the particle count and the number of particle chunks drawn.
 pub fn run_with_limits(
     out: &Path,
     frames: u32,
     limits: impl FnOnce(wgpu::Limits) -> wgpu::Limits,
 ) -> anyhow::Result<(u32, usize)> {
-    // The application's own device: Surge borrows it.
+    // The application's own device, with the limits and features Surge needs (this app's own
+    // drawing needs nothing beyond wgpu's baseline, which they include): Surge borrows it.
     let instance =
         wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
     let adapter = pollster::block_on(wgpu::util::initialize_adapter_from_env_or_default(
@@ -92,7 +93,8 @@ pub fn run_with_limits(
     .context("no GPU adapter (install mesa-vulkan-drivers for lavapipe)")?;
     let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
         label: Some("embed.device"),
-        required_limits: limits(adapter.limits()),
+        required_limits: limits(surge::gpu::required_limits(&adapter)),
+        required_features: surge::gpu::required_features(),
         ..Default::default()
     }))?;
 

@@ -336,7 +336,13 @@ impl Viewer {
         let (device, queue) =
             pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
                 label: Some("viewer.device"),
-                required_limits: adapter.limits(),
+                // What Surge needs, and the window's: its surface may be larger than wgpu's
+                // baseline 2D texture size.
+                required_limits: wgpu::Limits {
+                    max_texture_dimension_2d: adapter.limits().max_texture_dimension_2d,
+                    ..surge::gpu::required_limits(&adapter)
+                },
+                required_features: surge::gpu::required_features(),
                 ..Default::default()
             }))?;
         let size = window.inner_size();
@@ -440,7 +446,14 @@ impl Viewer {
             Command::Step if self.paused => self.step_once = true,
             Command::Step => println!("key: step ignored while running (pause first)"),
             Command::Reset => {
-                self.sim = GpuSimulation::new(&self.device, &self.queue, &self.scene)?;
+                // The same device: its compiled pipelines serve the new simulation.
+                let pipelines = self.sim.pipelines().clone();
+                self.sim = GpuSimulation::with_pipelines(
+                    &self.device,
+                    &self.queue,
+                    &self.scene,
+                    &pipelines,
+                )?;
                 println!("key: reset to frame {}", self.sim.frame_index());
             }
             Command::Quit => {

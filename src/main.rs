@@ -468,8 +468,16 @@ impl Backend {
                 Ok(())
             }
             Backend::Gpu { ctx, sim, .. } => {
-                **sim = GpuSimulation::restore(&ctx.device, &ctx.queue, scene, state)
-                    .map_err(|e| Failure::Usage(format!("cannot resume: {e}")))?;
+                // The same device: the pipelines of the simulation it replaces serve it.
+                let pipelines = sim.pipelines().clone();
+                **sim = GpuSimulation::restore_with_pipelines(
+                    &ctx.device,
+                    &ctx.queue,
+                    scene,
+                    state,
+                    &pipelines,
+                )
+                .map_err(|e| Failure::Usage(format!("cannot resume: {e}")))?;
                 Ok(())
             }
         }
