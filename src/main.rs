@@ -650,6 +650,9 @@ fn run(args: RunArgs) -> Result<(), Failure> {
             }
         };
         gpu_mesh(&backend).inspect_err(|_| bar.abandon())?;
+        for warning in unconverged_warnings(&stats, &scene) {
+            bar.suspend(|| eprintln!("{warning}"));
+        }
         if stats.wall_ms <= 0.0 {
             stats.wall_ms = t0.elapsed().as_secs_f64() * 1e3;
         }
@@ -717,6 +720,37 @@ fn run(args: RunArgs) -> Result<(), Failure> {
         out_path.display()
     );
     Ok(())
+}
+
+/// The warnings a frame's statistics call for: one line per solve (pressure, viscosity) that ended
+/// unconverged in every substep of the frame, naming the frame, the largest residual reached, the
+/// tolerance and the scene key that caps the iterations. A frame with some converged substeps
+/// warns nothing (`stats.jsonl` still counts its unconverged ones).
+fn unconverged_warnings(stats: &FrameStats, scene: &Scene) -> Vec<String> {
+    let s = &scene.solver;
+    [
+        (
+            "pressure",
+            stats.pressure_unconverged,
+            stats.pressure_residual,
+        ),
+        (
+            "viscosity",
+            stats.viscosity_unconverged,
+            stats.viscosity_residual,
+        ),
+    ]
+    .into_iter()
+    .filter(|&(_, unconverged, _)| stats.substeps > 0 && unconverged >= stats.substeps)
+    .map(|(solve, _, residual)| {
+        format!(
+            "warning: frame {}: the {solve} solve did not converge in any of the frame's {} \
+             substeps (residual {residual:.3e} reached, tolerance {:.3e}); raise \
+             solver.max_iterations (now {})",
+            stats.frame, stats.substeps, s.tolerance, s.max_iterations
+        )
+    })
+    .collect()
 }
 
 /// The writer thread stopped: its error says which file failed.
@@ -852,5 +886,40 @@ fn bytes(n: u64) -> String {
         format!("{v:.0} {}", UNITS[u])
     } else {
         format!("{v:.1} {}", UNITS[u])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Only a frame unconverged in every substep warns, once per solve.
+    #[test]
+    fn only_a_wholly_unconverged_frame_warns() {
+        let scene = Scene::dam_break();
+        let mut stats = FrameStats {
+            frame: 7,
+            substeps: 4,
+            pressure_unconverged: 3,
+            pressure_residual: 2e-3,
+            viscosity_unconverged: 4,
+            viscosity_residual: 5e-2,
+            ..Default::default()
+        };
+        let w = unconverged_warnings(&stats, &scene);
+        assert_eq!(w.len(), 1, "{w:?}");
+        assert!(
+            w[0].starts_with("warning: frame 7: the viscosity solve did not converge")
+                && w[0].contains("residual 5.000e-2 reached, tolerance 1.000e-5")
+                && w[0].ends_with("raise solver.max_iterations (now 1000)"),
+            "{w:?}"
+        );
+        stats.pressure_unconverged = 4;
+        assert_eq!(unconverged_warnings(&stats, &scene).len(), 2);
+        stats.pressure_unconverged = 0;
+        stats.viscosity_unconverged = 0;
+        assert!(unconverged_warnings(&stats, &scene).is_empty());
+        // Frame 0 (the initial state) has no substeps and no solves.
+        assert!(unconverged_warnings(&FrameStats::default(), &scene).is_empty());
     }
 }

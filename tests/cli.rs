@@ -433,13 +433,19 @@ fn tiny_run_writes_every_frame_and_stats_row() {
             "max_divergence",
             "pressure_iterations",
             "pressure_residual",
+            "pressure_unconverged",
             "viscosity_iterations",
+            "viscosity_residual",
+            "viscosity_unconverged",
             "wall_ms",
         ] {
             assert!(row[key].is_number(), "{key} in {row}");
         }
         // The tiny scene is inviscid: the viscosity pass does nothing.
         assert_eq!(row["viscosity_iterations"], 0, "{row}");
+        assert_eq!(row["viscosity_unconverged"], 0, "{row}");
+        // The default solver settings converge.
+        assert_eq!(row["pressure_unconverged"], 0, "{row}");
         assert!(row["pass_ms"].is_object(), "{row}");
     }
 
@@ -449,6 +455,97 @@ fn tiny_run_writes_every_frame_and_stats_row() {
         .filter(|n| n.ends_with(".tmp"))
         .collect();
     assert!(leftovers.is_empty(), "{leftovers:?}");
+}
+
+/// A solve that never converges is not silent (issue 14, item 3): with an iteration cap of 2 every
+/// substep's pressure and viscosity solve stops unconverged, `stats.jsonl` counts them and
+/// `surge run` warns once per solve and frame, naming the frame, the residual, the tolerance and
+/// the key to raise; the same scene with the default cap converges and warns nothing. On both
+/// backends (the GPU one unless `SURGE_SKIP_GPU_TESTS=1`).
+#[test]
+fn unconverged_frames_are_counted_and_warned_about() {
+    let dir = TestDir::new("cli-test", "unconverged");
+    let viscous = TINY.replace(
+        "gravity = [0.0, -9.81, 0.0]",
+        "gravity = [0.0, -9.81, 0.0]\nviscosity = 0.01",
+    );
+    let capped = write_scene(
+        &dir,
+        "capped.toml",
+        &viscous.replace(
+            "kernel = \"linear\"",
+            "kernel = \"linear\"\nmax_iterations = 2\ntolerance = 1e-6",
+        ),
+    );
+    let normal = write_scene(
+        &dir,
+        "normal.toml",
+        &viscous.replace(
+            "kernel = \"linear\"",
+            "kernel = \"linear\"\nmax_iterations = 200",
+        ),
+    );
+    let run = |scene: &Path, backend: &str, name: &str| {
+        let out = dir.path().join(name);
+        let o = surge(&[
+            "run",
+            scene.to_str().expect("utf-8"),
+            "--backend",
+            backend,
+            "--out",
+            out.to_str().expect("utf-8"),
+            "--quiet",
+        ]);
+        assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
+        let stats = fs::read_to_string(out.join("stats.jsonl")).expect("stats.jsonl");
+        let rows: Vec<serde_json::Value> = stats
+            .lines()
+            .map(|l| serde_json::from_str(l).expect("one JSON object per line"))
+            .collect();
+        assert_eq!(rows.len(), 4, "{stats}");
+        (text(&o.stderr), rows)
+    };
+    let gpu = !gpu_skipped();
+    for backend in ["cpu", "gpu"].into_iter().filter(|b| gpu || *b == "cpu") {
+        let (stderr, rows) = run(&capped, backend, &format!("{backend}-capped"));
+        for row in &rows {
+            let frame = row["frame"].as_u64().expect("frame");
+            let substeps = row["substeps"].as_u64().expect("substeps");
+            assert_eq!(row["pressure_unconverged"], substeps, "{backend}: {row}");
+            assert_eq!(row["viscosity_unconverged"], substeps, "{backend}: {row}");
+            if frame == 0 {
+                continue;
+            }
+            for solve in ["pressure", "viscosity"] {
+                let residual = row[format!("{solve}_residual")].as_f64().expect("residual");
+                let line = format!(
+                    "warning: frame {frame}: the {solve} solve did not converge in any of the \
+                     frame's {substeps} substeps (residual {residual:.3e} reached, tolerance \
+                     1.000e-6); raise solver.max_iterations (now 2)"
+                );
+                assert_eq!(
+                    stderr.lines().filter(|l| *l == line).count(),
+                    1,
+                    "{backend}: no line `{line}` in\n{stderr}"
+                );
+            }
+        }
+        assert_eq!(
+            stderr
+                .lines()
+                .filter(|l| l.starts_with("warning: "))
+                .count(),
+            6,
+            "{backend}: {stderr}"
+        );
+
+        let (stderr, rows) = run(&normal, backend, &format!("{backend}-normal"));
+        assert!(!stderr.contains("warning"), "{backend}: {stderr}");
+        for row in &rows {
+            assert_eq!(row["pressure_unconverged"], 0, "{backend}: {row}");
+            assert_eq!(row["viscosity_unconverged"], 0, "{backend}: {row}");
+        }
+    }
 }
 
 #[test]

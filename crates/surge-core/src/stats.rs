@@ -23,11 +23,23 @@ pub struct FrameStats {
     pub pressure_iterations: u64,
     /// Largest final relative pressure residual over the frame's substeps.
     pub pressure_residual: f64,
+    /// Substeps of the frame whose pressure solve ended without meeting its stopping rule: at the
+    /// iteration cap (`solver.max_iterations`; on the GPU also the fewer iterations recorded for
+    /// the frame), on a breakdown, or (GPU) stalled. 0 when every solve converged; equal to
+    /// [`Self::substeps`] when none did.
+    pub pressure_unconverged: u32,
     /// Most particles found inside an obstacle or outside the domain at the end of a substep of
     /// the frame (must be 0; counted by backends that support obstacles).
     pub particles_in_solid: u64,
     /// Viscosity CG iterations summed over the frame's substeps (0 for an inviscid liquid).
     pub viscosity_iterations: u64,
+    /// Largest final relative viscosity residual over the frame's substeps (0 for an inviscid
+    /// liquid).
+    pub viscosity_residual: f64,
+    /// Substeps of the frame whose viscosity solve ended without meeting the tolerance (as
+    /// [`Self::pressure_unconverged`]; on the CPU a substep counts once whichever of its three
+    /// component solves failed). 0 for an inviscid liquid.
+    pub viscosity_unconverged: u32,
     /// Wall-clock time spent simulating the frame, milliseconds.
     pub wall_ms: f64,
     /// Wall-clock milliseconds per pass, summed over the frame's substeps, in step order.

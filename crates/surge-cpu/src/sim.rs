@@ -73,6 +73,9 @@ pub struct SubstepStats {
     pub pressure_iterations: u32,
     /// Final relative pressure residual.
     pub pressure_residual: f64,
+    /// Whether the pressure solve ended without meeting the tolerance (at `solver.max_iterations`
+    /// or on a breakdown).
+    pub pressure_unconverged: bool,
     /// Largest |∇·u| over fluid cells before projection, 1/s.
     pub divergence_before: f64,
     /// Largest |∇·u| over fluid cells after projection, 1/s.
@@ -87,6 +90,9 @@ pub struct SubstepStats {
     pub viscosity_iterations: u32,
     /// Largest final relative residual of the viscosity solves (0 when inviscid).
     pub viscosity_residual: f64,
+    /// Whether some viscosity solve (of the three components) ended without meeting the
+    /// tolerance (false when inviscid).
+    pub viscosity_unconverged: bool,
 }
 
 /// Most substeps one frame may take. A CFL step that would need more means runaway speeds (or an
@@ -422,7 +428,10 @@ impl CpuSimulation {
             stats.particles_removed += s.particles_removed;
             stats.pressure_iterations += u64::from(s.pressure_iterations);
             stats.pressure_residual = stats.pressure_residual.max(s.pressure_residual);
+            stats.pressure_unconverged += u32::from(s.pressure_unconverged);
             stats.viscosity_iterations += u64::from(s.viscosity_iterations);
+            stats.viscosity_residual = stats.viscosity_residual.max(s.viscosity_residual);
+            stats.viscosity_unconverged += u32::from(s.viscosity_unconverged);
             stats.max_divergence = stats.max_divergence.max(s.max_divergence);
             stats.particles_in_solid = stats.particles_in_solid.max(s.particles_in_solid);
             self.time += dt;
@@ -587,6 +596,7 @@ impl CpuSimulation {
         );
         stats.pressure_iterations = report.iterations;
         stats.pressure_residual = report.residual;
+        stats.pressure_unconverged = !report.converged;
         if !report.residual.is_finite() {
             return Err(self.unstable(
                 substep,
@@ -793,6 +803,7 @@ impl CpuSimulation {
         );
         stats.viscosity_iterations = report.iterations;
         stats.viscosity_residual = report.residual;
+        stats.viscosity_unconverged = !report.converged;
         if !report.residual.is_finite() {
             return Err(self.unstable(
                 substep,

@@ -797,10 +797,19 @@ impl GpuSimulation {
             let row = &words[s * (self.row / 4) as usize..][..(self.row / 4) as usize];
             let residual = f64::from(f32::from_bits(row[1]));
             if self.viscosity.is_some() {
+                // Words 8 to 10: the viscosity solve's iterations, residual and converged flag.
                 stats.viscosity_iterations += u64::from(row[8]);
+                let residual = f64::from(f32::from_bits(row[9]));
+                stats.viscosity_residual = stats.viscosity_residual.max(residual);
+                stats.viscosity_unconverged += u32::from(row[10] == 0);
             }
             stats.pressure_iterations += u64::from(row[0]);
             stats.pressure_residual = stats.pressure_residual.max(residual);
+            // Word 2 is 0 unless the stopping rule was met (at the tolerance or, the GPU's
+            // refinement, within the f32 floor): a solve that ran out of its recorded iterations
+            // (fewer than `solver.max_iterations` when planned from the last frame), stalled or
+            // broke down counts as unconverged.
+            stats.pressure_unconverged += u32::from(row[2] == 0);
             stats.max_divergence = stats.max_divergence.max(f64::from(f32::from_bits(row[3])));
         }
         self.plan_iterations(&words);

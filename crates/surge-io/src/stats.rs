@@ -21,8 +21,11 @@ struct Row<'a> {
     max_divergence: f64,
     pressure_iterations: u64,
     pressure_residual: f64,
+    pressure_unconverged: u32,
     particles_in_solid: u64,
     viscosity_iterations: u64,
+    viscosity_residual: f64,
+    viscosity_unconverged: u32,
     wall_ms: f64,
     #[serde(serialize_with = "ordered_map")]
     pass_ms: &'a [(&'static str, f64)],
@@ -46,8 +49,11 @@ pub fn stats_row(stats: &FrameStats) -> Result<String, serde_json::Error> {
         max_divergence: stats.max_divergence,
         pressure_iterations: stats.pressure_iterations,
         pressure_residual: stats.pressure_residual,
+        pressure_unconverged: stats.pressure_unconverged,
         particles_in_solid: stats.particles_in_solid,
         viscosity_iterations: stats.viscosity_iterations,
+        viscosity_residual: stats.viscosity_residual,
+        viscosity_unconverged: stats.viscosity_unconverged,
         wall_ms: stats.wall_ms,
         pass_ms: &stats.pass_ms,
     })
@@ -160,8 +166,11 @@ mod tests {
             max_divergence: 1e-6,
             pressure_iterations: 17,
             pressure_residual: 9e-6,
+            pressure_unconverged: 1,
             particles_in_solid: 0,
             viscosity_iterations: 12,
+            viscosity_residual: 4e-6,
+            viscosity_unconverged: 0,
             wall_ms: 3.5,
             pass_ms: vec![("advect", 0.5), ("p2g", 1.0), ("pressure", 2.0)],
         }
@@ -193,8 +202,11 @@ mod tests {
                 "max_divergence",
                 "pressure_iterations",
                 "pressure_residual",
+                "pressure_unconverged",
                 "particles_in_solid",
                 "viscosity_iterations",
+                "viscosity_residual",
+                "viscosity_unconverged",
                 "wall_ms",
             ] {
                 assert!(r[key].is_number(), "{key} in {r}");
