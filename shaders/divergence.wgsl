@@ -3,7 +3,7 @@
 // Twins: surge_cpu::divergence::pressure_rhs and max_divergence. All entry points share one bind
 // group layout (bindings 0-5); each uses a subset.
 // - `rhs`: scratch.rhs[c] = -(rho dx/dt)·dx(div u)_c for FLUID cells, 0 elsewhere, so the
-//   unit-Laplacian solve yields pressure in Pa (ALGORITHMS.md, "Pressure projection").
+//   unit-Laplacian solve yields pressure in Pa (docs/NUMERICS.md, "Pressure projection").
 // - `max_partial` then `max_final`: max over FLUID cells of |dx(div u)| per workgroup into
 //   reduce_partials, then one workgroup reduces the partials and writes max |div u| = max/dx (1/s, f32
 //   bits) into scalars[SCALAR_MAX_DIVERGENCE]. The max runs on the f32 bit patterns of non-negative

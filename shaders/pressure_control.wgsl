@@ -1,6 +1,6 @@
 // Pass 9, pressure solve: the control shared by Jacobi, RBGS and PCG: setup, true residual, convergence checks, report.
 //
-// The system (ALGORITHMS.md "Pressure projection", twin surge_cpu::pressure): one unknown per fluid cell that has a
+// The system (docs/NUMERICS.md, "Pressure projection", twin surge_cpu::pressure): one unknown per fluid cell that has a
 // non-solid neighbour; row c reads Σ_{open n} (p_c − p_n) = b_c, air neighbours holding p_n = 0, solid neighbours
 // and the domain walls (outside the grid) dropping out. It is applied on the fly from the cell types; b is
 // scratch.rhs (already scaled so that p is in Pa). Stopping rule: ‖b − A·p‖∞ ≤ tolerance·‖b‖∞ over the unknowns, or

@@ -112,7 +112,7 @@ fn face_offset(axis: u32) -> vec3<f32> {
     return o;
 }
 
-// 1D kernel value N(s), s in cells (ALGORITHMS.md "Transfers").
+// 1D kernel value N(s), s in cells (docs/NUMERICS.md, "Kernels and transfers").
 fn kernel_weight(kernel: u32, s: f32) -> f32 {
     let a = abs(s);
     if kernel == KERNEL_LINEAR {

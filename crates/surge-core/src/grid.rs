@@ -1,4 +1,4 @@
-//! MAC grid geometry shared by both backends (ALGORITHMS.md, "Grid").
+//! MAC grid geometry shared by both backends (docs/NUMERICS.md, "Grid").
 //!
 //! Cells `(i, j, k)` have centres at `((i+½)Δx, (j+½)Δx, (k+½)Δx)` in world metres. Face arrays are
 //! staggered: `u` has `(nx+1)·ny·nz` entries at `(iΔx, (j+½)Δx, (k+½)Δx)`, `v` and `w` likewise.
@@ -98,7 +98,7 @@ mod tests {
     }
 }
 
-/// What a cell holds (ALGORITHMS.md, "Cells and forces"). Stored as one byte per cell; the numeric
+/// What a cell holds (docs/NUMERICS.md, "Grid"). Stored as one byte per cell; the numeric
 /// values are the ones the shaders use.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
 #[repr(u8)]

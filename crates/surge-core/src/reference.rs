@@ -1,4 +1,4 @@
-//! The validation cases of `shared/validation/REFERENCE.md`, as scenes, initial particles and the
+//! The validation cases (docs/NUMERICS.md, "Validation cases") as scenes, initial particles and the
 //! analysis that turns a run into the figure theory predicts. Both backends' test suites run these
 //! same cases with the same thresholds; `surge bench` and users reproducing the validation can too.
 
@@ -22,7 +22,7 @@ pub fn tank(size: [f64; 3], dx: f64, fluid_max: [f64; 3]) -> Scene {
     s
 }
 
-/// REFERENCE.md §3: a standing wave in a tank of length `length`, still depth `depth`, surface
+/// docs/NUMERICS.md, "Validation cases", case 3: a standing wave in a tank of length `length`, still depth `depth`, surface
 /// η = a cos(kx), k = π/L, released from rest.
 #[derive(Clone, Debug)]
 pub struct Sloshing {
@@ -101,7 +101,7 @@ pub fn period_from_zero_crossings(samples: &[(f64, f64)]) -> Option<f64> {
     })
 }
 
-/// REFERENCE.md §5: the 2D box mode u = U sin(kx)cos(ky), v = −U cos(kx)sin(ky), k = π/L, on a
+/// docs/NUMERICS.md, "Validation cases", case 5: the 2D box mode u = U sin(kx)cos(ky), v = −U cos(kx)sin(ky), k = π/L, on a
 /// 32×32-cell unit square one cell deep, without gravity.
 #[derive(Clone, Debug)]
 pub struct BoxMode {
@@ -146,7 +146,7 @@ impl BoxMode {
     }
 
     /// Checks the energies left after [`Self::STEPS`] steps of PIC, FLIP 0.97 and APIC against
-    /// REFERENCE.md §5: PIC's decay rate within 10 % of the prediction, FLIP and APIC losing less
+    /// docs/NUMERICS.md, "Validation cases", case 5: PIC's decay rate within 10 % of the prediction, FLIP and APIC losing less
     /// than a fifth of what PIC loses. Returns what failed.
     pub fn check(pic: f64, flip: f64, apic: f64) -> Result<(), String> {
         let predicted = Self::PIC_ENERGY_LEFT;

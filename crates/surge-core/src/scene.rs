@@ -1,4 +1,4 @@
-//! The scene model: plain documented structs with defaults (DESIGN.md §4), and their validation.
+//! The scene model: plain documented structs with defaults (docs/ARCHITECTURE.md, "Command line, scene and output"), and their validation.
 //!
 //! Serde lives only at the file boundary ([`crate::scene_file`]); these types are what the solvers use.
 
@@ -92,8 +92,8 @@ pub struct Physics {
     /// Volume correction stiffness κ in [0, 1] (0 = off; default [`DEFAULT_VOLUME_CORRECTION`]):
     /// each substep, just before G2P, the particles of cells holding more than
     /// `solver.particles_per_cell` are spread out by the fraction κ of their excess, by a second
-    /// pressure-like solve whose gradient moves positions, not velocities (ALGORITHMS.md
-    /// "Volume"; `surge_cpu::volume`), so FLIP keeps its volume.
+    /// pressure-like solve whose gradient moves positions, not velocities (docs/NUMERICS.md,
+    /// "Volume correction"; `surge_cpu::volume`), so FLIP keeps its volume.
     pub volume_correction: f64,
 }
 

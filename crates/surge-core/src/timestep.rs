@@ -1,4 +1,4 @@
-//! The CFL time step, shared by both backends so that they take the same substeps (ALGORITHMS.md
+//! The CFL time step, shared by both backends so that they take the same substeps (docs/NUMERICS.md,
 //! "Time step").
 
 use crate::Scene;

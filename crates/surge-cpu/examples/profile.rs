@@ -1,6 +1,6 @@
 //! Per-pass profile of the CPU backend on a dam break: `cargo run --release -p surge-cpu --example
 //! profile -- [NX NY NZ] [FRAMES] [PPC]` (default 128 64 64, 3 frames, 8 per cell). The liquid is the
-//! quarter-length, three-quarter-height column of DESIGN.md's dam break.
+//! quarter-length, three-quarter-height column of the default dam break (`Scene::dam_break`).
 
 use std::time::Instant;
 

@@ -1,4 +1,4 @@
-//! Pass 2: bin particles by cell with a stable counting sort (DESIGN.md §1).
+//! Pass 2: bin particles by cell with a stable counting sort (docs/ARCHITECTURE.md, "The step").
 //!
 //! Stability matters: P2G gathers each face's sum over the bins in bin order, so the order inside a
 //! bin must not depend on scheduling, or the float sums would change from run to run.

@@ -1,4 +1,4 @@
-//! The field and scratch variable sets of the CPU backend (DESIGN.md §2).
+//! The field and scratch variable sets of the CPU backend (docs/ARCHITECTURE.md, "Buffer sets").
 
 use surge_core::{CellType, Grid};
 

@@ -1,4 +1,4 @@
-//! Pass 12: grid to particles (G2P), ALGORITHMS.md "Transfers".
+//! Pass 12: grid to particles (G2P), docs/NUMERICS.md, "Kernels and transfers".
 //!
 //! PIC: `u_p = I(u_new)`. FLIP blend: `u_p ← α(u_p + I(u_new − u_old)) + (1 − α) I(u_new)`,
 //! α = `flip_ratio`. APIC (Jiang et al. 2015) on the MAC grid: `u_p = I(u_new)` and one affine vector

@@ -1,4 +1,4 @@
-//! Interpolation kernels of the transfers (ALGORITHMS.md, "Transfers").
+//! Interpolation kernels of the transfers (docs/NUMERICS.md, "Kernels and transfers").
 //!
 //! Distances are in cells. A [`Stencil`] lists the lattice nodes a point touches along one axis and
 //! their weights, so that P2G, G2P and advection share one definition of the kernel.

@@ -1,4 +1,4 @@
-//! Surge's CPU backend: every pass of the PIC/FLIP step (DESIGN.md §1) as plain Rust, parallel with
+//! Surge's CPU backend: every pass of the PIC/FLIP step (docs/ARCHITECTURE.md, "The step") as plain Rust, parallel with
 //! rayon where it pays and independent of the thread count.
 //!
 //! Each pass is a free function in its own module with explicit inputs and outputs, so that it reads

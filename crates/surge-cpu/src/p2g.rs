@@ -1,4 +1,4 @@
-//! Pass 3: particle velocities to MAC faces (P2G), ALGORITHMS.md "Transfers".
+//! Pass 3: particle velocities to MAC faces (P2G), docs/NUMERICS.md, "Kernels and transfers".
 //!
 //! `u_f = Σ_p w_pf (u_p + c_p·(x_f − x_p)) / Σ_p w_pf`, with `c_p = 0` unless APIC. Faces no particle
 //! reaches get velocity 0 and weight 0 (unknown until extrapolation).

@@ -1,5 +1,5 @@
 //! Initial seeding: `particles_per_cell` jittered particles in every cell of the scene's liquid boxes
-//! (ALGORITHMS.md, "Seeding").
+//! (docs/NUMERICS.md, "Seeding").
 //!
 //! The jitter comes from a counter-based hash of (seed, cell, sample, axis), not a sequential RNG, so
 //! the same bits come out in any order, on any thread count and on the GPU.

@@ -126,7 +126,7 @@ fn on_pool<R: Send>(f: impl FnOnce() -> R + Send) -> R {
     }
 }
 
-/// Names of the timed passes, in step order (DESIGN.md §1; binning is pass 2, classification 4 …).
+/// Names of the timed passes, in step order (docs/ARCHITECTURE.md, "The step"; binning is pass 2, classification 4 …).
 pub const PASSES: [&str; 13] = [
     "advect",
     "bin",
@@ -332,7 +332,7 @@ impl CpuSimulation {
         );
     }
 
-    /// The CFL time step, `cfl·Δx / (max|u_p| + √(5Δx|g|))` (ALGORITHMS.md "Time step"), seconds.
+    /// The CFL time step, `cfl·Δx / (max|u_p| + √(5Δx|g|))` (docs/NUMERICS.md, "Time step"), seconds.
     pub fn cfl_dt(&self) -> f64 {
         let dx = f64::from(self.grid.dx);
         let g = self.scene.physics.gravity;
@@ -470,7 +470,7 @@ impl CpuSimulation {
         result
     }
 
-    /// One substep, every pass of DESIGN.md §1 in order. The only reductions are the CFL speed (before
+    /// One substep, every pass of docs/ARCHITECTURE.md, "The step", in order. The only reductions are the CFL speed (before
     /// the step), the pressure solver's norms and the divergence/NaN checks.
     fn step_inner(&mut self, dt: f64, substep: u32) -> Result<SubstepStats, CpuError> {
         let g = self.grid;

@@ -1,4 +1,4 @@
-//! Pass 6b: implicit viscosity (DESIGN.md §1 pass 6, "forces: gravity (and later viscosity)").
+//! Pass 6b: implicit viscosity (after gravity in pass 6, docs/ARCHITECTURE.md, "The step").
 //!
 //! Backward Euler diffusion of the face velocities (Bridson 2015, §10.1; the "simple" form of
 //! Batty & Bridson 2008):

@@ -1,4 +1,4 @@
-//! The pressure Poisson solvers against REFERENCE.md §1 (closed-form discrete errors of two
+//! The pressure Poisson solvers against docs/NUMERICS.md, "Validation cases", case 1 (closed-form discrete errors of two
 //! eigenmodes and their convergence order), on systems built from cell types, on a singular closed
 //! box, and for bit-identical results whatever the rayon thread count.
 //!
@@ -6,7 +6,7 @@
 //! below the discretisation error, so the error against the exact u is the discretisation error
 //! alone. Since the modes are eigenvectors of the discrete operator, the discrete solution is
 //! `(λ/λ_h)·u` (λ the continuous eigenvalue) and its max error is `|λ/λ_h − 1|·max|u|`, the max
-//! taken over cell centres. The table of REFERENCE.md §1 (1.2218e-2, 3.1727e-3, 8.0068e-4,
+//! taken over cell centres. The table of docs/NUMERICS.md, "Validation cases", case 1 (1.2218e-2, 3.1727e-3, 8.0068e-4,
 //! 2.0064e-4) is exactly that, max|u| = cos³(πh/2) included (without it n = 8 would give
 //! 1.2951e-2), and the orders quoted there (1.945, …; tank 1.960, …) come out only with the factor
 //! included.
@@ -58,7 +58,7 @@ fn rhs_norm(sys: &PoissonSystem, b: &[f64]) -> f64 {
     max_abs((0..sys.len()).filter(|&c| sys.diag[c] != 0.0).map(|c| b[c]))
 }
 
-/// One of the two eigenmode cases of REFERENCE.md §1.
+/// One of the two eigenmode cases of docs/NUMERICS.md, "Validation cases", case 1.
 #[derive(Clone, Copy, Debug)]
 enum Mode {
     /// p = 0 on all faces; u = sin πx sin πy sin πz, f = 3π²u.
@@ -156,9 +156,9 @@ impl Mode {
 
 /// Solves `mode` on each n of `ns` with `method`, from p = 0 to a relative residual of 1e-10, and
 /// checks: convergence and the true residual; the max error against the exact u equals the closed
-/// form `|λ/λ_h − 1|·max|u|` within 1 %; the closed form matches the REFERENCE.md table (Dirichlet
+/// form `|λ/λ_h − 1|·max|u|` within 1 %; the closed form matches the table of docs/NUMERICS.md, "Validation cases", case 1 (Dirichlet
 /// box) within 2 %; the order between successive n is ≥ 1.9 and within 0.002 of the orders
-/// REFERENCE.md quotes. `omega(n)` sets the SOR factor.
+/// that case quotes. `omega(n)` sets the SOR factor.
 fn check_mode(
     mode: Mode,
     method: PressureSolver,
@@ -200,11 +200,11 @@ fn check_mode(
             if let Some(t) = table {
                 assert!(
                     ((closed - t) / t).abs() <= 0.02,
-                    "n = {n}: closed form {closed:e} vs REFERENCE.md {t:e}"
+                    "n = {n}: closed form {closed:e} vs the validation case {t:e}"
                 );
                 assert!(
                     ((err - t) / t).abs() <= 0.02,
-                    "n = {n}: error {err:e} vs REFERENCE.md {t:e}"
+                    "n = {n}: error {err:e} vs the validation case {t:e}"
                 );
             }
         }
@@ -221,7 +221,7 @@ fn check_mode(
             order >= 1.9,
             "{mode:?} {method:?}: order {order:.3} between n = {n0} and {n1}"
         );
-        // The orders REFERENCE.md §1 quotes for 8→16, 16→32, 32→64.
+        // The orders docs/NUMERICS.md, "Validation cases", case 1 quotes for 8→16, 16→32, 32→64.
         let quoted = match (mode, n0, n1) {
             (Mode::DirichletBox, 8, 16) => Some(1.945),
             (Mode::DirichletBox, 16, 32) => Some(1.986),
@@ -234,7 +234,7 @@ fn check_mode(
         if let Some(q) = quoted {
             assert!(
                 (order - q).abs() <= 0.002,
-                "{mode:?} {method:?}: order {order:.4} between n = {n0} and {n1}, REFERENCE.md {q}"
+                "{mode:?} {method:?}: order {order:.4} between n = {n0} and {n1}, validation case {q}"
             );
         }
     }
@@ -752,7 +752,7 @@ fn tank_or_dam_break(dims: [usize; 3], dam: bool) -> Vec<CellType> {
     }
 }
 
-/// DESIGN.md §5's pressure target for MGPCG: relative residual 1e-5 in ≤ 30 iterations, from
+/// The MGPCG pressure target of docs/ARCHITECTURE.md, "Targets": relative residual 1e-5 in ≤ 30 iterations, from
 /// p = 0 with a random b on the fluid cells (every frequency present), on a half-full tank and a
 /// dam break at 32³ and 64³; and the count stays flat as the grid doubles (within 2 iterations).
 #[test]

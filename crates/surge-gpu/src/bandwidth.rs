@@ -1,5 +1,5 @@
 //! Device memory bandwidth, measured by a copy kernel (`shaders/bandwidth_copy.wgsl`): the yardstick
-//! `surge bench` holds each substep's estimated memory traffic against (DESIGN.md §5: "the GPU step
+//! `surge bench` holds each substep's estimated memory traffic against (docs/ARCHITECTURE.md, "Targets": "the GPU step
 //! within 3× of the time its memory traffic would take at the device's bandwidth measured in the
 //! same run").
 //!

@@ -1,4 +1,4 @@
-//! The three buffer sets of DESIGN.md §2, sized for a grid and a particle capacity, each buffer
+//! The three buffer sets of docs/ARCHITECTURE.md, "Buffer sets", sized for a grid and a particle capacity, each buffer
 //! labelled `surge.<name>` for debuggers.
 //!
 //! Layouts (all little-endian 32-bit words):
@@ -651,7 +651,7 @@ mod tests {
 
     const MIB: u64 = 1 << 20;
 
-    /// Lavapipe's limits (WGPU-NOTES.md): 128 MiB per storage binding, 2 GiB per buffer.
+    /// Lavapipe's limits: 128 MiB per storage binding, 2 GiB per buffer.
     fn lavapipe() -> wgpu::Limits {
         wgpu::Limits {
             max_storage_buffer_binding_size: 128 * MIB,

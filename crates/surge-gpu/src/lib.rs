@@ -1,4 +1,4 @@
-//! Surge's GPU backend: every pass of the PIC/FLIP step (DESIGN.md §1) as a WGSL compute shader from
+//! Surge's GPU backend: every pass of the PIC/FLIP step (docs/ARCHITECTURE.md, "The step") as a WGSL compute shader from
 //! `shaders/`, run through wgpu on Vulkan, Metal, DX12 and lavapipe alike.
 //!
 //! The library borrows the caller's `Device` and `Queue` and never owns them; [`GpuContext::headless`]

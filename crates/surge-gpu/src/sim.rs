@@ -1,5 +1,5 @@
 //! The GPU simulation: the buffer sets, the pipelines, and the step as one straight-line function
-//! recording every pass of DESIGN.md §1 into the caller's encoder.
+//! recording every pass of docs/ARCHITECTURE.md, "The step" into the caller's encoder.
 //!
 //! # The loop and its sync points
 //! One frame of [`GpuSimulation::frame`], host on the left, GPU on the right; `══▶` is recording
@@ -125,7 +125,7 @@ pub use checks::CHECK_PASSES;
 /// Most substeps one frame may take (as on the CPU backend): more means runaway speeds.
 pub const MAX_SUBSTEPS_PER_FRAME: u32 = surge_cpu::MAX_SUBSTEPS_PER_FRAME;
 
-/// Passes of a GPU substep, in recording order (DESIGN.md §1; `reorder` moves the particles into
+/// Passes of a GPU substep, in recording order (docs/ARCHITECTURE.md, "The step"; `reorder` moves the particles into
 /// cell order after binning and records nothing when reordering is off or there are several
 /// chunks; the last is the bookkeeping copy of the solver report and status flags).
 pub const GPU_PASSES: [&str; 15] = [
@@ -566,7 +566,7 @@ impl GpuSimulation {
         Ok(n)
     }
 
-    /// Records one substep, every pass of DESIGN.md §1 in order, into `encoder` (a
+    /// Records one substep, every pass of docs/ARCHITECTURE.md, "The step", in order, into `encoder` (a
     /// `CommandEncoder`, or a [`TimedEncoder`] whose timer times each pass).
     pub fn step(&mut self, encoder: &mut impl Encoder) {
         let encoder = &mut encoder.timed();

@@ -1,6 +1,6 @@
 //! Physics validation of the GPU backend with the thresholds of the CPU backend's
-//! `crates/surge-cpu/tests/physics.rs` (REFERENCE.md §2 hydrostatic rest, §5 transfer damping;
-//! DESIGN.md §5 divergence, containment, determinism), a whole-run comparison with the CPU backend
+//! `crates/surge-cpu/tests/physics.rs` (docs/NUMERICS.md, "Validation cases", case 2 hydrostatic rest and 5 transfer damping;
+//! docs/ARCHITECTURE.md, "Targets": divergence, containment, determinism), a whole-run comparison with the CPU backend
 //! on a dam break, and the GPU's error paths (NaN, device limits).
 //!
 //! Run: `cargo test --release -p surge-gpu --test gpu_physics -- --nocapture` (on lavapipe when no
@@ -34,10 +34,10 @@ fn bits(v: &[Vec3]) -> Vec<u32> {
 }
 
 // ---------------------------------------------------------------------------------------------
-// 1. Hydrostatic rest (REFERENCE.md §2)
+// 1. Hydrostatic rest (docs/NUMERICS.md, "Validation cases", case 2)
 // ---------------------------------------------------------------------------------------------
 
-/// REFERENCE.md §2 with p = 0 at the centre of the first air cell: the CPU test's half-full tank
+/// docs/NUMERICS.md, "Validation cases", case 2 with p = 0 at the centre of the first air cell: the CPU test's half-full tank
 /// (24×24×6 cells, 12 of them deep) stays at rest for 1 s and the pressure in every fluid cell is
 /// ρg(H − y) + ρgΔx/2.
 #[test]
@@ -311,7 +311,7 @@ fn dam_break_gpu_agrees_with_cpu_over_the_run() {
 }
 
 // ---------------------------------------------------------------------------------------------
-// 4. Transfer damping (REFERENCE.md §5)
+// 4. Transfer damping (docs/NUMERICS.md, "Validation cases", case 5)
 // ---------------------------------------------------------------------------------------------
 
 /// The CPU test's box mode u = sin(kx)cos(ky), v = −cos(kx)sin(ky), k = π/L, on 32×32×1 cells
@@ -365,7 +365,7 @@ fn gpu_box_mode_energy_left(
     kinetic_energy(&v) / e0
 }
 
-/// REFERENCE.md §5: pure PIC loses energy at the rate of the sinc⁴ filter of one linear round trip
+/// docs/NUMERICS.md, "Validation cases", case 5: pure PIC loses energy at the rate of the sinc⁴ filter of one linear round trip
 /// per step (0.526 left after 100 steps), FLIP 0.97 and APIC lose far less. Thresholds as on the
 /// CPU.
 #[test]
@@ -503,7 +503,7 @@ fn storage_binding_limit_is_checked_before_allocation() {
     GpuSimulation::new(&ctx.device, &ctx.queue, &scene).expect("a normal scene is accepted");
 }
 
-/// REFERENCE.md §3 on the GPU, the CPU test's case (`surge-cpu/tests/physics.rs`): 0.1 m tank,
+/// docs/NUMERICS.md, "Validation cases", case 3 on the GPU, the CPU test's case (`surge-cpu/tests/physics.rs`): 0.1 m tank,
 /// 0.05 m deep, surface η = a cos(kx) with a = 5 mm on 96 cells across, released from rest; the
 /// period of the centre of mass x must be within 3 % of linear theory, T = 0.37372 s.
 ///

@@ -122,7 +122,7 @@ fn tank_types(n: usize) -> ([usize; 3], Vec<CellType>) {
 }
 
 /// A smooth right-hand side on the tank: its lowest mode, cos πx cos πz cos(πy/2) (the tank case
-/// of REFERENCE.md §1 with y up), in Pa-like units.
+/// of docs/NUMERICS.md, "Validation cases", case 1 with y up), in Pa-like units.
 ///
 /// Not a hydrostatic-like rhs with a large mean: there max|p|/‖b‖∞ grows like the depth², and the
 /// residual of p rounded to f32 alone, about `2ε·max|p|/‖b‖∞`, exceeds 1e-5 relative at n = 16

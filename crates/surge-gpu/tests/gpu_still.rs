@@ -1,4 +1,4 @@
-//! GPU pressure solves on nearly-still liquid: the sloshing tank of REFERENCE.md §3 just after its
+//! GPU pressure solves on nearly-still liquid: the sloshing tank of docs/NUMERICS.md, "Validation cases", case 3 just after its
 //! release and a tank at hydrostatic rest, where max|p| ≫ ‖b‖∞ and the f32 floor of the relative
 //! residual is largest.
 //!
@@ -233,7 +233,7 @@ fn gpu_system(
     (sys, rhs.iter().map(|&v| f64::from(v)).collect(), p)
 }
 
-/// The sloshing tank of REFERENCE.md §3 (96×72×2 cells, 48 deep, released from rest), the case
+/// The sloshing tank of docs/NUMERICS.md, "Validation cases", case 3 (96×72×2 cells, 48 deep, released from rest), the case
 /// where GPU solves used to crawl: its f32 floor (the relative residual of the exact solution
 /// rounded to f32) is 0.9–1.4e-5, mostly above the tolerance of 1e-5, so before the floor rule
 /// nearly every solve ran into the stall detector (MGPCG ≈ 136 iterations a substep against the

@@ -1,6 +1,6 @@
 //! Atomic file replacement: write a temporary file beside the target, fsync it, rename it over the
 //! final name. A reader (or a run interrupted at any point) sees either the old file or the complete
-//! new one, never a torn one (DESIGN.md §4, "Output directory").
+//! new one, never a torn one (docs/ARCHITECTURE.md, "Command line, scene and output").
 
 use std::fs::{self, File, OpenOptions};
 use std::io::Write;

@@ -1,4 +1,4 @@
-//! Surge's output side (DESIGN.md §4, "Output directory"): PLY point frames, `stats.jsonl`,
+//! Surge's output side (docs/ARCHITECTURE.md, "Command line, scene and output"): PLY point frames, `stats.jsonl`,
 //! checkpoints ([`checkpoint`]), surface meshes of the particles ([`surface`], OBJ/PLY files), and
 //! the atomic writes behind them.
 //!

@@ -1,4 +1,4 @@
-//! PLY point files (DESIGN.md §4): one `vertex` element with float properties `x y z vx vy vz`,
+//! PLY point files (docs/ARCHITECTURE.md, "Command line, scene and output"): one `vertex` element with float properties `x y z vx vy vz`,
 //! positions in world metres and velocities in m/s.
 //!
 //! The writer emits binary little-endian with exactly those six properties. The reader takes that

@@ -1,4 +1,4 @@
-//! `stats.jsonl`: one JSON object per frame (DESIGN.md §4), rewritten atomically after every frame.
+//! `stats.jsonl`: one JSON object per frame (docs/ARCHITECTURE.md, "Command line, scene and output"), rewritten atomically after every frame.
 
 use std::path::{Path, PathBuf};
 

@@ -1,4 +1,4 @@
-//! The frame writer thread: simulation never waits on disk (DESIGN.md §2). The simulating thread
+//! The frame writer thread: simulation never waits on disk (docs/ARCHITECTURE.md, "Buffer sets"). The simulating thread
 //! hands each finished frame (particles and its statistics row) to [`FrameWriter::submit`]; a
 //! background thread writes the PLY and rewrites `stats.jsonl`, both atomically, in frame order.
 //! The queue is bounded, so a disk slower than the simulation applies back-pressure instead of

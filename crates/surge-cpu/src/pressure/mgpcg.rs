@@ -12,7 +12,7 @@
 //!
 //! Cells have one of three classes on every level: *unknown*, *Dirichlet* (p = 0: air) or
 //! *Neumann* (solid). A coarse cell is Dirichlet if any child is Dirichlet, else an unknown if any
-//! child is one, else Neumann (McAdams et al. 2010, §4; ALGORITHMS.md). On the fine level the class
+//! child is one, else Neumann (McAdams et al. 2010, §4; docs/NUMERICS.md, "Pressure projection"). On the fine level the class
 //! is read off the matrix, which does not store the cell types: a cell with `diag ≠ 0` is an
 //! unknown; any other cell is Dirichlet when it neighbours an unknown whose diagonal exceeds the
 //! sum of its couplings (that unknown has a Dirichlet neighbour), else Neumann. On a system built
