@@ -1,4 +1,4 @@
-// Obstacles (issue 5): φ_s at the grid nodes, each face's open fraction and solid velocity, and the particle constraint.
+// Obstacles: φ_s at the grid nodes, each face's open fraction and solid velocity, and the particle constraint.
 //
 // Twin: surge_cpu::solid::SolidField (update, constrain_particles) with the geometry of
 // surge_core::obstacle (ShapeSdf::eval, SolidState, face_open_fraction), written operation for

@@ -1,4 +1,4 @@
-// Obstacles (issue 5): the grid passes with face open fractions — classify, boundary, divergence (rhs, max) and projection.
+// Obstacles: the grid passes with face open fractions — classify, boundary, divergence (rhs, max) and projection.
 //
 // Twins: surge_cpu::solid::SolidField::{classify, enforce_boundary, pressure_rhs, max_divergence,
 // project}. With obstacles the step runs these entry points in place of classify.wgsl,

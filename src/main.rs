@@ -336,7 +336,7 @@ fn start_backend(
         }
     };
     eprintln!("backend: gpu on {}", ctx.describe());
-    // Before anything is allocated on the device (issue 7 item 5).
+    // Before anything is allocated on the device.
     let software = ctx.adapter.get_info().device_type == wgpu::DeviceType::Cpu;
     let slots = if frames { RING_SLOTS } else { 0 };
     limits::check_device(

@@ -1,4 +1,4 @@
-//! Surface meshes of particle frames (issue 6, item 1): `surge mesh DIR` re-meshes the
+//! Surface meshes of particle frames: `surge mesh DIR` re-meshes the
 //! `frame_*.ply` files of an existing output directory, and `surge run --mesh` meshes each frame
 //! as it is written. The reconstruction is [`surge_io::surface`] on the CPU (on a worker thread)
 //! or its twin [`surge_gpu::surface`] on the GPU: `surge run --mesh` on the GPU backend meshes

@@ -1,4 +1,4 @@
-//! `surge render DIR` (issue 6, item 2): a PNG preview of every frame of an output directory,
+//! `surge render DIR`: a PNG preview of every frame of an output directory,
 //! `render_NNNNNN.png`, drawn headless by [`surge_gpu::render`]: the surface mesh
 //! (`mesh_NNNNNN.obj`/`.ply`) where one exists, else the particles as spheres coloured by speed.
 

@@ -1,4 +1,4 @@
-//! Checkpoints, `--resume`, `kill -9` and instability through the `surge` binary (issue 7): a
+//! Checkpoints, `--resume`, `kill -9` and instability through the `surge` binary: a
 //! resumed bake equals the uninterrupted one byte for byte, a killed bake leaves only complete
 //! files, bad checkpoints are refused with exit 2, and a NaN stops the run with exit 1.
 

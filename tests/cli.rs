@@ -457,7 +457,7 @@ fn tiny_run_writes_every_frame_and_stats_row() {
     assert!(leftovers.is_empty(), "{leftovers:?}");
 }
 
-/// A solve that never converges is not silent (issue 14, item 3): with an iteration cap of 2 every
+/// A solve that never converges is not silent: with an iteration cap of 2 every
 /// substep's pressure and viscosity solve stops unconverged, `stats.jsonl` counts them and
 /// `surge run` warns once per solve and frame, naming the frame, the residual, the tolerance and
 /// the key to raise; the same scene with the default cap converges and warns nothing. On both
@@ -830,7 +830,7 @@ max = [0.06, 0.06, 0.04]
 [[obstacle]]
 ";
 
-/// Obstacle input errors (issue 5): a missing OBJ, a file that is not an OBJ (the message names
+/// Obstacle input errors: a missing OBJ, a file that is not an OBJ (the message names
 /// its line too) and keyframes out of time order each exit 2 naming the scene file, line and key,
 /// for `check` and `run`, without a panic or output.
 #[test]

@@ -1,4 +1,4 @@
-//! Instability detection on both backends through the `surge` binary (issue 7 item 4): a fault
+//! Instability detection on both backends through the `surge` binary: a fault
 //! injected with `SURGE_TEST_POISON=FRAME,SUBSTEP,PARTICLE[,SPEED]` (a NaN velocity, or a huge
 //! finite one that only the runaway bound `10 · cfl · Δx / Δt` catches) stops the run with exit 1
 //! in the substep it appears in, naming frame, substep and pass; the frames before are

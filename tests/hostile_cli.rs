@@ -1,4 +1,4 @@
-//! Truncated input files through the `surge` binary (issue 7): a particle PLY cut short makes
+//! Truncated input files through the `surge` binary: a particle PLY cut short makes
 //! `surge mesh` and `surge render` exit 2 naming the file, a surface mesh OBJ or PLY cut short
 //! makes `surge render` exit 2, and a mesh obstacle's OBJ cut short makes `surge check` and
 //! `surge run` exit 2 before anything is simulated — never a panic, never a silently smaller

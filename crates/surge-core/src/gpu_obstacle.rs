@@ -1,4 +1,4 @@
-//! Plain-data obstacle records shared with `shaders/solid.wgsl` (issue 5 on the GPU): one
+//! Plain-data obstacle records shared with `shaders/solid.wgsl` (obstacles on the GPU): one
 //! [`GpuObstacle`] per analytic obstacle and substep, with both poses of the substep and its rigid
 //! motion, formed on the host exactly as [`crate::obstacle::SolidState`] forms them, so the
 //! shader's f32 arithmetic reads the same operands as the CPU backend's.

@@ -1,5 +1,5 @@
-//! Host memory a run of a scene needs, estimated before anything is allocated, part by part
-//! (issue 7 item 5): what the CPU backend holds (the GPU backend builds the same state on the host
+//! Host memory a run of a scene needs, estimated before anything is allocated, part by part:
+//! what the CPU backend holds (the GPU backend builds the same state on the host
 //! once, to seed and prime its grid, before uploading it), sized from the grid and the particle
 //! capacity with the element sizes of the CPU backend's arrays. `surge run` adds the surface
 //! mesher's buffers with `--mesh` (`src/limits.rs`), and the GPU backend's device memory is

@@ -1,4 +1,4 @@
-//! A triangle mesh turned into a signed distance field on a local node lattice (issue 5, mesh
+//! A triangle mesh turned into a signed distance field on a local node lattice (mesh
 //! obstacles), sampled trilinearly in the obstacle's local frame, so a moving mesh never needs the
 //! field recomputed.
 //!

@@ -1,4 +1,4 @@
-//! Solid obstacles (issue 5): the scene model of `[[obstacle]]` tables, their keyframed rigid
+//! Solid obstacles: the scene model of `[[obstacle]]` tables, their keyframed rigid
 //! motion, and the geometry both backends evaluate — signed distance φ (< 0 inside, metres), rigid
 //! solid velocity, and the open fraction of a grid face.
 //!

@@ -1,4 +1,4 @@
-//! Obstacles on the CPU (issue 5): the solid's signed distance at grid nodes, the open fraction of
+//! Obstacles on the CPU: the solid's signed distance at grid nodes, the open fraction of
 //! every face, and the passes that read them — classification, the solid boundary condition, the
 //! variational (face-weighted) pressure system of Batty, Bertails & Bridson (2007), the projection,
 //! and the particle constraint that keeps every particle out of every solid.

@@ -1,4 +1,4 @@
-//! Obstacles on the CPU backend (issue 5): no particle ever ends a substep inside a solid or
+//! Obstacles on the CPU backend: no particle ever ends a substep inside a solid or
 //! outside the domain (a fast dam break against a wall one cell thick, a fast paddle), the solid's
 //! velocity drives the liquid, and a pool around a sphere stays at rest.
 //!

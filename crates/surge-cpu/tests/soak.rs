@@ -1,4 +1,4 @@
-//! Long runs (issue 7): a 10,000-substep soak on a tiny closed box, and the sloshing tank's volume
+//! Long runs: a 10,000-substep soak on a tiny closed box, and the sloshing tank's volume
 //! drift over 10 s simulated, both with the default volume correction (`physics.volume_correction`,
 //! `surge_cpu::volume`) and, for the record, without it.
 

@@ -1,4 +1,4 @@
-//! Unconverged solves are counted (issue 14, item 3): `FrameStats::pressure_unconverged` and
+//! Unconverged solves are counted: `FrameStats::pressure_unconverged` and
 //! `viscosity_unconverged` count the substeps of a frame whose solve stopped without meeting the
 //! tolerance, and stay 0 when every solve converges.
 //!

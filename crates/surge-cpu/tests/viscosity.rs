@@ -1,4 +1,4 @@
-//! Viscosity (issue 5, item 4): the decay of a viscous Taylor–Green vortex against its analytic
+//! Viscosity: the decay of a viscous Taylor–Green vortex against its analytic
 //! rate, the stability of honey-like viscosity at the CFL step, and the no-op at ν = 0.
 
 use glam::Vec3;
@@ -68,7 +68,7 @@ fn taylor_green_rate(n: usize, nu: f64, dt: f64, steps: u32) -> (f64, f64) {
     (-0.5 * slope(&samples), 2.0 * nu * k * k)
 }
 
-/// Issue 5: the decay rate of a viscous Taylor–Green vortex matches exp(−2νk²t) within 5 %.
+/// The decay rate of a viscous Taylor–Green vortex matches exp(−2νk²t) within 5 %.
 /// νΔt k² = 0.0086 per step keeps backward Euler's own rate error (≈ νk²Δt) under 1 %; over the
 /// run the velocity falls to e^−0.7.
 #[test]

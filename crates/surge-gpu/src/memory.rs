@@ -1,4 +1,4 @@
-//! Device memory a GPU run needs, estimated before anything is allocated (issue 7 item 5): the
+//! Device memory a GPU run needs, estimated before anything is allocated: the
 //! sum of the buffers [`crate::GpuSimulation`] creates, from the same size computations it uses
 //! ([`Sizes`] for the particle, field and scratch sets and the multigrid levels; the frame block;
 //! the obstacles', viscosity solver's and emitters' buffers), plus the CLI's frame ring of

@@ -1,4 +1,4 @@
-//! Headless preview rendering (issue 6, item 2): particles as sphere impostors coloured by speed,
+//! Headless preview rendering: particles as sphere impostors coloured by speed,
 //! or a surface mesh, drawn with a fixed camera into an offscreen RGBA8 texture and read back as
 //! tightly packed rows (top row first) for a PNG writer. Shaders: `shaders/render.wgsl`.
 

@@ -1122,7 +1122,7 @@ impl GpuSimulation {
 }
 
 /// Pressure iterations the first frame records per substep, before any solve has been measured:
-/// `max_iterations`, except for `mgpcg` (and `auto`, which is MGPCG here), which converges in ≤ 30 (issue 4's target, tested), so 64
+/// `max_iterations`, except for `mgpcg` (and `auto`, which is MGPCG here), which converges in ≤ 30 (the target of docs/ARCHITECTURE.md, "Targets", tested), so 64
 /// leave twice that margin without dispatching hundreds of idle V-cycles (about 47 dispatches
 /// each); a first frame that runs out sends the next one back to `max_iterations` (see
 /// `plan_iterations`).

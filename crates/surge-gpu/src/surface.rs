@@ -1,4 +1,4 @@
-//! Surface reconstruction on the GPU (issue 6): the smoothed particle level set of Zhu & Bridson
+//! Surface reconstruction on the GPU: the smoothed particle level set of Zhu & Bridson
 //! (2005) sampled on a node grid, meshed by marching tetrahedra, from a particle position buffer
 //! already on the device (the simulation's own, see [`GpuSurface::for_simulation`]), so no
 //! particle readback is needed. The CPU twin is [`surge_io::surface`]: the same node grid, bins,

@@ -1,4 +1,4 @@
-//! Scenes split into particle chunks (issue 3): on a device whose `max_storage_buffer_binding_size`
+//! Scenes split into particle chunks: on a device whose `max_storage_buffer_binding_size`
 //! is lowered to 64 KiB, a small dam break needs several chunks and runs; its particles stay within
 //! a stated tolerance of the same run on the adapter's own limits (one chunk), and frames leave the
 //! GPU through a staging ring split across buffers.

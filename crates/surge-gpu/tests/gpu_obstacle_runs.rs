@@ -1,4 +1,4 @@
-//! Whole runs with obstacles on the GPU backend (issue 5), the CPU tests' scenes on small grids:
+//! Whole runs with obstacles on the GPU backend, the CPU tests' scenes on small grids:
 //! a fast dam break against a one-cell wall and a fast paddle leave no particle inside a solid or
 //! beyond it (checked at every frame with surge-core's exact distance, independently of the
 //! GPU's own count), a pool around a sphere stays at rest, and a short run with a rotated box and

@@ -1,4 +1,4 @@
-//! Obstacles on the GPU (issue 5): the solid pass (node φ, open fractions, solid velocities) and
+//! Obstacles on the GPU: the solid pass (node φ, open fractions, solid velocities) and
 //! the particle constraint against their CPU twins (`surge_cpu::solid::SolidField`) on an
 //! awkward grid (13×7×5) with a rotated box, a sphere, a cylinder and a moving wall; and the
 //! constraint's leak test: fast particles never end inside a one-cell wall or beyond it.

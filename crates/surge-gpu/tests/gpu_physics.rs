@@ -75,7 +75,7 @@ fn hydrostatic_rest(solver: PressureSolver) {
     let mut iterations = 0;
     for frame in 1..=30 {
         let stats = sim.frame(device, queue, None).expect("stable");
-        // Every frame, not only the worst: the requirement is "at rest at every frame".
+        // Every frame, not only the worst: the requirement is "at rest at every frame".
         assert!(
             stats.max_speed < 1e-5,
             "frame {frame}: spurious speed {} m/s",
@@ -240,7 +240,7 @@ fn dam_break_divergence_and_containment_flip_linear() {
     );
 }
 
-/// The whole-run requirement: the same dam break on the GPU and the CPU backend keeps the
+/// The whole-run requirement: the same dam break on the GPU and the CPU backend keeps the
 /// same particle count at every frame, and the liquid front and the centre of mass (x and y) agree
 /// within 1 % of the domain length at every frame until the front reaches the far wall.
 #[test]

@@ -1,4 +1,4 @@
-//! Particle reordering by cell (issue 4 item 3): the reorder and restore kernels against plain
+//! Particle reordering by cell: the reorder and restore kernels against plain
 //! permutations, the bin sort keyed by original id, and whole runs with reordering on and off.
 //!
 //! The contract: reordering changes where particles are stored (slots in cell order), never the

@@ -1,4 +1,4 @@
-//! Per-pass times of the profiled frame (issue 4 item 4): GPU timestamp queries where the device
+//! Per-pass times of the profiled frame: GPU timestamp queries where the device
 //! has them, submission timing where it has not, and in every mode the same simulation as
 //! `frame()`, to the bit.
 //!

@@ -1,4 +1,4 @@
-//! Unconverged solves are counted on the GPU as on the CPU (issue 14, item 3): a substep whose
+//! Unconverged solves are counted on the GPU as on the CPU: a substep whose
 //! pressure or viscosity solve ended with its converged word 0 (iteration cap, recorded
 //! iterations used up, stall, breakdown) counts in `pressure_unconverged` / `viscosity_unconverged`.
 //!

@@ -1,6 +1,6 @@
 //! The GPU viscosity pass (`shaders/viscosity.wgsl`) against its CPU twin `surge_cpu::viscosity`
 //! on random fields, and the viscous Taylor–Green decay of the whole GPU step against the analytic
-//! rate (issue 5, item 4).
+//! rate.
 //!
 //! Run: `cargo test --release -p surge-gpu --test gpu_viscosity -- --nocapture`.
 
@@ -176,7 +176,7 @@ fn viscosity_pass_matches_cpu_twin() {
     eprintln!("viscosity twin: {:.1} s", start.elapsed().as_secs_f64());
 }
 
-/// Issue 5: the viscous Taylor–Green vortex of `crates/surge-cpu/tests/viscosity.rs` (24×24×1 cells,
+/// The viscous Taylor–Green vortex of `crates/surge-cpu/tests/viscosity.rs` (24×24×1 cells,
 /// free-slip box full of liquid, pure FLIP, ν = 1e-3 m²/s, 40 substeps of 0.05 s) on the GPU: the
 /// velocity decay rate fitted to ln(kinetic energy) matches 2νk² within 5 %, as on the CPU.
 #[test]

@@ -1,4 +1,4 @@
-//! The volume correction (`physics.volume_correction`, issue 7) on the GPU against its CPU twin
+//! The volume correction (`physics.volume_correction`) on the GPU against its CPU twin
 //! (`surge_cpu::volume`): a coarse collapsing column keeps its volume with the correction on, as
 //! the CPU's does, and a state with nothing to correct comes out bit for bit as with the
 //! correction off.

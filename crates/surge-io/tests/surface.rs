@@ -1,4 +1,4 @@
-//! Surface reconstruction against analytic fields and the dam break (issue 6, item 1): closed,
+//! Surface reconstruction against analytic fields and the dam break: closed,
 //! manifold, outward-oriented meshes whose enclosed volume matches the liquid.
 
 use std::f64::consts::PI;

@@ -1,4 +1,4 @@
-//! Obstacles on the GPU (issue 5): the solid pass of a substep — φ_s at the grid nodes, then each
+//! Obstacles on the GPU: the solid pass of a substep — φ_s at the grid nodes, then each
 //! face's open fraction and solid velocity — and the particle constraint after advection
 //! (`shaders/solid.wgsl`; CPU twin `surge_cpu::solid::SolidField::update` and
 //! `constrain_particles`).

@@ -1,4 +1,4 @@
-//! The step's obstacle hooks (issue 5): what a scene with `[[obstacle]]`s records in addition to,
+//! The step's obstacle hooks: what a scene with `[[obstacle]]`s records in addition to,
 //! or in place of, the plain passes. Without obstacles none of this exists and the step is the
 //! unweighted one, bit for bit.
 //!
