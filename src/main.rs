@@ -1,4 +1,5 @@
-//! The `surge` command line (docs/ARCHITECTURE.md, "Command line, scene and output"): `run`, `check`, `info` and `bench`.
+//! The `surge` command line (docs/ARCHITECTURE.md, "Command line, scene and output"): `run`,
+//! `check`, `info` and `bench`.
 //!
 //! Exit codes: 0 success; 2 bad usage or an invalid scene (clap's own usage errors exit 2 too);
 //! 1 a failure while running. User errors are reported as messages, never as panics.

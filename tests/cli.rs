@@ -1,4 +1,5 @@
-//! The `surge` binary against its contract (docs/ARCHITECTURE.md, "Command line, scene and output"): exit codes, messages, output files.
+//! The `surge` binary against its contract (docs/ARCHITECTURE.md, "Command line, scene and
+//! output"): exit codes, messages, output files.
 
 use std::fs;
 use std::path::{Path, PathBuf};

@@ -22,8 +22,8 @@ pub fn tank(size: [f64; 3], dx: f64, fluid_max: [f64; 3]) -> Scene {
     s
 }
 
-/// docs/NUMERICS.md, "Validation cases", case 3: a standing wave in a tank of length `length`, still depth `depth`, surface
-/// η = a cos(kx), k = π/L, released from rest.
+/// docs/NUMERICS.md, "Validation cases", case 3: a standing wave in a tank of length `length`,
+/// still depth `depth`, surface η = a cos(kx), k = π/L, released from rest.
 #[derive(Clone, Debug)]
 pub struct Sloshing {
     /// The tank (two cells deep, 1.5 × the depth high), frames at 400 fps.
@@ -101,8 +101,8 @@ pub fn period_from_zero_crossings(samples: &[(f64, f64)]) -> Option<f64> {
     })
 }
 
-/// docs/NUMERICS.md, "Validation cases", case 5: the 2D box mode u = U sin(kx)cos(ky), v = −U cos(kx)sin(ky), k = π/L, on a
-/// 32×32-cell unit square one cell deep, without gravity.
+/// docs/NUMERICS.md, "Validation cases", case 5: the 2D box mode u = U sin(kx)cos(ky), v = −U
+/// cos(kx)sin(ky), k = π/L, on a 32×32-cell unit square one cell deep, without gravity.
 #[derive(Clone, Debug)]
 pub struct BoxMode {
     /// The domain, full of liquid, no gravity, pressure tolerance 1e-8.
@@ -146,8 +146,8 @@ impl BoxMode {
     }
 
     /// Checks the energies left after [`Self::STEPS`] steps of PIC, FLIP 0.97 and APIC against
-    /// docs/NUMERICS.md, "Validation cases", case 5: PIC's decay rate within 10 % of the prediction, FLIP and APIC losing less
-    /// than a fifth of what PIC loses. Returns what failed.
+    /// docs/NUMERICS.md, "Validation cases", case 5: PIC's decay rate within 10 % of the
+    /// prediction, FLIP and APIC losing less than a fifth of what PIC loses. Returns what failed.
     pub fn check(pic: f64, flip: f64, apic: f64) -> Result<(), String> {
         let predicted = Self::PIC_ENERGY_LEFT;
         let rate_err = (pic.ln() / predicted.ln() - 1.0).abs();

@@ -1,4 +1,5 @@
-//! The scene model: plain documented structs with defaults (docs/ARCHITECTURE.md, "Command line, scene and output"), and their validation.
+//! The scene model: plain documented structs with defaults (docs/ARCHITECTURE.md, "Command line,
+//! scene and output"), and their validation.
 //!
 //! Serde lives only at the file boundary ([`crate::scene_file`]); these types are what the solvers use.
 

@@ -1,4 +1,5 @@
-//! Per-frame statistics, the rows of `stats.jsonl` (docs/ARCHITECTURE.md, "Command line, scene and output"), produced by every backend.
+//! Per-frame statistics, the rows of `stats.jsonl` (docs/ARCHITECTURE.md, "Command line, scene and
+//! output"), produced by every backend.
 
 /// What one frame cost and how the solver did in it.
 #[derive(Clone, Debug, PartialEq, Default)]

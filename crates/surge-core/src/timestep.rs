@@ -1,5 +1,5 @@
-//! The CFL time step, shared by both backends so that they take the same substeps (docs/NUMERICS.md,
-//! "Time step").
+//! The CFL time step, shared by both backends so that they take the same substeps
+//! (docs/NUMERICS.md, "Time step").
 
 use crate::Scene;
 

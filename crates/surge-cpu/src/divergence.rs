@@ -66,7 +66,8 @@ pub fn max_divergence(grid: &Grid, velocity: &FaceArrays, cell_type: &[CellType]
 
 /// Right-hand side of the pressure system for fluid cells, `b = −(ρΔx/Δt)·Δx∇·u` (0 elsewhere), so
 /// that the unit-Laplacian system of [`crate::pressure`] yields the pressure in Pa
-/// (docs/NUMERICS.md, "Pressure projection": `(Δt/(ρΔx²))(N p_c − Σ p_n) = −∇·u`). Returns the largest |∇·u| before projection, 1/s.
+/// (docs/NUMERICS.md, "Pressure projection": `(Δt/(ρΔx²))(N p_c − Σ p_n) = −∇·u`). Returns the
+/// largest |∇·u| before projection, 1/s.
 pub fn pressure_rhs(
     grid: &Grid,
     velocity: &FaceArrays,

@@ -1,5 +1,5 @@
-//! Surge's CPU backend: every pass of the PIC/FLIP step (docs/ARCHITECTURE.md, "The step") as plain Rust, parallel with
-//! rayon where it pays and independent of the thread count.
+//! Surge's CPU backend: every pass of the PIC/FLIP step (docs/ARCHITECTURE.md, "The step") as plain
+//! Rust, parallel with rayon where it pays and independent of the thread count.
 //!
 //! Each pass is a free function in its own module with explicit inputs and outputs, so that it reads
 //! next to its WGSL twin and serves as the reference the GPU backend is tested against.

@@ -126,7 +126,8 @@ fn on_pool<R: Send>(f: impl FnOnce() -> R + Send) -> R {
     }
 }
 
-/// Names of the timed passes, in step order (docs/ARCHITECTURE.md, "The step"; binning is pass 2, classification 4 …).
+/// Names of the timed passes, in step order (docs/ARCHITECTURE.md, "The step"; binning is pass 2,
+/// classification 4 …).
 pub const PASSES: [&str; 13] = [
     "advect",
     "bin",
@@ -332,7 +333,8 @@ impl CpuSimulation {
         );
     }
 
-    /// The CFL time step, `cfl·Δx / (max|u_p| + √(5Δx|g|))` (docs/NUMERICS.md, "Time step"), seconds.
+    /// The CFL time step, `cfl·Δx / (max|u_p| + √(5Δx|g|))` (docs/NUMERICS.md, "Time step"),
+    /// seconds.
     pub fn cfl_dt(&self) -> f64 {
         let dx = f64::from(self.grid.dx);
         let g = self.scene.physics.gravity;
@@ -470,8 +472,9 @@ impl CpuSimulation {
         result
     }
 
-    /// One substep, every pass of docs/ARCHITECTURE.md, "The step", in order. The only reductions are the CFL speed (before
-    /// the step), the pressure solver's norms and the divergence/NaN checks.
+    /// One substep, every pass of docs/ARCHITECTURE.md, "The step", in order. The only reductions
+    /// are the CFL speed (before the step), the pressure solver's norms and the divergence/NaN
+    /// checks.
     fn step_inner(&mut self, dt: f64, substep: u32) -> Result<SubstepStats, CpuError> {
         let g = self.grid;
         let dtf = dt as f32;

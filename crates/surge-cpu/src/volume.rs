@@ -1,4 +1,5 @@
-//! Pass 12b: volume (density) correction by particle displacement (docs/NUMERICS.md, "Volume correction").
+//! Pass 12b: volume (density) correction by particle displacement (docs/NUMERICS.md, "Volume
+//! correction").
 //!
 //! FLIP particles drift: they cluster in some cells and thin out in others, and the liquid's volume
 //! (Σ over cells of min(1, n/ppc)·Δx³) shrinks by what the clustered cells hold beyond their rest

@@ -141,7 +141,8 @@ fn fast_paddle_never_holds_a_particle_and_pushes_the_liquid() {
 }
 
 /// A sphere resting in a still pool: the liquid stays at rest (the spurious-speed
-/// target of docs/ARCHITECTURE.md, "Targets", as for the hydrostatic tank) and no particle enters the sphere.
+/// target of docs/ARCHITECTURE.md, "Targets", as for the hydrostatic tank) and no particle enters
+/// the sphere.
 ///
 /// This does not separate face fractions from a staircase: the hydrostatic pressure is the exact
 /// solution of the weighted system for *any* face weights (`A p = D W G p` and `G p` cancels

@@ -1,6 +1,7 @@
 //! Physics validation of the CPU solver against the reference solutions of
-//! docs/NUMERICS.md, "Validation cases" (case 2 hydrostatic rest, 3 sloshing, 5 transfer damping) and the
-//! correctness targets of docs/ARCHITECTURE.md, "Targets" (divergence after projection, domain containment, determinism).
+//! docs/NUMERICS.md, "Validation cases" (case 2 hydrostatic rest, 3 sloshing, 5 transfer damping)
+//! and the correctness targets of docs/ARCHITECTURE.md, "Targets" (divergence after projection,
+//! domain containment, determinism).
 
 use glam::Vec3;
 use surge_core::reference::{
@@ -9,8 +10,9 @@ use surge_core::reference::{
 use surge_core::{CellType, Kernel, PressureSolver, Transfer};
 use surge_cpu::CpuSimulation;
 
-/// docs/NUMERICS.md, "Validation cases", case 2 with p = 0 at the centre of the first air cell (the treatment this solver uses):
-/// the liquid stays at rest and the pressure in every fluid cell is ρg(H − y) + ρgΔx/2.
+/// docs/NUMERICS.md, "Validation cases", case 2 with p = 0 at the centre of the first air cell (the
+/// treatment this solver uses): the liquid stays at rest and the pressure in every fluid cell is
+/// ρg(H − y) + ρgΔx/2.
 fn hydrostatic_tank_stays_at_rest_for_one_second(
     transfer: Transfer,
     kernel: Kernel,
@@ -188,16 +190,17 @@ fn dam_break_divergence_and_containment_apic_quadratic() {
     );
 }
 
-/// docs/NUMERICS.md, "Validation cases", case 3: the first sloshing mode of a 0.1 m tank filled 0.05 m deep. A small-amplitude
-/// surface η = a cos(kx) released from rest oscillates with the linear-theory period
-/// T = 2π/√(g k tanh(k h)) = 0.37372 s (third-order theory at a = 0.005: 0.37462 s); the centre of
-/// mass x oscillates with it.
+/// docs/NUMERICS.md, "Validation cases", case 3: the first sloshing mode of a 0.1 m tank filled
+/// 0.05 m deep. A small-amplitude surface η = a cos(kx) released from rest oscillates with the
+/// linear-theory period T = 2π/√(g k tanh(k h)) = 0.37372 s (third-order theory at a = 0.005:
+/// 0.37462 s); the centre of mass x oscillates with it.
 #[test]
 fn sloshing_first_mode_period_matches_linear_theory() {
     // The free surface is first order (p = 0 at the centre of the first air cell), so the restoring
     // force of a wave is resolved only as particles cross cells: the period error grows as the
     // amplitude shrinks in cells (measured: a = 1 cell 25 %, 2.4 cells 4.3 %, 4.8 cells 1.9 %).
-    // a = 0.005 m (a/h = 0.1, the small-amplitude case of docs/NUMERICS.md, "Validation cases") on 96 cells is 4.8 cells.
+    // a = 0.005 m (a/h = 0.1, the small-amplitude case of docs/NUMERICS.md, "Validation cases") on
+    // 96 cells is 4.8 cells.
     let case = Sloshing::new(96, 0.005);
     let velocities = vec![Vec3::ZERO; case.positions.len()];
     let mut sim = CpuSimulation::from_particles(&case.scene, case.positions.clone(), velocities)
@@ -222,8 +225,8 @@ fn sloshing_first_mode_period_matches_linear_theory() {
     );
 }
 
-/// Runs the docs/NUMERICS.md, "Validation cases", case 5 box mode ([`BoxMode`]) for its 100 steps and returns the kinetic energy
-/// left.
+/// Runs the docs/NUMERICS.md, "Validation cases", case 5 box mode ([`BoxMode`]) for its 100 steps
+/// and returns the kinetic energy left.
 fn box_mode_energy_left(transfer: Transfer, flip_ratio: f64) -> f64 {
     let case = BoxMode::new();
     let mut scene = case.scene.clone();
@@ -239,8 +242,9 @@ fn box_mode_energy_left(transfer: Transfer, flip_ratio: f64) -> f64 {
     kinetic_energy(sim.velocities()) / e0
 }
 
-/// docs/NUMERICS.md, "Validation cases", case 5: pure PIC loses energy at the rate of the sinc⁴ filter of one linear round trip
-/// per step (0.526 left after 100 steps), FLIP 0.97 and APIC lose far less.
+/// docs/NUMERICS.md, "Validation cases", case 5: pure PIC loses energy at the rate of the sinc⁴
+/// filter of one linear round trip per step (0.526 left after 100 steps), FLIP 0.97 and APIC lose
+/// far less.
 #[test]
 fn transfer_damping_matches_prediction() {
     let pic = box_mode_energy_left(Transfer::Pic, 0.0);

@@ -1,15 +1,15 @@
-//! The pressure Poisson solvers against docs/NUMERICS.md, "Validation cases", case 1 (closed-form discrete errors of two
-//! eigenmodes and their convergence order), on systems built from cell types, on a singular closed
-//! box, and for bit-identical results whatever the rayon thread count.
+//! The pressure Poisson solvers against docs/NUMERICS.md, "Validation cases", case 1 (closed-form
+//! discrete errors of two eigenmodes and their convergence order), on systems built from cell
+//! types, on a singular closed box, and for bit-identical results whatever the rayon thread count.
 //!
 //! The mode cases use h = 1/n on the unit cube and are solved to a relative residual of 1e-10, far
 //! below the discretisation error, so the error against the exact u is the discretisation error
 //! alone. Since the modes are eigenvectors of the discrete operator, the discrete solution is
 //! `(λ/λ_h)·u` (λ the continuous eigenvalue) and its max error is `|λ/λ_h − 1|·max|u|`, the max
-//! taken over cell centres. The table of docs/NUMERICS.md, "Validation cases", case 1 (1.2218e-2, 3.1727e-3, 8.0068e-4,
-//! 2.0064e-4) is exactly that, max|u| = cos³(πh/2) included (without it n = 8 would give
-//! 1.2951e-2), and the orders quoted there (1.945, …; tank 1.960, …) come out only with the factor
-//! included.
+//! taken over cell centres. The table of docs/NUMERICS.md, "Validation cases", case 1 (1.2218e-2,
+//! 3.1727e-3, 8.0068e-4, 2.0064e-4) is exactly that, max|u| = cos³(πh/2) included (without it n = 8
+//! would give 1.2951e-2), and the orders quoted there (1.945, …; tank 1.960, …) come out only with
+//! the factor included.
 
 use std::f64::consts::PI;
 
@@ -156,9 +156,9 @@ impl Mode {
 
 /// Solves `mode` on each n of `ns` with `method`, from p = 0 to a relative residual of 1e-10, and
 /// checks: convergence and the true residual; the max error against the exact u equals the closed
-/// form `|λ/λ_h − 1|·max|u|` within 1 %; the closed form matches the table of docs/NUMERICS.md, "Validation cases", case 1 (Dirichlet
-/// box) within 2 %; the order between successive n is ≥ 1.9 and within 0.002 of the orders
-/// that case quotes. `omega(n)` sets the SOR factor.
+/// form `|λ/λ_h − 1|·max|u|` within 1 %; the closed form matches the table of docs/NUMERICS.md,
+/// "Validation cases", case 1 (Dirichlet box) within 2 %; the order between successive n is ≥ 1.9
+/// and within 0.002 of the orders that case quotes. `omega(n)` sets the SOR factor.
 fn check_mode(
     mode: Mode,
     method: PressureSolver,
@@ -752,9 +752,10 @@ fn tank_or_dam_break(dims: [usize; 3], dam: bool) -> Vec<CellType> {
     }
 }
 
-/// The MGPCG pressure target of docs/ARCHITECTURE.md, "Targets": relative residual 1e-5 in ≤ 30 iterations, from
-/// p = 0 with a random b on the fluid cells (every frequency present), on a half-full tank and a
-/// dam break at 32³ and 64³; and the count stays flat as the grid doubles (within 2 iterations).
+/// The MGPCG pressure target of docs/ARCHITECTURE.md, "Targets": relative residual 1e-5 in ≤ 30
+/// iterations, from p = 0 with a random b on the fluid cells (every frequency present), on a
+/// half-full tank and a dam break at 32³ and 64³; and the count stays flat as the grid doubles
+/// (within 2 iterations).
 #[test]
 fn mgpcg_reaches_1e5_in_at_most_30_iterations_flat_in_the_grid_size() {
     for dam in [false, true] {

@@ -1,7 +1,7 @@
 //! Device memory bandwidth, measured by a copy kernel (`shaders/bandwidth_copy.wgsl`): the yardstick
-//! `surge bench` holds each substep's estimated memory traffic against (docs/ARCHITECTURE.md, "Targets": "the GPU step
-//! within 3× of the time its memory traffic would take at the device's bandwidth measured in the
-//! same run").
+//! `surge bench` holds each substep's estimated memory traffic against (docs/ARCHITECTURE.md,
+//! "Targets": "the GPU step within 3× of the time its memory traffic would take at the device's
+//! bandwidth measured in the same run").
 //!
 //! The copy reads a buffer of [`MIN_COPY_BYTES`]…[`MAX_COPY_BYTES`] once and writes another of the
 //! same size once, so one copy moves twice the buffer size (the STREAM "copy" convention; caches

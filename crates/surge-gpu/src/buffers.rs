@@ -1,5 +1,5 @@
-//! The three buffer sets of docs/ARCHITECTURE.md, "Buffer sets", sized for a grid and a particle capacity, each buffer
-//! labelled `surge.<name>` for debuggers.
+//! The three buffer sets of docs/ARCHITECTURE.md, "Buffer sets", sized for a grid and a particle
+//! capacity, each buffer labelled `surge.<name>` for debuggers.
 //!
 //! Layouts (all little-endian 32-bit words):
 //! - particles, split into chunks ([`ParticleChunk`]): each chunk holds particles

@@ -1,5 +1,5 @@
-//! Surge's GPU backend: every pass of the PIC/FLIP step (docs/ARCHITECTURE.md, "The step") as a WGSL compute shader from
-//! `shaders/`, run through wgpu on Vulkan, Metal, DX12 and lavapipe alike.
+//! Surge's GPU backend: every pass of the PIC/FLIP step (docs/ARCHITECTURE.md, "The step") as a
+//! WGSL compute shader from `shaders/`, run through wgpu on Vulkan, Metal, DX12 and lavapipe alike.
 //!
 //! The library borrows the caller's `Device` and `Queue` and never owns them; [`GpuContext::headless`]
 //! creates a device of its own for the CLI and the tests. An app creates its device with

@@ -125,9 +125,9 @@ pub use checks::CHECK_PASSES;
 /// Most substeps one frame may take (as on the CPU backend): more means runaway speeds.
 pub const MAX_SUBSTEPS_PER_FRAME: u32 = surge_cpu::MAX_SUBSTEPS_PER_FRAME;
 
-/// Passes of a GPU substep, in recording order (docs/ARCHITECTURE.md, "The step"; `reorder` moves the particles into
-/// cell order after binning and records nothing when reordering is off or there are several
-/// chunks; the last is the bookkeeping copy of the solver report and status flags).
+/// Passes of a GPU substep, in recording order (docs/ARCHITECTURE.md, "The step"; `reorder` moves
+/// the particles into cell order after binning and records nothing when reordering is off or there
+/// are several chunks; the last is the bookkeeping copy of the solver report and status flags).
 pub const GPU_PASSES: [&str; 15] = [
     "advect",
     "bin",
@@ -566,8 +566,8 @@ impl GpuSimulation {
         Ok(n)
     }
 
-    /// Records one substep, every pass of docs/ARCHITECTURE.md, "The step", in order, into `encoder` (a
-    /// `CommandEncoder`, or a [`TimedEncoder`] whose timer times each pass).
+    /// Records one substep, every pass of docs/ARCHITECTURE.md, "The step", in order, into
+    /// `encoder` (a `CommandEncoder`, or a [`TimedEncoder`] whose timer times each pass).
     pub fn step(&mut self, encoder: &mut impl Encoder) {
         let encoder = &mut encoder.timed();
         for pass in 0..GPU_PASSES.len() {
@@ -1122,10 +1122,10 @@ impl GpuSimulation {
 }
 
 /// Pressure iterations the first frame records per substep, before any solve has been measured:
-/// `max_iterations`, except for `mgpcg` (and `auto`, which is MGPCG here), which converges in ≤ 30 (the target of docs/ARCHITECTURE.md, "Targets", tested), so 64
-/// leave twice that margin without dispatching hundreds of idle V-cycles (about 47 dispatches
-/// each); a first frame that runs out sends the next one back to `max_iterations` (see
-/// `plan_iterations`).
+/// `max_iterations`, except for `mgpcg` (and `auto`, which is MGPCG here), which converges in ≤ 30
+/// (the target of docs/ARCHITECTURE.md, "Targets", tested), so 64 leave twice that margin without
+/// dispatching hundreds of idle V-cycles (about 47 dispatches each); a first frame that runs out
+/// sends the next one back to `max_iterations` (see `plan_iterations`).
 fn first_frame_iterations(solver: &surge_core::SolverSettings) -> u32 {
     match solver.pressure.on_gpu() {
         surge_core::PressureSolver::Mgpcg => solver.max_iterations.min(64),

@@ -1,7 +1,8 @@
 //! Physics validation of the GPU backend with the thresholds of the CPU backend's
-//! `crates/surge-cpu/tests/physics.rs` (docs/NUMERICS.md, "Validation cases", case 2 hydrostatic rest and 5 transfer damping;
-//! docs/ARCHITECTURE.md, "Targets": divergence, containment, determinism), a whole-run comparison with the CPU backend
-//! on a dam break, and the GPU's error paths (NaN, device limits).
+//! `crates/surge-cpu/tests/physics.rs` (docs/NUMERICS.md, "Validation cases", case 2 hydrostatic
+//! rest and 5 transfer damping; docs/ARCHITECTURE.md, "Targets": divergence, containment,
+//! determinism), a whole-run comparison with the CPU backend on a dam break, and the GPU's error
+//! paths (NaN, device limits).
 //!
 //! Run: `cargo test --release -p surge-gpu --test gpu_physics -- --nocapture` (on lavapipe when no
 //! GPU is present; every test prints its measured values and its wall time).
@@ -37,9 +38,9 @@ fn bits(v: &[Vec3]) -> Vec<u32> {
 // 1. Hydrostatic rest (docs/NUMERICS.md, "Validation cases", case 2)
 // ---------------------------------------------------------------------------------------------
 
-/// docs/NUMERICS.md, "Validation cases", case 2 with p = 0 at the centre of the first air cell: the CPU test's half-full tank
-/// (24×24×6 cells, 12 of them deep) stays at rest for 1 s and the pressure in every fluid cell is
-/// ρg(H − y) + ρgΔx/2.
+/// docs/NUMERICS.md, "Validation cases", case 2 with p = 0 at the centre of the first air cell: the
+/// CPU test's half-full tank (24×24×6 cells, 12 of them deep) stays at rest for 1 s and the
+/// pressure in every fluid cell is ρg(H − y) + ρgΔx/2.
 #[test]
 fn hydrostatic_rest_flip_linear_pcg() {
     hydrostatic_rest(PressureSolver::Pcg);
@@ -365,9 +366,9 @@ fn gpu_box_mode_energy_left(
     kinetic_energy(&v) / e0
 }
 
-/// docs/NUMERICS.md, "Validation cases", case 5: pure PIC loses energy at the rate of the sinc⁴ filter of one linear round trip
-/// per step (0.526 left after 100 steps), FLIP 0.97 and APIC lose far less. Thresholds as on the
-/// CPU.
+/// docs/NUMERICS.md, "Validation cases", case 5: pure PIC loses energy at the rate of the sinc⁴
+/// filter of one linear round trip per step (0.526 left after 100 steps), FLIP 0.97 and APIC lose
+/// far less. Thresholds as on the CPU.
 #[test]
 fn transfer_damping_matches_prediction() {
     let Some(ctx) = test_context() else { return };
@@ -503,9 +504,10 @@ fn storage_binding_limit_is_checked_before_allocation() {
     GpuSimulation::new(&ctx.device, &ctx.queue, &scene).expect("a normal scene is accepted");
 }
 
-/// docs/NUMERICS.md, "Validation cases", case 3 on the GPU, the CPU test's case (`surge-cpu/tests/physics.rs`): 0.1 m tank,
-/// 0.05 m deep, surface η = a cos(kx) with a = 5 mm on 96 cells across, released from rest; the
-/// period of the centre of mass x must be within 3 % of linear theory, T = 0.37372 s.
+/// docs/NUMERICS.md, "Validation cases", case 3 on the GPU, the CPU test's case
+/// (`surge-cpu/tests/physics.rs`): 0.1 m tank, 0.05 m deep, surface η = a cos(kx) with a = 5 mm on
+/// 96 cells across, released from rest; the period of the centre of mass x must be within 3 % of
+/// linear theory, T = 0.37372 s.
 ///
 /// The solver is pinned to MGPCG (what `auto` picks on the GPU): its solves stop at their f32
 /// floor, 8 iterations a substep on this nearly still tank, 0.22 of PCG's wall time a frame

@@ -1,7 +1,7 @@
-//! Manufactured-solution tests of the pressure solvers (docs/NUMERICS.md, "Validation cases", case 1): on systems built from
-//! cell types, smooth modes that are exact eigenvectors of the cell-type Laplacian, so the
-//! discrete solution — and hence its error against the continuous u — is known in closed form.
-//! The GPU solvers (PCG, MGPCG, RBGS, and Jacobi at n = 8 and 16) and the CPU backend
+//! Manufactured-solution tests of the pressure solvers (docs/NUMERICS.md, "Validation cases", case
+//! 1): on systems built from cell types, smooth modes that are exact eigenvectors of the cell-type
+//! Laplacian, so the discrete solution — and hence its error against the continuous u — is known in
+//! closed form. The GPU solvers (PCG, MGPCG, RBGS, and Jacobi at n = 8 and 16) and the CPU backend
 //! (`surge_cpu::pressure::solve`, MIC(0)-PCG) are held to the same thresholds:
 //!
 //! - the measured max error `max_c |p_c − u_c|` over the fluid cells matches the closed form
@@ -11,11 +11,11 @@
 //! - the convergence order `log(e_coarse/e_fine)/log(h_coarse/h_fine)` between successive n is
 //!   **≥ 1.9**.
 //!
-//! Unlike docs/NUMERICS.md, "Validation cases", case 1 (Dirichlet on the cube's faces, ghost = −interior), p = 0 sits at the
-//! centres of air cells, as the cell-type system has it; so the box's spacing is h = 1/(n+1)
-//! between air centres (closed-form errors 9.7575e-3, 2.8144e-3, 7.5303e-4; orders 1.955, 1.988)
-//! and the tank's Dirichlet level is half a cell above the top fluid centre (1.1432e-2,
-//! 2.9276e-3, 7.3574e-4; orders 1.965, 1.992).
+//! Unlike docs/NUMERICS.md, "Validation cases", case 1 (Dirichlet on the cube's faces, ghost =
+//! −interior), p = 0 sits at the centres of air cells, as the cell-type system has it; so the box's
+//! spacing is h = 1/(n+1) between air centres (closed-form errors 9.7575e-3, 2.8144e-3, 7.5303e-4;
+//! orders 1.955, 1.988) and the tank's Dirichlet level is half a cell above the top fluid centre
+//! (1.1432e-2, 2.9276e-3, 7.3574e-4; orders 1.965, 1.992).
 //!
 //! # Scaling
 //! Both backends solve `A·p = b` with A the unit (cell) Laplacian built from the cell types

@@ -1,6 +1,6 @@
-//! GPU pressure solves on nearly-still liquid: the sloshing tank of docs/NUMERICS.md, "Validation cases", case 3 just after its
-//! release and a tank at hydrostatic rest, where max|p| ≫ ‖b‖∞ and the f32 floor of the relative
-//! residual is largest.
+//! GPU pressure solves on nearly-still liquid: the sloshing tank of docs/NUMERICS.md, "Validation
+//! cases", case 3 just after its release and a tank at hydrostatic rest, where max|p| ≫ ‖b‖∞ and
+//! the f32 floor of the relative residual is largest.
 //!
 //! Run: `cargo test --release -p surge-gpu --test gpu_still -- --nocapture` (on lavapipe when no
 //! GPU is present); the report behind the numbers in `passes/pressure.rs` is
@@ -233,11 +233,12 @@ fn gpu_system(
     (sys, rhs.iter().map(|&v| f64::from(v)).collect(), p)
 }
 
-/// The sloshing tank of docs/NUMERICS.md, "Validation cases", case 3 (96×72×2 cells, 48 deep, released from rest), the case
-/// where GPU solves used to crawl: its f32 floor (the relative residual of the exact solution
-/// rounded to f32) is 0.9–1.4e-5, mostly above the tolerance of 1e-5, so before the floor rule
-/// nearly every solve ran into the stall detector (MGPCG ≈ 136 iterations a substep against the
-/// CPU's 4–7) and reported not converged. Now, per substep (one a frame):
+/// The sloshing tank of docs/NUMERICS.md, "Validation cases", case 3 (96×72×2 cells, 48 deep,
+/// released from rest), the case where GPU solves used to crawl: its f32 floor (the relative
+/// residual of the exact solution rounded to f32) is 0.9–1.4e-5, mostly above the tolerance of
+/// 1e-5, so before the floor rule nearly every solve ran into the stall detector (MGPCG ≈ 136
+/// iterations a substep against the CPU's 4–7) and reported not converged. Now, per substep (one a
+/// frame):
 /// - every GPU solve reports converged, at least one of them at its f32 floor;
 /// - MGPCG (12 frames) in at most 3× the CPU twin's MGPCG iterations, PCG (diagonal
 ///   preconditioner, 4 frames) in at most 1.5× those of the same method in f64 on the same

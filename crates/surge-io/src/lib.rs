@@ -1,6 +1,6 @@
-//! Surge's output side (docs/ARCHITECTURE.md, "Command line, scene and output"): PLY point frames, `stats.jsonl`,
-//! checkpoints ([`checkpoint`]), surface meshes of the particles ([`surface`], OBJ/PLY files), and
-//! the atomic writes behind them.
+//! Surge's output side (docs/ARCHITECTURE.md, "Command line, scene and output"): PLY point frames,
+//! `stats.jsonl`, checkpoints ([`checkpoint`]), surface meshes of the particles ([`surface`],
+//! OBJ/PLY files), and the atomic writes behind them.
 //!
 //! Every file is built in memory and replaces its final name atomically ([`write_atomic`]), so an
 //! interrupted run never leaves a torn frame. Positions are world metres and velocities m/s.

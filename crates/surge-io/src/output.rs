@@ -1,4 +1,5 @@
-//! The output directory of a run: `frame_000000.ply` … and `stats.jsonl` (docs/ARCHITECTURE.md, "Command line, scene and output").
+//! The output directory of a run: `frame_000000.ply` … and `stats.jsonl` (docs/ARCHITECTURE.md,
+//! "Command line, scene and output").
 
 use std::fs::{self, OpenOptions};
 use std::io::Write;

@@ -1,5 +1,5 @@
-//! PLY point files (docs/ARCHITECTURE.md, "Command line, scene and output"): one `vertex` element with float properties `x y z vx vy vz`,
-//! positions in world metres and velocities in m/s.
+//! PLY point files (docs/ARCHITECTURE.md, "Command line, scene and output"): one `vertex` element
+//! with float properties `x y z vx vy vz`, positions in world metres and velocities in m/s.
 //!
 //! The writer emits binary little-endian with exactly those six properties. The reader takes that
 //! and any `ascii` or `binary_little_endian` PLY whose `vertex` element has float `x y z` (and

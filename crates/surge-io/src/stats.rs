@@ -1,4 +1,5 @@
-//! `stats.jsonl`: one JSON object per frame (docs/ARCHITECTURE.md, "Command line, scene and output"), rewritten atomically after every frame.
+//! `stats.jsonl`: one JSON object per frame (docs/ARCHITECTURE.md, "Command line, scene and
+//! output"), rewritten atomically after every frame.
 
 use std::path::{Path, PathBuf};
 

@@ -1,8 +1,8 @@
-//! The frame writer thread: simulation never waits on disk (docs/ARCHITECTURE.md, "Buffer sets"). The simulating thread
-//! hands each finished frame (particles and its statistics row) to [`FrameWriter::submit`]; a
-//! background thread writes the PLY and rewrites `stats.jsonl`, both atomically, in frame order.
-//! The queue is bounded, so a disk slower than the simulation applies back-pressure instead of
-//! growing memory without bound.
+//! The frame writer thread: simulation never waits on disk (docs/ARCHITECTURE.md, "Buffer sets").
+//! The simulating thread hands each finished frame (particles and its statistics row) to
+//! [`FrameWriter::submit`]; a background thread writes the PLY and rewrites `stats.jsonl`, both
+//! atomically, in frame order. The queue is bounded, so a disk slower than the simulation applies
+//! back-pressure instead of growing memory without bound.
 
 use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 use std::thread::JoinHandle;

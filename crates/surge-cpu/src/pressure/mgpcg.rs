@@ -12,14 +12,15 @@
 //!
 //! Cells have one of three classes on every level: *unknown*, *Dirichlet* (p = 0: air) or
 //! *Neumann* (solid). A coarse cell is Dirichlet if any child is Dirichlet, else an unknown if any
-//! child is one, else Neumann (McAdams et al. 2010, §4; docs/NUMERICS.md, "Pressure projection"). On the fine level the class
-//! is read off the matrix, which does not store the cell types: a cell with `diag ≠ 0` is an
-//! unknown; any other cell is Dirichlet when it neighbours an unknown whose diagonal exceeds the
-//! sum of its couplings (that unknown has a Dirichlet neighbour), else Neumann. On a system built
-//! from cell types this finds every air cell next to the liquid; it also calls Dirichlet a solid
-//! cell next to a surface cell (one with an air neighbour) and Neumann an air cell that touches no
-//! liquid. Both only make the hierarchy slightly different from the cell-type rule: the
-//! preconditioner stays symmetric positive definite and the solution is the same.
+//! child is one, else Neumann (McAdams et al. 2010, §4; docs/NUMERICS.md, "Pressure projection").
+//! On the fine level the class is read off the matrix, which does not store the cell types: a cell
+//! with `diag ≠ 0` is an unknown; any other cell is Dirichlet when it neighbours an unknown whose
+//! diagonal exceeds the sum of its couplings (that unknown has a Dirichlet neighbour), else
+//! Neumann. On a system built from cell types this finds every air cell next to the liquid; it also
+//! calls Dirichlet a solid cell next to a surface cell (one with an air neighbour) and Neumann an
+//! air cell that touches no liquid. Both only make the hierarchy slightly different from the
+//! cell-type rule: the preconditioner stays symmetric positive definite and the solution is the
+//! same.
 //!
 //! # Coarse operators, restriction and prolongation
 //! Prolongation `P` is piecewise constant: a fine unknown takes the value of its parent, 0 under a

@@ -1,5 +1,5 @@
-//! Pressure Poisson solvers (pass 9 of docs/ARCHITECTURE.md, "The step"; the system is in docs/NUMERICS.md,
-//! "Pressure projection").
+//! Pressure Poisson solvers (pass 9 of docs/ARCHITECTURE.md, "The step"; the system is in
+//! docs/NUMERICS.md, "Pressure projection").
 //!
 //! The system is stored the way Bridson (2015, §5.3) stores it: per cell a diagonal and the three
 //! couplings to the `+x`, `+y`, `+z` neighbours. Row `c` reads

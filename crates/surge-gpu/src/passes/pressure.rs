@@ -11,10 +11,11 @@
 //! from_cell_types`). A fluid cell without a non-solid neighbour is no unknown (p = 0), as on the
 //! CPU. The right-hand side is `scratch.rhs` (f32, scaled by the divergence pass so that p is in
 //! Pa); the solution is `field.pressure` (f32, Pa; 0 on every cell that is not an unknown), which
-//! also holds the warm start. Stopping rule (docs/NUMERICS.md, "Pressure projection"): `‖b − A·p‖∞ ≤ tolerance·‖b‖∞` over the
-//! unknowns. The residual is evaluated in the difference form `Σ (p_c − p_n)`, whose terms are
-//! exact in f32 where neighbours are close (Sterbenz): evaluating `diag·p_c − Σ p_n` instead would
-//! add rounding of order ε·diag·max|p|, which in a deep tank (max|p| ≫ ‖b‖∞) is above 1e-5·‖b‖∞.
+//! also holds the warm start. Stopping rule (docs/NUMERICS.md, "Pressure projection"): `‖b − A·p‖∞
+//! ≤ tolerance·‖b‖∞` over the unknowns. The residual is evaluated in the difference form `Σ (p_c −
+//! p_n)`, whose terms are exact in f32 where neighbours are close (Sterbenz): evaluating `diag·p_c
+//! − Σ p_n` instead would add rounding of order ε·diag·max|p|, which in a deep tank (max|p| ≫ ‖b‖∞)
+//! is above 1e-5·‖b‖∞.
 //!
 //! # Precision: a double-float iterate, the f32 floor, and stalling
 //! The returned p is f32, and rounding even the exact solution to f32 leaves a relative residual
@@ -40,11 +41,11 @@
 //! # Stopping at the f32 floor (the GPU's refinement of the stopping rule)
 //! Where the floor exceeds the tolerance the rule cannot be met in f32, and that is common: not
 //! only in very deep columns, but in any deep, nearly still liquid whose pressure varies along the
-//! rows too. The sloshing tank of docs/NUMERICS.md, "Validation cases", case 3 (96×72×2 cells, 48 deep, released from rest:
-//! max|p| ≈ 508 Pa, ‖b‖∞ ≈ 10 Pa) has a floor of 0.9–1.4e-5 (the residual of the exact solution
-//! rounded to f32, measured by `gpu_still`'s report). Without a floor-aware rule every such solve
-//! ran until the stall detector below gave up: MGPCG 1432 iterations in its first 12 substeps,
-//! nearly all of them reported not converged, against the CPU twin's 62.
+//! rows too. The sloshing tank of docs/NUMERICS.md, "Validation cases", case 3 (96×72×2 cells, 48
+//! deep, released from rest: max|p| ≈ 508 Pa, ‖b‖∞ ≈ 10 Pa) has a floor of 0.9–1.4e-5 (the residual
+//! of the exact solution rounded to f32, measured by `gpu_still`'s report). Without a floor-aware
+//! rule every such solve ran until the stall detector below gave up: MGPCG 1432 iterations in its
+//! first 12 substeps, nearly all of them reported not converged, against the CPU twin's 62.
 //!
 //! So a row whose residual exceeds `tolerance·‖b‖∞` is still accepted when it lies within its own
 //! f32 floor. Rounding the exact solution p* to f32 moves every p by at most half its ulp, which
@@ -54,12 +55,13 @@
 //! promised a smaller residual in that row. Each residual pass (`floor_of` in
 //! `pressure_control.wgsl`, from the iterate hi itself) flags a row with
 //! `|r_c| > max(tolerance·‖b‖∞, F_c + E_c)`, and a check stops the solve as converged when no row
-//! is flagged: [`CONVERGED_TOLERANCE`] when `‖r‖∞ ≤ tolerance·‖b‖∞` (the rule of docs/NUMERICS.md, "Pressure projection",
-//! unchanged wherever it can be met), else [`CONVERGED_FLOOR`] ([`PressureReport::at_floor`]), the
-//! reported residual then being above the tolerance by at most the floor. Physically: a residual
-//! of `F_c` in Pa-scaled units leaves the divergence `Δt/(ρΔx²)·F_c`, which is what storing the
-//! returned p in f32 leaves anyway (each face's pressure difference is rounded by up to the same
-//! half-ulps), so iterating on cannot improve the projected velocity.
+//! is flagged: [`CONVERGED_TOLERANCE`] when `‖r‖∞ ≤ tolerance·‖b‖∞` (the rule of docs/NUMERICS.md,
+//! "Pressure projection", unchanged wherever it can be met), else [`CONVERGED_FLOOR`]
+//! ([`PressureReport::at_floor`]), the reported residual then being above the tolerance by at most
+//! the floor. Physically: a residual of `F_c` in Pa-scaled units leaves the divergence
+//! `Δt/(ρΔx²)·F_c`, which is what storing the returned p in f32 leaves anyway (each face's pressure
+//! difference is rounded by up to the same half-ulps), so iterating on cannot improve the projected
+//! velocity.
 //!
 //! The rule admits no more error than the tolerance rule does with the same method in f64
 //! (measured on the sloshing tank, `gpu_still`, in ulps of max|p*| against p* solved to 1e-13):
