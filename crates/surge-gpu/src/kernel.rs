@@ -1,6 +1,6 @@
 //! One compute pipeline with its bind group layout, declared once as a short list of bindings in
-//! `@binding` order (STYLE.md 6), the 1D/2D dispatch every pass uses, and the per-chunk bind groups
-//! and dispatches of the particle passes.
+//! `@binding` order (no layout entries repeated by hand per pass), the 1D/2D dispatch every pass
+//! uses, and the per-chunk bind groups and dispatches of the particle passes.
 
 use std::sync::atomic::{AtomicU64, Ordering};
 

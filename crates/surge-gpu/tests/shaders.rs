@@ -1,6 +1,6 @@
 //! Every WGSL file in `shaders/` parses and validates with naga (preludes prepended as the host
 //! does), and every Rust struct shared with WGSL matches naga's reflected size and member offsets
-//! (STYLE.md 3, 4).
+//! (shared structs are checked, not trusted). The test fails if it found no shader to check.
 
 use std::path::{Path, PathBuf};
 
