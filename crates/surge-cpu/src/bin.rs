@@ -3,6 +3,8 @@
 //! Stability matters: P2G gathers each face's sum over the bins in bin order, so the order inside a
 //! bin must not depend on scheduling, or the float sums would change from run to run.
 
+use std::ops::Range;
+
 use glam::Vec3;
 use rayon::prelude::*;
 use surge_core::Grid;
@@ -37,6 +39,29 @@ impl CellBins {
     pub fn count(&self, c: usize) -> u32 {
         self.offsets[c + 1] - self.offsets[c]
     }
+}
+
+/// Splits `slots` (one entry per binned particle, in bin order) into runs of whole cells,
+/// `cells_per_task` cells a run (the last may hold fewer): per run its cells, its entries and the
+/// index of its first entry, for parallel loops that each own a run of cells' particles.
+pub fn cell_runs<'a, T>(
+    offsets: &[u32],
+    cells_per_task: usize,
+    slots: &'a mut [T],
+) -> Vec<(Range<usize>, &'a mut [T], usize)> {
+    let cells = offsets.len().saturating_sub(1);
+    let mut rest = slots;
+    let mut done = 0usize;
+    let mut runs = Vec::with_capacity(cells.div_ceil(cells_per_task.max(1)));
+    for c0 in (0..cells).step_by(cells_per_task.max(1)) {
+        let c1 = (c0 + cells_per_task).min(cells);
+        let end = offsets[c1] as usize;
+        let (head, tail) = rest.split_at_mut(end - done);
+        runs.push((c0..c1, head, done));
+        rest = tail;
+        done = end;
+    }
+    runs
 }
 
 /// The cell holding world position `x` (clamped into the grid).

@@ -21,7 +21,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 use crate::ParticleBuffers;
-use crate::bin::CellBins;
+use crate::bin::{CellBins, cell_runs};
 
 /// Where each slot's particle came from, and the work arrays of the gathers.
 #[derive(Clone, Debug, Default)]
@@ -85,19 +85,8 @@ impl ParticleOrder {
         if self.is_sorted() {
             // Per cell, by original index. Chunks of whole cells, each sorting its own slots.
             let ids = &self.ids;
-            let cells = bins.offsets.len() - 1;
             const CELLS_PER_TASK: usize = 2048;
-            let mut rest: &mut [u32] = &mut bins.indices;
-            let mut tasks = Vec::with_capacity(cells.div_ceil(CELLS_PER_TASK));
-            let mut done = 0usize;
-            for c0 in (0..cells).step_by(CELLS_PER_TASK) {
-                let c1 = (c0 + CELLS_PER_TASK).min(cells);
-                let end = bins.offsets[c1] as usize;
-                let (head, tail) = rest.split_at_mut(end - done);
-                tasks.push((c0..c1, head, done));
-                rest = tail;
-                done = end;
-            }
+            let tasks = cell_runs(&bins.offsets, CELLS_PER_TASK, &mut bins.indices);
             let offsets = &bins.offsets;
             tasks.into_par_iter().for_each(|(range, slots, base)| {
                 for c in range {

@@ -300,21 +300,13 @@ impl<'a> Displacement<'a> {
     /// the ones [`Self::displace`] finds (binning used the same [`crate::bin::cell_of`]), so the
     /// particles move by the same bits.
     fn displace_by_cell(&self, bins: &CellBins, positions: &mut [Vec3]) {
-        let [nx, ny, nz] = self.grid.dims;
+        let [nx, ny, _] = self.grid.dims;
         let slab = nx * ny;
         let offsets = &bins.offsets;
         // One task per z-slab of cells: its particles are one contiguous run.
-        let mut rest = positions;
-        let mut done = 0usize;
-        let mut tasks = Vec::with_capacity(nz);
-        for k in 0..nz {
-            let end = offsets[(k + 1) * slab] as usize;
-            let (head, tail) = rest.split_at_mut(end - done);
-            tasks.push((k, head, done));
-            rest = tail;
-            done = end;
-        }
-        tasks.into_par_iter().for_each(|(k, run, base)| {
+        let tasks = crate::bin::cell_runs(offsets, slab, positions);
+        tasks.into_par_iter().for_each(|(cells, run, base)| {
+            let k = cells.start / slab;
             for j in 0..ny {
                 for i in 0..nx {
                     let c = self.grid.cell_index(i, j, k);
