@@ -171,6 +171,8 @@ pub const SHADERS: &[ShaderNeeds] = {
         shader("pressure_control", Step, &pressure::CONTROL, WG * 4 + 8),
         shader("pressure_jacobi", Step, &pressure::JACOBI, 0),
         shader("pressure_rbgs", Step, &pressure::RBGS, 0),
+        // The changed flag.
+        shader("pressure_gate", Step, &pressure::GATE, 4),
         // `tree` and the flag.
         shader("pressure_pcg", Step, &pressure::PCG, WG * 4 + 4),
         // The coarsest level's matrix rows (vec4) and unknowns, and the flag.

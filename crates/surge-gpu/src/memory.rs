@@ -13,8 +13,8 @@ use crate::buffers::{STATUS_WORDS, Sizes};
 use crate::passes::emit;
 
 /// Bytes of one frame-block row (`sim.rs`: `ROW`, `VISCOUS_ROW`).
-const ROW: u64 = 32;
-const VISCOUS_ROW: u64 = 48;
+const ROW: u64 = 48;
+const VISCOUS_ROW: u64 = 64;
 
 /// The device memory of a GPU run of `scene` with room for `particles` particles (the capacity:
 /// [`Scene::max_particles`] before seeding), chunked for `limits`, and `ring_slots` staging slots
@@ -53,7 +53,7 @@ pub fn device_estimate(
     add(
         &mut e,
         "frame block and uniforms",
-        2 * block + 256 + open_all,
+        2 * block + 256 + open_all + crate::passes::pressure::gate_bytes(sizes.dims),
     );
     if !scene.obstacles.is_empty() {
         // Node φ, face open fractions and solid velocities, the saved positions, the classify's

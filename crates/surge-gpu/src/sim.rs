@@ -146,10 +146,16 @@ pub const GPU_PASSES: [&str; 15] = [
     "report",
 ];
 
-/// Bytes of one per-substep row of the frame block: scalars[0..4] then status[0..4].
-const ROW: u64 = 32;
+/// Bytes of one per-substep row of the frame block: scalars[0..4], status[0..4], then the pressure
+/// gates' two frame counters (indirect dispatches enabled, gates that changed an entry; summed
+/// over the frame so far, see [`GpuSimulation::dispatch_counts`]) and two words of padding.
+const ROW: u64 = 48;
 /// Bytes of a row in a viscous scene: [`ROW`], then the viscosity solve's report words 0..4.
 const VISCOUS_ROW: u64 = ROW + 16;
+/// Word of a row where the gate counters start.
+const GATE_WORD: usize = 8;
+/// Word of a viscous row where the viscosity solve's report starts.
+pub(crate) const VISCOSITY_WORD: usize = (ROW / 4) as usize;
 /// Status words reset at the start of a frame: no NaN, no bad particle (u32::MAX), speed 0, no
 /// particle in a solid (this substep's count, the frame's largest), no failed check, no runaway
 /// speed (`sim/checks.rs`).
@@ -222,6 +228,46 @@ pub struct GpuSimulation {
     fault: Option<checks::Fault>,
     /// The volume correction (`passes::volume`), when `physics.volume_correction` > 0.
     volume: Option<VolumePass>,
+    /// What one pressure solve of this frame records (see [`Self::dispatch_counts`]).
+    gate_plan: crate::passes::pressure::GatePlan,
+    /// The dispatch counts of the last finished frame.
+    dispatches: DispatchCounts,
+}
+
+/// Dispatches of the pressure solves (the substep's own and the volume correction's) of a frame,
+/// summed over its substeps ([`GpuSimulation::dispatch_counts`]). Every recorded dispatch is
+/// exactly one of *working*, *empty* or *idle*:
+///
+/// - **recorded**: dispatch commands the host encoded (direct and indirect; wgpu's own
+///   validation dispatches of indirect arguments, if the device has them, are not counted).
+/// - **working**: dispatches that launched workgroups with work to do: the setup's direct
+///   dispatches, the indirect dispatches a gate left open (counted on the GPU by the gates), and
+///   the gates that changed an entry (counted on the GPU).
+/// - **empty**: indirect dispatches whose entry was zero when they ran: recorded commands for
+///   which the GPU schedules no workgroup (the idle tail after convergence).
+/// - **idle**: the rest, `recorded − working − empty`: launched, but with nothing to do (the gates
+///   after the one that closed the solve, which rewrite the same zeros).
+///
+/// Open entries are counted as working even after a breakdown in the middle of a segment (the
+/// rest of that segment's kernels then return at once); a solve that stops at a check, as every
+/// converging solve does, is counted exactly.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct DispatchCounts {
+    /// Substeps counted.
+    pub substeps: u32,
+    /// Dispatches recorded.
+    pub recorded: u64,
+    /// Dispatches that did work.
+    pub working: u64,
+    /// Zero-workgroup (indirect) dispatches.
+    pub empty: u64,
+}
+
+impl DispatchCounts {
+    /// Recorded dispatches that launched workgroups without work: `recorded − working − empty`.
+    pub fn idle(&self) -> u64 {
+        self.recorded.saturating_sub(self.working + self.empty)
+    }
 }
 
 impl GpuSimulation {
@@ -521,6 +567,8 @@ impl GpuSimulation {
             obstacles,
             fault: None,
             volume,
+            gate_plan: Default::default(),
+            dispatches: DispatchCounts::default(),
         })
     }
 
@@ -561,6 +609,15 @@ impl GpuSimulation {
         }
         queue.write_buffer(&self.params_buffer, 0, bytemuck::bytes_of(&self.params));
         queue.write_buffer(&self.scratch.status, 0, bytemuck::cast_slice(&STATUS_INIT));
+        // The pressure solve's gate table for this frame's recorded iterations, and its counters
+        // from zero (both solves of a substep, pressure and volume, record the same plan).
+        let cells = self.sizes.cells as u32;
+        self.gate_plan = self
+            .pressure
+            .plan(&self.bind.pressure, self.recorded_iterations, cells);
+        self.pressure
+            .write_plan(queue, &self.bind.pressure, &self.gate_plan);
+        self.bind.pressure.clear_counters(queue);
         self.substeps_planned = n;
         self.substeps_recorded = 0;
         Ok(n)
@@ -709,12 +766,15 @@ impl GpuSimulation {
                     row + 16,
                     16,
                 );
+                // The gates' frame counters so far (pressure and volume solves alike).
+                let (counters, offset) = b.pressure.counters();
+                encoder.copy_buffer_to_buffer(counters, offset, &self.frame_rows, row + 32, 16);
                 if let Some(v) = &self.viscosity {
                     encoder.copy_buffer_to_buffer(
                         &v.buffers.scalars,
                         0,
                         &self.frame_rows,
-                        row + 32,
+                        row + ROW,
                         16,
                     );
                 }
@@ -797,11 +857,12 @@ impl GpuSimulation {
             let row = &words[s * (self.row / 4) as usize..][..(self.row / 4) as usize];
             let residual = f64::from(f32::from_bits(row[1]));
             if self.viscosity.is_some() {
-                // Words 8 to 10: the viscosity solve's iterations, residual and converged flag.
-                stats.viscosity_iterations += u64::from(row[8]);
-                let residual = f64::from(f32::from_bits(row[9]));
+                // The viscosity solve's iterations, residual and converged flag.
+                let v = &row[VISCOSITY_WORD..];
+                stats.viscosity_iterations += u64::from(v[0]);
+                let residual = f64::from(f32::from_bits(v[1]));
                 stats.viscosity_residual = stats.viscosity_residual.max(residual);
-                stats.viscosity_unconverged += u32::from(row[10] == 0);
+                stats.viscosity_unconverged += u32::from(v[2] == 0);
             }
             stats.pressure_iterations += u64::from(row[0]);
             stats.pressure_residual = stats.pressure_residual.max(residual);
@@ -812,6 +873,7 @@ impl GpuSimulation {
             stats.pressure_unconverged += u32::from(row[2] == 0);
             stats.max_divergence = stats.max_divergence.max(f64::from(f32::from_bits(row[3])));
         }
+        self.count_dispatches(&words);
         self.plan_iterations(&words);
         if let Some(e) = &self.emit {
             let state = &words[tail + STATUS_WORDS as usize..][..4];
@@ -849,6 +911,34 @@ impl GpuSimulation {
     /// never more than `max_iterations`; a solve that used up its recorded iterations without
     /// converging sends the next frame back to the full `max_iterations`. Solves still stop at the
     /// tolerance; only the idle tail is trimmed.
+    fn count_dispatches(&mut self, words: &[u32]) {
+        let solves = 1 + u64::from(self.volume.is_some());
+        let plan = &self.gate_plan;
+        let mut counts = DispatchCounts::default();
+        let (mut enabled, mut changed) = (0u64, 0u64);
+        let rows = self.substeps_recorded.min(MAX_SUBSTEPS_PER_FRAME) as usize;
+        for s in 0..rows {
+            let row = &words[s * (self.row / 4) as usize..][..(self.row / 4) as usize];
+            // The counters add up over the frame: this substep's share is the difference.
+            let (e, c) = (u64::from(row[GATE_WORD]), u64::from(row[GATE_WORD + 1]));
+            let (de, dc) = (e.saturating_sub(enabled), c.saturating_sub(changed));
+            (enabled, changed) = (e, c);
+            counts.substeps += 1;
+            counts.recorded += solves * u64::from(plan.recorded);
+            counts.working += solves * u64::from(plan.direct) + de + dc;
+            counts.empty += (solves * u64::from(plan.indirect)).saturating_sub(de);
+        }
+        self.dispatches = counts;
+    }
+
+    /// How the pressure solves' dispatches of the last finished frame split into working, empty
+    /// and idle ones ([`DispatchCounts`]): recorded from the host's own count of what it recorded,
+    /// working and empty from the counters the gates keep on the GPU. Only frames recorded through
+    /// [`Self::begin_frame`] are counted (it writes the gate table).
+    pub fn dispatch_counts(&self) -> DispatchCounts {
+        self.dispatches
+    }
+
     fn plan_iterations(&mut self, words: &[u32]) {
         let cap = self.scene.solver.max_iterations;
         let mut largest = 0;
@@ -863,13 +953,14 @@ impl GpuSimulation {
         } else {
             (2 * largest + 16).next_multiple_of(CHECK_INTERVAL).min(cap)
         };
-        // The viscosity solve alike (its words 8 and 10 of the row: iterations, converged).
+        // The viscosity solve alike (its report in the row: iterations, converged).
         if self.viscosity.is_some() {
             let (mut largest, mut starved) = (0, false);
             for s in 0..self.substeps_recorded.min(MAX_SUBSTEPS_PER_FRAME) as usize {
                 let row = &words[s * (self.row / 4) as usize..][..(self.row / 4) as usize];
-                largest = largest.max(row[8]);
-                starved |= row[10] == 0 && row[8] >= self.viscosity_recorded;
+                let v = &row[VISCOSITY_WORD..];
+                largest = largest.max(v[0]);
+                starved |= v[2] == 0 && v[0] >= self.viscosity_recorded;
             }
             self.viscosity_recorded = if starved {
                 cap

@@ -223,11 +223,14 @@ pub const SCALAR_Z_MEAN: u32 = 16;
 /// Scalar word: u32, 1 when the last residual pass met a row whose residual exceeds its allowance
 /// `max(tolerance·‖b‖∞, f32 floor)` (see [the module docs](self)); read and cleared by each check.
 pub const SCALAR_OVER: u32 = 17;
+/// Scalar word: u32, gates of this solve run so far (`pressure_gate.wgsl`; the next gate's index
+/// into [`GatePlan::segments`]).
+pub const SCALAR_GATE: u32 = 18;
 /// Checks without a new smallest residual after which a solve is declared stalled
 /// (`STALL_CHECKS` in `pressure_control.wgsl`).
 pub const STALL_CHECKS: u32 = 16;
 /// Words 4.. of `scratch.scalars` this pass owns (cleared at the start of every solve).
-const OWN_WORDS: u64 = 14;
+const OWN_WORDS: u64 = 15;
 /// `SCALAR_CONVERGED` (word 2) of a solve that met `‖b − A·p‖∞ ≤ tolerance·‖b‖∞`.
 pub const CONVERGED_TOLERANCE: u32 = 1;
 /// `SCALAR_CONVERGED` (word 2) of a solve stopped at its f32 floor: every row's residual within
@@ -361,6 +364,50 @@ pub(crate) const MG: [Binding; 9] = [
     Binding::ReadWrite,
 ];
 
+/// Bindings of `pressure_gate.wgsl`: scalars, the gate table (host-written), the indirect
+/// arguments (written).
+pub(crate) const GATE: [Binding; 3] = [Binding::ReadWrite, Binding::ReadOnly, Binding::ReadWrite];
+
+/// Conditions of an indirect entry (`COND_*` in `pressure_gate.wgsl`): the gate gives an entry its
+/// full workgroup count while its condition holds and zero otherwise.
+pub const CONDITIONS: usize = 5;
+/// The solve has not stopped (`SCALAR_DONE` clear): every kernel of the iterations and checks.
+pub const COND_ITERATING: u32 = 0;
+/// A singular system that has not stopped: MGPCG's mean of z after each V-cycle.
+pub const COND_SINGULAR_ITERATING: u32 = 1;
+/// A singular system: the mean of the solution, removed at the end.
+pub const COND_SINGULAR: u32 = 2;
+/// b = 0 or a singular system: the clean-up of p (`finalize`) has work.
+pub const COND_FINALIZE: u32 = 3;
+/// No check accepted the solve: the final report (true residual of the result) has work.
+pub const COND_UNCONVERGED: u32 = 4;
+/// Gates the gate table has rows for: enough for [`GATE_ITERATIONS`] recorded iterations (a gate
+/// after the setup, one per check, and one more for Jacobi's final check). Gates beyond it still
+/// switch the dispatches but are not counted ([`GatePlan`]).
+const GATE_ROWS: u32 = GATE_ITERATIONS / CHECK_INTERVAL + 4;
+/// Recorded iterations whose dispatches the gates can count (see [`GATE_ROWS`]).
+pub const GATE_ITERATIONS: u32 = 4096;
+
+/// The dispatches one recorded solve holds, counted by the host while it records, for the
+/// accounting of [`crate::GpuSimulation::dispatch_counts`]: every dispatch is either *direct* (the
+/// setup: always launched with its full workgroups), a *gate* (`pressure_gate.wgsl`, direct, one
+/// workgroup) or *indirect* (every other kernel, its workgroups those its entry holds when it
+/// runs).
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct GatePlan {
+    /// Every dispatch recorded.
+    pub recorded: u32,
+    /// Direct dispatches of the setup.
+    pub direct: u32,
+    /// Gates.
+    pub gates: u32,
+    /// Indirect dispatches.
+    pub indirect: u32,
+    /// Indirect dispatches of each condition between two gates: segment 0 before the first gate
+    /// (none), segment g + 1 after gate g (what gate g opens or closes).
+    pub segments: Vec<[u32; CONDITIONS]>,
+}
+
 /// Levels of `reduce.wgsl` a reduction may need beyond the first: level 1 has ceil(cells/256)
 /// words; levels 1 and 2 reduced bring any u32 cell count to ≤ 256 words.
 const REDUCE_LEVELS: usize = 2;
@@ -438,6 +485,7 @@ pub struct PressureKernels {
     rbgs_black: ComputeKernel,
     pcg: Pcg,
     mg: Mg,
+    gate: ComputeKernel,
 }
 
 /// The pressure solve of one simulation: the shared pipelines ([`PressureKernels`]) and the solver
@@ -474,6 +522,31 @@ pub struct PressureBindings {
     pcg: wgpu::BindGroup,
     /// `pressure_mg.wgsl`, one per level, fine first.
     mg: Vec<MgLevelBinding>,
+    /// `pressure_gate.wgsl`: scalars, table, args.
+    gate: wgpu::BindGroup,
+    /// The indirect arguments: an entry of 4 words (x, y, z workgroups, unused) per
+    /// `(threads, condition)` of [`Self::entries`], then the two frame counters (indirect
+    /// dispatches enabled, gates that changed an entry).
+    args: wgpu::Buffer,
+    /// The gate table (`pressure_gate.wgsl`): header, entries, a row per gate.
+    table: wgpu::Buffer,
+    /// `(threads, condition)` of each entry of [`Self::args`], in order.
+    entries: Vec<(u32, u32)>,
+}
+
+impl PressureBindings {
+    /// The buffer and byte offset of the gates' two frame counters (u32, then 8 bytes of padding
+    /// to 16): the indirect dispatches the gates enabled and the gates that changed an entry,
+    /// summed over every solve recorded with these bindings since [`Self::clear_counters`].
+    pub fn counters(&self) -> (&wgpu::Buffer, u64) {
+        (&self.args, 16 * self.entries.len() as u64)
+    }
+
+    /// Zeroes the frame counters (before recording: the write lands at the next submit).
+    pub fn clear_counters(&self, queue: &wgpu::Queue) {
+        let (buffer, offset) = self.counters();
+        queue.write_buffer(buffer, offset, bytemuck::bytes_of(&[0u32; 4]));
+    }
 }
 
 impl PressureKernels {
@@ -499,6 +572,11 @@ impl PressureKernels {
         );
         let pcg = shader::module(device, "pressure_pcg", shader_source!("pressure_pcg.wgsl"));
         let mg = shader::module(device, "pressure_mg", shader_source!("pressure_mg.wgsl"));
+        let gate = shader::module(
+            device,
+            "pressure_gate",
+            shader_source!("pressure_gate.wgsl"),
+        );
         let m = |entry| ComputeKernel::new(device, &mg, "pressure_mg", entry, &MG);
         let p = |entry| ComputeKernel::new(device, &pcg, "pressure_pcg", entry, &PCG);
         Self {
@@ -546,6 +624,7 @@ impl PressureKernels {
                 prolong: m("prolong"),
                 coarsest: m("coarsest"),
             },
+            gate: ComputeKernel::new(device, &gate, "pressure_gate", "gate", &GATE),
         }
     }
 }
@@ -743,6 +822,12 @@ impl PressurePass {
             ],
         );
         let mg = self.bind_multigrid(device, field, scratch);
+        let entries = gate_entries(&mg, &scratch.multigrid.fine_dims);
+        let (args, table) = gate_buffers(device, &entries);
+        let gate = self
+            .kernels
+            .gate
+            .bind(device, &[&scratch.scalars, &table, &args]);
         PressureBindings {
             scalars: scratch.scalars.clone(),
             reduce,
@@ -753,6 +838,10 @@ impl PressurePass {
             rbgs,
             pcg,
             mg,
+            gate,
+            args,
+            table,
+            entries,
         }
     }
 
@@ -866,22 +955,70 @@ impl PressurePass {
             _ => "surge.pressure.pcg",
         };
         let mut pass = encoder.compute_pass(label);
+        self.record_into(Some(&mut pass), bindings, max_iterations, cells);
+    }
+
+    /// What [`Self::record`] records with these arguments, counted without recording anything.
+    pub fn plan(&self, bindings: &PressureBindings, max_iterations: u32, cells: u32) -> GatePlan {
+        self.record_into(None, bindings, max_iterations, cells)
+    }
+
+    /// Writes the gate table's rows for solves recorded as `plan` (from [`Self::plan`]): how many
+    /// indirect dispatches of each condition each gate opens, which the gates add up into the
+    /// frame counters ([`PressureBindings::counters`]). Only the counting depends on it: a solve
+    /// recorded without it runs the same, its gates count nothing.
+    pub fn write_plan(&self, queue: &wgpu::Queue, bindings: &PressureBindings, plan: &GatePlan) {
+        let rows: Vec<u32> = plan.segments[1..]
+            .iter()
+            .take(GATE_ROWS as usize)
+            .flatten()
+            .copied()
+            .collect();
+        let gates = (rows.len() / CONDITIONS) as u32;
+        queue.write_buffer(&bindings.table, 4, bytemuck::bytes_of(&gates));
+        let offset = 4 * (4 + 4 * bindings.entries.len() as u64);
+        if !rows.is_empty() {
+            queue.write_buffer(&bindings.table, offset, bytemuck::cast_slice(&rows));
+        }
+    }
+
+    /// Records (into `pass`, or only counts without one) a whole solve: the setup directly, then a
+    /// gate, then everything else from the indirect entries, with a gate after every check.
+    fn record_into(
+        &self,
+        pass: Option<&mut wgpu::ComputePass<'_>>,
+        bindings: &PressureBindings,
+        max_iterations: u32,
+        cells: u32,
+    ) -> GatePlan {
+        let method = self.method.load(Ordering::Relaxed);
         let mut run = Recorder {
-            pass: &mut pass,
+            pass,
             b: bindings,
             reduce: &self.kernels.reduce,
+            gate_kernel: &self.kernels.gate,
             cells,
+            mode: Mode::Direct,
+            plan: GatePlan {
+                segments: vec![[0; CONDITIONS]],
+                ..Default::default()
+            },
         };
         self.record_setup(&mut run);
+        if method == METHOD_MGPCG {
+            self.record_multigrid_setup(&mut run);
+        }
+        // From here on every kernel is indirect: the first gate opens the iterations (or, when
+        // the setup found b = 0, leaves them empty).
+        run.gate();
+        run.mode = Mode::Gated(COND_ITERATING);
         match method {
             METHOD_JACOBI => self.record_jacobi(&mut run, max_iterations),
             METHOD_RBGS => self.record_rbgs(&mut run, max_iterations),
-            METHOD_MGPCG => {
-                self.record_multigrid_setup(&mut run);
-                self.record_pcg(&mut run, max_iterations, true);
-            }
+            METHOD_MGPCG => self.record_pcg(&mut run, max_iterations, true),
             _ => self.record_pcg(&mut run, max_iterations, false),
         }
+        run.plan
     }
 
     /// Zeroes p off the unknowns, detects a singular system, and computes `‖b − mean‖∞` (b = 0
@@ -905,12 +1042,19 @@ impl PressurePass {
         run.one(then, read_p);
     }
 
+    /// A check of Jacobi or RBGS: the residual, the check, and the gate that closes the
+    /// iterations once it stopped the solve.
+    fn record_check(&self, run: &mut Recorder<'_, '_>) {
+        self.record_residual(run, &self.kernels.control.check);
+        run.gate();
+    }
+
     fn record_jacobi(&self, run: &mut Recorder<'_, '_>, max_iterations: u32) {
         let b = run.b;
         for t in 0..max_iterations {
             // Iterate t is in `pressure` for even t (CHECK_INTERVAL is even).
             if t % CHECK_INTERVAL == 0 {
-                self.record_residual(run, &self.kernels.control.check);
+                self.record_check(run);
             }
             run.cells(&self.kernels.jacobi, &b.jacobi[(t % 2) as usize]);
         }
@@ -924,7 +1068,7 @@ impl PressurePass {
         let b = run.b;
         for t in 0..max_iterations {
             if t % CHECK_INTERVAL == 0 {
-                self.record_residual(run, &self.kernels.control.check);
+                self.record_check(run);
             }
             // One colour needs ny·nz·ceil(nx/2) ≤ cells threads; the rest return at once.
             run.cells(&self.kernels.rbgs_red, &b.rbgs);
@@ -937,12 +1081,10 @@ impl PressurePass {
     /// classes and diagonals and its couplings (1 + 2 dispatches a coarse level).
     fn record_multigrid_setup(&self, run: &mut Recorder<'_, '_>) {
         let (m, levels) = (&self.kernels.mg, &run.b.mg);
-        m.fine_matrix
-            .dispatch(run.pass, &levels[0].group, levels[0].cells);
+        run.dispatch(&m.fine_matrix, &levels[0].group, levels[0].cells);
         for l in &levels[..levels.len() - 1] {
-            m.coarsen_diag.dispatch(run.pass, &l.group, l.coarse_cells);
-            m.coarsen_couplings
-                .dispatch(run.pass, &l.group, l.coarse_cells);
+            run.dispatch(&m.coarsen_diag, &l.group, l.coarse_cells);
+            run.dispatch(&m.coarsen_couplings, &l.group, l.coarse_cells);
         }
     }
 
@@ -956,27 +1098,29 @@ impl PressurePass {
         let last = levels.len() - 1;
         for l in &levels[..last] {
             let (g, n) = (&l.group, l.cells);
-            m.smooth_first.dispatch(run.pass, g, n);
-            m.smooth_black.dispatch(run.pass, g, n);
-            m.smooth_red.dispatch(run.pass, g, n);
-            m.smooth_black.dispatch(run.pass, g, n);
-            m.restrict.dispatch(run.pass, g, l.coarse_cells);
+            run.dispatch(&m.smooth_first, g, n);
+            run.dispatch(&m.smooth_black, g, n);
+            run.dispatch(&m.smooth_red, g, n);
+            run.dispatch(&m.smooth_black, g, n);
+            run.dispatch(&m.restrict, g, l.coarse_cells);
         }
-        m.coarsest
-            .dispatch(run.pass, &levels[last].group, WORKGROUP_SIZE);
+        run.dispatch(&m.coarsest, &levels[last].group, WORKGROUP_SIZE);
         for l in levels[..last].iter().rev() {
             let (g, n) = (&l.group, l.cells);
-            m.prolong.dispatch(run.pass, g, n);
-            m.smooth_black.dispatch(run.pass, g, n);
-            m.smooth_red.dispatch(run.pass, g, n);
-            m.smooth_black.dispatch(run.pass, g, n);
-            m.smooth_red.dispatch(run.pass, g, n);
+            run.dispatch(&m.prolong, g, n);
+            run.dispatch(&m.smooth_black, g, n);
+            run.dispatch(&m.smooth_red, g, n);
+            run.dispatch(&m.smooth_black, g, n);
+            run.dispatch(&m.smooth_red, g, n);
         }
-        // A singular system: z's mean (removed by `rho`); both return at once otherwise.
+        // A singular system: z's mean (removed by `rho`); empty otherwise.
         let z = &run.b.control_read_z;
+        let mode = run.mode;
+        run.mode = Mode::Gated(COND_SINGULAR_ITERATING);
         run.cells(&self.kernels.control.z_sum, z);
         run.levels(false);
         run.one(&self.kernels.control.z_mean, z);
+        run.mode = mode;
     }
 
     /// CG, preconditioned by the diagonal or (`multigrid`) by one V-cycle per iteration.
@@ -987,6 +1131,7 @@ impl PressurePass {
             run.cells(&c.residual_replace, &b.control_read_p);
             run.levels(true);
             run.one(&c.check, &b.control_read_p);
+            run.gate();
             if multigrid {
                 self.record_vcycle(run);
             }
@@ -1030,6 +1175,7 @@ impl PressurePass {
             }
             run.cells(&p.direction, &b.pcg);
         }
+        run.mode = Mode::Gated(COND_SINGULAR);
         run.cells(&c.x_sum, &b.control_read_p);
         run.levels(false);
         run.one(&c.x_mean, &b.control_read_p);
@@ -1037,43 +1183,181 @@ impl PressurePass {
     }
 
     /// Clean-up of p (b = 0, singular mean) and, unless a check already accepted it, the true
-    /// residual of the result into the report.
+    /// residual of the result into the report: each from an entry that the last gate left open
+    /// only where it has work.
     fn record_finish(&self, run: &mut Recorder<'_, '_>) {
+        run.mode = Mode::Gated(COND_FINALIZE);
         run.cells(&self.kernels.control.finalize, &run.b.control_write_p);
+        run.mode = Mode::Gated(COND_UNCONVERGED);
         self.record_residual(run, &self.kernels.control.finish);
     }
 }
 
-/// The compute pass a solve is recorded into, with what every dispatch needs.
+/// The `(threads, condition)` pairs of the indirect entries of a buffer set: every thread count a
+/// gated kernel is dispatched with (the cells, one workgroup, the middle reduction levels, each
+/// multigrid level's cells), under each condition.
+fn gate_entries(mg: &[MgLevelBinding], fine_dims: &[u32; 3]) -> Vec<(u32, u32)> {
+    let cells = fine_dims.iter().product::<u32>();
+    let mut threads = vec![cells, WORKGROUP_SIZE];
+    let mut size = cells.div_ceil(WORKGROUP_SIZE);
+    let mut level = 0;
+    while size > WORKGROUP_SIZE && level < REDUCE_LEVELS {
+        threads.push(size);
+        size = size.div_ceil(WORKGROUP_SIZE);
+        level += 1;
+    }
+    for l in mg {
+        threads.extend([l.cells, l.coarse_cells]);
+    }
+    threads.retain(|&t| t > 0);
+    threads.sort_unstable();
+    threads.dedup();
+    (0..CONDITIONS as u32)
+        .flat_map(|cond| threads.iter().map(move |&t| (t, cond)))
+        .collect()
+}
+
+/// The indirect argument buffer (zeroed: every gate writes all entries before any is read) and
+/// the gate table with its header and entries (the per-gate rows are written by
+/// [`PressurePass::write_plan`]).
+fn gate_buffers(device: &wgpu::Device, entries: &[(u32, u32)]) -> (wgpu::Buffer, wgpu::Buffer) {
+    assert!(
+        entries.len() <= WORKGROUP_SIZE as usize,
+        "the gate writes one entry per thread"
+    );
+    let counters = 4;
+    let args = crate::alloc::buffer_init(
+        device,
+        &wgpu::util::BufferInitDescriptor {
+            label: Some("surge.pressure_args"),
+            contents: bytemuck::cast_slice(&vec![0u32; 4 * entries.len() + counters]),
+            usage: wgpu::BufferUsages::INDIRECT
+                | wgpu::BufferUsages::STORAGE
+                | wgpu::BufferUsages::COPY_SRC
+                | wgpu::BufferUsages::COPY_DST,
+        },
+    );
+    let mut table = vec![entries.len() as u32, 0, 0, 0];
+    for &(threads, cond) in entries {
+        let (x, y) = crate::kernel::workgroups(threads);
+        table.extend([x, y, 1, cond]);
+    }
+    table.resize(table.len() + CONDITIONS * GATE_ROWS as usize, 0);
+    let table = crate::alloc::buffer_init(
+        device,
+        &wgpu::util::BufferInitDescriptor {
+            label: Some("surge.pressure_gate_table"),
+            contents: bytemuck::cast_slice(&table),
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+        },
+    );
+    (args, table)
+}
+
+/// Bytes of the gate's buffers (args and table) for a grid of `dims` with `levels` multigrid
+/// levels (the device memory estimate, `crate::memory`).
+pub(crate) fn gate_bytes(dims: [u32; 3]) -> u64 {
+    let levels = crate::buffers::multigrid_levels(dims);
+    let mut threads = vec![dims.iter().product::<u32>(), WORKGROUP_SIZE];
+    let mut size = threads[0].div_ceil(WORKGROUP_SIZE);
+    let mut level = 0;
+    while size > WORKGROUP_SIZE && level < REDUCE_LEVELS {
+        threads.push(size);
+        size = size.div_ceil(WORKGROUP_SIZE);
+        level += 1;
+    }
+    threads.extend(levels.iter().map(|d| d.iter().product::<u32>()));
+    threads.sort_unstable();
+    threads.dedup();
+    let entries = (threads.len() * CONDITIONS) as u64;
+    4 * (4 * entries + 4) + 4 * (4 + 4 * entries + (CONDITIONS as u64) * u64::from(GATE_ROWS))
+}
+
+/// How the dispatches being recorded are issued.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Mode {
+    /// Directly, with their full workgroups (the setup).
+    Direct,
+    /// Indirectly from the entry of their thread count under this condition.
+    Gated(u32),
+}
+
+/// The compute pass a solve is recorded into (none for a dry run that only counts, see
+/// [`PressurePass::plan`]), with what every dispatch needs and the count of what was recorded.
 struct Recorder<'p, 'e> {
-    pass: &'p mut wgpu::ComputePass<'e>,
+    pass: Option<&'p mut wgpu::ComputePass<'e>>,
     b: &'p PressureBindings,
     reduce: &'p Reduce,
+    gate_kernel: &'p ComputeKernel,
     cells: u32,
+    mode: Mode,
+    plan: GatePlan,
 }
 
 impl Recorder<'_, '_> {
+    /// `kernel` over `threads` threads, directly or from its indirect entry as [`Self::mode`] says.
+    fn dispatch(&mut self, kernel: &ComputeKernel, bind_group: &wgpu::BindGroup, threads: u32) {
+        if threads == 0 {
+            return;
+        }
+        self.plan.recorded += 1;
+        let entry = match self.mode {
+            Mode::Direct => None,
+            Mode::Gated(cond) => self.b.entries.iter().position(|&e| e == (threads, cond)),
+        };
+        match (entry, self.mode) {
+            (Some(index), Mode::Gated(cond)) => {
+                self.plan.indirect += 1;
+                if let Some(segment) = self.plan.segments.last_mut() {
+                    segment[cond as usize] += 1;
+                }
+                if let Some(pass) = self.pass.as_deref_mut() {
+                    pass.set_pipeline(&kernel.pipeline);
+                    pass.set_bind_group(0, bind_group, &[]);
+                    pass.dispatch_workgroups_indirect(&self.b.args, 16 * index as u64);
+                }
+            }
+            // The setup, or a thread count without an entry (a caller's own cell count):
+            // direct, the kernel's flags making it return at once where it has nothing to do.
+            _ => {
+                self.plan.direct += 1;
+                if let Some(pass) = self.pass.as_deref_mut() {
+                    kernel.dispatch(pass, bind_group, threads);
+                }
+            }
+        }
+    }
+
+    /// The gate: every indirect entry to its full count or to zero, from the solver's flags
+    /// (after the setup and after every check).
+    fn gate(&mut self) {
+        self.plan.recorded += 1;
+        self.plan.gates += 1;
+        self.plan.segments.push([0; CONDITIONS]);
+        if let Some(pass) = self.pass.as_deref_mut() {
+            self.gate_kernel
+                .dispatch(pass, &self.b.gate, WORKGROUP_SIZE);
+        }
+    }
+
     /// `kernel` over every cell.
     fn cells(&mut self, kernel: &ComputeKernel, bind_group: &wgpu::BindGroup) {
-        kernel.dispatch(self.pass, bind_group, self.cells);
+        self.dispatch(kernel, bind_group, self.cells);
     }
 
     /// `kernel` as one workgroup (the single-workgroup scalar steps).
     fn one(&mut self, kernel: &ComputeKernel, bind_group: &wgpu::BindGroup) {
-        kernel.dispatch(self.pass, bind_group, WORKGROUP_SIZE);
+        self.dispatch(kernel, bind_group, WORKGROUP_SIZE);
     }
 
     /// The middle levels of a tree reduction over the cells (none up to 65536 cells).
     fn levels(&mut self, max: bool) {
-        let kernel = if max {
-            &self.reduce.max
-        } else {
-            &self.reduce.sum
-        };
+        let (reduce, b) = (self.reduce, self.b);
+        let kernel = if max { &reduce.max } else { &reduce.sum };
         let mut size = self.cells.div_ceil(WORKGROUP_SIZE);
         let mut level = 0;
-        while size > WORKGROUP_SIZE && level < self.b.reduce.len() {
-            kernel.dispatch(self.pass, &self.b.reduce[level], size);
+        while size > WORKGROUP_SIZE && level < b.reduce.len() {
+            self.dispatch(kernel, &b.reduce[level], size);
             size = size.div_ceil(WORKGROUP_SIZE);
             level += 1;
         }

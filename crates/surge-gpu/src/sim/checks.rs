@@ -20,7 +20,7 @@ use std::sync::Arc;
 
 use glam::Vec3;
 
-use super::{GpuSimulation, MAX_SUBSTEPS_PER_FRAME};
+use super::{GpuSimulation, MAX_SUBSTEPS_PER_FRAME, VISCOSITY_WORD};
 use crate::GpuError;
 use crate::kernel::ComputeKernel;
 use crate::timestamps::TimedEncoder;
@@ -133,7 +133,8 @@ impl GpuSimulation {
         for s in 0..recorded {
             let row = &words[s * row_words..][..row_words];
             let pressure_bad = !f32::from_bits(row[1]).is_finite() || row[5] != 0;
-            let viscosity_bad = self.viscosity.is_some() && !f32::from_bits(row[9]).is_finite();
+            let viscosity_bad =
+                self.viscosity.is_some() && !f32::from_bits(row[VISCOSITY_WORD + 1]).is_finite();
             let particles_bad = row[4] != 0;
             if !(pressure_bad || viscosity_bad || particles_bad) {
                 continue;
