@@ -154,9 +154,22 @@ pub struct Measured {
     pub traffic: Vec<(&'static str, f64)>,
     /// The copy bandwidth of the device, bytes/s.
     pub bandwidth: f64,
+    /// The pressure solves' dispatches over the timed substeps (GPU only;
+    /// [`surge_gpu::DispatchCounts`] says what recorded, working and empty mean).
+    pub dispatches: Option<surge_gpu::DispatchCounts>,
 }
 
 impl Measured {
+    /// `count` of the pressure solves' dispatches per timed substep; `None` (JSON `null`) on the
+    /// CPU.
+    pub fn dispatches_per_substep(
+        &self,
+        count: impl Fn(&surge_gpu::DispatchCounts) -> u64,
+    ) -> Option<f64> {
+        self.dispatches
+            .map(|d| count(&d) as f64 / f64::from(d.substeps.max(1)))
+    }
+
     /// Timed substeps per second.
     pub fn substeps_per_second(&self) -> f64 {
         f64::from(self.substeps) / self.seconds
@@ -477,6 +490,7 @@ fn run_gpu(
     let t0 = Instant::now();
     let (planned, stats) = gpu_substeps(&mut sim, ctx, substeps)?;
     let seconds = t0.elapsed().as_secs_f64();
+    let dispatches = Some(sim.dispatch_counts());
     let dt = 1.0 / scene.time.fps / f64::from(planned);
 
     let grid = sim.grid();
@@ -522,6 +536,7 @@ fn run_gpu(
             })
             .collect(),
         bandwidth,
+        dispatches,
     })
 }
 
@@ -579,6 +594,7 @@ fn run_cpu(
             .map(|&p| (p, traffic::pass_bytes(&traffic::CPU, &n, p)))
             .collect(),
         bandwidth,
+        dispatches: None,
     })
 }
 

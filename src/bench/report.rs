@@ -196,6 +196,9 @@ fn entry(e: &Measured) -> Value {
         "fraction_of_bandwidth": e.achieved() / e.bandwidth,
         "traffic_ms_at_bandwidth": e.traffic_ms(),
         "time_over_traffic_time": e.ms_per_substep() / e.traffic_ms(),
+        "dispatches_recorded_per_substep": e.dispatches_per_substep(|d| d.recorded),
+        "dispatches_working_per_substep": e.dispatches_per_substep(|d| d.working),
+        "dispatches_empty_per_substep": e.dispatches_per_substep(|d| d.empty),
         "pass_timing": pass_timing(e).0,
         "profile": {
             "substeps": e.profile_substeps,

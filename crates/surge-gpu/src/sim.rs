@@ -20,9 +20,10 @@
 //!                                          (a pass per chunk) → classify → save (copy) → gravity
 //!                                          → viscosity (viscous scenes: CG with a done flag, like
 //!                                          the pressure's) → boundary → divergence → pressure (one compute pass:
-//!                                          every 8 iterations a check on the GPU; once converged
-//!                                          or stalled, the remaining recorded dispatches return
-//!                                          at once) → project, max |∇·u| → extrapolate → G2P →
+//!                                          every 8 iterations a check on the GPU and a gate; once
+//!                                          converged or stalled, the remaining recorded indirect
+//!                                          dispatches have zero workgroups) → project, max |∇·u|
+//!                                          → extrapolate → G2P →
 //!                                          report (copy the substep's solver words and status
 //!                                          into its row of the frame block)
 //!  end_frame ═══════════════════════════▶ max speed (reduction into status) → frame block →
@@ -47,13 +48,19 @@
 //!   the host: n and the pressure iteration count are fixed when the frame is recorded.
 //! - **The pressure solve** does not come back to the host to decide convergence: its check
 //!   kernels ([`crate::passes::pressure::CHECK_INTERVAL`] = 8 iterations apart) reduce the true
-//!   residual on the GPU and set a done flag that every later kernel of the solve reads, so the
-//!   iterations after convergence are recorded and dispatched but do no work. What the host
-//!   steers, once per frame from the read-back report, is how many iterations to record
-//!   (`plan_iterations`: twice the last frame's largest count plus 16, back to `max_iterations`
-//!   after a solve that ran out; the first frame records `first_frame_iterations`).
+//!   residual on the GPU and set a done flag. Every kernel of the solve after its setup is
+//!   dispatched indirectly, and a gate kernel after the setup and after every check rewrites the
+//!   indirect arguments: full counts while the solve runs, zero once it stopped. The iterations
+//!   after convergence are recorded but launch no workgroups (see
+//!   [`crate::passes::pressure`], "No idle dispatches"). What the host steers, once per frame
+//!   from the read-back report, is how many iterations to record (`plan_iterations`: twice the
+//!   last frame's largest count plus 16, back to `max_iterations` after a solve that ran out; the
+//!   first frame records `first_frame_iterations`), which bounds the host's recording work, not
+//!   the GPU's. [`GpuSimulation::dispatch_counts`] splits the last frame's pressure dispatches
+//!   into working, empty and idle ones ([`DispatchCounts`]) from the gates' counters in the frame
+//!   block.
 //! - **The one wait** is [`GpuSimulation::finish_frame`]'s `poll`: it returns when the frame's
-//!   submission has finished, and the frame block it maps (32 bytes a substep plus the status
+//!   submission has finished, and the frame block it maps (48 bytes a substep plus the status
 //!   words) gives the statistics, the typed errors and the next frame's substep count. The next
 //!   frame is recorded only after it, so the GPU idles while the host plans and records.
 //! - **The frame ring** ([`crate::readback::FrameRing`]) overlaps the output with the simulation,
@@ -905,9 +912,10 @@ impl GpuSimulation {
     }
 
     /// Sets how many pressure iterations the next frame records per substep (the first frame:
-    /// [`first_frame_iterations`]). The GPU cannot end a
-    /// recorded loop early (iterations after convergence return at once but are still dispatched),
-    /// so the host records what recent solves needed: twice the last frame's largest count plus 16,
+    /// [`first_frame_iterations`]). The GPU cannot end a recorded loop early: the iterations after
+    /// convergence are zero-workgroup indirect dispatches, which cost the GPU no workgroups but
+    /// still cost the host their recording and wgpu's validation of each indirect call, so the host
+    /// records what recent solves needed: twice the last frame's largest count plus 16,
     /// never more than `max_iterations`; a solve that used up its recorded iterations without
     /// converging sends the next frame back to the full `max_iterations`. Solves still stop at the
     /// tolerance; only the idle tail is trimmed.

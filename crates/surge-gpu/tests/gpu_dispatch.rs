@@ -35,7 +35,10 @@ fn idle_dispatches_are_at_most_a_tenth_of_those_recorded() {
             );
             assert_eq!(stats.pressure_unconverged, 0, "{method:?} frame {frame}");
             assert_eq!(d.substeps, stats.substeps, "{method:?} frame {frame}");
-            assert!(d.recorded > 0 && d.working > 0, "{method:?} frame {frame}: {d:?}");
+            assert!(
+                d.recorded > 0 && d.working > 0,
+                "{method:?} frame {frame}: {d:?}"
+            );
             assert!(
                 d.working + d.empty <= d.recorded,
                 "{method:?} frame {frame}: {d:?}"

@@ -107,8 +107,8 @@
 //!   operator (which CG needs). Measured on lavapipe (random b to 1e-5, iterations found by
 //!   capping): 6 on the 32³ and 64×33×32 tanks and 7 on 64³, as the CPU's exact coarsest solve;
 //!   with 4 sweeps 7 and 8. Reported counts are whole checks: 8 for all of these. The V-cycle
-//!   costs `10·L + 1` dispatches (see [`PressurePass::record`]); each returns at once once
-//!   `SCALAR_DONE` is set.
+//!   costs `10·L + 1` dispatches (see [`PressurePass::record`]), all indirect: zero workgroups
+//!   once the solve stopped (and each kernel still returns at once when `SCALAR_DONE` is set).
 //!
 //!   On a singular system (no Dirichlet row) the V-cycle is only semi-definite and amplifies the
 //!   constant that rounding leaves in r, so, as on the CPU and unlike PCG, z loses its mean every
@@ -120,20 +120,51 @@
 //! # No CPU round trip (sync points: none inside the solve)
 //! [`PressurePass::record`] records a fixed number of iterations. Every [`CHECK_INTERVAL`]
 //! iterations the true residual's ∞-norm is reduced on the GPU and compared with the tolerance;
-//! once it passes (or the solve stalls), `scalars[SCALAR_DONE]` is set and every later kernel
-//! returns at once, so the rest of the recorded iterations cost only their (empty) dispatches. α
+//! once it passes (or the solve stalls), `scalars[SCALAR_DONE]` is set, every later kernel
+//! returns at once, and the gates (next section) turn the rest of the recorded iterations into
+//! zero-workgroup dispatches. α
 //! and β are computed on the GPU by single-workgroup kernels that also finish the reductions. The
 //! outcome is left in `scratch.scalars` words 0..=2 (`SCALAR_ITERATIONS`, `SCALAR_RESIDUAL`,
 //! `SCALAR_CONVERGED` of `common.wgsl`) for the host to read once, asynchronously with the frame,
 //! or with [`read_report`]: a blocking readback for tests and tools, the only sync point this
 //! module has, and outside the solve.
 //!
-//! The empty dispatches are not free (about 1 µs of CPU each to record and validate, and a
-//! dispatch's launch on the GPU), so the host should record a cap near what the solves need
-//! (e.g. twice the last frame's largest count, raised when a solve hits it) rather than a
-//! scene's `max_iterations` of 1000 every substep. PCG records 5 dispatches per iteration (plus
-//! one reduction level per dot product beyond 65536 cells), MGPCG 8 plus its V-cycle's `10·L + 1`
-//! (39 at 32³, 49 at 64³), RBGS 2, Jacobi 1, and each check 3.
+//! # No idle dispatches: indirect dispatch and the gate
+//! The setup (`prepare` … `begin`, and MGPCG's hierarchy, `1 + 2·L`) is dispatched directly.
+//! Every later kernel is dispatched with `dispatch_workgroups_indirect` from an entry of the
+//! bindings' argument buffer (`INDIRECT | STORAGE`): one entry of (x, y, z) workgroups per thread
+//! count the solve dispatches (the cells, one workgroup, the middle reduction levels, each
+//! multigrid level) and per condition ([`COND_ITERATING`]: not stopped; [`COND_SINGULAR_ITERATING`]
+//! and [`COND_SINGULAR`]: the means a singular system removes; [`COND_FINALIZE`]: the clean-up of
+//! p has work; [`COND_UNCONVERGED`]: no check accepted the solve, so the final report computes the
+//! residual). A gate (`pressure_gate.wgsl`, one workgroup, dispatched directly because it writes
+//! the buffer the others are dispatched from; a dispatch may not use one buffer both ways) runs
+//! after the setup, which is where every solve gets its full counts, and after every check: it
+//! writes each entry's full count where its condition holds and zero where it does not. So once a
+//! check stops the solve, the rest of the recorded iterations, and the final report of a solve a
+//! check accepted, launch no workgroups; and MGPCG's mean of z, which only a singular system
+//! needs, launches none in any other. wgpu orders the dispatches of a pass (a gate's writes are
+//! visible to the indirect reads after it: usage scopes are per dispatch). The kernels still
+//! test their flags, so the results are bit for bit those of direct dispatches that return at
+//! once. A breakdown between two checks (α's `s·q ≤ 0`) stops the solve there; the rest of that
+//! segment still launches and returns at once, up to the next gate.
+//!
+//! Devices created with `wgpu::InstanceFlags::VALIDATION_INDIRECT_CALL` (wgpu's default) add one
+//! single-workgroup validation dispatch of their own before each indirect dispatch, which clamps
+//! the arguments to the device's limits; the gate writes only zeros or counts the host computed
+//! within those limits (`crate::kernel::workgroups`).
+//!
+//! What an empty dispatch still costs is its recording (about 1 µs of CPU each to record and
+//! validate), so the host records a cap near what the solves need (twice the last frame's
+//! largest count plus 16, raised when a solve hits it) rather than a scene's `max_iterations` of
+//! 1000 every substep. PCG records 5 dispatches per iteration (plus one reduction level per dot
+//! product beyond 65536 cells), MGPCG 8 plus its V-cycle's `10·L + 1` (39 at 32³, 49 at 64³) and
+//! the 2 of z's mean, RBGS 2, Jacobi 1, and each check 3 and its gate 1.
+//!
+//! The gates also count, into two words after the entries that add up over a frame, the indirect
+//! dispatches they left open (from the host's [`GatePlan`] of the recording, written by
+//! [`PressurePass::write_plan`]) and the gates that changed an entry; the simulation copies them
+//! into every substep's row of the frame block (`crate::GpuSimulation::dispatch_counts`).
 //!
 //! Iteration counts are those actually performed: a solve stops at the first check that passes, so
 //! the count is a multiple of [`CHECK_INTERVAL`] (or the cap), up to K − 1 more than the CPU twin,
@@ -928,7 +959,8 @@ impl PressurePass {
     /// reduction level beyond 65536 cells) for the mean of z, which only a singular solve uses.
     ///
     /// Two buffer clears (the scalar words), then one compute pass labelled
-    /// `surge.pressure.<method>` holding every dispatch: wgpu synchronises the dispatches of a pass
+    /// `surge.pressure.<method>` holding every dispatch (the setup direct, the rest indirect,
+    /// with a gate after the setup and after every check; see the module docs): wgpu synchronises the dispatches of a pass
     /// one after another, and one pass instead of one per dispatch keeps the CPU cost of
     /// recording and validating a solve of hundreds of iterations (5 dispatches each for PCG) to
     /// about a microsecond per dispatch.
