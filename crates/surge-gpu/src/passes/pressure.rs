@@ -416,7 +416,8 @@ pub const COND_UNCONVERGED: u32 = 4;
 /// after the setup, one per check, and one more for Jacobi's final check). Gates beyond it still
 /// switch the dispatches but are not counted ([`GatePlan`]).
 const GATE_ROWS: u32 = GATE_ITERATIONS / CHECK_INTERVAL + 4;
-/// Recorded iterations whose dispatches the gates can count (see [`GATE_ROWS`]).
+/// Recorded iterations whose dispatches the gates can count: the gate table has a row for each
+/// gate of a solve this long (a gate after the setup, one per check, and a few to spare).
 pub const GATE_ITERATIONS: u32 = 4096;
 
 /// The dispatches one recorded solve holds, counted by the host while it records, for the
