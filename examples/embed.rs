@@ -1,5 +1,6 @@
-//! Embedding Surge in an existing wgpu application: the app owns its device and queue, Surge
-//! records its substeps into the app's own command encoder, and the app draws the particles straight
+//! Embedding Surge in an existing wgpu application: the app owns its device and queue, drives
+//! Surge's frames without ever blocking (`GpuSimulation::submit_frame` and `poll_frame`: the next
+//! frame is recorded while the one before runs), and draws the particles straight
 //! from Surge's position and velocity buffers (bound as instance vertex buffers, one draw per
 //! particle chunk) into an offscreen texture, saved as a PNG. The sprites are depth-tested, so the
 //! picture does not depend on the order the particles are stored in: Surge keeps them in cell
@@ -209,16 +210,16 @@ pub fn run_with_limits(
         mapped_at_creation: false,
     });
 
-    for frame in 1..=frames {
-        // The app's frame: Surge's substeps and the app's drawing in one encoder, one submit.
-        let substeps = sim.begin_frame(&queue)?;
+    // The app's loop, which never waits for the GPU: it asks Surge for the next frame
+    // (`submit_frame`: recorded and submitted, or recorded ahead while the frame before runs),
+    // collects finished frames with non-blocking polls (`poll_frame`), and draws from the
+    // particle buffers in its own encoder and submission after each collected frame. (Surge can
+    // also record its substeps into the app's encoder, blocking once a frame: `begin_frame`,
+    // `step`, `end_frame`, submit, `finish_frame`.)
+    let draw = |sim: &GpuSimulation, last: bool| {
         let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
-            label: Some("embed.frame"),
+            label: Some("embed.draw"),
         });
-        for _ in 0..substeps {
-            sim.step(&mut encoder);
-        }
-        sim.end_frame(&mut encoder);
         {
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("embed.draw"),
@@ -258,7 +259,7 @@ pub fn run_with_limits(
                 pass.draw(0..6, 0..chunk.count);
             }
         }
-        if frame == frames {
+        if last {
             encoder.copy_texture_to_buffer(
                 target.as_image_copy(),
                 wgpu::TexelCopyBufferInfo {
@@ -273,11 +274,25 @@ pub fn run_with_limits(
             );
         }
         queue.submit([encoder.finish()]);
-        let stats = sim.finish_frame(&device)?;
-        anyhow::ensure!(
-            stats.max_speed.is_finite(),
-            "frame {frame}: non-finite speed"
-        );
+    };
+    let (mut requested, mut collected) = (0, 0);
+    while collected < frames {
+        if requested < frames && sim.submit_frame(&device, &queue)? {
+            requested += 1;
+        }
+        match sim.poll_frame(&device, &queue)? {
+            Some(stats) => {
+                collected += 1;
+                anyhow::ensure!(
+                    stats.max_speed.is_finite(),
+                    "frame {}: non-finite speed",
+                    stats.frame
+                );
+                draw(&sim, collected == frames);
+            }
+            // The app's other work (input, its own drawing, presenting) goes here.
+            None => std::thread::sleep(std::time::Duration::from_micros(500)),
+        }
     }
 
     let (tx, rx) = std::sync::mpsc::channel();

@@ -440,6 +440,11 @@ impl Viewer {
         match command {
             Command::TogglePause => {
                 self.paused = !self.paused;
+                if self.paused {
+                    // The frames in flight finish first, so that the pause holds one frame.
+                    let frames = self.sim.wait_frames(&self.device, &self.queue)?;
+                    self.collected(frames);
+                }
                 let state = if self.paused { "paused" } else { "resumed" };
                 println!("key: {state} at frame {}", self.sim.frame_index());
             }
@@ -447,6 +452,7 @@ impl Viewer {
             Command::Step => println!("key: step ignored while running (pause first)"),
             Command::Reset => {
                 // The same device: its compiled pipelines serve the new simulation.
+                self.sim.wait_frames(&self.device, &self.queue)?;
                 let pipelines = self.sim.pipelines().clone();
                 self.sim = GpuSimulation::with_pipelines(
                     &self.device,
@@ -464,7 +470,16 @@ impl Viewer {
         Ok(true)
     }
 
-    /// One redraw: advance one simulation frame unless paused, draw, present.
+    /// Counts frames collected outside a redraw (their substeps go into the totals).
+    fn collected(&mut self, frames: Vec<surge::core::FrameStats>) {
+        for s in frames {
+            self.substeps_total += u64::from(s.substeps);
+        }
+    }
+
+    /// One redraw: collect the simulation frame that finished (never waiting), ask for the next
+    /// unless paused, draw, present. The simulation runs its frames as its own submissions,
+    /// recording the next one while the last runs (`GpuSimulation::submit_frame`).
     fn redraw(&mut self) -> anyhow::Result<()> {
         let frame = match self.surface.get_current_texture() {
             wgpu::CurrentSurfaceTexture::Success(t)
@@ -511,22 +526,24 @@ impl Viewer {
         self.queue
             .write_buffer(&self.text_cells, 0, bytemuck::cast_slice(&cells));
 
-        // The frame: Surge's substeps and the viewer's drawing in one encoder, one submit.
+        // The viewer's drawing, one encoder and one submit after the simulation's.
         let mut encoder = self
             .device
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                 label: Some("viewer.frame"),
             });
-        let substeps = if advance {
-            let n = self.sim.begin_frame(&self.queue)?;
-            for _ in 0..n {
-                self.sim.step(&mut encoder);
+        let mut substeps = 0;
+        if let Some(stats) = self.sim.poll_frame(&self.device, &self.queue)? {
+            substeps = stats.substeps;
+            if self.paused {
+                // Only a single step runs while paused.
+                println!("key: stepped to frame {}", stats.frame);
             }
-            self.sim.end_frame(&mut encoder);
-            n
-        } else {
-            0
-        };
+        }
+        if advance && !self.sim.submit_frame(&self.device, &self.queue)? && stepping {
+            // Two frames are still in flight: the step is asked for at the next redraw.
+            self.step_once = true;
+        }
         let view = frame.texture.create_view(&Default::default());
         {
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
@@ -573,12 +590,6 @@ impl Viewer {
         self.queue.submit([encoder.finish()]);
         self.window.pre_present_notify();
         self.queue.present(frame);
-        if advance {
-            let stats = self.sim.finish_frame(&self.device)?;
-            if stepping {
-                println!("key: stepped to frame {}", stats.frame);
-            }
-        }
         self.presented += 1;
         self.substeps_total += u64::from(substeps);
         let reading = self.rates.count(substeps);

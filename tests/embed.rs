@@ -1,5 +1,5 @@
-//! `examples/embed.rs` runs as a test: the app's own device, Surge in the app's encoder, particles drawn
-//! from Surge's buffers into a PNG that is not blank.
+//! `examples/embed.rs` runs as a test: the app's own device, Surge's frames driven without
+//! blocking, particles drawn from Surge's buffers into a PNG that is not blank.
 
 #[allow(dead_code, reason = "the example's `main` is not called here")]
 #[path = "../examples/embed.rs"]

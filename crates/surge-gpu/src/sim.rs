@@ -56,6 +56,10 @@
 //!   submission has finished, and the frame block it maps (32 bytes a substep plus the status
 //!   words) gives the statistics, the typed errors and the next frame's substep count. The next
 //!   frame is recorded only after it, so the GPU idles while the host plans and records.
+//! - **Without the wait:** [`GpuSimulation::submit_frame`] and [`GpuSimulation::poll_frame`]
+//!   (`sim/pipelined.rs`) record the next frame while the last one runs and submit it when the
+//!   last one's block has been read, if its plan held (else it is recorded again): the same frames
+//!   to the bit, and the host never blocks.
 //! - **The frame ring** ([`crate::readback::FrameRing`]) overlaps the output with the simulation,
 //!   not the copy: the copy into a staging slot is the tail of the frame's own command buffer and
 //!   is covered by the same wait, with no round trip of its own, and its mapping completes in that
@@ -117,6 +121,7 @@ use crate::timestamps::{Encoder, TimedEncoder};
 
 mod checks;
 mod obstacles;
+mod pipelined;
 mod profile;
 mod state;
 
@@ -222,6 +227,8 @@ pub struct GpuSimulation {
     fault: Option<checks::Fault>,
     /// The volume correction (`passes::volume`), when `physics.volume_correction` > 0.
     volume: Option<VolumePass>,
+    /// The non-blocking frames of [`Self::submit_frame`] (`sim/pipelined.rs`).
+    pipeline: pipelined::FramePipeline,
 }
 
 impl GpuSimulation {
@@ -521,6 +528,7 @@ impl GpuSimulation {
             obstacles,
             fault: None,
             volume,
+            pipeline: Default::default(),
         })
     }
 
@@ -529,6 +537,30 @@ impl GpuSimulation {
     /// then [`Self::end_frame`], submit, and [`Self::finish_frame`].
     pub fn begin_frame(&mut self, queue: &wgpu::Queue) -> Result<u32, GpuError> {
         let frame_time = 1.0 / self.scene.time.fps;
+        let target = f64::from(self.frame + 1) / self.scene.time.fps;
+        let n = self.plan_substeps()?;
+        if let Some(e) = &mut self.emit {
+            e.plan_frame(queue, &self.scene, self.frame, n, self.particle_count)?;
+        }
+        self.params.particle_count = self.particle_count;
+        let dt = frame_time / f64::from(n);
+        self.params.gravity_dt[3] = dt as f32;
+        // The CPU backend's runaway bound for this Δt (G2P checks it, `sim/checks.rs`).
+        self.params.runaway_speed = surge_cpu::runaway_speed(&self.scene, dt) as f32;
+        if let Some(o) = &self.obstacles {
+            o.plan_frame(queue, self.time, (target - self.time) / f64::from(n), n);
+        }
+        queue.write_buffer(&self.params_buffer, 0, bytemuck::bytes_of(&self.params));
+        queue.write_buffer(&self.scratch.status, 0, bytemuck::cast_slice(&STATUS_INIT));
+        self.substeps_planned = n;
+        self.substeps_recorded = 0;
+        Ok(n)
+    }
+
+    /// The next frame's substep count, from the CFL rule on the last frame's max speed (and the
+    /// obstacles' speed over the frame); [`GpuError::Unstable`] beyond
+    /// [`MAX_SUBSTEPS_PER_FRAME`].
+    fn plan_substeps(&self) -> Result<u32, GpuError> {
         let target = f64::from(self.frame + 1) / self.scene.time.fps;
         // The CFL speed includes the obstacles' (a fast wall must not cross a cell per substep).
         let solid_speed = self
@@ -547,23 +579,7 @@ impl GpuSimulation {
                 ),
             });
         }
-        let n = n as u32;
-        if let Some(e) = &mut self.emit {
-            e.plan_frame(queue, &self.scene, self.frame, n, self.particle_count)?;
-        }
-        self.params.particle_count = self.particle_count;
-        let dt = frame_time / f64::from(n);
-        self.params.gravity_dt[3] = dt as f32;
-        // The CPU backend's runaway bound for this Δt (G2P checks it, `sim/checks.rs`).
-        self.params.runaway_speed = surge_cpu::runaway_speed(&self.scene, dt) as f32;
-        if let Some(o) = &self.obstacles {
-            o.plan_frame(queue, self.time, (target - self.time) / f64::from(n), n);
-        }
-        queue.write_buffer(&self.params_buffer, 0, bytemuck::bytes_of(&self.params));
-        queue.write_buffer(&self.scratch.status, 0, bytemuck::cast_slice(&STATUS_INIT));
-        self.substeps_planned = n;
-        self.substeps_recorded = 0;
-        Ok(n)
+        Ok(n as u32)
     }
 
     /// Records one substep, every pass of docs/ARCHITECTURE.md, "The step", in order, into
@@ -761,6 +777,7 @@ impl GpuSimulation {
     /// The once-per-frame sync point: waits for the frame's small block, turns the status flags into
     /// errors, and returns the frame's statistics (`wall_ms` is left for the caller).
     pub fn finish_frame(&mut self, device: &wgpu::Device) -> Result<FrameStats, GpuError> {
+        self.check_no_frame_in_flight()?;
         let (tx, rx) = std::sync::mpsc::channel();
         let slice = self.frame_staging.slice(..);
         slice.map_async(wgpu::MapMode::Read, move |r| {
@@ -777,12 +794,28 @@ impl GpuSimulation {
         rx.recv()
             .map_err(|e| fail(e.to_string()))?
             .map_err(|e| fail(e.to_string()))?;
+        let words = self.read_frame_block()?;
+        self.frame_block_stats(&words)
+    }
+
+    /// The mapped frame block's words (then unmapped).
+    fn read_frame_block(&self) -> Result<Vec<u32>, GpuError> {
+        let slice = self.frame_staging.slice(..);
         let words: Vec<u32> = {
-            let view = slice.get_mapped_range().map_err(|e| fail(e.to_string()))?;
+            let view = slice.get_mapped_range().map_err(|e| GpuError::Readback {
+                buffer: "surge.frame_rows_staging".into(),
+                reason: e.to_string(),
+            })?;
             bytemuck::cast_slice(&view).to_vec()
         };
         self.frame_staging.unmap();
+        Ok(words)
+    }
 
+    /// The frame's statistics and errors from its block (`words`), and the state the next frame
+    /// is planned from: frame index, time, max speed, iterations to record, live count.
+    fn frame_block_stats(&mut self, words: &[u32]) -> Result<FrameStats, GpuError> {
+        let frame = self.frame + 1;
         let tail = (u64::from(MAX_SUBSTEPS_PER_FRAME) * self.row / 4) as usize;
         let status = &words[tail..tail + STATUS_WORDS as usize];
         let mut stats = FrameStats {
@@ -790,7 +823,7 @@ impl GpuSimulation {
             substeps: self.substeps_recorded,
             ..Default::default()
         };
-        if let Some(e) = self.instability(frame, &words, status) {
+        if let Some(e) = self.instability(frame, words, status) {
             return Err(e);
         }
         for s in 0..self.substeps_recorded.min(MAX_SUBSTEPS_PER_FRAME) as usize {
@@ -812,7 +845,7 @@ impl GpuSimulation {
             stats.pressure_unconverged += u32::from(row[2] == 0);
             stats.max_divergence = stats.max_divergence.max(f64::from(f32::from_bits(row[3])));
         }
-        self.plan_iterations(&words);
+        self.plan_iterations(words);
         if let Some(e) = &self.emit {
             let state = &words[tail + STATUS_WORDS as usize..][..4];
             if state[1] != 0 {
@@ -889,6 +922,7 @@ impl GpuSimulation {
         ring: Option<&mut crate::readback::FrameRing>,
     ) -> Result<FrameStats, GpuError> {
         let start = Instant::now();
+        self.check_no_frame_in_flight()?;
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let n = self.begin_frame(queue)?;
         let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
