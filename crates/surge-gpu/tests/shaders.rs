@@ -212,9 +212,9 @@ fn volume_struct_matches_wgsl_layout() {
 
 /// The pipeline figures `surge_gpu::required_limits` is computed from ([`surge_gpu::limits::SHADERS`])
 /// against naga's reflection of the WGSL: every compute shader the simulation and the surface
-/// reconstruction build is listed; each listed file's bindings match its layout's kinds (a uniform
-/// where the layout has one, storage where it has storage, read-only where it is read-only) and
-/// fit in it; every entry point runs at most 256×1×1 threads; and the table's workgroup memory is
+/// reconstruction build is listed; each listed file's bindings match its layout's kinds exactly (a
+/// uniform where the layout has one, `read` storage where it is read-only, `read_write` where it
+/// is read-write), fit in it, and leave no layout entry without a variable; every entry point runs at most 256×1×1 threads; and the table's workgroup memory is
 /// that of the file's most demanding entry point, to the byte.
 #[test]
 fn limit_table_matches_the_shaders() {
@@ -248,6 +248,7 @@ fn limit_table_matches_the_shaders() {
         )
         .validate(&module)
         .expect("validates");
+        let mut declared = vec![false; entry.bindings.len()];
         for (_, var) in module.global_variables.iter() {
             let Some(rb) = &var.binding else { continue };
             let name = var.name.as_deref().unwrap_or("?");
@@ -259,12 +260,18 @@ fn limit_table_matches_the_shaders() {
                 ));
                 continue;
             };
+            declared[rb.binding as usize] = true;
+            // Exactly the access the shader declares: `read` is read-only, `read_write` is
+            // read-write (a read-write layout entry for a `read` variable would hide a binding
+            // list that is out of order).
             let ok = match (var.space, layout) {
                 (naga::AddressSpace::Uniform, Binding::Uniform) => true,
                 (naga::AddressSpace::Storage { access }, Binding::ReadOnly) => {
                     !access.contains(naga::StorageAccess::STORE)
                 }
-                (naga::AddressSpace::Storage { .. }, Binding::ReadWrite) => true,
+                (naga::AddressSpace::Storage { access }, Binding::ReadWrite) => {
+                    access.contains(naga::StorageAccess::STORE)
+                }
                 _ => false,
             };
             if !ok {
@@ -273,6 +280,12 @@ fn limit_table_matches_the_shaders() {
                     var.space, rb.binding
                 ));
             }
+        }
+        for (b, _) in declared.iter().enumerate().filter(|(_, d)| !**d) {
+            failures.push(format!(
+                "{file}: the layout has binding {b} ({:?}), the shader declares none",
+                entry.bindings[b]
+            ));
         }
         let mut most = 0;
         for (i, ep) in module.entry_points.iter().enumerate() {
