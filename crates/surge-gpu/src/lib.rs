@@ -46,5 +46,5 @@ pub use error::GpuError;
 pub use limits::{required_features, required_limits, required_limits_for_scene};
 pub use params::gpu_params;
 pub use pipelines::Pipelines;
-pub use sim::{CHECK_PASSES, GPU_PASSES, GpuSimulation, MAX_SUBSTEPS_PER_FRAME};
+pub use sim::{CHECK_PASSES, GPU_PASSES, GpuPass, GpuSimulation, MAX_SUBSTEPS_PER_FRAME};
 pub use support::{check_supported, unsupported_feature};

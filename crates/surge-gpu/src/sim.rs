@@ -130,26 +130,98 @@ pub use checks::CHECK_PASSES;
 /// Most substeps one frame may take (as on the CPU backend): more means runaway speeds.
 pub const MAX_SUBSTEPS_PER_FRAME: u32 = surge_cpu::MAX_SUBSTEPS_PER_FRAME;
 
-/// Passes of a GPU substep, in recording order (docs/ARCHITECTURE.md, "The step"; `reorder` moves
-/// the particles into cell order after binning and records nothing when reordering is off or there
-/// are several chunks; the last is the bookkeeping copy of the solver report and status flags).
-pub const GPU_PASSES: [&str; 15] = [
-    "advect",
-    "bin",
-    "reorder",
-    "p2g",
-    "classify",
-    "save",
-    "gravity",
-    "viscosity",
-    "boundary",
-    "divergence",
-    "pressure",
-    "project",
-    "extrapolate",
-    "g2p",
-    "report",
-];
+/// The passes of a GPU substep, in recording order (docs/ARCHITECTURE.md, "The step"). `Reorder`
+/// moves the particles into cell order after binning and records nothing when reordering is off
+/// or there are several chunks; `Report` is the bookkeeping copy of the solver report and status
+/// flags. `pass as usize` is its index in [`GpuPass::ALL`] and [`GPU_PASSES`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum GpuPass {
+    /// Moves the particles (and, with obstacles, constrains them).
+    Advect,
+    /// Bins the particles by cell.
+    Bin,
+    /// Gathers the particles into cell order.
+    Reorder,
+    /// Particles to grid.
+    P2g,
+    /// Cell types.
+    Classify,
+    /// Keeps a copy of the grid velocity for FLIP.
+    Save,
+    /// Adds gravity.
+    Gravity,
+    /// The implicit viscosity solve (viscous scenes).
+    Viscosity,
+    /// Zeroes the normal velocity at solid faces.
+    Boundary,
+    /// The divergence (the pressure system's right-hand side).
+    Divergence,
+    /// The pressure solve.
+    Pressure,
+    /// Subtracts the pressure gradient; the largest remaining divergence.
+    Project,
+    /// Extends the velocity into the air.
+    Extrapolate,
+    /// Grid to particles (after the volume correction; then the emitters and sinks).
+    G2p,
+    /// Copies the substep's solver report and status words into the frame block.
+    Report,
+}
+
+impl GpuPass {
+    /// Every pass, in recording order.
+    pub const ALL: [GpuPass; 15] = [
+        Self::Advect,
+        Self::Bin,
+        Self::Reorder,
+        Self::P2g,
+        Self::Classify,
+        Self::Save,
+        Self::Gravity,
+        Self::Viscosity,
+        Self::Boundary,
+        Self::Divergence,
+        Self::Pressure,
+        Self::Project,
+        Self::Extrapolate,
+        Self::G2p,
+        Self::Report,
+    ];
+
+    /// The pass's name in statistics and benchmarks (`pass_ms` keys).
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::Advect => "advect",
+            Self::Bin => "bin",
+            Self::Reorder => "reorder",
+            Self::P2g => "p2g",
+            Self::Classify => "classify",
+            Self::Save => "save",
+            Self::Gravity => "gravity",
+            Self::Viscosity => "viscosity",
+            Self::Boundary => "boundary",
+            Self::Divergence => "divergence",
+            Self::Pressure => "pressure",
+            Self::Project => "project",
+            Self::Extrapolate => "extrapolate",
+            Self::G2p => "g2p",
+            Self::Report => "report",
+        }
+    }
+}
+
+/// The names of [`GpuPass::ALL`], in recording order.
+pub const GPU_PASSES: [&str; GpuPass::ALL.len()] = {
+    let mut names = [""; GpuPass::ALL.len()];
+    let mut i = 0;
+    while i < names.len() {
+        // `ALL` lists the passes in declaration order, so a pass's discriminant is its index.
+        assert!(GpuPass::ALL[i] as usize == i);
+        names[i] = GpuPass::ALL[i].name();
+        i += 1;
+    }
+    names
+};
 
 /// Bytes of one per-substep row of the frame block: scalars[0..4] then status[0..4].
 const ROW: u64 = 32;
@@ -586,8 +658,8 @@ impl GpuSimulation {
     /// `encoder` (a `CommandEncoder`, or a [`TimedEncoder`] whose timer times each pass).
     pub fn step(&mut self, encoder: &mut impl Encoder) {
         let encoder = &mut encoder.timed();
-        for pass in 0..GPU_PASSES.len() {
-            encoder.begin_pass(pass);
+        for pass in GpuPass::ALL {
+            encoder.begin_pass(pass as usize);
             self.record_pass(encoder, pass);
             encoder.end_pass();
         }
@@ -610,8 +682,8 @@ impl GpuSimulation {
         self.reorder && self.bind.reorder.is_some() && self.emit.is_none()
     }
 
-    /// Records pass `pass` of the substep (an index into [`GPU_PASSES`]).
-    fn record_pass(&self, encoder: &mut TimedEncoder<'_>, pass: usize) {
+    /// Records pass `pass` of the substep.
+    fn record_pass(&self, encoder: &mut TimedEncoder<'_>, pass: GpuPass) {
         let (p, b) = (&self.pipelines, &self.bind);
         // An upper bound of the live count (exact without emitters and sinks).
         let n = self.particle_bound();
@@ -619,7 +691,7 @@ impl GpuSimulation {
         let faces = self.sizes.faces as u32;
         let obstacles = self.obstacles.as_ref();
         match pass {
-            0 => match obstacles {
+            GpuPass::Advect => match obstacles {
                 // Save the positions, advect, the solid at the substep's end, the constraint.
                 Some(o) => {
                     o.record_substep_records(encoder, self.substeps_recorded);
@@ -633,14 +705,14 @@ impl GpuSimulation {
                 }
                 None => p.advect.record(encoder, &b.advect),
             },
-            1 => p.bin.record(encoder, &b.bin, n, cells),
-            2 => {
+            GpuPass::Bin => p.bin.record(encoder, &b.bin, n, cells),
+            GpuPass::Reorder => {
                 if let Some(r) = b.reorder.as_ref().filter(|_| self.reorder) {
                     p.reorder.record(encoder, r);
                 }
             }
-            3 => p.p2g.record(encoder, &b.p2g, faces),
-            4 => match obstacles {
+            GpuPass::P2g => p.p2g.record(encoder, &b.p2g, faces),
+            GpuPass::Classify => match obstacles {
                 Some(o) => o.grid_pass.record_classify(
                     encoder,
                     &o.grid_bind,
@@ -650,31 +722,32 @@ impl GpuSimulation {
                 ),
                 None => p.classify.record(encoder, &b.classify, cells),
             },
-            5 => encoder.copy_buffer_to_buffer(
+            GpuPass::Save => encoder.copy_buffer_to_buffer(
                 &self.field.velocity,
                 0,
                 &self.field.velocity_old,
                 0,
                 self.sizes.faces * 4,
             ),
-            6 => p.gravity.record(encoder, &b.gravity, faces),
-            7 => {
+            GpuPass::Gravity => p.gravity.record(encoder, &b.gravity, faces),
+            GpuPass::Viscosity => {
                 if let Some(v) = &self.viscosity {
                     v.record(encoder, self.viscosity_recorded);
                 }
             }
-            8 => match obstacles {
+            GpuPass::Boundary => match obstacles {
                 Some(o) => o.grid_pass.record_boundary(encoder, &o.grid_bind, faces),
                 None => p.boundary.record(encoder, &b.boundary, faces),
             },
-            9 => match obstacles {
+            GpuPass::Divergence => match obstacles {
                 Some(o) => o.grid_pass.record_rhs(encoder, &o.grid_bind, cells),
                 None => p.divergence.record(encoder, &b.divergence, cells),
             },
-            10 => self
-                .pressure
-                .record(encoder, &b.pressure, self.recorded_iterations, cells),
-            11 => match obstacles {
+            GpuPass::Pressure => {
+                self.pressure
+                    .record(encoder, &b.pressure, self.recorded_iterations, cells)
+            }
+            GpuPass::Project => match obstacles {
                 Some(o) => {
                     o.grid_pass.record_project(encoder, &o.grid_bind, faces);
                     o.grid_pass.record_max_partial(encoder, &o.grid_bind, cells);
@@ -686,10 +759,11 @@ impl GpuSimulation {
                         .record_max_divergence(encoder, &b.divergence, cells);
                 }
             },
-            12 => p
-                .extrapolate
-                .record(encoder, &b.extrapolate, faces, self.layers),
-            13 => {
+            GpuPass::Extrapolate => {
+                p.extrapolate
+                    .record(encoder, &b.extrapolate, faces, self.layers)
+            }
+            GpuPass::G2p => {
                 // The volume correction (pass 12b), timed with G2P: it moves the particles just
                 // before G2P samples the grid (the CPU twin's order, `surge_cpu::volume`).
                 if let Some(v) = &self.volume {
@@ -713,7 +787,7 @@ impl GpuSimulation {
                     e.record(encoder, self.substeps_recorded);
                 }
             }
-            _ => {
+            GpuPass::Report => {
                 // The substep's row of the frame block: solver report and status flags.
                 let row =
                     u64::from(self.substeps_recorded.min(MAX_SUBSTEPS_PER_FRAME - 1)) * self.row;

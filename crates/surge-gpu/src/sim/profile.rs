@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use surge_core::FrameStats;
 
-use super::{GPU_PASSES, GpuSimulation};
+use super::{GPU_PASSES, GpuPass, GpuSimulation};
 use crate::GpuError;
 use crate::timestamps::{Encoder, PassTimer, TimedEncoder};
 
@@ -74,7 +74,7 @@ impl GpuSimulation {
         let substeps = self.begin_frame(queue)?;
         let mut ms = [0.0f64; GPU_PASSES.len()];
         for _ in 0..substeps {
-            for (pass, total) in ms.iter_mut().enumerate() {
+            for (pass, total) in GpuPass::ALL.into_iter().zip(ms.iter_mut()) {
                 let t0 = Instant::now();
                 let mut encoder = device.create_command_encoder(&Default::default());
                 self.record_pass(&mut encoder.timed(), pass);
