@@ -121,3 +121,21 @@ pub fn params_uniform(
     queue.write_buffer(&buffer, 0, bytemuck::bytes_of(params));
     buffer
 }
+
+/// A small dam break for GPU tests: 13 × 11 × 7 cells of 2.5 cm with a 6 × 8 × 7-cell column,
+/// 2688 particles (10.5 workgroups), every other setting the default scene's.
+pub fn small_dam_break() -> surge_core::Scene {
+    let mut s = surge_core::Scene::dam_break();
+    s.domain.size = [0.325, 0.275, 0.175];
+    s.domain.cell_size = 0.025;
+    s.fluid = vec![surge_core::FluidBox {
+        min: [0.0; 3],
+        max: [0.15, 0.2, 0.175],
+    }];
+    s
+}
+
+/// The bits of each vector's components, for exact comparisons.
+pub fn bits(v: &[glam::Vec3]) -> Vec<[u32; 3]> {
+    v.iter().map(|x| x.to_array().map(f32::to_bits)).collect()
+}

@@ -4,21 +4,14 @@
 //!
 //! Run: `cargo test --release -p surge-gpu --test gpu_nonblocking -- --nocapture`.
 
-use glam::Vec3;
-use surge_core::{FluidBox, FrameStats, PressureSolver, Scene};
-use surge_gpu::testing::test_context;
+use surge_core::{FrameStats, PressureSolver, Scene};
+use surge_gpu::testing::{bits, small_dam_break, test_context};
 use surge_gpu::{GpuError, GpuSimulation};
 
-/// A dam break on 13 × 11 × 7 cells of 2.5 cm with a 6 × 8 × 7-cell column (2688 particles): it
-/// accelerates, so its substep count changes from frame to frame in the first frames.
+/// The small dam break (2688 particles) with `solver`: it accelerates, so its substep count changes
+/// from frame to frame in the first frames.
 fn scene(solver: PressureSolver) -> Scene {
-    let mut s = Scene::dam_break();
-    s.domain.size = [0.325, 0.275, 0.175];
-    s.domain.cell_size = 0.025;
-    s.fluid = vec![FluidBox {
-        min: [0.0; 3],
-        max: [0.15, 0.2, 0.175],
-    }];
+    let mut s = small_dam_break();
     s.solver.pressure = solver;
     s
 }
@@ -28,12 +21,6 @@ fn key(s: &FrameStats) -> String {
     let mut s = s.clone();
     s.wall_ms = 0.0;
     format!("{s:?}")
-}
-
-fn bits(v: &[Vec3]) -> Vec<[u32; 3]> {
-    v.iter()
-        .map(|x| [x.x.to_bits(), x.y.to_bits(), x.z.to_bits()])
-        .collect()
 }
 
 const FRAMES: usize = 10;

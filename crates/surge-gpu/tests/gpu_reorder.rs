@@ -10,13 +10,15 @@
 //! Run: `cargo test --release -p surge-gpu --test gpu_reorder -- --nocapture`.
 
 use glam::Vec3;
-use surge_core::{FluidBox, FrameStats, Grid, Kernel, Scene, Transfer};
+use surge_core::{FrameStats, Grid, Kernel, Scene, Transfer};
 use surge_gpu::buffers::{ParticleBuffers, STATUS_WORDS, ScratchBuffers, Sizes};
 use surge_gpu::passes::advect::AdvectPass;
 use surge_gpu::passes::bin::BinPass;
 use surge_gpu::passes::reorder::ReorderPass;
 use surge_gpu::readback::{FrameData, FrameRing};
-use surge_gpu::testing::{params_uniform, read, test_context, test_context_with_buffer_limits};
+use surge_gpu::testing::{
+    bits, params_uniform, read, small_dam_break, test_context, test_context_with_buffer_limits,
+};
 use surge_gpu::{GpuContext, GpuSimulation};
 
 /// Status word indices (shaders/shared/common.wgsl).
@@ -26,13 +28,7 @@ const STATUS_FIRST_BAD_PARTICLE: usize = 2;
 /// A dam break on 13 × 11 × 7 cells of 2.5 cm with a 6 × 8 × 7-cell column: 2688 particles
 /// (10.5 workgroups).
 fn scene(transfer: Transfer, kernel: Kernel) -> Scene {
-    let mut s = Scene::dam_break();
-    s.domain.size = [0.325, 0.275, 0.175];
-    s.domain.cell_size = 0.025;
-    s.fluid = vec![FluidBox {
-        min: [0.0; 3],
-        max: [0.15, 0.2, 0.175],
-    }];
+    let mut s = small_dam_break();
     s.solver.transfer = transfer;
     s.solver.kernel = kernel;
     s
@@ -60,10 +56,6 @@ fn shuffled(scene: &Scene) -> (Vec<Vec3>, Vec<Vec3>) {
         .map(|&i| seeded[i as usize])
         .collect::<Vec<_>>();
     (x, vec![Vec3::ZERO; seeded.len()])
-}
-
-fn bits(v: &[Vec3]) -> Vec<[u32; 3]> {
-    v.iter().map(|x| x.to_array().map(f32::to_bits)).collect()
 }
 
 /// A run's frames as the ring delivered them, and their statistics.

@@ -8,27 +8,10 @@
 //!
 //! Run: `cargo test --release -p surge-gpu --test gpu_timestamps -- --nocapture`.
 
-use glam::Vec3;
-use surge_core::{FluidBox, FrameStats, Scene};
-use surge_gpu::testing::test_context;
+use surge_core::FrameStats;
+use surge_gpu::testing::{bits, small_dam_break, test_context};
 use surge_gpu::timestamps::{PassTimer, PassTiming, TIMESTAMP_FEATURES};
 use surge_gpu::{GPU_PASSES, GpuContext, GpuSimulation};
-
-/// A dam break on 13 × 11 × 7 cells of 2.5 cm with a 6 × 8 × 7-cell column: 2688 particles.
-fn scene() -> Scene {
-    let mut s = Scene::dam_break();
-    s.domain.size = [0.325, 0.275, 0.175];
-    s.domain.cell_size = 0.025;
-    s.fluid = vec![FluidBox {
-        min: [0.0; 3],
-        max: [0.15, 0.2, 0.175],
-    }];
-    s
-}
-
-fn bits(v: &[Vec3]) -> Vec<[u32; 3]> {
-    v.iter().map(|x| x.to_array().map(f32::to_bits)).collect()
-}
 
 /// The figures of a frame that the simulation determines (not the timings).
 fn outcome(s: &FrameStats) -> (u32, u32, u64, u64, u64, u64) {
@@ -60,7 +43,7 @@ fn context(features: wgpu::Features) -> Option<GpuContext> {
 /// the frame's wall time. Returns the profiled frame's statistics.
 fn profiled_frame_matches_frame(ctx: &GpuContext) -> FrameStats {
     let (device, queue) = (&ctx.device, &ctx.queue);
-    let scene = scene();
+    let scene = small_dam_break();
     let mut plain = GpuSimulation::new(device, queue, &scene).expect("plain simulation");
     let mut profiled = GpuSimulation::new(device, queue, &scene).expect("profiled simulation");
     let same = |a: &GpuSimulation, b: &GpuSimulation, when: &str| {
