@@ -4,6 +4,13 @@
 //! staggered: `u` has `(nx+1)·ny·nz` entries at `(iΔx, (j+½)Δx, (k+½)Δx)`, `v` and `w` likewise.
 //! Every array is flattened x fastest: `index = i + nx·(j + ny·k)`.
 
+use glam::Vec3;
+
+/// Fraction of a cell that keeps clamped particles off the walls, so every particle lies strictly
+/// inside the domain (both backends clamp with it: advection, the obstacle constraint, emitters and
+/// the particles a simulation starts from).
+pub const WALL_MARGIN: f32 = 1e-3;
+
 /// Geometry of a uniform MAC grid whose cell `(0, 0, 0)` touches the world origin.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Grid {
@@ -75,6 +82,17 @@ impl Grid {
             self.dims[1] as f32 * self.dx,
             self.dims[2] as f32 * self.dx,
         ]
+    }
+
+    /// The box particles are clamped into, world metres: the domain less [`WALL_MARGIN`] cells
+    /// on every side, as (lower, upper) corners.
+    pub fn particle_bounds(&self) -> (Vec3, Vec3) {
+        let margin = WALL_MARGIN * self.dx;
+        let ext = self.extent();
+        (
+            Vec3::splat(margin),
+            Vec3::new(ext[0], ext[1], ext[2]) - Vec3::splat(margin),
+        )
     }
 }
 

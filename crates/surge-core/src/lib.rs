@@ -3,6 +3,7 @@
 //! This crate has no GPU code, so the CPU backend, the file tools and the tests build anywhere.
 //! Units are SI throughout (metres, seconds, kilograms) and y is up.
 
+pub mod emit;
 pub mod emitter;
 pub mod gpu;
 pub mod gpu_obstacle;
@@ -16,6 +17,8 @@ mod obstacle_file;
 pub mod reference;
 pub mod scene;
 pub mod scene_file;
+pub mod seed;
+pub mod start;
 pub mod state;
 pub mod stats;
 pub mod timestep;

@@ -27,6 +27,15 @@ use glam::{DMat3, DVec3, Mat3, Vec3};
 
 use crate::mesh_sdf::MeshSdf;
 
+/// Open fractions below this are closed (Δx² units): keeps the pressure rows well conditioned.
+/// Both backends' solid passes use it.
+pub const MIN_OPEN: f32 = 0.01;
+/// Clearance, in cells, that the particle constraint leaves between a particle and a solid (and
+/// that seeding leaves, [`crate::seed::seed_clear`]).
+pub const PUSH_MARGIN: f32 = 0.01;
+/// Most passes of the classification that fills empty cut cells next to the liquid.
+pub const LIQUID_FILL_PASSES: usize = 4;
+
 /// The axis of a cylinder.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum Axis {

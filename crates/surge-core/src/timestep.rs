@@ -1,7 +1,26 @@
 //! The CFL time step, shared by both backends so that they take the same substeps
-//! (docs/NUMERICS.md, "Time step").
+//! (docs/NUMERICS.md, "Time step"): the substep plan of a frame, its cap, and the runaway bound
+//! a particle's speed is checked against after G2P.
 
 use crate::Scene;
+
+/// Most substeps one frame may take. A CFL step that would need more means runaway speeds (or an
+/// absurd gravity): the run stops as unstable rather than grinding on.
+pub const MAX_SUBSTEPS_PER_FRAME: u32 = 10_000;
+
+/// Cells a particle may cross in one substep before its speed counts as runaway: the time step
+/// is planned so that the fastest particle crosses at most `cfl` cells ([`frame_substeps`]); a
+/// particle that G2P leaves `RUNAWAY_CELLS` times faster than that plan allows has blown up
+/// (pressure, gravity and viscosity cannot accelerate liquid that much within one substep; gravity
+/// alone adds g·Δt, less than the √(5Δx|g|) term of the plan's speed).
+pub const RUNAWAY_CELLS: f64 = 10.0;
+
+/// The runaway speed bound of a substep of `dt` seconds, m/s: `RUNAWAY_CELLS · cfl · Δx / Δt`
+/// (at least [`RUNAWAY_CELLS`] times the planned speed, and at least ten times the free-fall
+/// term √(5Δx|g|) of the CFL rule, so a first frame from rest is never flagged).
+pub fn runaway_speed(scene: &Scene, dt: f64) -> f64 {
+    RUNAWAY_CELLS * scene.time.cfl * scene.domain.cell_size / dt
+}
 
 /// Substeps of the next frame: each frame is split into n equal substeps so that it lands exactly
 /// on `k / fps`, with `n = ceil((1/fps) / Δt_cfl)` and `Δt_cfl = cfl·Δx / (v + |g|/fps + √(5Δx|g|))`.

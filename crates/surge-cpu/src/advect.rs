@@ -8,9 +8,7 @@ use surge_core::Grid;
 use crate::field::FaceArrays;
 use crate::interp::Lattices;
 
-/// Fraction of a cell that keeps clamped particles off the walls, so every particle lies strictly
-/// inside the domain.
-pub const WALL_MARGIN: f32 = 1e-3;
+pub use surge_core::grid::WALL_MARGIN;
 
 /// Advances `positions` (world metres) by `dt` seconds through `velocity` (m/s), RK2 midpoint.
 pub fn advect_particles(grid: &Grid, velocity: &FaceArrays, dt: f32, positions: &mut [Vec3]) {

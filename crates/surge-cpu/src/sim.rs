@@ -95,24 +95,7 @@ pub struct SubstepStats {
     pub viscosity_unconverged: bool,
 }
 
-/// Most substeps one frame may take. A CFL step that would need more means runaway speeds (or an
-/// absurd gravity): the run stops as unstable rather than grinding on.
-pub const MAX_SUBSTEPS_PER_FRAME: u32 = 10_000;
-
-/// Cells a particle may cross in one substep before its speed counts as runaway: the time step
-/// is planned so that the fastest particle crosses at most `cfl` cells
-/// ([`surge_core::timestep::frame_substeps`]); a particle that G2P leaves `RUNAWAY_CELLS` times
-/// faster than that plan allows has blown up (pressure, gravity and viscosity cannot accelerate
-/// liquid that much within one substep; gravity alone adds g·Δt, less than the √(5Δx|g|) term of
-/// the plan's speed).
-pub const RUNAWAY_CELLS: f64 = 10.0;
-
-/// The runaway speed bound of a substep of `dt` seconds, m/s: `RUNAWAY_CELLS · cfl · Δx / Δt`
-/// (at least [`RUNAWAY_CELLS`] times the planned speed, and at least ten times the free-fall
-/// term √(5Δx|g|) of the CFL rule, so a first frame from rest is never flagged).
-pub fn runaway_speed(scene: &Scene, dt: f64) -> f64 {
-    RUNAWAY_CELLS * scene.time.cfl * scene.domain.cell_size / dt
-}
+pub use surge_core::timestep::{MAX_SUBSTEPS_PER_FRAME, RUNAWAY_CELLS, runaway_speed};
 
 /// Runs `f` on a worker thread of the current rayon pool (at once when already on one), so that the
 /// parallel loops inside it fork and join among the workers instead of each handing its work over
@@ -195,38 +178,17 @@ impl CpuSimulation {
     /// velocity field or a shape other than boxes. Positions are clamped into the domain.
     pub fn from_particles(
         scene: &Scene,
-        mut positions: Vec<Vec3>,
+        positions: Vec<Vec3>,
         velocities: Vec<Vec3>,
     ) -> Result<Self, CpuError> {
-        let problems = scene.validate(None);
-        if let Some(p) = problems.first() {
-            return Err(CpuError::InvalidScene(p.to_string()));
-        }
-        if positions.len() != velocities.len() {
-            return Err(CpuError::InvalidScene(format!(
-                "{} positions but {} velocities",
-                positions.len(),
-                velocities.len()
-            )));
-        }
+        // Validation, clamping into the domain and the capacity, as on the GPU backend.
+        let surge_core::start::Start {
+            positions,
+            velocities,
+            max_particles,
+        } = surge_core::start::prepare(scene, positions, velocities).map_err(CpuError::InvalidScene)?;
         let grid = scene.grid();
-        let margin = crate::advect::WALL_MARGIN * grid.dx;
-        let ext = grid.extent();
-        let hi = Vec3::new(ext[0], ext[1], ext[2]) - Vec3::splat(margin);
-        for x in &mut positions {
-            *x = x.clamp(Vec3::splat(margin), hi);
-        }
         let n = positions.len();
-        // The declared capacity, else the particles given plus what the emitters can add.
-        let max_particles = scene
-            .solver
-            .max_particles
-            .unwrap_or_else(|| (n as u64).saturating_add(scene.emission_bound()));
-        if n as u64 > max_particles {
-            return Err(CpuError::InvalidScene(format!(
-                "solver.max_particles: {max_particles} is less than the {n} particles the scene starts with"
-            )));
-        }
         let affine = if scene.solver.transfer == Transfer::Apic {
             [0, 1, 2].map(|_| vec![Vec3::ZERO; n])
         } else {

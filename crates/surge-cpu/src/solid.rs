@@ -41,14 +41,10 @@ use crate::bin::CellBins;
 use crate::field::FaceArrays;
 use crate::pressure::PoissonSystem;
 
-/// Open fractions below this are closed (Δx² units): keeps the pressure rows well conditioned.
-pub const MIN_OPEN: f32 = 0.01;
-/// Clearance, in cells, that the particle constraint leaves between a particle and a solid.
-pub const PUSH_MARGIN: f32 = 0.01;
+pub use surge_core::obstacle::{LIQUID_FILL_PASSES, MIN_OPEN, PUSH_MARGIN};
+
 /// Push-out iterations against the union of obstacles.
 const PUSH_ITERATIONS: usize = 8;
-/// Most passes of the classification that fills empty cut cells next to the liquid.
-pub const LIQUID_FILL_PASSES: usize = 4;
 /// Bisection steps refining where a particle's path meets a solid.
 const BISECTIONS: usize = 8;
 
@@ -450,9 +446,10 @@ impl SolidField {
             .sum()
     }
 
-    /// Whether seeding may put a particle at `x` at time 0 (clear of every solid by the margin).
+    /// Whether seeding may put a particle at `x` at time 0 (clear of every solid by the margin):
+    /// [`surge_core::seed::seed_clear`], which seeding on both backends calls.
     pub fn seed_clear(set: &ObstacleSet, dx: f32, x: Vec3) -> bool {
-        set.state(0.0, 0.0).phi(x) >= PUSH_MARGIN * dx
+        surge_core::seed::seed_clear(set, dx, x)
     }
 }
 
@@ -498,7 +495,7 @@ fn constrain(st: &SolidState<'_>, grid: &Grid, x0: Vec3, x: &mut Vec3) {
         *x = st.poses1[o].to_world(at(free));
     }
     let ext = Vec3::from(grid.extent());
-    let wall = crate::advect::WALL_MARGIN * dx;
+    let wall = surge_core::grid::WALL_MARGIN * dx;
     let (lo, hi) = (Vec3::splat(wall), ext - Vec3::splat(wall));
     *x = x.clamp(lo, hi);
     for _ in 0..PUSH_ITERATIONS {

@@ -55,10 +55,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let ctx = GpuContext::headless()?;
     let (device, queue) = (&ctx.device, &ctx.queue);
-    let mut x = surge_cpu::seed::seed_particles(&scene);
+    let mut x = surge_core::seed::seed_particles(&scene);
     if shuffled {
         let mut key: Vec<(u32, usize)> = (0..x.len())
-            .map(|i| (surge_cpu::seed::jitter(7, i as u64, 0, 0).to_bits(), i))
+            .map(|i| (surge_core::seed::jitter(7, i as u64, 0, 0).to_bits(), i))
             .collect();
         key.sort_unstable();
         x = key.iter().map(|&(_, i)| x[i]).collect();

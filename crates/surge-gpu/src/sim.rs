@@ -123,7 +123,7 @@ mod state;
 pub use checks::CHECK_PASSES;
 
 /// Most substeps one frame may take (as on the CPU backend): more means runaway speeds.
-pub const MAX_SUBSTEPS_PER_FRAME: u32 = surge_cpu::MAX_SUBSTEPS_PER_FRAME;
+pub const MAX_SUBSTEPS_PER_FRAME: u32 = surge_core::timestep::MAX_SUBSTEPS_PER_FRAME;
 
 /// Passes of a GPU substep, in recording order (docs/ARCHITECTURE.md, "The step"; `reorder` moves
 /// the particles into cell order after binning and records nothing when reordering is off or there
@@ -262,7 +262,7 @@ impl GpuSimulation {
         }
         crate::check_supported(scene)?;
         crate::limits::check_scene(device, scene)?;
-        let positions = surge_cpu::seed::seed_particles(scene);
+        let positions = surge_core::seed::seed_particles(scene);
         let velocities = vec![Vec3::ZERO; positions.len()];
         Self::build(device, queue, scene, &positions, &velocities, pipelines)
     }
@@ -313,13 +313,9 @@ impl GpuSimulation {
             p.check_device(device)?;
         }
         let ph = &scene.physics;
-        // The CPU backend validates and clamps; its initial state is the GPU's too.
-        let cpu = surge_cpu::CpuSimulation::from_particles(
-            scene,
-            positions.to_vec(),
-            velocities.to_vec(),
-        )
-        .map_err(|e| GpuError::InvalidScene(e.to_string()))?;
+        // Validation, clamping into the domain and the capacity, as on the CPU backend.
+        let start = surge_core::start::prepare(scene, positions.to_vec(), velocities.to_vec())
+            .map_err(GpuError::InvalidScene)?;
         let grid = scene.grid();
         let count = u32::try_from(positions.len()).map_err(|_| GpuError::Limit {
             what: "particle count",
@@ -327,13 +323,13 @@ impl GpuSimulation {
             limit: format!("{}", u32::MAX),
         })?;
         let apic = scene.solver.transfer == surge_core::Transfer::Apic;
-        // With emitters or sinks the buffers hold the CPU's capacity (`solver.max_particles`, else
-        // the particles given plus the emission bound) and the live count changes.
+        // With emitters or sinks the buffers hold the capacity (`solver.max_particles`, else the
+        // particles given plus the emission bound) and the live count changes.
         let emits = !scene.emitter.is_empty() || !scene.sink.is_empty();
         let capacity = if emits {
-            u32::try_from(cpu.max_particles()).map_err(|_| GpuError::Limit {
+            u32::try_from(start.max_particles).map_err(|_| GpuError::Limit {
                 what: "particle count",
-                need: format!("solver.max_particles = {}", cpu.max_particles()),
+                need: format!("solver.max_particles = {}", start.max_particles),
                 limit: format!("{}", u32::MAX),
             })?
         } else {
@@ -458,23 +454,16 @@ impl GpuSimulation {
             queue.write_buffer(
                 &chunk.positions,
                 0,
-                bytemuck::cast_slice(&to4(&cpu.positions()[range.clone()], 1.0)),
+                bytemuck::cast_slice(&to4(&start.positions[range.clone()], 1.0)),
             );
             queue.write_buffer(
                 &chunk.velocities,
                 0,
-                bytemuck::cast_slice(&to4(&cpu.velocities()[range], 0.0)),
+                bytemuck::cast_slice(&to4(&start.velocities[range], 0.0)),
             );
         }
-        // The CPU backend primed its grid from the particles (P2G, extrapolation): start from it.
-        let f = cpu.field();
-        queue.write_buffer(
-            &field.velocity,
-            0,
-            bytemuck::cast_slice(&f.velocity.concat()),
-        );
-        let primed: Vec<f32> = f.pressure.iter().map(|&p| p as f32).collect();
-        queue.write_buffer(&field.pressure, 0, bytemuck::cast_slice(&primed));
+        // The field starts at zero (wgpu zero-initialises every buffer): pressure 0, the warm start
+        // of the first solve, and velocity 0 until `prime_grid` fills it from moving particles.
 
         let s = &scene.solver;
         pressure.set_solver(
@@ -487,9 +476,9 @@ impl GpuSimulation {
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(GpuError::Validation(e.to_string()));
         }
-        let max_speed = cpu.max_speed();
+        let max_speed = surge_core::start::max_speed(&start.velocities);
         let params = crate::gpu_params(scene, &grid, count, 0.0);
-        Ok(Self {
+        let sim = Self {
             scene: scene.clone(),
             grid,
             sizes,
@@ -521,7 +510,65 @@ impl GpuSimulation {
             obstacles,
             fault: None,
             volume,
-        })
+        };
+        sim.prime_grid(device, queue, &start.velocities)?;
+        Ok(sim)
+    }
+
+    /// Fills the grid from the initial particles, so that the first substep's advection moves
+    /// particles that start with a velocity: the CPU backend's priming (`CpuSimulation::
+    /// from_particles`) done with this simulation's own passes — bin, P2G, classify (with the
+    /// obstacles at time 0), every face a particle reached known (`valid = weight > 0`, set on the
+    /// host from the read-back weights), the solid boundary, and extrapolation. Particles at rest
+    /// give a field of zeros (the solid velocities at time 0 are zero too, a substep of zero
+    /// length), which the buffers already hold, so then nothing is recorded and the start is the
+    /// same, bit for bit, as with a primed grid.
+    fn prime_grid(
+        &self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        velocities: &[Vec3],
+    ) -> Result<(), GpuError> {
+        if velocities.iter().all(|&v| v == Vec3::ZERO) {
+            return Ok(());
+        }
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        // The grid passes read dims, Δx and the live count from the parameter block.
+        queue.write_buffer(&self.params_buffer, 0, bytemuck::bytes_of(&self.params));
+        let label = Some("surge.prime_grid");
+        let mut encoder =
+            device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label });
+        {
+            let encoder = &mut encoder.timed();
+            if let Some(o) = self.obstacles.as_ref().filter(|o| o.moving) {
+                // Static obstacles' fields were computed at creation; moving ones' at time 0 now
+                // (their records of time 0 are the current ones).
+                o.pass.record_grid(encoder, &o.groups, &self.grid);
+            }
+            // Bin, P2G and classify (their indices in `GPU_PASSES`).
+            for pass in [1, 3, 4] {
+                self.record_pass(encoder, pass);
+            }
+        }
+        queue.submit([encoder.finish()]);
+        let faces = self.sizes.faces as usize;
+        let weight: Vec<f32> = crate::testing::read(device, queue, &self.field.weight, faces)?;
+        let valid: Vec<u32> = weight.iter().map(|&w| u32::from(w > 0.0)).collect();
+        queue.write_buffer(&self.field.valid, 0, bytemuck::cast_slice(&valid));
+        let mut encoder =
+            device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label });
+        {
+            let encoder = &mut encoder.timed();
+            // The solid boundary and extrapolation (their indices in `GPU_PASSES`).
+            for pass in [8, 12] {
+                self.record_pass(encoder, pass);
+            }
+        }
+        queue.submit([encoder.finish()]);
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(GpuError::Validation(e.to_string()));
+        }
+        Ok(())
     }
 
     /// Plans the next frame: its substep count and Δt from the CFL rule, written into the parameter
@@ -554,8 +601,8 @@ impl GpuSimulation {
         self.params.particle_count = self.particle_count;
         let dt = frame_time / f64::from(n);
         self.params.gravity_dt[3] = dt as f32;
-        // The CPU backend's runaway bound for this Δt (G2P checks it, `sim/checks.rs`).
-        self.params.runaway_speed = surge_cpu::runaway_speed(&self.scene, dt) as f32;
+        // The runaway bound both backends use for this Δt (G2P checks it, `sim/checks.rs`).
+        self.params.runaway_speed = surge_core::timestep::runaway_speed(&self.scene, dt) as f32;
         if let Some(o) = &self.obstacles {
             o.plan_frame(queue, self.time, (target - self.time) / f64::from(n), n);
         }

@@ -1,12 +1,12 @@
 //! The end of a substep with emitters and sinks (`shaders/emit.wgsl`; CPU twin
-//! [`surge_cpu::emit::end_of_substep`]): sinks compact the particles stably, emitters append the
+//! `surge_cpu::emit::end_of_substep`): sinks compact the particles stably, emitters append the
 //! substep's batch, nozzles set the velocity inside active emitters — in the CPU's order.
 //!
 //! # Who computes what
 //! Emission depends on time only, so the host computes each substep's batch at
-//! [`EmitState::plan_frame`] with the CPU's own function ([`surge_cpu::emit::emit_all`], the same
-//! f64 substep times `(t0, t1]` as [`surge_cpu::CpuSimulation::advance_frame`]): bit-identical
-//! positions. The frame's batches go up in one upload, with a 32-byte row per substep
+//! [`EmitState::plan_frame`] with the emission plan both backends share
+//! ([`surge_core::emit::emit_all`], at the same f64 substep times `(t0, t1]` as the CPU backend's
+//! `CpuSimulation::advance_frame`): bit-identical positions. The frame's batches go up in one upload, with a 32-byte row per substep
 //! ([`StepRow`]: where its batch lies, which sinks and emitters are active); each substep copies
 //! its row into the `step` buffer the kernels read.
 //!
@@ -303,7 +303,7 @@ impl EmitState {
                     .iter()
                     .map(|e| active_window(e.start, e.stop, time, t1).is_some()),
             );
-            let (x, v) = surge_cpu::emit::emit_all(scene, time, t1);
+            let (x, v) = surge_core::emit::emit_all(scene, time, t1);
             let offset = (batch.len() / 2) as u32;
             for (x, v) in x.iter().zip(&v) {
                 let w = |a: &Vec3| [a.x, a.y, a.z, 0.0];

@@ -123,8 +123,8 @@ impl SolidBuffers {
         let info = GpuSolidInfo {
             count: records.len().min(self.count as usize) as u32,
             moving: u32::from(moving),
-            min_open: surge_cpu::solid::MIN_OPEN,
-            margin: surge_cpu::solid::PUSH_MARGIN,
+            min_open: surge_core::obstacle::MIN_OPEN,
+            margin: surge_core::obstacle::PUSH_MARGIN,
         };
         queue.write_buffer(&self.info, 0, bytemuck::bytes_of(&info));
         if !records.is_empty() {
@@ -320,7 +320,7 @@ impl SolidGridPass {
     }
 
     /// Records pass 4 over `cells` cells: the classification, then its
-    /// [`surge_cpu::solid::LIQUID_FILL_PASSES`] fill passes (each after a copy of the cell types
+    /// [`surge_core::obstacle::LIQUID_FILL_PASSES`] fill passes (each after a copy of the cell types
     /// into `solid.cell_before`).
     pub fn record_classify<E: Encoder + DerefMut<Target = wgpu::CommandEncoder>>(
         &self,
@@ -331,7 +331,7 @@ impl SolidGridPass {
         cells: u32,
     ) {
         self.classify.record(encoder, bind_group, cells);
-        for _ in 0..surge_cpu::solid::LIQUID_FILL_PASSES {
+        for _ in 0..surge_core::obstacle::LIQUID_FILL_PASSES {
             encoder.copy_buffer_to_buffer(
                 &field.cell_type,
                 0,

@@ -2,8 +2,8 @@
 //!
 //! The step checks itself on the GPU, inside the substep, with no readback of its own: advection
 //! flags a NaN/Inf position, the pressure solve a NaN/Inf residual, G2P a NaN/Inf velocity or a
-//! speed beyond the runaway bound [`surge_cpu::runaway_speed`] (`RUNAWAY_CELLS · cfl · Δx / Δt`, the
-//! CPU backend's bound, set per frame in the parameter block), and the end-of-frame max-speed
+//! speed beyond the runaway bound [`surge_core::timestep::runaway_speed`] (`RUNAWAY_CELLS · cfl · Δx
+//! / Δt`, the bound both backends use, set per frame in the parameter block), and the end-of-frame max-speed
 //! reduction a NaN/Inf velocity. Each sets a flag word of the status block and, first writer
 //! only, the code of its check point ([`CHECK_PASSES`]); every substep copies the flags into its
 //! row of the frame block, so the host, at the frame's one wait, finds the first substep whose
@@ -125,7 +125,7 @@ impl GpuSimulation {
                 format!(
                     "particle {particle} has a speed (up to {speed:.4e} m/s) beyond the runaway \
                      bound {bound:.4e} m/s ({} cells per substep)",
-                    surge_cpu::RUNAWAY_CELLS
+                    surge_core::timestep::RUNAWAY_CELLS
                 )
             }
         };

@@ -130,8 +130,8 @@ impl Obstacles {
             let info = GpuSolidInfo {
                 count: count as u32,
                 moving: u32::from(records.iter().any(|r| r.kind[2] != 0)),
-                min_open: surge_cpu::solid::MIN_OPEN,
-                margin: surge_cpu::solid::PUSH_MARGIN,
+                min_open: surge_core::obstacle::MIN_OPEN,
+                margin: surge_core::obstacle::PUSH_MARGIN,
             };
             bytes.extend_from_slice(bytemuck::cast_slice(&records));
             bytes.extend_from_slice(bytemuck::bytes_of(&info));
