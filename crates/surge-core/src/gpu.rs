@@ -60,7 +60,7 @@ pub struct GpuParams {
     pub kernel: u32,
     /// `TRANSFER_PIC`, `TRANSFER_FLIP` or `TRANSFER_APIC`.
     pub transfer: u32,
-    /// The runaway speed bound of the substep, m/s (`surge_cpu::runaway_speed`): G2P flags a
+    /// The runaway speed bound of the substep, m/s ([`crate::timestep::runaway_speed`]): G2P flags a
     /// particle faster than this as unstable; 0 disables the check.
     pub runaway_speed: f32,
 }

@@ -1,6 +1,11 @@
-//! Surge core: the scene model and its validation, solver parameters and grid geometry.
+//! Surge core: what both backends stand on. The scene model and its validation, solver
+//! parameters and grid geometry, and every rule the two backends must apply identically: the start
+//! of a run ([`start`]), seeding ([`seed`]), the emission plan ([`emit`]), the CFL substep plan and
+//! the runaway bound ([`timestep`]), the obstacles' geometry and constants ([`obstacle`]), the
+//! checkpointable state, and the surface reconstruction's types ([`surface`]).
 //!
-//! This crate has no GPU code, so the CPU backend, the file tools and the tests build anywhere.
+//! This crate has no GPU code and no thread pool (seeding alone runs on scoped threads), so the
+//! CPU backend, the GPU backend, the file tools and the tests build on it anywhere.
 //! Units are SI throughout (metres, seconds, kilograms) and y is up.
 
 pub mod emit;
@@ -21,6 +26,7 @@ pub mod seed;
 pub mod start;
 pub mod state;
 pub mod stats;
+pub mod surface;
 pub mod timestep;
 
 pub use emitter::{Emitter, Region, Sink};

@@ -1,6 +1,7 @@
 //! Host memory a run of a scene needs, estimated before anything is allocated, part by part:
-//! what the CPU backend holds (the GPU backend builds the same state on the host
-//! once, to seed and prime its grid, before uploading it), sized from the grid and the particle
+//! what the CPU backend holds (the GPU backend holds less on the host: the seeded particles and
+//! their upload copies, and the faces' P2G weights and flags when the particles start moving and it
+//! primes its grid), sized from the grid and the particle
 //! capacity with the element sizes of the CPU backend's arrays. `surge run` adds the surface
 //! mesher's buffers with `--mesh` (`src/limits.rs`), and the GPU backend's device memory is
 //! `surge_gpu::memory`. `tests/limits_cli.rs` checks the total against the peak RSS of real runs.

@@ -66,8 +66,7 @@ impl Seeding {
             stratified: m * m * m == ppc,
             seed: scene.solver.seed,
             boxes: scene.fluid.iter().map(|b| (b.min, b.max)).collect(),
-            solids: (!scene.obstacles.is_empty())
-                .then(|| ObstacleSet::new(&scene.obstacles, dx)),
+            solids: (!scene.obstacles.is_empty()).then(|| ObstacleSet::new(&scene.obstacles, dx)),
         }
     }
 
@@ -200,8 +199,14 @@ mod tests {
             .collect();
         let threaded = seed_particles(&scene);
         assert_eq!(
-            serial.iter().map(|x| x.to_array().map(f32::to_bits)).collect::<Vec<_>>(),
-            threaded.iter().map(|x| x.to_array().map(f32::to_bits)).collect::<Vec<_>>()
+            serial
+                .iter()
+                .map(|x| x.to_array().map(f32::to_bits))
+                .collect::<Vec<_>>(),
+            threaded
+                .iter()
+                .map(|x| x.to_array().map(f32::to_bits))
+                .collect::<Vec<_>>()
         );
     }
 }

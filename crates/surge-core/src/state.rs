@@ -5,7 +5,7 @@
 //! Everything that determines the future bit for bit is here; what is not here is recomputed
 //! identically. The random numbers need no state: seeding and emission jitter come from a
 //! counter-based hash keyed by `solver.seed` (docs/NUMERICS.md, "Seeding"), and emission is a pure
-//! function of the scene and the simulated time (`surge_cpu::emit`).
+//! function of the scene and the simulated time ([`crate::emit`]).
 
 use glam::Vec3;
 

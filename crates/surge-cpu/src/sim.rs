@@ -186,7 +186,8 @@ impl CpuSimulation {
             positions,
             velocities,
             max_particles,
-        } = surge_core::start::prepare(scene, positions, velocities).map_err(CpuError::InvalidScene)?;
+        } = surge_core::start::prepare(scene, positions, velocities)
+            .map_err(CpuError::InvalidScene)?;
         let grid = scene.grid();
         let n = positions.len();
         let affine = if scene.solver.transfer == Transfer::Apic {

@@ -86,6 +86,14 @@
 //! original id, so the results do not depend on the order; [`GpuSimulation::set_reorder`] turns
 //! the pass off.
 //!
+//! # Creation
+//! A simulation starts from particles seeded ([`surge_core::seed`]) or given, checked, clamped and
+//! given their capacity by [`surge_core::start`], the same code the CPU backend starts from. It
+//! primes its grid with its own passes (bin, P2G, classify, the solid boundary, extrapolation), as
+//! the CPU backend primes its own; particles at rest need nothing recorded (their primed field is
+//! zero, what the buffers hold), and a start from moving particles waits once, for the P2G
+//! weights that mark the known faces. No CPU simulation is built.
+//!
 //! # Time stepping
 //! The host splits each frame into n equal substeps with
 //! [`surge_core::timestep::frame_substeps`] from the last frame's max speed — the rule the CPU
@@ -536,8 +544,7 @@ impl GpuSimulation {
         // The grid passes read dims, Δx and the live count from the parameter block.
         queue.write_buffer(&self.params_buffer, 0, bytemuck::bytes_of(&self.params));
         let label = Some("surge.prime_grid");
-        let mut encoder =
-            device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label });
+        let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label });
         {
             let encoder = &mut encoder.timed();
             if let Some(o) = self.obstacles.as_ref().filter(|o| o.moving) {
@@ -555,8 +562,7 @@ impl GpuSimulation {
         let weight: Vec<f32> = crate::testing::read(device, queue, &self.field.weight, faces)?;
         let valid: Vec<u32> = weight.iter().map(|&w| u32::from(w > 0.0)).collect();
         queue.write_buffer(&self.field.valid, 0, bytemuck::cast_slice(&valid));
-        let mut encoder =
-            device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label });
+        let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label });
         {
             let encoder = &mut encoder.timed();
             // The solid boundary and extrapolation (their indices in `GPU_PASSES`).

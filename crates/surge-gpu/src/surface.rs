@@ -1,10 +1,11 @@
 //! Surface reconstruction on the GPU: the smoothed particle level set of Zhu & Bridson
 //! (2005) sampled on a node grid, meshed by marching tetrahedra, from a particle position buffer
 //! already on the device (the simulation's own, see [`GpuSurface::for_simulation`]), so no
-//! particle readback is needed. The CPU twin is [`surge_io::surface`]: the same node grid, bins,
-//! kernel, wall cap and triangulation, and the mesh it defines ([`surge_io::surface::march`]):
+//! particle readback is needed. The CPU twin is `surge_io::surface`: the same node grid, bins,
+//! kernel, wall cap and triangulation, and the mesh it defines (`surge_io::surface::march`):
 //! the same vertices in the same order (edge-slot order) and the same triangles (cube order, then
-//! tetrahedron order), positions equal to float rounding.
+//! tetrahedron order), positions equal to float rounding. Both produce the types of
+//! [`surge_core::surface`] ([`LevelSet`], [`Mesh`], [`SurfaceParams`]).
 //!
 //! Passes, each its own compute pass in one command buffer:
 //! 1. `surface_bin.wgsl`: particles into bins of at least the kernel radius R (count with
@@ -23,7 +24,7 @@ use std::sync::Arc;
 use glam::Vec3;
 use surge_core::gpu::GpuParams;
 use surge_core::gpu_surface::GpuSurfaceParams;
-use surge_io::surface::{LevelSet, Mesh, SurfaceParams};
+use surge_core::surface::{LevelSet, Mesh, SurfaceParams};
 
 use crate::GpuError;
 use crate::buffers::Sizes;
@@ -35,7 +36,7 @@ const WORD: u64 = 4;
 /// Floats of one output vertex: position x y z (m), then the unit outward normal.
 const VERTEX_FLOATS: u64 = 6;
 
-/// The sample grid and bins of [`surge_io::surface::particle_level_set`] for `domain` (m) and
+/// The sample grid and bins of `surge_io::surface::particle_level_set` for `domain` (m) and
 /// `params`, as the shaders' uniform block (particle count 0).
 pub fn surface_uniform(domain: Vec3, params: &SurfaceParams) -> GpuSurfaceParams {
     let (origin, nodes) = LevelSet::grid_for_domain(domain, params.spacing);
@@ -258,7 +259,7 @@ fn scan_params(n: u32) -> GpuParams {
 
 impl GpuSurface {
     /// Prepares the reconstruction of particles in the box `[0, domain]` (m) with `params` (the
-    /// CPU's [`surge_io::surface::particle_level_set`] parameters) from `source`, compiling its
+    /// CPU's `surge_io::surface::particle_level_set` parameters) from `source`, compiling its
     /// pipelines ([`Self::with_pipelines`] shares a device's). Refuses, with [`GpuError::Limit`],
     /// a device short of the limits its pipelines need, and a sample grid or particle count whose
     /// buffers exceed the device's binding limit.
@@ -505,7 +506,7 @@ impl GpuSurface {
     }
 
     /// The particle level set of the first `particles` slots, read back (blocking): the GPU twin
-    /// of [`surge_io::surface::particle_level_set`].
+    /// of `surge_io::surface::particle_level_set`.
     pub fn level_set(
         &mut self,
         device: &wgpu::Device,
@@ -541,7 +542,7 @@ impl GpuSurface {
     }
 
     /// Meshes the first `particles` slots (blocking): the GPU twin of
-    /// [`surge_io::surface::mesh_particles`], the same vertices and triangles in the same order.
+    /// `surge_io::surface::mesh_particles`, the same vertices and triangles in the same order.
     pub fn mesh(
         &mut self,
         device: &wgpu::Device,

@@ -17,13 +17,13 @@
 
 mod level_set;
 mod march;
-mod mesh;
 
-pub use level_set::{
-    KERNEL_PER_RADIUS, LevelSet, RADIUS_PER_SPACING, SurfaceParams, particle_level_set,
-};
+pub use level_set::particle_level_set;
 pub use march::march;
-pub use mesh::{Mesh, MeshTopology};
+/// The types shared with the GPU twin live in the core.
+pub use surge_core::surface::{
+    KERNEL_PER_RADIUS, LevelSet, Mesh, MeshTopology, RADIUS_PER_SPACING, SurfaceParams,
+};
 
 use glam::Vec3;
 

@@ -1,8 +1,101 @@
-//! The triangle mesh a surface reconstruction produces, with the checks the tests rely on.
+//! The types of the surface reconstruction that both its implementations share: the parameters
+//! of the smoothed particle level set (Zhu & Bridson 2005), the level set on its node grid, and the
+//! triangle mesh, with the checks the tests rely on. The CPU reconstruction is
+//! `surge_io::surface`, its GPU twin `surge_gpu::surface`; both produce these types.
 
 use std::collections::HashMap;
 
 use glam::{DVec3, Vec3};
+
+/// Parameters of the particle level set. Lengths in metres.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SurfaceParams {
+    /// Particle radius r: the surface lies about r outside the particles.
+    pub radius: f32,
+    /// Kernel radius R of the weighted mean position (≥ `radius`).
+    pub kernel_radius: f32,
+    /// Node spacing h of the sample grid.
+    pub spacing: f32,
+}
+
+/// Particle radius as a multiple of the particle spacing Δx / ppc^(1/3). Tuned so that a seeded box
+/// of liquid meshes to its own volume (within ~1 % at 2 samples per cell, see the `surface` tests):
+/// the weighted mean x̄ lies inside the outermost particle layer, so r must exceed half a spacing.
+pub const RADIUS_PER_SPACING: f32 = 0.8;
+
+/// Kernel radius as a multiple of the particle radius (Zhu & Bridson use 2–4).
+pub const KERNEL_PER_RADIUS: f32 = 2.0;
+
+impl SurfaceParams {
+    /// The default parameters for a simulation grid of cell size `cell_size` (m) seeded with
+    /// `particles_per_cell` particles, sampled at `resolution` nodes per cell (≥ 1):
+    /// r = [`RADIUS_PER_SPACING`] · Δx / ppc^(1/3), R = [`KERNEL_PER_RADIUS`] · r, h = Δx / resolution.
+    pub fn for_grid(cell_size: f32, particles_per_cell: u32, resolution: u32) -> Self {
+        let spacing_p = cell_size / (particles_per_cell.max(1) as f32).cbrt();
+        let radius = RADIUS_PER_SPACING * spacing_p;
+        Self {
+            radius,
+            kernel_radius: KERNEL_PER_RADIUS * radius,
+            spacing: cell_size / resolution.max(1) as f32,
+        }
+    }
+}
+
+/// A scalar field on a node grid: node (i, j, k) at `origin + h·(i, j, k)`, x fastest.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LevelSet {
+    /// Position of node (0, 0, 0), metres.
+    pub origin: Vec3,
+    /// Node spacing h, metres.
+    pub spacing: f32,
+    /// Nodes along each axis.
+    pub dims: [usize; 3],
+    /// φ at each node (metres; < 0 inside the liquid), index `i + nx·(j + ny·k)`.
+    pub phi: Vec<f32>,
+}
+
+impl LevelSet {
+    /// Samples `f` at every node, serially (for analytic fields in tests and the GPU twin's
+    /// comparisons; the CPU reconstruction samples its z-layers in parallel,
+    /// `surge_io::surface::particle_level_set`, with the same value at every node).
+    pub fn from_fn(origin: Vec3, spacing: f32, dims: [usize; 3], f: impl Fn(Vec3) -> f32) -> Self {
+        let [nx, ny, nz] = dims;
+        let mut phi = Vec::with_capacity(nx * ny * nz);
+        for k in 0..nz {
+            for j in 0..ny {
+                for i in 0..nx {
+                    phi.push(f(origin + spacing * Vec3::new(i as f32, j as f32, k as f32)));
+                }
+            }
+        }
+        Self {
+            origin,
+            spacing,
+            dims,
+            phi,
+        }
+    }
+
+    /// Position of node (i, j, k), metres.
+    pub fn node(&self, i: usize, j: usize, k: usize) -> Vec3 {
+        self.origin + self.spacing * Vec3::new(i as f32, j as f32, k as f32)
+    }
+
+    /// Flat index of node (i, j, k).
+    pub fn index(&self, i: usize, j: usize, k: usize) -> usize {
+        i + self.dims[0] * (j + self.dims[1] * k)
+    }
+
+    /// The node grid used for a domain `[0, domain]` at spacing `h`: nodes at (i + ½)h − h for
+    /// i = 0 ..= n + 1, n = round(L / h), so one node layer lies outside each wall.
+    pub fn grid_for_domain(domain: Vec3, spacing: f32) -> (Vec3, [usize; 3]) {
+        let n = |l: f32| ((l / spacing).round().max(1.0)) as usize + 2;
+        (
+            Vec3::splat(-0.5 * spacing),
+            [n(domain.x), n(domain.y), n(domain.z)],
+        )
+    }
+}
 
 /// An indexed triangle mesh: positions (metres) with unit per-vertex normals (outward), triangles
 /// wound counter-clockwise seen from outside.
