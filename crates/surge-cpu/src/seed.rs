@@ -22,22 +22,7 @@ pub fn seed_particles(scene: &Scene) -> Vec<Vec3> {
 mod tests {
     use super::*;
 
-    #[test]
-    fn aligned_boxes_get_exactly_ppc_per_cell() {
-        let scene = Scene::dam_break();
-        let p = seed_particles(&scene);
-        // 25 × 30 × 20 cells of liquid at 8 per cell.
-        assert_eq!(p.len(), 25 * 30 * 20 * 8);
-        let again = seed_particles(&scene);
-        assert_eq!(p, again);
-        let grid = scene.grid();
-        let mut count = vec![0u32; grid.cell_count()];
-        for x in &p {
-            count[crate::bin::cell_of(&grid, *x)] += 1;
-        }
-        assert!(count.iter().all(|&c| c == 0 || c == 8));
-    }
-
+    /// The rayon pool's seeding is the core's, bit for bit (the core tests what the seeding is).
     #[test]
     fn the_pool_gives_the_core_seeding() {
         let mut scene = Scene::dam_break();
