@@ -39,7 +39,9 @@ impl GpuContext {
     pub fn headless_with_limits(
         limits: impl FnOnce(wgpu::Limits) -> wgpu::Limits,
     ) -> Result<Self, GpuError> {
-        let desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+        let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+        // No validation dispatch before each indirect dispatch (see `crate::instance_flags`).
+        desc.flags = crate::instance_flags(desc.flags);
         let backends = desc.backends;
         let instance = wgpu::Instance::new(desc);
         let adapter = match std::env::var("WGPU_ADAPTER_NAME") {

@@ -433,6 +433,28 @@ impl Needs {
     }
 }
 
+/// The instance flags to create an app's `wgpu::Instance` with for Surge: `flags` without
+/// [`wgpu::InstanceFlags::VALIDATION_INDIRECT_CALL`], unless the environment sets
+/// `WGPU_VALIDATION_INDIRECT_CALL` (then `flags` as they are, for wgpu's
+/// `InstanceDescriptor::…_from_env` to read it).
+///
+/// With that flag (in wgpu's defaults, release builds too) wgpu puts a compute dispatch of its own
+/// before every indirect dispatch, to clamp its arguments to the device's limits. The pressure
+/// solve's kernels are dispatched indirectly, a few thousand a substep, and their arguments are
+/// written only by the solve's gate, as zeros or counts the host computed within the limits
+/// (`passes::pressure`, "No idle dispatches"), so the check buys nothing. Measured on lavapipe
+/// (`surge bench --backend gpu --cases default --substeps 4`, three alternating rounds on the
+/// 2-core development VM, docs/BENCHMARKS.md): with the check 8.5 s a substep and a peak of 3.9 GB
+/// resident, without it 1.0 s and 0.6 GB. A device whose instance keeps the flag runs Surge
+/// correctly, only slower and with that memory. [`crate::GpuContext`] uses this.
+pub fn instance_flags(flags: wgpu::InstanceFlags) -> wgpu::InstanceFlags {
+    if std::env::var_os("WGPU_VALIDATION_INDIRECT_CALL").is_some() {
+        flags
+    } else {
+        flags.difference(wgpu::InstanceFlags::VALIDATION_INDIRECT_CALL)
+    }
+}
+
 /// The features Surge needs: none. (GPU timestamps, [`crate::timestamps::TIMESTAMP_FEATURES`], are
 /// used where a device has them, by `surge bench` and [`crate::GpuSimulation::profile_frame`].)
 pub fn required_features() -> wgpu::Features {

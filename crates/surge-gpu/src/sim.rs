@@ -63,6 +63,10 @@
 //!   submission has finished, and the frame block it maps (48 bytes a substep plus the status
 //!   words) gives the statistics, the typed errors and the next frame's substep count. The next
 //!   frame is recorded only after it, so the GPU idles while the host plans and records.
+//! - **Without the wait:** [`GpuSimulation::submit_frame`] and [`GpuSimulation::poll_frame`]
+//!   (`sim/pipelined.rs`) record the next frame while the last one runs and submit it when the
+//!   last one's block has been read, if its plan held (else it is recorded again): the same frames
+//!   to the bit, and the host never blocks.
 //! - **The frame ring** ([`crate::readback::FrameRing`]) overlaps the output with the simulation,
 //!   not the copy: the copy into a staging slot is the tail of the frame's own command buffer and
 //!   is covered by the same wait, with no round trip of its own, and its mapping completes in that
@@ -92,6 +96,14 @@
 //! [`GpuSimulation::read_particles`] list particles in the original order. The bins are sorted by
 //! original id, so the results do not depend on the order; [`GpuSimulation::set_reorder`] turns
 //! the pass off.
+//!
+//! # Creation
+//! A simulation starts from particles seeded ([`surge_core::seed`]) or given, checked, clamped and
+//! given their capacity by [`surge_core::start`], the same code the CPU backend starts from. It
+//! primes its grid with its own passes (bin, P2G, classify, the solid boundary, extrapolation), as
+//! the CPU backend primes its own; particles at rest need nothing recorded (their primed field is
+//! zero, what the buffers hold), and a start from moving particles waits once, for the P2G
+//! weights that mark the known faces. No CPU simulation is built.
 //!
 //! # Time stepping
 //! The host splits each frame into n equal substeps with
@@ -124,34 +136,107 @@ use crate::timestamps::{Encoder, TimedEncoder};
 
 mod checks;
 mod obstacles;
+mod pipelined;
 mod profile;
 mod state;
 
 pub use checks::CHECK_PASSES;
 
 /// Most substeps one frame may take (as on the CPU backend): more means runaway speeds.
-pub const MAX_SUBSTEPS_PER_FRAME: u32 = surge_cpu::MAX_SUBSTEPS_PER_FRAME;
+pub const MAX_SUBSTEPS_PER_FRAME: u32 = surge_core::timestep::MAX_SUBSTEPS_PER_FRAME;
 
-/// Passes of a GPU substep, in recording order (docs/ARCHITECTURE.md, "The step"; `reorder` moves
-/// the particles into cell order after binning and records nothing when reordering is off or there
-/// are several chunks; the last is the bookkeeping copy of the solver report and status flags).
-pub const GPU_PASSES: [&str; 15] = [
-    "advect",
-    "bin",
-    "reorder",
-    "p2g",
-    "classify",
-    "save",
-    "gravity",
-    "viscosity",
-    "boundary",
-    "divergence",
-    "pressure",
-    "project",
-    "extrapolate",
-    "g2p",
-    "report",
-];
+/// The passes of a GPU substep, in recording order (docs/ARCHITECTURE.md, "The step"). `Reorder`
+/// moves the particles into cell order after binning and records nothing when reordering is off
+/// or there are several chunks; `Report` is the bookkeeping copy of the solver report and status
+/// flags. `pass as usize` is its index in [`GpuPass::ALL`] and [`GPU_PASSES`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum GpuPass {
+    /// Moves the particles (and, with obstacles, constrains them).
+    Advect,
+    /// Bins the particles by cell.
+    Bin,
+    /// Gathers the particles into cell order.
+    Reorder,
+    /// Particles to grid.
+    P2g,
+    /// Cell types.
+    Classify,
+    /// Keeps a copy of the grid velocity for FLIP.
+    Save,
+    /// Adds gravity.
+    Gravity,
+    /// The implicit viscosity solve (viscous scenes).
+    Viscosity,
+    /// Zeroes the normal velocity at solid faces.
+    Boundary,
+    /// The divergence (the pressure system's right-hand side).
+    Divergence,
+    /// The pressure solve.
+    Pressure,
+    /// Subtracts the pressure gradient; the largest remaining divergence.
+    Project,
+    /// Extends the velocity into the air.
+    Extrapolate,
+    /// Grid to particles (after the volume correction; then the emitters and sinks).
+    G2p,
+    /// Copies the substep's solver report and status words into the frame block.
+    Report,
+}
+
+impl GpuPass {
+    /// Every pass, in recording order.
+    pub const ALL: [GpuPass; 15] = [
+        Self::Advect,
+        Self::Bin,
+        Self::Reorder,
+        Self::P2g,
+        Self::Classify,
+        Self::Save,
+        Self::Gravity,
+        Self::Viscosity,
+        Self::Boundary,
+        Self::Divergence,
+        Self::Pressure,
+        Self::Project,
+        Self::Extrapolate,
+        Self::G2p,
+        Self::Report,
+    ];
+
+    /// The pass's name in statistics and benchmarks (`pass_ms` keys).
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::Advect => "advect",
+            Self::Bin => "bin",
+            Self::Reorder => "reorder",
+            Self::P2g => "p2g",
+            Self::Classify => "classify",
+            Self::Save => "save",
+            Self::Gravity => "gravity",
+            Self::Viscosity => "viscosity",
+            Self::Boundary => "boundary",
+            Self::Divergence => "divergence",
+            Self::Pressure => "pressure",
+            Self::Project => "project",
+            Self::Extrapolate => "extrapolate",
+            Self::G2p => "g2p",
+            Self::Report => "report",
+        }
+    }
+}
+
+/// The names of [`GpuPass::ALL`], in recording order.
+pub const GPU_PASSES: [&str; GpuPass::ALL.len()] = {
+    let mut names = [""; GpuPass::ALL.len()];
+    let mut i = 0;
+    while i < names.len() {
+        // `ALL` lists the passes in declaration order, so a pass's discriminant is its index.
+        assert!(GpuPass::ALL[i] as usize == i);
+        names[i] = GpuPass::ALL[i].name();
+        i += 1;
+    }
+    names
+};
 
 /// Bytes of one per-substep row of the frame block: scalars[0..4], status[0..4], then the pressure
 /// gates' two frame counters (indirect dispatches enabled, gates that changed an entry; summed
@@ -239,6 +324,8 @@ pub struct GpuSimulation {
     gate_plan: crate::passes::pressure::GatePlan,
     /// The dispatch counts of the last finished frame.
     dispatches: DispatchCounts,
+    /// The non-blocking frames of [`Self::submit_frame`] (`sim/pipelined.rs`).
+    pipeline: pipelined::FramePipeline,
 }
 
 /// Dispatches of the pressure solves (the substep's own and the volume correction's) of a frame,
@@ -315,7 +402,7 @@ impl GpuSimulation {
         }
         crate::check_supported(scene)?;
         crate::limits::check_scene(device, scene)?;
-        let positions = surge_cpu::seed::seed_particles(scene);
+        let positions = surge_core::seed::seed_particles(scene);
         let velocities = vec![Vec3::ZERO; positions.len()];
         Self::build(device, queue, scene, &positions, &velocities, pipelines)
     }
@@ -366,13 +453,9 @@ impl GpuSimulation {
             p.check_device(device)?;
         }
         let ph = &scene.physics;
-        // The CPU backend validates and clamps; its initial state is the GPU's too.
-        let cpu = surge_cpu::CpuSimulation::from_particles(
-            scene,
-            positions.to_vec(),
-            velocities.to_vec(),
-        )
-        .map_err(|e| GpuError::InvalidScene(e.to_string()))?;
+        // Validation, clamping into the domain and the capacity, as on the CPU backend.
+        let start = surge_core::start::prepare(scene, positions.to_vec(), velocities.to_vec())
+            .map_err(GpuError::InvalidScene)?;
         let grid = scene.grid();
         let count = u32::try_from(positions.len()).map_err(|_| GpuError::Limit {
             what: "particle count",
@@ -380,13 +463,13 @@ impl GpuSimulation {
             limit: format!("{}", u32::MAX),
         })?;
         let apic = scene.solver.transfer == surge_core::Transfer::Apic;
-        // With emitters or sinks the buffers hold the CPU's capacity (`solver.max_particles`, else
-        // the particles given plus the emission bound) and the live count changes.
+        // With emitters or sinks the buffers hold the capacity (`solver.max_particles`, else the
+        // particles given plus the emission bound) and the live count changes.
         let emits = !scene.emitter.is_empty() || !scene.sink.is_empty();
         let capacity = if emits {
-            u32::try_from(cpu.max_particles()).map_err(|_| GpuError::Limit {
+            u32::try_from(start.max_particles).map_err(|_| GpuError::Limit {
                 what: "particle count",
-                need: format!("solver.max_particles = {}", cpu.max_particles()),
+                need: format!("solver.max_particles = {}", start.max_particles),
                 limit: format!("{}", u32::MAX),
             })?
         } else {
@@ -511,23 +594,16 @@ impl GpuSimulation {
             queue.write_buffer(
                 &chunk.positions,
                 0,
-                bytemuck::cast_slice(&to4(&cpu.positions()[range.clone()], 1.0)),
+                bytemuck::cast_slice(&to4(&start.positions[range.clone()], 1.0)),
             );
             queue.write_buffer(
                 &chunk.velocities,
                 0,
-                bytemuck::cast_slice(&to4(&cpu.velocities()[range], 0.0)),
+                bytemuck::cast_slice(&to4(&start.velocities[range], 0.0)),
             );
         }
-        // The CPU backend primed its grid from the particles (P2G, extrapolation): start from it.
-        let f = cpu.field();
-        queue.write_buffer(
-            &field.velocity,
-            0,
-            bytemuck::cast_slice(&f.velocity.concat()),
-        );
-        let primed: Vec<f32> = f.pressure.iter().map(|&p| p as f32).collect();
-        queue.write_buffer(&field.pressure, 0, bytemuck::cast_slice(&primed));
+        // The field starts at zero (wgpu zero-initialises every buffer): pressure 0, the warm start
+        // of the first solve, and velocity 0 until `prime_grid` fills it from moving particles.
 
         let s = &scene.solver;
         pressure.set_solver(
@@ -540,9 +616,9 @@ impl GpuSimulation {
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(GpuError::Validation(e.to_string()));
         }
-        let max_speed = cpu.max_speed();
+        let max_speed = surge_core::start::max_speed(&start.velocities);
         let params = crate::gpu_params(scene, &grid, count, 0.0);
-        Ok(Self {
+        let sim = Self {
             scene: scene.clone(),
             grid,
             sizes,
@@ -576,7 +652,62 @@ impl GpuSimulation {
             volume,
             gate_plan: Default::default(),
             dispatches: DispatchCounts::default(),
-        })
+            pipeline: Default::default(),
+        };
+        sim.prime_grid(device, queue, &start.velocities)?;
+        Ok(sim)
+    }
+
+    /// Fills the grid from the initial particles, so that the first substep's advection moves
+    /// particles that start with a velocity: the CPU backend's priming (`CpuSimulation::
+    /// from_particles`) done with this simulation's own passes — bin, P2G, classify (with the
+    /// obstacles at time 0), every face a particle reached known (`valid = weight > 0`, set on the
+    /// host from the read-back weights), the solid boundary, and extrapolation. Particles at rest
+    /// give a field of zeros (the solid velocities at time 0 are zero too, a substep of zero
+    /// length), which the buffers already hold, so then nothing is recorded and the start is the
+    /// same, bit for bit, as with a primed grid.
+    fn prime_grid(
+        &self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        velocities: &[Vec3],
+    ) -> Result<(), GpuError> {
+        if velocities.iter().all(|&v| v == Vec3::ZERO) {
+            return Ok(());
+        }
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        // The grid passes read dims, Δx and the live count from the parameter block.
+        queue.write_buffer(&self.params_buffer, 0, bytemuck::bytes_of(&self.params));
+        let label = Some("surge.prime_grid");
+        let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label });
+        {
+            let encoder = &mut encoder.timed();
+            if let Some(o) = self.obstacles.as_ref().filter(|o| o.moving) {
+                // Static obstacles' fields were computed at creation; moving ones' at time 0 now
+                // (their records of time 0 are the current ones).
+                o.pass.record_grid(encoder, &o.groups, &self.grid);
+            }
+            for pass in [GpuPass::Bin, GpuPass::P2g, GpuPass::Classify] {
+                self.record_pass(encoder, pass);
+            }
+        }
+        queue.submit([encoder.finish()]);
+        let faces = self.sizes.faces as usize;
+        let weight: Vec<f32> = crate::testing::read(device, queue, &self.field.weight, faces)?;
+        let valid: Vec<u32> = weight.iter().map(|&w| u32::from(w > 0.0)).collect();
+        queue.write_buffer(&self.field.valid, 0, bytemuck::cast_slice(&valid));
+        let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label });
+        {
+            let encoder = &mut encoder.timed();
+            for pass in [GpuPass::Boundary, GpuPass::Extrapolate] {
+                self.record_pass(encoder, pass);
+            }
+        }
+        queue.submit([encoder.finish()]);
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(GpuError::Validation(e.to_string()));
+        }
+        Ok(())
     }
 
     /// Plans the next frame: its substep count and Δt from the CFL rule, written into the parameter
@@ -585,32 +716,15 @@ impl GpuSimulation {
     pub fn begin_frame(&mut self, queue: &wgpu::Queue) -> Result<u32, GpuError> {
         let frame_time = 1.0 / self.scene.time.fps;
         let target = f64::from(self.frame + 1) / self.scene.time.fps;
-        // The CFL speed includes the obstacles' (a fast wall must not cross a cell per substep).
-        let solid_speed = self
-            .obstacles
-            .as_ref()
-            .map_or(0.0, |o| o.max_speed(self.time, target));
-        let n = surge_core::timestep::frame_substeps(&self.scene, self.max_speed.max(solid_speed));
-        if n > f64::from(MAX_SUBSTEPS_PER_FRAME) {
-            return Err(GpuError::Unstable {
-                frame: self.frame + 1,
-                substep: 0,
-                pass: "cfl",
-                what: format!(
-                    "the CFL limit (max speed {:.3e} m/s) asks for {n:.0} substeps in this frame, beyond the cap of {MAX_SUBSTEPS_PER_FRAME}",
-                    self.max_speed
-                ),
-            });
-        }
-        let n = n as u32;
+        let n = self.plan_substeps()?;
         if let Some(e) = &mut self.emit {
             e.plan_frame(queue, &self.scene, self.frame, n, self.particle_count)?;
         }
         self.params.particle_count = self.particle_count;
         let dt = frame_time / f64::from(n);
         self.params.gravity_dt[3] = dt as f32;
-        // The CPU backend's runaway bound for this Δt (G2P checks it, `sim/checks.rs`).
-        self.params.runaway_speed = surge_cpu::runaway_speed(&self.scene, dt) as f32;
+        // The runaway bound both backends use for this Δt (G2P checks it, `sim/checks.rs`).
+        self.params.runaway_speed = surge_core::timestep::runaway_speed(&self.scene, dt) as f32;
         if let Some(o) = &self.obstacles {
             o.plan_frame(queue, self.time, (target - self.time) / f64::from(n), n);
         }
@@ -630,12 +744,37 @@ impl GpuSimulation {
         Ok(n)
     }
 
+    /// The next frame's substep count, from the CFL rule on the last frame's max speed (and the
+    /// obstacles' speed over the frame); [`GpuError::Unstable`] beyond
+    /// [`MAX_SUBSTEPS_PER_FRAME`].
+    fn plan_substeps(&self) -> Result<u32, GpuError> {
+        let target = f64::from(self.frame + 1) / self.scene.time.fps;
+        // The CFL speed includes the obstacles' (a fast wall must not cross a cell per substep).
+        let solid_speed = self
+            .obstacles
+            .as_ref()
+            .map_or(0.0, |o| o.max_speed(self.time, target));
+        let n = surge_core::timestep::frame_substeps(&self.scene, self.max_speed.max(solid_speed));
+        if n > f64::from(MAX_SUBSTEPS_PER_FRAME) {
+            return Err(GpuError::Unstable {
+                frame: self.frame + 1,
+                substep: 0,
+                pass: "cfl",
+                what: format!(
+                    "the CFL limit (max speed {:.3e} m/s) asks for {n:.0} substeps in this frame, beyond the cap of {MAX_SUBSTEPS_PER_FRAME}",
+                    self.max_speed
+                ),
+            });
+        }
+        Ok(n as u32)
+    }
+
     /// Records one substep, every pass of docs/ARCHITECTURE.md, "The step", in order, into
     /// `encoder` (a `CommandEncoder`, or a [`TimedEncoder`] whose timer times each pass).
     pub fn step(&mut self, encoder: &mut impl Encoder) {
         let encoder = &mut encoder.timed();
-        for pass in 0..GPU_PASSES.len() {
-            encoder.begin_pass(pass);
+        for pass in GpuPass::ALL {
+            encoder.begin_pass(pass as usize);
             self.record_pass(encoder, pass);
             encoder.end_pass();
         }
@@ -658,8 +797,8 @@ impl GpuSimulation {
         self.reorder && self.bind.reorder.is_some() && self.emit.is_none()
     }
 
-    /// Records pass `pass` of the substep (an index into [`GPU_PASSES`]).
-    fn record_pass(&self, encoder: &mut TimedEncoder<'_>, pass: usize) {
+    /// Records pass `pass` of the substep.
+    fn record_pass(&self, encoder: &mut TimedEncoder<'_>, pass: GpuPass) {
         let (p, b) = (&self.pipelines, &self.bind);
         // An upper bound of the live count (exact without emitters and sinks).
         let n = self.particle_bound();
@@ -667,7 +806,7 @@ impl GpuSimulation {
         let faces = self.sizes.faces as u32;
         let obstacles = self.obstacles.as_ref();
         match pass {
-            0 => match obstacles {
+            GpuPass::Advect => match obstacles {
                 // Save the positions, advect, the solid at the substep's end, the constraint.
                 Some(o) => {
                     o.record_substep_records(encoder, self.substeps_recorded);
@@ -681,14 +820,14 @@ impl GpuSimulation {
                 }
                 None => p.advect.record(encoder, &b.advect),
             },
-            1 => p.bin.record(encoder, &b.bin, n, cells),
-            2 => {
+            GpuPass::Bin => p.bin.record(encoder, &b.bin, n, cells),
+            GpuPass::Reorder => {
                 if let Some(r) = b.reorder.as_ref().filter(|_| self.reorder) {
                     p.reorder.record(encoder, r);
                 }
             }
-            3 => p.p2g.record(encoder, &b.p2g, faces),
-            4 => match obstacles {
+            GpuPass::P2g => p.p2g.record(encoder, &b.p2g, faces),
+            GpuPass::Classify => match obstacles {
                 Some(o) => o.grid_pass.record_classify(
                     encoder,
                     &o.grid_bind,
@@ -698,31 +837,32 @@ impl GpuSimulation {
                 ),
                 None => p.classify.record(encoder, &b.classify, cells),
             },
-            5 => encoder.copy_buffer_to_buffer(
+            GpuPass::Save => encoder.copy_buffer_to_buffer(
                 &self.field.velocity,
                 0,
                 &self.field.velocity_old,
                 0,
                 self.sizes.faces * 4,
             ),
-            6 => p.gravity.record(encoder, &b.gravity, faces),
-            7 => {
+            GpuPass::Gravity => p.gravity.record(encoder, &b.gravity, faces),
+            GpuPass::Viscosity => {
                 if let Some(v) = &self.viscosity {
                     v.record(encoder, self.viscosity_recorded);
                 }
             }
-            8 => match obstacles {
+            GpuPass::Boundary => match obstacles {
                 Some(o) => o.grid_pass.record_boundary(encoder, &o.grid_bind, faces),
                 None => p.boundary.record(encoder, &b.boundary, faces),
             },
-            9 => match obstacles {
+            GpuPass::Divergence => match obstacles {
                 Some(o) => o.grid_pass.record_rhs(encoder, &o.grid_bind, cells),
                 None => p.divergence.record(encoder, &b.divergence, cells),
             },
-            10 => self
-                .pressure
-                .record(encoder, &b.pressure, self.recorded_iterations, cells),
-            11 => match obstacles {
+            GpuPass::Pressure => {
+                self.pressure
+                    .record(encoder, &b.pressure, self.recorded_iterations, cells)
+            }
+            GpuPass::Project => match obstacles {
                 Some(o) => {
                     o.grid_pass.record_project(encoder, &o.grid_bind, faces);
                     o.grid_pass.record_max_partial(encoder, &o.grid_bind, cells);
@@ -734,10 +874,11 @@ impl GpuSimulation {
                         .record_max_divergence(encoder, &b.divergence, cells);
                 }
             },
-            12 => p
-                .extrapolate
-                .record(encoder, &b.extrapolate, faces, self.layers),
-            13 => {
+            GpuPass::Extrapolate => {
+                p.extrapolate
+                    .record(encoder, &b.extrapolate, faces, self.layers)
+            }
+            GpuPass::G2p => {
                 // The volume correction (pass 12b), timed with G2P: it moves the particles just
                 // before G2P samples the grid (the CPU twin's order, `surge_cpu::volume`).
                 if let Some(v) = &self.volume {
@@ -761,7 +902,7 @@ impl GpuSimulation {
                     e.record(encoder, self.substeps_recorded);
                 }
             }
-            _ => {
+            GpuPass::Report => {
                 // The substep's row of the frame block: solver report and status flags.
                 let row =
                     u64::from(self.substeps_recorded.min(MAX_SUBSTEPS_PER_FRAME - 1)) * self.row;
@@ -828,6 +969,7 @@ impl GpuSimulation {
     /// The once-per-frame sync point: waits for the frame's small block, turns the status flags into
     /// errors, and returns the frame's statistics (`wall_ms` is left for the caller).
     pub fn finish_frame(&mut self, device: &wgpu::Device) -> Result<FrameStats, GpuError> {
+        self.check_no_frame_in_flight()?;
         let (tx, rx) = std::sync::mpsc::channel();
         let slice = self.frame_staging.slice(..);
         slice.map_async(wgpu::MapMode::Read, move |r| {
@@ -844,12 +986,28 @@ impl GpuSimulation {
         rx.recv()
             .map_err(|e| fail(e.to_string()))?
             .map_err(|e| fail(e.to_string()))?;
+        let words = self.read_frame_block()?;
+        self.frame_block_stats(&words)
+    }
+
+    /// The mapped frame block's words (then unmapped).
+    fn read_frame_block(&self) -> Result<Vec<u32>, GpuError> {
+        let slice = self.frame_staging.slice(..);
         let words: Vec<u32> = {
-            let view = slice.get_mapped_range().map_err(|e| fail(e.to_string()))?;
+            let view = slice.get_mapped_range().map_err(|e| GpuError::Readback {
+                buffer: "surge.frame_rows_staging".into(),
+                reason: e.to_string(),
+            })?;
             bytemuck::cast_slice(&view).to_vec()
         };
         self.frame_staging.unmap();
+        Ok(words)
+    }
 
+    /// The frame's statistics and errors from its block (`words`), and the state the next frame
+    /// is planned from: frame index, time, max speed, iterations to record, live count.
+    fn frame_block_stats(&mut self, words: &[u32]) -> Result<FrameStats, GpuError> {
+        let frame = self.frame + 1;
         let tail = (u64::from(MAX_SUBSTEPS_PER_FRAME) * self.row / 4) as usize;
         let status = &words[tail..tail + STATUS_WORDS as usize];
         let mut stats = FrameStats {
@@ -857,7 +1015,7 @@ impl GpuSimulation {
             substeps: self.substeps_recorded,
             ..Default::default()
         };
-        if let Some(e) = self.instability(frame, &words, status) {
+        if let Some(e) = self.instability(frame, words, status) {
             return Err(e);
         }
         for s in 0..self.substeps_recorded.min(MAX_SUBSTEPS_PER_FRAME) as usize {
@@ -880,8 +1038,8 @@ impl GpuSimulation {
             stats.pressure_unconverged += u32::from(row[2] == 0);
             stats.max_divergence = stats.max_divergence.max(f64::from(f32::from_bits(row[3])));
         }
-        self.count_dispatches(&words);
-        self.plan_iterations(&words);
+        self.count_dispatches(words);
+        self.plan_iterations(words);
         if let Some(e) = &self.emit {
             let state = &words[tail + STATUS_WORDS as usize..][..4];
             if state[1] != 0 {
@@ -911,14 +1069,8 @@ impl GpuSimulation {
         Ok(stats)
     }
 
-    /// Sets how many pressure iterations the next frame records per substep (the first frame:
-    /// [`first_frame_iterations`]). The GPU cannot end a recorded loop early: the iterations after
-    /// convergence are zero-workgroup indirect dispatches, which cost the GPU no workgroups but
-    /// still cost the host their recording and wgpu's validation of each indirect call, so the host
-    /// records what recent solves needed: twice the last frame's largest count plus 16,
-    /// never more than `max_iterations`; a solve that used up its recorded iterations without
-    /// converging sends the next frame back to the full `max_iterations`. Solves still stop at the
-    /// tolerance; only the idle tail is trimmed.
+    /// Splits the frame's pressure dispatches into working, empty and idle ones from the host's
+    /// gate plan and the gates' counters in the frame block ([`Self::dispatch_counts`]).
     fn count_dispatches(&mut self, words: &[u32]) {
         let solves = 1 + u64::from(self.volume.is_some());
         let plan = &self.gate_plan;
@@ -947,6 +1099,15 @@ impl GpuSimulation {
         self.dispatches
     }
 
+    /// Sets how many pressure iterations the next frame records per substep (the first frame:
+    /// [`first_frame_iterations`]). The GPU cannot end a recorded loop early: the iterations after
+    /// convergence are zero-workgroup indirect dispatches, which cost the GPU no workgroups but
+    /// still cost the host their recording (and, on a device that keeps wgpu's indirect validation,
+    /// a validation dispatch each: [`crate::instance_flags`]), so the host
+    /// records what recent solves needed: twice the last frame's largest count plus 16,
+    /// never more than `max_iterations`; a solve that used up its recorded iterations without
+    /// converging sends the next frame back to the full `max_iterations`. Solves still stop at the
+    /// tolerance; only the idle tail is trimmed.
     fn plan_iterations(&mut self, words: &[u32]) {
         let cap = self.scene.solver.max_iterations;
         let mut largest = 0;
@@ -988,6 +1149,7 @@ impl GpuSimulation {
         ring: Option<&mut crate::readback::FrameRing>,
     ) -> Result<FrameStats, GpuError> {
         let start = Instant::now();
+        self.check_no_frame_in_flight()?;
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let n = self.begin_frame(queue)?;
         let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {

@@ -152,7 +152,9 @@
 //! Devices created with `wgpu::InstanceFlags::VALIDATION_INDIRECT_CALL` (wgpu's default) add one
 //! single-workgroup validation dispatch of their own before each indirect dispatch, which clamps
 //! the arguments to the device's limits; the gate writes only zeros or counts the host computed
-//! within those limits (`crate::kernel::workgroups`).
+//! within those limits (`crate::kernel::workgroups`), so Surge's own devices are created without
+//! it and [`crate::instance_flags`] gives an app the flags for its own (on lavapipe the check made
+//! a substep of the default scene 8.5 times slower and its resident memory 6 times larger).
 //!
 //! What an empty dispatch still costs is its recording (about 1 µs of CPU each to record and
 //! validate), so the host records a cap near what the solves need (twice the last frame's
