@@ -21,7 +21,7 @@
 //!
 //! Achieved bandwidth = the traffic model's bytes per substep ([`traffic`]) over the timed
 //! milliseconds per substep, set against the copy bandwidth: a WGSL copy on the GPU
-//! ([`surge_gpu::bandwidth`]), a rayon copy at the configured thread count on the CPU
+//! ([`surge_gpu::measure_copy_bandwidth`]), a rayon copy at the configured thread count on the CPU
 //! ([`cpu_copy_bandwidth`]).
 
 mod report;
@@ -35,8 +35,8 @@ use clap::{Args, ValueEnum};
 use rayon::prelude::*;
 use surge_core::{FluidBox, FrameStats, Scene, Transfer};
 use surge_cpu::CpuSimulation;
-use surge_gpu::bandwidth::CopyBandwidth;
-use surge_gpu::buffers::Sizes;
+use surge_gpu::CopyBandwidth;
+use surge_gpu::Sizes;
 use surge_gpu::timestamps::{PassTiming, TIMESTAMP_FEATURES};
 use surge_gpu::{GpuContext, GpuError, GpuSimulation};
 
@@ -286,15 +286,11 @@ pub fn bench(args: BenchArgs, memory_budget: Option<u64>) -> Result<(), Failure>
     let mut bandwidth = Vec::new();
     let mut gpu_bandwidth = 0.0;
     if let Some(ctx) = &gpu {
-        let bytes = surge_gpu::bandwidth::copy_buffer_bytes(&ctx.device.limits());
+        let bytes = surge_gpu::copy_buffer_bytes(&ctx.device.limits());
         eprintln!("bench: gpu copy bandwidth ({} MiB)", bytes >> 20);
-        let copy = surge_gpu::bandwidth::measure_copy_bandwidth(
-            &ctx.device,
-            &ctx.queue,
-            bytes,
-            COPY_BATCH_SECONDS,
-        )
-        .context("measuring the GPU copy bandwidth")?;
+        let copy =
+            surge_gpu::measure_copy_bandwidth(&ctx.device, &ctx.queue, bytes, COPY_BATCH_SECONDS)
+                .context("measuring the GPU copy bandwidth")?;
         gpu_bandwidth = copy.bytes_per_second();
         bandwidth.push(Bandwidth {
             backend: "gpu",
@@ -611,10 +607,10 @@ fn cpu_model() -> String {
         .unwrap_or_else(|| "unknown".to_owned())
 }
 
-/// Bytes of each buffer of the CPU copy: [`surge_gpu::bandwidth::MAX_COPY_BYTES`], or less where the
+/// Bytes of each buffer of the CPU copy: [`surge_gpu::MAX_COPY_BYTES`], or less where the
 /// two buffers would take more than a quarter of the available memory (at least 1 MiB).
 fn cpu_copy_bytes(memory_budget: Option<u64>) -> usize {
-    let max = surge_gpu::bandwidth::MAX_COPY_BYTES;
+    let max = surge_gpu::MAX_COPY_BYTES;
     let bytes = memory_budget.map_or(max, |b| (b / 8).clamp(1 << 20, max));
     usize::try_from(bytes).unwrap_or(1 << 20)
 }

@@ -196,7 +196,7 @@ impl Sizes {
             .fold(chunk, u64::max)
     }
 
-    /// Whether the particles get a spare set ([`SpareBuffers`]) and are reordered: with one chunk.
+    /// Whether the particles get a spare set (`SpareBuffers`) and are reordered: with one chunk.
     pub fn reorders(&self) -> bool {
         self.chunk_count() == 1
     }
@@ -323,7 +323,7 @@ pub struct ParticleChunk {
     /// `array<vec4<f32>>`, 3·`count`: APIC vectors c_u of the chunk's particles, then c_v, then
     /// c_w (1/s); a 16-byte stand-in, never read, without APIC.
     pub affine: wgpu::Buffer,
-    /// The chunk's [`ChunkUniform`] (`var<uniform> chunk: Chunk` in the particle passes).
+    /// The chunk's `ChunkUniform` (`var<uniform> chunk: Chunk` in the particle passes).
     pub info: wgpu::Buffer,
     /// Global index of the chunk's first particle.
     pub first: u32,

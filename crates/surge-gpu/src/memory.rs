@@ -3,7 +3,7 @@
 //! ([`Sizes`] for the particle, field and scratch sets and the multigrid levels; the frame block;
 //! the obstacles', viscosity solver's and emitters' buffers), plus the CLI's frame ring of
 //! staging buffers. `tests/gpu_memory.rs` checks it against the bytes the crate's buffer
-//! creation really counts ([`crate::alloc::created_bytes`]).
+//! creation really counts (`alloc::created_bytes`, with the `testing` feature).
 
 use surge_core::memory::MemoryEstimate;
 use surge_core::{Obstacle, Scene};

@@ -8,8 +8,7 @@ pub const COMMON: &str = include_str!("../../../shaders/shared/common.wgsl");
 /// The surface passes' header (the `Surface` uniform block and its helpers), after [`COMMON`].
 pub const SURFACE: &str = include_str!("../../../shaders/shared/surface.wgsl");
 
-/// Embeds `shaders/<name>` at compile time.
-#[macro_export]
+/// Embeds `shaders/<name>` at compile time (crate-private; `crate::shader_source!`).
 macro_rules! shader_source {
     ($name:literal) => {
         include_str!(concat!(
@@ -19,6 +18,7 @@ macro_rules! shader_source {
         ))
     };
 }
+pub(crate) use shader_source;
 
 /// The full text naga and the driver see for a pass: the prelude, then the pass.
 pub fn with_prelude(body: &str) -> String {

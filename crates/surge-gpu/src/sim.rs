@@ -617,7 +617,7 @@ impl GpuSimulation {
             return Err(GpuError::Validation(e.to_string()));
         }
         let max_speed = surge_core::start::max_speed(&start.velocities);
-        let params = crate::gpu_params(scene, &grid, count, 0.0);
+        let params = crate::params::gpu_params(scene, &grid, count, 0.0);
         let sim = Self {
             scene: scene.clone(),
             grid,
@@ -693,7 +693,7 @@ impl GpuSimulation {
         }
         queue.submit([encoder.finish()]);
         let faces = self.sizes.faces as usize;
-        let weight: Vec<f32> = crate::testing::read(device, queue, &self.field.weight, faces)?;
+        let weight: Vec<f32> = crate::transfer::read(device, queue, &self.field.weight, faces)?;
         let valid: Vec<u32> = weight.iter().map(|&w| u32::from(w > 0.0)).collect();
         queue.write_buffer(&self.field.valid, 0, bytemuck::cast_slice(&valid));
         let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label });
@@ -931,8 +931,11 @@ impl GpuSimulation {
     }
 
     /// Records the end of a frame: the max-speed reduction and the copy of the frame block into its
-    /// staging buffer.
-    pub fn end_frame(&mut self, encoder: &mut wgpu::CommandEncoder) {
+    /// staging buffer, into `encoder` (the same encoder types as [`Self::step`]: a
+    /// `CommandEncoder` or a [`TimedEncoder`]; nothing of it is timed, it is outside every step
+    /// pass).
+    pub fn end_frame(&mut self, encoder: &mut impl Encoder) {
+        let encoder = &mut encoder.timed();
         self.pipelines
             .max_speed
             .record(encoder, &self.bind.max_speed);
@@ -1237,8 +1240,8 @@ impl GpuSimulation {
                 .particle_count
                 .saturating_sub(chunk.first)
                 .min(chunk.count) as usize;
-            let p: Vec<[f32; 4]> = crate::testing::read(device, queue, &chunk.positions, live)?;
-            let v: Vec<[f32; 4]> = crate::testing::read(device, queue, &chunk.velocities, live)?;
+            let p: Vec<[f32; 4]> = crate::transfer::read(device, queue, &chunk.positions, live)?;
+            let v: Vec<[f32; 4]> = crate::transfer::read(device, queue, &chunk.velocities, live)?;
             positions.extend(p.iter().map(to3));
             velocities.extend(v.iter().map(to3));
         }
@@ -1252,7 +1255,7 @@ impl GpuSimulation {
         device: &wgpu::Device,
         queue: &wgpu::Queue,
     ) -> Result<Vec<u32>, GpuError> {
-        crate::testing::read(
+        crate::transfer::read(
             device,
             queue,
             &self.particles.ids,
@@ -1327,16 +1330,19 @@ impl GpuSimulation {
 
     /// Every particle buffer: the chunks, the unsplit binning arrays (`cell_of`, `sorted`), the
     /// original ids and the reorder's spare set.
+    #[cfg(feature = "testing")]
     pub fn particle_buffers(&self) -> &ParticleBuffers {
         &self.particles
     }
 
     /// Field buffers.
+    #[cfg(feature = "testing")]
     pub fn field(&self) -> &FieldBuffers {
         &self.field
     }
 
     /// Scratch buffers (the last substep's pressure rhs and solver scalars, for tests and tools).
+    #[cfg(feature = "testing")]
     pub fn scratch(&self) -> &ScratchBuffers {
         &self.scratch
     }

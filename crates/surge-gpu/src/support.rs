@@ -6,7 +6,7 @@ use surge_core::Scene;
 use crate::GpuError;
 
 /// The first feature of `scene` the GPU backend lacks, named as in [`GpuError::Unsupported`], or
-/// `None` when it can run the scene: more than [`crate::passes::emit::MAX_REGIONS`] emitters or
+/// `None` when it can run the scene: more than `passes::emit::MAX_REGIONS` (32) emitters or
 /// sinks are refused (obstacles of every shape run with every solver).
 pub fn unsupported_feature(scene: &Scene) -> Option<&'static str> {
     let most = crate::passes::emit::MAX_REGIONS;

@@ -524,7 +524,7 @@ impl GpuSurface {
             return Err(GpuError::Validation(e.to_string()));
         }
         let u = &self.uniform;
-        let phi = crate::testing::read(device, queue, &self.phi, u.nodes[3] as usize)?;
+        let phi = crate::transfer::read(device, queue, &self.phi, u.nodes[3] as usize)?;
         Ok(LevelSet {
             origin: Vec3::new(
                 u.origin_spacing[0],
@@ -576,7 +576,7 @@ impl GpuSurface {
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(GpuError::Validation(e.to_string()));
         }
-        let [v, t]: [u32; 2] = crate::testing::read::<u32>(device, queue, &totals, 2)?
+        let [v, t]: [u32; 2] = crate::transfer::read::<u32>(device, queue, &totals, 2)?
             .try_into()
             .map_err(|_| GpuError::Readback {
                 buffer: "surge.surface_totals".into(),
@@ -627,9 +627,9 @@ impl GpuSurface {
             return Err(GpuError::Validation(e.to_string()));
         }
         let floats: Vec<f32> =
-            crate::testing::read(device, queue, &self.vertices, (v * VERTEX_FLOATS) as usize)?;
+            crate::transfer::read(device, queue, &self.vertices, (v * VERTEX_FLOATS) as usize)?;
         let indices: Vec<u32> =
-            crate::testing::read(device, queue, &self.triangles, (t * 3) as usize)?;
+            crate::transfer::read(device, queue, &self.triangles, (t * 3) as usize)?;
         let (positions, normals) = floats
             .chunks_exact(VERTEX_FLOATS as usize)
             .map(|f| (Vec3::new(f[0], f[1], f[2]), Vec3::new(f[3], f[4], f[5])))

@@ -1,6 +1,10 @@
-//! Helpers for tests and tools: upload plain data, read buffers back (blocking).
+//! Helpers for tests and tools: upload plain data, read buffers back (blocking), the tests'
+//! devices and scenes. Compiled only with the `testing` feature (and for this crate's unit tests);
+//! no production path calls into it.
 
-use crate::GpuError;
+/// Copies `count` elements of a buffer to the host, waiting for the GPU (the crate's own blocking
+/// readback, which the `read_*` methods of the simulation and the surface use too).
+pub use crate::transfer::read;
 
 /// Creates a storage buffer holding `data`.
 pub fn upload<T: bytemuck::Pod>(
@@ -23,60 +27,6 @@ pub fn upload<T: bytemuck::Pod>(
     );
     queue.write_buffer(&buffer, 0, bytes);
     buffer
-}
-
-/// Copies `count` elements of `buffer` to the host, waiting for the GPU.
-pub fn read<T: bytemuck::Pod>(
-    device: &wgpu::Device,
-    queue: &wgpu::Queue,
-    buffer: &wgpu::Buffer,
-    count: usize,
-) -> Result<Vec<T>, GpuError> {
-    let bytes = (count * std::mem::size_of::<T>()) as u64;
-    if bytes == 0 {
-        return Ok(Vec::new());
-    }
-    let staging = crate::alloc::buffer(
-        device,
-        &wgpu::BufferDescriptor {
-            label: Some("surge.readback"),
-            size: bytes.next_multiple_of(4),
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        },
-    );
-    let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
-        label: Some("surge.readback"),
-    });
-    encoder.copy_buffer_to_buffer(buffer, 0, &staging, 0, bytes.next_multiple_of(4));
-    let index = queue.submit([encoder.finish()]);
-    let slice = staging.slice(..);
-    let (tx, rx) = std::sync::mpsc::channel();
-    slice.map_async(wgpu::MapMode::Read, move |r| {
-        let _ = tx.send(r);
-    });
-    let fail = |reason: String| GpuError::Readback {
-        buffer: buffer_label(buffer),
-        reason,
-    };
-    device
-        .poll(wgpu::PollType::Wait {
-            submission_index: Some(index),
-            timeout: None,
-        })
-        .map_err(|e| fail(e.to_string()))?;
-    rx.recv()
-        .map_err(|e| fail(e.to_string()))?
-        .map_err(|e| fail(e.to_string()))?;
-    let data = slice.get_mapped_range().map_err(|e| fail(e.to_string()))?;
-    let out = bytemuck::cast_slice::<u8, T>(&data[..bytes as usize]).to_vec();
-    drop(data);
-    staging.unmap();
-    Ok(out)
-}
-
-fn buffer_label(_buffer: &wgpu::Buffer) -> String {
-    "buffer".to_owned()
 }
 
 /// The device of the GPU tests. Tests run for real on whatever adapter wgpu finds (lavapipe in CI);

@@ -71,7 +71,7 @@ impl Obstacles {
             // The solid never changes: its node φ, open fractions (and zero solid velocities)
             // once, for every substep. The grid passes read dims and Δx from params, which the
             // host otherwise writes first at `begin_frame`.
-            let grid_params = crate::gpu_params(scene, &scene.grid(), 0, 0.0);
+            let grid_params = crate::params::gpu_params(scene, &scene.grid(), 0, 0.0);
             queue.write_buffer(params, 0, bytemuck::bytes_of(&grid_params));
             let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
                 label: Some("surge.solid_static"),

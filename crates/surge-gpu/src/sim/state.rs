@@ -35,7 +35,7 @@ impl GpuSimulation {
             for chunk in &self.particles.chunks {
                 let c = chunk.count as usize;
                 let words: Vec<[f32; 4]> =
-                    crate::testing::read(device, queue, &chunk.affine, 3 * c)?;
+                    crate::transfer::read(device, queue, &chunk.affine, 3 * c)?;
                 // Slots past the live particles (capacity for emitters) hold nothing.
                 let live = c.min(n.saturating_sub(chunk.first as usize));
                 for (axis, a) in affine.iter_mut().enumerate() {
@@ -47,7 +47,7 @@ impl GpuSimulation {
                 }
             }
         }
-        let faces: Vec<f32> = crate::testing::read(
+        let faces: Vec<f32> = crate::transfer::read(
             device,
             queue,
             &self.field.velocity,
@@ -60,7 +60,7 @@ impl GpuSimulation {
             *f = faces[at..at + len].to_vec();
             at += len;
         }
-        let pressure: Vec<f32> = crate::testing::read(
+        let pressure: Vec<f32> = crate::transfer::read(
             device,
             queue,
             &self.field.pressure,
