@@ -541,8 +541,8 @@ fn scene_buffer_bytes(scene: &Scene) -> (u64, u64) {
     let nodes = (nx + 1) * (ny + 1) * (nz + 1);
     let substeps = u64::from(crate::MAX_SUBSTEPS_PER_FRAME);
     let mut binding = sizes.largest_buffer();
-    // The frame block: a row of up to 48 bytes per substep, the status and emitter words.
-    let mut buffer = substeps * 48 + crate::buffers::STATUS_WORDS * 4 + emit::STATE_BYTES;
+    // The frame block: a row per substep, the status and emitter words.
+    let mut buffer = crate::sim::frame_block_bytes(scene.physics.viscosity > 0.0);
     if PassSet::Obstacles.used_by(scene) {
         let meshes = scene
             .obstacles

@@ -9,12 +9,8 @@ use surge_core::memory::MemoryEstimate;
 use surge_core::{Obstacle, Scene};
 
 use crate::MAX_SUBSTEPS_PER_FRAME;
-use crate::buffers::{STATUS_WORDS, Sizes};
+use crate::buffers::Sizes;
 use crate::passes::emit;
-
-/// Bytes of one frame-block row (`sim.rs`: `ROW`, `VISCOUS_ROW`).
-const ROW: u64 = 48;
-const VISCOUS_ROW: u64 = 64;
 
 /// The device memory of a GPU run of `scene` with room for `particles` particles (the capacity:
 /// [`Scene::max_particles`] before seeding), chunked for `limits`, and `ring_slots` staging slots
@@ -41,8 +37,7 @@ pub fn device_estimate(
         sizes.total_bytes(),
     );
     let viscous = scene.physics.viscosity > 0.0;
-    let row = if viscous { VISCOUS_ROW } else { ROW };
-    let block = u64::from(MAX_SUBSTEPS_PER_FRAME) * row + STATUS_WORDS * 4 + emit::STATE_BYTES;
+    let block = crate::sim::frame_block_bytes(viscous);
     // The frame block and its staging copy; the parameter block; without obstacles the pressure
     // solve's all-open face weights.
     let open_all = if scene.obstacles.is_empty() {

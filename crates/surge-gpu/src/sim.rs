@@ -60,7 +60,7 @@
 //!   into working, empty and idle ones ([`DispatchCounts`]) from the gates' counters in the frame
 //!   block.
 //! - **The one wait** is [`GpuSimulation::finish_frame`]'s `poll`: it returns when the frame's
-//!   submission has finished, and the frame block it maps (48 bytes a substep plus the status
+//!   submission has finished, and the frame block it maps (32 bytes a substep plus the status
 //!   words) gives the statistics, the typed errors and the next frame's substep count. The next
 //!   frame is recorded only after it, so the GPU idles while the host plans and records.
 //! - **Without the wait:** [`GpuSimulation::submit_frame`] and [`GpuSimulation::poll_frame`]
@@ -238,14 +238,25 @@ pub const GPU_PASSES: [&str; GpuPass::ALL.len()] = {
     names
 };
 
-/// Bytes of one per-substep row of the frame block: scalars[0..4], status[0..4], then the pressure
-/// gates' two frame counters (indirect dispatches enabled, gates that changed an entry; summed
-/// over the frame so far, see [`GpuSimulation::dispatch_counts`]) and two words of padding.
-const ROW: u64 = 48;
+/// Bytes of one per-substep row of the frame block: scalars[0..4] then status[0..4].
+const ROW: u64 = 32;
 /// Bytes of a row in a viscous scene: [`ROW`], then the viscosity solve's report words 0..4.
 const VISCOUS_ROW: u64 = ROW + 16;
-/// Word of a row where the gate counters start.
-const GATE_WORD: usize = 8;
+/// Bytes of the frame block (the rows of [`MAX_SUBSTEPS_PER_FRAME`] substeps, the status words, the
+/// emitters' state words and the gates' counters) of a scene with or without viscosity: one buffer, and its staging
+/// copy, which the device's `max_buffer_size` must hold.
+pub(crate) fn frame_block_bytes(viscous: bool) -> u64 {
+    let row = if viscous { VISCOUS_ROW } else { ROW };
+    u64::from(MAX_SUBSTEPS_PER_FRAME) * row
+        + STATUS_WORDS * 4
+        + crate::passes::emit::STATE_BYTES
+        + GATE_BYTES
+}
+
+/// Bytes of the pressure gates' two frame counters (indirect dispatches enabled, gates that changed
+/// an entry, both summed over the frame; see [`GpuSimulation::dispatch_counts`]) and two words of
+/// padding, at the end of the frame block, after the status and the emitters' state words.
+const GATE_BYTES: u64 = 16;
 /// Word of a viscous row where the viscosity solve's report starts.
 pub(crate) const VISCOSITY_WORD: usize = (ROW / 4) as usize;
 /// Status words reset at the start of a frame: no NaN, no bad particle (u32::MAX), speed 0, no
@@ -482,6 +493,16 @@ impl GpuSimulation {
             .with_affine(apic)
             .with_limits(&limits);
         sizes.check(&limits)?;
+        let block = frame_block_bytes(scene.physics.viscosity > 0.0);
+        if block > limits.max_buffer_size {
+            return Err(GpuError::Limit {
+                what: "max_buffer_size",
+                need: format!(
+                    "{block} bytes in one buffer (the frame block: a row for each of up to {MAX_SUBSTEPS_PER_FRAME} substeps)"
+                ),
+                limit: limits.max_buffer_size.to_string(),
+            });
+        }
         let pipelines = match pipelines {
             Some(p) => p.clone(),
             None => Pipelines::new(device)?,
@@ -562,9 +583,7 @@ impl GpuSimulation {
             None
         };
         // The frame block: the rows, the status words, and the emitters' state words.
-        let rows_bytes = u64::from(MAX_SUBSTEPS_PER_FRAME) * row
-            + STATUS_WORDS * 4
-            + crate::passes::emit::STATE_BYTES;
+        let rows_bytes = frame_block_bytes(viscosity.is_some());
         let frame_rows = crate::alloc::buffer(
             device,
             &wgpu::BufferDescriptor {
@@ -914,9 +933,6 @@ impl GpuSimulation {
                     row + 16,
                     16,
                 );
-                // The gates' frame counters so far (pressure and volume solves alike).
-                let (counters, offset) = b.pressure.counters();
-                encoder.copy_buffer_to_buffer(counters, offset, &self.frame_rows, row + 32, 16);
                 if let Some(v) = &self.viscosity {
                     encoder.copy_buffer_to_buffer(
                         &v.buffers.scalars,
@@ -953,6 +969,15 @@ impl GpuSimulation {
                 crate::passes::emit::STATE_BYTES,
             );
         }
+        // The pressure gates' counters of the whole frame (pressure and volume solves alike).
+        let (counters, offset) = self.bind.pressure.counters();
+        encoder.copy_buffer_to_buffer(
+            counters,
+            offset,
+            &self.frame_rows,
+            tail + STATUS_WORDS * 4 + crate::passes::emit::STATE_BYTES,
+            GATE_BYTES,
+        );
         let rows = u64::from(self.substeps_recorded.min(MAX_SUBSTEPS_PER_FRAME)) * self.row;
         if rows > 0 {
             encoder.copy_buffer_to_buffer(&self.frame_rows, 0, &self.frame_staging, 0, rows);
@@ -962,7 +987,7 @@ impl GpuSimulation {
             tail,
             &self.frame_staging,
             tail,
-            STATUS_WORDS * 4 + crate::passes::emit::STATE_BYTES,
+            STATUS_WORDS * 4 + crate::passes::emit::STATE_BYTES + GATE_BYTES,
         );
     }
 
@@ -1074,21 +1099,19 @@ impl GpuSimulation {
     fn count_dispatches(&mut self, words: &[u32]) {
         let solves = 1 + u64::from(self.volume.is_some());
         let plan = &self.gate_plan;
-        let mut counts = DispatchCounts::default();
-        let (mut enabled, mut changed) = (0u64, 0u64);
-        let rows = self.substeps_recorded.min(MAX_SUBSTEPS_PER_FRAME) as usize;
-        for s in 0..rows {
-            let row = &words[s * (self.row / 4) as usize..][..(self.row / 4) as usize];
-            // The counters add up over the frame: this substep's share is the difference.
-            let (e, c) = (u64::from(row[GATE_WORD]), u64::from(row[GATE_WORD + 1]));
-            let (de, dc) = (e.saturating_sub(enabled), c.saturating_sub(changed));
-            (enabled, changed) = (e, c);
-            counts.substeps += 1;
-            counts.recorded += solves * u64::from(plan.recorded);
-            counts.working += solves * u64::from(plan.direct) + de + dc;
-            counts.empty += (solves * u64::from(plan.indirect)).saturating_sub(de);
-        }
-        self.dispatches = counts;
+        let rows = u64::from(self.substeps_recorded.min(MAX_SUBSTEPS_PER_FRAME));
+        // The gates' counters, summed over the frame's solves on the GPU.
+        let at = (u64::from(MAX_SUBSTEPS_PER_FRAME) * self.row / 4) as usize
+            + STATUS_WORDS as usize
+            + (crate::passes::emit::STATE_BYTES / 4) as usize;
+        let (enabled, changed) = (u64::from(words[at]), u64::from(words[at + 1]));
+        let indirect = rows * solves * u64::from(plan.indirect);
+        self.dispatches = DispatchCounts {
+            substeps: rows as u32,
+            recorded: rows * solves * u64::from(plan.recorded),
+            working: rows * solves * u64::from(plan.direct) + enabled + changed,
+            empty: indirect.saturating_sub(enabled),
+        };
     }
 
     /// How the pressure solves' dispatches of the last finished frame split into working, empty
