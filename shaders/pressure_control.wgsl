@@ -16,13 +16,6 @@
 // Words of ScratchBuffers::scalars (0..3 in the prelude; 4.. are the solvers', mirrored in passes/pressure.rs).
 // Every access here is atomic because the setup counts with atomics (integer adds and ORs are order-free).
 
-struct Solver {
-    tolerance: f32, // relative residual to reach
-    omega: f32,     // SOR factor of RBGS
-    method: u32,    // METHOD_*
-    zero: u32,      // always 0, opaque to the compiler (see `opaque`)
-}
-
 const METHOD_PCG: u32 = 2u;   // METHOD_MGPCG = 3 is CG too (singular handling alike)
 const SCALAR_DONE: u32 = 4u;        // u32: 1 once the iteration stopped (converged, breakdown, NaN, or b = 0)
 const SCALAR_BNORM: u32 = 5u;       // f32: ‖b − mean‖∞ over the unknowns
@@ -174,18 +167,6 @@ fn open_air(c: u32) -> vec2<u32> {
     }
     return vec2<u32>(open, air);
 }
-
-// Open fraction of side `side` (0 +x, 1 −x, 2 +y, 3 −y, 4 +z, 5 −z) of cell q: the obstacles' face weight
-// (surge_cpu::solid, Batty et al. 2007), 1 on every interior face of a scene without obstacles, so that
-// w·t = t and Σ w counts the neighbours exactly as the unweighted stencil does.
-fn side_open(q: vec3<u32>, side: u32) -> f32 {
-    let axis = side / 2u;
-    var f = q;
-    if side % 2u == 0u { f[axis] += 1u; }
-    let fd = face_dims(params.dims, axis);
-    return face_open[face_base(params.face_counts, axis) + f.x + fd.x * (f.y + fd.y * f.z)];
-}
-
 
 // Whether cell c is an unknown: fluid with at least one non-solid neighbour (else diag = 0, p = 0).
 fn is_unknown(c: u32) -> bool {

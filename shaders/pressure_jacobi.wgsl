@@ -8,13 +8,6 @@
 
 const SCALAR_DONE: u32 = 4u;
 
-struct Solver {
-    tolerance: f32, // relative residual to reach
-    omega: f32,     // SOR factor of RBGS
-    method: u32,    // METHOD_*
-    zero: u32,      // always 0, opaque to the compiler (see `opaque`)
-}
-
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> cell_type: array<u32>;
 @group(0) @binding(2) var<storage, read> rhs: array<f32>;
@@ -25,18 +18,6 @@ struct Solver {
 @group(0) @binding(7) var<storage, read_write> scalars: array<u32>;
 @group(0) @binding(8) var<uniform> solver: Solver;
 @group(0) @binding(9) var<storage, read> face_open: array<f32>; // face weights (see side_open)
-
-// Open fraction of side `side` (0 +x, 1 −x, 2 +y, 3 −y, 4 +z, 5 −z) of cell q: the obstacles' face weight
-// (surge_cpu::solid, Batty et al. 2007), 1 on every interior face of a scene without obstacles, so that
-// w·t = t and Σ w counts the neighbours exactly as the unweighted stencil does.
-fn side_open(q: vec3<u32>, side: u32) -> f32 {
-    let axis = side / 2u;
-    var f = q;
-    if side % 2u == 0u { f[axis] += 1u; }
-    let fd = face_dims(params.dims, axis);
-    return face_open[face_base(params.face_counts, axis) + f.x + fd.x * (f.y + fd.y * f.z)];
-}
-
 
 // One neighbour's term of (A·src)_c in difference form, hi and lo parts each (see pressure_control.wgsl), and
 // its share of the diagonal.
@@ -63,28 +44,6 @@ fn stencil(c: u32, v: vec2<f32>) -> vec2<f32> {
     if q.z + 1u < d.z { a += term(c + d.x * d.y, v, side_open(q, 4u)); }
     if q.z > 0u { a += term(c - d.x * d.y, v, side_open(q, 5u)); }
     return a;
-}
-
-// x, unchanged, in a form the compiler cannot see through: OR-ing the bits with a uniform that is always 0 keeps
-// it from simplifying the error-free transformation below ((a + b) − a → b, which some drivers' optimisers,
-// Mesa's among them, apply to float ops not marked exact, and which would silently zero the error term).
-fn opaque(x: f32) -> f32 {
-    return bitcast<f32>(bitcast<u32>(x) | solver.zero);
-}
-
-// Error-free sum (Knuth's TwoSum): a + b = s + e exactly, (s, e) returned.
-fn two_sum(a: f32, b: f32) -> vec2<f32> {
-    let t = opaque(a + b);
-    let bb = opaque(t - a);
-    return vec2<f32>(t, (a - (t - bb)) + (b - bb));
-}
-
-// (hi, lo) + d as a double-float, renormalised so that |lo| ≤ ulp(hi)/2 (hi stays the f32 nearest hi + lo).
-fn df_add(x: vec2<f32>, d: f32) -> vec2<f32> {
-    let t = two_sum(x.x, d);
-    let lo = t.y + x.y;
-    let hi = opaque(t.x + lo);
-    return vec2<f32>(hi, lo - (hi - t.x));
 }
 
 @compute @workgroup_size(WG)

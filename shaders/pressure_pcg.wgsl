@@ -21,13 +21,6 @@ const METHOD_MGPCG: u32 = 3u;
 const SCALAR_SINGULAR: u32 = 12u; // u32: 1 for a singular solve (no Dirichlet row)
 const SCALAR_Z_MEAN: u32 = 16u;   // f32: mean of z, removed by rho in a singular MGPCG solve
 
-struct Solver {
-    tolerance: f32, // relative residual to reach
-    omega: f32,     // SOR factor of RBGS
-    method: u32,    // METHOD_*
-    zero: u32,      // always 0, opaque to the compiler (see `opaque`)
-}
-
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> cell_type: array<u32>;
 @group(0) @binding(2) var<storage, read_write> x: array<f32>;
@@ -39,17 +32,6 @@ struct Solver {
 @group(0) @binding(8) var<storage, read_write> scalars: array<u32>;
 @group(0) @binding(9) var<uniform> solver: Solver;
 @group(0) @binding(10) var<storage, read> face_open: array<f32>; // face weights (see side_open)
-
-// Open fraction of side `side` (0 +x, 1 −x, 2 +y, 3 −y, 4 +z, 5 −z) of cell q: the obstacles' face weight
-// (surge_cpu::solid, Batty et al. 2007), 1 on every interior face of a scene without obstacles, so that
-// w·t = t and Σ w counts the neighbours exactly as the unweighted stencil does.
-fn side_open(q: vec3<u32>, side: u32) -> f32 {
-    let axis = side / 2u;
-    var f = q;
-    if side % 2u == 0u { f[axis] += 1u; }
-    let fd = face_dims(params.dims, axis);
-    return face_open[face_base(params.face_counts, axis) + f.x + fd.x * (f.y + fd.y * f.z)];
-}
 
 var<workgroup> tree: array<f32, WG>;
 var<workgroup> wg_flag: u32;
@@ -147,28 +129,6 @@ fn inv_diag(c: u32) -> f32 {
     if p.z + 1u < d.z && cell_type[c + d.x * d.y] != CELL_SOLID { diag += side_open(p, 4u); }
     if p.z > 0u && cell_type[c - d.x * d.y] != CELL_SOLID { diag += side_open(p, 5u); }
     return select(0.0, 1.0 / diag, diag > 0.0);
-}
-
-// x, unchanged, in a form the compiler cannot see through: OR-ing the bits with a uniform that is always 0 keeps
-// it from simplifying the error-free transformation below ((a + b) − a → b, which some drivers' optimisers,
-// Mesa's among them, apply to float ops not marked exact, and which would silently zero the error term).
-fn opaque(x: f32) -> f32 {
-    return bitcast<f32>(bitcast<u32>(x) | solver.zero);
-}
-
-// Error-free sum (Knuth's TwoSum): a + b = s + e exactly, (s, e) returned.
-fn two_sum(a: f32, b: f32) -> vec2<f32> {
-    let t = opaque(a + b);
-    let bb = opaque(t - a);
-    return vec2<f32>(t, (a - (t - bb)) + (b - bb));
-}
-
-// (hi, lo) + d as a double-float, renormalised so that |lo| ≤ ulp(hi)/2 (hi stays the f32 nearest hi + lo).
-fn df_add(x: vec2<f32>, d: f32) -> vec2<f32> {
-    let t = two_sum(x.x, d);
-    let lo = t.y + x.y;
-    let hi = opaque(t.x + lo);
-    return vec2<f32>(hi, lo - (hi - t.x));
 }
 
 // x_c += d as a double-float (x, x_lo).

@@ -444,7 +444,7 @@ impl Needs {
 /// written only by the solve's gate, as zeros or counts the host computed within the limits
 /// (`passes::pressure`, "No idle dispatches"), so the check buys nothing. Measured on lavapipe
 /// (`surge bench --backend gpu --cases default --substeps 4`, three alternating rounds on the
-/// 2-core development VM, docs/BENCHMARKS.md): with the check 8.5 s a substep and a peak of 3.9 GB
+/// 2-core development VM, BENCHMARKS.md): with the check 8.5 s a substep and a peak of 3.9 GB
 /// resident, without it 1.0 s and 0.6 GB. A device whose instance keeps the flag runs Surge
 /// correctly, only slower and with that memory. [`crate::GpuContext`] uses this.
 pub fn instance_flags(flags: wgpu::InstanceFlags) -> wgpu::InstanceFlags {

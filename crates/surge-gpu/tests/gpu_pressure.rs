@@ -790,7 +790,7 @@ fn solver_uniform_matches_wgsl_layout() {
         "pressure_pcg.wgsl",
     ] {
         let body = std::fs::read_to_string(dir.join(file)).expect("shader source");
-        let source = surge_gpu::shader::with_prelude(&body);
+        let source = surge_gpu::shader::pass_source(file, &body);
         let module = naga::front::wgsl::parse_str(&source)
             .unwrap_or_else(|e| panic!("{file}: {}", e.emit_to_string(&source)));
         let (handle, ty) = module
@@ -836,7 +836,7 @@ fn pressure_shaders_validate() {
         "pressure_mg.wgsl",
     ] {
         let body = std::fs::read_to_string(dir.join(file)).expect("shader source");
-        let source = surge_gpu::shader::with_prelude(&body);
+        let source = surge_gpu::shader::pass_source(file, &body);
         let module = naga::front::wgsl::parse_str(&source)
             .unwrap_or_else(|e| panic!("{file}: {}", e.emit_to_string(&source)));
         naga::valid::Validator::new(

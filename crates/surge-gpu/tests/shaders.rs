@@ -6,7 +6,9 @@ use std::path::{Path, PathBuf};
 
 use surge_core::gpu::GpuParams;
 use surge_gpu::buffers::ChunkUniform;
-use surge_gpu::shader::{COMMON, SURFACE, pass_source, with_prelude, with_surface_prelude};
+use surge_gpu::shader::{
+    COMMON, PRESSURE, SURFACE, pass_source, with_prelude, with_surface_prelude,
+};
 
 fn shader_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shaders")
@@ -69,6 +71,10 @@ fn every_shader_parses_and_validates() {
             pass_source(file_name, &body)
         } else if body == COMMON {
             body
+        } else if body == PRESSURE {
+            // The pressure header names bindings its passes declare: it is validated within each
+            // of them.
+            continue;
         } else {
             with_prelude(&body)
         };
@@ -310,4 +316,101 @@ fn limit_table_matches_the_shaders() {
         }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// The `u32` constants of a composed shader, by name.
+fn u32_constants(module: &naga::Module) -> Vec<(String, u32)> {
+    module
+        .constants
+        .iter()
+        .filter_map(|(_, c)| {
+            let name = c.name.clone()?;
+            match module.global_expressions[c.init] {
+                naga::Expression::Literal(naga::Literal::U32(v)) => Some((name, v)),
+                _ => None,
+            }
+        })
+        .collect()
+}
+
+/// The words of the solvers' scalar blocks, which the host reads and writes by index, are the
+/// shaders' own: every `SCALAR_*` and `METHOD_*` constant of the pressure shaders (their prelude
+/// included) equals the constant of that name in `surge_gpu::passes::pressure` (or, for the
+/// prelude's report words 0..3, the row layout `frame_block_stats` reads), and the viscosity
+/// shader's `V_*` report words equal `surge_gpu::passes::viscosity`'s `SCALAR_*`. A word a shader
+/// declares that the table does not know fails too, so none goes unchecked.
+#[test]
+fn solver_words_match_the_host() {
+    use surge_gpu::passes::{pressure as p, viscosity as v};
+    let pressure: &[(&str, u32)] = &[
+        ("METHOD_JACOBI", p::METHOD_JACOBI),
+        ("METHOD_RBGS", p::METHOD_RBGS),
+        ("METHOD_PCG", p::METHOD_PCG),
+        ("METHOD_MGPCG", p::METHOD_MGPCG),
+        ("COARSEST_SWEEPS", p::COARSEST_SWEEPS),
+        // The report words of the prelude: the frame block's row, words 0..3 (sim.rs).
+        ("SCALAR_ITERATIONS", 0),
+        ("SCALAR_RESIDUAL", 1),
+        ("SCALAR_CONVERGED", 2),
+        ("SCALAR_MAX_DIVERGENCE", 3),
+        ("SCALAR_DONE", p::SCALAR_DONE),
+        ("SCALAR_BNORM", p::SCALAR_BNORM),
+        ("SCALAR_B_MEAN", p::SCALAR_B_MEAN),
+        ("SCALAR_RHO", p::SCALAR_RHO),
+        ("SCALAR_ALPHA", p::SCALAR_ALPHA),
+        ("SCALAR_BETA", p::SCALAR_BETA),
+        ("SCALAR_OPEN", p::SCALAR_OPEN),
+        ("SCALAR_UNKNOWNS", p::SCALAR_UNKNOWNS),
+        ("SCALAR_SINGULAR", p::SCALAR_SINGULAR),
+        ("SCALAR_X_MEAN", p::SCALAR_X_MEAN),
+        ("SCALAR_BEST", p::SCALAR_BEST),
+        ("SCALAR_STALE", p::SCALAR_STALE),
+        ("SCALAR_Z_MEAN", p::SCALAR_Z_MEAN),
+        ("SCALAR_OVER", p::SCALAR_OVER),
+        ("SCALAR_GATE", p::SCALAR_GATE),
+    ];
+    let viscosity: &[(&str, u32)] = &[
+        ("V_ITERATIONS", v::SCALAR_ITERATIONS as u32),
+        ("V_RESIDUAL", v::SCALAR_RESIDUAL as u32),
+        ("V_CONVERGED", v::SCALAR_CONVERGED as u32),
+        ("V_DONE", v::SCALAR_DONE as u32),
+    ];
+    let word = |name: &str| name.starts_with("SCALAR_") || name.starts_with("METHOD_");
+    let mut failures = Vec::new();
+    let mut checked = 0;
+    let mut files = Vec::new();
+    wgsl_files(&shader_dir(), &mut files);
+    for path in files
+        .iter()
+        .filter(|p| !p.starts_with(shader_dir().join("shared")))
+    {
+        let file = path.file_name().and_then(|n| n.to_str()).expect("utf-8");
+        let (table, ours): (&[(&str, u32)], &dyn Fn(&str) -> bool) =
+            if file.starts_with("pressure_") {
+                (pressure, &word)
+            } else if file == "viscosity.wgsl" {
+                (viscosity, &|n: &str| viscosity.iter().any(|&(k, _)| k == n))
+            } else {
+                continue;
+            };
+        let body = std::fs::read_to_string(path).expect("readable shader");
+        let module = validate(file, &pass_source(file, &body)).expect("valid shader");
+        for (name, value) in u32_constants(&module) {
+            match table.iter().find(|&&(k, _)| k == name) {
+                Some(&(_, host)) => {
+                    checked += 1;
+                    if host != value {
+                        failures.push(format!("{file}: {name} is {value}, the host's is {host}"));
+                    }
+                }
+                None if ours(&name) => {
+                    failures.push(format!("{file}: {name} = {value} has no host constant"))
+                }
+                None => {}
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+    assert!(checked >= 40, "only {checked} words checked");
+    eprintln!("{checked} solver words match the host's");
 }

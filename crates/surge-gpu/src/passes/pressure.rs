@@ -588,23 +588,24 @@ impl PressureKernels {
     pub fn new(device: &wgpu::Device) -> Self {
         let reduce = shader::module(device, "reduce", shader_source!("reduce.wgsl"));
         let r = |entry| ComputeKernel::new(device, &reduce, "reduce", entry, &REDUCE);
-        let control = shader::module(
+        let control = shader::pressure_module(
             device,
             "pressure_control",
             shader_source!("pressure_control.wgsl"),
         );
         let c = |entry| ComputeKernel::new(device, &control, "pressure_control", entry, &CONTROL);
-        let jacobi = shader::module(
+        let jacobi = shader::pressure_module(
             device,
             "pressure_jacobi",
             shader_source!("pressure_jacobi.wgsl"),
         );
-        let rbgs = shader::module(
+        let rbgs = shader::pressure_module(
             device,
             "pressure_rbgs",
             shader_source!("pressure_rbgs.wgsl"),
         );
-        let pcg = shader::module(device, "pressure_pcg", shader_source!("pressure_pcg.wgsl"));
+        let pcg =
+            shader::pressure_module(device, "pressure_pcg", shader_source!("pressure_pcg.wgsl"));
         let mg = shader::module(device, "pressure_mg", shader_source!("pressure_mg.wgsl"));
         let gate = shader::module(
             device,
