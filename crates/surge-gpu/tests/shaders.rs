@@ -385,14 +385,14 @@ fn solver_words_match_the_host() {
         .filter(|p| !p.starts_with(shader_dir().join("shared")))
     {
         let file = path.file_name().and_then(|n| n.to_str()).expect("utf-8");
-        let (table, ours): (&[(&str, u32)], &dyn Fn(&str) -> bool) =
-            if file.starts_with("pressure_") {
-                (pressure, &word)
-            } else if file == "viscosity.wgsl" {
-                (viscosity, &|n: &str| viscosity.iter().any(|&(k, _)| k == n))
-            } else {
-                continue;
-            };
+        // The pressure shaders' every word is known; the viscosity shader's report words are.
+        let (table, strict) = if file.starts_with("pressure_") {
+            (pressure, true)
+        } else if file == "viscosity.wgsl" {
+            (viscosity, false)
+        } else {
+            continue;
+        };
         let body = std::fs::read_to_string(path).expect("readable shader");
         let module = validate(file, &pass_source(file, &body)).expect("valid shader");
         for (name, value) in u32_constants(&module) {
@@ -403,7 +403,7 @@ fn solver_words_match_the_host() {
                         failures.push(format!("{file}: {name} is {value}, the host's is {host}"));
                     }
                 }
-                None if ours(&name) => {
+                None if strict && word(&name) => {
                     failures.push(format!("{file}: {name} = {value} has no host constant"))
                 }
                 None => {}
