@@ -444,7 +444,7 @@ impl Needs {
 /// written only by the solve's gate, as zeros or counts the host computed within the limits
 /// (`passes::pressure`, "No idle dispatches"), so the check buys nothing. Measured on lavapipe
 /// (`surge bench --backend gpu --cases default --substeps 4`, three alternating rounds on the
-/// 2-core development VM, docs/BENCHMARKS.md): with the check 8.5 s a substep and a peak of 3.9 GB
+/// 2-core development VM, BENCHMARKS.md): with the check 8.5 s a substep and a peak of 3.9 GB
 /// resident, without it 1.0 s and 0.6 GB. A device whose instance keeps the flag runs Surge
 /// correctly, only slower and with that memory. [`crate::GpuContext`] uses this.
 pub fn instance_flags(flags: wgpu::InstanceFlags) -> wgpu::InstanceFlags {
@@ -541,8 +541,8 @@ fn scene_buffer_bytes(scene: &Scene) -> (u64, u64) {
     let nodes = (nx + 1) * (ny + 1) * (nz + 1);
     let substeps = u64::from(crate::MAX_SUBSTEPS_PER_FRAME);
     let mut binding = sizes.largest_buffer();
-    // The frame block: a row of up to 48 bytes per substep, the status and emitter words.
-    let mut buffer = substeps * 48 + crate::buffers::STATUS_WORDS * 4 + emit::STATE_BYTES;
+    // The frame block: a row per substep, the status and emitter words.
+    let mut buffer = crate::sim::frame_block_bytes(scene.physics.viscosity > 0.0);
     if PassSet::Obstacles.used_by(scene) {
         let meshes = scene
             .obstacles
