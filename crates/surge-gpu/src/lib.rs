@@ -54,42 +54,19 @@ mod transfer;
 // Without the feature, what only the tests use (their helpers, the solver words they decode) is
 // unused, hence `allow(dead_code)` there; the feature builds (clippy --all-targets, the tests)
 // still report dead private code.
-#[cfg(feature = "testing")]
-pub mod alloc;
-#[cfg(not(feature = "testing"))]
-#[allow(dead_code)]
-mod alloc;
-#[cfg(feature = "testing")]
-pub mod bandwidth;
-#[cfg(not(feature = "testing"))]
-#[allow(dead_code)]
-mod bandwidth;
-#[cfg(feature = "testing")]
-pub mod buffers;
-#[cfg(not(feature = "testing"))]
-#[allow(dead_code)]
-mod buffers;
-#[cfg(feature = "testing")]
-pub mod kernel;
-#[cfg(not(feature = "testing"))]
-#[allow(dead_code)]
-mod kernel;
-#[cfg(feature = "testing")]
-pub mod limits;
-#[cfg(not(feature = "testing"))]
-#[allow(dead_code)]
-mod limits;
+macro_rules! internal {
+    ($($name:ident),* $(,)?) => {
+        $(
+            #[cfg(feature = "testing")]
+            pub mod $name;
+            #[cfg(not(feature = "testing"))]
+            #[allow(dead_code)]
+            mod $name;
+        )*
+    };
+}
+internal!(alloc, bandwidth, buffers, kernel, limits, passes, shader);
 mod params;
-#[cfg(feature = "testing")]
-pub mod passes;
-#[cfg(not(feature = "testing"))]
-#[allow(dead_code)]
-mod passes;
-#[cfg(feature = "testing")]
-pub mod shader;
-#[cfg(not(feature = "testing"))]
-#[allow(dead_code)]
-mod shader;
 #[cfg(any(test, feature = "testing"))]
 pub mod testing;
 
