@@ -184,6 +184,7 @@ pub const SHADERS: &[ShaderNeeds] = {
         shader("max_speed", Step, &max_speed::BINDINGS, WG * 4),
         // `tree` (vec2<u32>) and the flag.
         shader("viscosity", Viscosity, &viscosity::BINDINGS, WG * 8 + 4),
+        shader("viscosity_gate", Viscosity, &viscosity::GATE, 0),
         shader("volume", VolumeCorrection, &volume::BINDINGS, 0),
         // `block`.
         shader("emit", Emitters, &emit::BINDINGS, WG * 4),

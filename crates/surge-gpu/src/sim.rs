@@ -18,8 +18,8 @@
 //!                                          advect → bin (clear, count, scan up/down, scatter,
 //!                                          sort by id) → reorder (gather ×2, copy back) → P2G
 //!                                          (a pass per chunk) → classify → save (copy) → gravity
-//!                                          → viscosity (viscous scenes: CG with a done flag, like
-//!                                          the pressure's) → boundary → divergence → pressure (one compute pass:
+//!                                          → viscosity (viscous scenes: CG with a done flag and
+//!                                          a gate every 4 iterations, like the pressure's) → boundary → divergence → pressure (one compute pass:
 //!                                          every 8 iterations a check on the GPU and a gate; once
 //!                                          converged or stalled, the remaining recorded indirect
 //!                                          dispatches have zero workgroups) → project, max |∇·u|

@@ -4,10 +4,19 @@
 //! Jacobi-preconditioned CG over all faces at once (u, v and w are independent systems; CG on their
 //! direct sum converges to the same solution as the CPU's three MIC(0)-PCG solves). The host records
 //! a fixed number of iterations per substep; the kernels read a done flag that the single-workgroup
-//! kernels set on convergence, so the rest are dispatched but return at once. One recorded CG
-//! iteration is `matvec`, its reduction levels, `alpha_step`, `update`, its levels, `beta`,
-//! `direction`: 5 dispatches plus 2 per reduction level beyond the first (one level per factor 256
-//! beyond 65536 faces). Nothing goes back to the host inside a frame.
+//! kernels set on convergence. One recorded CG iteration is `matvec`, its reduction levels,
+//! `alpha_step`, `update`, its levels, `beta`, `direction`: 5 dispatches plus 2 per reduction level
+//! beyond the first (one level per factor 256 beyond 65536 faces). Nothing goes back to the host
+//! inside a frame.
+//!
+//! The setup (`setup` … `direction`) is dispatched directly; every dispatch of the iterations is
+//! indirect, from an entry of an argument buffer per thread count (the faces, one workgroup, each
+//! reduction level), and a gate (`shaders/viscosity_gate.wgsl`, one workgroup, direct) after the
+//! setup and after every [`GATE_EVERY`] iterations writes the entries: full counts while the solve
+//! runs, zero once the done flag is set. So at most [`GATE_EVERY`] recorded iterations after
+//! convergence launch workgroups (which return at once), and the rest launch none, as in the
+//! pressure solve (`passes::pressure`, "No idle dispatches"). The kernels still test the flag, so
+//! the results are those of direct dispatches, bit for bit.
 //!
 //! The pass's buffers ([`ViscosityBuffers`]: right-hand side, diagonal, r, s, q, partials, scalars)
 //! belong to the scratch set but are allocated only for a viscous scene, by [`Viscosity::new`].
@@ -31,6 +40,8 @@ pub const SCALAR_DONE: usize = 3;
 pub const SCALAR_WORDS: u64 = 8;
 /// Reduction levels beyond the first that a face count may need (any u32 count: 2).
 const REDUCE_LEVELS: u32 = 2;
+/// Recorded CG iterations between two gates (the most that still launch after convergence).
+pub const GATE_EVERY: u32 = 4;
 
 /// The pass's uniform block (`Viscosity` in the shader).
 #[repr(C)]
@@ -58,6 +69,7 @@ pub struct ViscosityPass {
     matvec: ComputeKernel,
     alpha_step: ComputeKernel,
     update: ComputeKernel,
+    gate: ComputeKernel,
 }
 
 /// Bindings of `viscosity.wgsl`, in `@binding` order: params, the pass uniform, the level uniform,
@@ -77,10 +89,18 @@ pub(crate) const BINDINGS: [Binding; 12] = [
     Binding::ReadWrite,
 ];
 
+/// Bindings of `viscosity_gate.wgsl`: the scalar block, the gate table, the indirect arguments.
+pub(crate) const GATE: [Binding; 3] = [Binding::ReadOnly, Binding::ReadOnly, Binding::ReadWrite];
+
 impl ViscosityPass {
     /// Compiles the pass.
     pub fn new(device: &wgpu::Device) -> Self {
         let module = crate::shader::module(device, "viscosity", shader_source!("viscosity.wgsl"));
+        let gate = crate::shader::module(
+            device,
+            "viscosity_gate",
+            shader_source!("viscosity_gate.wgsl"),
+        );
         let k = |entry| ComputeKernel::new(device, &module, "viscosity", entry, &BINDINGS);
         Self {
             setup: k("setup"),
@@ -92,6 +112,7 @@ impl ViscosityPass {
             matvec: k("matvec"),
             alpha_step: k("alpha_step"),
             update: k("update"),
+            gate: ComputeKernel::new(device, &gate, "viscosity_gate", "gate", &GATE),
         }
     }
 }
@@ -149,10 +170,17 @@ impl ViscosityBuffers {
     }
 }
 
-/// Bind groups: `levels[0]` for every kernel, `levels[l]` for the `reduce` of level `l`.
+/// Bind groups: `levels[0]` for every kernel, `levels[l]` for the `reduce` of level `l`; the gate's
+/// and its buffers.
 #[derive(Debug)]
 pub struct ViscosityBindings {
     levels: Vec<wgpu::BindGroup>,
+    /// The indirect arguments: (x, y, z, unused) workgroups per entry of [`Self::entries`].
+    args: wgpu::Buffer,
+    /// The thread count of each entry of `args`.
+    entries: Vec<u32>,
+    /// `viscosity_gate.wgsl`'s: scalars, table, args.
+    gate: wgpu::BindGroup,
 }
 
 /// The viscosity pass of one simulation: pipelines, buffers and bind groups (built only for a
@@ -232,41 +260,69 @@ impl Viscosity {
                 )
             })
             .collect();
+        // One indirect entry per thread count the iterations dispatch, and the gate's table of
+        // their full workgroup counts.
+        let wg = surge_core::gpu::WORKGROUP_SIZE;
+        let mut entries = vec![faces, wg];
+        for size in reduce_levels(faces) {
+            if !entries.contains(&size) {
+                entries.push(size);
+            }
+        }
+        let mut table = vec![entries.len() as u32, 0, 0, 0];
+        for &threads in &entries {
+            let (x, y) = crate::kernel::workgroups(threads);
+            table.extend([x, y, 1, 0]);
+        }
+        let table = crate::alloc::buffer_init(
+            device,
+            &wgpu::util::BufferInitDescriptor {
+                label: Some("surge.viscosity_gate_table"),
+                contents: bytemuck::cast_slice(&table),
+                usage: wgpu::BufferUsages::STORAGE,
+            },
+        );
+        let args = crate::alloc::buffer_init(
+            device,
+            &wgpu::util::BufferInitDescriptor {
+                label: Some("surge.viscosity_args"),
+                contents: bytemuck::cast_slice(&vec![0u32; 4 * entries.len()]),
+                usage: wgpu::BufferUsages::INDIRECT | wgpu::BufferUsages::STORAGE,
+            },
+        );
+        let gate = pass
+            .gate
+            .bind(device, &[&buffers.scalars, &table, &args]);
         Self {
             pass,
             buffers,
-            bind: ViscosityBindings { levels },
+            bind: ViscosityBindings {
+                levels,
+                args,
+                entries,
+                gate,
+            },
             faces,
         }
     }
 
-    /// Sizes of the reduction levels beyond the first that a reduction over the faces runs (each
-    /// entry: the number of words that level reduces).
-    fn extra_levels(&self) -> Vec<u32> {
-        let wg = surge_core::gpu::WORKGROUP_SIZE;
-        let mut out = Vec::new();
-        let mut size = self.faces.div_ceil(wg);
-        while size > wg {
-            out.push(size);
-            size = size.div_ceil(wg);
-        }
-        out
-    }
-
     /// Records one solve of at most `iterations` CG iterations into `encoder`, in one compute
-    /// pass (wgpu orders the dispatches of a pass).
+    /// pass (wgpu orders the dispatches of a pass; a gate's writes to the arguments are seen by the
+    /// indirect dispatches after it).
     pub fn record(&self, encoder: &mut impl Encoder, iterations: u32) {
         let encoder = &mut encoder.timed();
         encoder.clear_buffer(&self.buffers.scalars, 0, None);
         let p = &self.pass;
-        let main = &self.bind.levels[0];
-        let levels = self.extra_levels();
+        let b = &self.bind;
+        let main = &b.levels[0];
+        let levels = reduce_levels(self.faces);
         let mut pass = encoder.compute_pass("surge.viscosity");
         let wg = surge_core::gpu::WORKGROUP_SIZE;
         let faces = self.faces;
+        // The setup: direct.
         let reduce = |pass: &mut wgpu::ComputePass<'_>| {
             for (l, &size) in levels.iter().enumerate() {
-                p.reduce.dispatch(pass, &self.bind.levels[l + 1], size);
+                p.reduce.dispatch(pass, &b.levels[l + 1], size);
             }
         };
         p.setup.dispatch(&mut pass, main, faces);
@@ -276,14 +332,46 @@ impl Viscosity {
         reduce(&mut pass);
         p.beta.dispatch(&mut pass, main, wg);
         p.direction.dispatch(&mut pass, main, faces);
-        for _ in 0..iterations {
-            p.matvec.dispatch(&mut pass, main, faces);
+        // The iterations: indirect, from the entry of their thread count.
+        let indirect = |pass: &mut wgpu::ComputePass<'_>,
+                        kernel: &ComputeKernel,
+                        bind_group: &wgpu::BindGroup,
+                        threads: u32| {
+            let entry = b.entries.iter().position(|&t| t == threads);
+            let entry = entry.expect("every thread count of the iterations has an entry");
+            pass.set_pipeline(&kernel.pipeline);
+            pass.set_bind_group(0, bind_group, &[]);
+            pass.dispatch_workgroups_indirect(&b.args, 16 * entry as u64);
+        };
+        let reduce = |pass: &mut wgpu::ComputePass<'_>| {
+            for (l, &size) in levels.iter().enumerate() {
+                indirect(pass, &p.reduce, &b.levels[l + 1], size);
+            }
+        };
+        for i in 0..iterations {
+            if i % GATE_EVERY == 0 {
+                p.gate.dispatch(&mut pass, &b.gate, wg);
+            }
+            indirect(&mut pass, &p.matvec, main, faces);
             reduce(&mut pass);
-            p.alpha_step.dispatch(&mut pass, main, wg);
-            p.update.dispatch(&mut pass, main, faces);
+            indirect(&mut pass, &p.alpha_step, main, wg);
+            indirect(&mut pass, &p.update, main, faces);
             reduce(&mut pass);
-            p.beta.dispatch(&mut pass, main, wg);
-            p.direction.dispatch(&mut pass, main, faces);
+            indirect(&mut pass, &p.beta, main, wg);
+            indirect(&mut pass, &p.direction, main, faces);
         }
     }
+}
+
+/// Sizes of the reduction levels beyond the first that a reduction over `faces` faces runs (each
+/// entry: the number of words that level reduces).
+fn reduce_levels(faces: u32) -> Vec<u32> {
+    let wg = surge_core::gpu::WORKGROUP_SIZE;
+    let mut out = Vec::new();
+    let mut size = faces.div_ceil(wg);
+    while size > wg {
+        out.push(size);
+        size = size.div_ceil(wg);
+    }
+    out
 }
