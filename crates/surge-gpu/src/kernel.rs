@@ -204,6 +204,21 @@ impl ComputeKernel {
         pass.dispatch_workgroups(x, y, 1);
     }
 
+    /// Dispatches the workgroups that the (x, y, z) words at byte `offset` of `args` hold when the
+    /// dispatch runs (an `INDIRECT` buffer a gate kernel writes: `passes::pressure`,
+    /// `passes::viscosity`).
+    pub fn dispatch_indirect(
+        &self,
+        pass: &mut wgpu::ComputePass<'_>,
+        bind_group: &wgpu::BindGroup,
+        args: &wgpu::Buffer,
+        offset: u64,
+    ) {
+        pass.set_pipeline(&self.pipeline);
+        pass.set_bind_group(0, bind_group, &[]);
+        pass.dispatch_workgroups_indirect(args, offset);
+    }
+
     /// Records this kernel as its own labelled compute pass (one pass per dispatch keeps wgpu's
     /// barriers between dependent dispatches explicit and gives per-pass labels to debuggers),
     /// with timestamps when `encoder` carries a [`crate::timestamps::PassTimer`].

@@ -1348,9 +1348,7 @@ impl Recorder<'_, '_> {
                     segment[cond as usize] += 1;
                 }
                 if let Some(pass) = self.pass.as_deref_mut() {
-                    pass.set_pipeline(&kernel.pipeline);
-                    pass.set_bind_group(0, bind_group, &[]);
-                    pass.dispatch_workgroups_indirect(&self.b.args, 16 * index as u64);
+                    kernel.dispatch_indirect(pass, bind_group, &self.b.args, 16 * index as u64);
                 }
             }
             // The setup, or a thread count without an entry (a caller's own cell count):

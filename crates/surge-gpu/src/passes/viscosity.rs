@@ -339,9 +339,7 @@ impl Viscosity {
                         threads: u32| {
             let entry = b.entries.iter().position(|&t| t == threads);
             let entry = entry.expect("every thread count of the iterations has an entry");
-            pass.set_pipeline(&kernel.pipeline);
-            pass.set_bind_group(0, bind_group, &[]);
-            pass.dispatch_workgroups_indirect(&b.args, 16 * entry as u64);
+            kernel.dispatch_indirect(pass, bind_group, &b.args, 16 * entry as u64);
         };
         let reduce = |pass: &mut wgpu::ComputePass<'_>| {
             for (l, &size) in levels.iter().enumerate() {
