@@ -33,7 +33,6 @@ const CONVERGED_FLOOR: u32 = 2u;     // SCALAR_CONVERGED: not that, but every ce
 const EPS: f32 = 1.1920929e-7;       // 2⁻²³, f32 machine epsilon
 // Checks without a new smallest residual after which the iteration is declared stalled (see `check`).
 const STALL_CHECKS: u32 = 16u;
-const NON_FINITE: u32 = 0x7f800000u; // bits of +inf; |x| bits at or above it are inf or NaN
 
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<uniform> solver: Solver;
@@ -47,16 +46,9 @@ const NON_FINITE: u32 = 0x7f800000u; // bits of +inf; |x| bits at or above it ar
 @group(0) @binding(9) var<storage, read_write> lo: array<f32>;
 @group(0) @binding(10) var<storage, read> face_open: array<f32>; // face weights (see side_open)
 
-var<workgroup> tree: array<u32, WG>;
-var<workgroup> wg_flag: u32;
 var<workgroup> wg_unknowns: atomic<u32>;
 var<workgroup> wg_open: atomic<u32>;
 var<workgroup> wg_over: atomic<u32>;
-
-// Bits of |v|: non-negative floats order like their bits, NaN above +inf.
-fn abs_bits(v: f32) -> u32 {
-    return bitcast<u32>(v) & 0x7fffffffu;
-}
 
 fn scalar_f32(word: u32) -> f32 {
     return bitcast<f32>(atomicLoad(&scalars[word]));
@@ -173,48 +165,10 @@ fn is_unknown(c: u32) -> bool {
     return cell_type[c] == CELL_FLUID && open_air(c).x > 0u;
 }
 
-// Workgroup sum (fixed pairing); every thread gets the total.
-fn tree_sum(lid: u32, v: f32) -> f32 {
-    tree[lid] = bitcast<u32>(v);
-    workgroupBarrier();
-    for (var s = WG / 2u; s > 0u; s = s / 2u) {
-        if lid < s {
-            tree[lid] = bitcast<u32>(bitcast<f32>(tree[lid]) + bitcast<f32>(tree[lid + s]));
-        }
-        workgroupBarrier();
-    }
-    return bitcast<f32>(tree[0]);
-}
-
-// Workgroup max of u32 bits; every thread gets it.
-fn tree_max(lid: u32, v: u32) -> u32 {
-    tree[lid] = v;
-    workgroupBarrier();
-    for (var s = WG / 2u; s > 0u; s = s / 2u) {
-        if lid < s {
-            tree[lid] = max(tree[lid], tree[lid + s]);
-        }
-        workgroupBarrier();
-    }
-    return tree[0];
-}
-
-// (offset, size) of the last level of a reduction over `cells` values: the first level of at most WG words
-// (reduce.wgsl's layout: level 1 at 0, each next level after it).
-fn top_span(cells: u32) -> vec2<u32> {
-    var size = (cells + WG - 1u) / WG;
-    var offset = 0u;
-    while size > WG {
-        offset += size;
-        size = (size + WG - 1u) / WG;
-    }
-    return vec2<u32>(offset, size);
-}
-
-// Level-1 partial of workgroup `wid` (ignored beyond the level: the last row of a 2D dispatch is padded).
+// Level-1 partial of workgroup `wid` of a reduction over the cells (shared/krylov.wgsl's layout).
 fn write_partial(lid: u32, wid: vec3<u32>, v: u32) {
-    let g = wid.x + wid.y * ROW_GROUPS;
-    if lid == 0u && g < (params.dims.w + WG - 1u) / WG {
+    let g = partial_slot(lid, wid, params.dims.w);
+    if g != NO_PARTIAL {
         partials[g] = v;
     }
 }

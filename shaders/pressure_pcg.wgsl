@@ -6,15 +6,21 @@
 // pressure_control.wgsl; the solution returned is hi), r = scratch.residual, s = scratch.search,
 // q = scratch.product (A·s); z = D⁻¹r is never stored and D is counted from the cell types where needed.
 // Dot products: workgroup tree partials → reduce.wgsl levels → the last level inside the single-workgroup α/β
-// kernels, which also compute the step on the GPU. Every kernel leaves at once when scalars[SCALAR_DONE] is set;
-// alpha counts the iterations actually done. pressure_control.wgsl recomputes the true residual r = b − A·x
-// every K iterations (residual replacement) and checks the residual of the f32 solution.
+// kernels (shared/krylov.wgsl), which compute the step on the GPU with shared/cg.wgsl's steps; every kernel leaves
+// at once when scalars[SCALAR_DONE] is set, and alpha counts the iterations actually done. pressure_control.wgsl
+// recomputes the true residual r = b − A·x every K iterations (residual replacement) and checks the residual of
+// the f32 solution.
 
 const SCALAR_DONE: u32 = 4u;   // u32: 1 once the iteration stopped
 const SCALAR_RHO: u32 = 7u;    // f32: ρ = z·r of the current residual
 const SCALAR_ALPHA: u32 = 8u;  // f32: α = ρ / (s·A·s)
 const SCALAR_BETA: u32 = 9u;   // f32: β = ρ_new / ρ (0 on a restart)
-const NON_FINITE: u32 = 0x7f800000u;
+// The words cg.wgsl's steps use (SCALAR_ITERATIONS is the prelude's report word).
+const CG_ITERATIONS: u32 = SCALAR_ITERATIONS;
+const CG_DONE: u32 = SCALAR_DONE;
+const CG_RHO: u32 = SCALAR_RHO;
+const CG_ALPHA: u32 = SCALAR_ALPHA;
+const CG_BETA: u32 = SCALAR_BETA;
 // With METHOD_MGPCG, z = M⁻¹r is the V-cycle's (pressure_mg.wgsl), stored in q between update and matvec (q is
 // dead there): rho reads z·r from it, direction s = z + β·s, and update's ρ partials go unused.
 const METHOD_MGPCG: u32 = 3u;
@@ -32,13 +38,6 @@ const SCALAR_Z_MEAN: u32 = 16u;   // f32: mean of z, removed by rho in a singula
 @group(0) @binding(8) var<storage, read_write> scalars: array<u32>;
 @group(0) @binding(9) var<uniform> solver: Solver;
 @group(0) @binding(10) var<storage, read> face_open: array<f32>; // face weights (see side_open)
-
-var<workgroup> tree: array<f32, WG>;
-var<workgroup> wg_flag: u32;
-
-fn scalar_f32(word: u32) -> f32 {
-    return bitcast<f32>(scalars[word]);
-}
 
 // One neighbour's term of (A·s)_c in difference form (see pressure_control.wgsl) and its share of the diagonal.
 fn term(n: u32, vc: f32, w: f32) -> vec2<f32> {
@@ -66,52 +65,22 @@ fn stencil(c: u32, vc: f32) -> vec2<f32> {
     return a;
 }
 
-// Workgroup sum (fixed pairing); every thread gets the total.
-fn tree_sum(lid: u32, v: f32) -> f32 {
-    tree[lid] = v;
-    workgroupBarrier();
-    for (var h = WG / 2u; h > 0u; h = h / 2u) {
-        if lid < h {
-            tree[lid] = tree[lid] + tree[lid + h];
-        }
-        workgroupBarrier();
-    }
-    return tree[0];
-}
-
-// Level-1 partial of workgroup `wid` (ignored beyond the level: the last row of a 2D dispatch is padded).
+// Level-1 partial of workgroup `wid` of a reduction over the cells.
 fn write_partial(lid: u32, wid: vec3<u32>, v: f32) {
-    let g = wid.x + wid.y * ROW_GROUPS;
-    if lid == 0u && g < (params.dims.w + WG - 1u) / WG {
+    let g = partial_slot(lid, wid, params.dims.w);
+    if g != NO_PARTIAL {
         partials[g] = bitcast<u32>(v);
     }
 }
 
-// Sum of the last level (at most WG words, layout of reduce.wgsl) of a reduction over the cells.
+// Sum of the last level (at most WG partials) of a reduction over the cells.
 fn top_sum(lid: u32) -> f32 {
-    var size = (params.dims.w + WG - 1u) / WG;
-    var offset = 0u;
-    while size > WG {
-        offset += size;
-        size = (size + WG - 1u) / WG;
-    }
+    let top = top_span(params.dims.w);
     var v = 0.0;
-    if lid < size {
-        v = bitcast<f32>(partials[offset + lid]);
+    if lid < top.y {
+        v = bitcast<f32>(partials[top.x + lid]);
     }
     return tree_sum(lid, v);
-}
-
-// The whole workgroup leaves together once the iteration has stopped (uniform, so barriers may follow).
-fn stopped(lid: u32) -> bool {
-    if lid == 0u {
-        wg_flag = scalars[SCALAR_DONE];
-    }
-    return workgroupUniformLoad(&wg_flag) != 0u;
-}
-
-fn non_finite(v: f32) -> bool {
-    return (bitcast<u32>(v) & 0x7fffffffu) >= NON_FINITE;
 }
 
 // The preconditioner D⁻¹ at cell c: 1/(non-solid neighbours) on the unknowns, 0 elsewhere (which marks them).
@@ -177,8 +146,7 @@ fn restart(@builtin(local_invocation_index) lid: u32) {
     }
     let total = top_sum(lid);
     if lid == 0u {
-        scalars[SCALAR_RHO] = bitcast<u32>(total);
-        scalars[SCALAR_BETA] = 0u;
+        cg_beta(total, true);
     }
 }
 
@@ -191,16 +159,10 @@ fn beta(@builtin(local_invocation_index) lid: u32) {
     }
     let total = top_sum(lid);
     if lid == 0u {
-        let old = scalar_f32(SCALAR_RHO);
         if non_finite(total) {
             scalars[SCALAR_DONE] = 1u;
         } else {
-            var b = 0.0;
-            if old > 0.0 {
-                b = total / old;
-            }
-            scalars[SCALAR_BETA] = bitcast<u32>(b);
-            scalars[SCALAR_RHO] = bitcast<u32>(total);
+            cg_beta(total, false);
         }
     }
 }
@@ -220,12 +182,7 @@ fn direction(@builtin(global_invocation_id) gid: vec3<u32>) {
     if solver.method == METHOD_MGPCG {
         z = q[c];
     }
-    let b = scalar_f32(SCALAR_BETA);
-    if b == 0.0 {
-        s[c] = z;
-    } else {
-        s[c] = z + b * s[c];
-    }
+    s[c] = cg_direction(z, s[c]);
 }
 
 // q = A·s on the unknowns and level-1 partials of s·q.
@@ -258,16 +215,7 @@ fn alpha(@builtin(local_invocation_index) lid: u32) {
     if stopped(lid) {
         return;
     }
-    let sq = top_sum(lid);
-    if lid == 0u {
-        let rho = scalar_f32(SCALAR_RHO);
-        if sq > 0.0 && !non_finite(sq) && !non_finite(rho) {
-            scalars[SCALAR_ALPHA] = bitcast<u32>(rho / sq);
-            scalars[SCALAR_ITERATIONS] = scalars[SCALAR_ITERATIONS] + 1u;
-        } else {
-            scalars[SCALAR_DONE] = 1u;
-        }
-    }
+    cg_alpha(lid, top_sum(lid));
 }
 
 // x += α·s (double-float), r −= α·q on the unknowns, and level-1 partials of the next ρ = Σ r²/diag.

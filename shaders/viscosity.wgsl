@@ -7,9 +7,9 @@
 // diag_f = 1 + α·(unknown and solid-face neighbours) + wall·(neighbours across a tangential wall), wall = 2α for
 // no slip (mirror ghost −u), 0 for free slip; air neighbours (Neumann) add nothing. `setup` stores diag per face
 // (0 off the unknowns, which marks them) and b = u; the iterate is field.velocity itself (warm start u).
-// Dot products: workgroup trees → `reduce` levels (reduce.wgsl's layout, pairs of (f32 sum, u32 max of |x| bits))
-// → the last level inside the single-workgroup kernels, which compute the CG scalars on the GPU. Every kernel
-// leaves at once when scalars[DONE] is set, so the recorded iterations after convergence do no work.
+// Dot products: workgroup trees → `reduce` levels → the last level inside the single-workgroup kernels, pairs of
+// (f32 sum, u32 max of |x| bits) throughout (shared/krylov.wgsl); the α, β and direction steps and the stop on
+// V_DONE are shared/cg.wgsl's.
 
 struct Viscosity {
     nu: f32,        // kinematic viscosity, m²/s
@@ -35,7 +35,12 @@ const V_BNORM: u32 = 4u;      // f32: ‖b‖∞ over the unknowns
 const V_RHO: u32 = 5u;        // f32: ρ = r·D⁻¹r
 const V_ALPHA: u32 = 6u;      // f32: CG step α
 const V_BETA: u32 = 7u;       // f32: CG β (0: restart, s = z)
-const NON_FINITE: u32 = 0x7f800000u;
+// The words cg.wgsl's steps use.
+const CG_ITERATIONS: u32 = V_ITERATIONS;
+const CG_DONE: u32 = V_DONE;
+const CG_RHO: u32 = V_RHO;
+const CG_ALPHA: u32 = V_ALPHA;
+const CG_BETA: u32 = V_BETA;
 
 const KIND_UNKNOWN: u32 = 0u;
 const KIND_SOLID: u32 = 1u;  // a solid face with a known velocity (wall normal to the component, side of a solid)
@@ -54,17 +59,6 @@ const KIND_FREE: u32 = 3u;
 @group(0) @binding(9) var<storage, read_write> q: array<f32>;
 @group(0) @binding(10) var<storage, read_write> partials: array<vec2<u32>>;
 @group(0) @binding(11) var<storage, read_write> scalars: array<u32>;
-
-var<workgroup> tree: array<vec2<u32>, WG>;
-var<workgroup> wg_flag: u32;
-
-fn scalar_f32(word: u32) -> f32 {
-    return bitcast<f32>(scalars[word]);
-}
-
-fn abs_bits(v: f32) -> u32 {
-    return bitcast<u32>(v) & 0x7fffffffu;
-}
 
 fn alpha() -> f32 {
     return visc.nu * params.gravity_dt.w * params.inv_dx * params.inv_dx;
@@ -135,68 +129,26 @@ fn neighbour_sum_s(f: u32) -> f32 {
     return sum;
 }
 
-// Workgroup (sum, max) of pairs (fixed pairing); every thread gets the result.
-fn tree_pair(lid: u32, v: vec2<u32>) -> vec2<u32> {
-    tree[lid] = v;
-    workgroupBarrier();
-    for (var h = WG / 2u; h > 0u; h = h / 2u) {
-        if lid < h {
-            let a = tree[lid];
-            let o = tree[lid + h];
-            tree[lid] = vec2<u32>(bitcast<u32>(bitcast<f32>(a.x) + bitcast<f32>(o.x)), max(a.y, o.y));
-        }
-        workgroupBarrier();
-    }
-    return tree[0];
-}
-
 fn pair(sum: f32, maxbits: u32) -> vec2<u32> {
     return vec2<u32>(bitcast<u32>(sum), maxbits);
 }
 
-// (offset, size) of level `l` ≥ 1 of a reduction over the faces (reduce.wgsl's layout).
-fn level_span(l: u32) -> vec2<u32> {
-    var size = (params.face_counts.w + WG - 1u) / WG;
-    var offset = 0u;
-    for (var i = 1u; i < l; i++) {
-        offset += size;
-        size = (size + WG - 1u) / WG;
-    }
-    return vec2<u32>(offset, size);
-}
-
 // The last level (at most WG pairs) of a reduction over the faces, reduced by one workgroup.
 fn top_pair(lid: u32) -> vec2<u32> {
-    var size = (params.face_counts.w + WG - 1u) / WG;
-    var offset = 0u;
-    while size > WG {
-        offset += size;
-        size = (size + WG - 1u) / WG;
-    }
+    let top = top_span(params.face_counts.w);
     var v = vec2<u32>(0u, 0u);
-    if lid < size {
-        v = partials[offset + lid];
+    if lid < top.y {
+        v = partials[top.x + lid];
     }
     return tree_pair(lid, v);
 }
 
+// Level-1 partial of workgroup `wid` of a reduction over the faces.
 fn write_partial(lid: u32, wid: vec3<u32>, v: vec2<u32>) {
-    let g = wid.x + wid.y * ROW_GROUPS;
-    if lid == 0u && g < (params.face_counts.w + WG - 1u) / WG {
+    let g = partial_slot(lid, wid, params.face_counts.w);
+    if g != NO_PARTIAL {
         partials[g] = v;
     }
-}
-
-// The whole workgroup leaves together once the iteration has stopped (uniform, so barriers may follow).
-fn stopped(lid: u32) -> bool {
-    if lid == 0u {
-        wg_flag = scalars[V_DONE];
-    }
-    return workgroupUniformLoad(&wg_flag) != 0u;
-}
-
-fn non_finite(v: f32) -> bool {
-    return abs_bits(v) >= NON_FINITE;
 }
 
 // Per face: diag (0 off the unknowns), b = u; level-1 partials of ‖b‖∞ over the unknowns.
@@ -252,8 +204,8 @@ fn reduce(
     @builtin(local_invocation_index) lid: u32,
     @builtin(workgroup_id) wid: vec3<u32>,
 ) {
-    let src = level_span(level.index);
-    let dst = level_span(level.index + 1u);
+    let src = level_span(params.face_counts.w, level.index);
+    let dst = level_span(params.face_counts.w, level.index + 1u);
     let t = thread_index(gid);
     var v = vec2<u32>(0u, 0u);
     if t < src.y {
@@ -328,13 +280,7 @@ fn beta(@builtin(local_invocation_index) lid: u32) {
             scalars[V_DONE] = 1u;
             return;
         }
-        let old = scalar_f32(V_RHO);
-        var be = 0.0;
-        if scalars[V_ITERATIONS] > 0u && old > 0.0 {
-            be = rho_new / old;
-        }
-        scalars[V_BETA] = bitcast<u32>(be);
-        scalars[V_RHO] = bitcast<u32>(rho_new);
+        cg_beta(rho_new, scalars[V_ITERATIONS] == 0u);
     }
 }
 
@@ -349,13 +295,7 @@ fn direction(@builtin(global_invocation_id) gid: vec3<u32>) {
     if d <= 0.0 {
         return;
     }
-    let z = r[f] / d;
-    let be = scalar_f32(V_BETA);
-    if be == 0.0 {
-        s[f] = z;
-    } else {
-        s[f] = z + be * s[f];
-    }
+    s[f] = cg_direction(r[f] / d, s[f]);
 }
 
 // q = A·s on the unknowns; level-1 partials of s·q.
@@ -388,16 +328,7 @@ fn alpha_step(@builtin(local_invocation_index) lid: u32) {
     if stopped(lid) {
         return;
     }
-    let sq = bitcast<f32>(top_pair(lid).x);
-    if lid == 0u {
-        let rho = scalar_f32(V_RHO);
-        if sq > 0.0 && !non_finite(sq) && !non_finite(rho) {
-            scalars[V_ALPHA] = bitcast<u32>(rho / sq);
-            scalars[V_ITERATIONS] = scalars[V_ITERATIONS] + 1u;
-        } else {
-            scalars[V_DONE] = 1u;
-        }
-    }
+    cg_alpha(lid, bitcast<f32>(top_pair(lid).x));
 }
 
 // x += α·s, r −= α·q on the unknowns; level-1 partials of (ρ_new = Σ r²/diag, ‖r‖∞).

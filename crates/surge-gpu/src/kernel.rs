@@ -139,10 +139,11 @@ impl ComputeKernel {
         }
     }
 
-    /// Compiles the pass shader `source` (prelude prepended, see [`crate::shader::module`]) and
-    /// builds its single entry point `main`: what every one-kernel pass needs.
+    /// Compiles the pass `pass` (file stem) from its WGSL `source`, composed as
+    /// [`crate::shader::pass_source`] does, and builds its single entry point `main`: what every
+    /// one-kernel pass needs.
     pub fn single(device: &wgpu::Device, pass: &str, source: &str, bindings: &[Binding]) -> Self {
-        let module = crate::shader::module(device, pass, source);
+        let module = crate::shader::compile_pass(device, pass, source);
         Self::new(device, &module, pass, "main", bindings)
     }
 

@@ -85,4 +85,4 @@ pub use sim::{
 };
 pub use support::{check_supported, unsupported_feature};
 
-use shader::shader_source;
+use shader::{pass_module, shader_source};

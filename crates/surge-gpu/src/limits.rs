@@ -146,7 +146,8 @@ const fn shader(
 
 /// Every compute shader Surge's simulation and surface reconstruction build pipelines from (the
 /// bandwidth probe of `surge bench` is a tool, not listed: two bindings). Workgroup memory per file,
-/// its largest entry point: a tree or scan of WG words is `WG·4` bytes, a flag word 4.
+/// its largest entry point: a scan of WG words is `WG·4` bytes, the Krylov reductions' tree of WG
+/// pairs `WG·8`, a flag word 4.
 pub const SHADERS: &[ShaderNeeds] = {
     use PassSet::{Emitters, Obstacles, Step, Surface, Viscosity, VolumeCorrection};
     &[
@@ -165,16 +166,16 @@ pub const SHADERS: &[ShaderNeeds] = {
         shader("boundary", Step, &boundary::BINDINGS, 0),
         // `wg_max`.
         shader("divergence", Step, &divergence::BINDINGS, WG * 4),
-        // `tree`.
-        shader("reduce", Step, &pressure::REDUCE, WG * 4),
+        // `tree` (pairs, shared/krylov.wgsl).
+        shader("reduce", Step, &pressure::REDUCE, WG * 8),
         // `tree`, then the flag and three counters, of which one entry point uses at most two.
-        shader("pressure_control", Step, &pressure::CONTROL, WG * 4 + 8),
+        shader("pressure_control", Step, &pressure::CONTROL, WG * 8 + 8),
         shader("pressure_jacobi", Step, &pressure::JACOBI, 0),
         shader("pressure_rbgs", Step, &pressure::RBGS, 0),
         // The changed flag.
         shader("pressure_gate", Step, &pressure::GATE, 4),
         // `tree` and the flag.
-        shader("pressure_pcg", Step, &pressure::PCG, WG * 4 + 4),
+        shader("pressure_pcg", Step, &pressure::PCG, WG * 8 + 4),
         // The coarsest level's matrix rows (vec4) and unknowns, and the flag.
         shader("pressure_mg", Step, &pressure::MG, WG * 16 + WG * 4 + 4),
         shader("project", Step, &project::BINDINGS, 0),

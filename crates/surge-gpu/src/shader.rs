@@ -1,26 +1,41 @@
 //! WGSL sources: every pass is one file in `shaders/`, compiled with the shared prelude
-//! `shaders/shared/common.wgsl` prepended (WGSL has no includes); the surface passes
-//! (`shaders/surface_*.wgsl`) get `shaders/shared/surface.wgsl` after it, and the pressure solvers
-//! that share the stencil and the double-float helpers ([`PRESSURE_PASSES`]) get
-//! `shaders/shared/pressure.wgsl`.
+//! `shaders/shared/common.wgsl` prepended (WGSL has no includes) and, after it, the headers of
+//! `shaders/shared/` that [`headers`] names for the file: the surface header for the surface
+//! passes, the pressure header (stencil weights, double-float helpers) for the pressure solvers,
+//! the Krylov reductions for every pass that reduces across workgroups, and the CG steps for the
+//! two conjugate-gradient solvers (pressure and viscosity).
 
 /// The shared prelude.
 pub const COMMON: &str = include_str!("../../../shaders/shared/common.wgsl");
 
-/// The surface passes' header (the `Surface` uniform block and its helpers), after [`COMMON`].
+/// The surface passes' header (the `Surface` uniform block and its helpers).
 pub const SURFACE: &str = include_str!("../../../shaders/shared/surface.wgsl");
 
 /// The pressure solvers' header (the `Solver` uniform block, the face weights of the stencil and
-/// the double-float helpers), after [`COMMON`], for the files of [`PRESSURE_PASSES`].
+/// the double-float helpers).
 pub const PRESSURE: &str = include_str!("../../../shaders/shared/pressure.wgsl");
 
-/// The pass files composed with [`PRESSURE`].
-pub const PRESSURE_PASSES: [&str; 4] = [
-    "pressure_control.wgsl",
-    "pressure_jacobi.wgsl",
-    "pressure_rbgs.wgsl",
-    "pressure_pcg.wgsl",
-];
+/// The Krylov solvers' reductions: the workgroup tree, the level layout of the partials, the
+/// non-finite tests. Names no binding.
+pub const KRYLOV: &str = include_str!("../../../shaders/shared/krylov.wgsl");
+
+/// The conjugate-gradient steps (α, β, the direction, the stop on the done word), after
+/// [`KRYLOV`]; the pass declares `scalars` and the `CG_*` words.
+pub const CG: &str = include_str!("../../../shaders/shared/cg.wgsl");
+
+/// The headers composed, in this order, between the prelude and the pass file `file_name`
+/// (`pressure_pcg.wgsl`, …); empty for a pass that needs none.
+pub fn headers(file_name: &str) -> &'static [&'static str] {
+    match file_name {
+        "pressure_control.wgsl" => &[PRESSURE, KRYLOV],
+        "pressure_jacobi.wgsl" | "pressure_rbgs.wgsl" => &[PRESSURE],
+        "pressure_pcg.wgsl" => &[PRESSURE, KRYLOV, CG],
+        "viscosity.wgsl" => &[KRYLOV, CG],
+        "reduce.wgsl" => &[KRYLOV],
+        f if f.starts_with("surface_") => &[SURFACE],
+        _ => &[],
+    }
+}
 
 /// Embeds `shaders/<name>` at compile time (crate-private; `crate::shader_source!`).
 macro_rules! shader_source {
@@ -34,50 +49,52 @@ macro_rules! shader_source {
 }
 pub(crate) use shader_source;
 
-/// The full text naga and the driver see for a pass: the prelude, then the pass.
+/// Compiles the pass file `shaders/<name>.wgsl`, embedded at compile time and composed by
+/// [`pass_source`], into a module labelled `surge.<name>` (crate-private; `crate::pass_module!`).
+macro_rules! pass_module {
+    ($device:expr, $name:literal) => {
+        $crate::shader::compile_pass(
+            $device,
+            $name,
+            include_str!(concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/../../shaders/",
+                $name,
+                ".wgsl"
+            )),
+        )
+    };
+}
+pub(crate) use pass_module;
+
+/// The full text naga and the driver see for a shader without headers: the prelude, then `body`.
 pub fn with_prelude(body: &str) -> String {
     format!("{COMMON}\n{body}")
 }
 
-/// The full text of a surface pass (`surface_*.wgsl`): the prelude, the surface header, the pass.
-pub fn with_surface_prelude(body: &str) -> String {
-    with_prelude(&format!("{SURFACE}\n{body}"))
-}
-
-/// The full text of a pressure pass of [`PRESSURE_PASSES`]: the prelude, the pressure header, the
-/// pass.
-pub fn with_pressure_prelude(body: &str) -> String {
-    with_prelude(&format!("{PRESSURE}\n{body}"))
-}
-
-/// The full text of the pass file `file_name` (`solid.wgsl`, …) with `body`: [`with_surface_prelude`]
-/// for the surface passes, [`with_pressure_prelude`] for [`PRESSURE_PASSES`], [`with_prelude`] for
-/// the others.
+/// The full text of the pass file `file_name` (`solid.wgsl`, …) with `body`: the prelude, the
+/// file's [`headers`], the body.
 pub fn pass_source(file_name: &str, body: &str) -> String {
-    if file_name.starts_with("surface_") {
-        with_surface_prelude(body)
-    } else if PRESSURE_PASSES.contains(&file_name) {
-        with_pressure_prelude(body)
-    } else {
-        with_prelude(body)
+    let mut source = String::from(COMMON);
+    for header in headers(file_name) {
+        source.push('\n');
+        source.push_str(header);
     }
+    source.push('\n');
+    source.push_str(body);
+    source
 }
 
-/// Compiles a pass's WGSL (prelude prepended) into a module labelled `surge.<label>`.
+/// Compiles the pass `name` (the file stem: `pressure_pcg`) with its WGSL `body`, composed by
+/// [`pass_source`], into a module labelled `surge.<name>`.
+pub fn compile_pass(device: &wgpu::Device, name: &str, body: &str) -> wgpu::ShaderModule {
+    compile(device, name, pass_source(&format!("{name}.wgsl"), body))
+}
+
+/// Compiles WGSL without headers (prelude prepended) into a module labelled `surge.<label>`: the
+/// shaders that are not passes of `shaders/` (tests' probes).
 pub fn module(device: &wgpu::Device, label: &str, body: &str) -> wgpu::ShaderModule {
     compile(device, label, with_prelude(body))
-}
-
-/// Compiles a surface pass's WGSL (prelude and surface header prepended) into a module labelled
-/// `surge.<label>`.
-pub fn surface_module(device: &wgpu::Device, label: &str, body: &str) -> wgpu::ShaderModule {
-    compile(device, label, with_surface_prelude(body))
-}
-
-/// Compiles a pressure pass's WGSL (prelude and pressure header prepended) into a module labelled
-/// `surge.<label>`.
-pub fn pressure_module(device: &wgpu::Device, label: &str, body: &str) -> wgpu::ShaderModule {
-    compile(device, label, with_pressure_prelude(body))
 }
 
 fn compile(device: &wgpu::Device, label: &str, source: String) -> wgpu::ShaderModule {

@@ -30,7 +30,7 @@ use crate::GpuError;
 use crate::buffers::Sizes;
 use crate::kernel::{Binding, ComputeKernel};
 use crate::passes::bin::{MAX_SCAN_LEVELS, scan_kernels, scan_levels};
-use crate::{GpuSimulation, Pipelines, shader, shader_source};
+use crate::{GpuSimulation, Pipelines, pass_module};
 
 const WORD: u64 = 4;
 /// Floats of one output vertex: position x y z (m), then the unit outward normal.
@@ -116,16 +116,14 @@ fn sibling(
 impl SurfacePipelines {
     /// Compiles the three surface shaders and the scan.
     pub fn new(device: &wgpu::Device) -> Self {
-        let bin = shader::surface_module(device, "surface_bin", shader_source!("surface_bin.wgsl"));
+        let bin = pass_module!(device, "surface_bin");
         let bin_count = ComputeKernel::new(device, &bin, "surface_bin", "count", &BIN);
         let bin_scatter = sibling(device, &bin, &bin_count, "surface_bin", "scatter");
         let bin_sort = sibling(device, &bin, &bin_count, "surface_bin", "sort");
         let (scan, add) = scan_kernels(device, "surface_scan");
-        let phi_module =
-            shader::surface_module(device, "surface_phi", shader_source!("surface_phi.wgsl"));
+        let phi_module = pass_module!(device, "surface_phi");
         let phi = ComputeKernel::new(device, &phi_module, "surface_phi", "main", &PHI);
-        let mesh =
-            shader::surface_module(device, "surface_mesh", shader_source!("surface_mesh.wgsl"));
+        let mesh = pass_module!(device, "surface_mesh");
         let mesh_count = ComputeKernel::new(device, &mesh, "surface_mesh", "count", &MESH);
         let mesh_vertices = sibling(device, &mesh, &mesh_count, "surface_mesh", "emit_vertices");
         let mesh_triangles = sibling(device, &mesh, &mesh_count, "surface_mesh", "emit_triangles");

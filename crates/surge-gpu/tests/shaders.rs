@@ -6,9 +6,7 @@ use std::path::{Path, PathBuf};
 
 use surge_core::gpu::GpuParams;
 use surge_gpu::buffers::ChunkUniform;
-use surge_gpu::shader::{
-    COMMON, PRESSURE, SURFACE, pass_source, with_prelude, with_surface_prelude,
-};
+use surge_gpu::shader::{CG, COMMON, PRESSURE, SURFACE, pass_source, with_prelude};
 
 fn shader_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shaders")
@@ -71,9 +69,9 @@ fn every_shader_parses_and_validates() {
             pass_source(file_name, &body)
         } else if body == COMMON {
             body
-        } else if body == PRESSURE {
-            // The pressure header names bindings its passes declare: it is validated within each
-            // of them.
+        } else if body == PRESSURE || body == CG {
+            // The pressure and CG headers name bindings their passes declare: they are validated
+            // within each of them.
             continue;
         } else {
             with_prelude(&body)
@@ -187,7 +185,7 @@ fn surface_struct_matches_wgsl_layout_in_every_surface_shader() {
             !body.contains("struct Surface"),
             "{name}: Surface comes from the header"
         );
-        let source = with_surface_prelude(&body);
+        let source = pass_source(name, &body);
         assert_layout(name, &source, "Surface", std::mem::size_of::<S>(), &rust);
         checked += 1;
     }

@@ -14,7 +14,7 @@ use surge_core::gpu::WORKGROUP_SIZE;
 use crate::buffers::{ParticleBuffers, ScratchBuffers};
 use crate::kernel::{Binding, ChunkBindGroup, ComputeKernel};
 use crate::timestamps::Encoder;
-use crate::{shader, shader_source};
+use crate::pass_module;
 
 /// Scan levels the pass supports: level l scans ⌈cells / 256^l⌉ elements, and four levels cover
 /// any `u32` cell count (256⁴ = 2³²).
@@ -91,7 +91,7 @@ pub(crate) fn scan_kernels(
     device: &wgpu::Device,
     label: &str,
 ) -> (Vec<ComputeKernel>, Vec<ComputeKernel>) {
-    let module = shader::module(device, "bin_scan", shader_source!("bin_scan.wgsl"));
+    let module = pass_module!(device, "bin_scan");
     let scan0 = ComputeKernel::new(device, &module, label, "scan", &SCAN);
     let add = (1..MAX_SCAN_LEVELS)
         .map(|l| level_kernel(device, &module, &scan0, "add", l))
@@ -117,13 +117,13 @@ pub fn scan_levels(cells: u32) -> Vec<u32> {
 impl BinPass {
     /// Compiles the pass (its five shaders, the scan at every level).
     pub fn new(device: &wgpu::Device) -> Self {
-        let count_module = shader::module(device, "bin_count", shader_source!("bin_count.wgsl"));
+        let count_module = pass_module!(device, "bin_count");
         let count = ComputeKernel::new(device, &count_module, "bin_count", "main", &COUNT);
         let (scan, add) = scan_kernels(device, "bin_scan");
         let scatter_module =
-            shader::module(device, "bin_scatter", shader_source!("bin_scatter.wgsl"));
+            pass_module!(device, "bin_scatter");
         let scatter = ComputeKernel::new(device, &scatter_module, "bin_scatter", "main", &SCATTER);
-        let sort_module = shader::module(device, "bin_sort", shader_source!("bin_sort.wgsl"));
+        let sort_module = pass_module!(device, "bin_sort");
         let sort = ComputeKernel::new(device, &sort_module, "bin_sort", "main", &SORT);
         Self {
             count,

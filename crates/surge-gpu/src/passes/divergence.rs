@@ -7,7 +7,7 @@ use surge_core::gpu::WORKGROUP_SIZE;
 use crate::buffers::{FieldBuffers, ScratchBuffers};
 use crate::kernel::{Binding, ComputeKernel};
 use crate::timestamps::Encoder;
-use crate::{shader, shader_source};
+use crate::pass_module;
 
 /// The one bind group layout of every entry point of `divergence.wgsl`, in `@binding` order:
 /// params, face velocity, cell type, rhs, reduction partials, solver scalars.
@@ -31,7 +31,7 @@ pub struct DivergencePass {
 impl DivergencePass {
     /// Compiles the pass.
     pub fn new(device: &wgpu::Device) -> Self {
-        let module = shader::module(device, "divergence", shader_source!("divergence.wgsl"));
+        let module = pass_module!(device, "divergence");
         let kernel = |entry| ComputeKernel::new(device, &module, "divergence", entry, &BINDINGS);
         Self {
             rhs: kernel("rhs_main"),

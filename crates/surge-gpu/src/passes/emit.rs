@@ -36,7 +36,7 @@ use surge_core::gpu::{GpuParams, WORKGROUP_SIZE};
 use crate::buffers::{ParticleBuffers, plain_storage};
 use crate::kernel::{Binding, ComputeKernel};
 use crate::timestamps::{Encoder, TimedEncoder};
-use crate::{GpuError, MAX_SUBSTEPS_PER_FRAME, shader, shader_source};
+use crate::{GpuError, MAX_SUBSTEPS_PER_FRAME, pass_module};
 
 /// Most emitters, and most sinks, the GPU runs (one mask bit each).
 pub const MAX_REGIONS: usize = 32;
@@ -124,7 +124,7 @@ pub struct EmitKernels {
 impl EmitKernels {
     /// Compiles the entry points.
     pub fn new(device: &wgpu::Device) -> Self {
-        let module = shader::module(device, "emit", shader_source!("emit.wgsl"));
+        let module = pass_module!(device, "emit");
         let kernel = |entry: &str| ComputeKernel::new(device, &module, "emit", entry, &BINDINGS);
         Self {
             flag_scan: kernel("flag_scan"),

@@ -4,7 +4,7 @@
 use crate::buffers::{FieldBuffers, ScratchBuffers};
 use crate::kernel::{Binding, ComputeKernel};
 use crate::timestamps::Encoder;
-use crate::{shader, shader_source};
+use crate::pass_module;
 
 /// The one bind group layout of every entry point of `extrapolate.wgsl`, in `@binding` order:
 /// params, source velocity and flags (read), destination velocity and flags (written).
@@ -40,7 +40,7 @@ pub struct ExtrapolateBindings {
 impl ExtrapolatePass {
     /// Compiles the pass.
     pub fn new(device: &wgpu::Device) -> Self {
-        let module = shader::module(device, "extrapolate", shader_source!("extrapolate.wgsl"));
+        let module = pass_module!(device, "extrapolate");
         let kernel = |entry| ComputeKernel::new(device, &module, "extrapolate", entry, &BINDINGS);
         Self {
             layer: kernel("layer"),

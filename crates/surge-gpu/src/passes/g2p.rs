@@ -64,7 +64,7 @@ impl G2pPass {
     /// `sim/checks.rs`); it takes the bind groups of [`Self::bind`]. The normal pass leaves the hook
     /// out, so G2P reads no fault words in a real run.
     pub fn with_fault_hook(&self, device: &wgpu::Device) -> ComputeKernel {
-        let module = crate::shader::module(device, "g2p", shader_source!("g2p.wgsl"));
+        let module = crate::pass_module!(device, "g2p");
         self.kernel
             .variant(device, &module, "main", &[("FAULT_HOOK", 1.0)])
     }

@@ -11,6 +11,7 @@ pub mod emit;
 pub mod extrapolate;
 pub mod g2p;
 pub mod gravity;
+pub(crate) mod krylov;
 pub mod max_speed;
 pub mod p2g;
 pub mod pressure;

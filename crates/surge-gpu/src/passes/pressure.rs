@@ -193,7 +193,8 @@ use crate::GpuError;
 use crate::buffers::{FieldBuffers, ScratchBuffers};
 use crate::kernel::{Binding, ComputeKernel};
 use crate::timestamps::Encoder;
-use crate::{shader, shader_source};
+use super::krylov::{REDUCE_LEVELS, gate_table, level_uniform, middle_levels};
+use crate::pass_module;
 
 /// Iterations between two convergence checks on the GPU (even, so a Jacobi check always finds the
 /// iterate in `field.pressure`).
@@ -442,10 +443,6 @@ pub struct GatePlan {
     pub segments: Vec<[u32; CONDITIONS]>,
 }
 
-/// Levels of `reduce.wgsl` a reduction may need beyond the first: level 1 has ceil(cells/256)
-/// words; levels 1 and 2 reduced bring any u32 cell count to ≤ 256 words.
-const REDUCE_LEVELS: usize = 2;
-
 /// Pipelines of `reduce.wgsl`.
 #[derive(Debug)]
 struct Reduce {
@@ -586,32 +583,16 @@ impl PressureBindings {
 impl PressureKernels {
     /// Compiles the pipelines of all four methods.
     pub fn new(device: &wgpu::Device) -> Self {
-        let reduce = shader::module(device, "reduce", shader_source!("reduce.wgsl"));
+        let reduce = pass_module!(device, "reduce");
         let r = |entry| ComputeKernel::new(device, &reduce, "reduce", entry, &REDUCE);
-        let control = shader::pressure_module(
-            device,
-            "pressure_control",
-            shader_source!("pressure_control.wgsl"),
-        );
+        let control = pass_module!(device, "pressure_control");
         let c = |entry| ComputeKernel::new(device, &control, "pressure_control", entry, &CONTROL);
-        let jacobi = shader::pressure_module(
-            device,
-            "pressure_jacobi",
-            shader_source!("pressure_jacobi.wgsl"),
-        );
-        let rbgs = shader::pressure_module(
-            device,
-            "pressure_rbgs",
-            shader_source!("pressure_rbgs.wgsl"),
-        );
+        let jacobi = pass_module!(device, "pressure_jacobi");
+        let rbgs = pass_module!(device, "pressure_rbgs");
         let pcg =
-            shader::pressure_module(device, "pressure_pcg", shader_source!("pressure_pcg.wgsl"));
-        let mg = shader::module(device, "pressure_mg", shader_source!("pressure_mg.wgsl"));
-        let gate = shader::module(
-            device,
-            "pressure_gate",
-            shader_source!("pressure_gate.wgsl"),
-        );
+            pass_module!(device, "pressure_pcg");
+        let mg = pass_module!(device, "pressure_mg");
+        let gate = pass_module!(device, "pressure_gate");
         let m = |entry| ComputeKernel::new(device, &mg, "pressure_mg", entry, &MG);
         let p = |entry| ComputeKernel::new(device, &pcg, "pressure_pcg", entry, &PCG);
         Self {
@@ -770,14 +751,7 @@ impl PressurePass {
         let solver = &self.solver;
         let reduce = (1..=REDUCE_LEVELS as u32)
             .map(|level| {
-                let uniform = crate::alloc::buffer_init(
-                    device,
-                    &wgpu::util::BufferInitDescriptor {
-                        label: Some("surge.reduce_level"),
-                        contents: bytemuck::bytes_of(&[level, 0, 0, 0]),
-                        usage: wgpu::BufferUsages::UNIFORM,
-                    },
-                );
+                let uniform = level_uniform(device, "surge.reduce_level", level);
                 self.kernels
                     .reduce
                     .sum
@@ -1235,13 +1209,7 @@ impl PressurePass {
 fn gate_entries(mg: &[MgLevelBinding], fine_dims: &[u32; 3]) -> Vec<(u32, u32)> {
     let cells = fine_dims.iter().product::<u32>();
     let mut threads = vec![cells, WORKGROUP_SIZE];
-    let mut size = cells.div_ceil(WORKGROUP_SIZE);
-    let mut level = 0;
-    while size > WORKGROUP_SIZE && level < REDUCE_LEVELS {
-        threads.push(size);
-        size = size.div_ceil(WORKGROUP_SIZE);
-        level += 1;
-    }
+    threads.extend(middle_levels(cells));
     for l in mg {
         threads.extend([l.cells, l.coarse_cells]);
     }
@@ -1273,11 +1241,7 @@ fn gate_buffers(device: &wgpu::Device, entries: &[(u32, u32)]) -> (wgpu::Buffer,
                 | wgpu::BufferUsages::COPY_DST,
         },
     );
-    let mut table = vec![entries.len() as u32, 0, 0, 0];
-    for &(threads, cond) in entries {
-        let (x, y) = crate::kernel::workgroups(threads);
-        table.extend([x, y, 1, cond]);
-    }
+    let mut table = gate_table(entries);
     table.resize(table.len() + CONDITIONS * GATE_ROWS as usize, 0);
     let table = crate::alloc::buffer_init(
         device,
@@ -1294,14 +1258,9 @@ fn gate_buffers(device: &wgpu::Device, entries: &[(u32, u32)]) -> (wgpu::Buffer,
 /// levels (the device memory estimate, `crate::memory`).
 pub(crate) fn gate_bytes(dims: [u32; 3]) -> u64 {
     let levels = crate::buffers::multigrid_levels(dims);
-    let mut threads = vec![dims.iter().product::<u32>(), WORKGROUP_SIZE];
-    let mut size = threads[0].div_ceil(WORKGROUP_SIZE);
-    let mut level = 0;
-    while size > WORKGROUP_SIZE && level < REDUCE_LEVELS {
-        threads.push(size);
-        size = size.div_ceil(WORKGROUP_SIZE);
-        level += 1;
-    }
+    let cells = dims.iter().product::<u32>();
+    let mut threads = vec![cells, WORKGROUP_SIZE];
+    threads.extend(middle_levels(cells));
     threads.extend(levels.iter().map(|d| d.iter().product::<u32>()));
     threads.sort_unstable();
     threads.dedup();
@@ -1388,12 +1347,8 @@ impl Recorder<'_, '_> {
     fn levels(&mut self, max: bool) {
         let (reduce, b) = (self.reduce, self.b);
         let kernel = if max { &reduce.max } else { &reduce.sum };
-        let mut size = self.cells.div_ceil(WORKGROUP_SIZE);
-        let mut level = 0;
-        while size > WORKGROUP_SIZE && level < b.reduce.len() {
+        for (level, size) in middle_levels(self.cells).enumerate() {
             self.dispatch(kernel, &b.reduce[level], size);
-            size = size.div_ceil(WORKGROUP_SIZE);
-            level += 1;
         }
     }
 }

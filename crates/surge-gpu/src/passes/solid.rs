@@ -15,7 +15,7 @@ use std::ops::DerefMut;
 use crate::buffers::{FieldBuffers, ParticleBuffers, ScratchBuffers, plain_storage};
 use crate::kernel::{Binding, ChunkBindGroup, ComputeKernel};
 use crate::timestamps::Encoder;
-use crate::{shader, shader_source};
+use crate::pass_module;
 
 /// Word of `ScratchBuffers::status` that the constraint counts particles left inside a solid or
 /// outside the domain in (`STATUS_PARTICLES_IN_SOLID` in `solid.wgsl`).
@@ -146,7 +146,7 @@ pub struct SolidPass {
 impl SolidPass {
     /// Compiles the pass.
     pub fn new(device: &wgpu::Device) -> Self {
-        let module = shader::module(device, "solid", shader_source!("solid.wgsl"));
+        let module = pass_module!(device, "solid");
         let kernel = |entry| ComputeKernel::new(device, &module, "solid", entry, &BINDINGS);
         Self {
             nodes: kernel("nodes"),
@@ -278,7 +278,7 @@ pub struct SolidGridPass {
 impl SolidGridPass {
     /// Compiles the pass.
     pub fn new(device: &wgpu::Device) -> Self {
-        let module = shader::module(device, "solid_grid", shader_source!("solid_grid.wgsl"));
+        let module = pass_module!(device, "solid_grid");
         let kernel =
             |entry| ComputeKernel::new(device, &module, "solid_grid", entry, &GRID_BINDINGS);
         Self {

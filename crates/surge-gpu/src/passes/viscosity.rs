@@ -25,7 +25,8 @@ use surge_core::WallSlip;
 
 use crate::buffers::FieldBuffers;
 use crate::kernel::{Binding, ComputeKernel};
-use crate::shader_source;
+use super::krylov::{REDUCE_LEVELS, gate_table, level_uniform, middle_levels};
+use crate::pass_module;
 use crate::timestamps::Encoder;
 
 /// Scalar word: u32, CG iterations done in the last solve.
@@ -38,8 +39,6 @@ pub const SCALAR_CONVERGED: usize = 2;
 pub const SCALAR_DONE: usize = 3;
 /// Words of the scalar block (see `shaders/viscosity.wgsl`); the first four form the report.
 pub const SCALAR_WORDS: u64 = 8;
-/// Reduction levels beyond the first that a face count may need (any u32 count: 2).
-const REDUCE_LEVELS: u32 = 2;
 /// Recorded CG iterations between two gates (the most that still launch after convergence).
 pub const GATE_EVERY: u32 = 4;
 
@@ -95,12 +94,8 @@ pub(crate) const GATE: [Binding; 3] = [Binding::ReadOnly, Binding::ReadOnly, Bin
 impl ViscosityPass {
     /// Compiles the pass.
     pub fn new(device: &wgpu::Device) -> Self {
-        let module = crate::shader::module(device, "viscosity", shader_source!("viscosity.wgsl"));
-        let gate = crate::shader::module(
-            device,
-            "viscosity_gate",
-            shader_source!("viscosity_gate.wgsl"),
-        );
+        let module = pass_module!(device, "viscosity");
+        let gate = pass_module!(device, "viscosity_gate");
         let k = |entry| ComputeKernel::new(device, &module, "viscosity", entry, &BINDINGS);
         Self {
             setup: k("setup"),
@@ -230,16 +225,9 @@ impl Viscosity {
             reserved: 0,
         };
         let buffers = ViscosityBuffers::new(device, u64::from(faces), uniform);
-        let levels = (0..=REDUCE_LEVELS)
+        let levels = (0..=REDUCE_LEVELS as u32)
             .map(|level| {
-                let level_uniform = crate::alloc::buffer_init(
-                    device,
-                    &wgpu::util::BufferInitDescriptor {
-                        label: Some("surge.viscosity_level"),
-                        contents: bytemuck::bytes_of(&[level, 0, 0, 0]),
-                        usage: wgpu::BufferUsages::UNIFORM,
-                    },
-                );
+                let level_uniform = level_uniform(device, "surge.viscosity_level", level);
                 let b = &buffers;
                 pass.setup.bind(
                     device,
@@ -264,16 +252,13 @@ impl Viscosity {
         // their full workgroup counts.
         let wg = surge_core::gpu::WORKGROUP_SIZE;
         let mut entries = vec![faces, wg];
-        for size in reduce_levels(faces) {
+        for size in middle_levels(faces) {
             if !entries.contains(&size) {
                 entries.push(size);
             }
         }
-        let mut table = vec![entries.len() as u32, 0, 0, 0];
-        for &threads in &entries {
-            let (x, y) = crate::kernel::workgroups(threads);
-            table.extend([x, y, 1, 0]);
-        }
+        let rows: Vec<_> = entries.iter().map(|&threads| (threads, 0)).collect();
+        let table = gate_table(&rows);
         let table = crate::alloc::buffer_init(
             device,
             &wgpu::util::BufferInitDescriptor {
@@ -315,61 +300,48 @@ impl Viscosity {
         let p = &self.pass;
         let b = &self.bind;
         let main = &b.levels[0];
-        let levels = reduce_levels(self.faces);
+        let levels: Vec<u32> = middle_levels(self.faces).collect();
         let mut pass = encoder.compute_pass("surge.viscosity");
         let wg = surge_core::gpu::WORKGROUP_SIZE;
         let faces = self.faces;
-        // The setup: direct.
-        let reduce = |pass: &mut wgpu::ComputePass<'_>| {
-            for (l, &size) in levels.iter().enumerate() {
-                p.reduce.dispatch(pass, &b.levels[l + 1], size);
+        // The setup is dispatched directly; the iterations indirectly, from the entry of their
+        // thread count, which the gate zeroes once the solve is done.
+        let run = |pass: &mut wgpu::ComputePass<'_>,
+                   kernel: &ComputeKernel,
+                   bind_group: &wgpu::BindGroup,
+                   threads: u32,
+                   direct: bool| {
+            if direct {
+                kernel.dispatch(pass, bind_group, threads);
+            } else {
+                let entry = b.entries.iter().position(|&t| t == threads);
+                let entry = entry.expect("every thread count of the iterations has an entry");
+                kernel.dispatch_indirect(pass, bind_group, &b.args, 16 * entry as u64);
             }
         };
-        p.setup.dispatch(&mut pass, main, faces);
-        reduce(&mut pass);
-        p.begin.dispatch(&mut pass, main, wg);
-        p.residual.dispatch(&mut pass, main, faces);
-        reduce(&mut pass);
-        p.beta.dispatch(&mut pass, main, wg);
-        p.direction.dispatch(&mut pass, main, faces);
-        // The iterations: indirect, from the entry of their thread count.
-        let indirect = |pass: &mut wgpu::ComputePass<'_>,
-                        kernel: &ComputeKernel,
-                        bind_group: &wgpu::BindGroup,
-                        threads: u32| {
-            let entry = b.entries.iter().position(|&t| t == threads);
-            let entry = entry.expect("every thread count of the iterations has an entry");
-            kernel.dispatch_indirect(pass, bind_group, &b.args, 16 * entry as u64);
-        };
-        let reduce = |pass: &mut wgpu::ComputePass<'_>| {
+        let reduce = |pass: &mut wgpu::ComputePass<'_>, direct: bool| {
             for (l, &size) in levels.iter().enumerate() {
-                indirect(pass, &p.reduce, &b.levels[l + 1], size);
+                run(pass, &p.reduce, &b.levels[l + 1], size, direct);
             }
         };
+        run(&mut pass, &p.setup, main, faces, true);
+        reduce(&mut pass, true);
+        run(&mut pass, &p.begin, main, wg, true);
+        run(&mut pass, &p.residual, main, faces, true);
+        reduce(&mut pass, true);
+        run(&mut pass, &p.beta, main, wg, true);
+        run(&mut pass, &p.direction, main, faces, true);
         for i in 0..iterations {
             if i % GATE_EVERY == 0 {
                 p.gate.dispatch(&mut pass, &b.gate, wg);
             }
-            indirect(&mut pass, &p.matvec, main, faces);
-            reduce(&mut pass);
-            indirect(&mut pass, &p.alpha_step, main, wg);
-            indirect(&mut pass, &p.update, main, faces);
-            reduce(&mut pass);
-            indirect(&mut pass, &p.beta, main, wg);
-            indirect(&mut pass, &p.direction, main, faces);
+            run(&mut pass, &p.matvec, main, faces, false);
+            reduce(&mut pass, false);
+            run(&mut pass, &p.alpha_step, main, wg, false);
+            run(&mut pass, &p.update, main, faces, false);
+            reduce(&mut pass, false);
+            run(&mut pass, &p.beta, main, wg, false);
+            run(&mut pass, &p.direction, main, faces, false);
         }
     }
-}
-
-/// Sizes of the reduction levels beyond the first that a reduction over `faces` faces runs (each
-/// entry: the number of words that level reduces).
-fn reduce_levels(faces: u32) -> Vec<u32> {
-    let wg = surge_core::gpu::WORKGROUP_SIZE;
-    let mut out = Vec::new();
-    let mut size = faces.div_ceil(wg);
-    while size > wg {
-        out.push(size);
-        size = size.div_ceil(wg);
-    }
-    out
 }

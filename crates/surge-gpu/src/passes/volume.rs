@@ -9,7 +9,7 @@ use crate::buffers::{FieldBuffers, ParticleBuffers, ScratchBuffers};
 use crate::kernel::{Binding, ChunkBindGroup, ComputeKernel};
 use crate::passes::pressure::{PressureBindings, PressurePass};
 use crate::timestamps::Encoder;
-use crate::{shader, shader_source};
+use crate::pass_module;
 
 /// The one bind group layout of both entry points, in `@binding` order: params, the pass's own
 /// block, cell counts, cell types, rhs, pressure (q), the chunk's positions, the chunk's info, the
@@ -39,7 +39,7 @@ pub struct VolumeKernels {
 impl VolumeKernels {
     /// Compiles the pass's two entry points.
     pub fn new(device: &wgpu::Device) -> Self {
-        let module = shader::module(device, "volume", shader_source!("volume.wgsl"));
+        let module = pass_module!(device, "volume");
         let kernel = |entry| ComputeKernel::new(device, &module, "volume", entry, &BINDINGS);
         Self {
             rhs: kernel("rhs_main"),
