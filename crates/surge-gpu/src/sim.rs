@@ -712,7 +712,8 @@ impl GpuSimulation {
         }
         queue.submit([encoder.finish()]);
         let faces = self.sizes.faces as usize;
-        let weight: Vec<f32> = crate::transfer::read(device, queue, &self.field.weight, faces)?;
+        let weight: Vec<f32> =
+            crate::transfer::read_named(device, queue, &self.field.weight, faces, "face weights")?;
         let valid: Vec<u32> = weight.iter().map(|&w| u32::from(w > 0.0)).collect();
         queue.write_buffer(&self.field.valid, 0, bytemuck::cast_slice(&valid));
         let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label });
@@ -1263,8 +1264,20 @@ impl GpuSimulation {
                 .particle_count
                 .saturating_sub(chunk.first)
                 .min(chunk.count) as usize;
-            let p: Vec<[f32; 4]> = crate::transfer::read(device, queue, &chunk.positions, live)?;
-            let v: Vec<[f32; 4]> = crate::transfer::read(device, queue, &chunk.velocities, live)?;
+            let p: Vec<[f32; 4]> = crate::transfer::read_named(
+                device,
+                queue,
+                &chunk.positions,
+                live,
+                "particle positions",
+            )?;
+            let v: Vec<[f32; 4]> = crate::transfer::read_named(
+                device,
+                queue,
+                &chunk.velocities,
+                live,
+                "particle velocities",
+            )?;
             positions.extend(p.iter().map(to3));
             velocities.extend(v.iter().map(to3));
         }
@@ -1278,11 +1291,12 @@ impl GpuSimulation {
         device: &wgpu::Device,
         queue: &wgpu::Queue,
     ) -> Result<Vec<u32>, GpuError> {
-        crate::transfer::read(
+        crate::transfer::read_named(
             device,
             queue,
             &self.particles.ids,
             self.particle_count as usize,
+            "particle ids",
         )
     }
 

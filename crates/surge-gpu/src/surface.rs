@@ -522,7 +522,13 @@ impl GpuSurface {
             return Err(GpuError::Validation(e.to_string()));
         }
         let u = &self.uniform;
-        let phi = crate::transfer::read(device, queue, &self.phi, u.nodes[3] as usize)?;
+        let phi = crate::transfer::read_named(
+            device,
+            queue,
+            &self.phi,
+            u.nodes[3] as usize,
+            "surface level set",
+        )?;
         Ok(LevelSet {
             origin: Vec3::new(
                 u.origin_spacing[0],
@@ -574,12 +580,13 @@ impl GpuSurface {
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(GpuError::Validation(e.to_string()));
         }
-        let [v, t]: [u32; 2] = crate::transfer::read::<u32>(device, queue, &totals, 2)?
-            .try_into()
-            .map_err(|_| GpuError::Readback {
-                buffer: "surge.surface_totals".into(),
-                reason: "short read".into(),
-            })?;
+        let [v, t]: [u32; 2] =
+            crate::transfer::read_named::<u32>(device, queue, &totals, 2, "surface totals")?
+                .try_into()
+                .map_err(|_| GpuError::Readback {
+                    buffer: "surge.surface_totals".into(),
+                    reason: "short read".into(),
+                })?;
         let (v, t) = (u64::from(v), u64::from(t));
         if v > self.output_capacity.0 || t > self.output_capacity.1 {
             // Room for 25 % more, so a growing surface does not reallocate every frame.
@@ -624,10 +631,20 @@ impl GpuSurface {
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(GpuError::Validation(e.to_string()));
         }
-        let floats: Vec<f32> =
-            crate::transfer::read(device, queue, &self.vertices, (v * VERTEX_FLOATS) as usize)?;
-        let indices: Vec<u32> =
-            crate::transfer::read(device, queue, &self.triangles, (t * 3) as usize)?;
+        let floats: Vec<f32> = crate::transfer::read_named(
+            device,
+            queue,
+            &self.vertices,
+            (v * VERTEX_FLOATS) as usize,
+            "surface vertices",
+        )?;
+        let indices: Vec<u32> = crate::transfer::read_named(
+            device,
+            queue,
+            &self.triangles,
+            (t * 3) as usize,
+            "surface triangles",
+        )?;
         let (positions, normals) = floats
             .chunks_exact(VERTEX_FLOATS as usize)
             .map(|f| (Vec3::new(f[0], f[1], f[2]), Vec3::new(f[3], f[4], f[5])))

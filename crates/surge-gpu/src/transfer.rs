@@ -1,15 +1,29 @@
 //! Blocking buffer readback: a copy into a staging buffer, one submission and a wait. What the
 //! simulation's and the surface's `read_*` methods, the state snapshot and the pressure report
-//! use; `testing::read` re-exports it for the tests.
+//! use (each naming what it reads, for the error message); `testing::read` re-exports [`read`]
+//! for the tests.
 
 use crate::GpuError;
 
-/// Copies `count` elements of `buffer` to the host, waiting for the GPU.
+/// Copies `count` elements of `buffer` to the host, waiting for the GPU; an error names the
+/// buffer by its size.
 pub fn read<T: bytemuck::Pod>(
     device: &wgpu::Device,
     queue: &wgpu::Queue,
     buffer: &wgpu::Buffer,
     count: usize,
+) -> Result<Vec<T>, GpuError> {
+    let name = format!("a buffer of {} bytes", buffer.size());
+    read_named(device, queue, buffer, count, &name)
+}
+
+/// [`read`], with an error naming the buffer `name` (`"particle positions"`).
+pub fn read_named<T: bytemuck::Pod>(
+    device: &wgpu::Device,
+    queue: &wgpu::Queue,
+    buffer: &wgpu::Buffer,
+    count: usize,
+    name: &str,
 ) -> Result<Vec<T>, GpuError> {
     let bytes = (count * std::mem::size_of::<T>()) as u64;
     if bytes == 0 {
@@ -35,7 +49,7 @@ pub fn read<T: bytemuck::Pod>(
         let _ = tx.send(r);
     });
     let fail = |reason: String| GpuError::Readback {
-        buffer: buffer_label(buffer),
+        buffer: name.to_owned(),
         reason,
     };
     device
@@ -52,8 +66,4 @@ pub fn read<T: bytemuck::Pod>(
     drop(data);
     staging.unmap();
     Ok(out)
-}
-
-fn buffer_label(_buffer: &wgpu::Buffer) -> String {
-    "buffer".to_owned()
 }

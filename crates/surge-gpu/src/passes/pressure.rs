@@ -1361,7 +1361,7 @@ pub fn read_report(
     queue: &wgpu::Queue,
     scratch: &ScratchBuffers,
 ) -> Result<PressureReport, GpuError> {
-    let words: Vec<u32> = crate::transfer::read(device, queue, &scratch.scalars, 3)?;
+    let words: Vec<u32> = crate::transfer::read_named(device, queue, &scratch.scalars, 3, "pressure scalars")?;
     Ok(PressureReport {
         iterations: words[0],
         residual: f32::from_bits(words[1]),

@@ -34,8 +34,13 @@ impl GpuSimulation {
             }
             for chunk in &self.particles.chunks {
                 let c = chunk.count as usize;
-                let words: Vec<[f32; 4]> =
-                    crate::transfer::read(device, queue, &chunk.affine, 3 * c)?;
+                let words: Vec<[f32; 4]> = crate::transfer::read_named(
+                    device,
+                    queue,
+                    &chunk.affine,
+                    3 * c,
+                    "particle affine velocities",
+                )?;
                 // Slots past the live particles (capacity for emitters) hold nothing.
                 let live = c.min(n.saturating_sub(chunk.first as usize));
                 for (axis, a) in affine.iter_mut().enumerate() {
@@ -47,11 +52,12 @@ impl GpuSimulation {
                 }
             }
         }
-        let faces: Vec<f32> = crate::transfer::read(
+        let faces: Vec<f32> = crate::transfer::read_named(
             device,
             queue,
             &self.field.velocity,
             self.sizes.faces as usize,
+            "face velocities",
         )?;
         let mut face_velocity: [Vec<f32>; 3] = Default::default();
         let mut at = 0;
@@ -60,11 +66,12 @@ impl GpuSimulation {
             *f = faces[at..at + len].to_vec();
             at += len;
         }
-        let pressure: Vec<f32> = crate::transfer::read(
+        let pressure: Vec<f32> = crate::transfer::read_named(
             device,
             queue,
             &self.field.pressure,
             self.sizes.cells as usize,
+            "cell pressures",
         )?;
         Ok(SimState {
             frame: self.frame,
