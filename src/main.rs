@@ -1,5 +1,5 @@
 //! The `surge` command line (docs/ARCHITECTURE.md, "Command line, scene and output"): `run`,
-//! `check`, `info` and `bench`.
+//! `check`, `info`, `bench`, `mesh`, `render` and `export`.
 //!
 //! Exit codes: 0 success; 2 bad usage or an invalid scene (clap's own usage errors exit 2 too);
 //! 1 a failure while running. User errors are reported as messages, never as panics.
@@ -31,6 +31,7 @@ macro_rules! say {
 
 mod bench;
 mod checkpoint;
+mod export;
 mod limits;
 mod mesh;
 mod render;
@@ -74,6 +75,9 @@ enum Command {
     /// Draw each frame of an output directory into render_NNNNNN.png (the mesh where one exists,
     /// else the particles), headless on a GPU adapter (lavapipe works).
     Render(render::RenderArgs),
+    /// Write a whole output directory as one animated USD stage (USDA text): the particles, the
+    /// surface meshes where present and, with --scene, the obstacles with their motion.
+    Export(export::ExportArgs),
 }
 
 #[derive(Args)]
@@ -182,6 +186,7 @@ fn main() -> ExitCode {
         Some(Command::Bench(args)) => bench::bench(args, memory_budget()),
         Some(Command::Mesh(args)) => mesh::mesh(args),
         Some(Command::Render(args)) => render::render_dir(args),
+        Some(Command::Export(args)) => export::export(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -65,6 +65,54 @@ fn write_then_rename(tmp: &Path, path: &Path, bytes: &[u8]) -> Result<(), IoErro
     Ok(())
 }
 
+/// Replaces `path` atomically with the bytes `write` streams into it, for files too large to build
+/// in memory ([`crate::usd`]): the same temporary, fsync and rename as [`write_atomic`]. On any
+/// error (of `write` included) the temporary file is removed and `path` is left as it was.
+pub(crate) fn write_atomic_with(
+    path: &Path,
+    write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
+) -> Result<(), IoError> {
+    let tmp = temp_path(path);
+    let result = stream_then_rename(&tmp, path, write);
+    if result.is_err() {
+        let _ = fs::remove_file(&tmp);
+    }
+    result
+}
+
+fn stream_then_rename(
+    tmp: &Path,
+    path: &Path,
+    write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
+) -> Result<(), IoError> {
+    let err = |what: &'static str| {
+        move |source| IoError::Write {
+            path: path.to_owned(),
+            what,
+            source,
+        }
+    };
+    let file = OpenOptions::new()
+        .write(true)
+        .create(true)
+        .truncate(true)
+        .open(tmp)
+        .map_err(err("cannot create temporary file"))?;
+    let mut out = std::io::BufWriter::with_capacity(1 << 20, file);
+    write(&mut out).map_err(err("write failed"))?;
+    if let Some(e) = injected_fault(path) {
+        return Err(err("write failed")(e));
+    }
+    let file = out
+        .into_inner()
+        .map_err(|e| err("flush failed")(e.into_error()))?;
+    file.sync_all().map_err(err("fsync failed"))?;
+    drop(file);
+    fs::rename(tmp, path).map_err(err("rename onto the final name failed"))?;
+    sync_parent(path);
+    Ok(())
+}
+
 /// Test-only fault injection: when the environment variable `SURGE_TEST_WRITE_FAIL_AT` names this
 /// file (its file name, e.g. `frame_000004.ply`), the write fails with ENOSPC ("no space left on
 /// device"), so the disk-full path can be tested without mounting a tiny file system.

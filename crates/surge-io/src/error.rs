@@ -96,6 +96,15 @@ pub enum IoError {
         /// What is wrong.
         message: String,
     },
+    /// A USD stage could not be written as asked (a path that is not `.usda`, frames out of
+    /// order, no frames).
+    #[error("{}: cannot write the USD stage: {message}", .path.display())]
+    Usd {
+        /// The stage file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
     /// The frame writer thread died unexpectedly (a bug, not a user error).
     #[error("the frame writer thread stopped unexpectedly")]
     WriterPanicked,

@@ -1,9 +1,10 @@
 //! Surge's output side (docs/ARCHITECTURE.md, "Command line, scene and output"): PLY point frames,
 //! `stats.jsonl`, checkpoints ([`checkpoint`]), surface meshes of the particles ([`surface`],
-//! OBJ/PLY files), and the atomic writes behind them.
+//! OBJ/PLY files), USD stages of whole bakes ([`usd`]), and the atomic writes behind them.
 //!
-//! Every file is built in memory and replaces its final name atomically ([`write_atomic`]), so an
-//! interrupted run never leaves a torn frame. Positions are world metres and velocities m/s.
+//! Every file is built in memory (a USD stage is streamed through temporaries instead, see [`usd`])
+//! and replaces its final name atomically ([`write_atomic`]), so an interrupted run never leaves a
+//! torn frame. Positions are world metres and velocities m/s.
 
 mod atomic;
 pub mod checkpoint;
@@ -13,6 +14,7 @@ mod output;
 mod ply;
 mod stats;
 pub mod surface;
+pub mod usd;
 mod writer;
 
 pub use atomic::write_atomic;
@@ -25,6 +27,7 @@ pub use mesh_file::{
 pub use output::{OutputDir, STATS_FILE};
 pub use ply::{PLY_BYTES_PER_PARTICLE, PlyPoints, decode_ply, encode_ply, read_ply, write_ply};
 pub use stats::{StatsWriter, stats_row};
+pub use usd::{StageSettings, USDA_EXTENSION, UsdSummary, UsdWriter};
 pub use writer::{FrameRecord, FrameWriter};
 
 /// A scratch directory for unit tests, removed on drop (no `tempfile` dependency needed for this).
