@@ -148,7 +148,12 @@ pub(crate) fn export(args: ExportArgs) -> Result<(), Failure> {
         let Some(w) = writer.as_mut() else {
             continue;
         };
-        w.frame(*frame, &ply.positions, ply.velocities.as_deref(), mesh.as_ref())?;
+        w.frame(
+            *frame,
+            &ply.positions,
+            ply.velocities.as_deref(),
+            mesh.as_ref(),
+        )?;
         particles = ply.positions.len();
     }
     let Some(writer) = writer else {
@@ -190,9 +195,8 @@ fn fps_from_stats(dir: &Path) -> Result<f64, Failure> {
     })?;
     let mut fps = None;
     for (n, line) in std::io::BufReader::new(file).lines().enumerate() {
-        let line = line.map_err(|e| {
-            Failure::Usage(format!("{}: cannot read it: {e}", path.display()))
-        })?;
+        let line =
+            line.map_err(|e| Failure::Usage(format!("{}: cannot read it: {e}", path.display())))?;
         if line.trim().is_empty() {
             continue;
         }
@@ -210,10 +214,11 @@ fn fps_from_stats(dir: &Path) -> Result<f64, Failure> {
             fps = Some(((frame / time) * 1e6).round() / 1e6);
         }
     }
-    fps.filter(|f: &f64| f.is_finite() && *f > 0.0).ok_or_else(|| {
-        Failure::Usage(format!(
-            "{}: no row after frame 0 gives the frame rate: pass --fps or --scene",
-            path.display()
-        ))
-    })
+    fps.filter(|f: &f64| f.is_finite() && *f > 0.0)
+        .ok_or_else(|| {
+            Failure::Usage(format!(
+                "{}: no row after frame 0 gives the frame rate: pass --fps or --scene",
+                path.display()
+            ))
+        })
 }

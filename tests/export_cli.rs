@@ -56,7 +56,7 @@ fn samples<'a>(stage: &'a str, attribute: &str) -> Vec<(u32, &'a str)> {
 fn floats(value: &str) -> Vec<f32> {
     value
         .trim_end_matches(',')
-        .split(|c| matches!(c, '[' | ']' | '(' | ')' | ','))
+        .split(['[', ']', '(', ')', ','])
         .map(str::trim)
         .filter(|t| !t.is_empty())
         .map(|t| t.parse().expect("float"))
@@ -69,7 +69,10 @@ fn extra_files(dir: &Path) -> Vec<String> {
         .expect("list")
         .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
         .filter(|n| {
-            !(n.starts_with("frame_") || n.starts_with("mesh_") || n == "stats.jsonl" || n == "bake")
+            !(n.starts_with("frame_")
+                || n.starts_with("mesh_")
+                || n == "stats.jsonl"
+                || n == "bake")
         })
         .collect()
 }
@@ -141,7 +144,10 @@ fn a_bake_exports_with_and_without_its_scene() {
     let o = surge(&["export", s(&out), "--usd", s(&bare)]);
     assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
     let bare = fs::read_to_string(&bare).expect("stage");
-    assert!(bare.contains("    timeCodesPerSecond = 30\n"), "{bare:.600}");
+    assert!(
+        bare.contains("    timeCodesPerSecond = 30\n"),
+        "{bare:.600}"
+    );
     assert!(!bare.contains("Obstacles"));
     assert_eq!(samples(&bare, "point3f[] points"), points);
     // --fps and --width override.
@@ -158,7 +164,11 @@ fn a_bake_exports_with_and_without_its_scene() {
     assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
     let fast = fs::read_to_string(dir.path().join("fast.usda")).expect("stage");
     assert!(fast.contains("    timeCodesPerSecond = 48\n"));
-    assert!(floats(samples(&fast, "float[] widths")[0].1).iter().all(|&w| w == 0.02));
+    assert!(
+        floats(samples(&fast, "float[] widths")[0].1)
+            .iter()
+            .all(|&w| w == 0.02)
+    );
 }
 
 #[test]
@@ -169,7 +179,11 @@ fn bad_input_exits_2_naming_the_file() {
     let fails = |args: &[&str], needle: &str| {
         let o = surge(args);
         assert_eq!(o.status.code(), Some(2), "{args:?}: {}", describe(&o));
-        assert!(stderr(&o).contains(needle), "{args:?}: want {needle:?}: {}", describe(&o));
+        assert!(
+            stderr(&o).contains(needle),
+            "{args:?}: want {needle:?}: {}",
+            describe(&o)
+        );
         assert!(!stderr(&o).contains("panicked"), "{}", describe(&o));
         assert!(!stage.exists(), "{args:?} left a stage");
     };
@@ -179,7 +193,10 @@ fn bad_input_exits_2_naming_the_file() {
     assert!(!usdc.exists());
     // A missing and an empty directory.
     let missing = dir.path().join("missing");
-    fails(&["export", s(&missing), "--usd", s(&stage)], "missing: cannot list");
+    fails(
+        &["export", s(&missing), "--usd", s(&stage)],
+        "missing: cannot list",
+    );
     let empty = dir.path().join("empty");
     fs::create_dir(&empty).expect("mkdir");
     fails(
@@ -194,14 +211,30 @@ fn bad_input_exits_2_naming_the_file() {
     );
     // --fps and --scene together are a usage error (clap's, exit 2).
     fails(
-        &["export", s(&out), "--usd", s(&stage), "--scene", SCENE, "--fps", "30"],
+        &[
+            "export",
+            s(&out),
+            "--usd",
+            s(&stage),
+            "--scene",
+            SCENE,
+            "--fps",
+            "30",
+        ],
         "--fps",
     );
     // No stats.jsonl and no --fps.
     fs::rename(out.join("stats.jsonl"), dir.path().join("stats.jsonl")).expect("mv");
-    fails(&["export", s(&out), "--usd", s(&stage)], "pass --fps or --scene");
+    fails(
+        &["export", s(&out), "--usd", s(&stage)],
+        "pass --fps or --scene",
+    );
     // A gap in the numbering.
-    fs::rename(out.join("frame_000002.ply"), dir.path().join("frame_000002.ply")).expect("mv");
+    fs::rename(
+        out.join("frame_000002.ply"),
+        dir.path().join("frame_000002.ply"),
+    )
+    .expect("mv");
     fails(
         &["export", s(&out), "--usd", s(&stage), "--fps", "30"],
         "frame_000002.ply is missing",

@@ -299,16 +299,25 @@ impl UsdWriter {
                 source,
             })?;
         }
-        let parts: Vec<(Sampled, PathBuf)> =
-            self.parts.iter().map(|p| (p.what, p.path.clone())).collect();
+        let parts: Vec<(Sampled, PathBuf)> = self
+            .parts
+            .iter()
+            .map(|p| (p.what, p.path.clone()))
+            .collect();
         let settings = &self.settings;
         write_atomic_with(&self.path, |out| {
-            write_stage(out, settings, first, last, &|what: Sampled, out: &mut dyn Write| {
-                let Some((_, path)) = parts.iter().find(|(w, _)| *w == what) else {
-                    return Ok(());
-                };
-                std::io::copy(&mut File::open(path)?, out).map(|_| ())
-            })
+            write_stage(
+                out,
+                settings,
+                first,
+                last,
+                &|what: Sampled, out: &mut dyn Write| {
+                    let Some((_, path)) = parts.iter().find(|(w, _)| *w == what) else {
+                        return Ok(());
+                    };
+                    std::io::copy(&mut File::open(path)?, out).map(|_| ())
+                },
+            )
         })?;
         let bytes = fs::metadata(&self.path).map_or(0, |m| m.len());
         Ok(UsdSummary {
@@ -375,7 +384,9 @@ fn write_stage(
     sampled(out, "float3[] extent", Sampled::ParticleExtent)?;
     sampled(out, "point3f[] points", Sampled::ParticlePoints)?;
     sampled(out, "vector3f[] velocities", Sampled::ParticleVelocities)?;
-    out.write_all(b"        float[] widths (\n            interpolation = \"vertex\"\n        )\n")?;
+    out.write_all(
+        b"        float[] widths (\n            interpolation = \"vertex\"\n        )\n",
+    )?;
     sampled(out, "float[] widths", Sampled::ParticleWidths)?;
     out.write_all(b"    }\n")?;
     if s.surface {
@@ -510,10 +521,12 @@ fn welded(triangles: &[[[f64; 3]; 3]], scale: f64) -> (Vec<Vec3>, Vec<u32>) {
             (v[1] * scale) as f32,
             (v[2] * scale) as f32,
         );
-        let i = *index.entry(p.to_array().map(f32::to_bits)).or_insert_with(|| {
-            points.push(p);
-            (points.len() - 1) as u32
-        });
+        let i = *index
+            .entry(p.to_array().map(f32::to_bits))
+            .or_insert_with(|| {
+                points.push(p);
+                (points.len() - 1) as u32
+            });
         indices.push(i);
     }
     (points, indices)
@@ -822,7 +835,10 @@ def Xform "Surge"
             assert!(s.len() <= 16, "{v} written as {s}");
         }
         let mut s = String::new();
-        push_vec3s(&mut s, &[Vec3::new(f32::NAN, f32::INFINITY, f32::NEG_INFINITY)]);
+        push_vec3s(
+            &mut s,
+            &[Vec3::new(f32::NAN, f32::INFINITY, f32::NEG_INFINITY)],
+        );
         assert_eq!(s, "[(nan, inf, -inf)]");
     }
 
@@ -930,15 +946,18 @@ def Xform "Surge"
         let mut w = UsdWriter::create(&path, settings()).expect("create");
         w.frame(3, &[Vec3::ZERO], None, None).expect("frame 3");
         let e = w.frame(5, &[Vec3::ZERO], None, None).expect_err("gap");
-        assert!(
-            e.to_string().contains("frame 5 after frame 3"),
-            "{e}"
-        );
+        assert!(e.to_string().contains("frame 5 after frame 3"), "{e}");
         let e = w
             .frame(4, &[Vec3::ZERO], Some(&[]), None)
             .expect_err("velocities");
-        assert!(e.to_string().contains("1 positions but 0 velocities"), "{e}");
-        assert!(names(dir.path()).len() > 1, "the temporaries exist meanwhile");
+        assert!(
+            e.to_string().contains("1 positions but 0 velocities"),
+            "{e}"
+        );
+        assert!(
+            names(dir.path()).len() > 1,
+            "the temporaries exist meanwhile"
+        );
         drop(w);
         assert!(names(dir.path()).is_empty(), "{:?}", names(dir.path()));
         let w = UsdWriter::create(&path, settings()).expect("create");
