@@ -1,5 +1,5 @@
 //! `surge export DIR --usd FILE.usda` against its contract: a bake of tests/data/usd_export.toml
-//! (3 frames, meshes, a static and a moving obstacle) exports with and without its scene, the
+//! (3 frames, meshes, static box and mesh obstacles and a moving cylinder) exports with and without its scene, the
 //! particles of every frame come back bit for bit, and bad input exits 2 naming the file, leaving
 //! no stage and no temporaries behind. tests/python/test_usd.py checks the same stage with Pixar's
 //! own USD library.
@@ -103,6 +103,7 @@ fn a_bake_exports_with_and_without_its_scene() {
         "    def Mesh \"Surface\"\n",
         "        def Cube \"obstacle_0\"\n",
         "        def Cylinder \"obstacle_1\"\n",
+        "        def Mesh \"obstacle_2\"\n",
         "            double3 xformOp:translate.timeSamples = {\n",
     ] {
         assert!(stage.contains(line), "no {line:?} in\n{}", &stage[..2000]);

@@ -1,7 +1,7 @@
 """`surge export DIR --usd FILE.usda` read back with Pixar's USD library (usd-core).
 
-Bakes tests/data/usd_export.toml (3 frames after frame 0, with surface meshes, a static box and a
-keyframed cylinder) with the surge binary named by SURGE_BIN, exports it with its scene, opens
+Bakes tests/data/usd_export.toml (3 frames after frame 0, with surface meshes, a static box, a
+keyframed cylinder and a static mesh obstacle) with the surge binary named by SURGE_BIN, exports it with its scene, opens
 the stage with pxr.Usd and checks it against files read without Surge: the PLY frames with
 plyfile, the OBJ meshes parsed here, and the obstacle poses computed here from the scene's
 keyframes with the interpolation crates/surge-core/src/obstacle.rs documents (position and Euler
@@ -155,7 +155,7 @@ def test_obstacles_follow_the_keyframes(bake):
     _, stage = bake
     scene = tomllib.loads(SCENE.read_text())
     fps = scene["time"]["fps"]
-    box, cylinder = scene["obstacle"]
+    box, cylinder, mesh = scene["obstacle"]
 
     cube = stage.GetPrimAtPath("/Surge/Obstacles/obstacle_0")
     assert cube.IsA(UsdGeom.Cube)
@@ -185,3 +185,29 @@ def test_obstacles_follow_the_keyframes(bake):
     position, rotation = placement(cylinder, 2 / fps)
     expect = euler_matrix(rotation) @ np.array(local) + np.array(position)
     np.testing.assert_allclose(np.array(world), expect, atol=1e-6)
+
+
+def test_mesh_obstacles_are_their_scaled_obj(bake):
+    _, stage = bake
+    scene = tomllib.loads(SCENE.read_text())
+    obstacle = scene["obstacle"][2]
+    obj = SCENE.parent / obstacle["file"]
+    vertices = [
+        [float(x) * obstacle["scale"] for x in line.split()[1:4]]
+        for line in obj.read_text().splitlines()
+        if line.startswith("v ")
+    ]
+    polygons = [line for line in obj.read_text().splitlines() if line.startswith("f ")]
+    triangles = sum(len(p.split()) - 3 for p in polygons)
+
+    prim = stage.GetPrimAtPath("/Surge/Obstacles/obstacle_2")
+    assert prim.IsA(UsdGeom.Mesh)
+    mesh = UsdGeom.Mesh(prim)
+    points = np.array(mesh.GetPointsAttr().Get(), dtype=np.float32)
+    # The same vertex set (welded), in the file's coordinates times `scale`.
+    assert sorted(map(tuple, points.tolist())) == sorted(
+        tuple(np.float32(v).item() for v in p) for p in vertices
+    )
+    assert list(mesh.GetFaceVertexCountsAttr().Get()) == [3] * triangles
+    got = np.array(UsdGeom.Xformable(prim).ComputeLocalToWorldTransform(0))
+    np.testing.assert_allclose(got, expected_matrix(obstacle, 0.0), atol=1e-6)
