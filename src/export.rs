@@ -114,39 +114,12 @@ pub(crate) fn export(args: ExportArgs) -> Result<(), Failure> {
             Some(p) => Some(read_mesh(p).map_err(|e| Failure::Usage(e.to_string()))?),
             None => None,
         };
-        if writer.is_none() {
-            // The first frame's header tells the spacing of a bake exported without --scene.
-            let width = args.width.unwrap_or_else(|| match &scene {
-                Some(s) => spacing(s.domain.cell_size, s.solver.particles_per_cell),
-                None => match Domain::from_comments(&ply.comments) {
-                    Some(d) => spacing(f64::from(d.cell_size), d.particles_per_cell),
-                    None => {
-                        eprintln!(
-                            "export: {}: no domain comment in the header, so the particle \
-                             width is {DEFAULT_WIDTH} m (pass --width or --scene)",
-                            path.display()
-                        );
-                        DEFAULT_WIDTH
-                    }
-                },
-            });
-            let settings = StageSettings {
-                fps,
-                width,
-                surface,
-                obstacles: scene
-                    .as_ref()
-                    .map_or_else(Vec::new, |s| s.obstacles.clone()),
-                doc: format!(
-                    "surge {} export of {}",
-                    env!("CARGO_PKG_VERSION"),
-                    args.dir.display()
-                ),
-            };
-            writer = Some(UsdWriter::create(&args.usd, settings)?);
-        }
-        let Some(w) = writer.as_mut() else {
-            continue;
+        let w = match &mut writer {
+            Some(w) => w,
+            None => {
+                let settings = settings(&args, scene.as_ref(), &ply.comments, path, fps, surface);
+                writer.insert(UsdWriter::create(&args.usd, settings)?)
+            }
         };
         w.frame(
             *frame,
@@ -180,6 +153,43 @@ pub(crate) fn export(args: ExportArgs) -> Result<(), Failure> {
         summary.bytes as f64 / (1024.0 * 1024.0)
     );
     Ok(())
+}
+
+/// What the stage holds besides the frames; `comments` and `path` are the first frame's, whose
+/// header gives the particle spacing of a bake exported without `--scene` or `--width`.
+fn settings(
+    args: &ExportArgs,
+    scene: Option<&Scene>,
+    comments: &[String],
+    path: &Path,
+    fps: f64,
+    surface: bool,
+) -> StageSettings {
+    let width = args.width.unwrap_or_else(|| match scene {
+        Some(s) => spacing(s.domain.cell_size, s.solver.particles_per_cell),
+        None => match Domain::from_comments(comments) {
+            Some(d) => spacing(f64::from(d.cell_size), d.particles_per_cell),
+            None => {
+                eprintln!(
+                    "export: {}: no domain comment in the header, so the particle width is \
+                     {DEFAULT_WIDTH} m (pass --width or --scene)",
+                    path.display()
+                );
+                DEFAULT_WIDTH
+            }
+        },
+    });
+    StageSettings {
+        fps,
+        width,
+        surface,
+        obstacles: scene.map_or_else(Vec::new, |s| s.obstacles.clone()),
+        doc: format!(
+            "surge {} export of {}",
+            env!("CARGO_PKG_VERSION"),
+            args.dir.display()
+        ),
+    }
 }
 
 /// The frame rate of a bake from its `stats.jsonl`: `frame / time` of the last row with a

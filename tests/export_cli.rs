@@ -255,3 +255,48 @@ fn bad_input_exits_2_naming_the_file() {
     );
     assert_eq!(extra_files(&out), Vec::<String>::new());
 }
+
+/// Frames from another tool (no domain comment, no velocities, no stats.jsonl, numbered from 5):
+/// exported with `--fps`, the default width (said on stderr) and time codes from 5.
+#[test]
+fn frames_of_other_tools_export_with_defaults() {
+    let dir = TestDir::new("export-cli", "other");
+    let frames = dir.path().join("frames");
+    fs::create_dir(&frames).expect("mkdir");
+    for f in 5..7u32 {
+        let ascii = format!(
+            "ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\n\
+             property float z\nend_header\n0.{f} 0.5 0.25\n1 2 3\n"
+        );
+        fs::write(frames.join(format!("frame_{f:06}.ply")), ascii).expect("write");
+    }
+    let stage_path = dir.path().join("other.usda");
+    let o = surge(&["export", s(&frames), "--usd", s(&stage_path), "--fps", "24"]);
+    assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
+    assert!(
+        stderr(&o).contains(
+            "frame_000005.ply: no domain comment in the header, so the particle width is 0.01 m"
+        ),
+        "{}",
+        describe(&o)
+    );
+    let stage = fs::read_to_string(&stage_path).expect("stage");
+    assert!(
+        stage.contains("    startTimeCode = 5\n    timeCodesPerSecond = 24\n"),
+        "{stage}"
+    );
+    assert!(stage.contains("    endTimeCode = 6\n"), "{stage}");
+    assert_eq!(
+        samples(&stage, "point3f[] points"),
+        [
+            (5, "[(0.5, 0.5, 0.25), (1.0, 2.0, 3.0)],"),
+            (6, "[(0.6, 0.5, 0.25), (1.0, 2.0, 3.0)],")
+        ]
+    );
+    assert_eq!(
+        samples(&stage, "vector3f[] velocities"),
+        [(5, "[],"), (6, "[],")]
+    );
+    assert_eq!(samples(&stage, "float[] widths")[0], (5, "[0.01, 0.01],"));
+    assert!(!stage.contains("Surface") && !stage.contains("Obstacles"));
+}
