@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use surge_io::read_ply;
 
 mod common;
-use common::{TestDir, describe, stderr, surge, text, write_scene};
+use common::{TestDir, describe, stderr, surge, surge_env, text, write_scene};
 
 const SCENE: &str = "tests/data/usd_export.toml";
 
@@ -299,4 +299,24 @@ fn frames_of_other_tools_export_with_defaults() {
     );
     assert_eq!(samples(&stage, "float[] widths")[0], (5, "[0.01, 0.01],"));
     assert!(!stage.contains("Surface") && !stage.contains("Obstacles"));
+}
+
+/// A disk that fills up while the stage is assembled (injected with SURGE_TEST_WRITE_FAIL_AT):
+/// exit 1 naming the stage, and neither the stage nor any temporary is left.
+#[test]
+fn a_full_disk_exits_1_and_leaves_nothing() {
+    let dir = TestDir::new("export-cli", "full");
+    let out = bake(&dir);
+    let stage = out.join("full.usda");
+    let o = surge_env(
+        &["export", s(&out), "--usd", s(&stage), "--scene", SCENE],
+        &[("SURGE_TEST_WRITE_FAIL_AT", "full.usda")],
+    );
+    assert_eq!(o.status.code(), Some(1), "{}", describe(&o));
+    assert!(
+        stderr(&o).contains("full.usda: write failed: No space left on device"),
+        "{}",
+        describe(&o)
+    );
+    assert_eq!(extra_files(&out), Vec::<String>::new());
 }
