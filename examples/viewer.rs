@@ -801,6 +801,8 @@ impl ApplicationHandler for App {
 
 fn main() -> ExitCode {
     let args = Args::parse();
+    // Before any GPU is opened: Mesa's drivers print lines of their own without it.
+    surge::runtime_dir::ensure();
     // A bad scene is the user's to fix (exit 2, like `surge run`), before any window opens.
     let scene = match &args.scene {
         Some(path) => load_scene(path, None).map_err(|e| e.to_string()),

@@ -31,3 +31,5 @@ pub use surge_core as core;
 pub use surge_cpu as cpu;
 pub use surge_gpu as gpu;
 pub use surge_io as io;
+
+pub mod runtime_dir;

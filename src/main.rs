@@ -178,6 +178,8 @@ impl From<surge_io::IoError> for Failure {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    // Before any GPU is opened: Mesa's drivers print lines of their own without it.
+    surge::runtime_dir::ensure();
     let result = match cli.command {
         None => run(RunArgs::default()),
         Some(Command::Run(args)) => run(args),
