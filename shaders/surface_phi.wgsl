@@ -1,9 +1,9 @@
-// Surface pass 2, particle level set: Zhu & Bridson's (2005) φ(x) = |x − x̄(x)| − r on every sample node, capped by the domain box.
+// Surface pass 2, particle level set: Zhu & Bridson's (2005) φ(x) = |x − x̄(x)| − r on every sample node.
 //
 // Twin: surge_io::surface::particle_level_set (its `zhu_bridson` and `box_distance`). x̄ is the
 // kernel-weighted mean of the particles within the kernel radius R, k(s) = (1 − s²)³ for
-// s = |x_p − x| / R < 1, accumulated relative to x; φ = R where no particle lies within R; then
-// φ ← max(φ, box(x)) with box(x) the max-norm signed distance to [0, domain]. A gather: each node
+// s = |x_p − x| / R < 1, accumulated relative to x; φ = R where no particle lies within R. surface_smooth.wgsl
+// then filters φ and caps it by the domain box. A gather: each node
 // visits the bins its R-ball touches in z, y, x order and each bin's particles in their sorted
 // order (surface_bin.wgsl), the CPU's order, so no float is summed in scheduling order.
 //
@@ -50,8 +50,5 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     if n >= surface.nodes.w {
         return;
     }
-    let x = node_position(node_coords(n));
-    let domain = surface.domain_radius.xyz;
-    let walls = max(-x, x - domain);
-    phi[n] = max(zhu_bridson(x), max(walls.x, max(walls.y, walls.z)));
+    phi[n] = zhu_bridson(node_position(node_coords(n)));
 }

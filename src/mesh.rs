@@ -91,23 +91,41 @@ impl From<FormatArg> for MeshFormat {
 }
 
 /// The reconstruction options shared by `surge mesh` and `surge run --mesh`.
-#[derive(Args, Clone, Debug, Default)]
+#[derive(Args, Clone, Debug)]
 pub(crate) struct SurfaceArgs {
-    /// Particle radius of the level set, metres (default 0.8 × cell_size / particles_per_cell^(1/3)).
+    /// Particle radius of the level set, metres (default 0.9 × cell_size / particles_per_cell^(1/3)).
+    /// The default is calibrated for the default --mesh-smoothing.
     #[arg(long = "mesh-radius", visible_alias = "radius", value_name = "METRES")]
     pub radius: Option<f32>,
     /// Samples of the level set per simulation cell along each axis.
     #[arg(long = "mesh-resolution", visible_alias = "resolution", value_name = "N", default_value_t = 2,
           value_parser = clap::value_parser!(u32).range(1..=16))]
     pub resolution: u32,
+    /// Passes of the level-set filter along each axis (0: the raw field). Default: a filter of the
+    /// same width in metres at every --mesh-resolution (2 passes of (1, 2, 1)/4 at 2).
+    #[arg(long = "mesh-smoothing", visible_alias = "smoothing", value_name = "N",
+          value_parser = clap::value_parser!(u32).range(0..=64))]
+    pub smoothing: Option<u32>,
     /// Mesh file format.
     #[arg(long = "mesh-format", visible_alias = "format", value_enum, default_value_t = FormatArg::Obj)]
     pub format: FormatArg,
 }
 
+impl Default for SurfaceArgs {
+    /// The command line's defaults.
+    fn default() -> Self {
+        Self {
+            radius: None,
+            resolution: 2,
+            smoothing: None,
+            format: FormatArg::Obj,
+        }
+    }
+}
+
 impl SurfaceArgs {
     /// Host bytes the mesher of `surge run --mesh` needs for `scene` with `particles` particles:
-    /// the level-set lattice (φ, f32) and marching tetrahedra's edge-vertex table (7 × u32 a
+    /// the level-set lattice (φ and its filtered copy, f32) and marching tetrahedra's edge-vertex table (7 × u32 a
     /// node), the binned copy of the particles with their bin keys, and the frames queued for it
     /// (two) and in hand (one). The output mesh itself is not counted (it grows with the surface).
     pub(crate) fn mesher_bytes(&self, scene: &Scene, particles: u64) -> Result<f64, Failure> {
@@ -115,12 +133,15 @@ impl SurfaceArgs {
         let p = self.params(&domain)?;
         let (_, dims) = surge_io::surface::LevelSet::grid_for_domain(domain.size, p.spacing);
         let nodes: f64 = dims.iter().map(|&n| n as f64).product();
-        Ok(nodes * (4.0 + 7.0 * 4.0) + particles as f64 * (12.0 + 8.0 + 12.0 + 3.0 * 12.0))
+        Ok(nodes * (2.0 * 4.0 + 7.0 * 4.0) + particles as f64 * (12.0 + 8.0 + 12.0 + 3.0 * 12.0))
     }
 
     fn params(&self, domain: &Domain) -> Result<SurfaceParams, Failure> {
         let mut p =
             SurfaceParams::for_grid(domain.cell_size, domain.particles_per_cell, self.resolution);
+        if let Some(passes) = self.smoothing {
+            p.smoothing = passes;
+        }
         if let Some(r) = self.radius {
             if !(r.is_finite() && r > 0.0) {
                 return Err(Failure::Usage(format!(

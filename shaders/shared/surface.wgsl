@@ -10,9 +10,9 @@ struct Surface {
     domain_radius: vec4<f32>,   // domain box extent, m; particle radius r, m
     bin_size_kernel: vec4<f32>, // bin edge per axis, m; kernel radius R, m
     particle_count: u32,
-    pad0: u32,
-    pad1: u32,
-    pad2: u32,
+    smoothing: u32,             // passes of surface_smooth.wgsl's filter (recorded by the host)
+    keep: f32,                  // m: the filtered φ is capped at the raw φ + keep (surface_smooth.wgsl)
+    smoothing_weight: f32,      // the filter's neighbour weight w: (w, 1 − 2w, w)
 }
 
 @group(0) @binding(0) var<uniform> surface: Surface;

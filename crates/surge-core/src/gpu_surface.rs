@@ -21,10 +21,11 @@ pub struct GpuSurfaceParams {
     pub bin_size_kernel: [f32; 4],
     /// Live particles (the first `particle_count` slots of the position buffer).
     pub particle_count: u32,
-    /// Unused; keeps the block a multiple of 16 bytes.
-    pub pad0: u32,
-    /// Unused.
-    pub pad1: u32,
-    /// Unused.
-    pub pad2: u32,
+    /// Passes of the level-set filter ([`crate::surface::SurfaceParams::smoothing`]); read by the
+    /// host, which records them, not by the shaders.
+    pub smoothing: u32,
+    /// [`crate::surface::SurfaceParams::keep`], m: the filtered φ is capped at the raw φ + this.
+    pub keep: f32,
+    /// [`crate::surface::SurfaceParams::smoothing_weight`]: the filter's neighbour weight.
+    pub smoothing_weight: f32,
 }

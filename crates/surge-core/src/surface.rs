@@ -16,27 +16,74 @@ pub struct SurfaceParams {
     pub kernel_radius: f32,
     /// Node spacing h of the sample grid.
     pub spacing: f32,
+    /// Passes of the filter (w, 1 − 2w, w) over the sampled level set along each axis (see
+    /// [`SMOOTHING_PASSES`]); 0 keeps the raw Zhu–Bridson field.
+    pub smoothing: u32,
+    /// The filter's neighbour weight w (0 < w ≤ 1/4; 1/4 is the binomial (1, 2, 1)/4).
+    pub smoothing_weight: f32,
 }
 
-/// Particle radius as a multiple of the particle spacing Δx / ppc^(1/3). Tuned so that a seeded box
-/// of liquid meshes to its own volume (within ~1 % at 2 samples per cell, see the `surface` tests):
-/// the weighted mean x̄ lies inside the outermost particle layer, so r must exceed half a spacing.
-pub const RADIUS_PER_SPACING: f32 = 0.8;
+/// Particle radius as a multiple of the particle spacing Δx / ppc^(1/3), with the default
+/// [`SMOOTHING_PASSES`]. Calibrated so that a weightless seeded cube of 10 cells meshes to its own
+/// volume (−0.04 % at 2 samples per cell) and a still tank's flat top stays at its height: the
+/// weighted mean x̄ lies inside the outermost particle layer, so r must exceed half a spacing, and
+/// the filter moves the zero level inward (the field is flat at −r inside the liquid and rises
+/// with slope 1 outside it), which the larger radius makes up for.
+pub const RADIUS_PER_SPACING: f32 = 0.9;
 
 /// Kernel radius as a multiple of the particle radius (Zhu & Bridson use 2–4).
 pub const KERNEL_PER_RADIUS: f32 = 2.0;
 
+/// What the level-set filter may take from a thin feature, as a multiple of the particle radius:
+/// the filtered φ is capped at the raw φ + this · r ([`SurfaceParams::keep`]), so that a droplet or
+/// a thin jet, which the filter alone would erase (its φ is a cone only r deep), keeps a core of
+/// radius (1 − this) · r, while a flat surface, whose bumps stay well within the cap, is as smooth
+/// as the filter makes it.
+pub const KEEP_PER_RADIUS: f32 = 0.5;
+
+/// Passes of the separable binomial filter (1, 2, 1)/4 over the level set sampled at 2 nodes per
+/// cell, along x, y and z in turn: a filter of variance Δx²/4 per axis (other resolutions get
+/// the same width from [`smoothing_for`]). The raw Zhu–Bridson field carries the jitter of the seeded particles: on a still
+/// tank's flat top its mesh has faces 71° off the vertical (vertex normals up to 90°). Two passes
+/// bring that to 12° (vertex normals 10°), and with them a radius of 0.9 spacings keeps the flat top
+/// at its height (within 0.4 mm at 1 cm cells) and a seeded cube at its volume (see the `surface`
+/// tests; the table is in docs/NUMERICS.md, "Surface reconstruction").
+pub const SMOOTHING_PASSES: u32 = 2;
+
+/// (passes, neighbour weight w) of the filter at `resolution` samples per cell, with the width in
+/// metres of [`SMOOTHING_PASSES`] binomial passes at 2 samples per cell: a pass of (w, 1 − 2w, w)
+/// has variance 2w nodes², so P passes of w = V/(2P) make V = P_default · res²/8 nodes² (h = Δx /
+/// res), with as few passes as keep w ≤ 1/4: (1, 1/8) at 1, (2, 1/4) at 2, (5, 9/40) at 3, (8, 1/4)
+/// at 4. No passes when [`SMOOTHING_PASSES`] is 0.
+pub fn smoothing_for(resolution: u32) -> (u32, f32) {
+    let variance = SMOOTHING_PASSES as f32 * (resolution * resolution) as f32 / 8.0;
+    let passes = (2.0 * variance).ceil() as u32;
+    if passes == 0 {
+        return (0, 0.25);
+    }
+    (passes, variance / (2.0 * passes as f32))
+}
+
 impl SurfaceParams {
+    /// The most the filter may raise φ above the raw field, metres ([`KEEP_PER_RADIUS`] · r).
+    pub fn keep(&self) -> f32 {
+        KEEP_PER_RADIUS * self.radius
+    }
+
     /// The default parameters for a simulation grid of cell size `cell_size` (m) seeded with
     /// `particles_per_cell` particles, sampled at `resolution` nodes per cell (≥ 1):
-    /// r = [`RADIUS_PER_SPACING`] · Δx / ppc^(1/3), R = [`KERNEL_PER_RADIUS`] · r, h = Δx / resolution.
+    /// r = [`RADIUS_PER_SPACING`] · Δx / ppc^(1/3), R = [`KERNEL_PER_RADIUS`] · r, h = Δx / resolution,
+    /// and the filter of [`smoothing_for`].
     pub fn for_grid(cell_size: f32, particles_per_cell: u32, resolution: u32) -> Self {
         let spacing_p = cell_size / (particles_per_cell.max(1) as f32).cbrt();
         let radius = RADIUS_PER_SPACING * spacing_p;
+        let (smoothing, smoothing_weight) = smoothing_for(resolution.max(1));
         Self {
             radius,
             kernel_radius: KERNEL_PER_RADIUS * radius,
             spacing: cell_size / resolution.max(1) as f32,
+            smoothing,
+            smoothing_weight,
         }
     }
 }

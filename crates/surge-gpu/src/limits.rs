@@ -196,6 +196,7 @@ pub const SHADERS: &[ShaderNeeds] = {
         // The surface's scan is `bin_scan.wgsl` on the same layout.
         shader("bin_scan", Surface, &bin::SCAN, WG * 4),
         shader("surface_phi", Surface, &crate::surface::PHI, 0),
+        shader("surface_smooth", Surface, &crate::surface::SMOOTH, 0),
         shader("surface_mesh", Surface, &crate::surface::MESH, 0),
     ]
 };

@@ -56,6 +56,9 @@ pub fn surface_uniform(domain: Vec3, params: &SurfaceParams) -> GpuSurfaceParams
         origin_spacing: [origin.x, origin.y, origin.z, params.spacing],
         domain_radius: [domain.x, domain.y, domain.z, params.radius],
         bin_size_kernel: [size.x, size.y, size.z, params.kernel_radius],
+        smoothing: params.smoothing,
+        keep: params.keep(),
+        smoothing_weight: params.smoothing_weight,
         ..Default::default()
     }
 }
@@ -71,6 +74,12 @@ pub(crate) const BIN: [Binding; 8] = {
 pub(crate) const PHI: [Binding; 5] = {
     use Binding::{ReadOnly, ReadWrite, Uniform};
     [Uniform, ReadOnly, ReadOnly, ReadOnly, ReadWrite]
+};
+/// Bind group 0 of `surface_smooth.wgsl` (every entry point), in `@binding` order: the uniform,
+/// `src`, `raw`, `dst`.
+pub(crate) const SMOOTH: [Binding; 4] = {
+    use Binding::{ReadOnly, ReadWrite, Uniform};
+    [Uniform, ReadOnly, ReadOnly, ReadWrite]
 };
 /// Bind group 0 of `surface_mesh.wgsl` (every entry point), in `@binding` order.
 pub(crate) const MESH: [Binding; 9] = {
@@ -91,6 +100,9 @@ pub struct SurfacePipelines {
     scan: Vec<ComputeKernel>,
     add: Vec<ComputeKernel>,
     phi: ComputeKernel,
+    /// `surface_smooth.wgsl`'s `smooth_x`, `smooth_y`, `smooth_z`.
+    smooth: [ComputeKernel; 3],
+    walls: ComputeKernel,
     mesh_count: ComputeKernel,
     mesh_vertices: ComputeKernel,
     mesh_triangles: ComputeKernel,
@@ -123,6 +135,10 @@ impl SurfacePipelines {
         let (scan, add) = scan_kernels(device, "surface_scan");
         let phi_module = pass_module!(device, "surface_phi");
         let phi = ComputeKernel::new(device, &phi_module, "surface_phi", "main", &PHI);
+        let smooth_module = pass_module!(device, "surface_smooth");
+        let walls = ComputeKernel::new(device, &smooth_module, "surface_smooth", "walls", &SMOOTH);
+        let smooth = ["smooth_x", "smooth_y", "smooth_z"]
+            .map(|entry| sibling(device, &smooth_module, &walls, "surface_smooth", entry));
         let mesh = pass_module!(device, "surface_mesh");
         let mesh_count = ComputeKernel::new(device, &mesh, "surface_mesh", "count", &MESH);
         let mesh_vertices = sibling(device, &mesh, &mesh_count, "surface_mesh", "emit_vertices");
@@ -134,6 +150,8 @@ impl SurfacePipelines {
             scan,
             add,
             phi,
+            smooth,
+            walls,
             mesh_count,
             mesh_vertices,
             mesh_triangles,
@@ -177,6 +195,10 @@ pub struct GpuSurface {
     bin_count: wgpu::Buffer,
     bin_cursor: wgpu::Buffer,
     phi: wgpu::Buffer,
+    /// The filter's output (and, before the walls, its input).
+    phi_filtered: wgpu::Buffer,
+    /// φ as sampled, before the filter.
+    phi_raw: wgpu::Buffer,
     edge_mask: wgpu::Buffer,
     vertex_count: wgpu::Buffer,
     tri_count: wgpu::Buffer,
@@ -188,6 +210,9 @@ pub struct GpuSurface {
     output_capacity: (u64, u64),
     bin_group: wgpu::BindGroup,
     phi_group: wgpu::BindGroup,
+    /// `surface_smooth.wgsl`: φ → φ_filtered (the axes); φ_filtered → φ (the walls).
+    smooth_group: wgpu::BindGroup,
+    walls_group: wgpu::BindGroup,
     scan_bins: wgpu::BindGroup,
     scan_vertices: wgpu::BindGroup,
     scan_triangles: wgpu::BindGroup,
@@ -317,6 +342,8 @@ impl GpuSurface {
         let sorted = buf("surface_sorted", particles * WORD)?;
         let scan_partials = buf("surface_scan_partials", partials)?;
         let phi = buf("surface_phi", n * WORD)?;
+        let phi_filtered = buf("surface_phi_filtered", n * WORD)?;
+        let phi_raw = buf("surface_phi_raw", n * WORD)?;
         let edge_mask = buf("surface_edge_mask", n * WORD)?;
         let vertex_count = buf("surface_vertex_count", n * WORD)?;
         let tri_count = buf("surface_tri_count", n * WORD)?;
@@ -358,6 +385,14 @@ impl GpuSurface {
                 &phi,
             ],
         );
+        // φ → φ_filtered along one axis; φ_filtered → φ, kept from erasing thin features and
+        // capped by the walls.
+        let smooth_group = pipelines
+            .walls
+            .bind(device, &[&surface_buffer, &phi, &phi_raw, &phi_filtered]);
+        let walls_group = pipelines
+            .walls
+            .bind(device, &[&surface_buffer, &phi_filtered, &phi_raw, &phi]);
         let scan_group = |name: &str, len: u32, counts: &wgpu::Buffer, offsets: &wgpu::Buffer| {
             let p = uniform(device, queue, name, &scan_params(len));
             pipelines.scan[0].bind(device, &[&p, counts, offsets, &scan_partials])
@@ -398,6 +433,8 @@ impl GpuSurface {
             bin_count,
             bin_cursor,
             phi,
+            phi_filtered,
+            phi_raw,
             edge_mask,
             vertex_count,
             tri_count,
@@ -408,6 +445,8 @@ impl GpuSurface {
             output_capacity: (0, 0),
             bin_group,
             phi_group,
+            smooth_group,
+            walls_group,
             scan_bins,
             scan_vertices,
             scan_triangles,
@@ -501,6 +540,17 @@ impl GpuSurface {
         p.bin_scatter.record(encoder, &self.bin_group, particles);
         p.bin_sort.record(encoder, &self.bin_group, bins);
         p.phi.record(encoder, &self.phi_group, nodes);
+        // The filter, one axis at a time (each axis reads the last one's result), then the walls.
+        let bytes = u64::from(nodes) * WORD;
+        encoder.copy_buffer_to_buffer(&self.phi, 0, &self.phi_raw, 0, bytes);
+        for _ in 0..self.uniform.smoothing {
+            for axis in &p.smooth {
+                axis.record(encoder, &self.smooth_group, nodes);
+                encoder.copy_buffer_to_buffer(&self.phi_filtered, 0, &self.phi, 0, bytes);
+            }
+        }
+        encoder.copy_buffer_to_buffer(&self.phi, 0, &self.phi_filtered, 0, bytes);
+        p.walls.record(encoder, &self.walls_group, nodes);
     }
 
     /// The particle level set of the first `particles` slots, read back (blocking): the GPU twin

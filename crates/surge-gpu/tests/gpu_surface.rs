@@ -289,3 +289,43 @@ fn refuses_chunked_particles_and_oversized_grids() {
         "{e}"
     );
 }
+
+/// The weightless cube of the CPU's `surface` test (10 × 10 × 10 cells of 1 cm, 8 particles a
+/// cell, in the middle of a 20-cell box): the GPU reconstruction, filter included, gives the CPU's
+/// φ and mesh at 1 and 2 samples per cell (the filter's weight is 1/8 at 1, 1/4 at 2), and the mesh
+/// holds the cube's volume within 3 %.
+#[test]
+fn weightless_cube_matches_the_cpu_and_its_volume() {
+    let Some(ctx) = test_context() else { return };
+    let (device, queue) = (&ctx.device, &ctx.queue);
+    let mut scene = Scene::dam_break();
+    scene.domain.size = [0.2; 3];
+    scene.domain.cell_size = 0.01;
+    scene.fluid = vec![FluidBox {
+        min: [0.05; 3],
+        max: [0.15; 3],
+    }];
+    let positions = surge_cpu::seed::seed_particles(&scene);
+    let n = positions.len() as u32;
+    let buffer = upload(device, queue, "positions", &vec4s(&positions));
+    for resolution in [1, 2] {
+        let p = params(&scene, resolution);
+        assert!(p.smoothing > 0, "the default reconstruction filters φ");
+        let what = format!("cube, resolution {resolution}");
+        let mut gpu = surface_of(device, queue, &scene, &p, &buffer, n).expect("surface");
+        let cpu_ls = particle_level_set(&positions, domain(&scene), &p);
+        let gpu_ls = gpu.level_set(device, queue, n).expect("level set");
+        assert_phi_close(&gpu_ls, &cpu_ls, &what);
+        let gpu_mesh = gpu.mesh(device, queue, n).expect("mesh");
+        assert_same_mesh(
+            &gpu_mesh,
+            &march(&cpu_ls),
+            p.spacing,
+            VERTEX_TOLERANCE,
+            &what,
+        );
+        let rel = (gpu_mesh.volume() - 1e-3) / 1e-3;
+        eprintln!("{what}: GPU mesh {:.6e} m³ ({rel:+.4})", gpu_mesh.volume());
+        assert!(rel.abs() < 0.03, "{what}: volume off by {rel:+.4}");
+    }
+}

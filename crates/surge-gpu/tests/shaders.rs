@@ -170,9 +170,12 @@ fn surface_struct_matches_wgsl_layout_in_every_surface_shader() {
         ("domain_radius", std::mem::offset_of!(S, domain_radius)),
         ("bin_size_kernel", std::mem::offset_of!(S, bin_size_kernel)),
         ("particle_count", std::mem::offset_of!(S, particle_count)),
-        ("pad0", std::mem::offset_of!(S, pad0)),
-        ("pad1", std::mem::offset_of!(S, pad1)),
-        ("pad2", std::mem::offset_of!(S, pad2)),
+        ("smoothing", std::mem::offset_of!(S, smoothing)),
+        ("keep", std::mem::offset_of!(S, keep)),
+        (
+            "smoothing_weight",
+            std::mem::offset_of!(S, smoothing_weight),
+        ),
     ];
     assert!(
         SURFACE.contains("struct Surface {"),

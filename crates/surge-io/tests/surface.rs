@@ -134,7 +134,7 @@ fn dam_break_mesh_volume_matches_the_particles() {
     let v0 = mesh.volume();
     let rel0 = (v0 - expected).abs() / expected;
     eprintln!("frame 0: mesh {v0:.6e} m³, particles {expected:.6e} m³ ({rel0:+.4})");
-    assert!(rel0 < 0.05, "frame 0 mesh volume off by {rel0:.4}");
+    assert!(rel0 < 0.01, "frame 0 mesh volume off by {rel0:.4}");
     // Bounds: the column from the walls to its free faces (within a sample spacing).
     let (lo, hi) = mesh.bounds().expect("mesh");
     let h = params(&scene).spacing;
@@ -154,7 +154,10 @@ fn dam_break_mesh_volume_matches_the_particles() {
         assert!(topo.is_closed_manifold(), "frame {frame}: {topo:?}");
         let rel = (mesh.volume() - expected).abs() / expected;
         eprintln!("frame {frame}: mesh {:.6e} m³ ({rel:+.4})", mesh.volume());
-        assert!(rel < 0.10, "frame {frame}: mesh volume off by {rel:.4}");
+        // Measured +1.3 % at frame 3 and +3.4 % at frame 6, where the front has spread into a
+        // sheet a few particles thick, which meshes thicker than it is.
+        let allowed = if frame <= 3 { 0.02 } else { 0.05 };
+        assert!(rel < allowed, "frame {frame}: mesh volume off by {rel:.4}");
     }
 }
 
@@ -173,4 +176,84 @@ fn meshing_does_not_depend_on_the_thread_count() {
     let one = run(1);
     assert!(!one.triangles.is_empty());
     assert_eq!(one, run(3));
+}
+
+/// A scene of `size` (m) at 1 cm cells with one box of liquid from `min` to `max`.
+fn box_scene(size: [f64; 3], min: [f64; 3], max: [f64; 3]) -> Scene {
+    let mut scene = Scene::dam_break();
+    scene.domain.size = size;
+    scene.domain.cell_size = 0.01;
+    scene.fluid = vec![surge_core::FluidBox { min, max }];
+    scene
+}
+
+fn params_at(scene: &Scene, resolution: u32) -> SurfaceParams {
+    SurfaceParams::for_grid(
+        scene.domain.cell_size as f32,
+        scene.solver.particles_per_cell,
+        resolution,
+    )
+}
+
+/// A cube of 10 × 10 × 10 cells of seeded liquid (8 particles a cell) in the middle of a 20-cell
+/// box, away from every wall, meshes to the volume it holds within 3 % at 1, 2 and 3 samples per
+/// cell: the particle radius and the level-set filter are calibrated together
+/// (`surge_core::surface::RADIUS_PER_SPACING`, `SMOOTHING_PASSES`). Without the filter and with
+/// the radius of before (0.8 spacings) this cube meshed 9 % too large at 2 samples per cell.
+#[test]
+fn weightless_cube_meshes_to_its_volume() {
+    let scene = box_scene([0.2; 3], [0.05; 3], [0.15; 3]);
+    let positions = seed_particles(&scene);
+    let expected = particle_volume(&scene, positions.len());
+    assert!((expected - 1e-3).abs() < 1e-12, "{expected}");
+    for resolution in [1, 2, 3] {
+        let mesh = mesh_particles(&positions, domain(&scene), &params_at(&scene, resolution));
+        assert_closed_outward(&mesh, 2, 0.95);
+        let rel = (mesh.volume() - expected) / expected;
+        eprintln!(
+            "cube, resolution {resolution}: mesh {:.6e} m³ ({rel:+.4})",
+            mesh.volume()
+        );
+        assert!(
+            rel.abs() < 0.03,
+            "resolution {resolution}: volume off by {rel:+.4}"
+        );
+    }
+}
+
+/// A still tank (20 × 5 × 20 cells of liquid against the floor and walls, seeded with jitter):
+/// its top meshes flat and at its height. Over the vertices of the top away from the walls, the
+/// largest angle between the mesh's normal (∇φ) and the vertical stays below 12° (the raw field
+/// gave 90°; the faces' own normals 71° raw, 13° filtered), and their mean height is within a
+/// tenth of a cell of the water line.
+#[test]
+fn still_tank_top_is_flat_and_level() {
+    let scene = box_scene([0.2, 0.1, 0.2], [0.0; 3], [0.2, 0.05, 0.2]);
+    let positions = seed_particles(&scene);
+    let mesh = mesh_particles(&positions, domain(&scene), &params_at(&scene, 2));
+    let top = |p: Vec3| {
+        (p.y - 0.05).abs() < 0.005 && p.x > 0.02 && p.x < 0.18 && p.z > 0.02 && p.z < 0.18
+    };
+    let (mut worst, mut sum, mut count) = (0.0f64, 0.0f64, 0usize);
+    for (p, n) in mesh.positions.iter().zip(&mesh.normals) {
+        if top(*p) {
+            let cos = f64::from(n.normalize().y).clamp(-1.0, 1.0);
+            worst = worst.max(cos.acos().to_degrees());
+            sum += f64::from(p.y);
+            count += 1;
+        }
+    }
+    assert!(count > 1000, "{count} top vertices");
+    let height = sum / count as f64;
+    eprintln!(
+        "still tank: {count} top vertices, largest normal deviation {worst:.2}°, mean height {height:.5} m"
+    );
+    assert!(
+        worst < 12.0,
+        "top normals up to {worst:.2}° off the vertical"
+    );
+    assert!(
+        (height - 0.05).abs() < 0.001,
+        "top at {height} m, water line 0.05 m"
+    );
 }

@@ -4,6 +4,10 @@
 //! - [`particle_level_set`] samples φ(x) = |x − x̄(x)| − r on nodes at spacing `h`, where x̄ is the
 //!   kernel-weighted mean of the particles within the kernel radius R (kernel k(s) = max(0, 1 − s²)³,
 //!   s = |x − x_p| / R). φ < 0 is liquid. Nodes with no particle within R get φ = R.
+//! - The sampled field is filtered [`SurfaceParams::smoothing`] times by the separable filter
+//!   (w, 1 − 2w, w) along x, y, z (edges replicated; w = 1/4 at the default resolution), which removes the bumps of the particles'
+//!   jitter and keeps a flat surface where it is; the result is capped at the raw φ +
+//!   [`SurfaceParams::keep`], so that droplets and thin jets keep a core.
 //! - The level set is intersected with the domain box (φ ← max(φ, box(x)), box(x) the max-norm
 //!   signed distance to the box, > 0 outside), and one layer of nodes lies outside the walls, so every
 //!   mesh is closed: where the liquid touches a wall the mesh is capped by a face lying on the wall.
@@ -22,7 +26,8 @@ pub use level_set::particle_level_set;
 pub use march::march;
 /// The types shared with the GPU twin live in the core.
 pub use surge_core::surface::{
-    KERNEL_PER_RADIUS, LevelSet, Mesh, MeshTopology, RADIUS_PER_SPACING, SurfaceParams,
+    KEEP_PER_RADIUS, KERNEL_PER_RADIUS, LevelSet, Mesh, MeshTopology, RADIUS_PER_SPACING,
+    SMOOTHING_PASSES, SurfaceParams, smoothing_for,
 };
 
 use glam::Vec3;
