@@ -105,6 +105,33 @@ pub fn tables(r: &Report) -> String {
     if r.results.is_empty() {
         return out;
     }
+    // The pressure solves' dispatches (GPU rows only): what the indirect gates saved.
+    let gpu_rows: Vec<_> = r
+        .results
+        .iter()
+        .filter(|e| e.dispatches.is_some())
+        .collect();
+    if !gpu_rows.is_empty() {
+        let _ = writeln!(
+            out,
+            "\npressure-solve dispatches per substep: recorded, working, empty (zero workgroups), idle"
+        );
+        for e in gpu_rows {
+            let per = |count: fn(&surge_gpu::DispatchCounts) -> u64| {
+                e.dispatches_per_substep(count).unwrap_or(0.0)
+            };
+            let _ = writeln!(
+                out,
+                "  {:<8} {:<4} {:>8.1} {:>8.1} {:>8.1} {:>8.1}",
+                e.case.name(),
+                e.backend,
+                per(|d| d.recorded),
+                per(|d| d.working),
+                per(|d| d.empty),
+                per(surge_gpu::DispatchCounts::idle),
+            );
+        }
+    }
     let _ = writeln!(out, "\nms per substep by pass, from the profiled frame");
     let mut methods: Vec<(&str, &str)> = Vec::new();
     for e in &r.results {
