@@ -7,7 +7,7 @@ use std::path::Path;
 use surge_io::IoError;
 use surge_io::checkpoint::{Checkpoint, list_checkpoints, read_checkpoint};
 
-use crate::Failure;
+use crate::bake::Failure;
 
 /// What a run stores: a checkpoint every `every` frames (0: none), keeping the newest `keep`.
 #[derive(Clone, Copy, Debug)]
@@ -79,7 +79,7 @@ pub fn newest(dir: &Path, scene_hash: u64, identity: &str) -> Result<Option<Chec
 /// that substep (0-based) of that frame, that particle's velocity (by original index) turns NaN,
 /// or `(SPEED, 0, 0)` m/s when SPEED is given (a huge finite speed tests the runaway bound), on
 /// either backend, for the tests of instability detection. Ignored when unset or malformed.
-pub fn poison_from_env(backend: &mut crate::Backend) {
+pub fn poison_from_env(backend: &mut crate::bake::Backend) {
     let Ok(text) = std::env::var("SURGE_TEST_POISON") else {
         return;
     };
@@ -102,7 +102,9 @@ pub fn poison_from_env(backend: &mut crate::Backend) {
         return;
     }
     match backend {
-        crate::Backend::Cpu(sim) => sim.poison_velocity_with(f, s, p as usize, velocity),
-        crate::Backend::Gpu { ctx, sim, .. } => sim.poison_velocity(&ctx.device, f, s, p, velocity),
+        crate::bake::Backend::Cpu(sim) => sim.poison_velocity_with(f, s, p as usize, velocity),
+        crate::bake::Backend::Gpu { ctx, sim, .. } => {
+            sim.poison_velocity(&ctx.device, f, s, p, velocity)
+        }
     }
 }

@@ -6,7 +6,9 @@
 //! - [`core`]: the scene model, its validation and the scene file (`surge_core`);
 //! - [`cpu`]: the CPU backend, [`cpu::CpuSimulation`] (`surge_cpu`);
 //! - [`gpu`]: the wgpu backend, [`gpu::GpuSimulation`] (`surge_gpu`);
-//! - [`io`]: PLY frames, `stats.jsonl` and atomic output (`surge_io`).
+//! - [`io`]: PLY frames, `stats.jsonl` and atomic output (`surge_io`);
+//! - [`bake`]: a whole bake as `surge run` does it (backend choice, frame output, meshes,
+//!   checkpoints), shared by the command line and the Python bindings (`crates/surge-py`).
 //!
 //! ```no_run
 //! use surge::{core::Scene, cpu::CpuSimulation, io::OutputDir};
@@ -31,3 +33,20 @@ pub use surge_core as core;
 pub use surge_cpu as cpu;
 pub use surge_gpu as gpu;
 pub use surge_io as io;
+
+/// Prints a line to stdout, ignoring a closed pipe (`surge mesh | head -1` must not panic).
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout().lock(), $($arg)*);
+    }};
+}
+
+pub mod bake;
+// The command line's own parts that a bake needs; public for the `surge` binary only.
+#[doc(hidden)]
+pub mod checkpoint;
+#[doc(hidden)]
+pub mod limits;
+#[doc(hidden)]
+pub mod mesh;

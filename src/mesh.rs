@@ -19,11 +19,11 @@ use surge_gpu::{GpuContext, GpuSimulation};
 use surge_io::surface::{Mesh, SurfaceParams, mesh_particles};
 use surge_io::{MeshFormat, mesh_name, read_ply, write_mesh};
 
-use crate::{Failure, load};
+use crate::bake::{Failure, load};
 
 /// The PLY comment line that `surge run` writes into every frame, read back by `surge mesh`:
 /// `domain X Y Z cell_size DX particles_per_cell N` (metres).
-pub(crate) fn domain_comment(scene: &Scene) -> String {
+pub fn domain_comment(scene: &Scene) -> String {
     let [x, y, z] = scene.domain.size;
     format!(
         "domain {x} {y} {z} cell_size {} particles_per_cell {}",
@@ -33,7 +33,7 @@ pub(crate) fn domain_comment(scene: &Scene) -> String {
 
 /// What meshing needs to know about the simulation: the domain box and its seeding density.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub(crate) struct Domain {
+pub struct Domain {
     /// Extent of the box from the origin, metres.
     pub size: Vec3,
     /// Simulation cell size, metres.
@@ -43,7 +43,7 @@ pub(crate) struct Domain {
 }
 
 impl Domain {
-    pub(crate) fn of_scene(scene: &Scene) -> Self {
+    pub fn of_scene(scene: &Scene) -> Self {
         let [x, y, z] = scene.domain.size.map(|s| s as f32);
         Self {
             size: Vec3::new(x, y, z),
@@ -53,7 +53,7 @@ impl Domain {
     }
 
     /// Parses [`domain_comment`]'s line among a frame's comments.
-    pub(crate) fn from_comments(comments: &[String]) -> Option<Self> {
+    pub fn from_comments(comments: &[String]) -> Option<Self> {
         comments.iter().find_map(|c| {
             let w: Vec<&str> = c.split_whitespace().collect();
             match w[..] {
@@ -73,7 +73,7 @@ impl Domain {
 
 /// Mesh file format on the command line.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum, Default)]
-pub(crate) enum FormatArg {
+pub enum FormatArg {
     /// Wavefront OBJ (v, vn, f v//vn).
     #[default]
     Obj,
@@ -92,7 +92,7 @@ impl From<FormatArg> for MeshFormat {
 
 /// The reconstruction options shared by `surge mesh` and `surge run --mesh`.
 #[derive(Args, Clone, Debug, Default)]
-pub(crate) struct SurfaceArgs {
+pub struct SurfaceArgs {
     /// Particle radius of the level set, metres (default 0.8 × cell_size / particles_per_cell^(1/3)).
     #[arg(long = "mesh-radius", visible_alias = "radius", value_name = "METRES")]
     pub radius: Option<f32>,
@@ -110,7 +110,7 @@ impl SurfaceArgs {
     /// the level-set lattice (φ, f32) and marching tetrahedra's edge-vertex table (7 × u32 a
     /// node), the binned copy of the particles with their bin keys, and the frames queued for it
     /// (two) and in hand (one). The output mesh itself is not counted (it grows with the surface).
-    pub(crate) fn mesher_bytes(&self, scene: &Scene, particles: u64) -> Result<f64, Failure> {
+    pub fn mesher_bytes(&self, scene: &Scene, particles: u64) -> Result<f64, Failure> {
         let domain = Domain::of_scene(scene);
         let p = self.params(&domain)?;
         let (_, dims) = surge_io::surface::LevelSet::grid_for_domain(domain.size, p.spacing);
@@ -136,7 +136,7 @@ impl SurfaceArgs {
 
 /// `surge mesh DIR`.
 #[derive(Args)]
-pub(crate) struct MeshArgs {
+pub struct MeshArgs {
     /// An output directory of `surge run` (its frame_*.ply files are meshed).
     dir: PathBuf,
     /// Take the domain from this scene instead of the frames' header comments (for frames written
@@ -153,7 +153,7 @@ pub(crate) struct MeshArgs {
 
 /// `surge mesh --backend`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub(crate) enum MeshBackend {
+pub enum MeshBackend {
     /// surge_io::surface, on every core.
     Cpu,
     /// surge_gpu::surface, on the adapter `surge run --backend gpu` would use.
@@ -161,7 +161,7 @@ pub(crate) enum MeshBackend {
 }
 
 /// The `frame_NNNNNN.ply` files of `dir`, in frame order.
-pub(crate) fn frames_in(dir: &Path) -> Result<Vec<(u32, PathBuf)>, Failure> {
+pub fn frames_in(dir: &Path) -> Result<Vec<(u32, PathBuf)>, Failure> {
     let entries = std::fs::read_dir(dir).map_err(|e| {
         Failure::Usage(format!("{}: cannot list the directory: {e}", dir.display()))
     })?;
@@ -185,7 +185,7 @@ pub(crate) fn frames_in(dir: &Path) -> Result<Vec<(u32, PathBuf)>, Failure> {
     Ok(frames)
 }
 
-pub(crate) fn mesh(args: MeshArgs) -> Result<(), Failure> {
+pub fn mesh(args: MeshArgs) -> Result<(), Failure> {
     let frames = frames_in(&args.dir)?;
     let from_scene = match &args.scene {
         Some(p) => Some(Domain::of_scene(&load(Some(p), None)?)),
@@ -310,7 +310,7 @@ enum Job {
 /// handed over, so the simulation does not wait for it (two frames may queue, then it applies
 /// back-pressure like the frame writer). On the GPU backend the mesh is made on the GPU from the
 /// simulation's particle buffer by [`Self::gpu_frame`], right after each frame.
-pub(crate) struct Mesher {
+pub struct Mesher {
     tx: Option<SyncSender<(u32, Job)>>,
     handle: Option<JoinHandle<Result<u32, surge_io::IoError>>>,
     /// The GPU reconstruction on the simulation's buffers (GPU backend), else `None`.
@@ -321,7 +321,7 @@ impl Mesher {
     /// Starts the worker; with `gpu` (the GPU backend's device and simulation, after any resume)
     /// the frames are meshed on the GPU, unless its surface pass cannot bind the particles (then
     /// on the CPU from the frames' particles, saying so).
-    pub(crate) fn spawn(
+    pub fn spawn(
         dir: PathBuf,
         scene: &Scene,
         args: &SurfaceArgs,
@@ -368,7 +368,7 @@ impl Mesher {
 
     /// Queues a frame's particles for the CPU; `false` when the worker stopped on an error
     /// ([`Self::finish`] returns it). Ignored (`true`) when the GPU meshes.
-    pub(crate) fn submit(&self, frame: u32, positions: Vec<Vec3>) -> bool {
+    pub fn submit(&self, frame: u32, positions: Vec<Vec3>) -> bool {
         if self.gpu.is_some() {
             return true;
         }
@@ -378,10 +378,7 @@ impl Mesher {
     /// Meshes the simulation's current frame on the GPU and queues the mesh, when this mesher runs
     /// on the GPU (call it after frame 0 and after each frame, before the next). A worker that
     /// stopped refuses the mesh; [`Self::finish`] reports why.
-    pub(crate) fn gpu_frame(
-        &self,
-        gpu: Option<(&GpuContext, &GpuSimulation)>,
-    ) -> Result<(), Failure> {
+    pub fn gpu_frame(&self, gpu: Option<(&GpuContext, &GpuSimulation)>) -> Result<(), Failure> {
         let (Some(surface), Some((ctx, sim))) = (&self.gpu, gpu) else {
             return Ok(());
         };
@@ -400,7 +397,7 @@ impl Mesher {
     }
 
     /// Waits for every queued mesh; the number written or the first error.
-    pub(crate) fn finish(mut self) -> Result<u32, Failure> {
+    pub fn finish(mut self) -> Result<u32, Failure> {
         self.tx = None;
         match self.handle.take().map(JoinHandle::join) {
             Some(Ok(r)) => r.map_err(Failure::from),
