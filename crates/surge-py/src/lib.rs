@@ -1,0 +1,424 @@
+//! Python bindings of Surge: the `surge` Python module (README.md, "Python"; the stubs in
+//! `surge.pyi` beside this crate's Cargo.toml document every name).
+//!
+//! A [`Simulation`] drives the same [`Backend`] as `surge run`, and [`Simulation::bake`] runs the
+//! command line's own loop ([`surge::bake::bake`]), so a bake from Python writes the same files,
+//! byte for byte, as `surge run` of the same scene on the same backend. The GIL is released while
+//! simulating; Ctrl-C is noticed between frames.
+
+use std::num::NonZeroUsize;
+use std::path::{Path, PathBuf};
+
+use glam::Vec3;
+use numpy::{PyArray1, PyArray2, PyArrayMethods};
+use pyo3::create_exception;
+use pyo3::exceptions::{
+    PyKeyboardInterrupt, PyNotImplementedError, PyOSError, PyRuntimeError, PyValueError,
+};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList};
+
+use surge::bake::{self as surge_bake, Backend, BackendChoice, BakeOptions, Failure};
+use surge::{checkpoint, limits, mesh};
+use surge_core::{FrameStats, Scene};
+use surge_io::{OutputDir, read_ply, stats_row};
+
+create_exception!(
+    surge,
+    SceneError,
+    PyValueError,
+    "A scene that cannot be used: every problem, one a line, as `surge check` prints them \
+     (`FILE:LINE:COL: key: message`)."
+);
+
+/// A failure of the shared bake code as the Python exception that fits it.
+fn py_failure(e: Failure) -> PyErr {
+    match e {
+        Failure::Usage(message) => PyValueError::new_err(message),
+        Failure::Run(e) => PyRuntimeError::new_err(format!("{e:#}")),
+        Failure::Interrupted(message) => PyKeyboardInterrupt::new_err(message),
+    }
+}
+
+/// A validated scene (a scene file's contents, README.md "Scene file").
+#[pyclass(name = "Scene", module = "surge", frozen)]
+struct PyScene {
+    scene: Scene,
+}
+
+#[pymethods]
+impl PyScene {
+    /// Reads and validates a scene file; raises `SceneError` with every problem found.
+    #[staticmethod]
+    fn load(path: PathBuf) -> PyResult<Self> {
+        match surge_bake::load(Some(&path), None) {
+            Ok(scene) => Ok(Self { scene }),
+            Err(Failure::Usage(message)) => Err(SceneError::new_err(message)),
+            Err(e) => Err(py_failure(e)),
+        }
+    }
+
+    /// Parses and validates scene text (TOML); messages name it `<scene>`. Raises `SceneError`.
+    #[staticmethod]
+    fn from_toml(text: &str) -> PyResult<Self> {
+        let budget = limits::host_budget(None, surge_bake::memory_budget());
+        surge_core::parse_scene(text, Path::new("<scene>"), budget)
+            .map(|scene| Self { scene })
+            .map_err(|e| SceneError::new_err(e.to_string()))
+    }
+
+    /// The built-in dam break (what `surge run` runs without a scene file).
+    #[staticmethod]
+    fn dam_break() -> Self {
+        Self {
+            scene: Scene::dam_break(),
+        }
+    }
+
+    /// Frames after frame 0 (`time.frames`).
+    #[getter]
+    fn frames(&self) -> u32 {
+        self.scene.time.frames
+    }
+
+    /// Frames per simulated second (`time.fps`).
+    #[getter]
+    fn fps(&self) -> f64 {
+        self.scene.time.fps
+    }
+
+    /// Grid cells along x, y and z.
+    #[getter]
+    fn cells(&self) -> (usize, usize, usize) {
+        let [x, y, z] = self.scene.cells();
+        (x as usize, y as usize, z as usize)
+    }
+
+    /// Fluid density, kg/m³ (`physics.density`).
+    #[getter]
+    fn density(&self) -> f64 {
+        self.scene.physics.density
+    }
+
+    fn __repr__(&self) -> String {
+        let [x, y, z] = self.scene.cells();
+        format!(
+            "<surge.Scene {x}x{y}x{z} cells, {} frames at {} fps>",
+            self.scene.time.frames, self.scene.time.fps
+        )
+    }
+}
+
+/// A running simulation on the CPU or GPU backend.
+#[pyclass(name = "Simulation", module = "surge")]
+struct Simulation {
+    scene: Scene,
+    backend: Backend,
+    /// The worker threads of the CPU backend when `threads` was given (else rayon's global pool).
+    pool: Option<rayon::ThreadPool>,
+}
+
+impl Simulation {
+    /// Runs `f` on this simulation's thread pool (or the global one).
+    fn on_pool<R: Send>(&mut self, f: impl FnOnce(&mut Backend, &Scene) -> R + Send) -> R {
+        let Self {
+            scene,
+            backend,
+            pool,
+        } = self;
+        match pool {
+            Some(p) => p.install(|| f(backend, scene)),
+            None => f(backend, scene),
+        }
+    }
+}
+
+/// Vectors as a `float32` array of shape (N, 3).
+fn array<'py>(py: Python<'py>, v: &[Vec3]) -> PyResult<Bound<'py, PyArray2<f32>>> {
+    let flat: Vec<f32> = v.iter().flat_map(|p| p.to_array()).collect();
+    PyArray1::from_vec(py, flat).reshape([v.len(), 3])
+}
+
+/// A frame's statistics as the dict of its `stats.jsonl` row (same keys, same order).
+fn stats_dict<'py>(py: Python<'py>, stats: &FrameStats) -> PyResult<Bound<'py, PyAny>> {
+    let row = stats_row(stats).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+    py.import("json")?.call_method1("loads", (row,))
+}
+
+/// The particles on the host, in their original order.
+fn particles(backend: &Backend) -> PyResult<(Vec<Vec3>, Vec<Vec3>)> {
+    match backend {
+        Backend::Cpu(sim) => Ok((sim.positions().to_vec(), sim.velocities().to_vec())),
+        Backend::Gpu { ctx, sim, .. } => sim
+            .read_particles(&ctx.device, &ctx.queue)
+            .map_err(|e| PyRuntimeError::new_err(e.to_string())),
+    }
+}
+
+#[pymethods]
+impl Simulation {
+    /// Starts `scene` on `backend` (`"auto"`, `"cpu"` or `"gpu"`, as `surge run --backend`);
+    /// `threads` sizes the CPU backend's worker pool (default: one per core).
+    #[new]
+    #[pyo3(signature = (scene, backend = "auto", threads = None))]
+    fn new(
+        py: Python<'_>,
+        scene: &PyScene,
+        backend: &str,
+        threads: Option<usize>,
+    ) -> PyResult<Self> {
+        let choice = match backend {
+            "auto" => BackendChoice::Auto,
+            "cpu" => BackendChoice::Cpu,
+            "gpu" => BackendChoice::Gpu,
+            other => {
+                return Err(PyValueError::new_err(format!(
+                    "unknown backend {other:?}: expected \"auto\", \"cpu\" or \"gpu\""
+                )));
+            }
+        };
+        let pool = match threads {
+            None => None,
+            Some(n) => {
+                let n = NonZeroUsize::new(n)
+                    .ok_or_else(|| PyValueError::new_err("threads must be at least 1"))?;
+                Some(
+                    rayon::ThreadPoolBuilder::new()
+                        .num_threads(n.get())
+                        .build()
+                        .map_err(|e| {
+                            PyRuntimeError::new_err(format!("cannot start {n} worker threads: {e}"))
+                        })?,
+                )
+            }
+        };
+        let scene = scene.scene.clone();
+        let host = limits::run_host_estimate(&scene, true, None);
+        let backend = py
+            .detach(|| surge_bake::start_backend(choice, &scene, true, (None, &host)))
+            .map_err(py_failure)?;
+        Ok(Self {
+            scene,
+            backend,
+            pool,
+        })
+    }
+
+    /// `"cpu"` or `"gpu"`: the backend that runs (what `"auto"` chose).
+    #[getter]
+    fn backend(&self) -> &'static str {
+        match self.backend {
+            Backend::Cpu(_) => "cpu",
+            Backend::Gpu { .. } => "gpu",
+        }
+    }
+
+    /// The last frame simulated (0 before the first `advance_frame`).
+    #[getter]
+    fn frame(&self) -> u32 {
+        match &self.backend {
+            Backend::Cpu(sim) => sim.frame(),
+            Backend::Gpu { sim, .. } => sim.frame_index(),
+        }
+    }
+
+    /// Simulated time, seconds.
+    #[getter]
+    fn time(&self) -> f64 {
+        match &self.backend {
+            Backend::Cpu(sim) => sim.time(),
+            Backend::Gpu { sim, .. } => sim.time(),
+        }
+    }
+
+    /// Particles now.
+    #[getter]
+    fn particle_count(&self) -> u64 {
+        self.backend.particles()
+    }
+
+    /// Particle positions, metres: a new `float32` array of shape (N, 3).
+    #[getter]
+    fn positions<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        let (x, _) = particles(&self.backend)?;
+        array(py, &x)
+    }
+
+    /// Particle velocities, m/s: a new `float32` array of shape (N, 3).
+    #[getter]
+    fn velocities<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        let (_, v) = particles(&self.backend)?;
+        array(py, &v)
+    }
+
+    /// Simulates one frame; returns its statistics as the dict of its `stats.jsonl` row.
+    fn advance_frame<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let stats = py
+            .detach(|| {
+                self.on_pool(|backend, _| {
+                    let (stats, _) = backend.advance()?;
+                    // The GPU's frame ring is emptied at once: the particles are read when asked.
+                    backend.drain()?;
+                    Ok::<_, anyhow::Error>(stats)
+                })
+            })
+            .map_err(|e| PyRuntimeError::new_err(format!("{e:#}")))?;
+        stats_dict(py, &stats)
+    }
+
+    /// One substep of `dt` seconds outside the frame clock (the CPU backend only: the GPU
+    /// backend's substeps take their own step from the CFL condition). Returns its figures.
+    fn step<'py>(&mut self, py: Python<'py>, dt: f64) -> PyResult<Bound<'py, PyDict>> {
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(PyValueError::new_err(format!(
+                "dt must be a positive number of seconds, not {dt}"
+            )));
+        }
+        if matches!(self.backend, Backend::Gpu { .. }) {
+            return Err(PyNotImplementedError::new_err(
+                "step(dt) is available on the CPU backend only",
+            ));
+        }
+        let s = py
+            .detach(|| {
+                self.on_pool(|backend, _| match backend {
+                    Backend::Cpu(sim) => sim.step(dt).map_err(|e| e.to_string()),
+                    Backend::Gpu { .. } => Err("the GPU backend has no step(dt)".to_owned()),
+                })
+            })
+            .map_err(PyRuntimeError::new_err)?;
+        let d = PyDict::new(py);
+        d.set_item("dt", s.dt)?;
+        d.set_item("pressure_iterations", s.pressure_iterations)?;
+        d.set_item("pressure_residual", s.pressure_residual)?;
+        d.set_item("pressure_unconverged", s.pressure_unconverged)?;
+        d.set_item("divergence_before", s.divergence_before)?;
+        d.set_item("max_divergence", s.max_divergence)?;
+        d.set_item("particles_in_solid", s.particles_in_solid)?;
+        d.set_item("particles_emitted", s.particles_emitted)?;
+        d.set_item("particles_removed", s.particles_removed)?;
+        d.set_item("viscosity_iterations", s.viscosity_iterations)?;
+        d.set_item("viscosity_residual", s.viscosity_residual)?;
+        d.set_item("viscosity_unconverged", s.viscosity_unconverged)?;
+        Ok(d)
+    }
+
+    /// Bakes into the directory `out` what `surge run` writes: frame 0 (when nothing was simulated
+    /// yet), then every frame up to `frames` (default: the scene's `time.frames`, as `--frames`),
+    /// `stats.jsonl`, a surface mesh per frame with `mesh=True` (`--mesh`, default settings) and a
+    /// checkpoint every `checkpoint_every` frames (`--checkpoint-every`, the newest 2 kept).
+    /// Ctrl-C stops it between frames with `KeyboardInterrupt`, the frames written so far intact.
+    /// Returns `{"substeps": int, "simulating_s": float}`.
+    #[pyo3(signature = (out, frames = None, mesh = false, checkpoint_every = None, progress = true))]
+    fn bake<'py>(
+        &mut self,
+        py: Python<'py>,
+        out: PathBuf,
+        frames: Option<u32>,
+        mesh: bool,
+        checkpoint_every: Option<u32>,
+        progress: bool,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let mut scene = self.scene.clone();
+        if let Some(f) = frames {
+            scene.time.frames = f;
+        }
+        let dir = OutputDir::create(&out).map_err(|e| PyOSError::new_err(e.to_string()))?;
+        let stats_rows = dir.stats_writer();
+        let first = self.frame();
+        let surface = mesh::SurfaceArgs::default();
+        let options = BakeOptions {
+            frames: true,
+            mesh: mesh.then_some(&surface),
+            plan: checkpoint::Plan {
+                every: checkpoint_every.unwrap_or(0),
+                keep: 2,
+            },
+            quiet: !progress,
+        };
+        let mut signal: Option<PyErr> = None;
+        let result = py.detach(|| {
+            self.on_pool(|backend, _| {
+                let mut interrupted = || match Python::attach(|py| py.check_signals()) {
+                    Ok(()) => false,
+                    Err(e) => {
+                        signal = Some(e);
+                        true
+                    }
+                };
+                surge_bake::bake(
+                    backend,
+                    &scene,
+                    dir,
+                    stats_rows,
+                    first,
+                    &options,
+                    &mut interrupted,
+                )
+            })
+        });
+        let summary = match result {
+            Ok(s) => s,
+            Err(Failure::Interrupted(message)) => {
+                return Err(signal.unwrap_or_else(|| PyKeyboardInterrupt::new_err(message)));
+            }
+            Err(e) => return Err(py_failure(e)),
+        };
+        let d = PyDict::new(py);
+        d.set_item("substeps", summary.substeps)?;
+        d.set_item("simulating_s", summary.simulating_ms * 1e-3)?;
+        Ok(d)
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "<surge.Simulation {} frame {} time {} s, {} particles>",
+            self.backend(),
+            self.frame(),
+            self.time(),
+            self.particle_count()
+        )
+    }
+}
+
+/// Reads a PLY frame (`frame_NNNNNN.ply`): `(positions, velocities)`, `float32` arrays of shape
+/// (N, 3); velocities are zeros for a file without them.
+#[pyfunction]
+fn read_frame<'py>(
+    py: Python<'py>,
+    path: PathBuf,
+) -> PyResult<(Bound<'py, PyArray2<f32>>, Bound<'py, PyArray2<f32>>)> {
+    let points = py
+        .detach(|| read_ply(&path))
+        .map_err(|e| PyOSError::new_err(e.to_string()))?;
+    let velocities = points
+        .velocities
+        .unwrap_or_else(|| vec![Vec3::ZERO; points.positions.len()]);
+    Ok((array(py, &points.positions)?, array(py, &velocities)?))
+}
+
+/// Reads `stats.jsonl` of an output directory: one dict per frame, in file order.
+#[pyfunction]
+fn read_stats<'py>(py: Python<'py>, dir: PathBuf) -> PyResult<Bound<'py, PyList>> {
+    let path = dir.join("stats.jsonl");
+    let text = std::fs::read_to_string(&path)
+        .map_err(|e| PyOSError::new_err(format!("{}: {e}", path.display())))?;
+    let loads = py.import("json")?.getattr("loads")?;
+    let rows = PyList::empty(py);
+    for line in text.lines().filter(|l| !l.trim().is_empty()) {
+        rows.append(loads.call1((line,))?)?;
+    }
+    Ok(rows)
+}
+
+/// The `surge` Python module.
+#[pymodule(name = "surge")]
+fn surge_py(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add("SceneError", m.py().get_type::<SceneError>())?;
+    m.add_class::<PyScene>()?;
+    m.add_class::<Simulation>()?;
+    m.add_function(wrap_pyfunction!(read_frame, m)?)?;
+    m.add_function(wrap_pyfunction!(read_stats, m)?)?;
+    Ok(())
+}
