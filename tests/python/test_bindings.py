@@ -1,0 +1,177 @@
+"""The Python bindings (crates/surge-py, module `surge`), built and installed into the test
+environment by scripts/python-tests.
+
+Scenes run on the CPU backend, except one GPU smoke test where `surge info` lists an adapter
+(lavapipe in CI). Byte identity with the command line is checked against the surge binary named
+by SURGE_BIN, baking the same scene on the same backend.
+"""
+
+import json
+import os
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+from plyfile import PlyData
+
+import surge
+
+ROOT = Path(__file__).resolve().parents[2]
+STILL = ROOT / "tests" / "data" / "still_water.toml"
+BINARY = os.environ.get("SURGE_BIN", str(ROOT / "target" / "release" / "surge"))
+
+
+def run_cli(*args):
+    """Runs the surge binary, failing the test with its output when it fails."""
+    result = subprocess.run(
+        [BINARY, *map(str, args)], cwd=ROOT, capture_output=True, text=True
+    )
+    assert result.returncode == 0, f"surge {args}: {result.returncode}\n{result.stderr}"
+    return result
+
+
+def test_still_water_stays_still():
+    sim = surge.Simulation(surge.Scene.load(STILL), backend="cpu")
+    n = sim.particle_count
+    assert n == 12 * 6 * 3 * 8
+    worst = 0.0
+    for frame in range(1, 6):
+        stats = sim.advance_frame()
+        assert stats["frame"] == frame == sim.frame
+        assert stats["particles"] == n
+        worst = max(worst, stats["max_speed"])
+    assert sim.time == pytest.approx(5 / 30)
+    speeds = np.linalg.norm(sim.velocities, axis=1)
+    # crates/surge-cpu/tests/physics.rs holds the finer tank below 1e-5 m/s for a second.
+    assert worst < 1e-4 and speeds.max() < 1e-4, (worst, speeds.max())
+
+
+def test_arrays_and_stats_keys(tmp_path):
+    sim = surge.Simulation(surge.Scene.load(STILL), backend="cpu", threads=1)
+    x, v = sim.positions, sim.velocities
+    assert x.shape == v.shape == (sim.particle_count, 3)
+    assert x.dtype == v.dtype == np.float32
+    assert sim.frame == 0 and sim.time == 0.0 and sim.backend == "cpu"
+    stats = sim.advance_frame()
+    # The keys, in order, and the values but the measured times, of stats.jsonl's row.
+    run_cli("run", STILL, "--backend", "cpu", "--frames", 1, "--out", tmp_path, "--quiet")
+    rows = (tmp_path / "stats.jsonl").read_text().splitlines()
+    row = json.loads(rows[1])
+    assert list(stats) == list(row)
+    assert list(stats["pass_ms"]) == list(row["pass_ms"])
+    assert {k: v for k, v in stats.items() if k not in ("wall_ms", "pass_ms")} == {
+        k: v for k, v in row.items() if k not in ("wall_ms", "pass_ms")
+    }
+
+
+def test_two_runs_are_equal():
+    def run():
+        sim = surge.Simulation(surge.Scene.load(STILL), backend="cpu")
+        for _ in range(3):
+            sim.advance_frame()
+        return sim.positions, sim.velocities
+
+    (x1, v1), (x2, v2) = run(), run()
+    assert np.array_equal(x1, x2) and np.array_equal(v1, v2)
+
+
+def test_step_advances_time():
+    sim = surge.Simulation(surge.Scene.load(STILL), backend="cpu")
+    s = sim.step(1e-3)
+    assert s["dt"] == 1e-3 and not s["pressure_unconverged"]
+    assert sim.time == pytest.approx(1e-3)
+    with pytest.raises(ValueError):
+        sim.step(-1.0)
+
+
+def test_bake_matches_the_command_line(tmp_path):
+    cli, py = tmp_path / "cli", tmp_path / "py"
+    run_cli("run", STILL, "--backend", "cpu", "--frames", 3, "--checkpoint-every", 2,
+            "--out", cli, "--quiet")
+    sim = surge.Simulation(surge.Scene.load(STILL), backend="cpu")
+    summary = sim.bake(py, frames=3, checkpoint_every=2, progress=False)
+    assert summary["substeps"] > 0
+    assert sim.frame == 3
+    names = sorted(p.name for p in cli.iterdir())
+    assert names == sorted(p.name for p in py.iterdir())
+    assert "frame_000003.ply" in names and "checkpoint_000002.surge" in names
+    for name in names:
+        if name == "stats.jsonl":
+            continue
+        assert (cli / name).read_bytes() == (py / name).read_bytes(), name
+    # stats.jsonl differs only in the measured times.
+    a, b = surge.read_stats(cli), surge.read_stats(py)
+    assert len(a) == len(b) == 4
+    for ra, rb in zip(a, b):
+        assert list(ra) == list(rb)
+        for key in ra:
+            if key not in ("wall_ms", "pass_ms"):
+                assert ra[key] == rb[key], key
+    # The last frame read back, with Surge's reader and independently.
+    x, v = surge.read_frame(py / "frame_000003.ply")
+    assert np.array_equal(x, sim.positions) and np.array_equal(v, sim.velocities)
+    vertex = PlyData.read(str(py / "frame_000003.ply"))["vertex"]
+    assert np.array_equal(x[:, 0], vertex["x"]) and np.array_equal(v[:, 2], vertex["vz"])
+
+
+def test_bake_continues_from_the_current_frame(tmp_path):
+    sim = surge.Simulation(surge.Scene.load(STILL), backend="cpu")
+    sim.advance_frame()
+    sim.bake(tmp_path, frames=2, progress=False)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["frame_000002.ply", "stats.jsonl"]
+    assert [r["frame"] for r in surge.read_stats(tmp_path)] == [2]
+
+
+def test_malformed_scene_raises_scene_error(tmp_path):
+    text = STILL.read_text().replace("cell_size = 0.01", 'cell_size = "fine"')
+    line = next(i for i, l in enumerate(text.splitlines(), 1) if "cell_size" in l)
+    with pytest.raises(surge.SceneError) as info:
+        surge.Scene.from_toml(text)
+    assert isinstance(info.value, ValueError)
+    assert str(info.value).startswith(f"<scene>:{line}:")
+    assert "domain.cell_size" in str(info.value)
+    # From a file: exactly what `surge check` prints.
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(surge.SceneError) as info:
+        surge.Scene.load(path)
+    check = subprocess.run([BINARY, "check", path], capture_output=True, text=True)
+    assert check.returncode == 2
+    assert str(info.value) == check.stderr.rstrip("\n")
+    assert str(info.value).startswith(f"{path}:{line}:")
+
+
+def test_every_problem_is_reported():
+    text = STILL.read_text().replace("fps = 30", "fps = -1").replace(
+        "cell_size = 0.01", "cell_size = 0.0"
+    )
+    with pytest.raises(surge.SceneError) as info:
+        surge.Scene.from_toml(text)
+    lines = str(info.value).splitlines()
+    assert len(lines) >= 2, lines
+    assert any("time.fps" in l for l in lines) and any("domain.cell_size" in l for l in lines)
+
+
+def test_wrong_backend_raises_value_error():
+    scene = surge.Scene.load(STILL)
+    with pytest.raises(ValueError, match="backend"):
+        surge.Simulation(scene, backend="tpu")
+    with pytest.raises(ValueError):
+        surge.Simulation(scene, backend="cpu", threads=0)
+
+
+def has_adapter():
+    info = subprocess.run([BINARY, "info"], capture_output=True, text=True)
+    return info.returncode == 0 and "adapter 0" in info.stdout
+
+
+@pytest.mark.skipif(not has_adapter(), reason="no GPU adapter (surge info)")
+def test_gpu_smoke():
+    sim = surge.Simulation(surge.Scene.load(STILL), backend="gpu")
+    assert sim.backend == "gpu"
+    n = sim.particle_count
+    stats = sim.advance_frame()
+    assert stats["frame"] == 1 == sim.frame and stats["particles"] == n
+    assert sim.positions.shape == (n, 3) and sim.positions.dtype == np.float32
+    assert stats["max_speed"] < 1e-3
