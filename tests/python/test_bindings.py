@@ -175,3 +175,27 @@ def test_gpu_smoke():
     assert stats["frame"] == 1 == sim.frame and stats["particles"] == n
     assert sim.positions.shape == (n, 3) and sim.positions.dtype == np.float32
     assert stats["max_speed"] < 1e-3
+
+
+def test_ctrl_c_stops_a_bake_between_frames(tmp_path):
+    import signal
+    import threading
+
+    sim = surge.Simulation(surge.Scene.load(STILL), backend="cpu")
+    # The GIL is released while simulating, so this thread runs during the bake.
+    timer = threading.Timer(0.5, lambda: os.kill(os.getpid(), signal.SIGINT))
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            sim.bake(tmp_path, frames=100_000, progress=False)
+    finally:
+        timer.cancel()
+    frames = sorted(tmp_path.glob("frame_*.ply"))
+    assert 1 < len(frames) < 100_000
+    # Every frame handed to the writer is complete, with its stats row.
+    rows = surge.read_stats(tmp_path)
+    assert [r["frame"] for r in rows] == list(range(len(frames)))
+    assert sim.frame == len(frames) - 1
+    x, _ = surge.read_frame(frames[-1])
+    assert x.shape == (sim.particle_count, 3)
+    assert not list(tmp_path.glob(".*.tmp"))

@@ -1,0 +1,105 @@
+"""Surge, a PIC/FLIP liquid simulator, from Python (README.md, "Python").
+
+A `Simulation` runs a `Scene` on the CPU or GPU backend; `Simulation.bake` writes exactly what
+`surge run` writes (PLY frames, stats.jsonl, meshes, checkpoints), byte for byte on the same
+backend. The GIL is released while simulating, and Ctrl-C stops a bake between frames.
+"""
+
+from os import PathLike
+from typing import Any, Literal, Optional, Union
+
+import numpy as np
+import numpy.typing as npt
+
+__version__: str
+
+_Path = Union[str, PathLike[str]]
+_Vectors = npt.NDArray[np.float32]
+
+class SceneError(ValueError):
+    """A scene that cannot be used: every problem, one a line, as `surge check` prints them
+    (`FILE:LINE:COL: key: message`)."""
+
+class Scene:
+    """A validated scene (README.md, "Scene file")."""
+
+    @staticmethod
+    def load(path: _Path) -> Scene:
+        """Reads and validates a scene file; raises `SceneError` with every problem found."""
+    @staticmethod
+    def from_toml(text: str) -> Scene:
+        """Parses and validates scene text (TOML); messages name it `<scene>`. Raises
+        `SceneError`."""
+    @staticmethod
+    def dam_break() -> Scene:
+        """The built-in dam break (what `surge run` runs without a scene file)."""
+    @property
+    def frames(self) -> int:
+        """Frames after frame 0 (`time.frames`)."""
+    @property
+    def fps(self) -> float:
+        """Frames per simulated second (`time.fps`)."""
+    @property
+    def cells(self) -> tuple[int, int, int]:
+        """Grid cells along x, y and z."""
+    @property
+    def density(self) -> float:
+        """Fluid density, kg/m³ (`physics.density`)."""
+
+class Simulation:
+    """A running simulation on the CPU or GPU backend."""
+
+    def __init__(
+        self,
+        scene: Scene,
+        backend: Literal["auto", "cpu", "gpu"] = "auto",
+        threads: Optional[int] = None,
+    ) -> None:
+        """Starts `scene` on `backend` (as `surge run --backend`; any other name raises
+        `ValueError`); `threads` sizes the CPU backend's worker pool (default: one per core)."""
+    @property
+    def backend(self) -> Literal["cpu", "gpu"]:
+        """The backend that runs (what `"auto"` chose)."""
+    @property
+    def frame(self) -> int:
+        """The last frame simulated (0 before the first `advance_frame`)."""
+    @property
+    def time(self) -> float:
+        """Simulated time, seconds."""
+    @property
+    def particle_count(self) -> int:
+        """Particles now."""
+    @property
+    def positions(self) -> _Vectors:
+        """Particle positions, metres: a new float32 array of shape (N, 3)."""
+    @property
+    def velocities(self) -> _Vectors:
+        """Particle velocities, m/s: a new float32 array of shape (N, 3)."""
+    def advance_frame(self) -> dict[str, Any]:
+        """Simulates one frame; returns its statistics as the dict of its stats.jsonl row (same
+        keys, same order)."""
+    def step(self, dt: float) -> dict[str, Any]:
+        """One substep of `dt` seconds outside the frame clock; returns its figures (`dt`,
+        `pressure_iterations`, `pressure_residual`, `max_divergence`, …). The CPU backend only:
+        raises `NotImplementedError` on the GPU backend."""
+    def bake(
+        self,
+        out: _Path,
+        frames: Optional[int] = None,
+        mesh: bool = False,
+        checkpoint_every: Optional[int] = None,
+        progress: bool = True,
+    ) -> dict[str, Any]:
+        """Bakes into `out` what `surge run` writes: frame 0 (when nothing was simulated yet),
+        then every frame up to `frames` (default: the scene's `time.frames`, as `--frames`),
+        stats.jsonl, a surface mesh per frame with `mesh=True` (`--mesh`) and a checkpoint every
+        `checkpoint_every` frames (the newest 2 kept). Ctrl-C raises `KeyboardInterrupt` between
+        frames, the frames written so far intact. Returns `{"substeps": int, "simulating_s":
+        float}`."""
+
+def read_frame(path: _Path) -> tuple[_Vectors, _Vectors]:
+    """Reads a PLY frame: `(positions, velocities)`, float32 arrays of shape (N, 3)
+    (velocities are zeros for a file without them)."""
+
+def read_stats(dir: _Path) -> list[dict[str, Any]]:
+    """Reads stats.jsonl of an output directory: one dict per frame, in file order."""
