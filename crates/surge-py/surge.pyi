@@ -45,6 +45,18 @@ class Scene:
     @property
     def density(self) -> float:
         """Fluid density, kg/m³ (`physics.density`)."""
+    @property
+    def size(self) -> tuple[float, float, float]:
+        """Extent of the domain from the origin, metres (`domain.size`)."""
+    @property
+    def cell_size(self) -> float:
+        """Edge of the cubic cells, metres (`domain.cell_size`)."""
+    @property
+    def particles_per_cell(self) -> int:
+        """Particles seeded in every liquid cell (`solver.particles_per_cell`)."""
+    @property
+    def particle_mass(self) -> float:
+        """The mass each particle carries, kg: density × cell volume / particles per cell."""
 
 class Simulation:
     """A running simulation on the CPU or GPU backend."""
@@ -57,6 +69,9 @@ class Simulation:
     ) -> None:
         """Starts `scene` on `backend` (as `surge run --backend`; any other name raises
         `ValueError`); `threads` sizes the CPU backend's worker pool (default: one per core)."""
+    @property
+    def scene(self) -> Scene:
+        """The scene this simulation runs."""
     @property
     def backend(self) -> Literal["cpu", "gpu"]:
         """The backend that runs (what `"auto"` chose)."""

@@ -100,6 +100,32 @@ impl PyScene {
         self.scene.physics.density
     }
 
+    /// Extent of the domain from the origin, metres (`domain.size`).
+    #[getter]
+    fn size(&self) -> (f64, f64, f64) {
+        let [x, y, z] = self.scene.domain.size;
+        (x, y, z)
+    }
+
+    /// Edge of the cubic cells, metres (`domain.cell_size`).
+    #[getter]
+    fn cell_size(&self) -> f64 {
+        self.scene.domain.cell_size
+    }
+
+    /// Particles seeded in every liquid cell (`solver.particles_per_cell`).
+    #[getter]
+    fn particles_per_cell(&self) -> u32 {
+        self.scene.solver.particles_per_cell
+    }
+
+    /// The mass each particle carries, kg: density × cell volume / particles per cell.
+    #[getter]
+    fn particle_mass(&self) -> f64 {
+        self.scene.physics.density * self.scene.domain.cell_size.powi(3)
+            / f64::from(self.scene.solver.particles_per_cell)
+    }
+
     fn __repr__(&self) -> String {
         let [x, y, z] = self.scene.cells();
         format!(
@@ -202,6 +228,14 @@ impl Simulation {
             backend,
             pool,
         })
+    }
+
+    /// The scene this simulation runs.
+    #[getter]
+    fn scene(&self) -> PyScene {
+        PyScene {
+            scene: self.scene.clone(),
+        }
     }
 
     /// `"cpu"` or `"gpu"`: the backend that runs (what `"auto"` chose).
