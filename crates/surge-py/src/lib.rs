@@ -91,7 +91,7 @@ impl PyScene {
     #[getter]
     fn cells(&self) -> (usize, usize, usize) {
         let [x, y, z] = self.scene.cells();
-        (x as usize, y as usize, z as usize)
+        (x, y, z)
     }
 
     /// Fluid density, kg/m³ (`physics.density`).
@@ -159,8 +159,11 @@ impl Simulation {
     }
 }
 
+/// A `float32` array of shape (N, 3): positions or velocities.
+type Vectors<'py> = Bound<'py, PyArray2<f32>>;
+
 /// Vectors as a `float32` array of shape (N, 3).
-fn array<'py>(py: Python<'py>, v: &[Vec3]) -> PyResult<Bound<'py, PyArray2<f32>>> {
+fn array<'py>(py: Python<'py>, v: &[Vec3]) -> PyResult<Vectors<'py>> {
     let flat: Vec<f32> = v.iter().flat_map(|p| p.to_array()).collect();
     PyArray1::from_vec(py, flat).reshape([v.len(), 3])
 }
@@ -273,14 +276,14 @@ impl Simulation {
 
     /// Particle positions, metres: a new `float32` array of shape (N, 3).
     #[getter]
-    fn positions<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
+    fn positions<'py>(&self, py: Python<'py>) -> PyResult<Vectors<'py>> {
         let (x, _) = particles(&self.backend)?;
         array(py, &x)
     }
 
     /// Particle velocities, m/s: a new `float32` array of shape (N, 3).
     #[getter]
-    fn velocities<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
+    fn velocities<'py>(&self, py: Python<'py>) -> PyResult<Vectors<'py>> {
         let (_, v) = particles(&self.backend)?;
         array(py, &v)
     }
@@ -418,10 +421,7 @@ impl Simulation {
 /// Reads a PLY frame (`frame_NNNNNN.ply`): `(positions, velocities)`, `float32` arrays of shape
 /// (N, 3); velocities are zeros for a file without them.
 #[pyfunction]
-fn read_frame<'py>(
-    py: Python<'py>,
-    path: PathBuf,
-) -> PyResult<(Bound<'py, PyArray2<f32>>, Bound<'py, PyArray2<f32>>)> {
+fn read_frame<'py>(py: Python<'py>, path: PathBuf) -> PyResult<(Vectors<'py>, Vectors<'py>)> {
     let points = py
         .detach(|| read_ply(&path))
         .map_err(|e| PyOSError::new_err(e.to_string()))?;
