@@ -1,7 +1,7 @@
 //! Python bindings of Surge: the `surge` Python module (README.md, "Python"; the stubs in
 //! `surge.pyi` beside this crate's Cargo.toml document every name).
 //!
-//! A [`Simulation`] drives the same [`Backend`] as `surge run`, and [`Simulation::bake`] runs the
+//! A `Simulation` drives the same [`Backend`] as `surge run`, and `Simulation.bake` runs the
 //! command line's own loop ([`surge::bake::bake`]), so a bake from Python writes the same files,
 //! byte for byte, as `surge run` of the same scene on the same backend. The GIL is released while
 //! simulating; Ctrl-C is noticed between frames.
