@@ -91,7 +91,7 @@ impl From<FormatArg> for MeshFormat {
 }
 
 /// The reconstruction options shared by `surge mesh` and `surge run --mesh`.
-#[derive(Args, Clone, Debug, Default)]
+#[derive(Args, Clone, Debug)]
 pub struct SurfaceArgs {
     /// Particle radius of the level set, metres (default 0.8 × cell_size / particles_per_cell^(1/3)).
     #[arg(long = "mesh-radius", visible_alias = "radius", value_name = "METRES")]
@@ -103,6 +103,18 @@ pub struct SurfaceArgs {
     /// Mesh file format.
     #[arg(long = "mesh-format", visible_alias = "format", value_enum, default_value_t = FormatArg::Obj)]
     pub format: FormatArg,
+}
+
+/// The command line's defaults (what `surge run --mesh` uses without other options), for the
+/// Python bindings' `bake(mesh=True)`; the test below holds them to clap's.
+impl Default for SurfaceArgs {
+    fn default() -> Self {
+        Self {
+            radius: None,
+            resolution: 2,
+            format: FormatArg::Obj,
+        }
+    }
 }
 
 impl SurfaceArgs {
@@ -405,5 +417,26 @@ impl Mesher {
                 "the mesher thread stopped unexpectedly"
             ))),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    /// `SurfaceArgs::default()` is what the command line gives when no option is set.
+    #[test]
+    fn default_surface_args_are_the_command_lines() {
+        #[derive(Parser)]
+        struct Cli {
+            #[command(flatten)]
+            surface: SurfaceArgs,
+        }
+        let parsed = Cli::parse_from(["surge"]).surface;
+        let default = SurfaceArgs::default();
+        assert_eq!(parsed.radius, default.radius);
+        assert_eq!(parsed.resolution, default.resolution);
+        assert_eq!(parsed.format, default.format);
     }
 }

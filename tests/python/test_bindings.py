@@ -88,14 +88,15 @@ def test_step_advances_time():
 def test_bake_matches_the_command_line(tmp_path):
     cli, py = tmp_path / "cli", tmp_path / "py"
     run_cli("run", STILL, "--backend", "cpu", "--frames", 3, "--checkpoint-every", 2,
-            "--out", cli, "--quiet")
+            "--mesh", "--out", cli, "--quiet")
     sim = surge.Simulation(surge.Scene.load(STILL), backend="cpu")
-    summary = sim.bake(py, frames=3, checkpoint_every=2, progress=False)
+    summary = sim.bake(py, frames=3, checkpoint_every=2, mesh=True, progress=False)
     assert summary["substeps"] > 0
     assert sim.frame == 3
     names = sorted(p.name for p in cli.iterdir())
     assert names == sorted(p.name for p in py.iterdir())
     assert "frame_000003.ply" in names and "checkpoint_000002.surge" in names
+    assert "mesh_000003.obj" in names
     for name in names:
         if name == "stats.jsonl":
             continue
