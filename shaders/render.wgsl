@@ -1,13 +1,17 @@
-// Preview rendering: particles as shaded sphere impostors coloured by speed, or a triangle mesh.
+// Preview rendering: the tank's floor and the obstacles (lit, opaque), the liquid as a triangle
+// mesh with a water material or as sphere impostors coloured by speed, and the tank's edges as
+// faint lines.
 
 struct View {
     view_proj: mat4x4<f32>,
     view: mat4x4<f32>,
     proj: mat4x4<f32>,
-    // xyz: unit direction towards the light (world); w: particle radius (m).
+    // xyz: unit direction towards the sun (world); w: particle radius (m).
     light: vec4<f32>,
-    // x: speed mapped to the top of the colour ramp (m/s).
+    // x: speed mapped to the top of the colour ramp (m/s); y: the floor's checker square (m).
     ramp: vec4<f32>,
+    // xyz: the camera's position (world, m).
+    eye: vec4<f32>,
 };
 
 @group(0) @binding(0) var<uniform> view: View;
@@ -21,6 +25,17 @@ fn shade(n: vec3<f32>, base: vec3<f32>) -> vec4<f32> {
 fn ramp(speed: f32) -> vec3<f32> {
     let t = clamp(speed / max(view.ramp.x, 1e-6), 0.0, 1.0);
     return mix(vec3<f32>(0.10, 0.30, 0.85), vec3<f32>(0.90, 0.97, 1.0), t);
+}
+
+// The sky the water reflects: a gradient from a pale horizon to a blue zenith, a grey ground.
+fn sky(d: vec3<f32>) -> vec3<f32> {
+    let horizon = vec3<f32>(0.88, 0.92, 0.96);
+    let zenith = vec3<f32>(0.30, 0.52, 0.86);
+    let ground = vec3<f32>(0.50, 0.50, 0.52);
+    if d.y >= 0.0 {
+        return mix(horizon, zenith, pow(d.y, 0.6));
+    }
+    return mix(horizon, ground, clamp(-4.0 * d.y, 0.0, 1.0));
 }
 
 struct SphereOut {
@@ -69,20 +84,84 @@ fn sphere_fs(in: SphereOut) -> SphereFrag {
     return out;
 }
 
+// Materials of the mesh pipeline (the vertex's `material`).
+const LAMBERT: f32 = 0.0;
+const WATER: f32 = 1.0;
+const CHECKER: f32 = 2.0;
+
 struct MeshOut {
     @builtin(position) clip: vec4<f32>,
     @location(0) normal: vec3<f32>,
+    @location(1) world: vec3<f32>,
+    @location(2) colour: vec3<f32>,
+    @location(3) @interpolate(flat) material: f32,
 };
 
 @vertex
-fn mesh_vs(@location(0) position: vec3<f32>, @location(1) normal: vec3<f32>) -> MeshOut {
+fn mesh_vs(
+    @location(0) position: vec3<f32>,
+    @location(1) normal: vec3<f32>,
+    @location(2) colour: vec3<f32>,
+    @location(3) material: f32,
+) -> MeshOut {
     var out: MeshOut;
     out.clip = view.view_proj * vec4<f32>(position, 1.0);
     out.normal = normal;
+    out.world = position;
+    out.colour = colour;
+    out.material = material;
     return out;
+}
+
+// Water: Schlick's Fresnel blend of the reflected sky over a blue-green body whose colour is
+// absorbed along a path that grows at grazing angles, plus the sun's specular highlight.
+fn water(n: vec3<f32>, v: vec3<f32>) -> vec3<f32> {
+    let c = clamp(dot(n, v), 0.0, 1.0);
+    let fresnel = 0.02 + 0.98 * pow(1.0 - c, 5.0);
+    let reflected = sky(reflect(-v, n));
+    let path = 1.0 / max(c, 0.15);
+    let absorbed = exp(-vec3<f32>(0.90, 0.25, 0.18) * path);
+    let lit = 0.55 + 0.45 * max(dot(n, view.light.xyz), 0.0);
+    let body = vec3<f32>(0.02, 0.08, 0.12) + absorbed * vec3<f32>(0.25, 0.70, 0.75) * lit;
+    let h = normalize(view.light.xyz + v);
+    let specular = 1.2 * pow(max(dot(n, h), 0.0), 160.0);
+    return mix(body, reflected, fresnel) + vec3<f32>(specular);
 }
 
 @fragment
 fn mesh_fs(in: MeshOut) -> @location(0) vec4<f32> {
-    return shade(normalize(in.normal), vec3<f32>(0.25, 0.50, 0.90));
+    let v = normalize(view.eye.xyz - in.world);
+    // Shade the side facing the camera (obstacle meshes may be wound either way).
+    var n = normalize(in.normal);
+    if dot(n, v) < 0.0 {
+        n = -n;
+    }
+    if in.material == WATER {
+        return vec4<f32>(clamp(water(n, v), vec3<f32>(0.0), vec3<f32>(1.0)), 1.0);
+    }
+    var base = in.colour;
+    if in.material == CHECKER {
+        let q = floor(in.world.xz / max(view.ramp.y, 1e-6));
+        let odd = (i32(q.x) + i32(q.y)) & 1;
+        base = select(in.colour, 0.85 * in.colour, odd == 1);
+    }
+    return shade(n, base);
+}
+
+struct LineOut {
+    @builtin(position) clip: vec4<f32>,
+    @location(0) colour: vec4<f32>,
+};
+
+@vertex
+fn line_vs(@location(0) position: vec3<f32>, @location(1) colour: vec4<f32>) -> LineOut {
+    var out: LineOut;
+    out.clip = view.view_proj * vec4<f32>(position, 1.0);
+    out.colour = colour;
+    return out;
+}
+
+@fragment
+fn line_fs(in: LineOut) -> @location(0) vec4<f32> {
+    return in.colour;
 }

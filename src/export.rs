@@ -195,7 +195,7 @@ fn settings(
 /// The frame rate of a bake from its `stats.jsonl`: `frame / time` of the last row with a
 /// positive time (each row's `time` is `frame / fps`), rounded to 6 decimals to undo the rounding
 /// of the division.
-fn fps_from_stats(dir: &Path) -> Result<f64, Failure> {
+pub(crate) fn fps_from_stats(dir: &Path) -> Result<f64, Failure> {
     let path = dir.join(STATS_FILE);
     let file = std::fs::File::open(&path).map_err(|e| {
         Failure::Usage(format!(

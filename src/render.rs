@@ -1,17 +1,26 @@
 //! `surge render DIR`: a PNG preview of every frame of an output directory,
-//! `render_NNNNNN.png`, drawn headless by [`surge_gpu::render`]: the surface mesh
-//! (`mesh_NNNNNN.obj`/`.ply`) where one exists, else the particles as spheres coloured by speed.
+//! `render_NNNNNN.png`, and with `--gif FILE` an animated GIF of the bake, drawn headless by
+//! [`surge_gpu::render`]: the surface mesh (`mesh_NNNNNN.obj`/`.ply`) in a water material where
+//! one exists, else the particles as spheres coloured by speed, on the tank's checkered floor
+//! inside its edges, and with `--scene` the scene's obstacles at their pose at each frame's time
+//! (triangulated here, [`obstacle_solid`]).
 
+use std::f32::consts::TAU;
 use std::io::Cursor;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use clap::Args;
+use glam::Vec3;
+use surge_core::{Axis, Obstacle, ObstacleShape, Scene};
 use surge_gpu::GpuContext;
-use surge_gpu::render::{Camera, RenderScene, render};
+use surge_gpu::render::{Camera, OBSTACLE_COLOUR, RenderScene, Solid, Surroundings, render};
 use surge_io::{MeshFormat, mesh_name, read_mesh, read_ply, write_atomic};
 
-use crate::Failure;
 use crate::mesh::{Domain, frames_in};
+use crate::{Failure, load};
+
+/// The GIF's frame rate without `--scene` when stats.jsonl gives none.
+const DEFAULT_FPS: f64 = 30.0;
 
 /// `surge render DIR`.
 #[derive(Args)]
@@ -26,6 +35,22 @@ pub(crate) struct RenderArgs {
     /// angles may follow the option directly: `--camera -60,-10`.
     #[arg(long, value_parser = parse_camera, allow_hyphen_values = true)]
     camera: Option<(f32, f32, Option<f32>)>,
+    /// The scene the bake was made from: its obstacles are drawn at their pose at each frame's
+    /// time (frame k at k / fps), and its fps sets the GIF's frame delay.
+    #[arg(long, value_name = "FILE")]
+    scene: Option<PathBuf>,
+    /// Also write an animated GIF of the bake to FILE (written atomically), one frame every
+    /// --gif-step frames, each shown for 1/fps s (fps from --scene, else from stats.jsonl's frame
+    /// times, else 30).
+    #[arg(long, value_name = "FILE")]
+    gif: Option<PathBuf>,
+    /// With --gif: put every N-th frame into the GIF (frames 0, N, 2N, ...).
+    #[arg(long, value_name = "N", default_value_t = 1, requires = "gif",
+          value_parser = clap::value_parser!(u32).range(1..))]
+    gif_step: u32,
+    /// With --gif: write the GIF only, no render_NNNNNN.png.
+    #[arg(long, requires = "gif")]
+    no_png: bool,
 }
 
 fn parse_size(s: &str) -> Result<(u32, u32), String> {
@@ -52,10 +77,63 @@ fn parse_camera(s: &str) -> Result<(f32, f32, Option<f32>), String> {
     }
 }
 
+/// A `--gif` path a file can be written to: a name ending in .gif in an existing directory.
+fn check_gif_path(path: &Path) -> Result<(), Failure> {
+    let is_gif = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| e.eq_ignore_ascii_case("gif"));
+    if !is_gif {
+        return Err(Failure::Usage(format!(
+            "--gif {}: the name must end in .gif",
+            path.display()
+        )));
+    }
+    let parent = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    if !parent.is_dir() {
+        return Err(Failure::Usage(format!(
+            "--gif {}: the directory {} does not exist",
+            path.display(),
+            parent.display()
+        )));
+    }
+    if path.is_dir() {
+        return Err(Failure::Usage(format!(
+            "--gif {}: is a directory",
+            path.display()
+        )));
+    }
+    Ok(())
+}
+
 pub(crate) fn render_dir(args: RenderArgs) -> Result<(), Failure> {
+    if let Some(gif) = &args.gif {
+        check_gif_path(gif)?;
+    }
+    let scene: Option<Scene> = match &args.scene {
+        Some(p) => Some(load(Some(p), None)?),
+        None => None,
+    };
     let frames = frames_in(&args.dir)?;
+    let fps = match &scene {
+        Some(s) => s.time.fps,
+        None => crate::export::fps_from_stats(&args.dir).unwrap_or(DEFAULT_FPS),
+    };
     let ctx = GpuContext::headless().map_err(|e| Failure::Run(e.into()))?;
     let (width, height) = args.size;
+    let mut gif_bytes = Vec::new();
+    let mut gif = args.gif.as_ref().map(|_| {
+        let mut e = image::codecs::gif::GifEncoder::new(&mut gif_bytes);
+        // Loops forever; an error here leaves the default (play once).
+        let _ = e.set_repeat(image::codecs::gif::Repeat::Infinite);
+        e
+    });
+    let delay =
+        image::Delay::from_saturating_duration(std::time::Duration::from_secs_f64(1.0 / fps));
+    let mut gif_frames = 0;
     for (frame, path) in &frames {
         let ply = read_ply(path).map_err(|e| Failure::Usage(e.to_string()))?;
         let domain = Domain::from_comments(&ply.comments).ok_or_else(|| {
@@ -68,18 +146,37 @@ pub(crate) fn render_dir(args: RenderArgs) -> Result<(), Failure> {
             Some((az, el, d)) => Camera::orbit(domain.size, az, el, d),
             None => Camera::framing(domain.size),
         };
+        let time = f64::from(*frame) / fps;
+        let solids: Vec<Solid> = scene.as_ref().map_or_else(Vec::new, |s| {
+            s.obstacles
+                .iter()
+                .map(|o| obstacle_solid(o, time))
+                .collect()
+        });
+        let surroundings = Surroundings {
+            domain: Some(domain.size),
+            solids: &solids,
+        };
         let mesh_path = [MeshFormat::Obj, MeshFormat::Ply]
             .map(|f| args.dir.join(mesh_name(*frame, f)))
             .into_iter()
             .find(|p| p.is_file());
         let pixels = if let Some(mp) = mesh_path {
             let m = read_mesh(&mp).map_err(|e| Failure::Usage(e.to_string()))?;
-            let scene = RenderScene::Mesh {
+            let liquid = RenderScene::Mesh {
                 positions: &m.positions,
                 normals: &m.normals,
                 triangles: &m.triangles,
             };
-            render(&ctx.device, &ctx.queue, &scene, &camera, width, height)
+            render(
+                &ctx.device,
+                &ctx.queue,
+                &liquid,
+                &surroundings,
+                &camera,
+                width,
+                height,
+            )
         } else {
             let speeds: Vec<f32> = match &ply.velocities {
                 Some(v) => v.iter().map(|v| v.length()).collect(),
@@ -88,28 +185,186 @@ pub(crate) fn render_dir(args: RenderArgs) -> Result<(), Failure> {
             let spacing = domain.cell_size / (domain.particles_per_cell as f32).cbrt();
             // Speed at the top of the ramp: free fall over the domain height, √(2 g H).
             let max_speed = (2.0 * 9.81 * domain.size.y).sqrt();
-            let scene = RenderScene::Particles {
+            let liquid = RenderScene::Particles {
                 positions: &ply.positions,
                 speeds: &speeds,
                 radius: 0.5 * spacing,
                 max_speed,
             };
-            render(&ctx.device, &ctx.queue, &scene, &camera, width, height)
+            render(
+                &ctx.device,
+                &ctx.queue,
+                &liquid,
+                &surroundings,
+                &camera,
+                width,
+                height,
+            )
         }
         .map_err(|e| Failure::Run(e.into()))?;
         let image = image::RgbaImage::from_raw(width, height, pixels).ok_or_else(|| {
             Failure::Run(anyhow::anyhow!("the rendered image has the wrong size"))
         })?;
-        let mut png = Vec::new();
-        image
-            .write_to(&mut Cursor::new(&mut png), image::ImageFormat::Png)
-            .map_err(|e| Failure::Run(anyhow::anyhow!("cannot encode PNG: {e}")))?;
-        write_atomic(&args.dir.join(format!("render_{frame:06}.png")), &png)?;
+        if !args.no_png {
+            let mut png = Vec::new();
+            image
+                .write_to(&mut Cursor::new(&mut png), image::ImageFormat::Png)
+                .map_err(|e| Failure::Run(anyhow::anyhow!("cannot encode PNG: {e}")))?;
+            write_atomic(&args.dir.join(format!("render_{frame:06}.png")), &png)?;
+        }
+        if let Some(encoder) = &mut gif
+            && frame % args.gif_step == 0
+        {
+            encoder
+                .encode_frame(image::Frame::from_parts(image, 0, 0, delay))
+                .map_err(|e| Failure::Run(anyhow::anyhow!("cannot encode the GIF: {e}")))?;
+            gif_frames += 1;
+        }
     }
-    say!(
-        "rendered {} frames into {}",
-        frames.len(),
-        args.dir.display()
-    );
+    let mut wrote = Vec::new();
+    if !args.no_png {
+        wrote.push(format!(
+            "{} frames into {}",
+            frames.len(),
+            args.dir.display()
+        ));
+    }
+    // Dropping the encoder writes the GIF's trailer (there is one exactly when --gif is given).
+    drop(gif);
+    if let Some(path) = &args.gif {
+        write_atomic(path, &gif_bytes)?;
+        wrote.push(format!(
+            "a GIF of {gif_frames} frames at {fps} fps to {}",
+            path.display()
+        ));
+    }
+    say!("rendered {}", wrote.join(" and "));
     Ok(())
+}
+
+/// Obstacle `o` at time `t` (seconds) as an opaque solid in world coordinates, at the pose the
+/// simulation gives it ([`Obstacle::pose_at`]); the shapes as surge-core defines them in the
+/// obstacle's local frame (box centred on the origin, sphere, cylinder along its axis, a mesh's
+/// triangles times its scale).
+pub(crate) fn obstacle_solid(o: &Obstacle, t: f64) -> Solid {
+    let mut s = Solid {
+        colour: OBSTACLE_COLOUR,
+        ..Solid::default()
+    };
+    match &o.shape {
+        ObstacleShape::Box { size } => {
+            let half = Vec3::new(size[0] as f32, size[1] as f32, size[2] as f32) * 0.5;
+            for axis in 0..3 {
+                for sign in [-1.0f32, 1.0] {
+                    let mut n = Vec3::ZERO;
+                    n[axis] = sign;
+                    let (u, v) = (Vec3::AXES[(axis + 1) % 3], Vec3::AXES[(axis + 2) % 3]);
+                    let c = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)]
+                        .map(|(a, b)| (n + a * u + b * v) * half);
+                    quad(&mut s, c, n);
+                }
+            }
+        }
+        ObstacleShape::Sphere { radius } => {
+            let r = *radius as f32;
+            let (rings, segments) = (16u32, 32u32);
+            for i in 0..=rings {
+                let theta = std::f32::consts::PI * i as f32 / rings as f32;
+                for j in 0..=segments {
+                    let phi = TAU * j as f32 / segments as f32;
+                    let n = Vec3::new(
+                        theta.sin() * phi.cos(),
+                        theta.cos(),
+                        theta.sin() * phi.sin(),
+                    );
+                    s.positions.push(r * n);
+                    s.normals.push(n);
+                }
+            }
+            let row = segments + 1;
+            for i in 0..rings {
+                for j in 0..segments {
+                    let (a, b) = (i * row + j, (i + 1) * row + j);
+                    s.triangles.push([a, b, a + 1]);
+                    s.triangles.push([a + 1, b, b + 1]);
+                }
+            }
+        }
+        ObstacleShape::Cylinder {
+            radius,
+            height,
+            axis,
+        } => {
+            let (r, h) = (*radius as f32, 0.5 * *height as f32);
+            // Built along y, then the coordinates are cycled so y becomes the axis.
+            let to_axis = |p: Vec3| match axis {
+                Axis::X => Vec3::new(p.y, p.z, p.x),
+                Axis::Y => p,
+                Axis::Z => Vec3::new(p.z, p.x, p.y),
+            };
+            let segments = 32u32;
+            for j in 0..=segments {
+                let phi = TAU * j as f32 / segments as f32;
+                let n = Vec3::new(phi.cos(), 0.0, phi.sin());
+                for y in [-h, h] {
+                    s.positions.push(to_axis(r * n + Vec3::new(0.0, y, 0.0)));
+                    s.normals.push(to_axis(n));
+                }
+            }
+            for j in 0..segments {
+                let a = 2 * j;
+                s.triangles.push([a, a + 1, a + 2]);
+                s.triangles.push([a + 2, a + 1, a + 3]);
+            }
+            for y in [-h, h] {
+                let n = to_axis(Vec3::new(0.0, y.signum(), 0.0));
+                let centre = s.positions.len() as u32;
+                s.positions.push(to_axis(Vec3::new(0.0, y, 0.0)));
+                s.normals.push(n);
+                for j in 0..=segments {
+                    let phi = TAU * j as f32 / segments as f32;
+                    s.positions
+                        .push(to_axis(Vec3::new(r * phi.cos(), y, r * phi.sin())));
+                    s.normals.push(n);
+                }
+                for j in 0..segments {
+                    s.triangles.push([centre, centre + 1 + j, centre + 2 + j]);
+                }
+            }
+        }
+        ObstacleShape::Mesh(m) => {
+            let scale = m.scale;
+            for t in m.triangles.iter() {
+                let p = t.map(|v| {
+                    Vec3::new(
+                        (v[0] * scale) as f32,
+                        (v[1] * scale) as f32,
+                        (v[2] * scale) as f32,
+                    )
+                });
+                let n = (p[1] - p[0]).cross(p[2] - p[0]).normalize_or_zero();
+                let base = s.positions.len() as u32;
+                s.positions.extend_from_slice(&p);
+                s.normals.extend_from_slice(&[n; 3]);
+                s.triangles.push([base, base + 1, base + 2]);
+            }
+        }
+    }
+    let pose = o.pose_at(t);
+    for p in &mut s.positions {
+        *p = pose.to_world(*p);
+    }
+    for n in &mut s.normals {
+        *n = pose.rotation * *n;
+    }
+    s
+}
+
+/// Appends the quad `c` (four corners in order) with normal `n` to `s`.
+fn quad(s: &mut Solid, c: [Vec3; 4], n: Vec3) {
+    let base = s.positions.len() as u32;
+    s.positions.extend_from_slice(&c);
+    s.normals.extend_from_slice(&[n; 4]);
+    s.triangles.push([base, base + 1, base + 2]);
+    s.triangles.push([base, base + 2, base + 3]);
 }

@@ -1,6 +1,8 @@
-//! Headless preview rendering: particles as sphere impostors coloured by speed,
-//! or a surface mesh, drawn with a fixed camera into an offscreen RGBA8 texture and read back as
-//! tightly packed rows (top row first) for a PNG writer. Shaders: `shaders/render.wgsl`.
+//! Headless preview rendering: particles as sphere impostors coloured by speed, or a surface mesh
+//! in a water material, with the tank around them (a checkered floor and the domain box's edges)
+//! and opaque solids (the obstacles, triangulated by the caller), drawn with a fixed camera into
+//! an offscreen RGBA8 texture and read back as tightly packed rows (top row first) for a PNG or
+//! GIF writer. Shaders: `shaders/render.wgsl`.
 
 use bytemuck::{Pod, Zeroable};
 use glam::{Mat4, Vec3};
@@ -64,7 +66,60 @@ impl Camera {
     pub fn framing(domain: Vec3) -> Self {
         Self::orbit(domain, 30.0, 25.0, None)
     }
+
+    /// World to clip space for an image of `width`×`height` pixels (the renderer's own matrix).
+    pub fn view_proj(&self, width: u32, height: u32) -> Mat4 {
+        let aspect = width as f32 / height.max(1) as f32;
+        let far = 4.0 * (self.eye - self.target).length().max(1e-3);
+        let proj = perspective(self.fov_y_degrees.to_radians(), aspect, far * 1e-3, far);
+        proj * look_at(self.eye, self.target)
+    }
+
+    /// The pixel (x right, y down from the top-left corner) that world point `p` lands on in a
+    /// `width`×`height` image, or `None` when it is behind the camera.
+    pub fn project(&self, p: Vec3, width: u32, height: u32) -> Option<(f32, f32)> {
+        let c = self.view_proj(width, height) * p.extend(1.0);
+        (c.w > 0.0).then(|| {
+            let (x, y) = (c.x / c.w, c.y / c.w);
+            (
+                0.5 * (x + 1.0) * width as f32,
+                0.5 * (1.0 - y) * height as f32,
+            )
+        })
+    }
 }
+
+/// An opaque solid drawn around the liquid (an obstacle): a triangle mesh in world metres with
+/// one colour, lit like the floor. Either winding is fine: the side facing the camera is shaded.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Solid {
+    /// Positions, metres.
+    pub positions: Vec<Vec3>,
+    /// Unit normals, one per position.
+    pub normals: Vec<Vec3>,
+    /// Vertex indices.
+    pub triangles: Vec<[u32; 3]>,
+    /// Linear RGB, 0 to 1.
+    pub colour: [f32; 3],
+}
+
+/// What is drawn around the liquid.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Surroundings<'a> {
+    /// The tank `[0, domain]`, metres: a checkered floor at y = 0 and the box's edges as faint
+    /// lines. `None`: neither.
+    pub domain: Option<Vec3>,
+    /// Opaque solids (obstacles).
+    pub solids: &'a [Solid],
+}
+
+/// The obstacles' colour (linear RGB): a warm orange, shaded by the light alone, so a pixel of an
+/// obstacle is this colour times one factor from 0.25 to 1.
+pub const OBSTACLE_COLOUR: [f32; 3] = [0.90, 0.50, 0.20];
+/// The floor's lighter checker colour (the darker squares are 0.85 of it).
+pub const FLOOR_COLOUR: [f32; 3] = [0.78, 0.78, 0.76];
+/// The tank's edges: RGB and opacity.
+pub const EDGE_COLOUR: [f32; 4] = [0.25, 0.27, 0.32, 0.45];
 
 #[repr(C)]
 #[derive(Clone, Copy, Pod, Zeroable)]
@@ -74,6 +129,7 @@ struct ViewUniform {
     proj: [[f32; 4]; 4],
     light: [f32; 4],
     ramp: [f32; 4],
+    eye: [f32; 4],
 }
 
 const COLOR: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
@@ -81,11 +137,92 @@ const DEPTH: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 /// Background colour (RGBA8): a light grey.
 pub const BACKGROUND: [u8; 4] = [235, 235, 235, 255];
 
-/// Renders `scene` at `width`×`height` and returns RGBA8 pixels, rows top to bottom, no padding.
+/// Materials of the mesh pipeline, as in `shaders/render.wgsl`.
+const LAMBERT: f32 = 0.0;
+const WATER: f32 = 1.0;
+const CHECKER: f32 = 2.0;
+
+/// Mesh vertices (position, normal, colour, material; 10 floats each) and triangles.
+#[derive(Default)]
+struct MeshBatch {
+    vertices: Vec<f32>,
+    indices: Vec<u32>,
+}
+
+impl MeshBatch {
+    fn push(
+        &mut self,
+        positions: &[Vec3],
+        normals: &[Vec3],
+        triangles: &[[u32; 3]],
+        colour: [f32; 3],
+        material: f32,
+    ) {
+        let base = (self.vertices.len() / 10) as u32;
+        let n = positions.len().min(normals.len());
+        for (p, q) in positions[..n].iter().zip(&normals[..n]) {
+            self.vertices
+                .extend_from_slice(&[p.x, p.y, p.z, q.x, q.y, q.z]);
+            self.vertices.extend_from_slice(&colour);
+            self.vertices.push(material);
+        }
+        for t in triangles {
+            if t.iter().all(|&i| (i as usize) < n) {
+                self.indices.extend(t.iter().map(|&i| base + i));
+            }
+        }
+    }
+}
+
+/// The floor at y = 0 over the domain's xz extent (a hair below, so liquid resting on it wins the
+/// depth test), facing up.
+fn floor(batch: &mut MeshBatch, domain: Vec3) {
+    let y = -1e-3 * domain.max_element();
+    let p = [
+        Vec3::new(0.0, y, 0.0),
+        Vec3::new(domain.x, y, 0.0),
+        Vec3::new(domain.x, y, domain.z),
+        Vec3::new(0.0, y, domain.z),
+    ];
+    batch.push(
+        &p,
+        &[Vec3::Y; 4],
+        &[[0, 2, 1], [0, 3, 2]],
+        FLOOR_COLOUR,
+        CHECKER,
+    );
+}
+
+/// The 12 edges of the box `[0, domain]` as a line list (position, RGBA; 7 floats a vertex).
+fn edges(domain: Vec3) -> Vec<f32> {
+    let corner = |i: u32| {
+        Vec3::new(
+            if i & 1 != 0 { domain.x } else { 0.0 },
+            if i & 2 != 0 { domain.y } else { 0.0 },
+            if i & 4 != 0 { domain.z } else { 0.0 },
+        )
+    };
+    let mut out = Vec::with_capacity(24 * 7);
+    for a in 0..8u32 {
+        for bit in [1, 2, 4] {
+            if a & bit == 0 {
+                for p in [corner(a), corner(a | bit)] {
+                    out.extend_from_slice(&[p.x, p.y, p.z]);
+                    out.extend_from_slice(&EDGE_COLOUR);
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Renders `scene` with its `surroundings` at `width`×`height` and returns RGBA8 pixels, rows top
+/// to bottom, no padding.
 pub fn render(
     device: &wgpu::Device,
     queue: &wgpu::Queue,
     scene: &RenderScene<'_>,
+    surroundings: &Surroundings<'_>,
     camera: &Camera,
     width: u32,
     height: u32,
@@ -106,12 +243,17 @@ pub fn render(
         } => (*radius, *max_speed),
         RenderScene::Mesh { .. } => (0.0, 1.0),
     };
+    // Eight checker squares along the floor's longer side.
+    let checker = surroundings
+        .domain
+        .map_or(1.0, |d| d.x.max(d.z).max(1e-6) / 8.0);
     let uniform = ViewUniform {
         view_proj: (proj * view).to_cols_array_2d(),
         view: view.to_cols_array_2d(),
         proj: proj.to_cols_array_2d(),
         light: [light.x, light.y, light.z, radius],
-        ramp: [max_speed, 0.0, 0.0, 0.0],
+        ramp: [max_speed, checker, 0.0, 0.0],
+        eye: [camera.eye.x, camera.eye.y, camera.eye.z, 1.0],
     };
     let ubuf = crate::alloc::buffer_init(
         device,
@@ -148,114 +290,149 @@ pub fn render(
         immediate_size: 0,
     });
 
-    let (vs, fs, topology, step, attrs, stride): (_, _, _, _, &[wgpu::VertexAttribute], u64) =
-        match scene {
-            RenderScene::Particles { .. } => (
-                "sphere_vs",
-                "sphere_fs",
-                wgpu::PrimitiveTopology::TriangleStrip,
-                wgpu::VertexStepMode::Instance,
-                &wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32],
-                16,
-            ),
-            RenderScene::Mesh { .. } => (
-                "mesh_vs",
-                "mesh_fs",
-                wgpu::PrimitiveTopology::TriangleList,
-                wgpu::VertexStepMode::Vertex,
-                &wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3],
-                24,
-            ),
-        };
-    let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-        label: Some("surge.render"),
-        layout: Some(&pl),
-        vertex: wgpu::VertexState {
-            module: &module,
-            entry_point: Some(vs),
-            compilation_options: Default::default(),
-            buffers: &[Some(wgpu::VertexBufferLayout {
-                array_stride: stride,
-                step_mode: step,
-                attributes: attrs,
-            })],
-        },
-        primitive: wgpu::PrimitiveState {
-            topology,
-            // Meshes are closed and wound counter-clockwise seen from outside.
-            cull_mode: matches!(scene, RenderScene::Mesh { .. }).then_some(wgpu::Face::Back),
-            ..Default::default()
-        },
-        depth_stencil: Some(wgpu::DepthStencilState {
-            format: DEPTH,
-            depth_write_enabled: Some(true),
-            depth_compare: Some(wgpu::CompareFunction::Less),
-            stencil: Default::default(),
-            bias: Default::default(),
-        }),
-        multisample: Default::default(),
-        fragment: Some(wgpu::FragmentState {
-            module: &module,
-            entry_point: Some(fs),
-            compilation_options: Default::default(),
-            targets: &[Some(wgpu::ColorTargetState {
-                format: COLOR,
-                blend: None,
-                write_mask: wgpu::ColorWrites::ALL,
-            })],
-        }),
-        multiview_mask: None,
-        cache: None,
-    });
-
-    // Vertex data (and the draw's counts).
-    let (vertices, indices, draw): (Vec<f32>, Option<Vec<u32>>, (u32, u32)) = match scene {
-        RenderScene::Particles {
-            positions, speeds, ..
-        } => (
-            positions
-                .iter()
-                .zip(speeds.iter())
-                .flat_map(|(p, &s)| [p.x, p.y, p.z, s])
-                .collect(),
-            None,
-            (4, positions.len().min(speeds.len()) as u32),
-        ),
-        RenderScene::Mesh {
-            positions,
-            normals,
-            triangles,
-        } => (
-            positions
-                .iter()
-                .zip(normals.iter())
-                .flat_map(|(p, n)| [p.x, p.y, p.z, n.x, n.y, n.z])
-                .collect(),
-            Some(triangles.iter().flatten().copied().collect()),
-            (3 * triangles.len() as u32, 1),
-        ),
-    };
-    let vbuf = crate::alloc::buffer_init(
-        device,
-        &wgpu::util::BufferInitDescriptor {
-            label: Some("surge.render_vertices"),
-            contents: bytemuck::cast_slice(if vertices.is_empty() {
-                &[0.0f32; 6]
-            } else {
-                &vertices
+    struct Kind<'k> {
+        vs: &'k str,
+        fs: &'k str,
+        topology: wgpu::PrimitiveTopology,
+        step: wgpu::VertexStepMode,
+        attrs: &'k [wgpu::VertexAttribute],
+        stride: u64,
+        /// Translucent: blended over what is drawn, without writing depth.
+        blend: bool,
+    }
+    let pipeline = |k: Kind<'_>| {
+        device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("surge.render"),
+            layout: Some(&pl),
+            vertex: wgpu::VertexState {
+                module: &module,
+                entry_point: Some(k.vs),
+                compilation_options: Default::default(),
+                buffers: &[Some(wgpu::VertexBufferLayout {
+                    array_stride: k.stride,
+                    step_mode: k.step,
+                    attributes: k.attrs,
+                })],
+            },
+            primitive: wgpu::PrimitiveState {
+                topology: k.topology,
+                // No culling: obstacle meshes may be wound either way; the depth test hides
+                // the back of closed ones.
+                cull_mode: None,
+                ..Default::default()
+            },
+            depth_stencil: Some(wgpu::DepthStencilState {
+                format: DEPTH,
+                depth_write_enabled: Some(!k.blend),
+                depth_compare: Some(if k.blend {
+                    wgpu::CompareFunction::LessEqual
+                } else {
+                    wgpu::CompareFunction::Less
+                }),
+                stencil: Default::default(),
+                bias: Default::default(),
             }),
-            usage: wgpu::BufferUsages::VERTEX,
-        },
-    );
-    let ibuf = indices.as_ref().map(|ix| {
+            multisample: Default::default(),
+            fragment: Some(wgpu::FragmentState {
+                module: &module,
+                entry_point: Some(k.fs),
+                compilation_options: Default::default(),
+                targets: &[Some(wgpu::ColorTargetState {
+                    format: COLOR,
+                    blend: k.blend.then_some(wgpu::BlendState::ALPHA_BLENDING),
+                    write_mask: wgpu::ColorWrites::ALL,
+                })],
+            }),
+            multiview_mask: None,
+            cache: None,
+        })
+    };
+    let vertex_buffer = |data: &[f32], label: &str| {
         crate::alloc::buffer_init(
             device,
             &wgpu::util::BufferInitDescriptor {
-                label: Some("surge.render_indices"),
-                contents: bytemuck::cast_slice(if ix.is_empty() { &[0u32; 3] } else { ix }),
-                usage: wgpu::BufferUsages::INDEX,
+                label: Some(label),
+                contents: bytemuck::cast_slice(data),
+                usage: wgpu::BufferUsages::VERTEX,
             },
         )
+    };
+
+    // Opaque triangles: the floor, the solids and a liquid mesh, in one draw.
+    let mut batch = MeshBatch::default();
+    if let Some(d) = surroundings.domain {
+        floor(&mut batch, d);
+    }
+    for s in surroundings.solids {
+        batch.push(&s.positions, &s.normals, &s.triangles, s.colour, LAMBERT);
+    }
+    if let RenderScene::Mesh {
+        positions,
+        normals,
+        triangles,
+    } = scene
+    {
+        batch.push(positions, normals, triangles, [0.0; 3], WATER);
+    }
+    let mesh = (!batch.indices.is_empty()).then(|| {
+        let pipeline = pipeline(Kind {
+            vs: "mesh_vs",
+            fs: "mesh_fs",
+            topology: wgpu::PrimitiveTopology::TriangleList,
+            step: wgpu::VertexStepMode::Vertex,
+            attrs: &wgpu::vertex_attr_array![
+                0 => Float32x3, 1 => Float32x3, 2 => Float32x3, 3 => Float32
+            ],
+            stride: 40,
+            blend: false,
+        });
+        let vbuf = vertex_buffer(&batch.vertices, "surge.render_mesh");
+        let ibuf = crate::alloc::buffer_init(
+            device,
+            &wgpu::util::BufferInitDescriptor {
+                label: Some("surge.render_indices"),
+                contents: bytemuck::cast_slice(&batch.indices),
+                usage: wgpu::BufferUsages::INDEX,
+            },
+        );
+        (pipeline, vbuf, ibuf, batch.indices.len() as u32)
+    });
+    // Particles as instanced sphere impostors.
+    let spheres = match scene {
+        RenderScene::Particles {
+            positions, speeds, ..
+        } if !positions.is_empty() && !speeds.is_empty() => {
+            let data: Vec<f32> = positions
+                .iter()
+                .zip(speeds.iter())
+                .flat_map(|(p, &s)| [p.x, p.y, p.z, s])
+                .collect();
+            let pipeline = pipeline(Kind {
+                vs: "sphere_vs",
+                fs: "sphere_fs",
+                topology: wgpu::PrimitiveTopology::TriangleStrip,
+                step: wgpu::VertexStepMode::Instance,
+                attrs: &wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32],
+                stride: 16,
+                blend: false,
+            });
+            let n = positions.len().min(speeds.len()) as u32;
+            Some((pipeline, vertex_buffer(&data, "surge.render_particles"), n))
+        }
+        _ => None,
+    };
+    // The tank's edges, blended over everything opaque.
+    let lines = surroundings.domain.map(|d| {
+        let pipeline = pipeline(Kind {
+            vs: "line_vs",
+            fs: "line_fs",
+            topology: wgpu::PrimitiveTopology::LineList,
+            step: wgpu::VertexStepMode::Vertex,
+            attrs: &wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x4],
+            stride: 28,
+            blend: true,
+        });
+        (pipeline, vertex_buffer(&edges(d), "surge.render_edges"), 24)
     });
 
     let extent = wgpu::Extent3d {
@@ -331,15 +508,22 @@ pub fn render(
             }),
             ..Default::default()
         });
-        pass.set_pipeline(&pipeline);
         pass.set_bind_group(0, &bind, &[]);
-        pass.set_vertex_buffer(0, vbuf.slice(..));
-        match &ibuf {
-            Some(ib) => {
-                pass.set_index_buffer(ib.slice(..), wgpu::IndexFormat::Uint32);
-                pass.draw_indexed(0..draw.0, 0, 0..draw.1);
-            }
-            None => pass.draw(0..draw.0, 0..draw.1),
+        if let Some((pipeline, vbuf, ibuf, n)) = &mesh {
+            pass.set_pipeline(pipeline);
+            pass.set_vertex_buffer(0, vbuf.slice(..));
+            pass.set_index_buffer(ibuf.slice(..), wgpu::IndexFormat::Uint32);
+            pass.draw_indexed(0..*n, 0, 0..1);
+        }
+        if let Some((pipeline, vbuf, n)) = &spheres {
+            pass.set_pipeline(pipeline);
+            pass.set_vertex_buffer(0, vbuf.slice(..));
+            pass.draw(0..4, 0..*n);
+        }
+        if let Some((pipeline, vbuf, n)) = &lines {
+            pass.set_pipeline(pipeline);
+            pass.set_vertex_buffer(0, vbuf.slice(..));
+            pass.draw(0..*n, 0..1);
         }
     }
     encoder.copy_texture_to_buffer(
