@@ -1,6 +1,6 @@
-// Preview rendering: the tank's floor and the obstacles (lit, opaque), the liquid as a triangle
-// mesh with a water material or as sphere impostors coloured by speed, and the tank's edges as
-// faint lines.
+// Preview rendering: the tank's floor and the obstacles (lit, opaque), the liquid as sphere
+// impostors coloured by speed or as a triangle mesh in a translucent water material, and the
+// tank's edges as faint lines.
 
 struct View {
     view_proj: mat4x4<f32>,
@@ -84,9 +84,8 @@ fn sphere_fs(in: SphereOut) -> SphereFrag {
     return out;
 }
 
-// Materials of the mesh pipeline (the vertex's `material`).
-const LAMBERT: f32 = 0.0;
-const WATER: f32 = 1.0;
+// Materials of the opaque mesh pipeline (the vertex's `material`): 0 lit colour, 2 checkered
+// floor (the water, 1, has its own pipeline and fragment shader, water_fs).
 const CHECKER: f32 = 2.0;
 
 struct MeshOut {
@@ -113,19 +112,34 @@ fn mesh_vs(
     return out;
 }
 
-// Water: Schlick's Fresnel blend of the reflected sky over a blue-green body whose colour is
-// absorbed along a path that grows at grazing angles, plus the sun's specular highlight.
-fn water(n: vec3<f32>, v: vec3<f32>) -> vec3<f32> {
+// Water: Schlick's Fresnel blend of the reflected sky over a blue-green body, translucent: the
+// body's opacity grows with the path through it, which is longer at grazing angles (1 / cos), so
+// what lies under a thin face-on layer shows through; plus the sun's specular highlight. Drawn
+// blended over the opaque scene (rgb, alpha).
+fn water(n: vec3<f32>, v: vec3<f32>) -> vec4<f32> {
     let c = clamp(dot(n, v), 0.0, 1.0);
     let fresnel = 0.02 + 0.98 * pow(1.0 - c, 5.0);
     let reflected = sky(reflect(-v, n));
-    let path = 1.0 / max(c, 0.15);
+    let path = 1.0 / max(c, 0.1);
     let absorbed = exp(-vec3<f32>(0.90, 0.25, 0.18) * path);
     let lit = 0.55 + 0.45 * max(dot(n, view.light.xyz), 0.0);
     let body = vec3<f32>(0.02, 0.08, 0.12) + absorbed * vec3<f32>(0.25, 0.70, 0.75) * lit;
+    let opacity = 1.0 - exp(-0.8 * path);
     let h = normalize(view.light.xyz + v);
     let specular = 1.2 * pow(max(dot(n, h), 0.0), 160.0);
-    return mix(body, reflected, fresnel) + vec3<f32>(specular);
+    let alpha = clamp(mix(opacity, 1.0, fresnel) + specular, 0.0, 1.0);
+    let rgb = mix(body, reflected, fresnel) + vec3<f32>(specular);
+    return vec4<f32>(clamp(rgb, vec3<f32>(0.0), vec3<f32>(1.0)), alpha);
+}
+
+@fragment
+fn water_fs(in: MeshOut) -> @location(0) vec4<f32> {
+    let v = normalize(view.eye.xyz - in.world);
+    var n = normalize(in.normal);
+    if dot(n, v) < 0.0 {
+        n = -n;
+    }
+    return water(n, v);
 }
 
 @fragment
@@ -135,9 +149,6 @@ fn mesh_fs(in: MeshOut) -> @location(0) vec4<f32> {
     var n = normalize(in.normal);
     if dot(n, v) < 0.0 {
         n = -n;
-    }
-    if in.material == WATER {
-        return vec4<f32>(clamp(water(n, v), vec3<f32>(0.0), vec3<f32>(1.0)), 1.0);
     }
     var base = in.colour;
     if in.material == CHECKER {

@@ -23,7 +23,8 @@ pub enum RenderScene<'a> {
         /// Speed at the top of the colour ramp, m/s.
         max_speed: f32,
     },
-    /// A triangle mesh with per-vertex normals.
+    /// A triangle mesh with per-vertex normals, closed and wound counter-clockwise seen from
+    /// outside (back faces are culled), drawn in a translucent water material.
     Mesh {
         /// Positions, metres.
         positions: &'a [Vec3],
@@ -137,7 +138,8 @@ const DEPTH: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 /// Background colour (RGBA8): a light grey.
 pub const BACKGROUND: [u8; 4] = [235, 235, 235, 255];
 
-/// Materials of the mesh pipeline, as in `shaders/render.wgsl`.
+/// Materials of the mesh vertices, as in `shaders/render.wgsl` (water is drawn by its own
+/// pipeline).
 const LAMBERT: f32 = 0.0;
 const WATER: f32 = 1.0;
 const CHECKER: f32 = 2.0;
@@ -297,8 +299,12 @@ pub fn render(
         step: wgpu::VertexStepMode,
         attrs: &'k [wgpu::VertexAttribute],
         stride: u64,
-        /// Translucent: blended over what is drawn, without writing depth.
+        /// Translucent: alpha-blended over what is drawn.
         blend: bool,
+        /// Whether it writes depth.
+        depth_write: bool,
+        /// Faces culled.
+        cull: Option<wgpu::Face>,
     }
     let pipeline = |k: Kind<'_>| {
         device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
@@ -316,14 +322,12 @@ pub fn render(
             },
             primitive: wgpu::PrimitiveState {
                 topology: k.topology,
-                // No culling: obstacle meshes may be wound either way; the depth test hides
-                // the back of closed ones.
-                cull_mode: None,
+                cull_mode: k.cull,
                 ..Default::default()
             },
             depth_stencil: Some(wgpu::DepthStencilState {
                 format: DEPTH,
-                depth_write_enabled: Some(!k.blend),
+                depth_write_enabled: Some(k.depth_write),
                 depth_compare: Some(if k.blend {
                     wgpu::CompareFunction::LessEqual
                 } else {
@@ -358,7 +362,7 @@ pub fn render(
         )
     };
 
-    // Opaque triangles: the floor, the solids and a liquid mesh, in one draw.
+    // Opaque triangles: the floor and the solids, in one draw; a liquid mesh in a second one.
     let mut batch = MeshBatch::default();
     if let Some(d) = surroundings.domain {
         floor(&mut batch, d);
@@ -366,37 +370,48 @@ pub fn render(
     for s in surroundings.solids {
         batch.push(&s.positions, &s.normals, &s.triangles, s.colour, LAMBERT);
     }
+    let mut water = MeshBatch::default();
     if let RenderScene::Mesh {
         positions,
         normals,
         triangles,
     } = scene
     {
-        batch.push(positions, normals, triangles, [0.0; 3], WATER);
+        water.push(positions, normals, triangles, [0.0; 3], WATER);
     }
-    let mesh = (!batch.indices.is_empty()).then(|| {
-        let pipeline = pipeline(Kind {
-            vs: "mesh_vs",
-            fs: "mesh_fs",
-            topology: wgpu::PrimitiveTopology::TriangleList,
-            step: wgpu::VertexStepMode::Vertex,
-            attrs: &wgpu::vertex_attr_array![
-                0 => Float32x3, 1 => Float32x3, 2 => Float32x3, 3 => Float32
-            ],
-            stride: 40,
-            blend: false,
-        });
-        let vbuf = vertex_buffer(&batch.vertices, "surge.render_mesh");
-        let ibuf = crate::alloc::buffer_init(
-            device,
-            &wgpu::util::BufferInitDescriptor {
-                label: Some("surge.render_indices"),
-                contents: bytemuck::cast_slice(&batch.indices),
-                usage: wgpu::BufferUsages::INDEX,
-            },
-        );
-        (pipeline, vbuf, ibuf, batch.indices.len() as u32)
-    });
+    let triangles = |batch: &MeshBatch, fs, translucent: bool| {
+        (!batch.indices.is_empty()).then(|| {
+            let pipeline = pipeline(Kind {
+                vs: "mesh_vs",
+                fs,
+                topology: wgpu::PrimitiveTopology::TriangleList,
+                step: wgpu::VertexStepMode::Vertex,
+                attrs: &wgpu::vertex_attr_array![
+                    0 => Float32x3, 1 => Float32x3, 2 => Float32x3, 3 => Float32
+                ],
+                stride: 40,
+                blend: translucent,
+                depth_write: true,
+                // Opaque solids may be wound either way (the shader lights the side facing the
+                // camera; the depth test hides the back of closed ones). The liquid's mesh is
+                // closed and wound counter-clockwise seen from outside: only its front faces are
+                // blended, so the far side does not show through.
+                cull: translucent.then_some(wgpu::Face::Back),
+            });
+            let vbuf = vertex_buffer(&batch.vertices, "surge.render_mesh");
+            let ibuf = crate::alloc::buffer_init(
+                device,
+                &wgpu::util::BufferInitDescriptor {
+                    label: Some("surge.render_indices"),
+                    contents: bytemuck::cast_slice(&batch.indices),
+                    usage: wgpu::BufferUsages::INDEX,
+                },
+            );
+            (pipeline, vbuf, ibuf, batch.indices.len() as u32)
+        })
+    };
+    let mesh = triangles(&batch, "mesh_fs", false);
+    let water = triangles(&water, "water_fs", true);
     // Particles as instanced sphere impostors.
     let spheres = match scene {
         RenderScene::Particles {
@@ -415,6 +430,8 @@ pub fn render(
                 attrs: &wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32],
                 stride: 16,
                 blend: false,
+                depth_write: true,
+                cull: None,
             });
             let n = positions.len().min(speeds.len()) as u32;
             Some((pipeline, vertex_buffer(&data, "surge.render_particles"), n))
@@ -431,6 +448,8 @@ pub fn render(
             attrs: &wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x4],
             stride: 28,
             blend: true,
+            depth_write: false,
+            cull: None,
         });
         (pipeline, vertex_buffer(&edges(d), "surge.render_edges"), 24)
     });
@@ -509,16 +528,17 @@ pub fn render(
             ..Default::default()
         });
         pass.set_bind_group(0, &bind, &[]);
-        if let Some((pipeline, vbuf, ibuf, n)) = &mesh {
-            pass.set_pipeline(pipeline);
-            pass.set_vertex_buffer(0, vbuf.slice(..));
-            pass.set_index_buffer(ibuf.slice(..), wgpu::IndexFormat::Uint32);
-            pass.draw_indexed(0..*n, 0, 0..1);
-        }
         if let Some((pipeline, vbuf, n)) = &spheres {
             pass.set_pipeline(pipeline);
             pass.set_vertex_buffer(0, vbuf.slice(..));
             pass.draw(0..4, 0..*n);
+        }
+        // Opaque first, then the translucent water over it.
+        for (pipeline, vbuf, ibuf, n) in [&mesh, &water].into_iter().flatten() {
+            pass.set_pipeline(pipeline);
+            pass.set_vertex_buffer(0, vbuf.slice(..));
+            pass.set_index_buffer(ibuf.slice(..), wgpu::IndexFormat::Uint32);
+            pass.draw_indexed(0..*n, 0, 0..1);
         }
         if let Some((pipeline, vbuf, n)) = &lines {
             pass.set_pipeline(pipeline);
