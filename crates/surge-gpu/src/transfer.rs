@@ -6,7 +6,8 @@
 use crate::GpuError;
 
 /// Copies `count` elements of `buffer` to the host, waiting for the GPU; an error names the
-/// buffer by its size.
+/// buffer by its size. For the tests (`testing::read`); the library names what it reads.
+#[cfg(feature = "testing")]
 pub fn read<T: bytemuck::Pod>(
     device: &wgpu::Device,
     queue: &wgpu::Queue,
