@@ -93,6 +93,17 @@ class Simulation:
     def advance_frame(self) -> dict[str, Any]:
         """Simulates one frame; returns its statistics as the dict of its stats.jsonl row (same
         keys, same order)."""
+    def set_obstacle_pose(
+        self,
+        index: int,
+        position: tuple[float, float, float],
+        rotation: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    ) -> None:
+        """Moves obstacle `index` (scene order) from where it is now to `position` (metres, its
+        local origin) and `rotation` (Euler angles about x, y, z, degrees) over the next frame,
+        and keeps it there. The solid pushes the liquid with the velocity of that motion, as
+        keyframes do. Raises `IndexError` for an obstacle the scene does not have and
+        `ValueError` for a non-finite pose."""
     def step(self, dt: float) -> dict[str, Any]:
         """One substep of `dt` seconds outside the frame clock; returns its figures (`dt`,
         `pressure_iterations`, `pressure_residual`, `max_divergence`, …). The CPU backend only:

@@ -200,3 +200,44 @@ def test_ctrl_c_stops_a_bake_between_frames(tmp_path):
     x, _ = surge.read_frame(frames[-1])
     assert x.shape == (sim.particle_count, 3)
     assert not list(tmp_path.glob(".*.tmp"))
+
+
+PLUNGER = ROOT / "tests" / "data" / "plunger.toml"
+
+
+@pytest.mark.parametrize("backend", ["cpu", "gpu"])
+def test_an_obstacle_moved_from_python_pushes_the_liquid(backend):
+    """The sphere of plunger.toml, lowered 1 cm a frame from above the water to half under it:
+    the liquid moves (the pool stays still when the sphere is left alone), no particle ends
+    inside the sphere, and the solid's motion enters the frame (its speed of 0.3 m/s bounds the
+    step). On the GPU when `surge info` lists an adapter (CI has lavapipe)."""
+    if backend == "gpu" and "adapter 0" not in run_cli("info").stdout:
+        pytest.fail("no GPU adapter: the test command installs lavapipe")
+    scene = surge.Scene.load(PLUNGER)
+    still = surge.Simulation(scene, backend=backend)
+    pushed = surge.Simulation(scene, backend=backend)
+    with pytest.raises(IndexError):
+        pushed.set_obstacle_pose(1, (0.06, 0.05, 0.03))
+    with pytest.raises(ValueError):
+        pushed.set_obstacle_pose(0, (0.06, float("nan"), 0.03))
+    radius, centre = 0.015, np.array([0.06, 0.10, 0.03])
+    for frame in range(1, 5):
+        centre[1] -= 0.01
+        pushed.set_obstacle_pose(0, tuple(centre))
+        s = pushed.advance_frame()
+        assert s["particles_in_solid"] == 0, s
+        still.advance_frame()
+    # Two more frames with the sphere held where it ended.
+    for _ in range(2):
+        assert pushed.advance_frame()["particles_in_solid"] == 0
+        still.advance_frame()
+    calm = np.linalg.norm(still.velocities, axis=1).max()
+    moved = np.linalg.norm(pushed.velocities, axis=1).max()
+    assert calm < 1e-3, calm
+    assert moved > 0.05, moved
+    # Particles are pushed out of the solid (the constraint keeps them a margin outside).
+    gap = np.linalg.norm(pushed.positions - centre, axis=1).min()
+    assert gap > 0.9 * radius, gap
+    # The displaced water rose: the surface away from the sphere is higher than the still pool's.
+    far = lambda p: np.abs(p[:, 0] - 0.06) > 0.035
+    assert pushed.positions[far(pushed.positions), 1].max() > still.positions[far(still.positions), 1].max()

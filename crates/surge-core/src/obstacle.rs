@@ -343,6 +343,40 @@ impl ObstacleSet {
         self.obstacles.is_empty()
     }
 
+    /// Moves obstacle `index` from where it is at `time` (s) to `position` (world metres) and
+    /// `rotation` (Euler angles, degrees) by `time + duration`, and keeps it there: its keyframes
+    /// become these two, so the solid's velocity over `[time, time + duration]` is that of the
+    /// motion, exactly as for keyframes written in the scene (the keyframes it had after `time`
+    /// are dropped). For control from code between frames (`duration`: one frame). `None` when
+    /// there is no such obstacle or `duration` is not positive and finite.
+    pub fn move_to(
+        &mut self,
+        index: usize,
+        time: f64,
+        duration: f64,
+        position: [f64; 3],
+        rotation: [f64; 3],
+    ) -> Option<()> {
+        if !(duration.is_finite() && duration > 0.0) {
+            return None;
+        }
+        let o = self.obstacles.get_mut(index)?;
+        let (from, from_rotation) = o.placement_at(time);
+        o.keyframes = vec![
+            Keyframe {
+                time,
+                position: from,
+                rotation: from_rotation,
+            },
+            Keyframe {
+                time: time + duration,
+                position,
+                rotation,
+            },
+        ];
+        Some(())
+    }
+
     /// Whether any obstacle moves.
     pub fn any_moving(&self) -> bool {
         self.obstacles.iter().any(Obstacle::moves)
@@ -706,5 +740,34 @@ mod tests {
             worst_stairs > 2.0 * worst_frac,
             "staircase {worst_stairs} should be worse than fractions {worst_frac}"
         );
+    }
+
+    #[test]
+    fn move_to_starts_from_the_pose_at_that_time_and_holds_the_target() {
+        let mut set = ObstacleSet::new(
+            &[Obstacle {
+                shape: ObstacleShape::Sphere { radius: 0.1 },
+                center: [0.5, 0.5, 0.5],
+                rotation: [0.0; 3],
+                keyframes: vec![],
+            }],
+            0.05,
+        );
+        assert!(!set.any_moving());
+        set.move_to(0, 1.0, 0.5, [0.5, 0.3, 0.5], [0.0, 90.0, 0.0])
+            .expect("obstacle 0");
+        assert!(set.any_moving());
+        let o = &set.obstacles[0];
+        assert_eq!(o.placement_at(1.0), ([0.5, 0.5, 0.5], [0.0; 3]));
+        assert_eq!(o.placement_at(1.25), ([0.5, 0.4, 0.5], [0.0, 45.0, 0.0]));
+        assert_eq!(o.placement_at(9.0), ([0.5, 0.3, 0.5], [0.0, 90.0, 0.0]));
+        // The CFL bound sees the motion: 0.2 m in 0.5 s, plus a quarter turn of the radius.
+        let v = set.max_speed(1.0, 1.5);
+        assert!(
+            (v - (0.4 + std::f64::consts::FRAC_PI_2 * 0.1 / 0.5)).abs() < 1e-6,
+            "{v}"
+        );
+        assert!(set.move_to(1, 1.0, 0.5, [0.0; 3], [0.0; 3]).is_none());
+        assert!(set.move_to(0, 1.0, 0.0, [0.0; 3], [0.0; 3]).is_none());
     }
 }

@@ -45,6 +45,14 @@ pub enum CpuError {
         /// What was seen.
         what: String,
     },
+    /// [`CpuSimulation::move_obstacle`] was given an obstacle the scene does not have.
+    #[error("cannot move obstacle {index}: the scene has {count} obstacles")]
+    NoObstacle {
+        /// The index asked for.
+        index: usize,
+        /// Obstacles in the scene.
+        count: usize,
+    },
     /// A checkpoint's state does not fit the scene (see [`CpuSimulation::restore`]).
     #[error("the checkpoint state does not fit the scene: {0}")]
     BadState(String),
@@ -846,5 +854,25 @@ impl CpuSimulation {
     /// The obstacles on the grid (`None` without obstacles).
     pub fn solids(&self) -> Option<&SolidField> {
         self.solids.as_ref()
+    }
+
+    /// Control from code between frames: obstacle `index` (scene order) moves from where it is now
+    /// to `position` (world metres, its local origin) and `rotation` (Euler angles, degrees, as in
+    /// the scene file) over the next frame, and stays there (`surge_core::ObstacleSet::move_to`:
+    /// its motion becomes two keyframes, so the solid pushes the liquid with the velocity of that
+    /// motion, and the time step sees its speed). The scene's own keyframes of it after now are
+    /// dropped. A checkpoint holds the particles and grid, not this motion.
+    pub fn move_obstacle(
+        &mut self,
+        index: usize,
+        position: [f64; 3],
+        rotation: [f64; 3],
+    ) -> Result<(), CpuError> {
+        let count = self.scene.obstacles.len();
+        let frame = 1.0 / self.scene.time.fps;
+        self.solids
+            .as_mut()
+            .and_then(|s| s.set.move_to(index, self.time, frame, position, rotation))
+            .ok_or(CpuError::NoObstacle { index, count })
     }
 }

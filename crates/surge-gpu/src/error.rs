@@ -43,6 +43,14 @@ pub enum GpuError {
         /// wgpu's message.
         reason: String,
     },
+    /// `GpuSimulation::move_obstacle` was given an obstacle the scene does not have.
+    #[error("cannot move obstacle {index}: the scene has {count} obstacles")]
+    NoObstacle {
+        /// The index asked for.
+        index: usize,
+        /// Obstacles in the scene.
+        count: usize,
+    },
     /// The scene is invalid.
     #[error("invalid scene: {0}")]
     InvalidScene(String),

@@ -1409,6 +1409,28 @@ impl GpuSimulation {
         self.time
     }
 
+    /// Control from code between frames (after a frame ended, before the next begins): obstacle
+    /// `index` (scene order) moves from where it is now to `position` (world metres, its local
+    /// origin) and `rotation` (Euler angles, degrees, as in the scene file) over the next frame,
+    /// and stays there: the CPU backend's `CpuSimulation::move_obstacle`, the same motion (two
+    /// keyframes, `surge_core::ObstacleSet::move_to`). A scene whose obstacles were all at rest
+    /// starts computing its solid every substep.
+    pub fn move_obstacle(
+        &mut self,
+        device: &wgpu::Device,
+        index: usize,
+        position: [f64; 3],
+        rotation: [f64; 3],
+    ) -> Result<(), GpuError> {
+        let count = self.scene.obstacles.len();
+        let frame = 1.0 / self.scene.time.fps;
+        let time = self.time;
+        self.obstacles
+            .as_mut()
+            .and_then(|o| o.move_to(device, index, time, frame, position, rotation))
+            .unwrap_or(Err(GpuError::NoObstacle { index, count }))
+    }
+
     /// The grid.
     pub fn grid(&self) -> Grid {
         self.grid

@@ -13,7 +13,8 @@ use glam::Vec3;
 use numpy::{PyArray1, PyArray2, PyArrayMethods};
 use pyo3::create_exception;
 use pyo3::exceptions::{
-    PyKeyboardInterrupt, PyNotImplementedError, PyOSError, PyRuntimeError, PyValueError,
+    PyIndexError, PyKeyboardInterrupt, PyNotImplementedError, PyOSError, PyRuntimeError,
+    PyValueError,
 };
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
@@ -301,6 +302,40 @@ impl Simulation {
             })
             .map_err(|e| PyRuntimeError::new_err(format!("{e:#}")))?;
         stats_dict(py, &stats)
+    }
+
+    /// Moves obstacle `index` (scene order) from where it is now to `position` (x, y, z of its
+    /// local origin, metres) and `rotation` (Euler angles about x, y, z, degrees, as in the scene
+    /// file) over the next frame, and keeps it there. The solid pushes the liquid with the velocity
+    /// of that motion, as keyframes in the scene do, and the time step sees its speed. Call it
+    /// between frames; the scene's own keyframes of that obstacle after now are dropped.
+    #[pyo3(signature = (index, position, rotation = (0.0, 0.0, 0.0)))]
+    fn set_obstacle_pose(
+        &mut self,
+        index: usize,
+        position: (f64, f64, f64),
+        rotation: (f64, f64, f64),
+    ) -> PyResult<()> {
+        let p = [position.0, position.1, position.2];
+        let r = [rotation.0, rotation.1, rotation.2];
+        if !p.iter().chain(&r).all(|v| v.is_finite()) {
+            return Err(PyValueError::new_err(
+                "the position and rotation must be finite numbers",
+            ));
+        }
+        let count = self.scene.obstacles.len();
+        if index >= count {
+            return Err(PyIndexError::new_err(format!(
+                "obstacle {index}: the scene has {count} obstacles"
+            )));
+        }
+        match &mut self.backend {
+            Backend::Cpu(sim) => sim.move_obstacle(index, p, r).map_err(|e| e.to_string()),
+            Backend::Gpu { ctx, sim, .. } => sim
+                .move_obstacle(&ctx.device, index, p, r)
+                .map_err(|e| e.to_string()),
+        }
+        .map_err(PyRuntimeError::new_err)
     }
 
     /// One substep of `dt` seconds outside the frame clock (the CPU backend only: the GPU

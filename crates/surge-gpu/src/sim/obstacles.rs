@@ -111,6 +111,47 @@ impl Obstacles {
         }))
     }
 
+    /// [`ObstacleSet::move_to`] on this copy of the obstacles: obstacle `index` moves from its
+    /// pose at `time` to the given one by `time + duration`. A scene whose obstacles were all at
+    /// rest gets its per-substep records buffer now (its solid was computed once), so from the next
+    /// frame on the solid passes run every substep. `None` for no such obstacle.
+    pub(crate) fn move_to(
+        &mut self,
+        device: &wgpu::Device,
+        index: usize,
+        time: f64,
+        duration: f64,
+        position: [f64; 3],
+        rotation: [f64; 3],
+    ) -> Option<Result<(), GpuError>> {
+        self.set
+            .move_to(index, time, duration, position, rotation)?;
+        if self.moving {
+            return Some(Ok(()));
+        }
+        let bytes =
+            (u64::from(self.buffers.count) * RECORD + INFO) * u64::from(MAX_SUBSTEPS_PER_FRAME);
+        let limit = device.limits().max_buffer_size;
+        if bytes > limit {
+            return Some(Err(GpuError::Limit {
+                what: "moving obstacles' records (one per obstacle and substep of a frame)",
+                need: format!("{bytes} bytes for {} obstacles", self.buffers.count),
+                limit: format!("max_buffer_size {limit} bytes"),
+            }));
+        }
+        self.frame_records = Some(crate::alloc::buffer(
+            device,
+            &wgpu::BufferDescriptor {
+                label: Some("surge.obstacle_frame_records"),
+                size: bytes,
+                usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::COPY_SRC,
+                mapped_at_creation: false,
+            },
+        ));
+        self.moving = true;
+        Some(Ok(()))
+    }
+
     /// Largest solid speed during `[t0, t1]`, m/s.
     pub(crate) fn max_speed(&self, t0: f64, t1: f64) -> f64 {
         self.set.max_speed(t0, t1)
