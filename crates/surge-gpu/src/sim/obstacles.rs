@@ -79,26 +79,11 @@ impl Obstacles {
             pass.record_grid(&mut encoder, &groups, &scene.grid());
             queue.submit([encoder.finish()]);
         }
-        let bytes = (u64::from(count) * RECORD + INFO) * u64::from(MAX_SUBSTEPS_PER_FRAME);
-        let limit = device.limits().max_buffer_size;
-        if moving && bytes > limit {
-            return Err(GpuError::Limit {
-                what: "moving obstacles' records (one per obstacle and substep of a frame)",
-                need: format!("{bytes} bytes for {count} obstacles"),
-                limit: format!("max_buffer_size {limit} bytes"),
-            });
-        }
-        let frame_records = moving.then(|| {
-            crate::alloc::buffer(
-                device,
-                &wgpu::BufferDescriptor {
-                    label: Some("surge.obstacle_frame_records"),
-                    size: bytes,
-                    usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::COPY_SRC,
-                    mapped_at_creation: false,
-                },
-            )
-        });
+        let frame_records = if moving {
+            Some(frame_records(device, count)?)
+        } else {
+            None
+        };
         Ok(Some(Self {
             set,
             buffers,
@@ -129,25 +114,10 @@ impl Obstacles {
         if self.moving {
             return Some(Ok(()));
         }
-        let bytes =
-            (u64::from(self.buffers.count) * RECORD + INFO) * u64::from(MAX_SUBSTEPS_PER_FRAME);
-        let limit = device.limits().max_buffer_size;
-        if bytes > limit {
-            return Some(Err(GpuError::Limit {
-                what: "moving obstacles' records (one per obstacle and substep of a frame)",
-                need: format!("{bytes} bytes for {} obstacles", self.buffers.count),
-                limit: format!("max_buffer_size {limit} bytes"),
-            }));
+        match frame_records(device, self.buffers.count) {
+            Ok(buffer) => self.frame_records = Some(buffer),
+            Err(e) => return Some(Err(e)),
         }
-        self.frame_records = Some(crate::alloc::buffer(
-            device,
-            &wgpu::BufferDescriptor {
-                label: Some("surge.obstacle_frame_records"),
-                size: bytes,
-                usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::COPY_SRC,
-                mapped_at_creation: false,
-            },
-        ));
         self.moving = true;
         Some(Ok(()))
     }
@@ -194,4 +164,27 @@ impl Obstacles {
         encoder.copy_buffer_to_buffer(buffer, at, &self.buffers.obstacles, 0, records);
         encoder.copy_buffer_to_buffer(buffer, at + records, &self.buffers.info, 0, INFO);
     }
+}
+
+/// The buffer of every substep's records and infos of a frame, for `count` moving obstacles
+/// (refused when it exceeds the device's `max_buffer_size`).
+fn frame_records(device: &wgpu::Device, count: u32) -> Result<wgpu::Buffer, GpuError> {
+    let bytes = (u64::from(count) * RECORD + INFO) * u64::from(MAX_SUBSTEPS_PER_FRAME);
+    let limit = device.limits().max_buffer_size;
+    if bytes > limit {
+        return Err(GpuError::Limit {
+            what: "moving obstacles' records (one per obstacle and substep of a frame)",
+            need: format!("{bytes} bytes for {count} obstacles"),
+            limit: format!("max_buffer_size {limit} bytes"),
+        });
+    }
+    Ok(crate::alloc::buffer(
+        device,
+        &wgpu::BufferDescriptor {
+            label: Some("surge.obstacle_frame_records"),
+            size: bytes,
+            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::COPY_SRC,
+            mapped_at_creation: false,
+        },
+    ))
 }
