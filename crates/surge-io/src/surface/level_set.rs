@@ -131,43 +131,54 @@ fn zhu_bridson(x: Vec3, bins: &Bins, params: &SurfaceParams) -> f32 {
 pub fn particle_level_set(positions: &[Vec3], domain: Vec3, params: &SurfaceParams) -> LevelSet {
     let bins = Bins::new(positions, domain, params.kernel_radius);
     let (origin, dims) = LevelSet::grid_for_domain(domain, params.spacing);
-    let raw = sample_parallel(origin, params.spacing, dims, |x| {
+    let mut ls = sample_parallel(origin, params.spacing, dims, |x| {
         zhu_bridson(x, &bins, params)
     });
-    let mut ls = raw.clone();
+    // The raw field caps the filtered one (without the filter the cap changes nothing).
+    let raw = (params.smoothing > 0).then(|| ls.phi.clone());
+    let mut scratch = Vec::new();
     for _ in 0..params.smoothing {
-        smooth_pass(&mut ls, params.smoothing_weight);
+        smooth_pass(&mut ls, params.smoothing_weight, &mut scratch);
     }
     let keep = params.keep();
-    let h = params.spacing;
-    for k in 0..dims[2] {
-        for j in 0..dims[1] {
-            for i in 0..dims[0] {
-                let x = origin + h * Vec3::new(i as f32, j as f32, k as f32);
-                let n = ls.index(i, j, k);
-                ls.phi[n] = ls.phi[n]
-                    .min(raw.phi[n] + keep)
-                    .max(box_distance(x, domain));
-            }
-        }
+    let (h, [nx, ny, _]) = (params.spacing, dims);
+    if nx * ny > 0 {
+        ls.phi
+            .par_chunks_mut(nx * ny)
+            .enumerate()
+            .for_each(|(k, layer)| {
+                for j in 0..ny {
+                    for i in 0..nx {
+                        let n = i + nx * j;
+                        let mut phi = layer[n];
+                        if let Some(raw) = &raw {
+                            phi = phi.min(raw[n + nx * ny * k] + keep);
+                        }
+                        let x = origin + h * Vec3::new(i as f32, j as f32, k as f32);
+                        layer[n] = phi.max(box_distance(x, domain));
+                    }
+                }
+            });
     }
     ls
 }
 
 /// One pass of the separable filter (w, 1 − 2w, w) along x, then y, then z, edges replicated
-/// (surface_smooth.wgsl's `filtered`, the same expression).
-fn smooth_pass(ls: &mut LevelSet, w: f32) {
+/// (surface_smooth.wgsl's `filtered`, the same expression); `scratch` is reused between axes.
+fn smooth_pass(ls: &mut LevelSet, w: f32, scratch: &mut Vec<f32>) {
     let [nx, ny, nz] = ls.dims;
     let strides = [1, nx, nx * ny];
     let lens = [nx, ny, nz];
+    scratch.resize(ls.phi.len(), 0.0);
     for axis in 0..3 {
-        let src = ls.phi.clone();
         let (st, len) = (strides[axis], lens[axis]);
-        for (n, out) in ls.phi.iter_mut().enumerate() {
+        let src = &ls.phi;
+        scratch.par_iter_mut().enumerate().for_each(|(n, out)| {
             let c = (n / st) % len;
             let lo = if c > 0 { src[n - st] } else { src[n] };
             let hi = if c + 1 < len { src[n + st] } else { src[n] };
             *out = w * (lo + hi) + (1.0 - 2.0 * w) * src[n];
-        }
+        });
+        std::mem::swap(&mut ls.phi, scratch);
     }
 }
