@@ -91,12 +91,6 @@ pub fn compile_pass(device: &wgpu::Device, name: &str, body: &str) -> wgpu::Shad
     compile(device, name, pass_source(&format!("{name}.wgsl"), body))
 }
 
-/// Compiles WGSL without headers (prelude prepended) into a module labelled `surge.<label>`: the
-/// shaders that are not passes of `shaders/` (tests' probes).
-pub fn module(device: &wgpu::Device, label: &str, body: &str) -> wgpu::ShaderModule {
-    compile(device, label, with_prelude(body))
-}
-
 fn compile(device: &wgpu::Device, label: &str, source: String) -> wgpu::ShaderModule {
     device.create_shader_module(wgpu::ShaderModuleDescriptor {
         label: Some(&format!("surge.{label}")),

@@ -22,8 +22,8 @@ fn shader_dir() -> PathBuf {
 }
 
 /// The WGSL text the host hands wgpu for pass file `file`: `render.rs` compiles `render.wgsl` on its
-/// own, every other pass goes through `shader::module` or `shader::surface_module`, the
-/// composition [`pass_source`] names.
+/// own, every other pass goes through `shader::compile_pass` (`pass_module!`), the composition
+/// [`pass_source`] names.
 fn host_source(file: &str, body: &str) -> String {
     if file == "render.wgsl" {
         body.to_owned()
