@@ -3,7 +3,7 @@
 //! [`surge_gpu::render`]: the surface mesh (`mesh_NNNNNN.obj`/`.ply`) in a water material where
 //! one exists, else the particles as spheres coloured by speed, on the tank's checkered floor
 //! inside its edges, and with `--scene` the scene's obstacles at their pose at each frame's time
-//! (triangulated here, [`obstacle_solid`]).
+//! (triangulated here once, [`local_solid`], and placed each frame, [`placed`]).
 
 use std::f32::consts::TAU;
 use std::io::Cursor;
@@ -134,6 +134,10 @@ pub(crate) fn render_dir(args: RenderArgs) -> Result<(), Failure> {
     let delay =
         image::Delay::from_saturating_duration(std::time::Duration::from_secs_f64(1.0 / fps));
     let mut gif_frames = 0;
+    // The obstacles' shapes, triangulated once; each frame only places them.
+    let local: Vec<Solid> = scene
+        .as_ref()
+        .map_or_else(Vec::new, |s| s.obstacles.iter().map(local_solid).collect());
     for (frame, path) in &frames {
         let ply = read_ply(path).map_err(|e| Failure::Usage(e.to_string()))?;
         let domain = Domain::from_comments(&ply.comments).ok_or_else(|| {
@@ -150,7 +154,8 @@ pub(crate) fn render_dir(args: RenderArgs) -> Result<(), Failure> {
         let solids: Vec<Solid> = scene.as_ref().map_or_else(Vec::new, |s| {
             s.obstacles
                 .iter()
-                .map(|o| obstacle_solid(o, time))
+                .zip(&local)
+                .map(|(o, l)| placed(l, o, time))
                 .collect()
         });
         let surroundings = Surroundings {
@@ -161,46 +166,41 @@ pub(crate) fn render_dir(args: RenderArgs) -> Result<(), Failure> {
             .map(|f| args.dir.join(mesh_name(*frame, f)))
             .into_iter()
             .find(|p| p.is_file());
-        let pixels = if let Some(mp) = mesh_path {
-            let m = read_mesh(&mp).map_err(|e| Failure::Usage(e.to_string()))?;
-            let liquid = RenderScene::Mesh {
+        let mesh = mesh_path
+            .map(|mp| read_mesh(&mp))
+            .transpose()
+            .map_err(|e| Failure::Usage(e.to_string()))?;
+        let speeds: Vec<f32>;
+        let liquid = if let Some(m) = &mesh {
+            RenderScene::Mesh {
                 positions: &m.positions,
                 normals: &m.normals,
                 triangles: &m.triangles,
-            };
-            render(
-                &ctx.device,
-                &ctx.queue,
-                &liquid,
-                &surroundings,
-                &camera,
-                width,
-                height,
-            )
+            }
         } else {
-            let speeds: Vec<f32> = match &ply.velocities {
+            speeds = match &ply.velocities {
                 Some(v) => v.iter().map(|v| v.length()).collect(),
                 None => vec![0.0; ply.positions.len()],
             };
             let spacing = domain.cell_size / (domain.particles_per_cell as f32).cbrt();
             // Speed at the top of the ramp: free fall over the domain height, √(2 g H).
             let max_speed = (2.0 * 9.81 * domain.size.y).sqrt();
-            let liquid = RenderScene::Particles {
+            RenderScene::Particles {
                 positions: &ply.positions,
                 speeds: &speeds,
                 radius: 0.5 * spacing,
                 max_speed,
-            };
-            render(
-                &ctx.device,
-                &ctx.queue,
-                &liquid,
-                &surroundings,
-                &camera,
-                width,
-                height,
-            )
-        }
+            }
+        };
+        let pixels = render(
+            &ctx.device,
+            &ctx.queue,
+            &liquid,
+            &surroundings,
+            &camera,
+            width,
+            height,
+        )
         .map_err(|e| Failure::Run(e.into()))?;
         let image = image::RgbaImage::from_raw(width, height, pixels).ok_or_else(|| {
             Failure::Run(anyhow::anyhow!("the rendered image has the wrong size"))
@@ -242,11 +242,10 @@ pub(crate) fn render_dir(args: RenderArgs) -> Result<(), Failure> {
     Ok(())
 }
 
-/// Obstacle `o` at time `t` (seconds) as an opaque solid in world coordinates, at the pose the
-/// simulation gives it ([`Obstacle::pose_at`]); the shapes as surge-core defines them in the
-/// obstacle's local frame (box centred on the origin, sphere, cylinder along its axis, a mesh's
-/// triangles times its scale).
-pub(crate) fn obstacle_solid(o: &Obstacle, t: f64) -> Solid {
+/// Obstacle `o` as an opaque solid in its local frame, the shapes as surge-core defines them (box
+/// centred on the origin, sphere, cylinder along its axis, a mesh's triangles times its scale);
+/// [`placed`] puts it where the simulation has it at a frame.
+pub(crate) fn local_solid(o: &Obstacle) -> Solid {
     let mut s = Solid {
         colour: OBSTACLE_COLOUR,
         ..Solid::default()
@@ -350,14 +349,19 @@ pub(crate) fn obstacle_solid(o: &Obstacle, t: f64) -> Solid {
             }
         }
     }
-    let pose = o.pose_at(t);
-    for p in &mut s.positions {
-        *p = pose.to_world(*p);
-    }
-    for n in &mut s.normals {
-        *n = pose.rotation * *n;
-    }
     s
+}
+
+/// `local`, the [`local_solid`] of obstacle `o`, in world coordinates at time `t` (seconds): at the
+/// pose the simulation gives it ([`Obstacle::pose_at`]).
+pub(crate) fn placed(local: &Solid, o: &Obstacle, t: f64) -> Solid {
+    let pose = o.pose_at(t);
+    Solid {
+        positions: local.positions.iter().map(|&p| pose.to_world(p)).collect(),
+        normals: local.normals.iter().map(|&n| pose.rotation * n).collect(),
+        triangles: local.triangles.clone(),
+        colour: local.colour,
+    }
 }
 
 /// Appends the quad `c` (four corners in order) with normal `n` to `s`.
