@@ -323,19 +323,22 @@ impl Simulation {
                 "the position and rotation must be finite numbers",
             ));
         }
-        let count = self.scene.obstacles.len();
-        if index >= count {
-            return Err(PyIndexError::new_err(format!(
-                "obstacle {index}: the scene has {count} obstacles"
-            )));
-        }
+        // The backends name a missing obstacle; that is an IndexError, anything else a failure.
         match &mut self.backend {
-            Backend::Cpu(sim) => sim.move_obstacle(index, p, r).map_err(|e| e.to_string()),
-            Backend::Gpu { ctx, sim, .. } => sim
-                .move_obstacle(&ctx.device, index, p, r)
-                .map_err(|e| e.to_string()),
+            Backend::Cpu(sim) => sim.move_obstacle(index, p, r).map_err(|e| match e {
+                surge::cpu::CpuError::NoObstacle { .. } => PyIndexError::new_err(e.to_string()),
+                e => PyRuntimeError::new_err(e.to_string()),
+            }),
+            Backend::Gpu { ctx, sim, .. } => {
+                sim.move_obstacle(&ctx.device, index, p, r)
+                    .map_err(|e| match e {
+                        surge::gpu::GpuError::NoObstacle { .. } => {
+                            PyIndexError::new_err(e.to_string())
+                        }
+                        e => PyRuntimeError::new_err(e.to_string()),
+                    })
+            }
         }
-        .map_err(PyRuntimeError::new_err)
     }
 
     /// One substep of `dt` seconds outside the frame clock (the CPU backend only: the GPU
