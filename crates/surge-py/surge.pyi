@@ -104,6 +104,16 @@ class Simulation:
         and keeps it there. The solid pushes the liquid with the velocity of that motion, as
         keyframes do. Raises `IndexError` for an obstacle the scene does not have and
         `ValueError` for a non-finite pose."""
+    def add_particles(
+        self,
+        positions: npt.ArrayLike,
+        velocities: Optional[npt.ArrayLike] = None,
+    ) -> None:
+        """Adds particles between frames: `positions` (metres) and `velocities` (m/s, default
+        zero), arrays of shape (N, 3) converted to `float32`, clamped into the domain and appended
+        after the others; the next frame moves and counts them. Raises `ValueError` for a wrong
+        shape, a non-finite value, or a total beyond the scene's declared
+        `solver.max_particles`."""
     def step(self, dt: float) -> dict[str, Any]:
         """One substep of `dt` seconds outside the frame clock; returns its figures (`dt`,
         `pressure_iterations`, `pressure_residual`, `max_divergence`, …). The CPU backend only:

@@ -241,3 +241,59 @@ def test_an_obstacle_moved_from_python_pushes_the_liquid(backend):
     # The displaced water rose: the surface away from the sphere is higher than the still pool's.
     far = lambda p: np.abs(p[:, 0] - 0.06) > 0.035
     assert pushed.positions[far(pushed.positions), 1].max() > still.positions[far(still.positions), 1].max()
+
+
+@pytest.mark.parametrize("backend", ["cpu", "gpu"])
+def test_particles_added_from_python_fall_into_the_pool(backend):
+    """A 2 cm block of particles (8 a cell) added above the still pool of plunger.toml: the count
+    grows by exactly the block, the block's particles come last as given, it falls and joins the
+    pool (no particle lost or left above the water after a few frames), and two runs give the
+    same arrays. Wrong shapes, NaNs and an overfull declared capacity raise ValueError and change
+    nothing."""
+    if backend == "gpu" and "adapter 0" not in run_cli("info").stdout:
+        pytest.fail("no GPU adapter: the test command installs lavapipe")
+    scene = surge.Scene.load(PLUNGER)
+    axis = (np.arange(4) + 0.5) * 0.005
+    block = np.stack(np.meshgrid(axis, axis, axis, indexing="ij"), -1).reshape(-1, 3)
+    block += np.array([0.02, 0.07, 0.02])
+
+    def run():
+        sim = surge.Simulation(scene, backend=backend)
+        n = sim.particle_count
+        sim.advance_frame()
+        with pytest.raises(ValueError, match="shape"):
+            sim.add_particles(block[:, :2])
+        with pytest.raises(ValueError, match="positions but"):
+            sim.add_particles(block, np.zeros((3, 3)))
+        bad = block.copy()
+        bad[5, 1] = np.nan
+        with pytest.raises(ValueError, match="position 5 is"):
+            sim.add_particles(bad)
+        assert sim.particle_count == n
+        sim.add_particles(block, np.tile([0.0, -0.5, 0.0], (len(block), 1)))
+        assert sim.particle_count == n + len(block)
+        np.testing.assert_array_equal(sim.positions[n:], block.astype(np.float32))
+        np.testing.assert_array_equal(sim.velocities[n:, 1], np.float32(-0.5))
+        for _ in range(5):
+            s = sim.advance_frame()
+            assert s["particles"] == n + len(block), s
+        return sim, n
+
+    sim, n = run()
+    x = sim.positions
+    assert np.isfinite(x).all() and np.isfinite(sim.velocities).all()
+    # After 5 frames (1/6 s) the block has fallen into the 6 cm pool: nothing is left up in the air.
+    assert x[n:, 1].max() < 0.07, x[n:, 1].max()
+    again, _ = run()
+    np.testing.assert_array_equal(again.positions, x)
+    np.testing.assert_array_equal(again.velocities, sim.velocities)
+
+    # A declared capacity is a bound: ten more fit, the block does not.
+    room = surge.Scene.from_toml(
+        PLUNGER.read_text() + f"\n[solver]\nmax_particles = {n + 10}\n"
+    )
+    small = surge.Simulation(room, backend=backend)
+    with pytest.raises(ValueError, match="solver.max_particles"):
+        small.add_particles(block)
+    small.add_particles(block[:10])
+    assert small.particle_count == n + 10

@@ -53,6 +53,9 @@ pub enum CpuError {
         /// Obstacles in the scene.
         count: usize,
     },
+    /// [`CpuSimulation::add_particles`] was given particles it cannot add (the message says why).
+    #[error("cannot add particles: {0}")]
+    InvalidParticles(String),
     /// A checkpoint's state does not fit the scene (see [`CpuSimulation::restore`]).
     #[error("the checkpoint state does not fit the scene: {0}")]
     BadState(String),
@@ -874,5 +877,47 @@ impl CpuSimulation {
             .as_mut()
             .and_then(|s| s.set.move_to(index, self.time, frame, position, rotation))
             .ok_or(CpuError::NoObstacle { index, count })
+    }
+
+    /// Control from code between frames: adds particles (world metres, m/s) after the existing
+    /// ones, as an emitter appends its batch: checked and clamped into the domain as the starting
+    /// particles are ([`surge_core::start::added`]: lengths equal, values finite, the total within
+    /// `solver.max_particles` when the scene declares it; otherwise the capacity grows by them, so
+    /// the emitters keep their room),
+    /// with a zero APIC affine part. The next substep moves them through the grid velocity like the
+    /// others, and its P2G counts them. Particles put inside an obstacle are pushed out by it, as
+    /// any particle is. A checkpoint taken afterwards holds them.
+    pub fn add_particles(
+        &mut self,
+        positions: Vec<Vec3>,
+        velocities: Vec<Vec3>,
+    ) -> Result<(), CpuError> {
+        let (x, v) = surge_core::start::added(
+            &self.scene,
+            self.particles.positions.len(),
+            positions,
+            velocities,
+        )
+        .map_err(CpuError::InvalidParticles)?;
+        if x.is_empty() {
+            return Ok(());
+        }
+        // Between frames the particles are in their original order already; appending keeps it.
+        self.restore_order();
+        let n = x.len();
+        self.particles.positions.extend(x);
+        self.particles.velocities.extend(v);
+        if self.scene.solver.transfer == Transfer::Apic {
+            for a in &mut self.particles.affine {
+                a.resize(a.len() + n, Vec3::ZERO);
+            }
+        }
+        if self.scene.solver.max_particles.is_none() {
+            // The emitters keep the room they had: the added particles bring their own.
+            self.max_particles = self.max_particles.saturating_add(n as u64);
+        }
+        // G2P's cached sample belongs to the old particle list.
+        self.scratch.sampled_valid = false;
+        Ok(())
     }
 }

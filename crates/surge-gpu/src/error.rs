@@ -51,6 +51,9 @@ pub enum GpuError {
         /// Obstacles in the scene.
         count: usize,
     },
+    /// `GpuSimulation::add_particles` was given particles it cannot add (the message says why).
+    #[error("cannot add particles: {0}")]
+    InvalidParticles(String),
     /// The scene is invalid.
     #[error("invalid scene: {0}")]
     InvalidScene(String),

@@ -175,6 +175,28 @@ fn stats_dict<'py>(py: Python<'py>, stats: &FrameStats) -> PyResult<Bound<'py, P
     py.import("json")?.call_method1("loads", (row,))
 }
 
+/// An (N, 3) array-like of numbers as vectors (`float32`, as the particles are stored); a
+/// `ValueError` naming `what` for any other shape.
+fn vectors(py: Python<'_>, what: &str, value: &Bound<'_, PyAny>) -> PyResult<Vec<Vec3>> {
+    let numpy = py.import("numpy")?;
+    let kwargs = PyDict::new(py);
+    kwargs.set_item("dtype", numpy.getattr("float32")?)?;
+    let a = numpy.call_method("ascontiguousarray", (value,), Some(&kwargs))?;
+    let shape: Vec<usize> = a.getattr("shape")?.extract()?;
+    if shape.len() != 2 || shape[1] != 3 {
+        return Err(PyValueError::new_err(format!(
+            "{what} must have shape (N, 3), not {shape:?}"
+        )));
+    }
+    let a = a.cast_into::<PyArray2<f32>>()?;
+    let flat = a.readonly();
+    let flat = flat.as_slice()?;
+    Ok(flat
+        .chunks_exact(3)
+        .map(|c| Vec3::new(c[0], c[1], c[2]))
+        .collect())
+}
+
 /// The particles on the host, in their original order.
 fn particles(backend: &Backend) -> PyResult<(Vec<Vec3>, Vec<Vec3>)> {
     match backend {
@@ -339,6 +361,41 @@ impl Simulation {
                     })
             }
         }
+    }
+
+    /// Adds particles between frames: `positions` (metres) and `velocities` (m/s, default zero)
+    /// as arrays of shape (N, 3), converted to `float32`. They are clamped into the domain as the
+    /// starting particles are and appended after the others (an emitter's batch does the same);
+    /// the next frame moves and counts them. Raises `ValueError` for a wrong shape, a non-finite
+    /// value, or a total beyond the scene's declared `solver.max_particles`.
+    #[pyo3(signature = (positions, velocities = None))]
+    fn add_particles(
+        &mut self,
+        py: Python<'_>,
+        positions: &Bound<'_, PyAny>,
+        velocities: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<()> {
+        let x = vectors(py, "positions", positions)?;
+        let v = match velocities {
+            Some(v) => vectors(py, "velocities", v)?,
+            None => vec![Vec3::ZERO; x.len()],
+        };
+        // A particle the backends refuse is the caller's mistake (ValueError); anything else a
+        // failure of the run.
+        py.detach(|| match &mut self.backend {
+            Backend::Cpu(sim) => sim.add_particles(x, v).map_err(|e| match e {
+                surge::cpu::CpuError::InvalidParticles(_) => PyValueError::new_err(e.to_string()),
+                e => PyRuntimeError::new_err(e.to_string()),
+            }),
+            Backend::Gpu { ctx, sim, .. } => sim
+                .add_particles(&ctx.device, &ctx.queue, x, v)
+                .map_err(|e| match e {
+                    surge::gpu::GpuError::InvalidParticles(_) => {
+                        PyValueError::new_err(e.to_string())
+                    }
+                    e => PyRuntimeError::new_err(e.to_string()),
+                }),
+        })
     }
 
     /// One substep of `dt` seconds outside the frame clock (the CPU backend only: the GPU

@@ -111,15 +111,29 @@ impl Obstacles {
     ) -> Option<Result<(), GpuError>> {
         self.set
             .move_to(index, time, duration, position, rotation)?;
-        if self.moving {
-            return Some(Ok(()));
+        Some(self.start_moving(device))
+    }
+
+    /// Takes over the motion of `from`, the obstacles of the simulation this one replaces (the
+    /// same scene): their keyframes, as [`Self::move_to`] may have changed them, and whether they
+    /// move.
+    pub(crate) fn follow(&mut self, device: &wgpu::Device, from: &Self) -> Result<(), GpuError> {
+        for (o, f) in self.set.obstacles.iter_mut().zip(&from.set.obstacles) {
+            o.keyframes.clone_from(&f.keyframes);
         }
-        match frame_records(device, self.buffers.count) {
-            Ok(buffer) => self.frame_records = Some(buffer),
-            Err(e) => return Some(Err(e)),
+        if from.moving {
+            self.start_moving(device)?;
         }
-        self.moving = true;
-        Some(Ok(()))
+        Ok(())
+    }
+
+    /// From the next frame on, the solid passes run every substep (nothing when they do already).
+    fn start_moving(&mut self, device: &wgpu::Device) -> Result<(), GpuError> {
+        if !self.moving {
+            self.frame_records = Some(frame_records(device, self.buffers.count)?);
+            self.moving = true;
+        }
+        Ok(())
     }
 
     /// Largest solid speed during `[t0, t1]`, m/s.

@@ -1,4 +1,5 @@
-//! Checkpoint support of the GPU backend: [`GpuSimulation::state`] and [`GpuSimulation::restore`].
+//! Checkpoint support of the GPU backend: [`GpuSimulation::state`] and [`GpuSimulation::restore`],
+//! and [`GpuSimulation::add_particles`], which continues from the state with the particles added.
 //!
 //! The state read back: the particles in their original order (positions, velocities and, with
 //! APIC, the affine vectors, un-permuted through `ids`), the face velocities the next advection
@@ -178,5 +179,54 @@ impl GpuSimulation {
         sim.frame = state.frame;
         sim.time = state.time;
         Ok(sim)
+    }
+
+    /// Control from code between frames (no frame in flight): adds particles (world metres, m/s)
+    /// after the existing ones, checked and clamped as on the CPU backend
+    /// ([`surge_core::start::added`]; `CpuSimulation::add_particles` is the twin), with a zero APIC
+    /// affine part. The particle buffers have no room to spare in general, so this continues from
+    /// the simulation's [`Self::state`] with the particles appended, on new buffers and the same
+    /// pipelines, as a resumed checkpoint does: it reads every particle back and writes them again
+    /// (a cost of the particle count, not a per-frame one). What the state does not hold is carried
+    /// over: the obstacles' motion set from code ([`Self::move_obstacle`]) and the reorder setting.
+    /// The next frame's substeps are planned with the added particles' speeds too.
+    pub fn add_particles(
+        &mut self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        positions: Vec<Vec3>,
+        velocities: Vec<Vec3>,
+    ) -> Result<(), GpuError> {
+        self.check_no_frame_in_flight()?;
+        let (x, v) = surge_core::start::added(
+            &self.scene,
+            self.particle_count as usize,
+            positions,
+            velocities,
+        )
+        .map_err(GpuError::InvalidParticles)?;
+        if x.is_empty() {
+            return Ok(());
+        }
+        let mut state = self.state(device, queue)?;
+        let speed = surge_core::start::max_speed(&v);
+        let n = x.len();
+        state.positions.extend(x);
+        state.velocities.extend(v);
+        if self.scene.solver.transfer == Transfer::Apic {
+            for a in &mut state.affine {
+                a.resize(a.len() + n, Vec3::ZERO);
+            }
+        }
+        let planned = f64::from_bits(state.backend_words[2]);
+        state.backend_words[2] = planned.max(speed).to_bits();
+        let pipelines = self.pipelines.clone();
+        let mut sim = Self::restored(device, queue, &self.scene, state, Some(&pipelines))?;
+        if let (Some(new), Some(old)) = (&mut sim.obstacles, &self.obstacles) {
+            new.follow(device, old)?;
+        }
+        sim.reorder = self.reorder;
+        *self = sim;
+        Ok(())
     }
 }
