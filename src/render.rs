@@ -3,17 +3,15 @@
 //! [`surge_gpu::render`]: the surface mesh (`mesh_NNNNNN.obj`/`.ply`) in a water material where
 //! one exists, else the particles as spheres coloured by speed, on the tank's checkered floor
 //! inside its edges, and with `--scene` the scene's obstacles at their pose at each frame's time
-//! (triangulated here once, [`local_solid`], and placed each frame, [`placed`]).
+//! (triangulated once, [`Solid::obstacle`], and placed each frame, [`Solid::placed`]).
 
-use std::f32::consts::TAU;
 use std::io::Cursor;
 use std::path::{Path, PathBuf};
 
 use clap::Args;
-use glam::Vec3;
-use surge_core::{Axis, Obstacle, ObstacleShape, Scene};
+use surge_core::Scene;
 use surge_gpu::GpuContext;
-use surge_gpu::render::{Camera, OBSTACLE_COLOUR, RenderScene, Solid, Surroundings, render};
+use surge_gpu::render::{Camera, RenderScene, Solid, Surroundings, render};
 use surge_io::{MeshFormat, mesh_name, read_mesh, read_ply, write_atomic};
 
 use crate::mesh::{Domain, frames_in};
@@ -135,9 +133,9 @@ pub(crate) fn render_dir(args: RenderArgs) -> Result<(), Failure> {
         image::Delay::from_saturating_duration(std::time::Duration::from_secs_f64(1.0 / fps));
     let mut gif_frames = 0;
     // The obstacles' shapes, triangulated once; each frame only places them.
-    let local: Vec<Solid> = scene
-        .as_ref()
-        .map_or_else(Vec::new, |s| s.obstacles.iter().map(local_solid).collect());
+    let local: Vec<Solid> = scene.as_ref().map_or_else(Vec::new, |s| {
+        s.obstacles.iter().map(Solid::obstacle).collect()
+    });
     for (frame, path) in &frames {
         let ply = read_ply(path).map_err(|e| Failure::Usage(e.to_string()))?;
         let domain = Domain::from_comments(&ply.comments).ok_or_else(|| {
@@ -155,7 +153,7 @@ pub(crate) fn render_dir(args: RenderArgs) -> Result<(), Failure> {
             s.obstacles
                 .iter()
                 .zip(&local)
-                .map(|(o, l)| placed(l, o, time))
+                .map(|(o, l)| l.placed(o, time))
                 .collect()
         });
         let surroundings = Surroundings {
@@ -240,135 +238,4 @@ pub(crate) fn render_dir(args: RenderArgs) -> Result<(), Failure> {
     }
     say!("rendered {}", wrote.join(" and "));
     Ok(())
-}
-
-/// Obstacle `o` as an opaque solid in its local frame, the shapes as surge-core defines them (box
-/// centred on the origin, sphere, cylinder along its axis, a mesh's triangles times its scale);
-/// [`placed`] puts it where the simulation has it at a frame.
-pub(crate) fn local_solid(o: &Obstacle) -> Solid {
-    let mut s = Solid {
-        colour: OBSTACLE_COLOUR,
-        ..Solid::default()
-    };
-    match &o.shape {
-        ObstacleShape::Box { size } => {
-            let half = Vec3::new(size[0] as f32, size[1] as f32, size[2] as f32) * 0.5;
-            for axis in 0..3 {
-                for sign in [-1.0f32, 1.0] {
-                    let mut n = Vec3::ZERO;
-                    n[axis] = sign;
-                    let (u, v) = (Vec3::AXES[(axis + 1) % 3], Vec3::AXES[(axis + 2) % 3]);
-                    let c = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)]
-                        .map(|(a, b)| (n + a * u + b * v) * half);
-                    quad(&mut s, c, n);
-                }
-            }
-        }
-        ObstacleShape::Sphere { radius } => {
-            let r = *radius as f32;
-            let (rings, segments) = (16u32, 32u32);
-            for i in 0..=rings {
-                let theta = std::f32::consts::PI * i as f32 / rings as f32;
-                for j in 0..=segments {
-                    let phi = TAU * j as f32 / segments as f32;
-                    let n = Vec3::new(
-                        theta.sin() * phi.cos(),
-                        theta.cos(),
-                        theta.sin() * phi.sin(),
-                    );
-                    s.positions.push(r * n);
-                    s.normals.push(n);
-                }
-            }
-            let row = segments + 1;
-            for i in 0..rings {
-                for j in 0..segments {
-                    let (a, b) = (i * row + j, (i + 1) * row + j);
-                    s.triangles.push([a, b, a + 1]);
-                    s.triangles.push([a + 1, b, b + 1]);
-                }
-            }
-        }
-        ObstacleShape::Cylinder {
-            radius,
-            height,
-            axis,
-        } => {
-            let (r, h) = (*radius as f32, 0.5 * *height as f32);
-            // Built along y, then the coordinates are cycled so y becomes the axis.
-            let to_axis = |p: Vec3| match axis {
-                Axis::X => Vec3::new(p.y, p.z, p.x),
-                Axis::Y => p,
-                Axis::Z => Vec3::new(p.z, p.x, p.y),
-            };
-            let segments = 32u32;
-            for j in 0..=segments {
-                let phi = TAU * j as f32 / segments as f32;
-                let n = Vec3::new(phi.cos(), 0.0, phi.sin());
-                for y in [-h, h] {
-                    s.positions.push(to_axis(r * n + Vec3::new(0.0, y, 0.0)));
-                    s.normals.push(to_axis(n));
-                }
-            }
-            for j in 0..segments {
-                let a = 2 * j;
-                s.triangles.push([a, a + 1, a + 2]);
-                s.triangles.push([a + 2, a + 1, a + 3]);
-            }
-            for y in [-h, h] {
-                let n = to_axis(Vec3::new(0.0, y.signum(), 0.0));
-                let centre = s.positions.len() as u32;
-                s.positions.push(to_axis(Vec3::new(0.0, y, 0.0)));
-                s.normals.push(n);
-                for j in 0..=segments {
-                    let phi = TAU * j as f32 / segments as f32;
-                    s.positions
-                        .push(to_axis(Vec3::new(r * phi.cos(), y, r * phi.sin())));
-                    s.normals.push(n);
-                }
-                for j in 0..segments {
-                    s.triangles.push([centre, centre + 1 + j, centre + 2 + j]);
-                }
-            }
-        }
-        ObstacleShape::Mesh(m) => {
-            let scale = m.scale;
-            for t in m.triangles.iter() {
-                let p = t.map(|v| {
-                    Vec3::new(
-                        (v[0] * scale) as f32,
-                        (v[1] * scale) as f32,
-                        (v[2] * scale) as f32,
-                    )
-                });
-                let n = (p[1] - p[0]).cross(p[2] - p[0]).normalize_or_zero();
-                let base = s.positions.len() as u32;
-                s.positions.extend_from_slice(&p);
-                s.normals.extend_from_slice(&[n; 3]);
-                s.triangles.push([base, base + 1, base + 2]);
-            }
-        }
-    }
-    s
-}
-
-/// `local`, the [`local_solid`] of obstacle `o`, in world coordinates at time `t` (seconds): at the
-/// pose the simulation gives it ([`Obstacle::pose_at`]).
-pub(crate) fn placed(local: &Solid, o: &Obstacle, t: f64) -> Solid {
-    let pose = o.pose_at(t);
-    Solid {
-        positions: local.positions.iter().map(|&p| pose.to_world(p)).collect(),
-        normals: local.normals.iter().map(|&n| pose.rotation * n).collect(),
-        triangles: local.triangles.clone(),
-        colour: local.colour,
-    }
-}
-
-/// Appends the quad `c` (four corners in order) with normal `n` to `s`.
-fn quad(s: &mut Solid, c: [Vec3; 4], n: Vec3) {
-    let base = s.positions.len() as u32;
-    s.positions.extend_from_slice(&c);
-    s.normals.extend_from_slice(&[n; 4]);
-    s.triangles.push([base, base + 1, base + 2]);
-    s.triangles.push([base, base + 2, base + 3]);
 }

@@ -115,9 +115,11 @@ class Simulation:
         shape, a non-finite value, or a total beyond the scene's declared
         `solver.max_particles`."""
     def step(self, dt: float) -> dict[str, Any]:
-        """One substep of `dt` seconds outside the frame clock; returns its figures (`dt`,
-        `pressure_iterations`, `pressure_residual`, `max_divergence`, …). The CPU backend only:
-        raises `NotImplementedError` on the GPU backend."""
+        """One substep of `dt` seconds outside the frame clock, on either backend: the time
+        advances by `dt`, the frame index does not, and the next `advance_frame` runs to the end
+        of the frame. Returns the substep's figures (`dt`, `pressure_iterations`,
+        `pressure_residual`, `max_divergence`, …; `divergence_before` is `None` on the GPU).
+        Raises `ValueError` for a `dt` that is not a positive number."""
     def bake(
         self,
         out: _Path,

@@ -76,13 +76,23 @@ def test_two_runs_are_equal():
     assert np.array_equal(x1, x2) and np.array_equal(v1, v2)
 
 
-def test_step_advances_time():
-    sim = surge.Simulation(surge.Scene.load(STILL), backend="cpu")
+@pytest.mark.parametrize("backend", ["cpu", "gpu"])
+def test_step_advances_time(backend):
+    """step(dt) moves the clock by dt and not the frame index; the next frame ends on 1/fps; still
+    water stays still through both; the backends give the same figures' keys."""
+    if backend == "gpu" and "adapter 0" not in run_cli("info").stdout:
+        pytest.fail("no GPU adapter: the test command installs lavapipe")
+    sim = surge.Simulation(surge.Scene.load(STILL), backend=backend)
     s = sim.step(1e-3)
     assert s["dt"] == 1e-3 and not s["pressure_unconverged"]
-    assert sim.time == pytest.approx(1e-3)
+    assert (s["divergence_before"] is None) == (backend == "gpu")
+    assert sim.time == pytest.approx(1e-3) and sim.frame == 0
     with pytest.raises(ValueError):
         sim.step(-1.0)
+    stats = sim.advance_frame()
+    assert stats["frame"] == 1 and sim.frame == 1
+    assert sim.time == stats["time"] == pytest.approx(1 / surge.Scene.load(STILL).fps)
+    assert np.linalg.norm(sim.velocities, axis=1).max() < 1e-5
 
 
 def test_bake_matches_the_command_line(tmp_path):

@@ -39,6 +39,7 @@
 // readback, the surface reconstruction, the renderer and the pass timing.
 mod context;
 mod error;
+pub mod live;
 pub mod memory;
 mod pipelines;
 pub mod readback;

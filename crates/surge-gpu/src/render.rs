@@ -4,8 +4,11 @@
 //! an offscreen RGBA8 texture and read back as tightly packed rows (top row first) for a PNG or
 //! GIF writer. Shaders: `shaders/render.wgsl`.
 
+use std::f32::consts::TAU;
+
 use bytemuck::{Pod, Zeroable};
 use glam::{Mat4, Vec3};
+use surge_core::{Axis, Obstacle, ObstacleShape};
 
 use crate::GpuError;
 
@@ -104,6 +107,140 @@ pub struct Solid {
     pub colour: [f32; 3],
 }
 
+impl Solid {
+    /// Obstacle `o` as an opaque solid in its local frame, the shapes as surge-core defines them (box
+    /// centred on the origin, sphere, cylinder along its axis, a mesh's triangles times its scale),
+    /// in [`OBSTACLE_COLOUR`]; [`Self::placed`] puts it where the simulation has it at a time.
+    pub fn obstacle(o: &Obstacle) -> Self {
+        let mut s = Solid {
+            colour: OBSTACLE_COLOUR,
+            ..Solid::default()
+        };
+        match &o.shape {
+            ObstacleShape::Box { size } => {
+                let half = Vec3::new(size[0] as f32, size[1] as f32, size[2] as f32) * 0.5;
+                for axis in 0..3 {
+                    for sign in [-1.0f32, 1.0] {
+                        let mut n = Vec3::ZERO;
+                        n[axis] = sign;
+                        let (u, v) = (Vec3::AXES[(axis + 1) % 3], Vec3::AXES[(axis + 2) % 3]);
+                        let c = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)]
+                            .map(|(a, b)| (n + a * u + b * v) * half);
+                        quad(&mut s, c, n);
+                    }
+                }
+            }
+            ObstacleShape::Sphere { radius } => {
+                let r = *radius as f32;
+                let (rings, segments) = (16u32, 32u32);
+                for i in 0..=rings {
+                    let theta = std::f32::consts::PI * i as f32 / rings as f32;
+                    for j in 0..=segments {
+                        let phi = TAU * j as f32 / segments as f32;
+                        let n = Vec3::new(
+                            theta.sin() * phi.cos(),
+                            theta.cos(),
+                            theta.sin() * phi.sin(),
+                        );
+                        s.positions.push(r * n);
+                        s.normals.push(n);
+                    }
+                }
+                let row = segments + 1;
+                for i in 0..rings {
+                    for j in 0..segments {
+                        let (a, b) = (i * row + j, (i + 1) * row + j);
+                        s.triangles.push([a, b, a + 1]);
+                        s.triangles.push([a + 1, b, b + 1]);
+                    }
+                }
+            }
+            ObstacleShape::Cylinder {
+                radius,
+                height,
+                axis,
+            } => {
+                let (r, h) = (*radius as f32, 0.5 * *height as f32);
+                // Built along y, then the coordinates are cycled so y becomes the axis.
+                let to_axis = |p: Vec3| match axis {
+                    Axis::X => Vec3::new(p.y, p.z, p.x),
+                    Axis::Y => p,
+                    Axis::Z => Vec3::new(p.z, p.x, p.y),
+                };
+                let segments = 32u32;
+                for j in 0..=segments {
+                    let phi = TAU * j as f32 / segments as f32;
+                    let n = Vec3::new(phi.cos(), 0.0, phi.sin());
+                    for y in [-h, h] {
+                        s.positions.push(to_axis(r * n + Vec3::new(0.0, y, 0.0)));
+                        s.normals.push(to_axis(n));
+                    }
+                }
+                for j in 0..segments {
+                    let a = 2 * j;
+                    s.triangles.push([a, a + 1, a + 2]);
+                    s.triangles.push([a + 2, a + 1, a + 3]);
+                }
+                for y in [-h, h] {
+                    let n = to_axis(Vec3::new(0.0, y.signum(), 0.0));
+                    let centre = s.positions.len() as u32;
+                    s.positions.push(to_axis(Vec3::new(0.0, y, 0.0)));
+                    s.normals.push(n);
+                    for j in 0..=segments {
+                        let phi = TAU * j as f32 / segments as f32;
+                        s.positions
+                            .push(to_axis(Vec3::new(r * phi.cos(), y, r * phi.sin())));
+                        s.normals.push(n);
+                    }
+                    for j in 0..segments {
+                        s.triangles.push([centre, centre + 1 + j, centre + 2 + j]);
+                    }
+                }
+            }
+            ObstacleShape::Mesh(m) => {
+                let scale = m.scale;
+                for t in m.triangles.iter() {
+                    let p = t.map(|v| {
+                        Vec3::new(
+                            (v[0] * scale) as f32,
+                            (v[1] * scale) as f32,
+                            (v[2] * scale) as f32,
+                        )
+                    });
+                    let n = (p[1] - p[0]).cross(p[2] - p[0]).normalize_or_zero();
+                    let base = s.positions.len() as u32;
+                    s.positions.extend_from_slice(&p);
+                    s.normals.extend_from_slice(&[n; 3]);
+                    s.triangles.push([base, base + 1, base + 2]);
+                }
+            }
+        }
+        s
+    }
+
+    /// This solid, [`Self::obstacle`] of `o`, in world coordinates at time `t` (seconds): at the
+    /// pose the simulation gives it ([`Obstacle::pose_at`]; the keyframes as `o` holds them, so an
+    /// obstacle moved from code is drawn where it was moved to).
+    pub fn placed(&self, o: &Obstacle, t: f64) -> Self {
+        let pose = o.pose_at(t);
+        Self {
+            positions: self.positions.iter().map(|&p| pose.to_world(p)).collect(),
+            normals: self.normals.iter().map(|&n| pose.rotation * n).collect(),
+            triangles: self.triangles.clone(),
+            colour: self.colour,
+        }
+    }
+}
+
+/// Appends the quad `c` (four corners in order) with normal `n` to `s`.
+fn quad(s: &mut Solid, c: [Vec3; 4], n: Vec3) {
+    let base = s.positions.len() as u32;
+    s.positions.extend_from_slice(&c);
+    s.normals.extend_from_slice(&[n; 4]);
+    s.triangles.push([base, base + 1, base + 2]);
+    s.triangles.push([base, base + 2, base + 3]);
+}
+
 /// What is drawn around the liquid.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Surroundings<'a> {
@@ -124,35 +261,41 @@ pub const EDGE_COLOUR: [f32; 4] = [0.25, 0.27, 0.32, 0.45];
 
 #[repr(C)]
 #[derive(Clone, Copy, Pod, Zeroable)]
-struct ViewUniform {
-    view_proj: [[f32; 4]; 4],
-    view: [[f32; 4]; 4],
-    proj: [[f32; 4]; 4],
-    light: [f32; 4],
-    ramp: [f32; 4],
-    eye: [f32; 4],
+pub(crate) struct ViewUniform {
+    pub(crate) view_proj: [[f32; 4]; 4],
+    pub(crate) view: [[f32; 4]; 4],
+    pub(crate) proj: [[f32; 4]; 4],
+    pub(crate) light: [f32; 4],
+    pub(crate) ramp: [f32; 4],
+    pub(crate) eye: [f32; 4],
+    /// The live renderer's ray march (zero in the preview's): clip to world, the level set's
+    /// nodes, its origin and spacing, the water's opacity scale and absorption length.
+    pub(crate) inv_view_proj: [[f32; 4]; 4],
+    pub(crate) phi_nodes: [u32; 4],
+    pub(crate) phi_origin: [f32; 4],
+    pub(crate) water: [f32; 4],
 }
 
 const COLOR: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
-const DEPTH: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+pub(crate) const DEPTH: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 /// Background colour (RGBA8): a light grey.
 pub const BACKGROUND: [u8; 4] = [235, 235, 235, 255];
 
 /// Materials of the mesh vertices, as in `shaders/render.wgsl` (water is drawn by its own
 /// pipeline).
-const LAMBERT: f32 = 0.0;
+pub(crate) const LAMBERT: f32 = 0.0;
 const WATER: f32 = 1.0;
 const CHECKER: f32 = 2.0;
 
 /// Mesh vertices (position, normal, colour, material; 10 floats each) and triangles.
 #[derive(Default)]
-struct MeshBatch {
-    vertices: Vec<f32>,
-    indices: Vec<u32>,
+pub(crate) struct MeshBatch {
+    pub(crate) vertices: Vec<f32>,
+    pub(crate) indices: Vec<u32>,
 }
 
 impl MeshBatch {
-    fn push(
+    pub(crate) fn push(
         &mut self,
         positions: &[Vec3],
         normals: &[Vec3],
@@ -178,7 +321,7 @@ impl MeshBatch {
 
 /// The floor at y = 0 over the domain's xz extent (a hair below, so liquid resting on it wins the
 /// depth test), facing up.
-fn floor(batch: &mut MeshBatch, domain: Vec3) {
+pub(crate) fn floor(batch: &mut MeshBatch, domain: Vec3) {
     let y = -1e-3 * domain.max_element();
     let p = [
         Vec3::new(0.0, y, 0.0),
@@ -196,7 +339,7 @@ fn floor(batch: &mut MeshBatch, domain: Vec3) {
 }
 
 /// The 12 edges of the box `[0, domain]` as a line list (position, RGBA; 7 floats a vertex).
-fn edges(domain: Vec3) -> Vec<f32> {
+pub(crate) fn edges(domain: Vec3) -> Vec<f32> {
     let corner = |i: u32| {
         Vec3::new(
             if i & 1 != 0 { domain.x } else { 0.0 },
@@ -216,6 +359,87 @@ fn edges(domain: Vec3) -> Vec<f32> {
         }
     }
     out
+}
+
+/// The vertices of the opaque and water meshes: position, normal, colour, material (see
+/// [`MeshBatch`]).
+pub(crate) const MESH_VERTEX: wgpu::VertexBufferLayout<'static> = wgpu::VertexBufferLayout {
+    array_stride: 40,
+    step_mode: wgpu::VertexStepMode::Vertex,
+    attributes: &wgpu::vertex_attr_array![
+        0 => Float32x3, 1 => Float32x3, 2 => Float32x3, 3 => Float32
+    ],
+};
+
+/// The vertices of the tank's edges: position, RGBA (see [`edges`]).
+pub(crate) const LINE_VERTEX: wgpu::VertexBufferLayout<'static> = wgpu::VertexBufferLayout {
+    array_stride: 28,
+    step_mode: wgpu::VertexStepMode::Vertex,
+    attributes: &wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x4],
+};
+
+/// How one of the renderers' pipelines draws (entry points of `shaders/render.wgsl`).
+pub(crate) struct Kind<'k> {
+    pub(crate) vs: &'k str,
+    pub(crate) fs: &'k str,
+    pub(crate) topology: wgpu::PrimitiveTopology,
+    pub(crate) buffers: &'k [Option<wgpu::VertexBufferLayout<'k>>],
+    /// Translucent: alpha-blended over what is drawn (and depth-tested with less-or-equal).
+    pub(crate) blend: bool,
+    /// Whether it writes depth.
+    pub(crate) depth_write: bool,
+    /// Faces culled.
+    pub(crate) cull: Option<wgpu::Face>,
+}
+
+/// A render pipeline of `module` drawing `k` into a `format` colour target and a `Depth32Float`
+/// depth buffer.
+pub(crate) fn build_pipeline(
+    device: &wgpu::Device,
+    module: &wgpu::ShaderModule,
+    layout: &wgpu::PipelineLayout,
+    k: &Kind<'_>,
+    format: wgpu::TextureFormat,
+) -> wgpu::RenderPipeline {
+    device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: Some("surge.render"),
+        layout: Some(layout),
+        vertex: wgpu::VertexState {
+            module,
+            entry_point: Some(k.vs),
+            compilation_options: Default::default(),
+            buffers: k.buffers,
+        },
+        primitive: wgpu::PrimitiveState {
+            topology: k.topology,
+            cull_mode: k.cull,
+            ..Default::default()
+        },
+        depth_stencil: Some(wgpu::DepthStencilState {
+            format: DEPTH,
+            depth_write_enabled: Some(k.depth_write),
+            depth_compare: Some(if k.blend {
+                wgpu::CompareFunction::LessEqual
+            } else {
+                wgpu::CompareFunction::Less
+            }),
+            stencil: Default::default(),
+            bias: Default::default(),
+        }),
+        multisample: Default::default(),
+        fragment: Some(wgpu::FragmentState {
+            module,
+            entry_point: Some(k.fs),
+            compilation_options: Default::default(),
+            targets: &[Some(wgpu::ColorTargetState {
+                format,
+                blend: k.blend.then_some(wgpu::BlendState::ALPHA_BLENDING),
+                write_mask: wgpu::ColorWrites::ALL,
+            })],
+        }),
+        multiview_mask: None,
+        cache: None,
+    })
 }
 
 /// Renders `scene` with its `surroundings` at `width`×`height` and returns RGBA8 pixels, rows top
@@ -256,6 +480,10 @@ pub fn render(
         light: [light.x, light.y, light.z, radius],
         ramp: [max_speed, checker, 0.0, 0.0],
         eye: [camera.eye.x, camera.eye.y, camera.eye.z, 1.0],
+        inv_view_proj: Mat4::IDENTITY.to_cols_array_2d(),
+        phi_nodes: [0; 4],
+        phi_origin: [0.0; 4],
+        water: [1.0, 1.0, 0.0, 0.0],
     };
     let ubuf = crate::alloc::buffer_init(
         device,
@@ -292,65 +520,7 @@ pub fn render(
         immediate_size: 0,
     });
 
-    struct Kind<'k> {
-        vs: &'k str,
-        fs: &'k str,
-        topology: wgpu::PrimitiveTopology,
-        step: wgpu::VertexStepMode,
-        attrs: &'k [wgpu::VertexAttribute],
-        stride: u64,
-        /// Translucent: alpha-blended over what is drawn.
-        blend: bool,
-        /// Whether it writes depth.
-        depth_write: bool,
-        /// Faces culled.
-        cull: Option<wgpu::Face>,
-    }
-    let pipeline = |k: Kind<'_>| {
-        device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("surge.render"),
-            layout: Some(&pl),
-            vertex: wgpu::VertexState {
-                module: &module,
-                entry_point: Some(k.vs),
-                compilation_options: Default::default(),
-                buffers: &[Some(wgpu::VertexBufferLayout {
-                    array_stride: k.stride,
-                    step_mode: k.step,
-                    attributes: k.attrs,
-                })],
-            },
-            primitive: wgpu::PrimitiveState {
-                topology: k.topology,
-                cull_mode: k.cull,
-                ..Default::default()
-            },
-            depth_stencil: Some(wgpu::DepthStencilState {
-                format: DEPTH,
-                depth_write_enabled: Some(k.depth_write),
-                depth_compare: Some(if k.blend {
-                    wgpu::CompareFunction::LessEqual
-                } else {
-                    wgpu::CompareFunction::Less
-                }),
-                stencil: Default::default(),
-                bias: Default::default(),
-            }),
-            multisample: Default::default(),
-            fragment: Some(wgpu::FragmentState {
-                module: &module,
-                entry_point: Some(k.fs),
-                compilation_options: Default::default(),
-                targets: &[Some(wgpu::ColorTargetState {
-                    format: COLOR,
-                    blend: k.blend.then_some(wgpu::BlendState::ALPHA_BLENDING),
-                    write_mask: wgpu::ColorWrites::ALL,
-                })],
-            }),
-            multiview_mask: None,
-            cache: None,
-        })
-    };
+    let pipeline = |k: Kind<'_>| build_pipeline(device, &module, &pl, &k, COLOR);
     let vertex_buffer = |data: &[f32], label: &str| {
         crate::alloc::buffer_init(
             device,
@@ -385,11 +555,7 @@ pub fn render(
                 vs: "mesh_vs",
                 fs,
                 topology: wgpu::PrimitiveTopology::TriangleList,
-                step: wgpu::VertexStepMode::Vertex,
-                attrs: &wgpu::vertex_attr_array![
-                    0 => Float32x3, 1 => Float32x3, 2 => Float32x3, 3 => Float32
-                ],
-                stride: 40,
+                buffers: &[Some(MESH_VERTEX)],
                 blend: translucent,
                 depth_write: true,
                 // Opaque solids may be wound either way (the shader lights the side facing the
@@ -426,9 +592,11 @@ pub fn render(
                 vs: "sphere_vs",
                 fs: "sphere_fs",
                 topology: wgpu::PrimitiveTopology::TriangleStrip,
-                step: wgpu::VertexStepMode::Instance,
-                attrs: &wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32],
-                stride: 16,
+                buffers: &[Some(wgpu::VertexBufferLayout {
+                    array_stride: 16,
+                    step_mode: wgpu::VertexStepMode::Instance,
+                    attributes: &wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32],
+                })],
                 blend: false,
                 depth_write: true,
                 cull: None,
@@ -444,9 +612,7 @@ pub fn render(
             vs: "line_vs",
             fs: "line_fs",
             topology: wgpu::PrimitiveTopology::LineList,
-            step: wgpu::VertexStepMode::Vertex,
-            attrs: &wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x4],
-            stride: 28,
+            buffers: &[Some(LINE_VERTEX)],
             blend: true,
             depth_write: false,
             cull: None,

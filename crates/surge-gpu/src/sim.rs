@@ -310,6 +310,9 @@ pub struct GpuSimulation {
     substeps_planned: u32,
     substeps_recorded: u32,
     max_speed: f64,
+    /// The end (seconds) of the substep [`Self::step_by`] runs off the frame clock, until its
+    /// statistics are read; `None` for frames.
+    off_clock: Option<f64>,
     layers: u32,
     /// Pressure iterations recorded per substep this frame (see [`Self::begin_frame`]).
     recorded_iterations: u32,
@@ -657,6 +660,7 @@ impl GpuSimulation {
             substeps_planned: 0,
             substeps_recorded: 0,
             max_speed,
+            off_clock: None,
             layers: scene.time.cfl.ceil() as u32 + 2,
             recorded_iterations: first_frame_iterations(&scene.solver),
             // The reorder would have to renumber the ids at every removal: off with emitters/sinks.
@@ -734,19 +738,29 @@ impl GpuSimulation {
     /// block, and the status flags reset. Returns the substep count; record that many [`Self::step`]s,
     /// then [`Self::end_frame`], submit, and [`Self::finish_frame`].
     pub fn begin_frame(&mut self, queue: &wgpu::Queue) -> Result<u32, GpuError> {
-        let frame_time = 1.0 / self.scene.time.fps;
         let target = f64::from(self.frame + 1) / self.scene.time.fps;
         let n = self.plan_substeps()?;
+        self.off_clock = None;
+        self.begin_interval(queue, target, n)?;
+        Ok(n)
+    }
+
+    /// Plans `n` substeps of equal Δt from now to `end` (seconds) as the CPU backend steps them:
+    /// the emitters' batches, the obstacles' records, Δt and the runaway bound into the parameter
+    /// block, the status flags reset, the pressure solve's gate plan.
+    fn begin_interval(&mut self, queue: &wgpu::Queue, end: f64, n: u32) -> Result<(), GpuError> {
         if let Some(e) = &mut self.emit {
-            e.plan_frame(queue, &self.scene, self.frame, n, self.particle_count)?;
+            let span = (self.time, end);
+            e.plan_frame(queue, &self.scene, self.frame, span, n, self.particle_count)?;
         }
         self.params.particle_count = self.particle_count;
-        let dt = frame_time / f64::from(n);
+        // As the CPU: the interval over n (a frame's length when the clock is on a frame).
+        let dt = (end - self.time) / f64::from(n);
         self.params.gravity_dt[3] = dt as f32;
         // The runaway bound both backends use for this Δt (G2P checks it, `sim/checks.rs`).
         self.params.runaway_speed = surge_core::timestep::runaway_speed(&self.scene, dt) as f32;
         if let Some(o) = &self.obstacles {
-            o.plan_frame(queue, self.time, (target - self.time) / f64::from(n), n);
+            o.plan_frame(queue, self.time, dt, n);
         }
         queue.write_buffer(&self.params_buffer, 0, bytemuck::bytes_of(&self.params));
         queue.write_buffer(&self.scratch.status, 0, bytemuck::cast_slice(&STATUS_INIT));
@@ -761,7 +775,46 @@ impl GpuSimulation {
         self.bind.pressure.clear_counters(queue);
         self.substeps_planned = n;
         self.substeps_recorded = 0;
-        Ok(n)
+        Ok(())
+    }
+
+    /// One substep of `dt` seconds outside the frame clock (the CPU backend's
+    /// `CpuSimulation::step`, for tests of single steps and control from code): the simulated
+    /// time advances by `dt`, the frame index does not, and the next [`Self::frame`] runs from
+    /// there to the end of the frame, as on the CPU. Emitters, sinks and moving obstacles act over
+    /// `(t, t + dt]`. Blocks until the GPU is done; returns the substep's figures as a frame's
+    /// statistics (one substep; `frame` is the frame index, unchanged). `dt` is not checked
+    /// against the CFL condition.
+    pub fn step_by(
+        &mut self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        dt: f64,
+    ) -> Result<FrameStats, GpuError> {
+        let start = Instant::now();
+        self.check_no_frame_in_flight()?;
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(GpuError::InvalidScene(format!(
+                "step: dt must be a positive number of seconds, not {dt}"
+            )));
+        }
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let end = self.time + dt;
+        self.begin_interval(queue, end, 1)?;
+        self.off_clock = Some(end);
+        let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+            label: Some("surge.step"),
+        });
+        self.step(&mut encoder);
+        self.end_frame(&mut encoder);
+        queue.submit([encoder.finish()]);
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            self.off_clock = None;
+            return Err(GpuError::Validation(e.to_string()));
+        }
+        let mut stats = self.finish_frame(device)?;
+        stats.wall_ms = start.elapsed().as_secs_f64() * 1e3;
+        Ok(stats)
     }
 
     /// The next frame's substep count, from the CFL rule on the last frame's max speed (and the
@@ -1090,8 +1143,17 @@ impl GpuSimulation {
             // The largest substep's count, as on the CPU.
             stats.particles_in_solid = u64::from(status[5]);
         }
-        self.frame = frame;
-        self.time = f64::from(frame) / self.scene.time.fps;
+        match self.off_clock.take() {
+            // One substep of Self::step_by: the clock moves, the frame index does not.
+            Some(end) => {
+                stats.frame = self.frame;
+                self.time = end;
+            }
+            None => {
+                self.frame = frame;
+                self.time = f64::from(frame) / self.scene.time.fps;
+            }
+        }
         stats.time = self.time;
         stats.particles = u64::from(self.particle_count);
         stats.max_speed = self.max_speed;
@@ -1429,6 +1491,13 @@ impl GpuSimulation {
             .as_mut()
             .and_then(|o| o.move_to(device, index, time, frame, position, rotation))
             .unwrap_or(Err(GpuError::NoObstacle { index, count }))
+    }
+
+    /// The scene's obstacles as the simulation moves them: their keyframes include the motion set
+    /// from code ([`Self::move_obstacle`]), so `Obstacle::pose_at(t)` is where the solid is at t
+    /// (for drawing them; empty without obstacles).
+    pub fn obstacles(&self) -> &[surge_core::Obstacle] {
+        self.obstacles.as_ref().map_or(&[], |o| &o.set.obstacles)
     }
 
     /// The grid.

@@ -525,6 +525,21 @@ impl GpuSurface {
         Ok(())
     }
 
+    /// Writes the live particle count (at most the source's capacity, [`GpuError::Limit`]
+    /// otherwise) and records the bins and φ for it into `encoder`: the level set of the particles
+    /// as the encoder's submission finds them, left on the device in [`Self::phi_buffer`] (the
+    /// live renderer's per-frame use, [`crate::live`]).
+    pub fn record_level_set_of(
+        &mut self,
+        queue: &wgpu::Queue,
+        encoder: &mut wgpu::CommandEncoder,
+        particles: u32,
+    ) -> Result<(), GpuError> {
+        self.set_particles(queue, particles)?;
+        self.record_level_set(encoder);
+        Ok(())
+    }
+
     /// Records the bins and φ for the particle count last written (see [`Self::level_set`]).
     pub fn record_level_set(&self, encoder: &mut wgpu::CommandEncoder) {
         let p = &self.pipelines;

@@ -57,28 +57,56 @@ struct VertexBuffer {
     attributes: &'static [(u32, u32, naga_types::VertexFormat)],
 }
 
-/// The render pipelines of `render.rs`: vertex entry, fragment entry, the vertex buffer.
-fn render_pipelines() -> [(&'static str, &'static str, VertexBuffer); 2] {
-    use naga_types::VertexFormat::{Float32, Float32x3};
-    [
+/// The render pipelines of `render.rs` and `live.rs`: vertex entry, fragment entry, the vertex
+/// buffers in slot order.
+fn render_pipelines() -> Vec<(&'static str, &'static str, Vec<VertexBuffer>)> {
+    use naga_types::VertexFormat::{Float32, Float32x3, Float32x4};
+    let mesh = || VertexBuffer {
+        step: msl::VertexBufferStepMode::ByVertex,
+        stride: 40,
+        attributes: &[
+            (0, 0, Float32x3),
+            (1, 12, Float32x3),
+            (2, 24, Float32x3),
+            (3, 36, Float32),
+        ],
+    };
+    let particles = |location| VertexBuffer {
+        step: msl::VertexBufferStepMode::ByInstance,
+        stride: 16,
+        attributes: if location == 0 {
+            &[(0, 0, Float32x4)]
+        } else {
+            &[(1, 0, Float32x4)]
+        },
+    };
+    vec![
         (
             "sphere_vs",
             "sphere_fs",
-            VertexBuffer {
+            vec![VertexBuffer {
                 step: msl::VertexBufferStepMode::ByInstance,
                 stride: 16,
                 attributes: &[(0, 0, Float32x3), (1, 12, Float32)],
-            },
+            }],
+        ),
+        ("mesh_vs", "mesh_fs", vec![mesh()]),
+        ("mesh_vs", "water_fs", vec![mesh()]),
+        (
+            "line_vs",
+            "line_fs",
+            vec![VertexBuffer {
+                step: msl::VertexBufferStepMode::ByVertex,
+                stride: 28,
+                attributes: &[(0, 0, Float32x3), (1, 12, Float32x4)],
+            }],
         ),
         (
-            "mesh_vs",
-            "mesh_fs",
-            VertexBuffer {
-                step: msl::VertexBufferStepMode::ByVertex,
-                stride: 24,
-                attributes: &[(0, 0, Float32x3), (1, 12, Float32x3)],
-            },
+            "live_sphere_vs",
+            "sphere_fs",
+            vec![particles(0), particles(1)],
         ),
+        ("surface_vs", "surface_fs", Vec::new()),
     ]
 }
 
@@ -365,22 +393,26 @@ fn translate(p: &Pipeline<'_>, dir: &Path, index: usize) -> Vec<String> {
     for version in MSL_VERSIONS {
         let options = msl_options(p, &module, version);
         let vertex_buffer_mappings = vertex
-            .map(|(_, _, buffer)| {
-                vec![msl::VertexBufferMapping {
-                    // wgpu counts vertex buffers down from Metal's last buffer slot (30).
-                    id: 30,
-                    stride: buffer.stride,
-                    step_mode: buffer.step,
-                    attributes: buffer
-                        .attributes
-                        .iter()
-                        .map(|&(shader_location, offset, format)| msl::AttributeMapping {
-                            shader_location,
-                            offset,
-                            format,
-                        })
-                        .collect(),
-                }]
+            .map(|(_, _, buffers)| {
+                buffers
+                    .iter()
+                    .enumerate()
+                    .map(|(slot, buffer)| msl::VertexBufferMapping {
+                        // wgpu counts vertex buffers down from Metal's last buffer slot (30).
+                        id: 30 - slot as u32,
+                        stride: buffer.stride,
+                        step_mode: buffer.step,
+                        attributes: buffer
+                            .attributes
+                            .iter()
+                            .map(|&(shader_location, offset, format)| msl::AttributeMapping {
+                                shader_location,
+                                offset,
+                                format,
+                            })
+                            .collect(),
+                    })
+                    .collect()
             })
             .unwrap_or_default();
         let pipeline = msl::PipelineOptions {

@@ -13,8 +13,7 @@ use glam::Vec3;
 use numpy::{PyArray1, PyArray2, PyArrayMethods};
 use pyo3::create_exception;
 use pyo3::exceptions::{
-    PyIndexError, PyKeyboardInterrupt, PyNotImplementedError, PyOSError, PyRuntimeError,
-    PyValueError,
+    PyIndexError, PyKeyboardInterrupt, PyOSError, PyRuntimeError, PyValueError,
 };
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
@@ -195,6 +194,24 @@ fn vectors(py: Python<'_>, what: &str, value: &Bound<'_, PyAny>) -> PyResult<Vec
         .chunks_exact(3)
         .map(|c| Vec3::new(c[0], c[1], c[2]))
         .collect())
+}
+
+/// The GPU's statistics of one substep off the frame clock as the CPU's substep figures.
+fn gpu_substep(dt: f64, f: &FrameStats) -> surge::cpu::SubstepStats {
+    surge::cpu::SubstepStats {
+        dt,
+        pressure_iterations: f.pressure_iterations as u32,
+        pressure_residual: f.pressure_residual,
+        pressure_unconverged: f.pressure_unconverged > 0,
+        max_divergence: f.max_divergence,
+        particles_in_solid: f.particles_in_solid,
+        particles_emitted: f.particles_emitted,
+        particles_removed: f.particles_removed,
+        viscosity_iterations: f.viscosity_iterations as u32,
+        viscosity_residual: f.viscosity_residual,
+        viscosity_unconverged: f.viscosity_unconverged > 0,
+        ..Default::default()
+    }
 }
 
 /// The particles on the host, in their original order.
@@ -398,33 +415,34 @@ impl Simulation {
         })
     }
 
-    /// One substep of `dt` seconds outside the frame clock (the CPU backend only: the GPU
-    /// backend's substeps take their own step from the CFL condition). Returns its figures.
+    /// One substep of `dt` seconds outside the frame clock, on either backend
+    /// (`CpuSimulation::step`, `GpuSimulation::step_by`): the time advances by `dt`, the frame
+    /// index does not, and the next `advance_frame` runs to the end of the frame. Returns the
+    /// substep's figures (`divergence_before` is `None` on the GPU, which does not measure it).
     fn step<'py>(&mut self, py: Python<'py>, dt: f64) -> PyResult<Bound<'py, PyDict>> {
         if !(dt.is_finite() && dt > 0.0) {
             return Err(PyValueError::new_err(format!(
                 "dt must be a positive number of seconds, not {dt}"
             )));
         }
-        if matches!(self.backend, Backend::Gpu { .. }) {
-            return Err(PyNotImplementedError::new_err(
-                "step(dt) is available on the CPU backend only",
-            ));
-        }
         let s = py
             .detach(|| {
                 self.on_pool(|backend, _| match backend {
-                    Backend::Cpu(sim) => sim.step(dt).map_err(|e| e.to_string()),
-                    Backend::Gpu { .. } => Err("the GPU backend has no step(dt)".to_owned()),
+                    Backend::Cpu(sim) => sim.step(dt).map(|s| (s, true)).map_err(|e| e.to_string()),
+                    Backend::Gpu { ctx, sim, .. } => sim
+                        .step_by(&ctx.device, &ctx.queue, dt)
+                        .map(|f| (gpu_substep(dt, &f), false))
+                        .map_err(|e| e.to_string()),
                 })
             })
             .map_err(PyRuntimeError::new_err)?;
+        let (s, cpu) = s;
         let d = PyDict::new(py);
         d.set_item("dt", s.dt)?;
         d.set_item("pressure_iterations", s.pressure_iterations)?;
         d.set_item("pressure_residual", s.pressure_residual)?;
         d.set_item("pressure_unconverged", s.pressure_unconverged)?;
-        d.set_item("divergence_before", s.divergence_before)?;
+        d.set_item("divergence_before", cpu.then_some(s.divergence_before))?;
         d.set_item("max_divergence", s.max_divergence)?;
         d.set_item("particles_in_solid", s.particles_in_solid)?;
         d.set_item("particles_emitted", s.particles_emitted)?;

@@ -267,20 +267,24 @@ impl EmitState {
         })
     }
 
-    /// Plans the frame from `time` (seconds, the frame's start) in `n` substeps with `live`
-    /// particles at its start: the substep times as the CPU computes them, each substep's batch
-    /// and activity masks, uploaded with `queue`; resets the `state` words.
+    /// Plans the `n` substeps from `start` to `end` (seconds: frame `frame`'s start and end, or
+    /// one substep off the frame clock) with `live` particles at the start: the substep times as
+    /// the CPU computes them, each substep's batch and activity masks, uploaded with `queue`;
+    /// resets the `state` words. `frame` (0-based, the frame being computed less one) only names
+    /// it in errors.
+    #[allow(clippy::too_many_arguments)]
     pub fn plan_frame(
         &mut self,
         queue: &wgpu::Queue,
         scene: &Scene,
         frame: u32,
+        (start, end): (f64, f64),
         n: u32,
         live: u32,
     ) -> Result<(), GpuError> {
         // As CpuSimulation::advance_frame: t0 accumulates dt, the last t1 is the frame's end.
-        let mut time = f64::from(frame) / scene.time.fps;
-        let target = f64::from(frame + 1) / scene.time.fps;
+        let mut time = start;
+        let target = end;
         let dt = (target - time) / f64::from(n);
         let mut batch: Vec<[f32; 4]> = Vec::new();
         self.plan.clear();

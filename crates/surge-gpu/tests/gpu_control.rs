@@ -1,12 +1,16 @@
-//! Particles added from code between frames (`GpuSimulation::add_particles`, twin
+//! Control from code between frames. Single substeps off the frame clock
+//! (`GpuSimulation::step_by`, twin `CpuSimulation::step`): a faucet over a pool stepped by hand
+//! then run to the end of the frame agrees with the CPU stepped alike, and lands on the frame's
+//! time. Particles added from code (`GpuSimulation::add_particles`, twin
 //! `CpuSimulation::add_particles`): a block of liquid dropped into the air above a pool falls
 //! freely (its mean velocity is the ballistic one) on both backends, the two backends agree
 //! particle by particle, an obstacle moved from code keeps its motion across the addition on the
 //! GPU (which rebuilds its buffers to add), and bad particles get the typed error on both.
 //!
-//! Run: `cargo test --release -p surge-gpu --test gpu_added_particles`.
+//! Run: `cargo test --release -p surge-gpu --test gpu_control`.
 
 use glam::Vec3;
+use surge_core::emitter::{Emitter, Region};
 use surge_core::{FluidBox, Obstacle, ObstacleShape, Scene, Transfer};
 use surge_cpu::{CpuError, CpuSimulation};
 use surge_gpu::testing::test_context;
@@ -254,4 +258,65 @@ fn bad_particles_are_refused_alike() {
     assert_eq!(u64::from(gpu.particle_count()), seeded + 10);
     cpu.advance_frame().expect("stable");
     gpu.frame(device, queue, None).expect("stable");
+}
+
+/// Three substeps of 4 ms by hand, then the rest of the frame, with a faucet pouring into the
+/// pool (its batches follow the substeps' times): the GPU's counts equal the CPU's after every
+/// step, its particles are the CPU's within a tenth of a cell, both clocks read 12 ms and then
+/// exactly 1/30 s, and the frame index moves only with the frame. A dt that is not a positive
+/// number is refused.
+#[test]
+fn substeps_off_the_frame_clock_agree_with_the_cpu() {
+    let Some(ctx) = test_context() else { return };
+    let (device, queue) = (&ctx.device, &ctx.queue);
+    let mut s = pool(Transfer::Flip);
+    s.emitter.push(Emitter {
+        region: Region::Box {
+            min: [0.02, 0.08, 0.02],
+            max: [0.04, 0.10, 0.04],
+        },
+        velocity: [0.2, -1.0, 0.0],
+        start: 0.0,
+        stop: None,
+    });
+    let mut gpu = GpuSimulation::new(device, queue, &s).expect("valid scene");
+    let mut cpu = CpuSimulation::new(&s).expect("valid scene");
+    assert!(matches!(
+        gpu.step_by(device, queue, 0.0),
+        Err(GpuError::InvalidScene(_))
+    ));
+    let close = |gpu: &GpuSimulation, cpu: &CpuSimulation, what: &str| {
+        let (x, _) = gpu.read_particles(device, queue).expect("readback");
+        assert_eq!(x.len(), cpu.positions().len(), "{what}: counts");
+        let worst = x
+            .iter()
+            .zip(cpu.positions())
+            .map(|(a, b)| (*a - *b).abs().max_element())
+            .fold(0.0f32, f32::max);
+        eprintln!(
+            "{what}: {} particles, worst |x_gpu − x_cpu| {worst:.2e} m",
+            x.len()
+        );
+        assert!(worst < 0.1 * s.domain.cell_size as f32, "{what}: {worst} m");
+    };
+    let mut emitted = 0;
+    for k in 1..=3 {
+        let g = gpu.step_by(device, queue, 0.004).expect("GPU stable");
+        let c = cpu.step(0.004).expect("CPU stable");
+        assert_eq!(g.particles_emitted, c.particles_emitted as u64, "step {k}");
+        assert_eq!((g.frame, g.substeps), (0, 1), "step {k}");
+        emitted += g.particles_emitted;
+        assert_eq!(gpu.time(), cpu.time());
+        assert_eq!(gpu.frame_index(), 0);
+        close(&gpu, &cpu, &format!("step {k}"));
+    }
+    assert!(emitted > 0, "the faucet poured nothing in 12 ms");
+    assert!((gpu.time() - 0.012).abs() < 1e-12, "{}", gpu.time());
+    let g = gpu.frame(device, queue, None).expect("GPU stable");
+    let c = cpu.advance_frame().expect("CPU stable");
+    assert_eq!((g.frame, g.substeps), (c.frame, c.substeps));
+    assert_eq!(g.particles, c.particles);
+    assert_eq!(gpu.time(), 1.0 / 30.0);
+    assert_eq!(cpu.time(), 1.0 / 30.0);
+    close(&gpu, &cpu, "the rest of frame 1");
 }
