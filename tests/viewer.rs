@@ -1,8 +1,10 @@
-//! `examples/viewer.rs` runs in a window under Xvfb and is driven with real key presses
-//! (`xdotool`): it presents frames, pauses on Space, advances exactly one frame on S, restarts at
-//! frame 0 on R and quits cleanly (exit 0) on Q. Needs `Xvfb` and `xdotool` (`scripts/test` installs
-//! them); like the adapter, a missing display server is a failure, skipped only with
-//! `SURGE_SKIP_GPU_TESTS=1`.
+//! `examples/viewer.rs` runs in a window under Xvfb and is driven with real key presses and mouse
+//! drags (`xdotool`): it presents frames, pauses on Space, advances exactly one frame on S,
+//! restarts at frame 0 on R and quits cleanly (exit 0) on Q; in its surface mode (key 2) it draws
+//! water where its particle mode (key 1) draws particles (screenshots of one paused frame, key P),
+//! and a right-drag moves the sphere obstacle through the pool and stirs it. Needs `Xvfb` and
+//! `xdotool` (`scripts/test` installs them); like the adapter, a missing display server is a
+//! failure, skipped only with `SURGE_SKIP_GPU_TESTS=1`.
 
 use std::io::{BufRead, BufReader, Read};
 use std::path::{Path, PathBuf};
@@ -234,6 +236,251 @@ fn viewer_renders_under_xvfb_and_obeys_real_keys() {
     });
     assert!(total >= presented, "{total} frames presented in all");
 
+    let deadline = Instant::now() + PATIENCE;
+    let status = loop {
+        if let Some(status) = child.0.try_wait().expect("wait for the viewer") {
+            break status;
+        }
+        assert!(Instant::now() < deadline, "the viewer did not exit after Q");
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    assert!(status.success(), "the viewer exited with {status}");
+    reader.join().expect("stdout reader");
+}
+
+/// A pool with a sphere in it, half under the surface: 24 × 12 × 8 cells, 8985 particles.
+const POOL: &str = r#"
+[domain]
+size = [0.24, 0.12, 0.08]
+cell_size = 0.01
+
+[time]
+fps = 30
+frames = 1000
+
+[[fluid]]
+min = [0.0, 0.0, 0.0]
+max = [0.24, 0.06, 0.08]
+
+[[obstacle]]
+shape = "sphere"
+radius = 0.02
+center = [0.08, 0.05, 0.04]
+"#;
+
+/// The viewer's pixels that show liquid: particles (blue, shaded) or water (blue-green, paler
+/// where a thin layer shows the floor through), not the grey floor (its blue is below its red)
+/// and edges, the orange obstacle or the near-black background.
+fn liquid(pixel: &image::Rgba<u8>) -> bool {
+    let [r, _, b, _] = pixel.0.map(i32::from);
+    b >= r + 20 && b >= 80
+}
+
+/// The obstacle's orange: red well above blue.
+fn orange(pixel: &image::Rgba<u8>) -> bool {
+    let [r, g, b, _] = pixel.0.map(i32::from);
+    r >= b + 60 && r >= g
+}
+
+/// The mask `keep` makes of the PNG at `path`.
+fn mask(path: &Path, keep: fn(&image::Rgba<u8>) -> bool) -> Vec<bool> {
+    image::open(path)
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+        .to_rgba8()
+        .pixels()
+        .map(keep)
+        .collect()
+}
+
+/// The first number in `text` (digits, sign, point, exponent).
+fn first_number(text: &str) -> Option<f64> {
+    let start = text.find(|c: char| c.is_ascii_digit() || c == '-')?;
+    let end = text[start..]
+        .find(|c: char| !(c.is_ascii_digit() || "-+.e".contains(c)))
+        .map_or(text.len(), |e| start + e);
+    text[start..end].parse().ok()
+}
+
+#[test]
+fn surface_mode_covers_the_particles_and_a_right_drag_stirs_the_pool() {
+    if gpu_skipped() {
+        return;
+    }
+    let xdotool_path = require("xdotool");
+    let viewer = build_viewer();
+    let (_xvfb, display) = start_xvfb();
+    let dir = TestDir::new("viewer", "surface");
+    let scene = write_scene(&dir, "pool.toml", POOL);
+    let shots = dir.path().join("shots");
+    std::fs::create_dir_all(&shots).expect("screenshot directory");
+
+    let mut child = Command::new(&viewer)
+        .arg(&scene)
+        .args(["--width", "320", "--height", "200", "--screenshot-dir"])
+        .arg(&shots)
+        .env("DISPLAY", &display)
+        .env_remove("WAYLAND_DISPLAY")
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("the viewer starts");
+    let stdout = child.stdout.take().expect("the viewer's stdout");
+    let mut child = Reap(child);
+    let (tx, lines) = channel();
+    let reader = std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+            eprintln!("viewer> {line}");
+            let _ = tx.send(line);
+        }
+    });
+    let xdotool = |args: &[&str]| {
+        let ok = Command::new(&xdotool_path)
+            .env("DISPLAY", &display)
+            .args(args)
+            .status()
+            .expect("xdotool runs")
+            .success();
+        assert!(ok, "xdotool {args:?} failed");
+    };
+    // The window (the only one: no window manager), focused; its id for relative mouse moves.
+    let window = {
+        let out = Command::new(&xdotool_path)
+            .env("DISPLAY", &display)
+            .args(["search", "--sync", "--name", "^Surge viewer"])
+            .output()
+            .expect("xdotool runs");
+        String::from_utf8_lossy(&out.stdout)
+            .lines()
+            .next()
+            .expect("the viewer's window")
+            .to_owned()
+    };
+    let key = |name: &str| {
+        xdotool(&["windowfocus", "--sync", &window]);
+        xdotool(&["key", name]);
+    };
+
+    // Where the sphere is on the screen, as the viewer reports it.
+    let (sphere_x, sphere_y, centre_x) = wait_for(&lines, "the sphere's pixel", |l| {
+        let rest = l.strip_prefix("obstacle 0: sphere")?;
+        let at = rest.split(" at (").nth(1)?;
+        let pixel = rest.split("pixel (").nth(1)?;
+        let mut p = pixel.trim_end_matches(')').split(", ");
+        let x: f64 = p.next()?.parse().ok()?;
+        let y: f64 = p.next()?.parse().ok()?;
+        Some((x, y, first_number(at)?))
+    });
+    wait_for(&lines, "3 presented frames", |l| {
+        number_after(l, "presented ").filter(|&n| n >= 3)
+    });
+
+    // One paused frame, drawn as particles and as the surface.
+    key("space");
+    wait_for(&lines, "the pause", |l| {
+        number_after(l, "key: paused at frame ")
+    });
+    let shot = |mode_key: &str, mode: &str| {
+        key(mode_key);
+        wait_for(&lines, "the mode", |l| {
+            (l == format!("key: mode {mode}")).then_some(())
+        });
+        key("p");
+        wait_for(&lines, "the screenshot", |l| {
+            let (path, what) = l.strip_prefix("screenshot: ")?.split_once(" (mode ")?;
+            what.starts_with(&format!("{mode},"))
+                .then(|| PathBuf::from(path))
+        })
+    };
+    let particles = shot("1", "particles");
+    let surface = shot("2", "surface");
+    let p = mask(&particles, liquid);
+    let w = mask(&surface, liquid);
+    let (np, nw) = (
+        p.iter().filter(|&&b| b).count(),
+        w.iter().filter(|&&b| b).count(),
+    );
+    let both = p.iter().zip(&w).filter(|(a, b)| **a && **b).count();
+    let overlap = both as f64 / np.max(1) as f64;
+    eprintln!(
+        "liquid pixels: particles {np}, surface {nw}, the particles' covered by water {:.1} %",
+        100.0 * overlap
+    );
+    assert!(np > 2000, "the particle mode drew only {np} liquid pixels");
+    assert!(
+        overlap >= 0.8,
+        "the surface covers {:.1} % of the particles' pixels",
+        100.0 * overlap
+    );
+    assert!(
+        (nw as f64) < 1.5 * np as f64,
+        "the surface ({nw} pixels) spreads far beyond the particles ({np})"
+    );
+    // The sphere is drawn (orange) in both, where the viewer says it is.
+    let width = 320usize;
+    for (path, name) in [(&particles, "particles"), (&surface, "surface")] {
+        let o = mask(path, orange);
+        let near = (-6i64..=6)
+            .flat_map(|dy| (-6i64..=6).map(move |dx| (dx, dy)))
+            .filter(|(dx, dy)| {
+                let (x, y) = (sphere_x as i64 + dx, sphere_y as i64 + dy);
+                o[y as usize * width + x as usize]
+            })
+            .count();
+        assert!(
+            near > 20,
+            "{name}: {near} obstacle pixels around the sphere's centre"
+        );
+    }
+
+    // Running again: the pool is still; a right-drag moves the sphere along +x and stirs it.
+    key("space");
+    let calm = wait_for(&lines, "a frame after the pause", |l| {
+        l.starts_with("presented ")
+            .then(|| first_number(l.split("max speed ").nth(1)?))?
+    });
+    assert!(calm < 1e-3, "the pool moves at {calm} m/s before the drag");
+    xdotool(&["windowfocus", "--sync", &window]);
+    let (x0, y0) = (sphere_x.round() as i64, sphere_y.round() as i64);
+    xdotool(&[
+        "mousemove",
+        "--window",
+        &window,
+        &x0.to_string(),
+        &y0.to_string(),
+    ]);
+    xdotool(&["mousedown", "3"]);
+    wait_for(&lines, "the grab", |l| {
+        l.starts_with("drag: grabbed obstacle 0").then_some(())
+    });
+    for step in 1..=12 {
+        let x = x0 + 5 * step;
+        xdotool(&[
+            "mousemove",
+            "--window",
+            &window,
+            &x.to_string(),
+            &y0.to_string(),
+        ]);
+        std::thread::sleep(Duration::from_millis(150));
+    }
+    let moved_to = wait_for(&lines, "the sphere moved 1 cm", |l| {
+        let x = first_number(l.strip_prefix("drag: obstacle 0 to (")?)?;
+        (x > centre_x + 0.01).then_some(x)
+    });
+    xdotool(&["mouseup", "3"]);
+    wait_for(&lines, "the release", |l| {
+        (l == "drag: released").then_some(())
+    });
+    let stirred = wait_for(&lines, "the stirred pool", |l| {
+        l.starts_with("presented ")
+            .then(|| first_number(l.split("max speed ").nth(1)?))?
+            .filter(|&v| v > 0.05)
+    });
+    eprintln!("sphere dragged to x = {moved_to:.4} m: the liquid moves at {stirred:.3} m/s");
+
+    key("q");
+    wait_for(&lines, "the quit summary", |l| {
+        number_after(l, "viewer: quit after presenting ")
+    });
     let deadline = Instant::now() + PATIENCE;
     let status = loop {
         if let Some(status) = child.0.try_wait().expect("wait for the viewer") {

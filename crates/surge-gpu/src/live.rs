@@ -94,6 +94,11 @@ pub struct LiveView {
 const POSITION: [wgpu::VertexAttribute; 1] = wgpu::vertex_attr_array![0 => Float32x4];
 const VELOCITY: [wgpu::VertexAttribute; 1] = wgpu::vertex_attr_array![1 => Float32x4];
 
+/// The particles' radius in particle spacings (the seeding's, cell size / ∛(particles per
+/// cell)): alone ([`LiveMode::Particles`]), and under the surface ([`LiveMode::Both`]).
+const PARTICLE_RADIUS: f32 = 0.5;
+const BOTH_RADIUS: f32 = 0.3;
+
 /// The water's opacity scale over the particles ([`LiveMode::Both`]).
 const BOTH_OPACITY: f32 = 0.55;
 
@@ -117,7 +122,8 @@ pub struct LiveRenderer {
     surface: GpuSurface,
     phi_bind: wgpu::BindGroup,
     domain: Vec3,
-    cell_size: f32,
+    /// The seeding's particle spacing, metres.
+    spacing: f32,
 }
 
 impl LiveRenderer {
@@ -242,7 +248,7 @@ impl LiveRenderer {
             surface,
             phi_bind,
             domain: parts.domain,
-            cell_size: parts.cell_size,
+            spacing: parts.spacing,
         })
     }
 
@@ -263,7 +269,7 @@ impl LiveRenderer {
         self.scenery_count = parts.count;
         self.solids = parts.solids;
         self.domain = parts.domain;
-        self.cell_size = parts.cell_size;
+        self.spacing = parts.spacing;
         Ok(())
     }
 
@@ -359,11 +365,20 @@ impl LiveRenderer {
         // The speed a fall from the top of the domain reaches tops the colour ramp.
         let top_speed = (2.0 * 9.81 * self.domain.y).sqrt().max(1e-3);
         let p = self.surface.params();
+        // Spheres of half the seeding's spacing fill the liquid's volume as the seeding lays the
+        // particles out; under the surface they are drawn smaller, so that the surface (0.9
+        // spacings outside their centres, less the smoothing) lies in front of them.
+        let radius = self.spacing
+            * if mode == LiveMode::Both {
+                BOTH_RADIUS
+            } else {
+                PARTICLE_RADIUS
+            };
         let uniform = ViewUniform {
             view_proj: view_proj.to_cols_array_2d(),
             view: camera.view.to_cols_array_2d(),
             proj: camera.proj.to_cols_array_2d(),
-            light: [light.x, light.y, light.z, 0.35 * self.cell_size],
+            light: [light.x, light.y, light.z, radius],
             ramp: [top_speed, self.domain.x.max(self.domain.z) / 8.0, 0.0, 0.0],
             eye: [camera.eye.x, camera.eye.y, camera.eye.z, 1.0],
             inv_view_proj: view_proj.inverse().to_cols_array_2d(),
@@ -431,9 +446,12 @@ impl LiveRenderer {
             let s = local.placed(o, 0.0);
             batch.push(&s.positions, &s.normals, &s.triangles, s.colour, LAMBERT);
         }
-        debug_assert_eq!(batch.vertices.len() * 4, FLOOR_VERTEX_BYTES as usize + {
-            solids.iter().map(|s| s.positions.len() * 40).sum::<usize>()
-        });
+        debug_assert_eq!(
+            batch.vertices.len() * 4,
+            FLOOR_VERTEX_BYTES as usize + {
+                solids.iter().map(|s| s.positions.len() * 40).sum::<usize>()
+            }
+        );
         let init = |contents: &[u8], usage, label| {
             crate::alloc::buffer_init(
                 device,
@@ -467,7 +485,7 @@ impl LiveRenderer {
                 ),
                 solids,
                 domain,
-                cell_size,
+                spacing: cell_size / (scene.solver.particles_per_cell.max(1) as f32).cbrt(),
             },
         ))
     }
@@ -484,5 +502,5 @@ struct Parts {
     edges: wgpu::Buffer,
     solids: Vec<Solid>,
     domain: Vec3,
-    cell_size: f32,
+    spacing: f32,
 }

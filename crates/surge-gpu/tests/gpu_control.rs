@@ -303,7 +303,7 @@ fn substeps_off_the_frame_clock_agree_with_the_cpu() {
     for k in 1..=3 {
         let g = gpu.step_by(device, queue, 0.004).expect("GPU stable");
         let c = cpu.step(0.004).expect("CPU stable");
-        assert_eq!(g.particles_emitted, c.particles_emitted as u64, "step {k}");
+        assert_eq!(g.particles_emitted, c.particles_emitted, "step {k}");
         assert_eq!((g.frame, g.substeps), (0, 1), "step {k}");
         emitted += g.particles_emitted;
         assert_eq!(gpu.time(), cpu.time());
