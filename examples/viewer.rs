@@ -739,27 +739,13 @@ impl Viewer {
         }
 
         // The viewer's drawing, one encoder and one submit after the simulation's.
-        let mut encoder = self
-            .device
-            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                label: Some("viewer.frame"),
-            });
+        let mut encoder = self.encoder();
         if self.mode.surface() {
             self.live
                 .record_surface(&self.queue, &mut encoder, &self.sim)?;
         }
-        if let Some(costs) = self.costs.as_mut() {
-            // The level set on its own, timed to the end of its work.
-            let t = Instant::now();
-            let index = self.queue.submit([encoder.finish()]);
-            wait(&self.device, index)?;
-            costs.level_set_ms += t.elapsed().as_secs_f64() * 1e3;
-            encoder = self
-                .device
-                .create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                    label: Some("viewer.frame"),
-                });
-        }
+        // With --measure, the level set on its own, timed to the end of its work.
+        encoder = self.measured(encoder, |c| &mut c.level_set_ms)?;
         let aspect = self.config.width as f32 / self.config.height as f32;
         let camera = self.camera.live_view(aspect);
         let view = frame.texture.create_view(&Default::default());
@@ -773,17 +759,7 @@ impl Viewer {
             self.mode,
             &self.sim,
         );
-        if let Some(costs) = self.costs.as_mut() {
-            let t = Instant::now();
-            let index = self.queue.submit([encoder.finish()]);
-            wait(&self.device, index)?;
-            costs.draw_ms += t.elapsed().as_secs_f64() * 1e3;
-            encoder = self
-                .device
-                .create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                    label: Some("viewer.frame"),
-                });
-        }
+        encoder = self.measured(encoder, |c| &mut c.draw_ms)?;
         {
             // The overlay over the finished picture.
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
@@ -831,6 +807,30 @@ impl Viewer {
             );
         }
         Ok(())
+    }
+
+    fn encoder(&self) -> wgpu::CommandEncoder {
+        self.device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("viewer.frame"),
+            })
+    }
+
+    /// With `--measure`: submits what `encoder` holds, waits for the GPU to finish it, adds the
+    /// time to the cost `slot` names and returns a new encoder; otherwise returns `encoder`.
+    fn measured(
+        &mut self,
+        encoder: wgpu::CommandEncoder,
+        slot: fn(&mut Costs) -> &mut f64,
+    ) -> anyhow::Result<wgpu::CommandEncoder> {
+        let Some(costs) = self.costs.as_mut() else {
+            return Ok(encoder);
+        };
+        let t = Instant::now();
+        let index = self.queue.submit([encoder.finish()]);
+        wait(&self.device, index)?;
+        *slot(costs) += t.elapsed().as_secs_f64() * 1e3;
+        Ok(self.encoder())
     }
 
     /// Draws the frame again, without the overlay, into a texture of the window's format and

@@ -156,96 +156,142 @@ fn number_after(line: &str, prefix: &str) -> Option<u64> {
         .ok()
 }
 
+/// A running viewer under its own Xvfb: its stdout lines, key presses and mouse input through
+/// XTEST (`xdotool`), and the wait for its exit.
+struct Session {
+    _xvfb: Reap,
+    child: Reap,
+    display: String,
+    xdotool: PathBuf,
+    /// The viewer's window id (the only window: there is no window manager).
+    window: String,
+    lines: Receiver<String>,
+    reader: std::thread::JoinHandle<()>,
+}
+
+impl Session {
+    /// Starts the viewer on `scene` with `args` in a 320 × 200 window.
+    fn start(scene: &Path, args: &[&std::ffi::OsStr]) -> Self {
+        let xdotool = require("xdotool");
+        let viewer = build_viewer();
+        let (xvfb, display) = start_xvfb();
+        let mut child = Command::new(&viewer)
+            .arg(scene)
+            .args(["--width", "320", "--height", "200"])
+            .args(args)
+            .env("DISPLAY", &display)
+            .env_remove("WAYLAND_DISPLAY")
+            .stdout(Stdio::piped())
+            .spawn()
+            .expect("the viewer starts");
+        let stdout = child.stdout.take().expect("the viewer's stdout");
+        let child = Reap(child);
+        let (tx, lines) = channel();
+        let reader = std::thread::spawn(move || {
+            for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+                eprintln!("viewer> {line}");
+                let _ = tx.send(line);
+            }
+        });
+        let out = Command::new(&xdotool)
+            .env("DISPLAY", &display)
+            .args(["search", "--sync", "--name", "^Surge viewer"])
+            .output()
+            .expect("xdotool runs");
+        let window = String::from_utf8_lossy(&out.stdout)
+            .lines()
+            .next()
+            .expect("xdotool finds the viewer's window")
+            .to_owned();
+        Self {
+            _xvfb: xvfb,
+            child,
+            display,
+            xdotool,
+            window,
+            lines,
+            reader,
+        }
+    }
+
+    fn xdotool(&self, args: &[&str]) {
+        let ok = Command::new(&self.xdotool)
+            .env("DISPLAY", &self.display)
+            .args(args)
+            .status()
+            .expect("xdotool runs")
+            .success();
+        assert!(ok, "xdotool {args:?} failed");
+    }
+
+    /// Focuses the viewer's window, then presses the key through XTEST, as a keyboard would (a
+    /// separate call: `key` after `search` in one call would send the window a synthetic event
+    /// instead).
+    fn key(&self, name: &str) {
+        self.xdotool(&["windowfocus", "--sync", &self.window]);
+        self.xdotool(&["key", name]);
+    }
+
+    /// Moves the pointer to pixel (`x`, `y`) of the window.
+    fn pointer(&self, x: i64, y: i64) {
+        let (x, y) = (x.to_string(), y.to_string());
+        self.xdotool(&["mousemove", "--window", &self.window, &x, &y]);
+    }
+
+    /// Waits for a line that `wanted` accepts (see [`wait_for`]).
+    fn wait_for<T>(&self, what: &str, wanted: impl Fn(&str) -> Option<T>) -> T {
+        wait_for(&self.lines, what, wanted)
+    }
+
+    /// Quits with Q and checks the viewer exits 0 after its summary line; returns the frames it
+    /// says it presented.
+    fn quit(mut self) -> u64 {
+        self.key("q");
+        let total = self.wait_for("the quit summary", |l| {
+            number_after(l, "viewer: quit after presenting ")
+        });
+        let deadline = Instant::now() + PATIENCE;
+        let status = loop {
+            if let Some(status) = self.child.0.try_wait().expect("wait for the viewer") {
+                break status;
+            }
+            assert!(Instant::now() < deadline, "the viewer did not exit after Q");
+            std::thread::sleep(Duration::from_millis(50));
+        };
+        assert!(status.success(), "the viewer exited with {status}");
+        self.reader.join().expect("stdout reader");
+        total
+    }
+}
+
 #[test]
 fn viewer_renders_under_xvfb_and_obeys_real_keys() {
     if gpu_skipped() {
         return;
     }
-    let xdotool = require("xdotool");
-    let viewer = build_viewer();
-    let (_xvfb, display) = start_xvfb();
     let dir = TestDir::new("viewer", "keys");
     let scene = write_scene(&dir, "tiny.toml", SCENE);
-
-    let mut child = Command::new(&viewer)
-        .arg(&scene)
-        .args(["--width", "320", "--height", "200"])
-        .env("DISPLAY", &display)
-        .env_remove("WAYLAND_DISPLAY")
-        .stdout(Stdio::piped())
-        .spawn()
-        .expect("the viewer starts");
-    let stdout = child.stdout.take().expect("the viewer's stdout");
-    let mut child = Reap(child);
-    let (tx, lines) = channel();
-    let reader = std::thread::spawn(move || {
-        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
-            eprintln!("viewer> {line}");
-            let _ = tx.send(line);
-        }
-    });
-    let key = |name: &str| {
-        // Focus the viewer's window (there is no window manager), then press the key through
-        // XTEST, as a keyboard would (a separate call: `key` after `search` in one call would
-        // send the window a synthetic event instead).
-        let xdotool = |args: &[&str]| {
-            let ok = Command::new(&xdotool)
-                .env("DISPLAY", &display)
-                .args(args)
-                .status()
-                .expect("xdotool runs")
-                .success();
-            assert!(ok, "xdotool {args:?} failed");
-        };
-        xdotool(&[
-            "search",
-            "--sync",
-            "--name",
-            "^Surge viewer",
-            "windowfocus",
-            "--sync",
-            "%1",
-        ]);
-        xdotool(&["key", name]);
-    };
+    let viewer = Session::start(&scene, &[]);
 
     // A few seconds of frames (the first at once, then one line every half second).
-    let presented = wait_for(&lines, "10 presented frames", |l| {
+    let presented = viewer.wait_for("10 presented frames", |l| {
         number_after(l, "presented ").filter(|&n| n >= 10)
     });
     assert!(presented >= 10);
 
-    key("space");
-    let paused_at = wait_for(&lines, "the pause", |l| {
-        number_after(l, "key: paused at frame ")
-    });
+    viewer.key("space");
+    let paused_at = viewer.wait_for("the pause", |l| number_after(l, "key: paused at frame "));
     assert!(paused_at > 0, "frames advanced before the pause");
-    key("s");
-    let stepped = wait_for(&lines, "the single step", |l| {
+    viewer.key("s");
+    let stepped = viewer.wait_for("the single step", |l| {
         number_after(l, "key: stepped to frame ")
     });
     assert_eq!(stepped, paused_at + 1, "S advances exactly one frame");
-    key("r");
-    let reset = wait_for(&lines, "the reset", |l| {
-        number_after(l, "key: reset to frame ")
-    });
+    viewer.key("r");
+    let reset = viewer.wait_for("the reset", |l| number_after(l, "key: reset to frame "));
     assert_eq!(reset, 0);
-    key("q");
-    let total = wait_for(&lines, "the quit summary", |l| {
-        number_after(l, "viewer: quit after presenting ")
-    });
+    let total = viewer.quit();
     assert!(total >= presented, "{total} frames presented in all");
-
-    let deadline = Instant::now() + PATIENCE;
-    let status = loop {
-        if let Some(status) = child.0.try_wait().expect("wait for the viewer") {
-            break status;
-        }
-        assert!(Instant::now() < deadline, "the viewer did not exit after Q");
-        std::thread::sleep(Duration::from_millis(50));
-    };
-    assert!(status.success(), "the viewer exited with {status}");
-    reader.join().expect("stdout reader");
 }
 
 /// A pool with a sphere in it, half under the surface: 24 × 12 × 8 cells, 8985 particles.
@@ -306,61 +352,14 @@ fn surface_mode_covers_the_particles_and_a_right_drag_stirs_the_pool() {
     if gpu_skipped() {
         return;
     }
-    let xdotool_path = require("xdotool");
-    let viewer = build_viewer();
-    let (_xvfb, display) = start_xvfb();
     let dir = TestDir::new("viewer", "surface");
     let scene = write_scene(&dir, "pool.toml", POOL);
     let shots = dir.path().join("shots");
     std::fs::create_dir_all(&shots).expect("screenshot directory");
-
-    let mut child = Command::new(&viewer)
-        .arg(&scene)
-        .args(["--width", "320", "--height", "200", "--screenshot-dir"])
-        .arg(&shots)
-        .env("DISPLAY", &display)
-        .env_remove("WAYLAND_DISPLAY")
-        .stdout(Stdio::piped())
-        .spawn()
-        .expect("the viewer starts");
-    let stdout = child.stdout.take().expect("the viewer's stdout");
-    let mut child = Reap(child);
-    let (tx, lines) = channel();
-    let reader = std::thread::spawn(move || {
-        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
-            eprintln!("viewer> {line}");
-            let _ = tx.send(line);
-        }
-    });
-    let xdotool = |args: &[&str]| {
-        let ok = Command::new(&xdotool_path)
-            .env("DISPLAY", &display)
-            .args(args)
-            .status()
-            .expect("xdotool runs")
-            .success();
-        assert!(ok, "xdotool {args:?} failed");
-    };
-    // The window (the only one: no window manager), focused; its id for relative mouse moves.
-    let window = {
-        let out = Command::new(&xdotool_path)
-            .env("DISPLAY", &display)
-            .args(["search", "--sync", "--name", "^Surge viewer"])
-            .output()
-            .expect("xdotool runs");
-        String::from_utf8_lossy(&out.stdout)
-            .lines()
-            .next()
-            .expect("the viewer's window")
-            .to_owned()
-    };
-    let key = |name: &str| {
-        xdotool(&["windowfocus", "--sync", &window]);
-        xdotool(&["key", name]);
-    };
+    let viewer = Session::start(&scene, &["--screenshot-dir".as_ref(), shots.as_os_str()]);
 
     // Where the sphere is on the screen, as the viewer reports it.
-    let (sphere_x, sphere_y, centre_x) = wait_for(&lines, "the sphere's pixel", |l| {
+    let (sphere_x, sphere_y, centre_x) = viewer.wait_for("the sphere's pixel", |l| {
         let rest = l.strip_prefix("obstacle 0: sphere")?;
         let at = rest.split(" at (").nth(1)?;
         let pixel = rest.split("pixel (").nth(1)?;
@@ -369,22 +368,20 @@ fn surface_mode_covers_the_particles_and_a_right_drag_stirs_the_pool() {
         let y: f64 = p.next()?.parse().ok()?;
         Some((x, y, first_number(at)?))
     });
-    wait_for(&lines, "3 presented frames", |l| {
+    viewer.wait_for("3 presented frames", |l| {
         number_after(l, "presented ").filter(|&n| n >= 3)
     });
 
     // One paused frame, drawn as particles and as the surface.
-    key("space");
-    wait_for(&lines, "the pause", |l| {
-        number_after(l, "key: paused at frame ")
-    });
+    viewer.key("space");
+    viewer.wait_for("the pause", |l| number_after(l, "key: paused at frame "));
     let shot = |mode_key: &str, mode: &str| {
-        key(mode_key);
-        wait_for(&lines, "the mode", |l| {
+        viewer.key(mode_key);
+        viewer.wait_for("the mode", |l| {
             (l == format!("key: mode {mode}")).then_some(())
         });
-        key("p");
-        wait_for(&lines, "the screenshot", |l| {
+        viewer.key("p");
+        viewer.wait_for("the screenshot", |l| {
             let (path, what) = l.strip_prefix("screenshot: ")?.split_once(" (mode ")?;
             what.starts_with(&format!("{mode},"))
                 .then(|| PathBuf::from(path))
@@ -432,63 +429,31 @@ fn surface_mode_covers_the_particles_and_a_right_drag_stirs_the_pool() {
     }
 
     // Running again: the pool is still; a right-drag moves the sphere along +x and stirs it.
-    key("space");
-    let calm = wait_for(&lines, "a frame after the pause", |l| {
+    viewer.key("space");
+    let speed = |l: &str| {
         l.starts_with("presented ")
             .then(|| first_number(l.split("max speed ").nth(1)?))?
-    });
+    };
+    let calm = viewer.wait_for("a frame after the pause", speed);
     assert!(calm < 1e-3, "the pool moves at {calm} m/s before the drag");
-    xdotool(&["windowfocus", "--sync", &window]);
+    viewer.xdotool(&["windowfocus", "--sync", &viewer.window]);
     let (x0, y0) = (sphere_x.round() as i64, sphere_y.round() as i64);
-    xdotool(&[
-        "mousemove",
-        "--window",
-        &window,
-        &x0.to_string(),
-        &y0.to_string(),
-    ]);
-    xdotool(&["mousedown", "3"]);
-    wait_for(&lines, "the grab", |l| {
+    viewer.pointer(x0, y0);
+    viewer.xdotool(&["mousedown", "3"]);
+    viewer.wait_for("the grab", |l| {
         l.starts_with("drag: grabbed obstacle 0").then_some(())
     });
     for step in 1..=12 {
-        let x = x0 + 5 * step;
-        xdotool(&[
-            "mousemove",
-            "--window",
-            &window,
-            &x.to_string(),
-            &y0.to_string(),
-        ]);
+        viewer.pointer(x0 + 5 * step, y0);
         std::thread::sleep(Duration::from_millis(150));
     }
-    let moved_to = wait_for(&lines, "the sphere moved 1 cm", |l| {
+    let moved_to = viewer.wait_for("the sphere moved 1 cm", |l| {
         let x = first_number(l.strip_prefix("drag: obstacle 0 to (")?)?;
         (x > centre_x + 0.01).then_some(x)
     });
-    xdotool(&["mouseup", "3"]);
-    wait_for(&lines, "the release", |l| {
-        (l == "drag: released").then_some(())
-    });
-    let stirred = wait_for(&lines, "the stirred pool", |l| {
-        l.starts_with("presented ")
-            .then(|| first_number(l.split("max speed ").nth(1)?))?
-            .filter(|&v| v > 0.05)
-    });
+    viewer.xdotool(&["mouseup", "3"]);
+    viewer.wait_for("the release", |l| (l == "drag: released").then_some(()));
+    let stirred = viewer.wait_for("the stirred pool", |l| speed(l).filter(|&v| v > 0.05));
     eprintln!("sphere dragged to x = {moved_to:.4} m: the liquid moves at {stirred:.3} m/s");
-
-    key("q");
-    wait_for(&lines, "the quit summary", |l| {
-        number_after(l, "viewer: quit after presenting ")
-    });
-    let deadline = Instant::now() + PATIENCE;
-    let status = loop {
-        if let Some(status) = child.0.try_wait().expect("wait for the viewer") {
-            break status;
-        }
-        assert!(Instant::now() < deadline, "the viewer did not exit after Q");
-        std::thread::sleep(Duration::from_millis(50));
-    };
-    assert!(status.success(), "the viewer exited with {status}");
-    reader.join().expect("stdout reader");
+    viewer.quit();
 }
