@@ -48,6 +48,9 @@ mod support;
 pub mod surface;
 pub mod timestamps;
 mod transfer;
+// Surge on an app's own Vulkan device (raw handles), the only module allowed `unsafe`.
+#[cfg(not(target_arch = "wasm32"))]
+pub mod vulkan;
 
 // Internals: public only with the `testing` feature, for the twin tests, the examples and tools
 // that drive single passes, buffers and shaders. Nothing outside this crate needs them otherwise.

@@ -578,6 +578,11 @@ pub(crate) fn check_scene(device: &wgpu::Device, scene: &Scene) -> Result<(), Gp
     Needs::scene(scene).check(&device.limits(), device.features())
 }
 
+/// Refuses `limits` and `features` short of what every Surge pass needs ([`required_limits`]).
+pub(crate) fn check_all(limits: &wgpu::Limits, features: wgpu::Features) -> Result<(), GpuError> {
+    Needs::all().check(limits, features)
+}
+
 /// Refuses a device short of what the passes of `set` need.
 pub(crate) fn check_set(device: &wgpu::Device, set: PassSet) -> Result<(), GpuError> {
     Needs::set(set).check(&device.limits(), device.features())
