@@ -17,11 +17,14 @@ fn the_apps_copy_of_surges_buffers_equals_read_particles() {
     if gpu_skipped() {
         return;
     }
+    // Three frames, not the example's 20: a device wrapped from raw handles keeps wgpu's
+    // validation dispatch before every indirect dispatch (`surge_gpu::vulkan`, "Speed"), which
+    // makes each frame about 20 times slower on lavapipe.
     let scene = ash_embed::small_scene();
-    let out = ash_embed::run(&scene, 20).expect("the example runs");
+    let out = ash_embed::run(&scene, 3).expect("the example runs");
     assert_eq!(out.particles, 6 * 6 * 4 * 8);
     assert_eq!(out.chunks, 1);
-    assert_eq!(out.last.frame, 20);
+    assert_eq!(out.last.frame, 3);
     assert!(out.last.substeps > 0, "{:?}", out.last);
 }
 

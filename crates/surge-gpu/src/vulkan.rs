@@ -40,6 +40,14 @@
 //!   buffers: wait on the app's own fence, or submit the reads on the same queue before the call.
 //! - **Lifetime.** The handles stay valid for the life of the simulation (the buffers are never
 //!   reallocated); they dangle once it is dropped.
+//!
+//! # Speed
+//! wgpu 30 gives a device wrapped from raw handles its default instance flags, whatever
+//! [`crate::instance_flags`] says: `VALIDATION_INDIRECT_CALL` stays on, and wgpu puts a validation
+//! dispatch of its own before every indirect dispatch of the pressure solve. Results are the
+//! same; frames are slower (about 20 times on lavapipe: a 1152-particle dam break ran 20 frames in
+//! 6.8 s on a device of Surge's own, 144 s with the flag set). wgpu offers no way to clear the
+//! flag on such a device.
 
 #![allow(unsafe_code)]
 
