@@ -407,16 +407,21 @@ unsafe fn create(
     // SAFETY: null or valid (the caller's contract).
     let simulation = unsafe { out(simulation, "simulation") }?;
     simulation.id = 0;
-    let scene = crate::load(source)?;
-    let context = if instance.is_null() && device.is_null() {
-        GpuContext::headless()?
+    // Both null (Surge's own device) or both given: checked before the scene is read.
+    let app = if instance.is_null() && device.is_null() {
+        None
     } else {
         // SAFETY: null or valid (the caller's contract).
         let instance = unsafe { arg(instance, "instance") }?;
         // SAFETY: as above.
         let device = unsafe { arg(device, "device") }?;
+        Some((instance, device))
+    };
+    let scene = crate::load(source)?;
+    let context = match app {
+        None => GpuContext::headless()?,
         // SAFETY: the caller's contract.
-        unsafe { app_context(instance, device) }?
+        Some((instance, device)) => unsafe { app_context(instance, device) }?,
     };
     let sim = crate::simulate(&scene, context)?;
     simulation.id = registry::insert(sim);
