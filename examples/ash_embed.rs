@@ -53,8 +53,8 @@ impl App {
         // SAFETY: loading the system's Vulkan loader; nothing else runs its initialisation.
         let entry = unsafe { ash::Entry::load() }.context("no Vulkan loader (libvulkan.so.1)")?;
         // SAFETY: a global Vulkan command with no arguments.
-        let loader = unsafe { entry.try_enumerate_instance_version() }?
-            .unwrap_or(vk::API_VERSION_1_0);
+        let loader =
+            unsafe { entry.try_enumerate_instance_version() }?.unwrap_or(vk::API_VERSION_1_0);
         let api_version = loader.min(vk::API_VERSION_1_3);
         let app_info = vk::ApplicationInfo::default()
             .application_name(c"surge ash_embed")
@@ -77,8 +77,7 @@ impl App {
             let devices = unsafe { instance.enumerate_physical_devices() }?;
             for pd in devices {
                 // SAFETY: `pd` was enumerated from this instance.
-                let families =
-                    unsafe { instance.get_physical_device_queue_family_properties(pd) };
+                let families = unsafe { instance.get_physical_device_queue_family_properties(pd) };
                 if let Some(f) = families
                     .iter()
                     .position(|f| f.queue_flags.contains(vk::QueueFlags::COMPUTE))
@@ -359,7 +358,11 @@ pub fn run(scene: &Scene, frames: u32) -> anyhow::Result<Outcome> {
     let mut last = sim.initial_stats();
     for _ in 0..frames {
         last = sim.frame(device, queue, None)?;
-        ensure!(last.max_speed.is_finite(), "frame {}: non-finite speed", last.frame);
+        ensure!(
+            last.max_speed.is_finite(),
+            "frame {}: non-finite speed",
+            last.frame
+        );
     }
     // Surge's frame has returned: its writes are done. The app's copy goes on the same queue.
     let chunks = vulkan::particle_buffers(&sim).context("not a Vulkan device")?;

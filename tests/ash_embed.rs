@@ -45,8 +45,7 @@ fn a_device_without_a_required_feature_is_refused() {
         r.features.core.robust_buffer_access = ash::vk::FALSE;
     })
     .expect("the app's device");
-    let e = app.surge_context(0).err()
-        .expect("refused");
+    let e = app.surge_context(0).err().expect("refused");
     assert!(
         matches!(e, VulkanError::MissingFeature("robustBufferAccess")),
         "{e:?}"
@@ -71,8 +70,16 @@ fn the_device_check_names_what_is_missing() {
     let enabled = app.features;
     vulkan::check_device(&requirements, &app.extensions, &enabled, &limits, features)
         .expect("the app's own device passes");
-    let first = requirements.extensions.first().expect("wgpu asks for an extension");
-    let without: Vec<_> = app.extensions.iter().copied().filter(|e| e != first).collect();
+    let first = requirements
+        .extensions
+        .first()
+        .expect("wgpu asks for an extension");
+    let without: Vec<_> = app
+        .extensions
+        .iter()
+        .copied()
+        .filter(|e| e != first)
+        .collect();
     let e = vulkan::check_device(&requirements, &without, &enabled, &limits, features)
         .expect_err("an extension left out");
     assert!(
@@ -93,10 +100,15 @@ fn the_device_check_names_what_is_missing() {
         other => panic!("{other:?}"),
     }
     drop(context);
-    let e = app.surge_context(99).err()
-        .expect("no such queue");
+    let e = app.surge_context(99).err().expect("no such queue");
     assert!(
-        matches!(e, VulkanError::NoQueue { queue_index: 99, .. }),
+        matches!(
+            e,
+            VulkanError::NoQueue {
+                queue_index: 99,
+                ..
+            }
+        ),
         "{e:?}"
     );
 }

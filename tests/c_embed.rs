@@ -31,7 +31,10 @@ const DETERMINISTIC: [&str; 10] = [
 /// parser (the C side prints 17 significant digits, which name one double exactly).
 fn number(json: &str, key: &str) -> f64 {
     let tag = format!("\"{key}\":");
-    let at = json.find(&tag).unwrap_or_else(|| panic!("no {key} in {json}")) + tag.len();
+    let at = json
+        .find(&tag)
+        .unwrap_or_else(|| panic!("no {key} in {json}"))
+        + tag.len();
     let rest = &json[at..];
     let end = rest.find([',', '}']).unwrap_or(rest.len());
     rest[..end]
@@ -145,11 +148,27 @@ fn the_c_example_matches_the_cli_and_refuses_bad_input() {
         ("null-scene", 1, "scene_path is a null pointer"),
         ("null-out", 1, "simulation is a null pointer"),
         ("null-device", 1, "device is a null pointer"),
-        ("malformed-toml", 3, "<scene_toml>:1:8: domain: unclosed table"),
+        (
+            "malformed-toml",
+            3,
+            "<scene_toml>:1:8: domain: unclosed table",
+        ),
         ("bad-utf8", 2, "scene_toml is not valid UTF-8"),
-        ("no-obstacle", 7, "cannot move obstacle 7: the scene has 0 obstacles"),
-        ("too-small", 6, "capacity holds 1 particles but the simulation has 1152"),
-        ("no-chunk", 7, "particle chunk 1 does not exist: the simulation has 1"),
+        (
+            "no-obstacle",
+            7,
+            "cannot move obstacle 7: the scene has 0 obstacles",
+        ),
+        (
+            "too-small",
+            6,
+            "capacity holds 1 particles but the simulation has 1152",
+        ),
+        (
+            "no-chunk",
+            7,
+            "particle chunk 1 does not exist: the simulation has 1",
+        ),
         ("destroyed-step", 5, "no live simulation has the handle"),
         ("destroyed-destroy", 5, "no live simulation has the handle"),
         ("never-created", 5, "no live simulation has the handle 0"),

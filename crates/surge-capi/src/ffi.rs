@@ -28,7 +28,10 @@ pub type VkBuffer = u64;
 /// `VkPhysicalDeviceFeatures`.
 pub type VkPhysicalDeviceFeatures = vk::PhysicalDeviceFeatures;
 /// `PFN_vkGetInstanceProcAddr` (may be null where a function pointer is optional).
-#[allow(non_camel_case_types, reason = "Vulkan's own name, which the header uses")]
+#[allow(
+    non_camel_case_types,
+    reason = "Vulkan's own name, which the header uses"
+)]
 pub type PFN_vkGetInstanceProcAddr = Option<vk::PFN_vkGetInstanceProcAddr>;
 
 /// What an entry point did.
@@ -349,8 +352,13 @@ unsafe fn app_instance(desc: &SurgeVulkanInstance) -> Result<AppInstance<'_>, Er
     // SAFETY: a valid instance created through this loader (the caller's contract).
     let instance = unsafe { ash::Instance::load(entry.static_fn(), handle) };
     // SAFETY: the caller's contract.
-    let extensions =
-        unsafe { strings(desc.extensions, desc.extension_count, "instance->extensions") }?;
+    let extensions = unsafe {
+        strings(
+            desc.extensions,
+            desc.extension_count,
+            "instance->extensions",
+        )
+    }?;
     Ok(AppInstance {
         entry,
         instance,
@@ -376,8 +384,13 @@ unsafe fn app_context(
     // SAFETY: a valid device created from this instance (the caller's contract).
     let ash_device = unsafe { ash::Device::load(app.instance.fp_v1_0(), handle) };
     // SAFETY: the caller's contract.
-    let extensions =
-        unsafe { strings(device.extensions, device.extension_count, "device->extensions") }?;
+    let extensions = unsafe {
+        strings(
+            device.extensions,
+            device.extension_count,
+            "device->extensions",
+        )
+    }?;
     let raw_device = RawDevice {
         device: &ash_device,
         extensions: &extensions,
@@ -456,14 +469,21 @@ pub unsafe extern "C" fn surge_vulkan_device_requirements(
         let needs = vulkan::device_requirements(&app.raw())?;
         // The extension names are wgpu's `&'static CStr`s; the array of pointers to them is kept
         // for the life of the process, one per distinct list (the same device gives the same).
-        let names: Vec<usize> = needs.extensions.iter().map(|e| e.as_ptr() as usize).collect();
+        let names: Vec<usize> = needs
+            .extensions
+            .iter()
+            .map(|e| e.as_ptr() as usize)
+            .collect();
         let pointer = static_list(names);
         *requirements = SurgeDeviceRequirements {
             extensions: pointer as *const *const c_char,
             extension_count: needs.extensions.len() as u32,
             features: needs.features.core,
             timeline_semaphore: needs.features.timeline_semaphore.into(),
-            zero_initialize_workgroup_memory: needs.features.zero_initialize_workgroup_memory.into(),
+            zero_initialize_workgroup_memory: needs
+                .features
+                .zero_initialize_workgroup_memory
+                .into(),
         };
         Ok(())
     })
