@@ -121,6 +121,11 @@ impl App {
             vk::PhysicalDeviceTimelineSemaphoreFeatures::default().timeline_semaphore(true);
         let mut zero = vk::PhysicalDeviceZeroInitializeWorkgroupMemoryFeatures::default()
             .shader_zero_initialize_workgroup_memory(true);
+        let mut robustness2 = vk::PhysicalDeviceRobustness2FeaturesEXT::default()
+            .robust_buffer_access2(features.robust_buffer_access2)
+            .robust_image_access2(features.robust_image_access2);
+        let mut image_robustness = vk::PhysicalDeviceImageRobustnessFeatures::default()
+            .robust_image_access(features.robust_image_access);
         let mut info = vk::DeviceCreateInfo::default()
             .queue_create_infos(&queues)
             .enabled_extension_names(&names)
@@ -130,6 +135,12 @@ impl App {
         }
         if features.zero_initialize_workgroup_memory {
             info = info.push_next(&mut zero);
+        }
+        if features.robust_buffer_access2 || features.robust_image_access2 {
+            info = info.push_next(&mut robustness2);
+        }
+        if features.robust_image_access {
+            info = info.push_next(&mut image_robustness);
         }
         // SAFETY: the physical device belongs to the instance; the extensions and features are
         // ones it reported (Surge's requirements list only those it has).

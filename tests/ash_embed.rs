@@ -86,6 +86,21 @@ fn the_device_check_names_what_is_missing() {
         matches!(&e, VulkanError::MissingExtension(name) if name == first.to_str().expect("ASCII")),
         "{e:?}"
     );
+    // A feature of the pNext chain that wgpu's shaders rely on (lavapipe has VK_EXT_robustness2).
+    assert!(
+        requirements.features.robust_buffer_access2,
+        "{requirements:?}"
+    );
+    let without = vulkan::EnabledFeatures {
+        robust_buffer_access2: false,
+        ..enabled
+    };
+    let e = vulkan::check_device(&requirements, &app.extensions, &without, &limits, features)
+        .expect_err("robustBufferAccess2 left out");
+    assert!(
+        matches!(e, VulkanError::MissingFeature("robustBufferAccess2")),
+        "{e:?}"
+    );
     let lowered = wgpu::Limits {
         max_storage_buffers_per_shader_stage: 4,
         ..limits

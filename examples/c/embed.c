@@ -116,6 +116,15 @@ static void create_device(App *app, int drop_robustness) {
         .sType = VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_ZERO_INITIALIZE_WORKGROUP_MEMORY_FEATURES,
         .shaderZeroInitializeWorkgroupMemory = VK_TRUE,
     };
+    VkPhysicalDeviceRobustness2FeaturesEXT robustness2 = {
+        .sType = VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_ROBUSTNESS_2_FEATURES_EXT,
+        .robustBufferAccess2 = needs.robust_buffer_access2 ? VK_TRUE : VK_FALSE,
+        .robustImageAccess2 = needs.robust_image_access2 ? VK_TRUE : VK_FALSE,
+    };
+    VkPhysicalDeviceImageRobustnessFeatures image_robustness = {
+        .sType = VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_IMAGE_ROBUSTNESS_FEATURES,
+        .robustImageAccess = VK_TRUE,
+    };
     void *next = NULL;
     if (needs.timeline_semaphore) {
         timeline.pNext = next;
@@ -124,6 +133,14 @@ static void create_device(App *app, int drop_robustness) {
     if (needs.zero_initialize_workgroup_memory) {
         zero.pNext = next;
         next = &zero;
+    }
+    if (needs.robust_buffer_access2 || needs.robust_image_access2) {
+        robustness2.pNext = next;
+        next = &robustness2;
+    }
+    if (needs.robust_image_access) {
+        image_robustness.pNext = next;
+        next = &image_robustness;
     }
     float priority = 1.0f;
     VkDeviceQueueCreateInfo queue = {
@@ -150,6 +167,9 @@ static void create_device(App *app, int drop_robustness) {
         .features = features,
         .timeline_semaphore = needs.timeline_semaphore,
         .zero_initialize_workgroup_memory = needs.zero_initialize_workgroup_memory,
+        .robust_buffer_access2 = needs.robust_buffer_access2,
+        .robust_image_access2 = needs.robust_image_access2,
+        .robust_image_access = needs.robust_image_access,
         .queue_family_index = app->queue_family,
         .queue_index = 0,
     };

@@ -67,6 +67,12 @@ typedef struct SurgeDeviceRequirements {
   // Non-zero: chain `VkPhysicalDeviceZeroInitializeWorkgroupMemoryFeatures` with
   // `shaderZeroInitializeWorkgroupMemory`.
   uint32_t zero_initialize_workgroup_memory;
+  // Non-zero: chain `VkPhysicalDeviceRobustness2FeaturesEXT` with `robustBufferAccess2`.
+  uint32_t robust_buffer_access2;
+  // Non-zero: chain `VkPhysicalDeviceRobustness2FeaturesEXT` with `robustImageAccess2`.
+  uint32_t robust_image_access2;
+  // Non-zero: chain `VkPhysicalDeviceImageRobustnessFeatures` with `robustImageAccess`.
+  uint32_t robust_image_access;
 } SurgeDeviceRequirements;
 
 // The app's device and the queue Surge submits on.
@@ -83,6 +89,12 @@ typedef struct SurgeVulkanDevice {
   uint32_t timeline_semaphore;
   // Non-zero when `shaderZeroInitializeWorkgroupMemory` was enabled.
   uint32_t zero_initialize_workgroup_memory;
+  // Non-zero when `VkPhysicalDeviceRobustness2FeaturesEXT::robustBufferAccess2` was enabled.
+  uint32_t robust_buffer_access2;
+  // Non-zero when `VkPhysicalDeviceRobustness2FeaturesEXT::robustImageAccess2` was enabled.
+  uint32_t robust_image_access2;
+  // Non-zero when `VkPhysicalDeviceImageRobustnessFeatures::robustImageAccess` was enabled.
+  uint32_t robust_image_access;
   // The queue family of Surge's queue.
   uint32_t queue_family_index;
   // The queue's index in its family.
@@ -164,7 +176,7 @@ extern "C" {
 const char *surge_last_error_message(void);
 
 // What the app's device must be created with for Surge on `instance->physical_device`: the
-// device extensions (static strings), the core features and the two `pNext` features to chain.
+// device extensions (static strings), the core features and the `pNext` features to chain.
 //
 // # Safety
 // `instance` is null or points to a valid description of a live instance; `requirements` is

@@ -107,6 +107,12 @@ pub struct SurgeVulkanDevice {
     pub timeline_semaphore: u32,
     /// Non-zero when `shaderZeroInitializeWorkgroupMemory` was enabled.
     pub zero_initialize_workgroup_memory: u32,
+    /// Non-zero when `VkPhysicalDeviceRobustness2FeaturesEXT::robustBufferAccess2` was enabled.
+    pub robust_buffer_access2: u32,
+    /// Non-zero when `VkPhysicalDeviceRobustness2FeaturesEXT::robustImageAccess2` was enabled.
+    pub robust_image_access2: u32,
+    /// Non-zero when `VkPhysicalDeviceImageRobustnessFeatures::robustImageAccess` was enabled.
+    pub robust_image_access: u32,
     /// The queue family of Surge's queue.
     pub queue_family_index: u32,
     /// The queue's index in its family.
@@ -128,6 +134,12 @@ pub struct SurgeDeviceRequirements {
     /// Non-zero: chain `VkPhysicalDeviceZeroInitializeWorkgroupMemoryFeatures` with
     /// `shaderZeroInitializeWorkgroupMemory`.
     pub zero_initialize_workgroup_memory: u32,
+    /// Non-zero: chain `VkPhysicalDeviceRobustness2FeaturesEXT` with `robustBufferAccess2`.
+    pub robust_buffer_access2: u32,
+    /// Non-zero: chain `VkPhysicalDeviceRobustness2FeaturesEXT` with `robustImageAccess2`.
+    pub robust_image_access2: u32,
+    /// Non-zero: chain `VkPhysicalDeviceImageRobustnessFeatures` with `robustImageAccess`.
+    pub robust_image_access: u32,
 }
 
 /// A frame's statistics (Surge's `FrameStats`, without the per-pass timings).
@@ -398,6 +410,9 @@ unsafe fn app_context(
             core: device.features,
             timeline_semaphore: device.timeline_semaphore != 0,
             zero_initialize_workgroup_memory: device.zero_initialize_workgroup_memory != 0,
+            robust_buffer_access2: device.robust_buffer_access2 != 0,
+            robust_image_access2: device.robust_image_access2 != 0,
+            robust_image_access: device.robust_image_access != 0,
         },
         queue_family_index: device.queue_family_index,
         queue_index: device.queue_index,
@@ -449,7 +464,7 @@ pub extern "C" fn surge_last_error_message() -> *const c_char {
 }
 
 /// What the app's device must be created with for Surge on `instance->physical_device`: the
-/// device extensions (static strings), the core features and the two `pNext` features to chain.
+/// device extensions (static strings), the core features and the `pNext` features to chain.
 ///
 /// # Safety
 /// `instance` is null or points to a valid description of a live instance; `requirements` is
@@ -484,6 +499,9 @@ pub unsafe extern "C" fn surge_vulkan_device_requirements(
                 .features
                 .zero_initialize_workgroup_memory
                 .into(),
+            robust_buffer_access2: needs.features.robust_buffer_access2.into(),
+            robust_image_access2: needs.features.robust_image_access2.into(),
+            robust_image_access: needs.features.robust_image_access.into(),
         };
         Ok(())
     })

@@ -8,9 +8,10 @@
 //! # Creating the device
 //! wgpu compiles its shaders for the Vulkan features it believes the device has, so the app
 //! creates its device with what [`device_requirements`] lists for its physical device: the device
-//! extensions, the core `VkPhysicalDeviceFeatures` and two features of the `pNext` chain
-//! (`timelineSemaphore`, `shaderZeroInitializeWorkgroupMemory`) where the device has them, on an
-//! instance of Vulkan 1.1 or newer. It then tells [`context_from_raw`] what it enabled
+//! extensions, the core `VkPhysicalDeviceFeatures` and the features of the `pNext` chain wgpu
+//! relies on where the device has them (`timelineSemaphore`, `shaderZeroInitializeWorkgroupMemory`,
+//! `robustBufferAccess2`, `robustImageAccess2`, `robustImageAccess`), on an instance of Vulkan 1.1
+//! or newer. It then tells [`context_from_raw`] what it enabled
 //! ([`RawVulkan`]); a device short of a requirement, or of Surge's limits (the physical device's,
 //! checked against what every Surge pass needs, see [`crate::required_limits`]), is refused with
 //! a [`VulkanError`] naming what is missing, before wgpu touches it. Vulkan cannot be asked which
@@ -138,8 +139,8 @@ pub struct DeviceRequirements {
     /// Device extensions to enable (`VK_KHR_swapchain` among them where the device has it: wgpu
     /// asks for it on every device).
     pub extensions: Vec<&'static CStr>,
-    /// The features to enable: the core ones in `VkDeviceCreateInfo::pEnabledFeatures`, the two
-    /// others in its `pNext` chain where they are `true`.
+    /// The features to enable: the core ones in `VkDeviceCreateInfo::pEnabledFeatures`, the
+    /// others in its `pNext` chain (each in its own structure) where they are `true`.
     pub features: EnabledFeatures,
 }
 
@@ -153,6 +154,12 @@ pub struct EnabledFeatures {
     /// `VkPhysicalDeviceZeroInitializeWorkgroupMemoryFeatures::shaderZeroInitializeWorkgroupMemory`
     /// (Vulkan 1.3).
     pub zero_initialize_workgroup_memory: bool,
+    /// `VkPhysicalDeviceRobustness2FeaturesEXT::robustBufferAccess2` (`VK_EXT_robustness2`).
+    pub robust_buffer_access2: bool,
+    /// `VkPhysicalDeviceRobustness2FeaturesEXT::robustImageAccess2` (`VK_EXT_robustness2`).
+    pub robust_image_access2: bool,
+    /// `VkPhysicalDeviceImageRobustnessFeatures::robustImageAccess` (Vulkan 1.3).
+    pub robust_image_access: bool,
 }
 
 /// The app's Vulkan objects, borrowed for [`device_requirements`] and [`context_from_raw`].
@@ -311,15 +318,21 @@ fn inspect(raw: &RawVulkan<'_>) -> Result<Inspected, VulkanError> {
             .get_core();
         (extensions, core)
     };
-    // The two features of the pNext chain that wgpu uses wherever the physical device has them:
-    // timeline semaphores (its fences) and zero-initialised workgroup memory (its shaders leave
-    // out their own zeroing, which Surge's scans rely on).
+    // The features of the pNext chain that wgpu uses wherever the physical device has them:
+    // timeline semaphores (its fences), zero-initialised workgroup memory (its shaders then leave
+    // out their own zeroing, which Surge's scans rely on) and robust buffer and image access
+    // (its shaders then leave out their own bounds checks).
     let mut timeline = vk::PhysicalDeviceTimelineSemaphoreFeatures::default();
     let mut zero = vk::PhysicalDeviceZeroInitializeWorkgroupMemoryFeatures::default();
+    let mut robustness2 = vk::PhysicalDeviceRobustness2FeaturesEXT::default();
+    let mut image_robustness = vk::PhysicalDeviceImageRobustnessFeatures::default();
     let has_timeline = device_version >= vk::API_VERSION_1_2
         || extensions.contains(&ash::khr::timeline_semaphore::NAME);
     let has_zero = device_version >= vk::API_VERSION_1_3
         || extensions.contains(&ash::khr::zero_initialize_workgroup_memory::NAME);
+    let has_robustness2 = extensions.contains(&ash::ext::robustness2::NAME);
+    let has_image_robustness = device_version >= vk::API_VERSION_1_3
+        || extensions.contains(&ash::ext::image_robustness::NAME);
     {
         let mut features2 = vk::PhysicalDeviceFeatures2::default();
         if has_timeline {
@@ -327,6 +340,12 @@ fn inspect(raw: &RawVulkan<'_>) -> Result<Inspected, VulkanError> {
         }
         if has_zero {
             features2 = features2.push_next(&mut zero);
+        }
+        if has_robustness2 {
+            features2 = features2.push_next(&mut robustness2);
+        }
+        if has_image_robustness {
+            features2 = features2.push_next(&mut image_robustness);
         }
         // SAFETY: Vulkan 1.1 (checked above) has vkGetPhysicalDeviceFeatures2; the chain holds
         // structures of the device's version or of extensions it supports.
@@ -342,6 +361,10 @@ fn inspect(raw: &RawVulkan<'_>) -> Result<Inspected, VulkanError> {
             timeline_semaphore: has_timeline && timeline.timeline_semaphore == vk::TRUE,
             zero_initialize_workgroup_memory: has_zero
                 && zero.shader_zero_initialize_workgroup_memory == vk::TRUE,
+            robust_buffer_access2: has_robustness2 && robustness2.robust_buffer_access2 == vk::TRUE,
+            robust_image_access2: has_robustness2 && robustness2.robust_image_access2 == vk::TRUE,
+            robust_image_access: has_image_robustness
+                && image_robustness.robust_image_access == vk::TRUE,
         },
     };
     Ok(Inspected {
@@ -381,13 +404,35 @@ pub fn check_device(
     if let Some(name) = missing_core_feature(&need.core, &features.core) {
         return Err(VulkanError::MissingFeature(name));
     }
-    if need.timeline_semaphore && !features.timeline_semaphore {
-        return Err(VulkanError::MissingFeature("timelineSemaphore"));
-    }
-    if need.zero_initialize_workgroup_memory && !features.zero_initialize_workgroup_memory {
-        return Err(VulkanError::MissingFeature(
+    let chained = [
+        (
+            need.timeline_semaphore,
+            features.timeline_semaphore,
+            "timelineSemaphore",
+        ),
+        (
+            need.zero_initialize_workgroup_memory,
+            features.zero_initialize_workgroup_memory,
             "shaderZeroInitializeWorkgroupMemory",
-        ));
+        ),
+        (
+            need.robust_buffer_access2,
+            features.robust_buffer_access2,
+            "robustBufferAccess2",
+        ),
+        (
+            need.robust_image_access2,
+            features.robust_image_access2,
+            "robustImageAccess2",
+        ),
+        (
+            need.robust_image_access,
+            features.robust_image_access,
+            "robustImageAccess",
+        ),
+    ];
+    if let Some((_, _, name)) = chained.iter().find(|(need, have, _)| *need && !*have) {
+        return Err(VulkanError::MissingFeature(name));
     }
     crate::limits::check_all(limits, wgpu_features)?;
     Ok(())
