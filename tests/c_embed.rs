@@ -2,8 +2,9 @@
 //! `crates/surge-capi/include/surge.h`, linked with `libsurge_capi` and `-lvulkan`, run on a small
 //! scene. Its frame statistics equal the CLI's (`surge run --backend gpu`, stats.jsonl) field for
 //! field (wall times aside), its `vkCmdCopyBuffer` of Surge's buffers equals
-//! `surge_simulation_read_particles`, and each bad input gives the expected status and message
-//! while the process goes on to exit 0.
+//! `surge_simulation_read_particles`, the first frame on a device Surge creates itself equals the
+//! one on the app's, and each bad input gives the expected status and message while the process
+//! goes on to exit 0.
 
 mod common;
 use common::{TestDir, gpu_skipped, surge, text};
@@ -133,6 +134,15 @@ fn the_c_example_matches_the_cli_and_refuses_bad_input() {
     assert_eq!(number(c_stats[FRAMES as usize], "particles"), 1152.0);
     assert_eq!(number(c_stats[FRAMES as usize], "frame"), f64::from(FRAMES));
 
+    // The first frame again, on a device Surge created itself: the same statistics.
+    let own = stdout
+        .lines()
+        .find_map(|l| l.strip_prefix("own stats "))
+        .unwrap_or_else(|| panic!("no `own stats` line in:\n{stdout}"));
+    for key in DETERMINISTIC {
+        let (a, b) = (number(own, key), number(c_stats[1], key));
+        assert!(a == b, "{key} = {a} (Surge's device), {b} (the app's)");
+    }
     let line = |prefix: &str| {
         stdout
             .lines()

@@ -3,7 +3,8 @@
  * The app creates its own instance and device (with what surge_vulkan_device_requirements lists),
  * hands them to Surge, steps FRAMES frames printing each frame's statistics, then copies Surge's
  * particle positions and ids out of Surge's own VkBuffers with a vkCmdCopyBuffer of its own and
- * checks them against surge_simulation_read_particles. Last, it shows that bad input gives an
+ * checks them against surge_simulation_read_particles, and runs the first frame again on a device
+ * Surge creates itself ("own stats" line). Last, it shows that bad input gives an
  * error status and a message, and the process goes on: null pointers, malformed scene TOML, a
  * destroyed handle, a device created without a feature Surge needs.
  *
@@ -365,6 +366,15 @@ int main(int argc, char **argv) {
         return 1;
     }
     printf("copy: equal\n");
+
+    /* The same scene on a device Surge creates itself: the same first frame. */
+    SurgeSimulation own;
+    CHECK_SURGE(surge_simulation_create(scene, NULL, NULL, &own));
+    SurgeFrameStats own_stats;
+    CHECK_SURGE(surge_simulation_step(own, &own_stats));
+    printf("own ");
+    print_stats(&own_stats);
+    CHECK_SURGE(surge_simulation_destroy(own));
 
     /* Bad input: an error status and a message each; the process goes on. */
     SurgeSimulation other;

@@ -780,3 +780,37 @@ pub unsafe extern "C" fn surge_simulation_move_obstacle(
 pub extern "C" fn surge_simulation_destroy(simulation: SurgeSimulation) -> SurgeStatus {
     guard(|| registry::remove(simulation.id))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A panic inside an entry point stops at the boundary: a status and the panic's message.
+    #[test]
+    fn a_panic_becomes_a_status_and_a_message() {
+        let status = guard(|| panic!("boom"));
+        assert_eq!(status, SurgeStatus::Panic);
+        // SAFETY: the message is a NUL-terminated string owned by this thread until its next call.
+        let message = unsafe { CStr::from_ptr(surge_last_error_message()) };
+        assert_eq!(message.to_str(), Ok("a panic inside Surge: boom"));
+        assert_eq!(guard(|| Ok(())), SurgeStatus::Ok);
+        // SAFETY: as above.
+        let message = unsafe { CStr::from_ptr(surge_last_error_message()) };
+        assert_eq!(message.to_bytes(), b"");
+    }
+
+    /// A handle that was never made is refused without touching anything.
+    #[test]
+    fn an_unknown_handle_is_refused() {
+        let status = surge_simulation_destroy(SurgeSimulation { id: u64::MAX });
+        assert_eq!(status, SurgeStatus::InvalidHandle);
+        // SAFETY: as above.
+        let message = unsafe { CStr::from_ptr(surge_last_error_message()) };
+        assert_eq!(
+            message.to_str(),
+            Ok(
+                "no live simulation has the handle 18446744073709551615 (destroyed, or never created)"
+            )
+        );
+    }
+}
