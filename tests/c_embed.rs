@@ -43,11 +43,15 @@ fn number(json: &str, key: &str) -> f64 {
         .unwrap_or_else(|e| panic!("{key}: {:?}: {e}", &rest[..end]))
 }
 
-/// Where cargo put the `surge` binary and, beside it, `libsurge_capi.so`.
+/// Where cargo put `libsurge_capi.so` for this test: the dev-dependency on `surge-capi` makes it
+/// build the library, every crate type of it, into the directory of the test binary itself
+/// (`target/release/deps`), fresh whenever the test is (the copy in `target/release/` is only
+/// refreshed by a build of `surge-capi` itself).
 fn artifacts() -> PathBuf {
-    Path::new(env!("CARGO_BIN_EXE_surge"))
+    std::env::current_exe()
+        .expect("the test binary's path")
         .parent()
-        .expect("the binary's directory")
+        .expect("its directory")
         .to_owned()
 }
 
