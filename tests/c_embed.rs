@@ -147,6 +147,14 @@ fn the_c_example_matches_the_cli_and_refuses_bad_input() {
         let (a, b) = (number(own, key), number(c_stats[1], key));
         assert!(a == b, "{key} = {a} (Surge's device), {b} (the app's)");
     }
+    // The scene with a box moved from code ran its frame with no particle inside the box.
+    let moved = stdout
+        .lines()
+        .find_map(|l| l.strip_prefix("moved stats "))
+        .unwrap_or_else(|| panic!("no `moved stats` line in:\n{stdout}"));
+    assert_eq!(number(moved, "frame"), 1.0, "{moved}");
+    assert_eq!(number(moved, "particles_in_solid"), 0.0, "{moved}");
+    assert!(number(moved, "max_speed").is_finite(), "{moved}");
     let line = |prefix: &str| {
         stdout
             .lines()

@@ -3,10 +3,11 @@
  * The app creates its own instance and device (with what surge_vulkan_device_requirements lists),
  * hands them to Surge, steps FRAMES frames printing each frame's statistics, then copies Surge's
  * particle positions and ids out of Surge's own VkBuffers with a vkCmdCopyBuffer of its own and
- * checks them against surge_simulation_read_particles, and runs the first frame again on a device
- * Surge creates itself ("own stats" line). Last, it shows that bad input gives an
- * error status and a message, and the process goes on: null pointers, malformed scene TOML, a
- * destroyed handle, a device created without a feature Surge needs.
+ * checks them against surge_simulation_read_particles. It runs the first frame again on a device
+ * Surge creates itself ("own stats" line), and a scene with a box moved from code ("moved stats").
+ * Last, it shows that bad input gives an error status and a message, and the process goes on:
+ * null pointers, malformed scene TOML, bad UTF-8, a destroyed handle, a device created without a
+ * feature Surge needs.
  *
  * Synchronisation (README, "Embedding"): Surge submits on the app's queue; when
  * surge_simulation_step has returned, the frame's writes are done, and a copy the app submits
@@ -14,7 +15,7 @@
  * The app waits for its copy (a fence) before the next Surge call.
  *
  *   cc -std=c11 examples/c/embed.c -Icrates/surge-capi/include -Ltarget/release -lsurge_capi \
- *      -lvulkan -Wl,-rpath,$PWD/target/release -o embed && ./embed SCENE.toml FRAMES
+ *      -lvulkan -lm -Wl,-rpath,$PWD/target/release -o embed && ./embed SCENE.toml FRAMES
  *
  * The test tests/c_embed.rs builds and runs it. Output: one "stats {json}" line per frame, then
  * "particles N", "copy: equal" and one "bad: NAME STATUS MESSAGE" line per bad input; exit status
@@ -375,6 +376,21 @@ int main(int argc, char **argv) {
     printf("own ");
     print_stats(&own_stats);
     CHECK_SURGE(surge_simulation_destroy(own));
+
+    /* An obstacle moved from code (a box beside the column, on Surge's own device). */
+    const char *with_box =
+        "[domain]\nsize = [0.16, 0.08, 0.04]\ncell_size = 0.01\n"
+        "[[fluid]]\nmin = [0.0, 0.0, 0.0]\nmax = [0.06, 0.06, 0.04]\n"
+        "[[obstacle]]\nshape = \"box\"\ncenter = [0.12, 0.02, 0.02]\nsize = [0.02, 0.02, 0.02]\n";
+    SurgeSimulation boxed;
+    CHECK_SURGE(surge_simulation_create_from_toml(with_box, NULL, NULL, &boxed));
+    CHECK_SURGE(surge_simulation_move_obstacle(boxed, 0, (const double[3]){0.11, 0.02, 0.02},
+                                               (const double[3]){0.0, 45.0, 0.0}));
+    SurgeFrameStats boxed_stats;
+    CHECK_SURGE(surge_simulation_step(boxed, &boxed_stats));
+    printf("moved ");
+    print_stats(&boxed_stats);
+    CHECK_SURGE(surge_simulation_destroy(boxed));
 
     /* Bad input: an error status and a message each; the process goes on. */
     SurgeSimulation other;

@@ -6,7 +6,9 @@
 //! [`required_limits`] (or [`required_limits_for_scene`]) and [`required_features`]; a device short
 //! of them is refused with [`GpuError::Limit`] naming the limit, before anything is created. The
 //! compiled pipelines of a device ([`Pipelines`]) are shared by every simulation built with
-//! [`GpuSimulation::with_pipelines`], so a second simulation or a reset compiles nothing.
+//! [`GpuSimulation::with_pipelines`], so a second simulation or a reset compiles nothing. An app
+//! that has a raw Vulkan instance and device rather than wgpu's hands them over with `vulkan`
+//! (native targets: `vulkan::context_from_raw`), which gives the particle buffers as `VkBuffer`s.
 //!
 //! # The public API
 //! An embedding app uses [`GpuSimulation`] (created, stepped, read and reset; `step` and
