@@ -1,6 +1,6 @@
 //! `include/surge.h` is what cbindgen makes of the crate now: regenerated and compared, so a
 //! change to the C API that was not carried into the checked-in header fails here.
-//! `SURGE_UPDATE_HEADER=1 cargo test -p surge-capi --test header` rewrites it.
+//! `SURGE_UPDATE_HEADER=1 cargo test --workspace --release --test header` rewrites it.
 
 use std::path::Path;
 
@@ -24,6 +24,6 @@ fn the_checked_in_header_is_current() {
     assert!(
         checked_in == generated,
         "crates/surge-capi/include/surge.h is stale: regenerate it with \
-         `SURGE_UPDATE_HEADER=1 cargo test -p surge-capi --release --test header`"
+         `SURGE_UPDATE_HEADER=1 cargo test --workspace --release --test header`"
     );
 }
