@@ -1173,7 +1173,7 @@ fn run(args: Args, scene: Scene) -> anyhow::Result<()> {
         let n = f64::from(c.frames);
         let (sim, level, draw) = (c.simulation_ms / n, c.level_set_ms / n, c.draw_ms / n);
         println!(
-            "cost over {} frames: simulation {sim:.2} ms, level set {level:.2} ms, drawing {draw:.2} ms (the ray march included) a frame; the surface takes {:.1} % of the frame time",
+            "cost over {} frames: simulation {sim:.2} ms, level set {level:.2} ms, drawing {draw:.2} ms (the ray march included) a frame; the level set and the drawing take {:.1} % of the frame time",
             c.frames,
             100.0 * (level + draw) / (sim + level + draw)
         );
