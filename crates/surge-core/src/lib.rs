@@ -33,7 +33,7 @@ pub use emitter::{Emitter, Region, Sink};
 pub use grid::{CellType, Grid};
 pub use obstacle::{Axis, Keyframe, MeshShape, Obstacle, ObstacleSet, ObstacleShape};
 pub use scene::{
-    AUTO_MGPCG_UNKNOWNS, DEFAULT_VOLUME_CORRECTION, Domain, FluidBox, Kernel, Physics,
+    AUTO_MGPCG_UNKNOWNS, DEFAULT_VOLUME_CORRECTION, Domain, FluidBox, FreeSurface, Kernel, Physics,
     PressureSolver, Problem, Scene, SolverSettings, TimeSettings, Transfer, WallSlip,
 };
 pub use scene_file::{SceneError, SceneFileError, load_scene, parse_scene};

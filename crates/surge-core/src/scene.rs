@@ -203,6 +203,30 @@ impl PressureSolver {
     }
 }
 
+/// Where the pressure solve puts the free surface's condition p = 0 (docs/NUMERICS.md, "The free
+/// surface boundary").
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum FreeSurface {
+    /// p = 0 at the centre of the first air cell (first order: the surface's position is known
+    /// only to the cell, so a wave's restoring force changes only as particles cross cells).
+    #[default]
+    CellCentre,
+    /// p = 0 at the liquid surface between a fluid and an air cell centre, at the fraction
+    /// θ = φ_fluid/(φ_fluid − φ_air) of a particle level set sampled at the cell centres (the
+    /// ghost-fluid method of Gibou et al. 2002 and Enright et al. 2003, second order).
+    GhostFluid,
+}
+
+impl FreeSurface {
+    /// The name used in scene files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::CellCentre => "cell_centre",
+            Self::GhostFluid => "ghost_fluid",
+        }
+    }
+}
+
 /// Numerical settings of the solver.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SolverSettings {
@@ -220,6 +244,9 @@ pub struct SolverSettings {
     pub max_iterations: u32,
     /// Over-relaxation factor of `rbgs`; `None` picks `2/(1 + sin(π/n))` for the largest dimension n.
     pub sor_omega: Option<f64>,
+    /// Where the free surface's p = 0 sits: the first air cell's centre or (ghost fluid) the
+    /// level set's zero between the cell centres.
+    pub free_surface: FreeSurface,
     /// Particles seeded in every liquid cell (a cube such as 8 or 27 gives a stratified pattern).
     pub particles_per_cell: u32,
     /// Seed of the counter-based hash that jitters the particles.
@@ -239,6 +266,7 @@ impl Default for SolverSettings {
             tolerance: 1e-5,
             max_iterations: 1000,
             sor_omega: None,
+            free_surface: FreeSurface::CellCentre,
             particles_per_cell: 8,
             seed: 1,
             max_particles: None,

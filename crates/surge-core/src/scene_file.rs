@@ -14,7 +14,7 @@ use toml::Spanned;
 mod emitters;
 
 use crate::scene::{
-    Domain, FluidBox, Kernel, Physics, PressureSolver, Problem, Scene, SolverSettings,
+    Domain, FluidBox, FreeSurface, Kernel, Physics, PressureSolver, Problem, Scene, SolverSettings,
     TimeSettings, Transfer, WallSlip,
 };
 
@@ -277,6 +277,7 @@ struct RawSolver {
     tolerance: Option<S<f64>>,
     max_iterations: Option<S<u32>>,
     sor_omega: Option<S<f64>>,
+    free_surface: Option<S<RawFreeSurface>>,
     particles_per_cell: Option<S<u32>>,
     seed: Option<S<u64>>,
     max_particles: Option<S<u64>>,
@@ -287,6 +288,13 @@ struct RawSolver {
 struct RawFluid {
     min: S<[f64; 3]>,
     max: S<[f64; 3]>,
+}
+
+#[derive(Deserialize, Clone, Copy)]
+#[serde(rename_all = "snake_case")]
+enum RawFreeSurface {
+    CellCentre,
+    GhostFluid,
 }
 
 #[derive(Deserialize, Clone, Copy)]
@@ -416,6 +424,12 @@ impl RawScene {
                     sd.max_iterations,
                 ),
                 sor_omega: s.sor_omega.map(|v| take(spans, "solver.sor_omega", v)),
+                free_surface: s.free_surface.map_or(sd.free_surface, |v| {
+                    match take(spans, "solver.free_surface", v) {
+                        RawFreeSurface::CellCentre => FreeSurface::CellCentre,
+                        RawFreeSurface::GhostFluid => FreeSurface::GhostFluid,
+                    }
+                }),
                 particles_per_cell: take_or(
                     spans,
                     "solver.particles_per_cell",
@@ -529,6 +543,29 @@ mod tests {
         let text = format!("{GOOD}[solver]\npressure = \"multigrid\"\n");
         let e = errors(&text);
         assert_eq!(e[0].key, "solver.pressure", "{e:?}");
+    }
+
+    #[test]
+    fn free_surface_parses_and_bad_names_are_located() {
+        for (name, want) in [
+            ("cell_centre", FreeSurface::CellCentre),
+            ("ghost_fluid", FreeSurface::GhostFluid),
+        ] {
+            assert_eq!(want.name(), name);
+            let text = format!("{GOOD}[solver]\nfree_surface = \"{name}\"\n");
+            let s = parse_scene(&text, Path::new("t.toml"), None).expect("valid");
+            assert_eq!(s.solver.free_surface, want, "{name}");
+        }
+        let text = format!("{GOOD}[solver]\nfree_surface = \"second_order\"\n");
+        let e = errors(&text);
+        assert_eq!(e[0].key, "solver.free_surface", "{e:?}");
+        assert_eq!(e[0].line, Some(8), "{e:?}");
+        let err = parse_scene(&text, Path::new("scene.toml"), None).expect_err("invalid");
+        let msg = err.to_string();
+        assert!(
+            msg.starts_with("scene.toml:8:16: solver.free_surface: "),
+            "{msg}"
+        );
     }
 
     #[test]

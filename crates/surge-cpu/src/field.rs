@@ -69,4 +69,10 @@ pub struct ScratchBuffers {
     pub volume: crate::volume::VolumeScratch,
     /// The volume correction's solver work vectors (its solve runs beside the pressure solve).
     pub volume_solver: SolverWorkspace,
+    /// The ghost-fluid surface's level set at the cell centres, m (`crate::ghost`; empty with
+    /// the cell-centre condition).
+    pub ghost_phi: Vec<f32>,
+    /// The pressure system with the ghost-fluid diagonal (`system` stays first order: the volume
+    /// correction solves on it, as its GPU twin does).
+    pub ghost_system: PoissonSystem,
 }

@@ -15,6 +15,7 @@ pub mod extrapolate;
 pub mod field;
 pub mod forces;
 pub mod g2p;
+pub mod ghost;
 pub mod interp;
 pub mod kernel;
 pub mod p2g;

@@ -17,6 +17,26 @@ pub fn subtract_pressure_gradient(
     velocity: &mut FaceArrays,
     valid: &mut [Vec<u8>; 3],
 ) {
+    subtract_pressure_gradient_ghost(
+        grid, cell_type, pressure, None, dt, density, velocity, valid,
+    );
+}
+
+/// [`subtract_pressure_gradient`] with the ghost-fluid surface (`crate::ghost`) when `phi` (the
+/// level set at the cell centres) is given: across a face between a fluid and an air cell the
+/// difference `0 − p_fluid` is divided by that face's θ, the air side holding the ghost pressure
+/// `p_fluid·(1 − 1/θ)` instead of 0. `None` is the cell-centre condition.
+#[allow(clippy::too_many_arguments)]
+pub fn subtract_pressure_gradient_ghost(
+    grid: &Grid,
+    cell_type: &[CellType],
+    pressure: &[f64],
+    phi: Option<&[f32]>,
+    dt: f64,
+    density: f64,
+    velocity: &mut FaceArrays,
+    valid: &mut [Vec<u8>; 3],
+) {
     let scale = dt / (density * f64::from(grid.dx));
     for axis in 0..3 {
         let fd = grid.face_dims(axis);
@@ -32,6 +52,7 @@ pub fn subtract_pressure_gradient(
                         grid,
                         cell_type,
                         pressure,
+                        phi,
                         scale,
                         axis,
                         [j, k],
@@ -52,6 +73,7 @@ fn project_row(
     grid: &Grid,
     cell_type: &[CellType],
     pressure: &[f64],
+    phi: Option<&[f32]>,
     scale: f64,
     axis: usize,
     [j, k]: [usize; 2],
@@ -92,6 +114,7 @@ fn project_row(
         }
     };
     let (t_lo, t_hi) = (&cell_type[lo.clone()], &cell_type[hi.clone()]);
+    let ghost = phi.map(|phi| (&phi[lo.clone()], &phi[hi.clone()]));
     let (p_lo, p_hi) = (&pressure[lo], &pressure[hi]);
     let (vel, ok) = (&mut vel[faces.clone()], &mut ok[faces]);
     for n in 0..vel.len() {
@@ -100,7 +123,15 @@ fn project_row(
             vel[n] = 0.0;
             ok[n] = 1;
         } else if a == CellType::Fluid || b == CellType::Fluid {
-            let dp = p_hi[n] - p_lo[n];
+            let mut dp = p_hi[n] - p_lo[n];
+            if let Some((f_lo, f_hi)) = ghost {
+                // Where one side is air (p = 0 there) the surface lies at θ of the way across.
+                if a == CellType::Fluid && b == CellType::Air {
+                    dp /= f64::from(crate::ghost::theta(f_lo[n], f_hi[n]));
+                } else if a == CellType::Air && b == CellType::Fluid {
+                    dp /= f64::from(crate::ghost::theta(f_hi[n], f_lo[n]));
+                }
+            }
             vel[n] = (f64::from(vel[n]) - scale * dp) as f32;
             ok[n] = 1;
         } else {

@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use glam::Vec3;
 use rayon::prelude::*;
-use surge_core::{CellType, FrameStats, Grid, Scene, Transfer};
+use surge_core::{CellType, FrameStats, FreeSurface, Grid, Scene, Transfer};
 
 use crate::advect::advect_particles_from;
 use crate::bin::bin_particles;
@@ -18,7 +18,7 @@ use crate::forces::apply_gravity;
 use crate::g2p::{G2pSettings, grid_to_particles_sampling, samples_trilinear};
 use crate::p2g::{P2gParticles, particles_to_grid};
 use crate::pressure::{SolveParams, solve};
-use crate::project::subtract_pressure_gradient;
+use crate::project::subtract_pressure_gradient_ghost;
 use crate::reorder::ParticleOrder;
 use crate::seed::seed_particles;
 use crate::solid::SolidField;
@@ -259,6 +259,29 @@ impl CpuSimulation {
             Some(s) => s.classify(&self.grid, &self.scratch.bins, &mut self.field.cell_type),
             None => classify_cells(&self.scratch.bins, &mut self.field.cell_type),
         }
+    }
+
+    /// The ghost-fluid surface (`crate::ghost`): the level set at the cell centres into
+    /// `scratch.ghost_phi` and the pressure system with the ghost diagonal into
+    /// `scratch.ghost_system` (a copy of the first-order `scratch.system`, built first).
+    fn ghost_system(&mut self) {
+        let sc = &mut self.scratch;
+        crate::ghost::cell_phi(
+            &self.grid,
+            &self.field.cell_type,
+            &self.particles.positions,
+            &sc.bins,
+            self.scene.solver.particles_per_cell,
+            &mut sc.ghost_phi,
+        );
+        sc.ghost_system.clone_from(&sc.system);
+        crate::ghost::add_ghost_diagonal(
+            &mut sc.ghost_system,
+            &self.grid,
+            &self.field.cell_type,
+            &sc.ghost_phi,
+            self.solids.as_ref().map(|s| &s.open),
+        );
     }
 
     /// Pass 7, with the obstacles' velocities when there are any.
@@ -530,6 +553,10 @@ impl CpuSimulation {
             Some(s) => s.rebuild_system(&g, &self.field.cell_type, &mut self.scratch.system),
             None => self.scratch.system.rebuild(&g, &self.field.cell_type),
         }
+        let ghost = self.scene.solver.free_surface == FreeSurface::GhostFluid;
+        if ghost {
+            self.ghost_system();
+        }
         let s = self.scene.solver.clone();
         // The volume correction's solve needs only the binning, the cell types and this system,
         // so it runs beside the pressure solve (each solve's PCG is mostly serial); its
@@ -539,7 +566,7 @@ impl CpuSimulation {
         let (report, volume) = rayon::join(
             || {
                 solve(
-                    &sc.system,
+                    if ghost { &sc.ghost_system } else { &sc.system },
                     &sc.rhs,
                     &mut self.field.pressure,
                     &SolveParams {
@@ -580,12 +607,14 @@ impl CpuSimulation {
         }
         lap(&mut self.pass_ms, 9);
         let f = &mut self.field;
+        let phi = ghost.then_some(&self.scratch.ghost_phi[..]);
         match &self.solids {
             Some(s) => {
-                s.project(
+                s.project_ghost(
                     &g,
                     &f.cell_type,
                     &f.pressure,
+                    phi,
                     dt,
                     density,
                     &mut f.velocity,
@@ -594,10 +623,11 @@ impl CpuSimulation {
                 stats.max_divergence = s.max_divergence(&g, &f.velocity, &f.cell_type);
             }
             None => {
-                subtract_pressure_gradient(
+                subtract_pressure_gradient_ghost(
                     &g,
                     &f.cell_type,
                     &f.pressure,
+                    phi,
                     dt,
                     density,
                     &mut f.velocity,

@@ -375,6 +375,26 @@ impl SolidField {
         velocity: &mut FaceArrays,
         valid: &mut [Vec<u8>; 3],
     ) {
+        self.project_ghost(
+            grid, cell_type, pressure, None, dt, density, velocity, valid,
+        );
+    }
+
+    /// [`Self::project`] with the ghost-fluid surface when `phi` (the level set at the cell
+    /// centres, `crate::ghost`) is given: an open face between a fluid and an air cell divides its
+    /// pressure difference by its θ.
+    #[allow(clippy::too_many_arguments)]
+    pub fn project_ghost(
+        &self,
+        grid: &Grid,
+        cell_type: &[CellType],
+        pressure: &[f64],
+        phi: Option<&[f32]>,
+        dt: f64,
+        density: f64,
+        velocity: &mut FaceArrays,
+        valid: &mut [Vec<u8>; 3],
+    ) {
         let scale = dt / (density * f64::from(grid.dx));
         for axis in 0..3 {
             let fd = grid.face_dims(axis);
@@ -402,7 +422,10 @@ impl SolidField {
                                 grid.cell_index(i, j, k),
                             );
                             if cell_type[a] == CellType::Fluid || cell_type[b] == CellType::Fluid {
-                                let dp = pressure[b] - pressure[a];
+                                let mut dp = pressure[b] - pressure[a];
+                                if let Some(phi) = phi {
+                                    dp /= f64::from(crate::ghost::face_theta(cell_type, phi, a, b));
+                                }
                                 vel[l] = (f64::from(vel[l]) - scale * dp) as f32;
                                 ok[l] = 1;
                             } else {

@@ -7,7 +7,7 @@ use glam::Vec3;
 use surge_core::reference::{
     BoxMode, G, Sloshing, kinetic_energy, period_from_zero_crossings, tank as tank_scene,
 };
-use surge_core::{CellType, Kernel, PressureSolver, Transfer};
+use surge_core::{CellType, FreeSurface, Kernel, PressureSolver, Transfer};
 use surge_cpu::CpuSimulation;
 
 /// docs/NUMERICS.md, "Validation cases", case 2 with p = 0 at the centre of the first air cell (the
@@ -67,6 +67,75 @@ fn hydrostatic_tank_stays_at_rest_for_one_second(
     eprintln!(
         "hydrostatic {transfer:?} {kernel:?} {pressure:?}: max speed {worst_speed:.3e} m/s, pressure error {worst:.3e} Pa"
     );
+}
+
+/// Case 2 with the ghost-fluid surface (docs/NUMERICS.md, "The free surface boundary"), on the
+/// sloshing tank at zero amplitude (32 cells across, 16 deep, particles on the 8-a-cell lattice):
+/// p = 0 now sits at the level set's zero, which for the lattice lies 0.014Δx above the liquid's
+/// top H (`ghost::tests`), so the pressure is ρg(H + δ − y) with |δ| < 0.1Δx instead of the
+/// cell-centre condition's ρg(H − y) + ρgΔx/2, and the liquid stays at rest.
+///
+/// Not with the jittered seeding of `tank`: there the level set's zero varies by about 0.25Δx from
+/// column to column, the surface is not level, and the liquid starts moving (measured: 0.1 m/s
+/// within the first second with every solver). That limit is in docs/NUMERICS.md.
+fn hydrostatic_ghost_fluid(pressure: PressureSolver) {
+    let case = Sloshing::new(32, 0.0);
+    let mut scene = case.scene.clone();
+    scene.solver.pressure = pressure;
+    scene.solver.free_surface = FreeSurface::GhostFluid;
+    scene.time.fps = 30.0;
+    let (dx, h) = (scene.domain.cell_size, case.depth);
+    let velocities = vec![Vec3::ZERO; case.positions.len()];
+    let mut sim =
+        CpuSimulation::from_particles(&scene, case.positions.clone(), velocities).expect("valid");
+    let mut worst_speed = 0.0f64;
+    for _ in 0..15 {
+        let stats = sim.advance_frame().expect("stable");
+        worst_speed = worst_speed.max(stats.max_speed);
+    }
+    let grid = sim.grid();
+    let rho_g = scene.physics.density * G;
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for c in 0..grid.cell_count() {
+        if sim.field().cell_type[c] != CellType::Fluid {
+            continue;
+        }
+        let [_, j, _] = grid.cell_coords(c);
+        let y = (j as f64 + 0.5) * dx;
+        // δ = p/(ρg) − (H − y), the surface's height above H that this cell's pressure implies.
+        let delta = sim.field().pressure[c] / rho_g - (h - y);
+        lo = lo.min(delta);
+        hi = hi.max(delta);
+    }
+    eprintln!(
+        "hydrostatic ghost fluid {pressure:?}: max speed {worst_speed:.3e} m/s, δ in [{:.4}, {:.4}] Δx",
+        lo / dx,
+        hi / dx
+    );
+    // docs/ARCHITECTURE.md, "Targets" (< 1e-5 m/s), as the cell-centre tests above; measured
+    // 1.9e-6 (PCG) and 2.2e-6 m/s (MGPCG), above issue 18's goal of 1e-6.
+    assert!(worst_speed < 1e-5, "spurious speed {worst_speed} m/s");
+    // The solver's tolerance (1e-5 of ρgH) is far inside these bounds.
+    assert!(
+        lo > -0.1 * dx && hi < 0.1 * dx,
+        "surface offset δ in [{lo}, {hi}] m, want within 0.1Δx"
+    );
+}
+
+#[test]
+fn hydrostatic_rest_ghost_fluid_pcg() {
+    hydrostatic_ghost_fluid(PressureSolver::Pcg);
+}
+
+#[test]
+fn hydrostatic_rest_ghost_fluid_mgpcg() {
+    hydrostatic_ghost_fluid(PressureSolver::Mgpcg);
+}
+
+#[test]
+fn hydrostatic_rest_ghost_fluid_rbgs_jacobi() {
+    hydrostatic_ghost_fluid(PressureSolver::Rbgs);
+    hydrostatic_ghost_fluid(PressureSolver::Jacobi);
 }
 
 #[test]
@@ -222,6 +291,90 @@ fn sloshing_first_mode_period_matches_linear_theory() {
         err < 0.03,
         "period {period} s vs {theory} s ({:.2} %)",
         err * 100.0
+    );
+}
+
+/// The sloshing case of [`sloshing_first_mode_period_matches_linear_theory`] at `amplitude_cells`
+/// cells of amplitude (96 cells across) with the free-surface condition `surface` and volume
+/// correction `kappa`: (measured period, `None` with fewer than four zero crossings in 0.85 s;
+/// linear theory), s.
+fn sloshing_period(amplitude_cells: f64, surface: FreeSurface, kappa: f64) -> (Option<f64>, f64) {
+    let mut case = Sloshing::new(96, amplitude_cells * 0.1 / 96.0);
+    case.scene.solver.free_surface = surface;
+    case.scene.physics.volume_correction = kappa;
+    let velocities = vec![Vec3::ZERO; case.positions.len()];
+    let mut sim = CpuSimulation::from_particles(&case.scene, case.positions.clone(), velocities)
+        .expect("valid");
+    let mut samples = vec![(0.0, case.signal(sim.positions()))];
+    while sim.time() < 0.85 {
+        sim.advance_frame().expect("stable");
+        samples.push((sim.time(), case.signal(sim.positions())));
+    }
+    (period_from_zero_crossings(&samples), case.linear_period())
+}
+
+/// The ghost-fluid surface (docs/NUMERICS.md, "The free surface boundary") puts the sloshing
+/// period within 2 % of linear theory at 2.4 cells of amplitude (measured +0.41 %; the cell-centre
+/// condition +1.58 %, and +6.4 % at one cell). Without the volume correction: with the default
+/// κ = 0.5 the period of either condition comes out short by 2–3 % more (ghost fluid −2.75 % here),
+/// which is the volume correction's doing, not the boundary's (issue 18 item 3; the sweep over 1,
+/// 2.4 and 4.8 cells, both conditions and both κ, is `sloshing_amplitude_sweep`).
+#[test]
+fn ghost_fluid_sloshing_period_within_two_percent_at_small_amplitude() {
+    let (period, theory) = sloshing_period(2.4, FreeSurface::GhostFluid, 0.0);
+    let period = period.expect("at least four zero crossings");
+    let err = (period - theory).abs() / theory;
+    eprintln!(
+        "ghost fluid, 2.4 cells: period {period:.5} s, theory {theory:.5} s, error {:.2} %",
+        err * 100.0
+    );
+    assert!(
+        err < 0.02,
+        "period {period} s vs {theory} s ({:.2} %)",
+        err * 100.0
+    );
+}
+
+/// The period error at 1, 2.4 and 4.8 cells of amplitude with both free-surface conditions, with
+/// and without the volume correction: the table of docs/NUMERICS.md, "The free surface boundary".
+/// Twelve 0.85 s runs (about 80 s), so not in CI: `cargo test --workspace --release --locked -p
+/// surge-cpu --test physics sloshing_amplitude_sweep -- --ignored --nocapture`. Asserts the goal of
+/// the ghost-fluid surface without the volume correction (within 2 % at each amplitude).
+#[test]
+#[ignore = "twelve sloshing runs; run by hand (see the doc comment)"]
+fn sloshing_amplitude_sweep() {
+    let mut worst = 0.0f64;
+    for kappa in [0.0, surge_core::DEFAULT_VOLUME_CORRECTION] {
+        for surface in [FreeSurface::CellCentre, FreeSurface::GhostFluid] {
+            for cells in [1.0, 2.4, 4.8] {
+                let (period, theory) = sloshing_period(cells, surface, kappa);
+                let name = surface.name();
+                let Some(period) = period else {
+                    eprintln!(
+                        "κ {kappa} {name:>11} a = {cells} cells: fewer than four zero crossings"
+                    );
+                    assert_eq!(
+                        surface,
+                        FreeSurface::CellCentre,
+                        "ghost fluid must oscillate"
+                    );
+                    continue;
+                };
+                let err = (period - theory) / theory;
+                eprintln!(
+                    "κ {kappa} {name:>11} a = {cells} cells: period {period:.5} s, theory {theory:.5} s, error {:+.2} %",
+                    err * 100.0
+                );
+                if surface == FreeSurface::GhostFluid && kappa == 0.0 {
+                    worst = worst.max(err.abs());
+                }
+            }
+        }
+    }
+    assert!(
+        worst < 0.02,
+        "ghost fluid: worst period error {:.2} %",
+        worst * 100.0
     );
 }
 

@@ -1,0 +1,300 @@
+//! The ghost-fluid free surface (Gibou et al. 2002, Enright et al. 2003; docs/NUMERICS.md, "The
+//! free surface boundary"): p = 0 at the liquid surface between a fluid cell and an air cell
+//! instead of at the air cell's centre.
+//!
+//! The surface's position comes from a particle level set φ sampled at the cell centres (negative
+//! in the liquid). Across a face between fluid cell i and air cell j the surface lies at the
+//! fraction `θ = φ_i/(φ_i − φ_j)` of the way from i's centre to j's, and the ghost pressure on the
+//! air side is the linear extrapolation through p = 0 there, `p_j^G = p_i·(1 − 1/θ)`. So
+//!
+//! - the Poisson row of i gets `w/θ` on its diagonal for that face instead of `w` (w the face's
+//!   open fraction, 1 without obstacles): [`add_ghost_diagonal`], applied to the system that
+//!   `PoissonSystem::rebuild` or `SolidField::rebuild_system` built;
+//! - the projection subtracts `(0 − p_i)/(θΔx)` across the face instead of `(0 − p_i)/Δx`
+//!   ([`face_theta`], used by `project` and `SolidField::project`).
+//!
+//! # The level set
+//! Zhu & Bridson's (2005) averaged-position field, cheap and local: at a cell centre x,
+//! `φ(x) = |x − x̄| − r`, x̄ the mean of the particles within `R` of x weighted by
+//! `(1 − d²/R²)³`, r = [`surge_core::surface::RADIUS_PER_SPACING`] particle spacings and
+//! `R` = [`KERNEL_CELLS`] cells, so every particle it needs is binned in the cell's 3×3×3
+//! neighbourhood. With no particle within R, φ = R − r (where a last particle leaving the ball
+//! takes it). The constants were chosen on the seeded lattice (8 particles a cell): a flat
+//! surface at a cell face is placed 0.01Δx above its height, one half-way through a cell 0.07Δx
+//! above it, where the cell-centre condition puts it 0.5Δx and 1Δx above.
+//!
+//! Only the surface band needs φ: fluid cells with an air face-neighbour and air cells with a
+//! fluid face-neighbour. Other cells get φ = −r (fluid, solid) or R − r (air) without a search, so
+//! a deep tank costs one pass over the band. The GPU twin (`shaders/ghost_phi.wgsl`) evaluates
+//! the same sums in the same order in f32.
+//!
+//! # Limits of θ
+//! θ is clamped to `[THETA_MIN, 1]`. The level set and the cell types come from the same particles
+//! but not by the same rule, so they can disagree: an air cell whose centre the level set calls
+//! liquid (φ_j ≤ 0) gets θ = 1, the cell-centre condition; a fluid cell whose centre it calls air
+//! (φ_i ≥ 0, a few particles in a corner) gets [`THETA_MIN`], p close to 0 there.
+
+use rayon::prelude::*;
+use surge_core::{CellType, Grid};
+
+use crate::bin::CellBins;
+use crate::field::FaceArrays;
+use crate::pressure::PoissonSystem;
+
+/// Smallest θ: the surface no closer to a fluid cell's centre than 1 % of a cell. Keeps the
+/// diagonal (at most 100 per face) and the face factor finite where φ_i ≥ 0 or the surface nearly
+/// touches the centre; the row is then nearly p = 0, which is what a surface that close means.
+pub const THETA_MIN: f32 = 0.01;
+
+/// Kernel radius R of the level set's weighted mean, in cells. 1.5 is the most the 3×3×3
+/// neighbourhood of a cell centre holds whole.
+pub const KERNEL_CELLS: f32 = 1.5;
+
+/// The level set's radius r and kernel radius R (m) for cells of `dx` m seeded with
+/// `particles_per_cell` particles.
+pub fn radii(dx: f32, particles_per_cell: u32) -> (f32, f32) {
+    let spacing = dx / (particles_per_cell.max(1) as f32).cbrt();
+    (
+        surge_core::surface::RADIUS_PER_SPACING * spacing,
+        KERNEL_CELLS * dx,
+    )
+}
+
+/// The fraction θ of the way from a fluid cell's centre (level set `phi_fluid`) to an air cell's
+/// (`phi_air`) at which the surface lies, clamped as the module docs say.
+#[inline]
+pub fn theta(phi_fluid: f32, phi_air: f32) -> f32 {
+    if !(phi_air > 0.0) {
+        1.0
+    } else if !(phi_fluid < 0.0) {
+        THETA_MIN
+    } else {
+        (phi_fluid / (phi_fluid - phi_air)).clamp(THETA_MIN, 1.0)
+    }
+}
+
+/// θ of the face between cells `a` and `b` when one is fluid and the other air, else 1: the
+/// projection divides that face's pressure difference by it.
+#[inline]
+pub fn face_theta(cell_type: &[CellType], phi: &[f32], a: usize, b: usize) -> f32 {
+    match (cell_type[a], cell_type[b]) {
+        (CellType::Fluid, CellType::Air) => theta(phi[a], phi[b]),
+        (CellType::Air, CellType::Fluid) => theta(phi[b], phi[a]),
+        _ => 1.0,
+    }
+}
+
+/// Whether cell `c` lies in the surface band: fluid with an air face-neighbour or air with a fluid
+/// one.
+fn in_band(grid: &Grid, cell_type: &[CellType], c: usize) -> bool {
+    let other = match cell_type[c] {
+        CellType::Fluid => CellType::Air,
+        CellType::Air => CellType::Fluid,
+        CellType::Solid => return false,
+    };
+    let [nx, ny, nz] = grid.dims;
+    let [i, j, k] = grid.cell_coords(c);
+    let (nxy, t) = (nx * ny, |n: usize| cell_type[n] == other);
+    (i > 0 && t(c - 1))
+        || (i + 1 < nx && t(c + 1))
+        || (j > 0 && t(c - nx))
+        || (j + 1 < ny && t(c + nx))
+        || (k > 0 && t(c - nxy))
+        || (k + 1 < nz && t(c + nxy))
+}
+
+/// The level set at every cell centre (module docs), m, into `phi` (resized to the cell count).
+/// `positions` are the particles' world positions, `bins` their binning by cell.
+pub fn cell_phi(
+    grid: &Grid,
+    cell_type: &[CellType],
+    positions: &[glam::Vec3],
+    bins: &CellBins,
+    particles_per_cell: u32,
+    phi: &mut Vec<f32>,
+) {
+    let (r, big_r) = radii(grid.dx, particles_per_cell);
+    let inv_r2 = 1.0 / (big_r * big_r);
+    let [nx, ny, nz] = grid.dims;
+    phi.resize(grid.cell_count(), 0.0);
+    phi.par_iter_mut().enumerate().for_each(|(c, out)| {
+        if !in_band(grid, cell_type, c) {
+            *out = if cell_type[c] == CellType::Air {
+                big_r - r
+            } else {
+                -r
+            };
+            return;
+        }
+        let [i, j, k] = grid.cell_coords(c);
+        let x = glam::Vec3::new(i as f32 + 0.5, j as f32 + 0.5, k as f32 + 0.5) * grid.dx;
+        let extent = grid.extent();
+        let (mut sw, mut sx) = (0.0f32, glam::Vec3::ZERO);
+        // Neighbour offsets −1, 0, 1 per axis; one beyond a domain wall reads the mirror image of
+        // the cell inside it (particles reflected across the wall), so that the wall does not
+        // pull x̄ inwards and a level surface stays level up to the wall.
+        let side = |n: usize, len: usize, o: i32| -> (usize, i32) {
+            match (n as i64 + i64::from(o), o) {
+                (-1, _) => (0, -1),
+                (m, _) if m == len as i64 => (len - 1, 1),
+                (m, _) => (m as usize, 0),
+            }
+        };
+        for ok in -1..=1 {
+            let (kk, mz) = side(k, nz, ok);
+            for oj in -1..=1 {
+                let (jj, my) = side(j, ny, oj);
+                for oi in -1..=1 {
+                    let (ii, mx) = side(i, nx, oi);
+                    let mirror = [mx, my, mz];
+                    for &p in bins.cell(grid.cell_index(ii, jj, kk)) {
+                        let mut xp = positions[p as usize];
+                        for a in 0..3 {
+                            match mirror[a] {
+                                -1 => xp[a] = -xp[a],
+                                1 => xp[a] = 2.0 * extent[a] - xp[a],
+                                _ => {}
+                            }
+                        }
+                        let d = xp - x;
+                        let q = (d.x * d.x + d.y * d.y + d.z * d.z) * inv_r2;
+                        if q < 1.0 {
+                            let s = 1.0 - q;
+                            let w = s * s * s;
+                            sw += w;
+                            sx += w * xp;
+                        }
+                    }
+                }
+            }
+        }
+        *out = if sw > 0.0 {
+            (x - sx / sw).length() - r
+        } else {
+            big_r - r
+        };
+    });
+}
+
+/// Adds the ghost-fluid diagonal to `system` (built for `cell_type` with the first-order rule,
+/// each open air face adding its weight w to the diagonal): `w·(1/θ − 1)` per fluid–air face.
+/// `open` holds the obstacles' face open fractions (`SolidField::open`), `None` without obstacles
+/// (every interior face open).
+pub fn add_ghost_diagonal(
+    system: &mut PoissonSystem,
+    grid: &Grid,
+    cell_type: &[CellType],
+    phi: &[f32],
+    open: Option<&FaceArrays>,
+) {
+    let [nx, ny, nz] = grid.dims;
+    let nxy = nx * ny;
+    system
+        .diag
+        .par_chunks_mut(nxy.max(1))
+        .enumerate()
+        .for_each(|(k, diag)| {
+            for j in 0..ny {
+                for i in 0..nx {
+                    let c = grid.cell_index(i, j, k);
+                    if cell_type[c] != CellType::Fluid || diag[i + nx * j] == 0.0 {
+                        continue;
+                    }
+                    // Neighbour and the face between, −x, +x, −y, +y, −z, +z.
+                    let sides = [
+                        (i > 0, c.wrapping_sub(1), 0, [i, j, k]),
+                        (i + 1 < nx, c + 1, 0, [i + 1, j, k]),
+                        (j > 0, c.wrapping_sub(nx), 1, [i, j, k]),
+                        (j + 1 < ny, c + nx, 1, [i, j + 1, k]),
+                        (k > 0, c.wrapping_sub(nxy), 2, [i, j, k]),
+                        (k + 1 < nz, c + nxy, 2, [i, j, k + 1]),
+                    ];
+                    let mut extra = 0.0f32;
+                    for (inside, n, axis, f) in sides {
+                        if !inside || cell_type[n] != CellType::Air {
+                            continue;
+                        }
+                        let w =
+                            open.map_or(1.0, |o| o[axis][grid.face_index(axis, f[0], f[1], f[2])]);
+                        if w > 0.0 {
+                            extra += w * (1.0 / theta(phi[c], phi[n]) - 1.0);
+                        }
+                    }
+                    diag[i + nx * j] += extra;
+                }
+            }
+        });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bin::bin_particles;
+
+    #[test]
+    fn theta_is_the_zero_crossing_and_clamped() {
+        assert!((theta(-0.25, 0.75) - 0.25).abs() < 1e-7);
+        assert_eq!(theta(-1.0, 1.0), 0.5);
+        assert_eq!(theta(-0.5, -0.1), 1.0, "air centre inside the liquid");
+        assert_eq!(
+            theta(0.1, 0.5),
+            THETA_MIN,
+            "fluid centre outside the liquid"
+        );
+        assert_eq!(theta(-1e-6, 1.0), THETA_MIN);
+        assert_eq!(theta(-0.5, f32::NAN), 1.0);
+    }
+
+    /// A flat surface seeded on the 8-a-cell lattice: the zero crossing of φ between the top fluid
+    /// cell's centre and the air cell's above lies within 0.1Δx of the surface, for a surface on a
+    /// cell face and one half-way through a cell (the first-order condition puts it 0.5Δx and Δx
+    /// off).
+    #[test]
+    fn flat_surface_is_placed_within_a_tenth_of_a_cell() {
+        let dx = 0.01f32;
+        let grid = Grid::new([6, 8, 6], dx);
+        for h_cells in [4.0f32, 4.5] {
+            let mut positions = Vec::new();
+            for k in 0..12 {
+                for j in 0..16 {
+                    for i in 0..12 {
+                        let p = glam::Vec3::new(
+                            (i as f32 + 0.5) * 0.5,
+                            (j as f32 + 0.5) * 0.5,
+                            (k as f32 + 0.5) * 0.5,
+                        );
+                        if p.y < h_cells {
+                            positions.push(p * dx);
+                        }
+                    }
+                }
+            }
+            let mut bins = CellBins::default();
+            bin_particles(&grid, &positions, &mut bins);
+            let cell_type: Vec<CellType> = (0..grid.cell_count())
+                .map(|c| {
+                    if bins.count(c) > 0 {
+                        CellType::Fluid
+                    } else {
+                        CellType::Air
+                    }
+                })
+                .collect();
+            let mut phi = Vec::new();
+            cell_phi(&grid, &cell_type, &positions, &bins, 8, &mut phi);
+            let jf = (h_cells - 0.25).floor() as usize;
+            let (f, a) = (grid.cell_index(3, jf, 3), grid.cell_index(3, jf + 1, 3));
+            assert_eq!(
+                (cell_type[f], cell_type[a]),
+                (CellType::Fluid, CellType::Air)
+            );
+            let surface = jf as f32 + 0.5 + theta(phi[f], phi[a]);
+            assert!(
+                (surface - h_cells).abs() < 0.1,
+                "surface at {h_cells} cells placed at {surface} (φ {} {})",
+                phi[f],
+                phi[a]
+            );
+        }
+    }
+}
