@@ -10,6 +10,10 @@
 @group(0) @binding(2) var<storage, read> pressure: array<f32>;
 @group(0) @binding(3) var<storage, read_write> velocity: array<f32>;
 @group(0) @binding(4) var<storage, read_write> valid: array<u32>;
+// Per face, θ of the ghost-fluid surface (ghost_faces.wgsl; twin surge_cpu::project::subtract_pressure_gradient_ghost):
+// the fraction of the way from the fluid cell to the air cell where p = 0; 1 on every other face, and everywhere
+// with the cell-centre condition, where dividing by it changes no bit.
+@group(0) @binding(5) var<storage, read> face_theta: array<f32>;
 
 @compute @workgroup_size(WG)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
@@ -40,7 +44,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     if t_lo == CELL_FLUID || t_hi == CELL_FLUID {
         // s/(kg/m^3 · m) · Pa = m/s.
         let scale = params.gravity_dt.w / (params.density * params.dx);
-        velocity[f] = velocity[f] - scale * (pressure[c_hi] - pressure[c_lo]);
+        velocity[f] = velocity[f] - scale * ((pressure[c_hi] - pressure[c_lo]) / face_theta[f]);
         valid[f] = 1u;
     } else {
         valid[f] = 0u;

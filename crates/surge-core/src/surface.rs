@@ -31,6 +31,21 @@ pub struct SurfaceParams {
 /// with slope 1 outside it), which the larger radius makes up for.
 pub const RADIUS_PER_SPACING: f32 = 0.9;
 
+/// Smallest θ of the ghost-fluid free surface (`surge_cpu::ghost::THETA_MIN`, where the reason
+/// is), shared by both backends.
+pub const GHOST_THETA_MIN: f32 = 0.01;
+
+/// Kernel radius of the ghost-fluid surface's level set in cells (`surge_cpu::ghost::KERNEL_CELLS`).
+pub const GHOST_KERNEL_CELLS: f32 = 1.5;
+
+/// The ghost-fluid level set's radius r and kernel radius R (m) for cells of `dx` m seeded with
+/// `particles_per_cell` particles: r = [`RADIUS_PER_SPACING`] particle spacings,
+/// R = [`GHOST_KERNEL_CELLS`] cells (`surge_cpu::ghost`).
+pub fn ghost_radii(dx: f32, particles_per_cell: u32) -> (f32, f32) {
+    let spacing = dx / (particles_per_cell.max(1) as f32).cbrt();
+    (RADIUS_PER_SPACING * spacing, GHOST_KERNEL_CELLS * dx)
+}
+
 /// Kernel radius as a multiple of the particle radius (Zhu & Bridson use 2–4).
 pub const KERNEL_PER_RADIUS: f32 = 2.0;
 

@@ -72,7 +72,8 @@ pub struct ScratchBuffers {
     /// The ghost-fluid surface's level set at the cell centres, m (`crate::ghost`; empty with
     /// the cell-centre condition).
     pub ghost_phi: Vec<f32>,
-    /// The pressure system with the ghost-fluid diagonal (`system` stays first order: the volume
-    /// correction solves on it, as its GPU twin does).
+    /// The pressure system with the ghost-fluid diagonal, a copy of `system` (which stays first
+    /// order) with `crate::ghost::add_ghost_diagonal` applied; the pressure solve and the volume
+    /// correction's solve both use it (on the GPU they share the face weights that carry it).
     pub ghost_system: PoissonSystem,
 }

@@ -44,20 +44,16 @@ use crate::pressure::PoissonSystem;
 /// Smallest θ: the surface no closer to a fluid cell's centre than 1 % of a cell. Keeps the
 /// diagonal (at most 100 per face) and the face factor finite where φ_i ≥ 0 or the surface nearly
 /// touches the centre; the row is then nearly p = 0, which is what a surface that close means.
-pub const THETA_MIN: f32 = 0.01;
+pub const THETA_MIN: f32 = surge_core::surface::GHOST_THETA_MIN;
 
 /// Kernel radius R of the level set's weighted mean, in cells. 1.5 is the most the 3×3×3
 /// neighbourhood of a cell centre holds whole.
-pub const KERNEL_CELLS: f32 = 1.5;
+pub const KERNEL_CELLS: f32 = surge_core::surface::GHOST_KERNEL_CELLS;
 
 /// The level set's radius r and kernel radius R (m) for cells of `dx` m seeded with
 /// `particles_per_cell` particles.
 pub fn radii(dx: f32, particles_per_cell: u32) -> (f32, f32) {
-    let spacing = dx / (particles_per_cell.max(1) as f32).cbrt();
-    (
-        surge_core::surface::RADIUS_PER_SPACING * spacing,
-        KERNEL_CELLS * dx,
-    )
+    surge_core::surface::ghost_radii(dx, particles_per_cell)
 }
 
 /// The fraction θ of the way from a fluid cell's centre (level set `phi_fluid`) to an air cell's

@@ -584,7 +584,7 @@ impl CpuSimulation {
                     &sc.bins,
                     &self.field.cell_type,
                     [kappa, f64::from(s.particles_per_cell)],
-                    &sc.system,
+                    if ghost { &sc.ghost_system } else { &sc.system },
                     &SolveParams {
                         method: s.pressure,
                         tolerance: s.tolerance.max(crate::volume::SOLVE_TOLERANCE),

@@ -23,7 +23,8 @@ use crate::GpuError;
 use crate::buffers::Sizes;
 use crate::kernel::Binding;
 use crate::passes::{
-    advect, bin, boundary, classify, divergence, emit, extrapolate, g2p, gravity, max_speed, p2g,
+    advect, bin, boundary, classify, divergence, emit, extrapolate, g2p, ghost, gravity, max_speed,
+    p2g,
     pressure, project, reorder, solid, viscosity, volume,
 };
 
@@ -75,6 +76,8 @@ pub enum PassSet {
     Obstacles,
     /// The surface reconstruction ([`crate::surface::GpuSurface`]).
     Surface,
+    /// The ghost-fluid free surface (`solver.free_surface = "ghost_fluid"`).
+    GhostFluid,
 }
 
 impl PassSet {
@@ -87,6 +90,7 @@ impl PassSet {
             Self::Emitters => !scene.emitter.is_empty() || !scene.sink.is_empty(),
             Self::Obstacles => !scene.obstacles.is_empty(),
             Self::Surface => false,
+            Self::GhostFluid => scene.solver.free_surface == surge_core::FreeSurface::GhostFluid,
         }
     }
 }
@@ -149,7 +153,7 @@ const fn shader(
 /// its largest entry point: a scan of WG words is `WG·4` bytes, the Krylov reductions' tree of WG
 /// pairs `WG·8`, a flag word 4.
 pub const SHADERS: &[ShaderNeeds] = {
-    use PassSet::{Emitters, Obstacles, Step, Surface, Viscosity, VolumeCorrection};
+    use PassSet::{Emitters, GhostFluid, Obstacles, Step, Surface, Viscosity, VolumeCorrection};
     &[
         shader("advect", Step, &advect::BINDINGS, 0),
         shader("bin_count", Step, &bin::COUNT, 0),
@@ -187,6 +191,8 @@ pub const SHADERS: &[ShaderNeeds] = {
         shader("viscosity", Viscosity, &viscosity::BINDINGS, WG * 8 + 4),
         shader("viscosity_gate", Viscosity, &viscosity::GATE, 0),
         shader("volume", VolumeCorrection, &volume::BINDINGS, 0),
+        shader("ghost_phi", GhostFluid, &ghost::PHI_BINDINGS, 0),
+        shader("ghost_faces", GhostFluid, &ghost::FACE_BINDINGS, 0),
         // `block`.
         shader("emit", Emitters, &emit::BINDINGS, WG * 4),
         shader("solid", Obstacles, &solid::BINDINGS, 0),

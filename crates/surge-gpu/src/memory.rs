@@ -45,10 +45,15 @@ pub fn device_estimate(
     } else {
         0
     };
+    // The projection's face θ (all 1 with the cell-centre surface); with the ghost-fluid surface
+    // (no obstacles) its level set and sums per cell and its face weights and θ, whose all-open
+    // input stands in for the pressure solve's and the θ for the projection's.
+    let ghost = scene.solver.free_surface == surge_core::FreeSurface::GhostFluid;
+    let theta = if ghost { cells * 20 + faces * 4 } else { 0 } + faces * 4;
     add(
         &mut e,
         "frame block and uniforms",
-        2 * block + 256 + open_all + crate::passes::pressure::gate_bytes(sizes.dims),
+        2 * block + 256 + open_all + theta + crate::passes::pressure::gate_bytes(sizes.dims),
     );
     if !scene.obstacles.is_empty() {
         // Node φ, face open fractions and solid velocities, the saved positions, the classify's

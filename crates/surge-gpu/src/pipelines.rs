@@ -5,8 +5,8 @@
 //! the grid, the kernel, the transfer and the solver are uniform values, the scan levels and the
 //! fault hook are the only pipeline-overridable constants and each has a fixed set of values.
 //! So [`Pipelines`] holds one set per device: the step's passes compiled at creation, the
-//! optional passes (viscosity, volume correction, emitters, obstacles, the surface
-//! reconstruction) compiled the first time a scene needs them and kept for the next, a cache keyed
+//! optional passes (viscosity, volume correction, emitters, obstacles, the ghost-fluid surface,
+//! the surface reconstruction) compiled the first time a scene needs them and kept for the next, a cache keyed
 //! by the pass set ([`crate::limits::PassSet`]). A simulation's settings live in its own buffers
 //! (the pressure solve's method and tolerance in its [`PressurePass`]'s uniform), so simulations
 //! with different scenes share one set safely.
@@ -24,6 +24,7 @@ use crate::passes::divergence::DivergencePass;
 use crate::passes::emit::EmitKernels;
 use crate::passes::extrapolate::ExtrapolatePass;
 use crate::passes::g2p::G2pPass;
+use crate::passes::ghost::GhostPass;
 use crate::passes::gravity::GravityPass;
 use crate::passes::max_speed::MaxSpeedPass;
 use crate::passes::p2g::P2gPass;
@@ -60,6 +61,7 @@ pub struct Pipelines {
     emit: OnceLock<Arc<EmitKernels>>,
     obstacles: OnceLock<(Arc<SolidPass>, Arc<SolidGridPass>)>,
     surface: OnceLock<Arc<SurfacePipelines>>,
+    ghost: OnceLock<Arc<GhostPass>>,
     g2p_fault: OnceLock<Arc<ComputeKernel>>,
 }
 
@@ -90,6 +92,7 @@ impl Pipelines {
             emit: OnceLock::new(),
             obstacles: OnceLock::new(),
             surface: OnceLock::new(),
+            ghost: OnceLock::new(),
             g2p_fault: OnceLock::new(),
         };
         if let Some(e) = pollster::block_on(scope.pop()) {
@@ -121,6 +124,7 @@ impl Pipelines {
             (self.emit.get().is_some(), PassSet::Emitters),
             (self.obstacles.get().is_some(), PassSet::Obstacles),
             (self.surface.get().is_some(), PassSet::Surface),
+            (self.ghost.get().is_some(), PassSet::GhostFluid),
         ];
         sets.extend(optional.iter().filter(|(c, _)| *c).map(|&(_, s)| s));
         sets
@@ -137,6 +141,7 @@ impl Pipelines {
             PassSet::Emitters => self.emit().map(drop),
             PassSet::Obstacles => self.obstacles().map(drop),
             PassSet::Surface => self.surface().map(drop),
+            PassSet::GhostFluid => self.ghost().map(drop),
         }
     }
 
@@ -191,6 +196,13 @@ impl Pipelines {
     pub fn surface(&self) -> Result<Arc<SurfacePipelines>, GpuError> {
         self.optional(&self.surface, PassSet::Surface, |d| {
             Arc::new(SurfacePipelines::new(d))
+        })
+    }
+
+    /// The ghost-fluid free surface's level set and face passes.
+    pub(crate) fn ghost(&self) -> Result<Arc<GhostPass>, GpuError> {
+        self.optional(&self.ghost, PassSet::GhostFluid, |d| {
+            Arc::new(GhostPass::new(d))
         })
     }
 

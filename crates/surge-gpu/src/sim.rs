@@ -331,6 +331,8 @@ pub struct GpuSimulation {
     fault: Option<checks::Fault>,
     /// The volume correction (`passes::volume`), when `physics.volume_correction` > 0.
     volume: Option<VolumePass>,
+    /// The ghost-fluid free surface (`passes::ghost`), when `solver.free_surface` asks for it.
+    ghost: Option<crate::passes::ghost::GhostRun>,
     /// What one pressure solve of this frame records (see [`Self::dispatch_counts`]).
     gate_plan: crate::passes::pressure::GatePlan,
     /// The dispatch counts of the last finished frame.
@@ -519,6 +521,23 @@ impl GpuSimulation {
         let obstacles = obstacles::Obstacles::new(
             device, queue, &pipelines, scene, pb, &particles, &field, &scratch,
         )?;
+        let ghost = if scene.solver.free_surface == surge_core::FreeSurface::GhostFluid {
+            Some(crate::passes::ghost::GhostRun::new(
+                device,
+                pipelines.ghost()?,
+                pb,
+                (
+                    scene.domain.cell_size as f32,
+                    scene.solver.particles_per_cell,
+                ),
+                &particles,
+                &field,
+                &scratch,
+                (sizes.cells as u32, sizes.faces as u32),
+            ))
+        } else {
+            None
+        };
         let bind = BindGroups {
             advect: pipelines
                 .advect
@@ -532,11 +551,21 @@ impl GpuSimulation {
                 .bind(device, pb, &field.weight, &field.velocity),
             boundary: pipelines.boundary.bind(device, pb, &field),
             divergence: pipelines.divergence.bind(device, pb, &field, &scratch),
-            pressure: match &obstacles {
-                Some(o) => pressure.bind_weighted(device, pb, &field, &scratch, &o.buffers.open),
-                None => pressure.bind(device, pb, &field, &scratch),
+            pressure: match (&obstacles, &ghost) {
+                (Some(o), _) => {
+                    pressure.bind_weighted(device, pb, &field, &scratch, &o.buffers.open)
+                }
+                (None, Some(g)) => {
+                    pressure.bind_weighted(device, pb, &field, &scratch, &g.bindings.weight)
+                }
+                (None, None) => pressure.bind(device, pb, &field, &scratch),
             },
-            project: pipelines.project.bind(device, pb, &field),
+            project: match &ghost {
+                Some(g) => pipelines
+                    .project
+                    .bind_ghost(device, pb, &field, &g.bindings.theta),
+                None => pipelines.project.bind(device, pb, &field),
+            },
             extrapolate: pipelines.extrapolate.bind(device, pb, &field, &scratch),
             g2p: pipelines.g2p.bind(device, pb, &particles, &field, &scratch),
             max_speed: pipelines.max_speed.bind(device, pb, &particles, &scratch),
@@ -669,6 +698,7 @@ impl GpuSimulation {
             obstacles,
             fault: None,
             volume,
+            ghost,
             gate_plan: Default::default(),
             dispatches: DispatchCounts::default(),
             pipeline: Default::default(),
@@ -879,6 +909,10 @@ impl GpuSimulation {
                 None => p.divergence.record(encoder, &b.divergence, cells),
             },
             GpuPass::Pressure => {
+                // The ghost-fluid surface's θ and face weights, timed with the solve they serve.
+                if let Some(g) = &self.ghost {
+                    g.record(encoder);
+                }
                 self.pressure
                     .record(encoder, &b.pressure, self.recorded_iterations, cells)
             }

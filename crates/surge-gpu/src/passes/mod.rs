@@ -10,6 +10,7 @@ pub mod divergence;
 pub mod emit;
 pub mod extrapolate;
 pub mod g2p;
+pub mod ghost;
 pub mod gravity;
 pub(crate) mod krylov;
 pub mod max_speed;

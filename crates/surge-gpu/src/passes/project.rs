@@ -7,12 +7,13 @@ use crate::shader_source;
 use crate::timestamps::Encoder;
 
 /// Bind group 0 of `project.wgsl`, in `@binding` order.
-pub(crate) const BINDINGS: [Binding; 5] = [
+pub(crate) const BINDINGS: [Binding; 6] = [
     Binding::Uniform,
     Binding::ReadOnly,
     Binding::ReadOnly,
     Binding::ReadWrite,
     Binding::ReadWrite,
+    Binding::ReadOnly,
 ];
 
 /// Pipelines of the projection update.
@@ -30,12 +31,35 @@ impl ProjectPass {
     }
 
     /// Binds params (Δt, ρ, Δx), `field.cell_type` and `field.pressure` (read, Pa), and
-    /// `field.velocity` (read-write, m/s) and `field.valid` (written).
+    /// `field.velocity` (read-write, m/s) and `field.valid` (written), with the cell-centre free
+    /// surface (every face's θ 1: bit for bit the update without θ).
     pub fn bind(
         &self,
         device: &wgpu::Device,
         params: &wgpu::Buffer,
         field: &FieldBuffers,
+    ) -> wgpu::BindGroup {
+        let faces = (field.velocity.size() / 4) as usize;
+        let ones = crate::alloc::buffer_init(
+            device,
+            &wgpu::util::BufferInitDescriptor {
+                label: Some("surge.face_theta_one"),
+                contents: bytemuck::cast_slice(&vec![1.0f32; faces]),
+                usage: wgpu::BufferUsages::STORAGE,
+            },
+        );
+        self.bind_ghost(device, params, field, &ones)
+    }
+
+    /// [`Self::bind`] with the ghost-fluid surface's per-face θ (`theta`, f32 per face, u then v
+    /// then w; [`super::ghost::GhostBindings::theta`]): a face between a fluid and an air cell
+    /// divides its pressure difference by θ.
+    pub fn bind_ghost(
+        &self,
+        device: &wgpu::Device,
+        params: &wgpu::Buffer,
+        field: &FieldBuffers,
+        theta: &wgpu::Buffer,
     ) -> wgpu::BindGroup {
         self.kernel.bind(
             device,
@@ -45,6 +69,7 @@ impl ProjectPass {
                 &field.pressure,
                 &field.velocity,
                 &field.valid,
+                theta,
             ],
         )
     }

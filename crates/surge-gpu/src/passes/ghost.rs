@@ -1,0 +1,237 @@
+//! The ghost-fluid free surface on the GPU (`shaders/ghost_phi.wgsl`, `shaders/ghost_faces.wgsl`;
+//! CPU twin `surge_cpu::ghost`, where the method, the level set and its constants are explained).
+//!
+//! Three kernels after the divergence, before the pressure solve: `accumulate` (one dispatch per
+//! particle chunk) and `finish` give the level set φ at the cell centres, `faces` gives every
+//! face's θ (1 except between a fluid and an air cell) and its pressure weight `open/θ`. The
+//! pressure pass is bound to those weights ([`super::pressure::PressurePass::bind_weighted`]),
+//! so every solver and every residual check solves the ghost-fluid system without a change of
+//! its own, and the projection to θ ([`super::project::ProjectPass::bind_ghost`]). MGPCG's
+//! multigrid preconditioner is built from the cell types alone, so it stays the first-order
+//! operator: only the preconditioner, CG converges to the ghost-fluid solution all the same.
+
+use crate::buffers::{FieldBuffers, ParticleBuffers, ScratchBuffers};
+use crate::kernel::{Binding, ChunkBindGroup, ComputeKernel};
+use crate::timestamps::Encoder;
+
+/// Bind group 0 of `ghost_phi.wgsl` (`accumulate`, `finish`), in `@binding` order.
+pub(crate) const PHI_BINDINGS: [Binding; 9] = [
+    Binding::Uniform,
+    Binding::Uniform,
+    Binding::ReadOnly,
+    Binding::ReadOnly,
+    Binding::ReadOnly,
+    Binding::ReadOnly,
+    Binding::ReadWrite,
+    Binding::Uniform,
+    Binding::ReadWrite,
+];
+
+/// Bind group 0 of `ghost_faces.wgsl`, in `@binding` order.
+pub(crate) const FACE_BINDINGS: [Binding; 7] = [
+    Binding::Uniform,
+    Binding::Uniform,
+    Binding::ReadOnly,
+    Binding::ReadOnly,
+    Binding::ReadOnly,
+    Binding::ReadWrite,
+    Binding::ReadWrite,
+];
+
+/// Pipelines of the ghost-fluid surface.
+#[derive(Debug)]
+pub struct GhostPass {
+    accumulate: ComputeKernel,
+    finish: ComputeKernel,
+    faces: ComputeKernel,
+}
+
+/// The ghost-fluid surface's buffers and bind groups for one simulation.
+#[derive(Debug)]
+pub struct GhostBindings {
+    /// `array<f32>` per cell: the level set φ at the cell centres, m.
+    pub phi: wgpu::Buffer,
+    /// `array<vec4<f32>>` per cell: the running sums (Σw·x, Σw) of `accumulate`.
+    pub acc: wgpu::Buffer,
+    /// `array<f32>` per face (u, v, w): the pressure solve's face weights, `open/θ`.
+    pub weight: wgpu::Buffer,
+    /// `array<f32>` per face: θ (1 except between a fluid and an air cell).
+    pub theta: wgpu::Buffer,
+    uniform: wgpu::Buffer,
+    phi_groups: Vec<ChunkBindGroup>,
+    face_group: wgpu::BindGroup,
+}
+
+impl GhostPass {
+    /// Compiles the pass.
+    pub fn new(device: &wgpu::Device) -> Self {
+        let phi = crate::pass_module!(device, "ghost_phi");
+        let faces = crate::pass_module!(device, "ghost_faces");
+        Self {
+            accumulate: ComputeKernel::new(device, &phi, "ghost_phi", "accumulate", &PHI_BINDINGS),
+            finish: ComputeKernel::new(device, &phi, "ghost_phi", "finish", &PHI_BINDINGS),
+            faces: ComputeKernel::new(device, &faces, "ghost_faces", "main", &FACE_BINDINGS),
+        }
+    }
+
+    /// Creates the pass's buffers (`cells` cells, `faces` faces) and binds: params, the level
+    /// set's radii `radius` r and `kernel_radius` R (m, `surge_cpu::ghost::radii`),
+    /// `field.cell_type`, per chunk its `positions` and `info`, the bins `scratch.cell_offset` and
+    /// `particles.sorted` (as the bin pass leaves them), and `open`, the face open fractions the
+    /// weights start from (all 1 without obstacles).
+    #[allow(clippy::too_many_arguments)]
+    pub fn bind(
+        &self,
+        device: &wgpu::Device,
+        params: &wgpu::Buffer,
+        (radius, kernel_radius): (f32, f32),
+        particles: &ParticleBuffers,
+        field: &FieldBuffers,
+        scratch: &ScratchBuffers,
+        open: &wgpu::Buffer,
+        (cells, faces): (u64, u64),
+    ) -> GhostBindings {
+        let storage = |name: &str, bytes: u64| {
+            crate::alloc::buffer(
+                device,
+                &wgpu::BufferDescriptor {
+                    label: Some(name),
+                    size: bytes.max(16).next_multiple_of(16),
+                    usage: wgpu::BufferUsages::STORAGE
+                        | wgpu::BufferUsages::COPY_SRC
+                        | wgpu::BufferUsages::COPY_DST,
+                    mapped_at_creation: false,
+                },
+            )
+        };
+        let phi = storage("surge.ghost_phi", cells * 4);
+        let acc = storage("surge.ghost_acc", cells * 16);
+        let weight = storage("surge.ghost_weight", faces * 4);
+        let theta = storage("surge.ghost_theta", faces * 4);
+        let values = [
+            radius,
+            kernel_radius,
+            surge_core::surface::GHOST_THETA_MIN,
+            0.0,
+        ];
+        let uniform = crate::alloc::buffer_init(
+            device,
+            &wgpu::util::BufferInitDescriptor {
+                label: Some("surge.ghost"),
+                contents: bytemuck::cast_slice(&values),
+                usage: wgpu::BufferUsages::UNIFORM,
+            },
+        );
+        let phi_groups = self.accumulate.bind_chunks(device, &particles.chunks, |chunk| {
+            vec![
+                params,
+                &uniform,
+                &field.cell_type,
+                &chunk.positions,
+                &scratch.cell_offset,
+                &particles.sorted,
+                &acc,
+                &chunk.info,
+                &phi,
+            ]
+        });
+        let face_group = self.faces.bind(
+            device,
+            &[params, &uniform, &field.cell_type, &phi, open, &weight, &theta],
+        );
+        GhostBindings {
+            phi,
+            acc,
+            weight,
+            theta,
+            uniform,
+            phi_groups,
+            face_group,
+        }
+    }
+
+    /// Records the level set (one `accumulate` dispatch per chunk, in chunk order, then
+    /// `finish`) and the face pass, over `cells` cells and `faces` faces. Reads the cell types
+    /// and the bins of this substep; writes `phi`, `acc`, `weight` and `theta` only.
+    pub fn record(
+        &self,
+        encoder: &mut impl Encoder,
+        bindings: &GhostBindings,
+        cells: u32,
+        faces: u32,
+    ) {
+        for g in &bindings.phi_groups {
+            self.accumulate.record(encoder, &g.group, cells);
+        }
+        if let Some(g) = bindings.phi_groups.first() {
+            self.finish.record(encoder, &g.group, cells);
+        }
+        self.faces.record(encoder, &bindings.face_group, faces);
+    }
+}
+
+impl GhostBindings {
+    /// The uniform block (r, R, θ_min, 0) the kernels read.
+    pub fn uniform(&self) -> &wgpu::Buffer {
+        &self.uniform
+    }
+}
+
+/// A simulation's ghost-fluid surface: the shared pipelines, its buffers and bind groups, and
+/// the all-open face weights it starts from (there are no obstacles: the GPU refuses ghost fluid
+/// with obstacles, `crate::support`).
+#[derive(Debug)]
+pub(crate) struct GhostRun {
+    pass: std::sync::Arc<GhostPass>,
+    /// The buffers the pressure and projection passes bind.
+    pub bindings: GhostBindings,
+    cells: u32,
+    faces: u32,
+}
+
+impl GhostRun {
+    /// Creates and binds the pass for a grid of `cells` cells and `faces` faces seeded with
+    /// `particles_per_cell` particles of cell size `dx` m.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        device: &wgpu::Device,
+        pass: std::sync::Arc<GhostPass>,
+        params: &wgpu::Buffer,
+        (dx, particles_per_cell): (f32, u32),
+        particles: &ParticleBuffers,
+        field: &FieldBuffers,
+        scratch: &ScratchBuffers,
+        (cells, faces): (u32, u32),
+    ) -> Self {
+        let open = crate::alloc::buffer_init(
+            device,
+            &wgpu::util::BufferInitDescriptor {
+                label: Some("surge.face_open_all"),
+                contents: bytemuck::cast_slice(&vec![1.0f32; faces as usize]),
+                usage: wgpu::BufferUsages::STORAGE,
+            },
+        );
+        let bindings = pass.bind(
+            device,
+            params,
+            surge_core::surface::ghost_radii(dx, particles_per_cell),
+            particles,
+            field,
+            scratch,
+            &open,
+            (u64::from(cells), u64::from(faces)),
+        );
+        Self {
+            pass,
+            bindings,
+            cells,
+            faces,
+        }
+    }
+
+    /// Records the level set and the face pass (see [`GhostPass::record`]).
+    pub fn record(&self, encoder: &mut impl Encoder) {
+        self.pass
+            .record(encoder, &self.bindings, self.cells, self.faces);
+    }
+}
