@@ -29,6 +29,8 @@ use surge_gpu::testing::{params_uniform, read, test_context, upload};
 
 const DT: f32 = 0.0123;
 const TOLERANCE: f32 = 1e-5;
+/// Frames per second of the sloshing runs.
+const FPS: f64 = 100.0;
 
 fn scene() -> Scene {
     let mut s = Scene::dam_break();
@@ -393,4 +395,84 @@ fn ghost_pressure_solve_and_projection_match_cpu_twin() {
     );
     assert!(err <= 1e-5, "projection relative error {err:e}");
     assert!(moved > 1e-3, "θ changed the projection by only {moved:e}");
+}
+
+/// The ghost-fluid step end to end on both backends: the sloshing tank of docs/NUMERICS.md,
+/// "Validation cases", case 3 on a coarse 32-cell grid at 1.5 cells of amplitude (4.7 mm), without
+/// the volume correction (`surge-cpu/tests/physics.rs` says why): the GPU's period must match the
+/// CPU's within 0.5 % (f32 solves against f64, the same passes) and both lie within 2 % of linear
+/// theory. The first-order condition at this amplitude is printed for comparison. 100 frames a
+/// second (one substep each, 72 frames; the CPU test's 400 cost lavapipe four times as much).
+#[test]
+fn ghost_fluid_sloshing_period_on_gpu_matches_cpu() {
+    let Some(ctx) = test_context() else { return };
+    let t0 = std::time::Instant::now();
+    let run_cpu = |surface: FreeSurface| {
+        let mut case = surge_core::reference::Sloshing::new(32, 1.5 * 0.1 / 32.0);
+        case.scene.solver.free_surface = surface;
+        case.scene.physics.volume_correction = 0.0;
+        case.scene.time.fps = FPS;
+        let v = vec![Vec3::ZERO; case.positions.len()];
+        let mut sim =
+            surge_cpu::CpuSimulation::from_particles(&case.scene, case.positions.clone(), v)
+                .expect("valid");
+        let mut samples = vec![(0.0, case.signal(sim.positions()))];
+        while sim.time() < 0.72 {
+            sim.advance_frame().expect("stable");
+            samples.push((sim.time(), case.signal(sim.positions())));
+        }
+        (
+            surge_core::reference::period_from_zero_crossings(&samples),
+            case.linear_period(),
+        )
+    };
+    let (cpu, theory) = run_cpu(FreeSurface::GhostFluid);
+    let (first_order, _) = run_cpu(FreeSurface::CellCentre);
+    let cpu = cpu.expect("CPU: four zero crossings");
+
+    let mut case = surge_core::reference::Sloshing::new(32, 1.5 * 0.1 / 32.0);
+    case.scene.solver.free_surface = FreeSurface::GhostFluid;
+    case.scene.physics.volume_correction = 0.0;
+    case.scene.time.fps = FPS;
+    case.scene.solver.pressure = PressureSolver::Mgpcg;
+    let v = vec![Vec3::ZERO; case.positions.len()];
+    let mut sim = surge_gpu::GpuSimulation::from_particles(
+        &ctx.device,
+        &ctx.queue,
+        &case.scene,
+        &case.positions,
+        &v,
+    )
+    .expect("valid scene");
+    let mut samples = vec![(0.0, case.signal(&case.positions))];
+    let mut worst_residual = 0.0f64;
+    while sim.time() < 0.72 {
+        let stats = sim.frame(&ctx.device, &ctx.queue, None).expect("stable");
+        worst_residual = worst_residual.max(stats.pressure_residual);
+        let (p, _) = sim
+            .read_particles(&ctx.device, &ctx.queue)
+            .expect("readback");
+        samples.push((sim.time(), case.signal(&p)));
+    }
+    let gpu = surge_core::reference::period_from_zero_crossings(&samples)
+        .expect("GPU: four zero crossings");
+    let rel = |t: f64| (t - theory) / theory * 100.0;
+    eprintln!(
+        "32-cell sloshing, a = 1.5 cells: ghost fluid GPU {gpu:.5} s ({:+.2} %), CPU {cpu:.5} s ({:+.2} %); cell centre CPU {}; theory {theory:.5} s; worst GPU residual {worst_residual:.1e} ({:.1} s)",
+        rel(gpu),
+        rel(cpu),
+        first_order.map_or("no period".into(), |t| format!(
+            "{t:.5} s ({:+.2} %)",
+            rel(t)
+        )),
+        t0.elapsed().as_secs_f64()
+    );
+    assert!(
+        (gpu - cpu).abs() / cpu < 0.005,
+        "GPU {gpu} s vs CPU {cpu} s"
+    );
+    assert!(
+        rel(gpu).abs() < 2.0 && rel(cpu).abs() < 2.0,
+        "periods off theory"
+    );
 }
