@@ -60,12 +60,15 @@ pub fn radii(dx: f32, particles_per_cell: u32) -> (f32, f32) {
 /// (`phi_air`) at which the surface lies, clamped as the module docs say.
 #[inline]
 pub fn theta(phi_fluid: f32, phi_air: f32) -> f32 {
-    if !(phi_air > 0.0) {
-        1.0
-    } else if !(phi_fluid < 0.0) {
-        THETA_MIN
+    // Written so that a NaN takes the branch of the clamped cases (NaN φ_air: θ = 1).
+    if phi_air > 0.0 {
+        if phi_fluid < 0.0 {
+            (phi_fluid / (phi_fluid - phi_air)).clamp(THETA_MIN, 1.0)
+        } else {
+            THETA_MIN
+        }
     } else {
-        (phi_fluid / (phi_fluid - phi_air)).clamp(THETA_MIN, 1.0)
+        1.0
     }
 }
 

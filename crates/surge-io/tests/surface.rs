@@ -257,3 +257,90 @@ fn still_tank_top_is_flat_and_level() {
         "top at {height} m, water line 0.05 m"
     );
 }
+
+/// The particle-count volume Σ min(1, n/ppc)·Δx³ of `positions` (what the volume correction
+/// drives; `surge-cpu/tests/soak.rs`), m³.
+fn count_volume(scene: &Scene, positions: &[Vec3]) -> f64 {
+    let g = scene.grid();
+    let ppc = f64::from(scene.solver.particles_per_cell);
+    let mut counts = vec![0u32; g.cell_count()];
+    for x in positions {
+        counts[surge_cpu::bin::cell_of(&g, *x)] += 1;
+    }
+    let cell = f64::from(g.dx).powi(3);
+    counts
+        .iter()
+        .map(|&n| (f64::from(n) / ppc).min(1.0) * cell)
+        .sum()
+}
+
+/// Issue 18 item 3: the liquid's volume measured independently of what the volume correction
+/// drives, as the enclosed volume of the surface mesh, over the first second of the 32-cell
+/// sloshing tank (the case of `surge-cpu/tests/soak.rs`, particles on the seeded lattice) with
+/// volume correction `kappa`, sampled every 0.1 s: the worst relative change of the mesh's volume
+/// and of the particle-count volume.
+fn sloshing_volumes(kappa: f64) -> (f64, f64) {
+    let mut case = surge_core::reference::Sloshing::new(32, 0.005);
+    case.scene.physics.volume_correction = kappa;
+    let scene = case.scene.clone();
+    let v = vec![Vec3::ZERO; case.positions.len()];
+    let mut sim = CpuSimulation::from_particles(&scene, case.positions.clone(), v).expect("valid");
+    let mesh0 = mesh_particles(sim.positions(), domain(&scene), &params(&scene)).volume();
+    let count0 = count_volume(&scene, sim.positions());
+    let (mut worst_mesh, mut worst_count) = (0.0f64, 0.0f64);
+    let mut next = 0.1;
+    while sim.time() < 1.0 {
+        sim.advance_frame().expect("stable");
+        if sim.time() + 1e-9 >= next {
+            next += 0.1;
+            let mesh = mesh_particles(sim.positions(), domain(&scene), &params(&scene)).volume();
+            let count = count_volume(&scene, sim.positions());
+            let (dm, dc) = (mesh / mesh0 - 1.0, count / count0 - 1.0);
+            worst_mesh = worst_mesh.max(dm.abs());
+            worst_count = worst_count.max(dc.abs());
+            eprintln!(
+                "κ {kappa}, t = {:.2} s: mesh {:+.3} %, particle count {:+.3} %",
+                sim.time(),
+                dm * 100.0,
+                dc * 100.0
+            );
+        }
+    }
+    eprintln!(
+        "κ {kappa}: worst over 1 s: mesh {:.3} %, particle count {:.3} %",
+        worst_mesh * 100.0,
+        worst_count * 100.0
+    );
+    (worst_mesh, worst_count)
+}
+
+/// Without the volume correction the sloshing liquid keeps its volume by the mesh (measured:
+/// within 0.10 % over the first second) while the particle-count volume, the quantity the
+/// correction drives, reads up to 7.9 % less: FLIP's disorder leaves some cells above the rest
+/// count and some below, and `min(1, n/ppc)` counts the surplus of the first as nothing. The
+/// count's transient (6.7 % in `soak.rs`) is that misreading, not a loss of liquid. With the
+/// default κ = 0.01 the correction answers the misreading by spreading the liquid: its mesh volume
+/// grows by 11.7 % in that second (37 % at κ = 0.1; `sloshing_volume_report`), which also
+/// deepens the tank and shortens its sloshing period (docs/NUMERICS.md, "Volume correction").
+#[test]
+fn sloshing_volume_by_the_mesh_holds_while_the_particle_count_dips() {
+    let (mesh, count) = sloshing_volumes(0.0);
+    assert!(mesh < 0.005, "mesh volume moved by {:.3} %", mesh * 100.0);
+    assert!(
+        count > 0.03,
+        "particle-count volume moved only {:.3} %",
+        count * 100.0
+    );
+}
+
+/// For the record (`cargo test --workspace --release --locked -p surge-io --test surface
+/// sloshing_volume_report -- --ignored --nocapture`): the same run with the default correction and
+/// a stiff one; asserts that the correction makes the mesh volume grow, the defect
+/// docs/NUMERICS.md, "Volume correction", describes.
+#[test]
+#[ignore = "report, run by hand"]
+fn sloshing_volume_report() {
+    let (default, _) = sloshing_volumes(surge_core::DEFAULT_VOLUME_CORRECTION);
+    let (stiff, _) = sloshing_volumes(0.1);
+    assert!(stiff > default && default > 0.01, "{default} {stiff}");
+}
