@@ -183,7 +183,19 @@ fn dam_break_projection_is_divergence_free_and_particles_stay_inside(
     transfer: Transfer,
     pressure: PressureSolver,
 ) {
+    dam_break_with_surface(kernel, transfer, pressure, FreeSurface::CellCentre);
+}
+
+/// [`dam_break_projection_is_divergence_free_and_particles_stay_inside`] with the free-surface
+/// condition `surface`.
+fn dam_break_with_surface(
+    kernel: Kernel,
+    transfer: Transfer,
+    pressure: PressureSolver,
+    surface: FreeSurface,
+) {
     let mut scene = tank_scene([0.4, 0.2, 0.1], 0.01, [0.1, 0.15, 0.1]);
+    scene.solver.free_surface = surface;
     scene.solver.kernel = kernel;
     scene.solver.transfer = transfer;
     scene.solver.pressure = pressure;
@@ -247,6 +259,19 @@ fn dam_break_divergence_and_containment_flip_linear_mgpcg() {
         Kernel::Linear,
         Transfer::Flip,
         PressureSolver::Mgpcg,
+    );
+}
+
+/// The ghost-fluid surface in a real flow: its projection leaves the divergence the ghost-fluid
+/// system promises (the row of a surface cell is the divergence of the θ-scaled update), MGPCG on
+/// the ghost-fluid matrix still converges within 30 iterations, and the splash stays inside.
+#[test]
+fn dam_break_divergence_and_containment_ghost_fluid_mgpcg() {
+    dam_break_with_surface(
+        Kernel::Linear,
+        Transfer::Flip,
+        PressureSolver::Mgpcg,
+        FreeSurface::GhostFluid,
     );
 }
 
@@ -314,11 +339,12 @@ fn sloshing_period(amplitude_cells: f64, surface: FreeSurface, kappa: f64) -> (O
 }
 
 /// The ghost-fluid surface (docs/NUMERICS.md, "The free surface boundary") puts the sloshing
-/// period within 2 % of linear theory at 2.4 cells of amplitude (measured +0.41 %; the cell-centre
+/// period within 2 % of linear theory at 2.4 cells of amplitude (measured +0.43 %; the cell-centre
 /// condition +1.58 %, and +6.4 % at one cell). Without the volume correction: with the default
-/// κ = 0.5 the period of either condition comes out short by 2–3 % more (ghost fluid −2.75 % here),
-/// which is the volume correction's doing, not the boundary's (issue 18 item 3; the sweep over 1,
-/// 2.4 and 4.8 cells, both conditions and both κ, is `sloshing_amplitude_sweep`).
+/// κ = 0.01 the period of either condition comes out 2.8–3.2 % shorter (ghost fluid −2.74 % here),
+/// which is the volume correction's doing, not the boundary's (it inflates the liquid: issue 18
+/// item 3, docs/NUMERICS.md, "Volume correction"). The sweep over 1, 2.4 and 4.8 cells, both
+/// conditions and both κ, is `sloshing_amplitude_sweep`.
 #[test]
 fn ghost_fluid_sloshing_period_within_two_percent_at_small_amplitude() {
     let (period, theory) = sloshing_period(2.4, FreeSurface::GhostFluid, 0.0);
