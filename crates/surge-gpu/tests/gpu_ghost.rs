@@ -476,3 +476,66 @@ fn ghost_fluid_sloshing_period_on_gpu_matches_cpu() {
         "periods off theory"
     );
 }
+
+/// Still water with the ghost-fluid surface on the GPU, as `hydrostatic_rest_ghost_fluid_*` on the
+/// CPU (`surge-cpu/tests/physics.rs`): the 32-cell sloshing tank at zero amplitude, particles on
+/// the seeded lattice, 0.5 s. The liquid stays at rest (below 1e-5 m/s, docs/ARCHITECTURE.md,
+/// "Targets") and every fluid cell's pressure is ρg(H + δ − y) with |δ| < 0.1Δx, the surface the
+/// level set places 0.014Δx above H (the CPU's figure; the GPU's is printed).
+#[test]
+fn ghost_fluid_still_water_stays_at_rest_on_gpu() {
+    let Some(ctx) = test_context() else { return };
+    let case = surge_core::reference::Sloshing::new(32, 0.0);
+    let mut scene = case.scene.clone();
+    scene.solver.free_surface = FreeSurface::GhostFluid;
+    scene.solver.pressure = PressureSolver::Mgpcg;
+    scene.time.fps = 30.0;
+    let v = vec![Vec3::ZERO; case.positions.len()];
+    let mut sim = surge_gpu::GpuSimulation::from_particles(
+        &ctx.device,
+        &ctx.queue,
+        &scene,
+        &case.positions,
+        &v,
+    )
+    .expect("valid scene");
+    let mut worst = 0.0f64;
+    for _ in 0..15 {
+        let stats = sim.frame(&ctx.device, &ctx.queue, None).expect("stable");
+        worst = worst.max(stats.max_speed);
+    }
+    let grid = sim.grid();
+    let pressure: Vec<f32> = read(
+        &ctx.device,
+        &ctx.queue,
+        &sim.field().pressure,
+        grid.cell_count(),
+    )
+    .expect("pressure");
+    let types: Vec<u32> = read(
+        &ctx.device,
+        &ctx.queue,
+        &sim.field().cell_type,
+        grid.cell_count(),
+    )
+    .expect("cell types");
+    let (dx, h) = (scene.domain.cell_size, case.depth);
+    let rho_g = scene.physics.density * surge_core::reference::G;
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for c in 0..grid.cell_count() {
+        if types[c] != CellType::Fluid as u32 {
+            continue;
+        }
+        let y = (grid.cell_coords(c)[1] as f64 + 0.5) * dx;
+        let delta = f64::from(pressure[c]) / rho_g - (h - y);
+        lo = lo.min(delta);
+        hi = hi.max(delta);
+    }
+    eprintln!(
+        "GPU ghost-fluid still water: max speed {worst:.3e} m/s, δ in [{:.4}, {:.4}] Δx",
+        lo / dx,
+        hi / dx
+    );
+    assert!(worst < 1e-5, "spurious speed {worst} m/s");
+    assert!(lo > -0.1 * dx && hi < 0.1 * dx, "δ in [{lo}, {hi}] m");
+}
