@@ -8,7 +8,7 @@
 // (air), as does a band cell with no particle within R.
 //
 // Particle chunks: `accumulate` runs once per chunk, in chunk order, adding the chunk's own particles to the
-// running sums (Σw·x, Σw) in `acc` (the first chunk starts from 0); `finish` then turns the sums into φ.
+// running sums (Σw·(x_p − x), Σw) in `acc` (offsets from the cell centre x, as on the CPU: they round finer) (the first chunk starts from 0); `finish` then turns the sums into φ.
 
 struct Ghost {
     radius: f32,        // r, m
@@ -23,7 +23,7 @@ struct Ghost {
 @group(0) @binding(3) var<storage, read> positions: array<vec4<f32>>; // the chunk's, world metres
 @group(0) @binding(4) var<storage, read> cell_offset: array<u32>;     // bin starts, cells + 1
 @group(0) @binding(5) var<storage, read> sorted: array<u32>;          // global particle ids by cell
-@group(0) @binding(6) var<storage, read_write> acc: array<vec4<f32>>; // (Σw·x, Σw) per cell
+@group(0) @binding(6) var<storage, read_write> acc: array<vec4<f32>>; // (Σw·(x_p − x), Σw) per cell
 @group(0) @binding(7) var<uniform> chunk: Chunk;
 @group(0) @binding(8) var<storage, read_write> phi: array<f32>;
 
@@ -106,7 +106,7 @@ fn accumulate(@builtin(global_invocation_id) gid: vec3<u32>) {
                     if r2 < 1.0 {
                         let s1 = 1.0 - r2;
                         let w = s1 * s1 * s1;
-                        sum += vec4<f32>(w * xp, w);
+                        sum += vec4<f32>(w * e, w);
                     }
                 }
             }
@@ -129,7 +129,7 @@ fn finish(@builtin(global_invocation_id) gid: vec3<u32>) {
     }
     let s = acc[c];
     if s.w > 0.0 {
-        phi[c] = length(centre(q) - s.xyz / s.w) - ghost.radius;
+        phi[c] = length(s.xyz / s.w) - ghost.radius;
     } else {
         phi[c] = far;
     }

@@ -161,14 +161,17 @@ pub fn cell_phi(
                             let s = 1.0 - q;
                             let w = s * s * s;
                             sw += w;
-                            sx += w * xp;
+                            sx += w * d;
                         }
                     }
                 }
             }
         }
+        // x̄ − x is summed from the offsets x_p − x, not from the positions: offsets of a cell or
+        // so round far finer than positions of the domain's size, which left columns of a still
+        // tank with level sets a few 1e-9 m apart and the liquid moving at 1e-6 m/s.
         *out = if sw > 0.0 {
-            (x - sx / sw).length() - r
+            (sx / sw).length() - r
         } else {
             big_r - r
         };

@@ -76,8 +76,8 @@ fn hydrostatic_tank_stays_at_rest_for_one_second(
 /// cell-centre condition's ρg(H − y) + ρgΔx/2, and the liquid stays at rest.
 ///
 /// Not with the jittered seeding of `tank`: there the level set's zero varies by about 0.25Δx from
-/// column to column, the surface is not level, and the liquid starts moving (measured: 0.1 m/s
-/// within the first second with every solver). That limit is in docs/NUMERICS.md.
+/// column to column, the surface is not level, and the liquid starts moving (measured: 1.4–5.4e-2 m/s
+/// within the first second; the cell-centre condition 4e-7). That limit is in docs/NUMERICS.md.
 fn hydrostatic_ghost_fluid(pressure: PressureSolver) {
     let case = Sloshing::new(32, 0.0);
     let mut scene = case.scene.clone();
@@ -113,7 +113,8 @@ fn hydrostatic_ghost_fluid(pressure: PressureSolver) {
         hi / dx
     );
     // docs/ARCHITECTURE.md, "Targets" (< 1e-5 m/s), as the cell-centre tests above; measured
-    // 1.9e-6 (PCG) and 2.2e-6 m/s (MGPCG), above issue 18's goal of 1e-6.
+    // 3.5e-7 (PCG, as the cell-centre condition), 1.1e-6 m/s (MGPCG, RBGS: the solver's
+    // tolerance of 1e-5 limits them), 6.6e-6 (Jacobi, which stops at its iteration cap).
     assert!(worst_speed < 1e-5, "spurious speed {worst_speed} m/s");
     // The solver's tolerance (1e-5 of ρgH) is far inside these bounds.
     assert!(
@@ -339,9 +340,9 @@ fn sloshing_period(amplitude_cells: f64, surface: FreeSurface, kappa: f64) -> (O
 }
 
 /// The ghost-fluid surface (docs/NUMERICS.md, "The free surface boundary") puts the sloshing
-/// period within 2 % of linear theory at 2.4 cells of amplitude (measured +0.43 %; the cell-centre
+/// period within 2 % of linear theory at 2.4 cells of amplitude (measured +0.44 %; the cell-centre
 /// condition +1.58 %, and +6.4 % at one cell). Without the volume correction: with the default
-/// κ = 0.01 the period of either condition comes out 2.8–3.2 % shorter (ghost fluid −2.74 % here),
+/// κ = 0.01 the period of either condition comes out 2.8 % shorter (ghost fluid −2.33 % here),
 /// which is the volume correction's doing, not the boundary's (it inflates the liquid: issue 18
 /// item 3, docs/NUMERICS.md, "Volume correction"). The sweep over 1, 2.4 and 4.8 cells, both
 /// conditions and both κ, is `sloshing_amplitude_sweep`.

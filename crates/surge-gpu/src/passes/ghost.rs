@@ -51,7 +51,8 @@ pub struct GhostPass {
 pub struct GhostBindings {
     /// `array<f32>` per cell: the level set φ at the cell centres, m.
     pub phi: wgpu::Buffer,
-    /// `array<vec4<f32>>` per cell: the running sums (Σw·x, Σw) of `accumulate`.
+    /// `array<vec4<f32>>` per cell: the running sums (Σw·(x_p − x), Σw) of `accumulate` (x the
+    /// cell centre).
     pub acc: wgpu::Buffer,
     /// `array<f32>` per face (u, v, w): the pressure solve's face weights, `open/θ`.
     pub weight: wgpu::Buffer,
