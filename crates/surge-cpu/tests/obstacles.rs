@@ -231,3 +231,48 @@ fn obstacle_runs_do_not_depend_on_thread_count() {
     let one = run(1);
     assert!(one == run(2), "1 vs 2 threads differ");
 }
+
+/// The ghost-fluid surface with obstacles (the CPU runs it with face weights `w/θ` and the
+/// projection divided by θ; the GPU refuses the combination): a dam break around a sphere, whose
+/// cut faces have fractional weights. Every substep's divergence after projection stays within the
+/// solver tolerance of the divergence before it (plus f32 round-off), which holds only if the
+/// θ-scaled projection matches the weighted ghost-fluid matrix, and no particle enters the sphere.
+#[test]
+fn ghost_fluid_dam_break_around_a_sphere_is_divergence_free() {
+    let dx = 0.01;
+    let mut scene = tank([0.32, 0.16, 0.08], dx, [0.1, 0.12, 0.08]);
+    scene.solver.free_surface = surge_core::FreeSurface::GhostFluid;
+    scene.obstacles = vec![Obstacle {
+        shape: ObstacleShape::Sphere { radius: 0.033 },
+        center: [0.163, 0.035, 0.041],
+        rotation: [0.0; 3],
+        keyframes: vec![],
+    }];
+    let mut sim = CpuSimulation::new(&scene).expect("valid");
+    let mut front = 0.0f32;
+    for step in 0..60 {
+        let dt = substep(&sim);
+        let s = sim.step(dt).expect("stable");
+        let max_u = sim
+            .velocities()
+            .iter()
+            .map(|v| v.abs().max_element())
+            .fold(0.0f32, f32::max);
+        let roundoff = 8.0 * f64::from(f32::EPSILON) * f64::from(max_u.max(1.0)) / dx;
+        let bound = scene.solver.tolerance * s.divergence_before + roundoff;
+        assert!(
+            s.max_divergence <= bound,
+            "step {step}: divergence {} > {bound} (before: {})",
+            s.max_divergence,
+            s.divergence_before
+        );
+        assert_eq!(
+            violations(&scene, sim.positions(), sim.time()),
+            0,
+            "step {step}"
+        );
+        front = front.max(sim.positions().iter().map(|x| x.x).fold(0.0, f32::max));
+    }
+    // The liquid reached the sphere (its near side at 0.13 m), so the cut faces were used.
+    assert!(front > 0.13, "front only reached {front} m");
+}
