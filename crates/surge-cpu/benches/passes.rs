@@ -1,5 +1,5 @@
-//! Criterion benchmarks of the CPU backend's hot passes (advect, P2G, pressure solve, extrapolate,
-//! G2P) on the state of the `peer64` dam break (`benches/peer64.toml`, a copy of the shared
+//! Criterion benchmarks of the CPU backend's hot passes (advect, P2G, pressure solve, the
+//! ghost-fluid surface's level set and solve, extrapolate, G2P) on the state of the `peer64` dam break (`benches/peer64.toml`, a copy of the shared
 //! `bench/peer64.toml`: 62×30×30 cells, 54 000 particles) after its first two frames.
 //!
 //! `cargo bench -p surge-cpu --bench passes` (rayon's global pool, one thread per core unless
@@ -132,6 +132,31 @@ fn passes(c: &mut Criterion) {
         b.iter_batched_ref(
             || field.pressure.clone(),
             |p| solve(&system, &rhs, p, &params, &mut work),
+            BatchSize::LargeInput,
+        );
+    });
+    // The ghost-fluid surface (`solver.free_surface = "ghost_fluid"`): its per-substep level set
+    // and diagonal, and the solve of the system with that diagonal.
+    let ppc = solver.particles_per_cell;
+    let mut phi = Vec::new();
+    group.bench_function("ghost_level_set", |b| {
+        b.iter(|| {
+            surge_cpu::ghost::cell_phi(
+                &grid,
+                &field.cell_type,
+                &particles.positions,
+                &bins,
+                ppc,
+                &mut phi,
+            );
+        });
+    });
+    let mut ghost_system = system.clone();
+    surge_cpu::ghost::add_ghost_diagonal(&mut ghost_system, &grid, &field.cell_type, &phi, None);
+    group.bench_function("pressure_ghost_fluid", |b| {
+        b.iter_batched_ref(
+            || field.pressure.clone(),
+            |p| solve(&ghost_system, &rhs, p, &params, &mut work),
             BatchSize::LargeInput,
         );
     });
