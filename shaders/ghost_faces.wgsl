@@ -20,6 +20,8 @@ struct Ghost {
 @group(0) @binding(4) var<storage, read> face_open: array<f32>;
 @group(0) @binding(5) var<storage, read_write> weight: array<f32>;
 @group(0) @binding(6) var<storage, read_write> theta: array<f32>;
+// MGPCG's packed fine matrix (pressure_mg.wgsl, `row`): `mg_diag` adds the ghost-fluid diagonal into its bits 7..=31.
+@group(0) @binding(7) var<storage, read_write> mg: array<u32>;
 
 fn theta_of(phi_fluid: f32, phi_air: f32) -> f32 {
     if !(phi_air > 0.0) {
@@ -56,4 +58,39 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     }
     theta[f] = t;
     weight[f] = face_open[f] / t;
+}
+
+// Index of the face on side `side` (0 +x, 1 −x, 2 +y, 3 −y, 4 +z, 5 −z) of cell q.
+fn side_face(q: vec3<u32>, side: u32) -> u32 {
+    let axis = side / 2u;
+    var f = q;
+    if side % 2u == 0u { f[axis] += 1u; }
+    let fd = face_dims(params.dims, axis);
+    return face_base(params.face_counts, axis) + f.x + fd.x * (f.y + fd.y * f.z);
+}
+
+// After pressure_mg.wgsl's fine_matrix (in the solve's setup): the extra diagonal Σ (weight − open) = Σ w·(1/θ − 1)
+// over an unknown's air neighbours, in units of 1/1024, into bits 7..=31 of its packed fine-matrix row, so that
+// MGPCG's V-cycle works on the ghost-fluid operator (twin: surge_cpu's Galerkin hierarchy of the ghost-fluid matrix).
+@compute @workgroup_size(WG)
+fn mg_diag(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let c = thread_index(gid);
+    if c >= params.dims.w {
+        return;
+    }
+    let w = mg[c];
+    if (w & 8u) != 0u || (w & 7u) == 0u {
+        return;
+    }
+    let q = cell_coords(params.dims, c);
+    var n = cell_neighbours(params.dims, c, q);
+    var extra = 0.0;
+    for (var i = 0u; i < 6u; i++) {
+        if n[i] != NO_CELL && cell_type[n[i]] == CELL_AIR {
+            let f = side_face(q, i);
+            extra += weight[f] - face_open[f];
+        }
+    }
+    let units = u32(clamp(round(extra * 1024.0), 0.0, 33554431.0));
+    mg[c] = (w & 127u) | (units << 7u);
 }

@@ -14,7 +14,9 @@
 // unknown, diag < 0 (−1) Dirichlet, diag = 0 Neumann; couplings are 0 unless both sides are unknowns and across
 // the domain faces. A coarse level stores a row as 4 f32 words. Level 0's entries are small integers, packed in
 // one u32 per cell (the level's `packed` flag): bits 0..=2 diag (0..=6), bit 3 Dirichlet, bits 4, 5, 6 the +x,
-// +y, +z couplings (0 or 1), so the fine level costs 4 bytes a cell, not 16. Level 0's matrix is the fine system
+// +y, +z couplings (0 or 1), so the fine level costs 4 bytes a cell, not 16; bits 7..=31 an extra diagonal in
+// units of 1/1024 (0 unless the ghost-fluid surface's `mg_diag`, ghost_faces.wgsl, adds its Σ w·(1/θ − 1) after
+// fine_matrix, so that the V-cycle smooths and coarsens the ghost-fluid operator). Level 0's matrix is the fine system
 // read off the cell types (fine_matrix; the
 // classes follow the CPU's rule read off the matrix: a cell that is no unknown is Dirichlet when it neighbours an
 // unknown with an air neighbour, else Neumann). Level 0's x is z = scratch.product and its b is r =
@@ -60,7 +62,7 @@ fn done() -> bool {
 fn row(c: u32) -> vec4<f32> {
     if level.packed.x != 0u {
         let w = mat[c];
-        let d = select(f32(w & 7u), -1.0, (w & 8u) != 0u);
+        let d = select(f32(w & 7u) + f32(w >> 7u) * (1.0 / 1024.0), -1.0, (w & 8u) != 0u);
         return vec4<f32>(d, f32((w >> 4u) & 1u), f32((w >> 5u) & 1u), f32((w >> 6u) & 1u));
     }
     let i = 4u * c;

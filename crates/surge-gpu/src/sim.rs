@@ -556,7 +556,10 @@ impl GpuSimulation {
                     pressure.bind_weighted(device, pb, &field, &scratch, &o.buffers.open)
                 }
                 (None, Some(g)) => {
-                    pressure.bind_weighted(device, pb, &field, &scratch, &g.bindings.weight)
+                    let mut b =
+                        pressure.bind_weighted(device, pb, &field, &scratch, &g.bindings.weight);
+                    b.set_fine_hook(g.fine_hook());
+                    b
                 }
                 (None, None) => pressure.bind(device, pb, &field, &scratch),
             },

@@ -11,7 +11,8 @@
 //!   1e-3 relative.
 //! - The pressure solve on the ghost-fluid weights matches the CPU's f64 solve of the system with
 //!   the ghost-fluid diagonal within **1e-4 relative to max|p|**, as the first-order solve does
-//!   (`gpu_pressure.rs`).
+//!   (`gpu_pressure.rs`); MGPCG, whose V-cycle gets the ghost-fluid diagonal from `mg_diag`, within
+//!   two checks (16 iterations).
 //! - The projection with θ matches the CPU's within **1e-5 relative to max|u|** (the update of a
 //!   surface face is scaled by up to 1/θ_min = 100, so this is looser than the first-order
 //!   projection twin's 1e-6).
@@ -300,13 +301,15 @@ fn ghost_pressure_solve_and_projection_match_cpu_twin() {
     );
     let scale = reference.iter().fold(0.0f64, |m, x| m.max(x.abs()));
 
-    let bindings = pressure.bind_weighted(
+    let mut bindings = pressure.bind_weighted(
         &ctx.device,
         &gpu.params,
         &gpu.field,
         &gpu.scratch,
         &gpu.ghost.weight,
     );
+    // MGPCG's V-cycle on the ghost-fluid operator, as GpuSimulation binds it.
+    bindings.set_fine_hook(ghost_pass.fine_hook(&gpu.ghost));
     let mut p_gpu = Vec::new();
     for method in [
         PressureSolver::Jacobi,
@@ -330,6 +333,15 @@ fn ghost_pressure_solve_and_projection_match_cpu_twin() {
         eprintln!("{method:?}: {report:?}, |p − p_cpu| / max|p| = {diff:.2e}");
         assert!(report.converged, "{method:?}: {report:?}");
         assert!(diff <= 1e-4, "{method:?}: relative difference {diff:e}");
+        if method == PressureSolver::Mgpcg {
+            // With the ghost-fluid diagonal in its V-cycle (measured: one check, 8 iterations);
+            // the first-order V-cycle took 88 on this state.
+            assert!(
+                report.iterations <= 16,
+                "MGPCG took {} iterations",
+                report.iterations
+            );
+        }
         p_gpu = p;
     }
 

@@ -7,8 +7,10 @@
 //! pressure pass is bound to those weights ([`super::pressure::PressurePass::bind_weighted`]),
 //! so every solver and every residual check solves the ghost-fluid system without a change of
 //! its own, and the projection to θ ([`super::project::ProjectPass::bind_ghost`]). MGPCG's
-//! multigrid preconditioner is built from the cell types alone, so it stays the first-order
-//! operator: only the preconditioner, CG converges to the ghost-fluid solution all the same.
+//! multigrid hierarchy is built from the cell types; a fourth kernel, `mg_diag`, run by the solve's
+//! setup right after the fine matrix ([`GhostPass::fine_hook`]), adds the ghost-fluid diagonal to
+//! it (in units of 1/1024), so the V-cycle and its Galerkin coarse levels see the ghost-fluid
+//! operator, as the CPU's hierarchy built from the ghost-fluid matrix does.
 
 use crate::buffers::{FieldBuffers, ParticleBuffers, ScratchBuffers};
 use crate::kernel::{Binding, ChunkBindGroup, ComputeKernel};
@@ -28,12 +30,13 @@ pub(crate) const PHI_BINDINGS: [Binding; 9] = [
 ];
 
 /// Bind group 0 of `ghost_faces.wgsl`, in `@binding` order.
-pub(crate) const FACE_BINDINGS: [Binding; 7] = [
+pub(crate) const FACE_BINDINGS: [Binding; 8] = [
     Binding::Uniform,
     Binding::Uniform,
     Binding::ReadOnly,
     Binding::ReadOnly,
     Binding::ReadOnly,
+    Binding::ReadWrite,
     Binding::ReadWrite,
     Binding::ReadWrite,
 ];
@@ -44,6 +47,7 @@ pub struct GhostPass {
     accumulate: ComputeKernel,
     finish: ComputeKernel,
     faces: ComputeKernel,
+    mg_diag: std::sync::Arc<ComputeKernel>,
 }
 
 /// The ghost-fluid surface's buffers and bind groups for one simulation.
@@ -72,6 +76,13 @@ impl GhostPass {
             accumulate: ComputeKernel::new(device, &phi, "ghost_phi", "accumulate", &PHI_BINDINGS),
             finish: ComputeKernel::new(device, &phi, "ghost_phi", "finish", &PHI_BINDINGS),
             faces: ComputeKernel::new(device, &faces, "ghost_faces", "main", &FACE_BINDINGS),
+            mg_diag: std::sync::Arc::new(ComputeKernel::new(
+                device,
+                &faces,
+                "ghost_faces",
+                "mg_diag",
+                &FACE_BINDINGS,
+            )),
         }
     }
 
@@ -138,7 +149,16 @@ impl GhostPass {
         });
         let face_group = self.faces.bind(
             device,
-            &[params, &uniform, &field.cell_type, &phi, open, &weight, &theta],
+            &[
+                params,
+                &uniform,
+                &field.cell_type,
+                &phi,
+                open,
+                &weight,
+                &theta,
+                &scratch.multigrid.fine_matrix,
+            ],
         );
         GhostBindings {
             phi,
@@ -175,6 +195,19 @@ impl GhostBindings {
     /// The uniform block (r, R, θ_min, 0) the kernels read.
     pub fn uniform(&self) -> &wgpu::Buffer {
         &self.uniform
+    }
+}
+
+impl GhostPass {
+    /// The hook MGPCG's setup runs after building its fine matrix
+    /// ([`super::pressure::PressureBindings::set_fine_hook`]): `mg_diag` adds the ghost-fluid
+    /// diagonal to the packed fine rows of `scratch.multigrid.fine_matrix`, so that the V-cycle
+    /// smooths and coarsens the ghost-fluid operator rather than the first-order one.
+    pub fn fine_hook(&self, bindings: &GhostBindings) -> super::pressure::FineHook {
+        super::pressure::FineHook {
+            kernel: self.mg_diag.clone(),
+            group: bindings.face_group.clone(),
+        }
     }
 }
 
@@ -228,6 +261,11 @@ impl GhostRun {
             cells,
             faces,
         }
+    }
+
+    /// MGPCG's fine-matrix hook for these bindings ([`GhostPass::fine_hook`]).
+    pub fn fine_hook(&self) -> super::pressure::FineHook {
+        self.pass.fine_hook(&self.bindings)
     }
 
     /// Records the level set and the face pass (see [`GhostPass::record`]).

@@ -563,9 +563,28 @@ pub struct PressureBindings {
     table: wgpu::Buffer,
     /// `(threads, condition)` of each entry of [`Self::args`], in order.
     entries: Vec<(u32, u32)>,
+    /// A kernel MGPCG's setup runs right after `fine_matrix` (the ghost-fluid diagonal,
+    /// `passes::ghost`); `None` by default.
+    fine_hook: Option<FineHook>,
+}
+
+/// A kernel (and its bind group) that MGPCG's setup dispatches over the fine cells right after
+/// building the fine matrix, to amend it ([`PressureBindings::set_fine_hook`]).
+#[derive(Debug, Clone)]
+pub struct FineHook {
+    /// The kernel, one thread per fine cell.
+    pub kernel: std::sync::Arc<ComputeKernel>,
+    /// Its bind group.
+    pub group: wgpu::BindGroup,
 }
 
 impl PressureBindings {
+    /// Has MGPCG's setup run `hook` after building the fine matrix (the ghost-fluid surface's
+    /// diagonal, `passes::ghost::GhostPass::fine_hook`).
+    pub fn set_fine_hook(&mut self, hook: FineHook) {
+        self.fine_hook = Some(hook);
+    }
+
     /// The buffer and byte offset of the gates' two frame counters (u32, then 8 bytes of padding
     /// to 16): the indirect dispatches the gates enabled and the gates that changed an entry,
     /// summed over every solve recorded with these bindings since [`Self::clear_counters`].
@@ -851,6 +870,7 @@ impl PressurePass {
             args,
             table,
             entries,
+            fine_hook: None,
         }
     }
 
@@ -1092,6 +1112,9 @@ impl PressurePass {
     fn record_multigrid_setup(&self, run: &mut Recorder<'_, '_>) {
         let (m, levels) = (&self.kernels.mg, &run.b.mg);
         run.dispatch(&m.fine_matrix, &levels[0].group, levels[0].cells);
+        if let Some(h) = &run.b.fine_hook {
+            run.dispatch(&h.kernel, &h.group, levels[0].cells);
+        }
         for l in &levels[..levels.len() - 1] {
             run.dispatch(&m.coarsen_diag, &l.group, l.coarse_cells);
             run.dispatch(&m.coarsen_couplings, &l.group, l.coarse_cells);
