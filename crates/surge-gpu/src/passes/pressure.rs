@@ -96,8 +96,10 @@
 //!   1.15, 2 sweeps red→black before and 2 black→red after the coarse correction). The hierarchy
 //!   (`scratch.multigrid`: a matrix row per cell and level, packed into one u32 a cell on the
 //!   fine level, four f32 on the coarse ones; x and b per coarse level) is built on the GPU from
-//!   the cell types at the start of every solve, 1 + 2·L dispatches for L coarse levels. z lives
-//!   in `scratch.product` between CG's update and its next A·s.
+//!   the cell types at the start of every solve, 1 + 2·L dispatches for L coarse levels (one more
+//!   with the ghost-fluid surface: its [`FineHook`] adds the ghost diagonal to the fine rows
+//!   before the coarsening, `passes::ghost`). z lives in `scratch.product` between CG's update
+//!   and its next A·s.
 //!
 //!   The levels halve down to at most 256 cells ([`crate::buffers::multigrid_levels`]: 32³ has 3
 //!   coarse levels down to 4³, 64×33×32 3 down to 8×5×4, 64³ 4 down to 4³). That coarsest level
