@@ -96,8 +96,10 @@
 //!   1.15, 2 sweeps red→black before and 2 black→red after the coarse correction). The hierarchy
 //!   (`scratch.multigrid`: a matrix row per cell and level, packed into one u32 a cell on the
 //!   fine level, four f32 on the coarse ones; x and b per coarse level) is built on the GPU from
-//!   the cell types at the start of every solve, 1 + 2·L dispatches for L coarse levels. z lives
-//!   in `scratch.product` between CG's update and its next A·s.
+//!   the cell types at the start of every solve, 1 + 2·L dispatches for L coarse levels (one more
+//!   with the ghost-fluid surface: its [`FineHook`] adds the ghost diagonal to the fine rows
+//!   before the coarsening, `passes::ghost`). z lives in `scratch.product` between CG's update
+//!   and its next A·s.
 //!
 //!   The levels halve down to at most 256 cells ([`crate::buffers::multigrid_levels`]: 32³ has 3
 //!   coarse levels down to 4³, 64×33×32 3 down to 8×5×4, 64³ 4 down to 4³). That coarsest level
@@ -563,9 +565,28 @@ pub struct PressureBindings {
     table: wgpu::Buffer,
     /// `(threads, condition)` of each entry of [`Self::args`], in order.
     entries: Vec<(u32, u32)>,
+    /// A kernel MGPCG's setup runs right after `fine_matrix` (the ghost-fluid diagonal,
+    /// `passes::ghost`); `None` by default.
+    fine_hook: Option<FineHook>,
+}
+
+/// A kernel (and its bind group) that MGPCG's setup dispatches over the fine cells right after
+/// building the fine matrix, to amend it ([`PressureBindings::set_fine_hook`]).
+#[derive(Debug, Clone)]
+pub struct FineHook {
+    /// The kernel, one thread per fine cell.
+    pub kernel: std::sync::Arc<ComputeKernel>,
+    /// Its bind group.
+    pub group: wgpu::BindGroup,
 }
 
 impl PressureBindings {
+    /// Has MGPCG's setup run `hook` after building the fine matrix (the ghost-fluid surface's
+    /// diagonal, `passes::ghost::GhostPass::fine_hook`).
+    pub fn set_fine_hook(&mut self, hook: FineHook) {
+        self.fine_hook = Some(hook);
+    }
+
     /// The buffer and byte offset of the gates' two frame counters (u32, then 8 bytes of padding
     /// to 16): the indirect dispatches the gates enabled and the gates that changed an entry,
     /// summed over every solve recorded with these bindings since [`Self::clear_counters`].
@@ -851,6 +872,7 @@ impl PressurePass {
             args,
             table,
             entries,
+            fine_hook: None,
         }
     }
 
@@ -1092,6 +1114,9 @@ impl PressurePass {
     fn record_multigrid_setup(&self, run: &mut Recorder<'_, '_>) {
         let (m, levels) = (&self.kernels.mg, &run.b.mg);
         run.dispatch(&m.fine_matrix, &levels[0].group, levels[0].cells);
+        if let Some(h) = &run.b.fine_hook {
+            run.dispatch(&h.kernel, &h.group, levels[0].cells);
+        }
         for l in &levels[..levels.len() - 1] {
             run.dispatch(&m.coarsen_diag, &l.group, l.coarse_cells);
             run.dispatch(&m.coarsen_couplings, &l.group, l.coarse_cells);
