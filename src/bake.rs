@@ -446,27 +446,47 @@ pub fn bake(
     bar.set_message(format!("| simulating frame {}", first + 1));
     let mut substeps = 0u64;
     let mut simulating_ms = 0.0;
-    for frame in first + 1..=frames {
-        if interrupted() {
-            bar.abandon();
-            let pending = backend.drain().unwrap_or_default();
-            for record in pending {
-                submit(&writer, record);
-            }
-            if let Some(m) = mesher {
-                // Its own error, if any, matters less than the interruption.
-                let _ = m.finish();
-            }
-            let written = writer.finish()?;
-            return Err(Failure::Interrupted(format!(
-                "interrupted before frame {frame}; frames 0 to {} were written to {}",
+    // An interruption stops the bake once every frame handed to the writer is on disk: the
+    // frames in flight go to the writer first.
+    let flush = |backend: &mut Backend, writer: &FrameWriter| {
+        bar.abandon();
+        for record in backend.drain().unwrap_or_default() {
+            submit(writer, record);
+        }
+    };
+    let interruption = |writer: FrameWriter, mesher: Option<mesh::Mesher>, when: String| {
+        if let Some(m) = mesher {
+            // Its own error, if any, matters less than the interruption.
+            let _ = m.finish();
+        }
+        match writer.finish() {
+            Ok(written) => Failure::Interrupted(format!(
+                "interrupted {when}; frames 0 to {} were written to {}",
                 (first + written).saturating_sub(u32::from(first == 0)),
                 out_path.display()
-            )));
+            )),
+            Err(e) => e.into(),
+        }
+    };
+    for frame in first + 1..=frames {
+        if interrupted() {
+            flush(backend, &writer);
+            return Err(interruption(
+                writer,
+                mesher,
+                format!("before frame {frame}"),
+            ));
         }
         let t0 = Instant::now();
         let (mut stats, ready) = match backend.advance() {
             Ok(r) => r,
+            // The CPU backend stops between substeps when asked (`CpuSimulation::set_interrupt`).
+            Err(e) if matches!(e.downcast_ref(), Some(CpuError::Interrupted { .. })) => {
+                flush(backend, &writer);
+                // "in frame F after S of its N substeps, at t = T s", from the error's own text.
+                let when = e.to_string().replacen("interrupted ", "", 1);
+                return Err(interruption(writer, mesher, when));
+            }
             Err(e) => {
                 bar.abandon();
                 // Every frame handed to the writer is finished before saying so: the frames written

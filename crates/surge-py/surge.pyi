@@ -2,7 +2,8 @@
 
 A `Simulation` runs a `Scene` on the CPU or GPU backend; `Simulation.bake` writes exactly what
 `surge run` writes (PLY frames, stats.jsonl, meshes, checkpoints), byte for byte on the same
-backend. The GIL is released while simulating, and Ctrl-C stops a bake between frames.
+backend. The GIL is released while simulating, and Ctrl-C stops a bake between substeps (CPU
+backend) or frames (GPU backend).
 """
 
 from os import PathLike
@@ -132,7 +133,9 @@ class Simulation:
         then every frame up to `frames` (default: the scene's `time.frames`, as `--frames`),
         stats.jsonl, a surface mesh per frame with `mesh=True` (`--mesh`) and a checkpoint every
         `checkpoint_every` frames (the newest 2 kept). Ctrl-C raises `KeyboardInterrupt` between
-        frames, the frames written so far intact. Returns `{"substeps": int, "simulating_s":
+        substeps on the CPU backend (the frame in progress is not written; the simulation stays
+        at the substep reached, and `advance_frame` finishes that frame) and between frames on
+        the GPU backend, the frames written so far intact. Returns `{"substeps": int, "simulating_s":
         float}`."""
 
 def read_frame(path: _Path) -> tuple[_Vectors, _Vectors]:

@@ -8,7 +8,10 @@ by SURGE_BIN, baking the same scene on the same backend.
 
 import json
 import os
+import signal
 import subprocess
+import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -189,9 +192,6 @@ def test_gpu_smoke():
 
 
 def test_ctrl_c_stops_a_bake_between_frames(tmp_path):
-    import signal
-    import threading
-
     sim = surge.Simulation(surge.Scene.load(STILL), backend="cpu")
     # The GIL is released while simulating, so this thread runs during the bake.
     timer = threading.Timer(0.5, lambda: os.kill(os.getpid(), signal.SIGINT))
@@ -210,6 +210,35 @@ def test_ctrl_c_stops_a_bake_between_frames(tmp_path):
     x, _ = surge.read_frame(frames[-1])
     assert x.shape == (sim.particle_count, 3)
     assert not list(tmp_path.glob(".*.tmp"))
+
+
+def test_ctrl_c_stops_a_long_frame_between_substeps(tmp_path):
+    """Still water at 0.5 fps: one frame is some 4000 substeps (about 1.5 s here). Ctrl-C half a
+    second into frame 1 stops the bake within a few substeps, not at the frame's end: the
+    KeyboardInterrupt names the frame and the substep, frame 0 is on disk and frame 1 is not, the
+    simulation stays at the substep reached (frame 0, 0 < time < 2 s), and advance_frame then
+    finishes frame 1 exactly at 2 s."""
+    text = STILL.read_text().replace("fps = 30", "fps = 0.5")
+    sim = surge.Simulation(surge.Scene.from_toml(text), backend="cpu")
+    timer = threading.Timer(0.5, lambda: os.kill(os.getpid(), signal.SIGINT))
+    started = time.monotonic()
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt, match=r"in frame 1 after \d+ of its \d+ substeps"):
+            sim.bake(tmp_path, frames=3, progress=False)
+    finally:
+        timer.cancel()
+    stopped = time.monotonic() - started
+    assert sorted(p.name for p in tmp_path.glob("frame_*.ply")) == ["frame_000000.ply"]
+    assert [r["frame"] for r in surge.read_stats(tmp_path)] == [0]
+    assert sim.frame == 0 and 0.0 < sim.time < 2.0, (sim.frame, sim.time)
+    # The frame would have taken a while longer: the stop came between substeps.
+    rest = time.monotonic()
+    stats = sim.advance_frame()
+    rest = time.monotonic() - rest
+    assert stats["frame"] == 1 and sim.time == 2.0
+    assert stopped < 0.5 + 0.8 * (stopped - 0.5 + rest), (stopped, rest)
+    assert np.linalg.norm(sim.velocities, axis=1).max() < 1e-4
 
 
 PLUNGER = ROOT / "tests" / "data" / "plunger.toml"

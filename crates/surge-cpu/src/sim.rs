@@ -1,6 +1,8 @@
 //! The simulation driver: the three variable sets, the substep as one straight-line function, and
 //! CFL-limited substepping that lands every frame exactly on `k / fps`.
 
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use glam::Vec3;
@@ -52,6 +54,22 @@ pub enum CpuError {
         index: usize,
         /// Obstacles in the scene.
         count: usize,
+    },
+    /// The flag of [`CpuSimulation::set_interrupt`] was raised: the frame stopped between two of
+    /// its substeps. The simulation is consistent at `time` (the next frame runs on from there to
+    /// the frame's end, as after [`CpuSimulation::step`]).
+    #[error(
+        "interrupted in frame {frame} after {substep} of its {substeps} substeps, at t = {time:.6} s"
+    )]
+    Interrupted {
+        /// The frame being computed.
+        frame: u32,
+        /// Substeps of it done.
+        substep: u32,
+        /// Substeps it was planned with.
+        substeps: u32,
+        /// Simulated time reached, seconds.
+        time: f64,
     },
     /// [`CpuSimulation::add_particles`] was given particles it cannot add (the message says why).
     #[error("cannot add particles: {0}")]
@@ -172,6 +190,8 @@ pub struct CpuSimulation {
     /// Whether binning sorts the particle arrays by cell (always, but for the tests that compare
     /// with the unsorted step).
     sort_particles: bool,
+    /// Asked between substeps: once it reads true, the frame stops ([`CpuError::Interrupted`]).
+    interrupt: Option<Arc<AtomicBool>>,
 }
 
 impl CpuSimulation {
@@ -225,6 +245,7 @@ impl CpuSimulation {
             poison: None,
             order: ParticleOrder::default(),
             sort_particles: true,
+            interrupt: None,
         };
         if let Some(s) = &mut sim.solids {
             s.update(&grid, 0.0, 0.0);
@@ -416,6 +437,19 @@ impl CpuSimulation {
         let n = n as u32;
         let dt = (target - self.time) / f64::from(n);
         for substep in 0..n {
+            if substep > 0
+                && self
+                    .interrupt
+                    .as_ref()
+                    .is_some_and(|f| f.load(Ordering::Relaxed))
+            {
+                return Err(CpuError::Interrupted {
+                    frame: self.frame + 1,
+                    substep,
+                    substeps: n,
+                    time: self.time,
+                });
+            }
             let t1 = if substep + 1 == n {
                 target
             } else {
@@ -767,6 +801,14 @@ impl CpuSimulation {
         velocity: Vec3,
     ) {
         self.poison = Some((frame, substep, particle, velocity));
+    }
+
+    /// A flag asked between the substeps of every frame (`None`: none): once it reads true,
+    /// [`Self::advance_frame`] stops before its next substep with [`CpuError::Interrupted`], the
+    /// state consistent at the substep reached. For stopping a long frame from another thread
+    /// (Ctrl-C in the Python bindings); the flag stays raised until its owner lowers it.
+    pub fn set_interrupt(&mut self, flag: Option<Arc<AtomicBool>>) {
+        self.interrupt = flag;
     }
 
     /// Test-only: whether binning sorts the particle arrays by cell ([`crate::reorder`]; on by

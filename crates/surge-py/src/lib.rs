@@ -4,10 +4,14 @@
 //! A `Simulation` drives the same [`Backend`] as `surge run`, and `Simulation.bake` runs the
 //! command line's own loop ([`surge::bake::bake`]), so a bake from Python writes the same files,
 //! byte for byte, as `surge run` of the same scene on the same backend. The GIL is released while
-//! simulating; Ctrl-C is noticed between frames.
+//! simulating; Ctrl-C stops a bake between substeps on the CPU backend, between frames on the GPU
+//! backend (a frame is one submission there).
 
 use std::num::NonZeroUsize;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
 
 use glam::Vec3;
 use numpy::{PyArray1, PyArray2, PyArrayMethods};
@@ -30,6 +34,18 @@ create_exception!(
     "A scene that cannot be used: every problem, one a line, as `surge check` prints them \
      (`FILE:LINE:COL: key: message`)."
 );
+
+/// How often a bake asks Python for pending signals (Ctrl-C).
+const SIGNAL_POLL: Duration = Duration::from_millis(20);
+
+/// The exception of a run stopped by a signal: Ctrl-C is a `KeyboardInterrupt` saying where it
+/// stopped (`message`); any other exception a signal handler raised goes up as it is.
+fn interruption(py: Python<'_>, signal: Option<PyErr>, message: String) -> PyErr {
+    match signal {
+        Some(e) if !e.is_instance_of::<PyKeyboardInterrupt>(py) => e,
+        _ => PyKeyboardInterrupt::new_err(message),
+    }
+}
 
 /// A failure of the shared bake code as the Python exception that fits it.
 fn py_failure(e: Failure) -> PyErr {
@@ -146,6 +162,44 @@ struct Simulation {
 
 impl Simulation {
     /// Runs `f` on this simulation's thread pool (or the global one).
+    /// Runs `f` without the GIL on a worker thread (on the pool), handing it the stop flag: Python
+    /// runs signal handlers on the main thread only, so that thread asks for pending signals
+    /// every [`SIGNAL_POLL`] meanwhile and raises the flag at the first (the CPU backend also
+    /// reads it between substeps, [`surge::cpu::CpuSimulation::set_interrupt`]). Returns what `f`
+    /// returned and the exception of the signal, if one came.
+    fn interruptible<R: Send>(
+        &mut self,
+        py: Python<'_>,
+        f: impl FnOnce(&mut Backend, &AtomicBool) -> R + Send,
+    ) -> (R, Option<PyErr>) {
+        let stop = Arc::new(AtomicBool::new(false));
+        if let Backend::Cpu(sim) = &mut self.backend {
+            sim.set_interrupt(Some(stop.clone()));
+        }
+        let mut signal: Option<PyErr> = None;
+        let result = py.detach(|| {
+            std::thread::scope(|s| {
+                let worker = s.spawn(|| self.on_pool(|backend, _| f(backend, &stop)));
+                while !worker.is_finished() {
+                    std::thread::sleep(SIGNAL_POLL);
+                    if signal.is_none()
+                        && let Err(e) = Python::attach(|py| py.check_signals())
+                    {
+                        signal = Some(e);
+                        stop.store(true, Ordering::Relaxed);
+                    }
+                }
+                worker
+                    .join()
+                    .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
+            })
+        });
+        if let Backend::Cpu(sim) = &mut self.backend {
+            sim.set_interrupt(None);
+        }
+        (result, signal)
+    }
+
     fn on_pool<R: Send>(&mut self, f: impl FnOnce(&mut Backend, &Scene) -> R + Send) -> R {
         let Self {
             scene,
@@ -328,18 +382,26 @@ impl Simulation {
         array(py, &v)
     }
 
-    /// Simulates one frame; returns its statistics as the dict of its `stats.jsonl` row.
+    /// Simulates one frame; returns its statistics as the dict of its `stats.jsonl` row. Ctrl-C
+    /// stops it between substeps on the CPU backend with `KeyboardInterrupt` (the simulation
+    /// stays at the substep reached; the next call finishes the frame).
     fn advance_frame<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let stats = py
-            .detach(|| {
-                self.on_pool(|backend, _| {
-                    let (stats, _) = backend.advance()?;
-                    // The GPU's frame ring is emptied at once: the particles are read when asked.
-                    backend.drain()?;
-                    Ok::<_, anyhow::Error>(stats)
-                })
-            })
-            .map_err(|e| PyRuntimeError::new_err(format!("{e:#}")))?;
+        let (result, signal) = self.interruptible(py, |backend, _| {
+            let (stats, _) = backend.advance()?;
+            // The GPU's frame ring is emptied at once: the particles are read when asked.
+            backend.drain()?;
+            Ok::<_, anyhow::Error>(stats)
+        });
+        let stats = result.map_err(|e| {
+            if matches!(
+                e.downcast_ref(),
+                Some(surge::cpu::CpuError::Interrupted { .. })
+            ) {
+                interruption(py, signal, e.to_string())
+            } else {
+                PyRuntimeError::new_err(format!("{e:#}"))
+            }
+        })?;
         stats_dict(py, &stats)
     }
 
@@ -457,7 +519,8 @@ impl Simulation {
     /// yet), then every frame up to `frames` (default: the scene's `time.frames`, as `--frames`),
     /// `stats.jsonl`, a surface mesh per frame with `mesh=True` (`--mesh`, default settings) and a
     /// checkpoint every `checkpoint_every` frames (`--checkpoint-every`, the newest 2 kept).
-    /// Ctrl-C stops it between frames with `KeyboardInterrupt`, the frames written so far intact.
+    /// Ctrl-C stops it with `KeyboardInterrupt`, the frames written so far intact: between
+    /// substeps on the CPU backend, between frames on the GPU backend.
     /// Returns `{"substeps": int, "simulating_s": float}`.
     #[pyo3(signature = (out, frames = None, mesh = false, checkpoint_every = None, progress = true))]
     fn bake<'py>(
@@ -486,32 +549,21 @@ impl Simulation {
             },
             quiet: !progress,
         };
-        let mut signal: Option<PyErr> = None;
-        let result = py.detach(|| {
-            self.on_pool(|backend, _| {
-                let mut interrupted = || match Python::attach(|py| py.check_signals()) {
-                    Ok(()) => false,
-                    Err(e) => {
-                        signal = Some(e);
-                        true
-                    }
-                };
-                surge_bake::bake(
-                    backend,
-                    &scene,
-                    dir,
-                    stats_rows,
-                    first,
-                    &options,
-                    &mut interrupted,
-                )
-            })
+        let (result, signal) = self.interruptible(py, |backend, stop| {
+            let mut interrupted = || stop.load(Ordering::Relaxed);
+            surge_bake::bake(
+                backend,
+                &scene,
+                dir,
+                stats_rows,
+                first,
+                &options,
+                &mut interrupted,
+            )
         });
         let summary = match result {
             Ok(s) => s,
-            Err(Failure::Interrupted(message)) => {
-                return Err(signal.unwrap_or_else(|| PyKeyboardInterrupt::new_err(message)));
-            }
+            Err(Failure::Interrupted(message)) => return Err(interruption(py, signal, message)),
             Err(e) => return Err(py_failure(e)),
         };
         let d = PyDict::new(py);
