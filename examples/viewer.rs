@@ -431,6 +431,12 @@ impl Viewer {
 
         let sim = GpuSimulation::new(&device, &queue, &scene)?;
         let live = LiveRenderer::new(&device, &queue, &sim, config.format)?;
+        if !live.has_surface() {
+            println!(
+                "viewer: the particles fill {} buffers, and the surface needs them in one: the surface modes draw the particles",
+                sim.particles().len()
+            );
+        }
         println!(
             "viewer: {} ({:?}), {} particles on a {:?} grid, {}x{} {:?}, mode {}",
             info.name,

@@ -119,7 +119,9 @@ pub struct LiveRenderer {
     scenery_count: u32,
     /// The obstacles in their local frames ([`Solid::obstacle`]).
     solids: Vec<Solid>,
-    surface: GpuSurface,
+    /// The level set; `None` for a simulation whose particles are split into several chunks (the
+    /// reconstruction binds them all at once): the surface modes then draw the particles.
+    surface: Option<GpuSurface>,
     phi_bind: wgpu::BindGroup,
     domain: Vec3,
     /// The seeding's particle spacing, metres.
@@ -128,8 +130,10 @@ pub struct LiveRenderer {
 
 impl LiveRenderer {
     /// Prepares to draw `sim` into colour targets of `format` (with a [`DEPTH_FORMAT`] depth
-    /// attachment), on the device `sim` runs on. Fails as [`GpuSurface::for_simulation`] does
-    /// (a simulation whose particles are split into several chunks).
+    /// attachment), on the device `sim` runs on. A simulation whose particles are split into
+    /// several chunks gets no surface ([`Self::has_surface`]): its surface modes draw the
+    /// particles. Fails as [`GpuSurface::for_simulation`] does otherwise (a level set grid beyond
+    /// the device's buffer limits).
     pub fn new(
         device: &wgpu::Device,
         queue: &wgpu::Queue,
@@ -273,6 +277,11 @@ impl LiveRenderer {
         Ok(())
     }
 
+    /// Whether the surface modes draw the surface (see [`Self::new`]).
+    pub fn has_surface(&self) -> bool {
+        self.surface.is_some()
+    }
+
     /// The colour format this renderer draws into.
     pub fn format(&self) -> wgpu::TextureFormat {
         self.format
@@ -286,8 +295,10 @@ impl LiveRenderer {
         encoder: &mut wgpu::CommandEncoder,
         sim: &GpuSimulation,
     ) -> Result<(), GpuError> {
-        self.surface
-            .record_level_set_of(queue, encoder, sim.particle_count())
+        match &mut self.surface {
+            Some(surface) => surface.record_level_set_of(queue, encoder, sim.particle_count()),
+            None => Ok(()),
+        }
     }
 
     /// One render pass into `target` (cleared to `background`) and `depth` (a [`DEPTH_FORMAT`]
@@ -306,6 +317,12 @@ impl LiveRenderer {
         mode: LiveMode,
         sim: &GpuSimulation,
     ) {
+        // Without a level set, the particles stand in for the surface.
+        let mode = if self.surface.is_some() {
+            mode
+        } else {
+            LiveMode::Particles
+        };
         self.write_view(queue, camera, mode);
         self.write_obstacles(queue, sim);
         let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
@@ -364,7 +381,9 @@ impl LiveRenderer {
             .normalize_or_zero();
         // The speed a fall from the top of the domain reaches tops the colour ramp.
         let top_speed = (2.0 * 9.81 * self.domain.y).sqrt().max(1e-3);
-        let p = self.surface.params();
+        let (phi_nodes, phi_origin) = self.surface.as_ref().map_or(([0; 4], [0.0; 4]), |s| {
+            (s.params().nodes, s.params().origin_spacing)
+        });
         // Spheres of half the seeding's spacing fill the liquid's volume as the seeding lays the
         // particles out; under the surface they are drawn smaller, so that the surface (0.9
         // spacings outside their centres, less the smoothing) lies in front of them.
@@ -382,8 +401,8 @@ impl LiveRenderer {
             ramp: [top_speed, self.domain.x.max(self.domain.z) / 8.0, 0.0, 0.0],
             eye: [camera.eye.x, camera.eye.y, camera.eye.z, 1.0],
             inv_view_proj: view_proj.inverse().to_cols_array_2d(),
-            phi_nodes: p.nodes,
-            phi_origin: p.origin_spacing,
+            phi_nodes,
+            phi_origin,
             water: [
                 if mode == LiveMode::Both {
                     BOTH_OPACITY
@@ -422,17 +441,38 @@ impl LiveRenderer {
         queue: &wgpu::Queue,
         sim: &GpuSimulation,
         phi_layout: &wgpu::BindGroupLayout,
-    ) -> Result<(GpuSurface, wgpu::BindGroup, Parts), GpuError> {
+    ) -> Result<(Option<GpuSurface>, wgpu::BindGroup, Parts), GpuError> {
         let scene = sim.scene();
         let cell_size = scene.domain.cell_size as f32;
         let params = SurfaceParams::for_grid(cell_size, scene.solver.particles_per_cell, 1);
-        let surface = GpuSurface::for_simulation(device, queue, sim, &params)?;
+        let surface = if sim.particles().len() == 1 {
+            Some(GpuSurface::for_simulation(device, queue, sim, &params)?)
+        } else {
+            None
+        };
+        let stand_in;
+        let phi = match &surface {
+            Some(s) => s.phi_buffer(),
+            None => {
+                // Without a level set the bind group holds a stand-in the pipelines never read.
+                stand_in = crate::alloc::buffer(
+                    device,
+                    &wgpu::BufferDescriptor {
+                        label: Some("surge.live_phi_stand_in"),
+                        size: 16,
+                        usage: wgpu::BufferUsages::STORAGE,
+                        mapped_at_creation: false,
+                    },
+                );
+                &stand_in
+            }
+        };
         let phi_bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("surge.live_phi"),
             layout: phi_layout,
             entries: &[wgpu::BindGroupEntry {
                 binding: 0,
-                resource: surface.phi_buffer().as_entire_binding(),
+                resource: phi.as_entire_binding(),
             }],
         });
         let [x, y, z] = scene.domain.size.map(|s| s as f32);
