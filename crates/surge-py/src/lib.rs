@@ -11,6 +11,7 @@ use std::num::NonZeroUsize;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::RecvTimeoutError;
 use std::time::Duration;
 
 use glam::Vec3;
@@ -163,8 +164,8 @@ struct Simulation {
 impl Simulation {
     /// Runs `f` on this simulation's thread pool (or the global one).
     /// Runs `f` without the GIL on a worker thread (on the pool), handing it the stop flag: Python
-    /// runs signal handlers on the main thread only, so that thread asks for pending signals
-    /// every [`SIGNAL_POLL`] meanwhile and raises the flag at the first (the CPU backend also
+    /// runs signal handlers on the main thread only, so that thread waits for the worker and asks
+    /// for pending signals every [`SIGNAL_POLL`] meanwhile, raising the flag at the first (the CPU backend also
     /// reads it between substeps, [`surge::cpu::CpuSimulation::set_interrupt`]). Returns what `f`
     /// returned and the exception of the signal, if one came.
     fn interruptible<R: Send>(
@@ -176,12 +177,23 @@ impl Simulation {
         if let Backend::Cpu(sim) = &mut self.backend {
             sim.set_interrupt(Some(stop.clone()));
         }
-        let mut signal: Option<PyErr> = None;
-        let result = py.detach(|| {
-            std::thread::scope(|s| {
-                let worker = s.spawn(|| self.on_pool(|backend, _| f(backend, &stop)));
-                while !worker.is_finished() {
-                    std::thread::sleep(SIGNAL_POLL);
+        // The worker says when it is done, so a short call returns at once instead of at the
+        // next poll.
+        let (done, finished) = std::sync::mpsc::channel::<()>();
+        let this = &mut *self;
+        let (result, signal) = py.detach(move || {
+            let mut signal: Option<PyErr> = None;
+            let result = std::thread::scope(|s| {
+                let worker = s.spawn(|| {
+                    let result = this.on_pool(|backend, _| f(backend, &stop));
+                    let _ = done.send(());
+                    result
+                });
+                while let Err(RecvTimeoutError::Timeout) = finished.recv_timeout(SIGNAL_POLL) {
+                    if worker.is_finished() {
+                        // It panicked before saying so: join() below passes the panic on.
+                        break;
+                    }
                     if signal.is_none()
                         && let Err(e) = Python::attach(|py| py.check_signals())
                     {
@@ -192,7 +204,8 @@ impl Simulation {
                 worker
                     .join()
                     .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
-            })
+            });
+            (result, signal)
         });
         if let Backend::Cpu(sim) = &mut self.backend {
             sim.set_interrupt(None);
