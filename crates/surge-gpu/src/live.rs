@@ -29,7 +29,7 @@ use surge_core::surface::SurfaceParams;
 
 use crate::render::{
     DEPTH, Kind, LAMBERT, LINE_VERTEX, MESH_VERTEX, MeshBatch, Solid, ViewUniform, build_pipeline,
-    edges, floor,
+    checker_square, edges, floor, light_from, view_layout,
 };
 use crate::surface::GpuSurface;
 use crate::{GpuError, GpuSimulation};
@@ -144,19 +144,7 @@ impl LiveRenderer {
             label: Some("surge.live"),
             source: wgpu::ShaderSource::Wgsl(crate::shader_source!("render.wgsl").into()),
         });
-        let view_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("surge.live_view"),
-            entries: &[wgpu::BindGroupLayoutEntry {
-                binding: 0,
-                visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
-                ty: wgpu::BindingType::Buffer {
-                    ty: wgpu::BufferBindingType::Uniform,
-                    has_dynamic_offset: false,
-                    min_binding_size: None,
-                },
-                count: None,
-            }],
-        });
+        let view_layout = view_layout(device, "surge.live_view");
         let phi_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("surge.live_phi"),
             entries: &[wgpu::BindGroupLayoutEntry {
@@ -376,9 +364,7 @@ impl LiveRenderer {
     /// checker, and the ray march's inverse matrix, level set grid and water settings.
     fn write_view(&self, queue: &wgpu::Queue, camera: &LiveView, mode: LiveMode) {
         let view_proj = camera.proj * camera.view;
-        let centre = 0.5 * self.domain;
-        let light = ((camera.eye - centre).normalize_or_zero() + Vec3::new(0.3, 1.0, 0.2))
-            .normalize_or_zero();
+        let light = light_from(camera.eye, 0.5 * self.domain);
         // The speed a fall from the top of the domain reaches tops the colour ramp.
         let top_speed = (2.0 * 9.81 * self.domain.y).sqrt().max(1e-3);
         let (phi_nodes, phi_origin) = self.surface.as_ref().map_or(([0; 4], [0.0; 4]), |s| {
@@ -398,7 +384,7 @@ impl LiveRenderer {
             view: camera.view.to_cols_array_2d(),
             proj: camera.proj.to_cols_array_2d(),
             light: [light.x, light.y, light.z, radius],
-            ramp: [top_speed, self.domain.x.max(self.domain.z) / 8.0, 0.0, 0.0],
+            ramp: [top_speed, checker_square(self.domain), 0.0, 0.0],
             eye: [camera.eye.x, camera.eye.y, camera.eye.z, 1.0],
             inv_view_proj: view_proj.inverse().to_cols_array_2d(),
             phi_nodes,

@@ -361,6 +361,34 @@ pub(crate) fn edges(domain: Vec3) -> Vec<f32> {
     out
 }
 
+/// The unit direction towards the sun both renderers light with: from the eye's side of
+/// `target`, raised.
+pub(crate) fn light_from(eye: Vec3, target: Vec3) -> Vec3 {
+    ((eye - target).normalize_or_zero() + Vec3::new(0.3, 1.0, 0.2)).normalize_or_zero()
+}
+
+/// The floor's checker square, metres: eight along the floor's longer side.
+pub(crate) fn checker_square(domain: Vec3) -> f32 {
+    domain.x.max(domain.z).max(1e-6) / 8.0
+}
+
+/// The layout of `render.wgsl`'s group 0: the `View` uniform, read by both stages.
+pub(crate) fn view_layout(device: &wgpu::Device, label: &str) -> wgpu::BindGroupLayout {
+    device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+        label: Some(label),
+        entries: &[wgpu::BindGroupLayoutEntry {
+            binding: 0,
+            visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
+            ty: wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Uniform,
+                has_dynamic_offset: false,
+                min_binding_size: None,
+            },
+            count: None,
+        }],
+    })
+}
+
 /// The vertices of the opaque and water meshes: position, normal, colour, material (see
 /// [`MeshBatch`]).
 pub(crate) const MESH_VERTEX: wgpu::VertexBufferLayout<'static> = wgpu::VertexBufferLayout {
@@ -461,18 +489,14 @@ pub fn render(
     let view = look_at(camera.eye, camera.target);
     let far = 4.0 * (camera.eye - camera.target).length().max(1e-3);
     let proj = perspective(camera.fov_y_degrees.to_radians(), aspect, far * 1e-3, far);
-    let light = (camera.eye - camera.target).normalize_or_zero() + Vec3::new(0.3, 1.0, 0.2);
-    let light = light.normalize_or_zero();
+    let light = light_from(camera.eye, camera.target);
     let (radius, max_speed) = match scene {
         RenderScene::Particles {
             radius, max_speed, ..
         } => (*radius, *max_speed),
         RenderScene::Mesh { .. } => (0.0, 1.0),
     };
-    // Eight checker squares along the floor's longer side.
-    let checker = surroundings
-        .domain
-        .map_or(1.0, |d| d.x.max(d.z).max(1e-6) / 8.0);
+    let checker = surroundings.domain.map_or(1.0, checker_square);
     let uniform = ViewUniform {
         view_proj: (proj * view).to_cols_array_2d(),
         view: view.to_cols_array_2d(),
@@ -493,19 +517,7 @@ pub fn render(
             usage: wgpu::BufferUsages::UNIFORM,
         },
     );
-    let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-        label: Some("surge.render_view"),
-        entries: &[wgpu::BindGroupLayoutEntry {
-            binding: 0,
-            visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
-            ty: wgpu::BindingType::Buffer {
-                ty: wgpu::BufferBindingType::Uniform,
-                has_dynamic_offset: false,
-                min_binding_size: None,
-            },
-            count: None,
-        }],
-    });
+    let layout = view_layout(device, "surge.render_view");
     let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
         label: Some("surge.render_view"),
         layout: &layout,
