@@ -824,30 +824,17 @@ impl GpuSimulation {
         queue: &wgpu::Queue,
         dt: f64,
     ) -> Result<FrameStats, GpuError> {
-        let start = Instant::now();
-        self.check_no_frame_in_flight()?;
         if !(dt.is_finite() && dt > 0.0) {
             return Err(GpuError::InvalidScene(format!(
                 "step: dt must be a positive number of seconds, not {dt}"
             )));
         }
-        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let end = self.time + dt;
-        self.begin_interval(queue, end, 1)?;
-        self.off_clock = Some(end);
-        let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
-            label: Some("surge.step"),
-        });
-        self.step(&mut encoder);
-        self.end_frame(&mut encoder);
-        queue.submit([encoder.finish()]);
-        if let Some(e) = pollster::block_on(scope.pop()) {
-            self.off_clock = None;
-            return Err(GpuError::Validation(e.to_string()));
-        }
-        let mut stats = self.finish_frame(device)?;
-        stats.wall_ms = start.elapsed().as_secs_f64() * 1e3;
-        Ok(stats)
+        self.run_blocking(device, queue, None, |sim, queue| {
+            let end = sim.time + dt;
+            sim.begin_interval(queue, end, 1)?;
+            sim.off_clock = Some(end);
+            Ok(1)
+        })
     }
 
     /// The next frame's substep count, from the CFL rule on the last frame's max speed (and the
@@ -1274,10 +1261,23 @@ impl GpuSimulation {
         queue: &wgpu::Queue,
         ring: Option<&mut crate::readback::FrameRing>,
     ) -> Result<FrameStats, GpuError> {
+        self.run_blocking(device, queue, ring, Self::begin_frame)
+    }
+
+    /// [`Self::frame`] and [`Self::step_by`]: `plan` plans the substeps (returning their count),
+    /// then they are recorded with the frame's end (and the copy into `ring`), submitted, and
+    /// waited for; the statistics carry the wall time.
+    fn run_blocking(
+        &mut self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        mut ring: Option<&mut crate::readback::FrameRing>,
+        plan: impl FnOnce(&mut Self, &wgpu::Queue) -> Result<u32, GpuError>,
+    ) -> Result<FrameStats, GpuError> {
         let start = Instant::now();
         self.check_no_frame_in_flight()?;
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let n = self.begin_frame(queue)?;
+        let n = plan(self, queue)?;
         let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
             label: Some("surge.frame"),
         });
@@ -1285,7 +1285,6 @@ impl GpuSimulation {
             self.step(&mut encoder);
         }
         self.end_frame(&mut encoder);
-        let mut ring = ring;
         if let Some(r) = ring.as_deref_mut() {
             let output = self.record_original_order(&mut encoder);
             // The live count is known after the frame (sinks): copy the bound, trim below.
@@ -1301,6 +1300,7 @@ impl GpuSimulation {
             r.map();
         }
         if let Some(e) = pollster::block_on(scope.pop()) {
+            self.off_clock = None;
             return Err(GpuError::Validation(e.to_string()));
         }
         let mut stats = self.finish_frame(device)?;
