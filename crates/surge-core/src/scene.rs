@@ -96,6 +96,12 @@ pub struct Physics {
     /// pressure-like solve whose gradient moves positions, not velocities (docs/NUMERICS.md,
     /// "Volume correction"; `surge_cpu::volume`), so FLIP keeps its volume.
     pub volume_correction: f64,
+    /// Surface tension coefficient σ, N/m (0 = none; water against air is 0.072): the liquid's
+    /// pressure jumps by σκ across its surface, κ the surface's mean curvature (twice it for a
+    /// sphere: 2/R), placed at the surface by the ghost-fluid boundary, so it needs
+    /// `solver.free_surface = "ghost_fluid"`; the substeps also keep below the capillary limit
+    /// √(ρΔx³/(2πσ)) (docs/NUMERICS.md, "Surface tension"; `surge_cpu::tension`).
+    pub surface_tension: f64,
 }
 
 /// The tangential boundary condition of viscous flow at solids. The normal velocity at a solid is
@@ -118,6 +124,7 @@ impl Default for Physics {
             viscosity: 0.0,
             viscous_walls: WallSlip::NoSlip,
             volume_correction: DEFAULT_VOLUME_CORRECTION,
+            surface_tension: 0.0,
         }
     }
 }
@@ -432,6 +439,24 @@ impl Scene {
                 "physics.volume_correction",
                 format!("must lie in [0, 1], got {}", ph.volume_correction),
             ));
+        }
+        if finite(&mut p, "physics.surface_tension", ph.surface_tension) {
+            if ph.surface_tension < 0.0 {
+                p.push(Problem::new(
+                    "physics.surface_tension",
+                    format!("must not be negative, got {}", ph.surface_tension),
+                ));
+            } else if ph.surface_tension > 0.0
+                && self.solver.free_surface != FreeSurface::GhostFluid
+            {
+                p.push(Problem::new(
+                    "physics.surface_tension",
+                    format!(
+                        "{} N/m needs the surface placed between the cells: set solver.free_surface = \"ghost_fluid\"",
+                        ph.surface_tension
+                    ),
+                ));
+            }
         }
 
         let s = &self.solver;

@@ -265,6 +265,7 @@ struct RawPhysics {
     viscosity: Option<S<f64>>,
     viscous_walls: Option<S<RawWallSlip>>,
     volume_correction: Option<S<f64>>,
+    surface_tension: Option<S<f64>>,
 }
 
 #[derive(Deserialize)]
@@ -385,6 +386,12 @@ impl RawScene {
                     "physics.volume_correction",
                     p.volume_correction,
                     pd.volume_correction,
+                ),
+                surface_tension: take_or(
+                    spans,
+                    "physics.surface_tension",
+                    p.surface_tension,
+                    pd.surface_tension,
                 ),
             },
             None => pd,
@@ -608,6 +615,34 @@ mod tests {
         let text = format!("{GOOD}[physics]\nvolume_correction = true\n");
         let e = errors(&text);
         assert_eq!(e[0].key, "physics.volume_correction", "{e:?}");
+    }
+
+    #[test]
+    fn surface_tension_parses_and_needs_the_ghost_fluid_surface() {
+        let s = parse_scene(GOOD, Path::new("t.toml"), None).expect("valid");
+        assert_eq!(s.physics.surface_tension, 0.0);
+        let text = format!(
+            "{GOOD}[physics]\nsurface_tension = 0.072\n[solver]\nfree_surface = \"ghost_fluid\"\n"
+        );
+        let s = parse_scene(&text, Path::new("t.toml"), None).expect("valid");
+        assert_eq!(s.physics.surface_tension, 0.072);
+        for bad in ["-0.1", "nan", "inf"] {
+            let text = format!(
+                "{GOOD}[physics]\nsurface_tension = {bad}\n[solver]\nfree_surface = \"ghost_fluid\"\n"
+            );
+            let e = errors(&text);
+            assert_eq!(e[0].key, "physics.surface_tension", "{bad}: {e:?}");
+            assert_eq!(e[0].line, Some(8), "{bad}: {e:?}");
+        }
+        // Without the ghost-fluid surface the error says which key to set.
+        let text = format!("{GOOD}[physics]\nsurface_tension = 0.072\n");
+        let e = errors(&text);
+        assert_eq!(e[0].key, "physics.surface_tension", "{e:?}");
+        assert_eq!(e[0].line, Some(8), "{e:?}");
+        assert!(
+            e[0].message.contains("free_surface = \"ghost_fluid\""),
+            "{e:?}"
+        );
     }
 
     #[test]

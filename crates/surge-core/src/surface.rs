@@ -46,6 +46,17 @@ pub fn ghost_radii(dx: f32, particles_per_cell: u32) -> (f32, f32) {
     (RADIUS_PER_SPACING * spacing, GHOST_KERNEL_CELLS * dx)
 }
 
+/// Kernel radius h of surface tension's indicator, cells (`surge_cpu::tension::KERNEL_CELLS`,
+/// where the reason is), shared by both backends.
+pub const TENSION_KERNEL_CELLS: f32 = 2.0;
+
+/// Largest |κ| of surface tension, per cell size (`surge_cpu::tension::MAX_CURVATURE_CELLS`).
+pub const TENSION_MAX_CURVATURE_CELLS: f32 = 1.0;
+
+/// Passes of surface tension's smoothing of the jump over the band
+/// (`surge_cpu::tension::SMOOTHING_PASSES`).
+pub const TENSION_SMOOTHING_PASSES: u32 = 2;
+
 /// Kernel radius as a multiple of the particle radius (Zhu & Bridson use 2–4).
 pub const KERNEL_PER_RADIUS: f32 = 2.0;
 

@@ -28,21 +28,36 @@ pub fn runaway_speed(scene: &Scene, dt: f64) -> f64 {
 /// `v` is the largest particle speed at the start of the frame (m/s); `|g|/fps` bounds what gravity
 /// adds during the frame, so the plan holds to the frame's end without re-reading speeds inside it
 /// (the GPU backend plans once per frame, without a round trip per substep); `√(5Δx|g|)` keeps the
-/// first step of a fluid at rest finite. Returned as a float so that absurd counts can be reported
-/// rather than overflow (infinite for a non-finite speed, never NaN); at least 1.
+/// first step of a fluid at rest finite. With surface tension the substeps also stay within the
+/// capillary limit [`capillary_dt`], whatever the speed. Returned as a float so that absurd counts
+/// can be reported rather than overflow (infinite for a non-finite speed, never NaN); at least 1.
 pub fn frame_substeps(scene: &Scene, max_speed: f64) -> f64 {
     let frame_time = 1.0 / scene.time.fps;
     let g = scene.physics.gravity;
     let gmag = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
     let dx = scene.domain.cell_size;
     let speed = max_speed + gmag * frame_time + (5.0 * dx * gmag).sqrt();
+    let capillary = capillary_dt(scene).map_or(1.0, |dt| (frame_time / dt).ceil());
     if speed > 0.0 && speed.is_finite() {
-        (frame_time * speed / (scene.time.cfl * dx)).ceil().max(1.0)
+        (frame_time * speed / (scene.time.cfl * dx))
+            .ceil()
+            .max(capillary)
     } else if speed.is_finite() {
-        1.0
+        capillary
     } else {
         f64::INFINITY
     }
+}
+
+/// The capillary time-step limit √(ρΔx³/(2πσ)) of explicit surface tension (Brackbill et al.
+/// 1992), s: the period of the shortest capillary wave the grid holds, over 2π. A longer substep
+/// lets that wave grow instead of oscillate. `None` without surface tension.
+pub fn capillary_dt(scene: &Scene) -> Option<f64> {
+    let sigma = scene.physics.surface_tension;
+    (sigma > 0.0).then(|| {
+        let dx = scene.domain.cell_size;
+        (scene.physics.density * dx * dx * dx / (2.0 * std::f64::consts::PI * sigma)).sqrt()
+    })
 }
 
 #[cfg(test)]
@@ -60,5 +75,14 @@ mod tests {
         s.physics.gravity = [0.0; 3];
         assert_eq!(frame_substeps(&s, 0.0), 1.0);
         assert!(frame_substeps(&s, f64::NAN).is_infinite());
+        // Water's σ at 1 cm cells: √(1000 · 1e-6 / (2π · 0.072)) = 0.047 s a substep at most, so
+        // a 30 fps frame at rest takes 1 (the limit binds only at small cells or large σ) …
+        s.physics.surface_tension = 0.072;
+        assert!((capillary_dt(&s).expect("σ > 0") - 0.04701).abs() < 1e-5);
+        assert_eq!(frame_substeps(&s, 0.0), 1.0);
+        // … and at 1 mm cells (1.5e-3 s) the 1/30 s frame takes ceil(22.5) = 23, moving or not.
+        s.domain.cell_size = 0.001;
+        assert_eq!(frame_substeps(&s, 0.0), 23.0);
+        assert_eq!(frame_substeps(&s, 0.01), 23.0);
     }
 }

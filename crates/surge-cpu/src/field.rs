@@ -76,4 +76,6 @@ pub struct ScratchBuffers {
     /// order) with `crate::ghost::add_ghost_diagonal` applied; the pressure solve and the volume
     /// correction's solve both use it (on the GPU they share the face weights that carry it).
     pub ghost_system: PoissonSystem,
+    /// The surface tension's band, indicator and jump (`crate::tension`; empty while σ = 0).
+    pub tension: crate::tension::TensionScratch,
 }

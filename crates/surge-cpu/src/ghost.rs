@@ -72,6 +72,70 @@ pub fn theta(phi_fluid: f32, phi_air: f32) -> f32 {
     }
 }
 
+/// The free surface's condition as the projection and the surface tension's right-hand side see
+/// it: where the surface lies between a fluid and an air cell centre (θ from the level set `phi`,
+/// or 1, the air cell's centre, without it) and the liquid's pressure there (`jump`,
+/// `crate::tension`, or 0 without surface tension).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Interface<'a> {
+    /// The level set at the cell centres (ghost fluid), m.
+    pub phi: Option<&'a [f32]>,
+    /// The surface tension's pressure jump.
+    pub jump: Option<Jump<'a>>,
+}
+
+/// The pressure jump σκ of surface tension as the fluid cells of the surface band hold it
+/// (`crate::tension`).
+#[derive(Clone, Copy, Debug)]
+pub struct Jump<'a> {
+    /// σκ at the centres of the fluid cells with an air face-neighbour, Pa (0 elsewhere).
+    pub at_cells: &'a [f32],
+    /// Δx/(2σ), m/(N/m): carries a jump from a cell centre to the surface θ cells away.
+    pub offset: f32,
+}
+
+impl Interface<'_> {
+    /// θ of the face between fluid cell `fluid` and air cell `air`, and the liquid's pressure
+    /// p_Γ at the surface across it, Pa: the fluid cell's jump J = σκ carried the distance θΔx
+    /// out to the surface as a sphere's curvature falls with its radius, `J/(1 + J·θΔx/(2σ))`
+    /// (`crate::tension`).
+    #[inline]
+    pub fn across(&self, fluid: usize, air: usize) -> (f32, f64) {
+        let theta = self.phi.map_or(1.0, |phi| theta(phi[fluid], phi[air]));
+        let p = self.jump.map_or(0.0, |j| {
+            let at = j.at_cells[fluid];
+            f64::from(at / (1.0 + at * j.offset * theta))
+        });
+        (theta, p)
+    }
+
+    /// The pressure difference `p_hi − p_lo` the projection subtracts across the face between
+    /// cells `lo` and `hi` (types `a`, `b`; one fluid, neither solid) from the solved `pressure`:
+    /// across a fluid–air face the air side holds the ghost pressure, so the difference is
+    /// `(p_Γ − p_fluid)/θ` in the face's direction (the air cell's own entry, 0, is added so
+    /// that without a jump this is the plain difference over θ, bit for bit).
+    #[inline]
+    pub fn difference(
+        &self,
+        (a, b): (CellType, CellType),
+        lo: usize,
+        hi: usize,
+        pressure: &[f64],
+    ) -> f64 {
+        match (a, b) {
+            (CellType::Fluid, CellType::Air) => {
+                let (theta, p) = self.across(lo, hi);
+                ((pressure[hi] + p) - pressure[lo]) / f64::from(theta)
+            }
+            (CellType::Air, CellType::Fluid) => {
+                let (theta, p) = self.across(hi, lo);
+                (pressure[hi] - (pressure[lo] + p)) / f64::from(theta)
+            }
+            _ => pressure[hi] - pressure[lo],
+        }
+    }
+}
+
 /// θ of the face between cells `a` and `b` when one is fluid and the other air, else 1: the
 /// projection divides that face's pressure difference by it.
 #[inline]
@@ -85,7 +149,7 @@ pub fn face_theta(cell_type: &[CellType], phi: &[f32], a: usize, b: usize) -> f3
 
 /// Whether cell `c` lies in the surface band: fluid with an air face-neighbour or air with a fluid
 /// one.
-fn in_band(grid: &Grid, cell_type: &[CellType], c: usize) -> bool {
+pub fn in_band(grid: &Grid, cell_type: &[CellType], c: usize) -> bool {
     let other = match cell_type[c] {
         CellType::Fluid => CellType::Air,
         CellType::Air => CellType::Fluid,

@@ -25,6 +25,7 @@ pub mod reorder;
 pub mod seed;
 mod sim;
 pub mod solid;
+pub mod tension;
 pub mod viscosity;
 pub mod volume;
 

@@ -6,6 +6,7 @@ use rayon::prelude::*;
 use surge_core::{CellType, Grid};
 
 use crate::field::FaceArrays;
+use crate::ghost::Interface;
 
 /// Applies the pressure gradient (`pressure` in Pa, `dt` s, `density` kg/m³) and fills `valid`.
 pub fn subtract_pressure_gradient(
@@ -18,20 +19,27 @@ pub fn subtract_pressure_gradient(
     valid: &mut [Vec<u8>; 3],
 ) {
     subtract_pressure_gradient_ghost(
-        grid, cell_type, pressure, None, dt, density, velocity, valid,
+        grid,
+        cell_type,
+        pressure,
+        &Interface::default(),
+        dt,
+        density,
+        velocity,
+        valid,
     );
 }
 
-/// [`subtract_pressure_gradient`] with the ghost-fluid surface (`crate::ghost`) when `phi` (the
-/// level set at the cell centres) is given: across a face between a fluid and an air cell the
-/// difference `0 − p_fluid` is divided by that face's θ, the air side holding the ghost pressure
-/// `p_fluid·(1 − 1/θ)` instead of 0. `None` is the cell-centre condition.
+/// [`subtract_pressure_gradient`] with the free surface's condition `interface` (`crate::ghost`):
+/// across a face between a fluid and an air cell the difference is the ghost pressure's,
+/// `(p_Γ − p_fluid)/θ` ([`Interface::difference`]; θ = 1 and p_Γ = 0, the air cell's centre
+/// holding p = 0, is the cell-centre condition without surface tension).
 #[allow(clippy::too_many_arguments)]
 pub fn subtract_pressure_gradient_ghost(
     grid: &Grid,
     cell_type: &[CellType],
     pressure: &[f64],
-    phi: Option<&[f32]>,
+    interface: &Interface<'_>,
     dt: f64,
     density: f64,
     velocity: &mut FaceArrays,
@@ -52,7 +60,7 @@ pub fn subtract_pressure_gradient_ghost(
                         grid,
                         cell_type,
                         pressure,
-                        phi,
+                        interface,
                         scale,
                         axis,
                         [j, k],
@@ -73,7 +81,7 @@ fn project_row(
     grid: &Grid,
     cell_type: &[CellType],
     pressure: &[f64],
-    phi: Option<&[f32]>,
+    interface: &Interface<'_>,
     scale: f64,
     axis: usize,
     [j, k]: [usize; 2],
@@ -114,8 +122,7 @@ fn project_row(
         }
     };
     let (t_lo, t_hi) = (&cell_type[lo.clone()], &cell_type[hi.clone()]);
-    let ghost = phi.map(|phi| (&phi[lo.clone()], &phi[hi.clone()]));
-    let (p_lo, p_hi) = (&pressure[lo], &pressure[hi]);
+    let (l0, h0) = (lo.start, hi.start);
     let (vel, ok) = (&mut vel[faces.clone()], &mut ok[faces]);
     for n in 0..vel.len() {
         let (a, b) = (t_lo[n], t_hi[n]);
@@ -123,15 +130,7 @@ fn project_row(
             vel[n] = 0.0;
             ok[n] = 1;
         } else if a == CellType::Fluid || b == CellType::Fluid {
-            let mut dp = p_hi[n] - p_lo[n];
-            if let Some((f_lo, f_hi)) = ghost {
-                // Where one side is air (p = 0 there) the surface lies at θ of the way across.
-                if a == CellType::Fluid && b == CellType::Air {
-                    dp /= f64::from(crate::ghost::theta(f_lo[n], f_hi[n]));
-                } else if a == CellType::Air && b == CellType::Fluid {
-                    dp /= f64::from(crate::ghost::theta(f_hi[n], f_lo[n]));
-                }
-            }
+            let dp = interface.difference((a, b), l0 + n, h0 + n, pressure);
             vel[n] = (f64::from(vel[n]) - scale * dp) as f32;
             ok[n] = 1;
         } else {

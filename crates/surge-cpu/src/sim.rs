@@ -18,6 +18,7 @@ use crate::extrapolate::extrapolate_velocity;
 use crate::field::{FieldBuffers, ScratchBuffers};
 use crate::forces::apply_gravity;
 use crate::g2p::{G2pSettings, grid_to_particles_sampling, samples_trilinear};
+use crate::ghost::Interface;
 use crate::p2g::{P2gParticles, particles_to_grid};
 use crate::pressure::{SolveParams, solve};
 use crate::project::subtract_pressure_gradient_ghost;
@@ -594,6 +595,30 @@ impl CpuSimulation {
         if ghost {
             self.ghost_system();
         }
+        let sigma = self.scene.physics.surface_tension;
+        if sigma > 0.0 {
+            // Validation admits σ > 0 only with the ghost-fluid surface.
+            let sc = &mut self.scratch;
+            crate::tension::surface_jump(
+                &g,
+                &self.field.cell_type,
+                &self.particles.positions,
+                &sc.bins,
+                sigma,
+                &mut sc.tension,
+            );
+            let interface = Interface {
+                phi: ghost.then_some(&sc.ghost_phi[..]),
+                jump: Some(crate::tension::jump(&g, sigma, &sc.tension)),
+            };
+            crate::tension::add_jump(
+                &g,
+                &self.field.cell_type,
+                &interface,
+                self.solids.as_ref().map(|s| &s.open),
+                &mut sc.rhs,
+            );
+        }
         let s = self.scene.solver.clone();
         // The volume correction's solve needs only the binning, the cell types and this system,
         // so it runs beside the pressure solve (each solve's PCG is mostly serial); its
@@ -644,14 +669,17 @@ impl CpuSimulation {
         }
         lap(&mut self.pass_ms, 9);
         let f = &mut self.field;
-        let phi = ghost.then_some(&self.scratch.ghost_phi[..]);
+        let interface = Interface {
+            phi: ghost.then_some(&self.scratch.ghost_phi[..]),
+            jump: (sigma > 0.0).then(|| crate::tension::jump(&g, sigma, &self.scratch.tension)),
+        };
         match &self.solids {
             Some(s) => {
                 s.project_ghost(
                     &g,
                     &f.cell_type,
                     &f.pressure,
-                    phi,
+                    &interface,
                     dt,
                     density,
                     &mut f.velocity,
@@ -664,7 +692,7 @@ impl CpuSimulation {
                     &g,
                     &f.cell_type,
                     &f.pressure,
-                    phi,
+                    &interface,
                     dt,
                     density,
                     &mut f.velocity,

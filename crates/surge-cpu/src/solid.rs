@@ -376,20 +376,27 @@ impl SolidField {
         valid: &mut [Vec<u8>; 3],
     ) {
         self.project_ghost(
-            grid, cell_type, pressure, None, dt, density, velocity, valid,
+            grid,
+            cell_type,
+            pressure,
+            &crate::ghost::Interface::default(),
+            dt,
+            density,
+            velocity,
+            valid,
         );
     }
 
-    /// [`Self::project`] with the ghost-fluid surface when `phi` (the level set at the cell
-    /// centres, `crate::ghost`) is given: an open face between a fluid and an air cell divides its
-    /// pressure difference by its θ.
+    /// [`Self::project`] with the free surface's condition `interface` (`crate::ghost`): an open
+    /// face between a fluid and an air cell takes the ghost pressure's difference
+    /// ([`crate::ghost::Interface::difference`]: over θ, with the surface tension's jump).
     #[allow(clippy::too_many_arguments)]
     pub fn project_ghost(
         &self,
         grid: &Grid,
         cell_type: &[CellType],
         pressure: &[f64],
-        phi: Option<&[f32]>,
+        interface: &crate::ghost::Interface<'_>,
         dt: f64,
         density: f64,
         velocity: &mut FaceArrays,
@@ -422,10 +429,12 @@ impl SolidField {
                                 grid.cell_index(i, j, k),
                             );
                             if cell_type[a] == CellType::Fluid || cell_type[b] == CellType::Fluid {
-                                let mut dp = pressure[b] - pressure[a];
-                                if let Some(phi) = phi {
-                                    dp /= f64::from(crate::ghost::face_theta(cell_type, phi, a, b));
-                                }
+                                let dp = interface.difference(
+                                    (cell_type[a], cell_type[b]),
+                                    a,
+                                    b,
+                                    pressure,
+                                );
                                 vel[l] = (f64::from(vel[l]) - scale * dp) as f32;
                                 ok[l] = 1;
                             } else {

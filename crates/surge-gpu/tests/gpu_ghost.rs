@@ -368,7 +368,10 @@ fn ghost_pressure_solve_and_projection_match_cpu_twin() {
         &grid,
         &st.types,
         &p64,
-        Some(&st.phi),
+        &surge_cpu::ghost::Interface {
+            phi: Some(&st.phi),
+            jump: None,
+        },
         f64::from(DT),
         s.physics.density,
         &mut v_cpu,

@@ -1,0 +1,205 @@
+//! Surface tension against theory (docs/NUMERICS.md, "Surface tension"): the Laplace pressure of a
+//! still droplet and the frequency of a capillary wave, both in zero gravity, with the ghost-fluid
+//! surface.
+
+use glam::Vec3;
+use surge_core::{FluidBox, FreeSurface, Scene};
+use surge_cpu::CpuSimulation;
+
+/// Water against air, N/m.
+const SIGMA: f64 = 0.072;
+
+/// A zero-gravity box of `cells` cells of `dx` m along each axis (`cells[2]` may be thin), with the
+/// ghost-fluid surface, surface tension [`SIGMA`] and no volume correction (so that nothing but
+/// the flow moves the particles).
+fn capillary_scene(cells: [usize; 3], dx: f64) -> Scene {
+    let mut s = Scene::dam_break();
+    s.domain.size = cells.map(|n| n as f64 * dx);
+    s.domain.cell_size = dx;
+    s.fluid = vec![FluidBox {
+        min: [0.0; 3],
+        max: s.domain.size,
+    }];
+    s.physics.gravity = [0.0; 3];
+    s.physics.surface_tension = SIGMA;
+    s.physics.volume_correction = 0.0;
+    s.solver.free_surface = FreeSurface::GhostFluid;
+    s
+}
+
+/// Particles 2×2×2 a cell at the sub-cell centres of the grid of `scene` where `inside` holds.
+fn lattice(scene: &Scene, inside: impl Fn(Vec3) -> bool) -> Vec<Vec3> {
+    let [nx, ny, nz] = scene.cells();
+    let dx = scene.domain.cell_size as f32;
+    let mut out = Vec::new();
+    for k in 0..2 * nz {
+        for j in 0..2 * ny {
+            for i in 0..2 * nx {
+                let x = Vec3::new(i as f32 + 0.5, j as f32 + 0.5, k as f32 + 0.5) * (0.5 * dx);
+                if inside(x) {
+                    out.push(x);
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Particles 2 a cell along x and z at the sub-cell centres, in columns from the floor to the
+/// surface height `eta(x)` (m), each column's particles spaced evenly so that its top particle
+/// lies half a spacing below the surface: a smooth surface, where the lattice's layers would
+/// give a staircase of half-cell steps whose corners' curvature is far above a gentle wave's.
+fn columns(scene: &Scene, eta: impl Fn(f32) -> f32) -> Vec<Vec3> {
+    let [nx, _, nz] = scene.cells();
+    let dx = scene.domain.cell_size as f32;
+    let mut out = Vec::new();
+    for k in 0..2 * nz {
+        for i in 0..2 * nx {
+            let (x, z) = ((i as f32 + 0.5) * 0.5 * dx, (k as f32 + 0.5) * 0.5 * dx);
+            let h = eta(x);
+            let layers = (h / (0.5 * dx)).round().max(1.0) as usize;
+            let spacing = h / layers as f32;
+            for m in 0..layers {
+                out.push(Vec3::new(x, (m as f32 + 0.5) * spacing, z));
+            }
+        }
+    }
+    out
+}
+
+/// The mean pressure of the fluid cells whose centres lie within `radius` of `centre`, Pa.
+fn mean_pressure(sim: &CpuSimulation, centre: Vec3, radius: f32) -> f64 {
+    let g = sim.grid();
+    let f = sim.field();
+    let (mut sum, mut n) = (0.0, 0usize);
+    for c in 0..g.cell_count() {
+        let [i, j, k] = g.cell_coords(c);
+        let x = Vec3::new(i as f32 + 0.5, j as f32 + 0.5, k as f32 + 0.5) * g.dx;
+        if f.cell_type[c] == surge_core::CellType::Fluid && (x - centre).length() < radius {
+            sum += f.pressure[c];
+            n += 1;
+        }
+    }
+    assert!(n > 0, "no fluid cell within {radius} m of {centre}");
+    sum / n as f64
+}
+
+/// A still spherical droplet of radius 8 cells (4 mm, water) in the middle of a 32-cell box in
+/// zero gravity: its inside pressure after the first substep is the Laplace pressure 2σ/R of the
+/// volume-equivalent radius within 5 % (measured −1.8 %), and stays so after 0.1 s (+1.0 %); the
+/// spurious currents the discrete curvature drives are reported (their speed after 0.1 s) and
+/// bounded.
+#[test]
+fn droplet_holds_the_laplace_pressure() {
+    let dx = 0.0005;
+    let scene = capillary_scene([32; 3], dx);
+    let centre = Vec3::splat(16.0 * dx as f32);
+    let radius = 8.0 * dx as f32;
+    let positions = lattice(&scene, |x| (x - centre).length() < radius);
+    // The liquid's volume is what the particles hold, (Δx/2)³ each; the sphere of that volume.
+    let volume = positions.len() as f64 * (dx / 2.0).powi(3);
+    let r_eff = (3.0 * volume / (4.0 * std::f64::consts::PI)).cbrt();
+    let laplace = 2.0 * SIGMA / r_eff;
+    let n = positions.len();
+    let mut sim =
+        CpuSimulation::from_particles(&scene, positions, vec![Vec3::ZERO; n]).expect("valid");
+    let dt = surge_core::timestep::capillary_dt(&scene).expect("σ > 0");
+    sim.step(dt).expect("stable");
+    let first = mean_pressure(&sim, centre, radius / 2.0);
+    let mut worst = 0.0f64;
+    while sim.time() < 0.1 - 1e-9 {
+        let stats = sim.advance_frame().expect("stable");
+        worst = worst.max(stats.max_speed);
+    }
+    let last = mean_pressure(&sim, centre, radius / 2.0);
+    let speed = sim.max_speed();
+    eprintln!(
+        "droplet R = {r_eff:.6} m: 2σ/R = {laplace:.3} Pa, inside {first:.3} Pa after one substep \
+         ({:+.2} %), {last:.3} Pa at 0.1 s ({:+.2} %); spurious currents {speed:.3e} m/s at 0.1 s \
+         (at most {worst:.3e} m/s at a frame's end)",
+        (first / laplace - 1.0) * 100.0,
+        (last / laplace - 1.0) * 100.0,
+    );
+    assert!(
+        (first / laplace - 1.0).abs() < 0.05,
+        "inside pressure {first} Pa, Laplace {laplace} Pa"
+    );
+    assert!(
+        (last / laplace - 1.0).abs() < 0.05,
+        "inside pressure at 0.1 s {last} Pa, Laplace {laplace} Pa"
+    );
+    // Measured 3.1e-2 m/s (2.9e-2 … 3.9e-2 at the frames' ends, not growing), a quarter of the
+    // capillary speed √(σ/(ρR)) = 0.13 m/s: the lattice's staircase relaxing, which nothing damps
+    // in inviscid FLIP. A growing current (an unstable jump) would pass the bound within frames.
+    assert!(worst < 0.06, "spurious currents up to {worst} m/s");
+}
+
+/// A standing capillary wave in zero gravity: a 1 cm tank (32 cells across, two deep) filled 1 cm
+/// deep, its surface raised to η = a·cos(kx), k = π/L, a = 1.5 cells, released from rest,
+/// oscillates with linear theory's period 2π/ω, ω² = (σk³/ρ)·tanh(kh) (the deep-water
+/// ω² = σk³/ρ to 0.4 % at this depth), within 5 %: the period from the zero crossings of the
+/// centre of mass's x over three periods (measured +0.56 %, the swing 9.7e-5 m at the start and
+/// 8.3e-5 m in the last period).
+#[test]
+fn capillary_wave_has_the_linear_period() {
+    let cells = 32;
+    let (length, depth) = (0.01f64, 0.01f64);
+    let dx = length / cells as f64;
+    let mut scene = capillary_scene([cells, 48, 2], dx);
+    scene.time.fps = 400.0;
+    let k = std::f64::consts::PI / length;
+    let a = 1.5 * dx;
+    let positions = columns(&scene, |x| (depth + a * (k * f64::from(x)).cos()) as f32);
+    let omega = (SIGMA * k.powi(3) / scene.physics.density * (k * depth).tanh()).sqrt();
+    let theory = 2.0 * std::f64::consts::PI / omega;
+    let n = positions.len();
+    let mut sim =
+        CpuSimulation::from_particles(&scene, positions, vec![Vec3::ZERO; n]).expect("valid");
+    let signal = |sim: &CpuSimulation| {
+        sim.positions().iter().map(|x| f64::from(x.x)).sum::<f64>() / n as f64 - length / 2.0
+    };
+    let mut samples = vec![(0.0, signal(&sim))];
+    while sim.time() < 3.0 * theory {
+        sim.advance_frame().expect("stable");
+        samples.push((sim.time(), signal(&sim)));
+    }
+    let period = surge_core::reference::period_from_zero_crossings(&samples).expect("crossings");
+    let first = samples[0].1;
+    let last_peak = samples
+        .iter()
+        .rev()
+        .take(samples.len() / 3)
+        .map(|s| s.1.abs())
+        .fold(0.0, f64::max);
+    eprintln!(
+        "capillary wave: period {period:.5} s, linear theory {theory:.5} s ({:+.2} %); centre \
+         of mass swing {first:.3e} m at the start, {last_peak:.3e} m in the last period; {} \
+         substeps",
+        (period / theory - 1.0) * 100.0,
+        sim.substeps()
+    );
+    assert!(
+        (period / theory - 1.0).abs() < 0.05,
+        "period {period} s, theory {theory} s"
+    );
+}
+
+/// A still tank in gravity with surface tension: its flat top has no curvature, walls included (the
+/// indicator mirrors the particles across them), so the liquid stays at rest to 1e-6 m/s — the
+/// ghost-fluid still-water bound — over ten frames.
+#[test]
+fn flat_still_water_feels_no_tension() {
+    let dx = 0.0025;
+    let mut scene = capillary_scene([16, 12, 4], dx);
+    scene.physics.gravity = [0.0, -9.81, 0.0];
+    let positions = lattice(&scene, |x| f64::from(x.y) < 0.02);
+    let n = positions.len();
+    let mut sim =
+        CpuSimulation::from_particles(&scene, positions, vec![Vec3::ZERO; n]).expect("valid");
+    let mut worst = 0.0f64;
+    for _ in 0..10 {
+        worst = worst.max(sim.advance_frame().expect("stable").max_speed);
+    }
+    eprintln!("flat still water with σ = {SIGMA} N/m: max speed {worst:.3e} m/s over 10 frames");
+    assert!(worst < 1e-6, "still water moved at {worst} m/s");
+}
