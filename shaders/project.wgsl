@@ -14,6 +14,10 @@
 // the fraction of the way from the fluid cell to the air cell where p = 0; 1 on every other face, and everywhere
 // with the cell-centre condition, where dividing by it changes no bit.
 @group(0) @binding(5) var<storage, read> face_theta: array<f32>;
+// Per face, surface tension's pressure p_Γ at the liquid surface (tension_faces.wgsl; twin
+// surge_cpu::ghost::Interface::difference), Pa, which the air side of a fluid–air face holds instead of 0; 0 on
+// every other face and without surface tension, where adding it changes no bit.
+@group(0) @binding(6) var<storage, read> face_jump: array<f32>;
 
 @compute @workgroup_size(WG)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
@@ -44,7 +48,10 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     if t_lo == CELL_FLUID || t_hi == CELL_FLUID {
         // s/(kg/m^3 · m) · Pa = m/s.
         let scale = params.gravity_dt.w / (params.density * params.dx);
-        velocity[f] = velocity[f] - scale * ((pressure[c_hi] - pressure[c_lo]) / face_theta[f]);
+        let jump_hi = select(0.0, face_jump[f], t_hi == CELL_AIR);
+        let jump_lo = select(0.0, face_jump[f], t_lo == CELL_AIR);
+        let dp = (pressure[c_hi] + jump_hi) - (pressure[c_lo] + jump_lo);
+        velocity[f] = velocity[f] - scale * (dp / face_theta[f]);
         valid[f] = 1u;
     } else {
         valid[f] = 0u;

@@ -25,7 +25,7 @@ use crate::kernel::Binding;
 use crate::passes::{
     advect, bin, boundary, classify, divergence, emit, extrapolate, g2p, ghost, gravity, max_speed,
     p2g,
-    pressure, project, reorder, solid, viscosity, volume,
+    pressure, project, reorder, solid, tension, viscosity, volume,
 };
 
 /// Threads of a workgroup along x: every kernel is `@workgroup_size(WG)` or `@workgroup_size(1)`.
@@ -78,6 +78,8 @@ pub enum PassSet {
     Surface,
     /// The ghost-fluid free surface (`solver.free_surface = "ghost_fluid"`).
     GhostFluid,
+    /// Surface tension (`physics.surface_tension > 0`).
+    SurfaceTension,
 }
 
 impl PassSet {
@@ -91,6 +93,7 @@ impl PassSet {
             Self::Obstacles => !scene.obstacles.is_empty(),
             Self::Surface => false,
             Self::GhostFluid => scene.solver.free_surface == surge_core::FreeSurface::GhostFluid,
+            Self::SurfaceTension => scene.physics.surface_tension > 0.0,
         }
     }
 }
@@ -153,7 +156,10 @@ const fn shader(
 /// its largest entry point: a scan of WG words is `WG·4` bytes, the Krylov reductions' tree of WG
 /// pairs `WG·8`, a flag word 4.
 pub const SHADERS: &[ShaderNeeds] = {
-    use PassSet::{Emitters, GhostFluid, Obstacles, Step, Surface, Viscosity, VolumeCorrection};
+    use PassSet::{
+        Emitters, GhostFluid, Obstacles, Step, Surface, SurfaceTension, Viscosity,
+        VolumeCorrection,
+    };
     &[
         shader("advect", Step, &advect::BINDINGS, 0),
         shader("bin_count", Step, &bin::COUNT, 0),
@@ -193,6 +199,13 @@ pub const SHADERS: &[ShaderNeeds] = {
         shader("volume", VolumeCorrection, &volume::BINDINGS, 0),
         shader("ghost_phi", GhostFluid, &ghost::PHI_BINDINGS, 0),
         shader("ghost_faces", GhostFluid, &ghost::FACE_BINDINGS, 0),
+        shader(
+            "tension_curvature",
+            SurfaceTension,
+            &tension::CURVATURE_BINDINGS,
+            0,
+        ),
+        shader("tension_faces", SurfaceTension, &tension::FACE_BINDINGS, 0),
         // `block`.
         shader("emit", Emitters, &emit::BINDINGS, WG * 4),
         shader("solid", Obstacles, &solid::BINDINGS, 0),

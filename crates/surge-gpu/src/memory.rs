@@ -50,6 +50,15 @@ pub fn device_estimate(
     // input stands in for the pressure solve's and the θ for the projection's.
     let ghost = scene.solver.free_surface == surge_core::FreeSurface::GhostFluid;
     let theta = if ghost { cells * 20 + faces * 4 } else { 0 } + faces * 4;
+    // Surface tension: the indicator and two jump buffers per cell, p_Γ per face (its all-zero
+    // stand-in for the projection without surface tension is as large).
+    let theta = theta
+        + faces * 4
+        + if scene.physics.surface_tension > 0.0 {
+            cells * 12
+        } else {
+            0
+        };
     add(
         &mut e,
         "frame block and uniforms",

@@ -32,6 +32,7 @@ use crate::passes::pressure::{PressureKernels, PressurePass};
 use crate::passes::project::ProjectPass;
 use crate::passes::reorder::ReorderPass;
 use crate::passes::solid::{SolidGridPass, SolidPass};
+use crate::passes::tension::TensionPass;
 use crate::passes::viscosity::ViscosityPass;
 use crate::passes::volume::VolumeKernels;
 use crate::surface::SurfacePipelines;
@@ -62,6 +63,7 @@ pub struct Pipelines {
     obstacles: OnceLock<(Arc<SolidPass>, Arc<SolidGridPass>)>,
     surface: OnceLock<Arc<SurfacePipelines>>,
     ghost: OnceLock<Arc<GhostPass>>,
+    tension: OnceLock<Arc<TensionPass>>,
     g2p_fault: OnceLock<Arc<ComputeKernel>>,
 }
 
@@ -93,6 +95,7 @@ impl Pipelines {
             obstacles: OnceLock::new(),
             surface: OnceLock::new(),
             ghost: OnceLock::new(),
+            tension: OnceLock::new(),
             g2p_fault: OnceLock::new(),
         };
         if let Some(e) = pollster::block_on(scope.pop()) {
@@ -125,6 +128,7 @@ impl Pipelines {
             (self.obstacles.get().is_some(), PassSet::Obstacles),
             (self.surface.get().is_some(), PassSet::Surface),
             (self.ghost.get().is_some(), PassSet::GhostFluid),
+            (self.tension.get().is_some(), PassSet::SurfaceTension),
         ];
         sets.extend(optional.iter().filter(|(c, _)| *c).map(|&(_, s)| s));
         sets
@@ -142,6 +146,7 @@ impl Pipelines {
             PassSet::Obstacles => self.obstacles().map(drop),
             PassSet::Surface => self.surface().map(drop),
             PassSet::GhostFluid => self.ghost().map(drop),
+            PassSet::SurfaceTension => self.tension().map(drop),
         }
     }
 
@@ -203,6 +208,13 @@ impl Pipelines {
     pub(crate) fn ghost(&self) -> Result<Arc<GhostPass>, GpuError> {
         self.optional(&self.ghost, PassSet::GhostFluid, |d| {
             Arc::new(GhostPass::new(d))
+        })
+    }
+
+    /// Surface tension's curvature and face passes.
+    pub(crate) fn tension(&self) -> Result<Arc<TensionPass>, GpuError> {
+        self.optional(&self.tension, PassSet::SurfaceTension, |d| {
+            Arc::new(TensionPass::new(d))
         })
     }
 

@@ -336,6 +336,9 @@ pub struct GpuSimulation {
     volume: Option<VolumePass>,
     /// The ghost-fluid free surface (`passes::ghost`), when `solver.free_surface` asks for it.
     ghost: Option<crate::passes::ghost::GhostRun>,
+    /// Surface tension (`passes::tension`), when `physics.surface_tension` > 0 (with the
+    /// ghost-fluid surface, which scene validation requires).
+    tension: Option<crate::passes::tension::TensionRun>,
     /// What one pressure solve of this frame records (see [`Self::dispatch_counts`]).
     gate_plan: crate::passes::pressure::GatePlan,
     /// The dispatch counts of the last finished frame.
@@ -541,6 +544,20 @@ impl GpuSimulation {
         } else {
             None
         };
+        let tension = match &ghost {
+            Some(g) if ph.surface_tension > 0.0 => Some(crate::passes::tension::TensionRun::new(
+                device,
+                pipelines.tension()?,
+                pb,
+                (scene.domain.cell_size as f32, ph.surface_tension),
+                &particles,
+                &field,
+                &scratch,
+                &g.bindings.theta,
+                (sizes.cells as u32, sizes.faces as u32),
+            )),
+            _ => None,
+        };
         let bind = BindGroups {
             advect: pipelines
                 .advect
@@ -567,9 +584,13 @@ impl GpuSimulation {
                 (None, None) => pressure.bind(device, pb, &field, &scratch),
             },
             project: match &ghost {
-                Some(g) => pipelines
-                    .project
-                    .bind_ghost(device, pb, &field, &g.bindings.theta),
+                Some(g) => pipelines.project.bind_ghost(
+                    device,
+                    pb,
+                    &field,
+                    &g.bindings.theta,
+                    tension.as_ref().map(|t| &t.face_jump),
+                ),
                 None => pipelines.project.bind(device, pb, &field),
             },
             extrapolate: pipelines.extrapolate.bind(device, pb, &field, &scratch),
@@ -706,6 +727,7 @@ impl GpuSimulation {
             fault: None,
             volume,
             ghost,
+            tension,
             gate_plan: Default::default(),
             dispatches: DispatchCounts::default(),
             pipeline: Default::default(),
@@ -955,6 +977,10 @@ impl GpuSimulation {
                 // The ghost-fluid surface's θ and face weights, timed with the solve they serve.
                 if let Some(g) = &self.ghost {
                     g.record(encoder);
+                }
+                // Surface tension's jump on θ, into the right-hand side before the solve reads it.
+                if let Some(t) = &self.tension {
+                    t.record(encoder);
                 }
                 self.pressure
                     .record(encoder, &b.pressure, self.recorded_iterations, cells)

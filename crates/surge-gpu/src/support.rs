@@ -10,8 +10,8 @@ use crate::GpuError;
 /// sinks are refused (obstacles of every shape run with every solver), and so is the ghost-fluid
 /// free surface (`solver.free_surface = "ghost_fluid"`, `passes::ghost`) in a scene with
 /// obstacles: the obstacles' projection (`solid_grid.wgsl`) has no θ yet, and running the surface
-/// first order there would silently change the physics. Surface tension (`physics.surface_tension`)
-/// runs on the CPU backend only so far.
+/// first order there would silently change the physics (surface tension, which needs the
+/// ghost-fluid surface, is refused with it).
 pub fn unsupported_feature(scene: &Scene) -> Option<&'static str> {
     let most = crate::passes::emit::MAX_REGIONS;
     if scene.emitter.len() > most || scene.sink.len() > most {
@@ -19,9 +19,6 @@ pub fn unsupported_feature(scene: &Scene) -> Option<&'static str> {
     }
     if scene.solver.free_surface == FreeSurface::GhostFluid && !scene.obstacles.is_empty() {
         return Some("solver.free_surface = \"ghost_fluid\" with obstacles");
-    }
-    if scene.physics.surface_tension > 0.0 {
-        return Some("physics.surface_tension");
     }
     None
 }

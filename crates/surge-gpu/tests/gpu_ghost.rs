@@ -352,7 +352,7 @@ fn ghost_pressure_solve_and_projection_match_cpu_twin() {
         .collect();
     write(&ctx, &gpu.field.velocity, &velocity);
     write(&ctx, &gpu.field.valid, &vec![5u32; faces]);
-    let bg = project.bind_ghost(&ctx.device, &gpu.params, &gpu.field, &gpu.ghost.theta);
+    let bg = project.bind_ghost(&ctx.device, &gpu.params, &gpu.field, &gpu.ghost.theta, None);
     submit(&ctx, |e| project.record(e, &bg, faces as u32));
     let v_gpu: Vec<f32> = read(&ctx.device, &ctx.queue, &gpu.field.velocity, faces).expect("u");
     let counts = [0, 1, 2].map(|a| grid.face_count(a));

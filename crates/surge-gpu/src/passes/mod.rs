@@ -19,5 +19,6 @@ pub mod pressure;
 pub mod project;
 pub mod reorder;
 pub mod solid;
+pub mod tension;
 pub mod viscosity;
 pub mod volume;

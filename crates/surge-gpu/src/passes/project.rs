@@ -7,12 +7,13 @@ use crate::shader_source;
 use crate::timestamps::Encoder;
 
 /// Bind group 0 of `project.wgsl`, in `@binding` order.
-pub(crate) const BINDINGS: [Binding; 6] = [
+pub(crate) const BINDINGS: [Binding; 7] = [
     Binding::Uniform,
     Binding::ReadOnly,
     Binding::ReadOnly,
     Binding::ReadWrite,
     Binding::ReadWrite,
+    Binding::ReadOnly,
     Binding::ReadOnly,
 ];
 
@@ -32,7 +33,7 @@ impl ProjectPass {
 
     /// Binds params (Δt, ρ, Δx), `field.cell_type` and `field.pressure` (read, Pa), and
     /// `field.velocity` (read-write, m/s) and `field.valid` (written), with the cell-centre free
-    /// surface (every face's θ 1: bit for bit the update without θ).
+    /// surface (every face's θ 1 and no jump: bit for bit the update without either).
     pub fn bind(
         &self,
         device: &wgpu::Device,
@@ -48,19 +49,37 @@ impl ProjectPass {
                 usage: wgpu::BufferUsages::STORAGE,
             },
         );
-        self.bind_ghost(device, params, field, &ones)
+        self.bind_ghost(device, params, field, &ones, None)
     }
 
     /// [`Self::bind`] with the ghost-fluid surface's per-face θ (`theta`, f32 per face, u then v
     /// then w; [`super::ghost::GhostBindings::theta`]): a face between a fluid and an air cell
-    /// divides its pressure difference by θ.
+    /// divides its pressure difference by θ; and with surface tension's per-face pressure at the
+    /// surface (`jump`, [`super::tension`]'s `face_jump`, Pa), which the air side of such a face
+    /// holds instead of 0 (`None`: no surface tension, an all-zero buffer).
     pub fn bind_ghost(
         &self,
         device: &wgpu::Device,
         params: &wgpu::Buffer,
         field: &FieldBuffers,
         theta: &wgpu::Buffer,
+        jump: Option<&wgpu::Buffer>,
     ) -> wgpu::BindGroup {
+        let zeros;
+        let jump = match jump {
+            Some(j) => j,
+            None => {
+                zeros = crate::alloc::buffer_init(
+                    device,
+                    &wgpu::util::BufferInitDescriptor {
+                        label: Some("surge.face_jump_zero"),
+                        contents: bytemuck::cast_slice(&vec![0.0f32; (theta.size() / 4) as usize]),
+                        usage: wgpu::BufferUsages::STORAGE,
+                    },
+                );
+                &zeros
+            }
+        };
         self.kernel.bind(
             device,
             &[
@@ -70,6 +89,7 @@ impl ProjectPass {
                 &field.velocity,
                 &field.valid,
                 theta,
+                jump,
             ],
         )
     }
