@@ -15,7 +15,7 @@ struct Tension {
     kernel_radius: f32, // h, m
     sigma: f32,         // σ, N/m
     max_curvature: f32, // κ_max, 1/m
-    offset: f32,        // Δx/(2σ), read by tension_faces.wgsl
+    pad: f32,
 }
 
 @group(0) @binding(0) var<uniform> params: Params;

@@ -1,9 +1,9 @@
 // Surface tension, part 2: the liquid's pressure at the surface per face, and its share of the pressure rhs.
 //
 // Twin: surge_cpu::ghost::Interface::across and surge_cpu::tension::add_jump.
-// - `faces`: on a face between fluid cell i and air cell j, p_Γ = J/(1 + J·offset·θ) (Pa), J the smoothed jump σκ
-//   of i (tension_curvature.wgsl), θ the ghost-fluid surface's (ghost_faces.wgsl), offset = Δx/(2σ); 0 on every
-//   other face. project.wgsl adds it to the air side's pressure.
+// - `faces`: on a face between fluid cell i and air cell j, p_Γ = J (Pa), the smoothed jump σκ of i
+//   (tension_curvature.wgsl); 0 on every other face. project.wgsl adds it to the air side's pressure.
+// - θ is the ghost-fluid surface's (ghost_faces.wgsl).
 // - `rhs`: each fluid cell's pressure right-hand side gains p_Γ/θ per air face-neighbour (the face's open
 //   fraction is 1: the GPU runs the ghost-fluid surface without obstacles), after divergence.wgsl wrote it.
 
@@ -11,7 +11,7 @@ struct Tension {
     kernel_radius: f32,
     sigma: f32,
     max_curvature: f32,
-    offset: f32,
+    pad: f32,
 }
 
 @group(0) @binding(0) var<uniform> params: Params;
@@ -46,8 +46,7 @@ fn faces(@builtin(global_invocation_id) gid: vec3<u32>) {
             fluid = c_hi;
         }
         if fluid != NO_CELL {
-            let j = jump[fluid];
-            p = j / (1.0 + j * tension.offset * theta[f]);
+            p = jump[fluid];
         }
     }
     face_jump[f] = p;

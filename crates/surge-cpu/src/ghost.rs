@@ -80,32 +80,18 @@ pub fn theta(phi_fluid: f32, phi_air: f32) -> f32 {
 pub struct Interface<'a> {
     /// The level set at the cell centres (ghost fluid), m.
     pub phi: Option<&'a [f32]>,
-    /// The surface tension's pressure jump.
-    pub jump: Option<Jump<'a>>,
-}
-
-/// The pressure jump σκ of surface tension as the fluid cells of the surface band hold it
-/// (`crate::tension`).
-#[derive(Clone, Copy, Debug)]
-pub struct Jump<'a> {
-    /// σκ at the centres of the fluid cells with an air face-neighbour, Pa (0 elsewhere).
-    pub at_cells: &'a [f32],
-    /// Δx/(2σ), m/(N/m): carries a jump from a cell centre to the surface θ cells away.
-    pub offset: f32,
+    /// The surface tension's pressure jump σκ at the centres of the fluid cells with an air
+    /// face-neighbour, Pa (0 elsewhere; `crate::tension`).
+    pub jump: Option<&'a [f32]>,
 }
 
 impl Interface<'_> {
     /// θ of the face between fluid cell `fluid` and air cell `air`, and the liquid's pressure
-    /// p_Γ at the surface across it, Pa: the fluid cell's jump J = σκ carried the distance θΔx
-    /// out to the surface as a sphere's curvature falls with its radius, `J/(1 + J·θΔx/(2σ))`
-    /// (`crate::tension`).
+    /// p_Γ at the surface across it, Pa: the fluid cell's jump σκ (`crate::tension`).
     #[inline]
     pub fn across(&self, fluid: usize, air: usize) -> (f32, f64) {
         let theta = self.phi.map_or(1.0, |phi| theta(phi[fluid], phi[air]));
-        let p = self.jump.map_or(0.0, |j| {
-            let at = j.at_cells[fluid];
-            f64::from(at / (1.0 + at * j.offset * theta))
-        });
+        let p = self.jump.map_or(0.0, |j| f64::from(j[fluid]));
         (theta, p)
     }
 

@@ -609,7 +609,7 @@ impl CpuSimulation {
             );
             let interface = Interface {
                 phi: ghost.then_some(&sc.ghost_phi[..]),
-                jump: Some(crate::tension::jump(&g, sigma, &sc.tension)),
+                jump: Some(&sc.tension.jump[..]),
             };
             crate::tension::add_jump(
                 &g,
@@ -671,7 +671,7 @@ impl CpuSimulation {
         let f = &mut self.field;
         let interface = Interface {
             phi: ghost.then_some(&self.scratch.ghost_phi[..]),
-            jump: (sigma > 0.0).then(|| crate::tension::jump(&g, sigma, &self.scratch.tension)),
+            jump: (sigma > 0.0).then_some(&self.scratch.tension.jump[..]),
         };
         match &self.solids {
             Some(s) => {

@@ -12,11 +12,13 @@
 //!   `w·p_Γ/θ` ([`add_jump`]; w the face's open fraction);
 //! - the projection subtracts `(p_Γ − p_i)/(θΔx)` across the face (`crate::ghost::Interface`).
 //!
-//! κ is known at the fluid cell's centre, θΔx inside the surface, and is carried out to it as a
-//! sphere's curvature falls with its radius (2/ρ at radius ρ): with J = σκ_i,
-//! `p_Γ = J/(1 + J·θΔx/(2σ))` (`crate::ghost::Interface::across`). Interpolating between the
-//! fluid and the air cell's κ instead fails: the indicator's thin tail on the air side makes its
-//! curvature too large (docs/NUMERICS.md, "Surface tension").
+//! `p_Γ` is the fluid cell's own jump σκ_i, at every one of its air faces. Two refinements that
+//! place κ more exactly at the surface both failed (docs/NUMERICS.md, "Surface tension"):
+//! interpolating between the fluid and the air cell's κ (the indicator's thin tail on the air
+//! side makes its curvature too large), and carrying κ_i out to the surface θΔx away as a sphere's
+//! curvature falls with its radius, `J/(1 + J·θΔx/(2σ))`, which made p_Γ fall where the surface
+//! bulges out: an anti-restoring force that grew grid-scale bumps until the droplet burst (at
+//! 0.45 s, its currents 3e-2 → 1e-1 m/s); without it the currents decay (1.9e-4 m/s at 0.5 s).
 //!
 //! # The curvature
 //! κ = −∇·n, n = ∇c/|∇c| the inward normal of a smooth indicator c of the liquid (Brackbill et al.
@@ -63,10 +65,10 @@ pub const KERNEL_CELLS: f32 = surge_core::surface::TENSION_KERNEL_CELLS;
 pub const MAX_CURVATURE_CELLS: f32 = surge_core::surface::TENSION_MAX_CURVATURE_CELLS;
 
 /// Passes of the band's smoothing of the jump: each replaces a band cell's σκ by the mean over the
-/// band cells among its 27 neighbours (itself included). Measured (`tests/tension.rs`): with 0, 2
-/// and 4 passes the capillary wave's period is +1.97 %, +0.56 % and −0.50 % off theory, the
-/// droplet's pressure at 0.1 s −1.2 %, +1.0 % and +4.1 % off Laplace's and its currents 2.0e-2,
-/// 3.1e-2 and 5.4e-2 m/s: two balance the wave against the droplet.
+/// band cells among its 27 neighbours (itself included). Measured on the capillary wave
+/// (`tests/tension.rs`, with the jump then carried to the surface, since dropped): 0, 2 and 4
+/// passes gave +1.97 %, +0.56 % and −0.50 % off theory, and the droplet's pressure at 0.1 s
+/// −1.2 %, +1.0 % and +4.1 % off Laplace's.
 pub const SMOOTHING_PASSES: u32 = surge_core::surface::TENSION_SMOOTHING_PASSES;
 
 /// Work arrays of the pass (empty while σ = 0).
@@ -338,12 +340,4 @@ pub fn add_jump(
             }
         }
     });
-}
-
-/// The jump of [`surface_jump`]'s result as the projection reads it.
-pub fn jump<'a>(grid: &Grid, sigma: f64, scratch: &'a TensionScratch) -> crate::ghost::Jump<'a> {
-    crate::ghost::Jump {
-        at_cells: &scratch.jump,
-        offset: (f64::from(grid.dx) / (2.0 * sigma)) as f32,
-    }
 }

@@ -86,9 +86,11 @@ fn mean_pressure(sim: &CpuSimulation, centre: Vec3, radius: f32) -> f64 {
 
 /// A still spherical droplet of radius 8 cells (4 mm, water) in the middle of a 32-cell box in
 /// zero gravity: its inside pressure after the first substep is the Laplace pressure 2σ/R of the
-/// volume-equivalent radius within 5 % (measured −1.8 %), and stays so after 0.1 s (+1.0 %); the
-/// spurious currents the discrete curvature drives are reported (their speed after 0.1 s) and
-/// bounded.
+/// volume-equivalent radius within 5 % (measured +0.6 %), and stays so at 0.5 s (+1.2 %); the
+/// spurious currents the discrete curvature drives are reported at 0.1 s and 0.5 s, and the drop
+/// stays round: its outermost particle within 8.2 cells of the centre at 0.5 s (8.0 at the start).
+/// With the jump carried out to the surface (docs/NUMERICS.md, "Surface tension") the currents
+/// grew from 3e-2 to 1e-1 m/s and the drop burst at 0.45 s.
 #[test]
 fn droplet_holds_the_laplace_pressure() {
     let dx = 0.0005;
@@ -106,19 +108,28 @@ fn droplet_holds_the_laplace_pressure() {
     let dt = surge_core::timestep::capillary_dt(&scene).expect("σ > 0");
     sim.step(dt).expect("stable");
     let first = mean_pressure(&sim, centre, radius / 2.0);
-    let mut worst = 0.0f64;
-    while sim.time() < 0.1 - 1e-9 {
-        let stats = sim.advance_frame().expect("stable");
-        worst = worst.max(stats.max_speed);
+    let mut at_tenth = None;
+    while sim.time() < 0.5 - 1e-9 {
+        sim.advance_frame().expect("stable");
+        if at_tenth.is_none() && sim.time() > 0.1 - 1e-9 {
+            at_tenth = Some(sim.max_speed());
+        }
     }
     let last = mean_pressure(&sim, centre, radius / 2.0);
     let speed = sim.max_speed();
+    let outermost = sim
+        .positions()
+        .iter()
+        .map(|x| (*x - centre).length())
+        .fold(0.0f32, f32::max)
+        / dx as f32;
     eprintln!(
         "droplet R = {r_eff:.6} m: 2σ/R = {laplace:.3} Pa, inside {first:.3} Pa after one substep \
-         ({:+.2} %), {last:.3} Pa at 0.1 s ({:+.2} %); spurious currents {speed:.3e} m/s at 0.1 s \
-         (at most {worst:.3e} m/s at a frame's end)",
+         ({:+.2} %), {last:.3} Pa at 0.5 s ({:+.2} %); spurious currents {:.3e} m/s at 0.1 s, \
+         {speed:.3e} m/s at 0.5 s; outermost particle {outermost:.2} cells from the centre",
         (first / laplace - 1.0) * 100.0,
         (last / laplace - 1.0) * 100.0,
+        at_tenth.unwrap_or(f64::NAN),
     );
     assert!(
         (first / laplace - 1.0).abs() < 0.05,
@@ -126,19 +137,17 @@ fn droplet_holds_the_laplace_pressure() {
     );
     assert!(
         (last / laplace - 1.0).abs() < 0.05,
-        "inside pressure at 0.1 s {last} Pa, Laplace {laplace} Pa"
+        "inside pressure at 0.5 s {last} Pa, Laplace {laplace} Pa"
     );
-    // Measured 3.1e-2 m/s (2.9e-2 … 3.9e-2 at the frames' ends, not growing), a quarter of the
-    // capillary speed √(σ/(ρR)) = 0.13 m/s: the lattice's staircase relaxing, which nothing damps
-    // in inviscid FLIP. A growing current (an unstable jump) would pass the bound within frames.
-    assert!(worst < 0.06, "spurious currents up to {worst} m/s");
+    assert!(speed < 1e-2, "spurious currents {speed} m/s at 0.5 s");
+    assert!(outermost < 8.5, "the drop spread to {outermost} cells");
 }
 
 /// A standing capillary wave in zero gravity: a 1 cm tank (32 cells across, two deep) filled 1 cm
 /// deep, its surface raised to η = a·cos(kx), k = π/L, a = 1.5 cells, released from rest,
 /// oscillates with linear theory's period 2π/ω, ω² = (σk³/ρ)·tanh(kh) (the deep-water
 /// ω² = σk³/ρ to 0.4 % at this depth), within 5 %: the period from the zero crossings of the
-/// centre of mass's x over three periods (measured +0.56 %, the swing 9.7e-5 m at the start and
+/// centre of mass's x over three periods (measured +0.54 %, the swing 9.7e-5 m at the start and
 /// 8.3e-5 m in the last period).
 #[test]
 fn capillary_wave_has_the_linear_period() {

@@ -55,8 +55,8 @@ fn lattice(scene: &Scene, inside: impl Fn(Vec3) -> bool) -> Vec<Vec3> {
 /// by a fixed pattern so that no symmetry hides an indexing slip: one substep on both backends.
 /// The GPU's pressure matches the CPU's within 1e-3 of max|p| (the jump enters the right-hand
 /// side, so a wrong jump moves p by its own size; measured 2.3e-5), its velocities within 1e-3 of
-/// the largest (measured 4.8e-4), and its inside pressure is the Laplace pressure 2σ/R within 5 %
-/// (measured −1.1 %).
+/// the largest (measured 4.4e-4), and its inside pressure is the Laplace pressure 2σ/R within 5 %
+/// (measured +2.1 %).
 #[test]
 fn droplet_jump_pressure_and_velocity_match_cpu_twin() {
     let Some(ctx) = test_context() else { return };
@@ -141,8 +141,8 @@ fn droplet_jump_pressure_and_velocity_match_cpu_twin() {
 }
 
 /// The CPU's capillary wave (`surge-cpu/tests/tension.rs`) at 16 cells across on the GPU: the
-/// period within 1 % of the CPU's (measured: the same to five digits, 0.14379 s). At 16 cells
-/// across both are 7.9 % slower than linear theory (at 32, the CPU test's resolution, 0.56 %):
+/// period within 1 % of the CPU's (measured: the same to five digits, 0.14404 s). At 16 cells
+/// across both are 8.1 % slower than linear theory (at 32, the CPU test's resolution, 0.54 %):
 /// within 10 % here, so that this run fits CI's time on lavapipe while the 5 % goal is checked
 /// at 32 cells on the CPU.
 #[test]

@@ -97,15 +97,15 @@ pub(crate) struct TensionRun {
     faces: u32,
 }
 
-/// The uniform block of both files: (h m, σ N/m, κ_max 1/m, Δx/(2σ)), as the CPU twin computes
-/// them from the constants both share (`surge_core::surface`).
+/// The uniform block of both files: (h m, σ N/m, κ_max 1/m, 0), as the CPU twin computes them
+/// from the constants both share (`surge_core::surface`).
 fn uniform_values(dx: f32, sigma: f64) -> [f32; 4] {
     use surge_core::surface::{TENSION_KERNEL_CELLS, TENSION_MAX_CURVATURE_CELLS};
     [
         TENSION_KERNEL_CELLS * dx,
         sigma as f32,
         TENSION_MAX_CURVATURE_CELLS / dx,
-        (f64::from(dx) / (2.0 * sigma)) as f32,
+        0.0,
     ]
 }
 
