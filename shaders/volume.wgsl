@@ -3,8 +3,15 @@
 // Twin: surge_cpu::volume (see its module docs). All entry points share one bind group layout
 // (bindings 0-8); the host records, just before G2P: save pressure and the solver report, `rhs_main`,
 // clear pressure, the pressure solve (into `pressure`: q), `displace` per particle chunk, restore.
-// - `rhs_main`: rhs[c] = kappa·min(max(n/ppc − 1, 0), MAX_EXCESS)·dx^2 for FLUID cells (n from the
-//   binning pass's integer counts, the same as the CPU's), 0 elsewhere (m^2).
+// - `rhs_main`: rhs[c] = kappa·e·dx^2 for FLUID cells (n from the binning pass's integer counts,
+//   the same as the CPU's), 0 elsewhere (m^2). e = (n − ppc ∓ DEAD_BAND)/ppc beyond the dead band
+//   (0 within DEAD_BAND particles of the rest count), clamped to [−MAX_DEFICIT, MAX_EXCESS] in an
+//   interior cell (no face neighbour AIR; the domain walls count as solid) and to [0, MAX_EXCESS]
+//   in a cell beside air: a thinned cell inside the liquid draws particles in, while a surface
+//   cell, legitimately part empty, is never pulled inwards. Signed, the correction keeps the
+//   volume the one-sided form inflated (11.7 % in the sloshing tank's first second at κ = 0.01);
+//   the dead band stops it trading the particles nearest a face between two cells a particle or
+//   two off rest, which piled them on faces and walls (surge_cpu::volume's docs, the numbers).
 // - `displace`: each particle in a FLUID cell moves by D = −(q_hi − q_lo)/dx, interpolated
 //   linearly along each axis between its cell's two faces of that axis (0 on walls, on faces of
 //   SOLID cells and on faces between two non-fluid cells), each component clamped to ±MAX_SHIFT
@@ -28,8 +35,10 @@ struct Volume {
 @group(0) @binding(7) var<uniform> chunk: Chunk;
 @group(0) @binding(8) var<storage, read> node_phi: array<f32>;          // (nx+1)(ny+1)(nz+1), m
 
-// surge_cpu::volume::MAX_EXCESS and MAX_SHIFT.
+// surge_cpu::volume::MAX_EXCESS, MAX_DEFICIT, DEAD_BAND and MAX_SHIFT.
 const MAX_EXCESS: f32 = 1.0;
+const MAX_DEFICIT: f32 = 0.5;
+const DEAD_BAND: u32 = 2u;
 const MAX_SHIFT: f32 = 0.5;
 const SOLID_CLEARANCE: f32 = 2.0;
 // surge_cpu::advect::WALL_MARGIN.
@@ -43,11 +52,38 @@ fn rhs_main(@builtin(global_invocation_id) gid: vec3<u32>) {
     }
     var b = 0.0;
     if cell_type[c] == CELL_FLUID {
-        let rest = f32(max(volume.particles_per_cell, 1u));
-        let e = clamp(f32(cell_count[c]) / rest - 1.0, 0.0, MAX_EXCESS);
+        let ppc = max(volume.particles_per_cell, 1u);
+        let n = cell_count[c];
+        // Beyond the dead band, counted from its edge (integers, so exactly the CPU's).
+        var beyond = 0.0;
+        if n > ppc + DEAD_BAND {
+            beyond = f32(n - ppc - DEAD_BAND);
+        } else if n + DEAD_BAND < ppc {
+            beyond = -f32(ppc - DEAD_BAND - n);
+        }
+        var lowest = 0.0;
+        if is_interior(c) {
+            lowest = -MAX_DEFICIT;
+        }
+        let e = clamp(beyond / f32(ppc), lowest, MAX_EXCESS);
         b = volume.kappa * params.dx * params.dx * e;
     }
     rhs[c] = b;
+}
+
+// Whether no face neighbour of cell c (flat index) is AIR (surge_cpu::volume::is_interior).
+fn is_interior(c: u32) -> bool {
+    let nx = params.dims.x;
+    let nxy = nx * params.dims.y;
+    let i = c % nx;
+    let j = (c / nx) % params.dims.y;
+    let k = c / nxy;
+    return !((i > 0u && cell_type[c - 1u] == CELL_AIR)
+        || (i + 1u < nx && cell_type[c + 1u] == CELL_AIR)
+        || (j > 0u && cell_type[c - nx] == CELL_AIR)
+        || (j + 1u < params.dims.y && cell_type[c + nx] == CELL_AIR)
+        || (k > 0u && cell_type[c - nxy] == CELL_AIR)
+        || (k + 1u < params.dims.z && cell_type[c + nxy] == CELL_AIR));
 }
 
 // Displacement of face f (lattice coordinates of component `axis`), metres.

@@ -91,10 +91,11 @@ pub struct Physics {
     /// How viscous liquid meets the domain walls and solid cells (ignored when `viscosity` is 0).
     pub viscous_walls: WallSlip,
     /// Volume correction stiffness κ in [0, 1] (0 = off; default [`DEFAULT_VOLUME_CORRECTION`]):
-    /// each substep, just before G2P, the particles of cells holding more than
-    /// `solver.particles_per_cell` are spread out by the fraction κ of their excess, by a second
-    /// pressure-like solve whose gradient moves positions, not velocities (docs/NUMERICS.md,
-    /// "Volume correction"; `surge_cpu::volume`), so FLIP keeps its volume.
+    /// each substep, just before G2P, the particle counts of the liquid's cells are evened out by
+    /// the fraction κ of their excess over `solver.particles_per_cell` (or, inside the liquid, of
+    /// their deficit), by a second pressure-like solve whose gradient moves positions, not
+    /// velocities (docs/NUMERICS.md, "Volume correction"; `surge_cpu::volume`), so FLIP keeps its
+    /// volume.
     pub volume_correction: f64,
 }
 

@@ -1,23 +1,28 @@
 //! Pass 12b: volume (density) correction by particle displacement (docs/NUMERICS.md, "Volume
 //! correction").
 //!
-//! FLIP particles drift: they cluster in some cells and thin out in others, and the liquid's volume
-//! (Σ over cells of min(1, n/ppc)·Δx³) shrinks by what the clustered cells hold beyond their rest
-//! count. After the projection and extrapolation, just before G2P (so that G2P samples the grid where
-//! the particles end the substep, and its sample serves as the next advection's first stage), while
-//! the particles still sit where binning counted them, this pass solves a second Poisson problem on the substep's pressure system (the same matrix `A`, a density right-hand
-//! side) and moves the particles, not their velocities, down its gradient (positional drift
-//! correction in the spirit of Kugelstadt et al. 2019's density projection):
+//! FLIP particles drift: they cluster in some cells and thin out in others. After the projection
+//! and extrapolation, just before G2P (so that G2P samples the grid where the particles end the
+//! substep, and its sample serves as the next advection's first stage), while the particles still
+//! sit where binning counted them, this pass solves a second Poisson problem on the substep's
+//! pressure system (the same matrix `A`, a density right-hand side) and moves the particles, not
+//! their velocities, down its gradient (positional drift correction in the spirit of Kugelstadt et
+//! al. 2019's density projection):
 //!
 //! - a fluid cell holding `n` particles where the seeding put `ppc` has the excess
-//!   `e = min(max(n/ppc − 1, 0), MAX_EXCESS)`; under-dense cells get none, so the free surface is
-//!   never pulled inwards;
+//!   `e = (n − ppc ∓ DEAD_BAND)/ppc` beyond a dead band of [`DEAD_BAND`] particles either side of
+//!   the rest count (0 within it), clamped to `[−MAX_DEFICIT, MAX_EXCESS]` in an *interior* cell
+//!   (none of its 6 face neighbours is air; the domain walls count as solid) and to
+//!   `[0, MAX_EXCESS]` in a cell beside air: a thinned cell inside the liquid draws particles in,
+//!   while a surface cell, legitimately part empty where the surface crosses it, is never pulled
+//!   inwards ([`excess`], [`is_interior`]);
 //! - `A q = b` with `b_c = κ·e_c·Δx²` (A the unit Laplacian of the pressure system, q = 0 in air,
 //!   solved from q = 0 with the scene's pressure solver, to the looser of the scene's tolerance
 //!   and [`SOLVE_TOLERANCE`]);
 //! - the face displacement `D_f = −(q_hi − q_lo)/Δx` (metres) on faces between a fluid cell and
 //!   a fluid or air cell, 0 on walls and faces of solid cells, so the net outflow of `D` from cell
-//!   c is `κ·e_c·Δx`: the cell's particles spread over the fraction κ of its excess;
+//!   c is `κ·e_c·Δx`: the cell's particles spread over the fraction κ of its excess (or, for
+//!   e < 0, draw in the fraction κ of its deficit);
 //! - each particle moves by `D` interpolated inside its own cell (linear along each axis between
 //!   the cell's two faces of that axis, a divergence-conforming field, so only the cell's own faces
 //!   are read and no extrapolation is needed), each component clamped to ±[`MAX_SHIFT`] cells, and
@@ -26,6 +31,29 @@
 //!   to a solid (node φ_s, at the substep's end) stay where they are: a particle moves at most
 //!   √3·[`MAX_SHIFT`] cells from its cell, which then cannot reach a solid (φ_s is a distance, or
 //!   close to one), so the correction never undoes the obstacles' push-out.
+//!
+//! Why signed, and why the dead band (issue 18 item 3; docs/NUMERICS.md, "Volume correction").
+//! Measured by the enclosed volume of the surface mesh (`surge-io/tests/surface.rs`, the 32-cell
+//! sloshing tank), the liquid keeps its volume uncorrected (0.10 % over the first second) while
+//! `Σ min(1, n/ppc)·Δx³` reads up to 7.9 % less: disorder leaves cells over and under the rest
+//! count about evenly. The one-sided excess of before (`max(n/ppc − 1, 0)`: only the over-dense
+//! spread) answered that misreading by spreading the liquid: +11.7 % in the first second at
+//! κ = 0.01, +37 % at κ = 0.1. The signed excess of interior cells balances it: 0.23 % and
+//! 0.86 % without a dead band, but over ten seconds the mesh volume then shrinks, by 0.41 % at
+//! κ = 0.01, 8.9 % at κ = 0.1 and 20 % at κ = 0.5. The cell counts are then right but the
+//! particles sit on the cell faces and walls (measured at κ = 0.5 after ten seconds: a third of
+//! them in each eighth of the tank's width beside its two z walls, an eighth at the start): a cell a particle or two off rest is
+//! evened out by moving the particles nearest a face across it, they land beside the face, and
+//! the next substep trades them back; the counts cannot see where inside a cell the particles
+//! sit, the mesh can. Leaving cells within [`DEAD_BAND`] = 2 particles of rest alone stops the
+//! trade: over the first second 0.27 % (κ = 0.01) and 1.25 % (κ = 0.1), over ten seconds
+//! within 0.33 %, 1.8 % and 1.2 % at κ = 0.01, 0.1 and 0.5 (one particle of dead band: 12.7 % at κ = 0.5, three: 0.96 %, with
+//! less reach; the dead band and [`MAX_DEFICIT`] were chosen on this tank, whose particles move
+//! in mirror pairs across its two-cell width, and on the collapsing column of
+//! `surge-gpu/tests/gpu_volume.rs`). [`MAX_DEFICIT`] = 0.5 measured within noise of 1 (0.27 %
+//! and 1.25 % against 0.27 % and 1.25 %; 0.25: 0.27 % and 1.11 %, but 1.7 % at κ = 0.5 over ten
+//! seconds); it bounds the pull of a nearly empty interior cell, a pocket of air the liquid closed
+//! over the moment one particle enters it.
 //!
 //! The velocities, and so the momentum and the FLIP history, are untouched; nothing persists
 //! between substeps (q starts from 0), so checkpoints carry no extra state. κ = 0 switches the pass
@@ -63,11 +91,47 @@ pub const SOLVE_TOLERANCE: f64 = 1e-2;
 /// this far from the solids (φ_s), cells.
 pub const SOLID_CLEARANCE: f32 = 2.0;
 
-/// The density excess of a cell holding `count` particles, `min(max(n/ppc − 1, 0), MAX_EXCESS)`.
+/// The largest density deficit 1 − n/ppc an interior cell's right-hand side uses (a cell holding
+/// nearly nothing draws as one holding half its rest count; module docs for the measurements).
+pub const MAX_DEFICIT: f64 = 0.5;
+
+/// A cell within this many particles of its rest count has no excess; beyond it, the excess counts
+/// from the band's edge (module docs: without it the pass keeps trading the particles nearest a
+/// face between two cells a particle or two off, which piles them on the faces and walls).
+pub const DEAD_BAND: u32 = 2;
+
+/// The density excess of a cell holding `count` particles: `(n − ppc ∓ DEAD_BAND)/ppc` beyond the
+/// dead band (0 inside it), clamped to `[−MAX_DEFICIT, MAX_EXCESS]` in an `interior` cell and to
+/// `[0, MAX_EXCESS]` in one beside air.
 #[inline]
-pub fn excess(count: u32, particles_per_cell: u32) -> f64 {
-    let rest = f64::from(particles_per_cell.max(1));
-    (f64::from(count) / rest - 1.0).clamp(0.0, MAX_EXCESS)
+pub fn excess(count: u32, particles_per_cell: u32, interior: bool) -> f64 {
+    let ppc = particles_per_cell.max(1);
+    let rest = f64::from(ppc);
+    let beyond = if count > ppc + DEAD_BAND {
+        f64::from(count - ppc - DEAD_BAND)
+    } else if count + DEAD_BAND < ppc {
+        -f64::from(ppc - DEAD_BAND - count)
+    } else {
+        0.0
+    };
+    let floor = if interior { -MAX_DEFICIT } else { 0.0 };
+    (beyond / rest).clamp(floor, MAX_EXCESS)
+}
+
+/// Whether none of the 6 face neighbours of cell `(i, j, k)` is air (fluid, solid or a domain
+/// wall, which counts as solid): such a cell is inside the liquid, and a deficit there is a hole to
+/// fill; a cell beside air may be legitimately part empty (the surface crosses it).
+#[inline]
+pub fn is_interior(grid: &Grid, cell_type: &[CellType], [i, j, k]: [usize; 3]) -> bool {
+    let [nx, ny, nz] = grid.dims;
+    let c = grid.cell_index(i, j, k);
+    let air = |n: usize| cell_type[n] == CellType::Air;
+    !((i > 0 && air(c - 1))
+        || (i + 1 < nx && air(c + 1))
+        || (j > 0 && air(c - nx))
+        || (j + 1 < ny && air(c + nx))
+        || (k > 0 && air(c - nx * ny))
+        || (k + 1 < nz && air(c + nx * ny)))
 }
 
 /// Work vectors of the pass (empty while it is off).
@@ -81,7 +145,7 @@ pub struct VolumeScratch {
     pub shift: [Vec<f32>; 3],
 }
 
-/// Fills `rhs` with `b_c = κ·e_c·Δx²` for fluid cells (0 elsewhere); returns whether any is > 0.
+/// Fills `rhs` with `b_c = κ·e_c·Δx²` for fluid cells (0 elsewhere); returns whether any is ≠ 0.
 pub fn volume_rhs(
     grid: &Grid,
     bins: &CellBins,
@@ -98,9 +162,10 @@ pub fn volume_rhs(
         .enumerate()
         .map(|(c, b)| {
             if cell_type[c] == CellType::Fluid {
-                *b = scale * excess(bins.count(c), particles_per_cell);
+                let interior = is_interior(grid, cell_type, grid.cell_coords(c));
+                *b = scale * excess(bins.count(c), particles_per_cell, interior);
             }
-            *b > 0.0
+            *b != 0.0
         })
         .reduce(|| false, |a, b| a || b)
 }
@@ -329,8 +394,8 @@ impl<'a> Displacement<'a> {
 /// The whole pass on the substep's `system` (already built for these cell types): the right-hand
 /// side, the solve from q = 0 with `params`, the displacement (`node_phi`: the obstacles' node
 /// distances, `None` without obstacles). `kappa` is the scene's `physics.volume_correction`;
-/// returns the solve's report, or `None` when nothing was to be corrected (κ = 0 or no over-dense
-/// cell: nothing moved). [`solve_correction`] then [`apply_correction`].
+/// returns the solve's report, or `None` when nothing was to be corrected (κ = 0 or no cell with
+/// an excess beyond the dead band: nothing moved). [`solve_correction`] then [`apply_correction`].
 #[allow(clippy::too_many_arguments)]
 pub fn correct_volume(
     grid: &Grid,
@@ -360,7 +425,7 @@ pub fn correct_volume(
 /// The pass's solve: the right-hand side and q (in `work.0`), from the binning's counts, the cell
 /// types and the substep's system only. It reads neither the velocities nor the pressure, so the
 /// simulation runs it beside the pressure solve. Returns `None` when nothing is to be corrected
-/// (κ = 0 or no over-dense cell).
+/// (κ = 0 or no cell with an excess ≠ 0).
 pub fn solve_correction(
     grid: &Grid,
     bins: &CellBins,
@@ -414,12 +479,20 @@ mod tests {
     use super::*;
 
     #[test]
-    fn excess_is_clamped_and_zero_at_or_below_rest() {
-        assert_eq!(excess(0, 8), 0.0);
-        assert_eq!(excess(8, 8), 0.0);
-        assert_eq!(excess(10, 8), 0.25);
-        assert_eq!(excess(16, 8), 1.0);
-        assert_eq!(excess(40, 8), MAX_EXCESS);
+    fn excess_is_clamped_and_signed_only_inside() {
+        for interior in [false, true] {
+            for n in 6..=10 {
+                assert_eq!(excess(n, 8, interior), 0.0, "{n} in the dead band");
+            }
+            assert_eq!(excess(12, 8, interior), 0.25);
+            assert_eq!(excess(18, 8, interior), 1.0);
+            assert_eq!(excess(40, 8, interior), MAX_EXCESS);
+        }
+        assert_eq!(excess(1, 8, false), 0.0);
+        assert_eq!(excess(4, 8, false), 0.0);
+        assert_eq!(excess(4, 8, true), -0.25);
+        assert_eq!(excess(2, 8, true), -MAX_DEFICIT);
+        assert_eq!(excess(1, 8, true), -MAX_DEFICIT);
     }
 
     /// The row-by-row face displacements are the plain definition's, bit for bit, on every face of
@@ -457,26 +530,24 @@ mod tests {
         assert!(shift.iter().flatten().any(|&d| d != 0.0));
     }
 
-    /// A 5×5×5 box of liquid under one layer of air with one cell holding twice its rest count:
-    /// the displacement's net outflow is κ·e·Δx from that cell and 0 from every other liquid
-    /// cell (to the solver tolerance), the particles of the packed cell move outwards, and with
-    /// κ = 0 nothing moves.
-    #[test]
-    fn displacement_spreads_exactly_the_excess() {
+    /// A 5×5×5 box of liquid under one layer of air (j = 5), every liquid cell holding
+    /// `count(c, ppc)` particles spread over it; the box's grid, cell types, particles and
+    /// pressure system, and solver parameters tight enough to check the outflows exactly.
+    fn liquid_box(
+        count: impl Fn(usize, u32) -> u32,
+    ) -> (Grid, Vec<CellType>, Vec<Vec3>, PoissonSystem, SolveParams) {
         use surge_core::PressureSolver;
         let grid = Grid::new([5, 6, 5], 0.1);
         let ppc = 8;
         let mut cell_type = vec![CellType::Fluid; grid.cell_count()];
         let mut positions = Vec::new();
-        let packed = grid.cell_index(2, 2, 2);
         for (c, t) in cell_type.iter_mut().enumerate() {
             let [i, j, k] = grid.cell_coords(c);
             if j == 5 {
                 *t = CellType::Air;
                 continue;
             }
-            let n = if c == packed { 2 * ppc } else { ppc };
-            for p in 0..n {
+            for p in 0..count(c, ppc) {
                 let f = |m: u32| ((p * 7 + m * 3) % 16) as f32 / 16.0 + 1.0 / 32.0;
                 positions.push(Vec3::new(
                     (i as f32 + f(1)) * grid.dx,
@@ -485,8 +556,6 @@ mod tests {
                 ));
             }
         }
-        let mut bins = CellBins::default();
-        crate::bin::bin_particles(&grid, &positions, &mut bins);
         let mut system = PoissonSystem::default();
         system.rebuild(&grid, &cell_type);
         let params = SolveParams {
@@ -495,6 +564,109 @@ mod tests {
             max_iterations: 1000,
             sor_omega: None,
         };
+        (grid, cell_type, positions, system, params)
+    }
+
+    /// The net outflow of the face displacements of `q` from fluid cell `c`, metres.
+    fn outflow(grid: &Grid, cell_type: &[CellType], q: &[f64], c: usize) -> f64 {
+        let [i, j, k] = grid.cell_coords(c);
+        let shift = |axis, f| face_shift(grid, cell_type, q, axis, f);
+        (shift(0, [i + 1, j, k]) - shift(0, [i, j, k]))
+            + (shift(1, [i, j + 1, k]) - shift(1, [i, j, k]))
+            + (shift(2, [i, j, k + 1]) - shift(2, [i, j, k]))
+    }
+
+    #[test]
+    fn interior_cells_are_those_without_an_air_neighbour() {
+        let (grid, cell_type, ..) = liquid_box(|_, ppc| ppc);
+        for c in 0..cell_type.len() {
+            let ijk = grid.cell_coords(c);
+            // The domain walls count as solid: only the row under the air (and the air) is not.
+            let want = ijk[1] < 4;
+            assert_eq!(is_interior(&grid, &cell_type, ijk), want, "{ijk:?}");
+        }
+    }
+
+    /// In the same box, an interior cell holding half its rest count (4 of 8: e = −1/4 past the
+    /// dead band) draws particles in: its outflow is −κ·Δx/4, the particles of its six neighbours move towards it on
+    /// average; a surface cell (beside the air) holding half its rest count draws nothing (its
+    /// outflow is 0), so the surface is never pulled in.
+    #[test]
+    fn under_dense_interior_cell_draws_particles_in_and_surface_cell_does_not() {
+        let (hole, thin) = (2 + 5 * (2 + 6 * 2), 2 + 5 * (4 + 6 * 2));
+        let (grid, cell_type, mut positions, system, params) =
+            liquid_box(|c, ppc| if c == hole || c == thin { ppc / 2 } else { ppc });
+        assert_eq!(excess(4, 8, true), -0.25);
+        assert!(is_interior(&grid, &cell_type, grid.cell_coords(hole)));
+        assert!(!is_interior(&grid, &cell_type, grid.cell_coords(thin)));
+        let mut bins = CellBins::default();
+        crate::bin::bin_particles(&grid, &positions, &mut bins);
+        let mut scratch = VolumeScratch::default();
+        let mut solver = SolverWorkspace::default();
+        let kappa = 0.5;
+        let before = positions.clone();
+        let report = correct_volume(
+            &grid,
+            &bins,
+            &cell_type,
+            [kappa, 8.0],
+            &system,
+            &params,
+            None,
+            (&mut scratch, &mut solver),
+            &mut positions,
+        )
+        .expect("solved");
+        assert!(report.residual <= 1e-10, "{report:?}");
+        let dx = f64::from(grid.dx);
+        for (c, &t) in cell_type.iter().enumerate() {
+            if t != CellType::Fluid {
+                continue;
+            }
+            let got = outflow(&grid, &cell_type, &scratch.q, c);
+            let want = if c == hole { kappa * -0.25 * dx } else { 0.0 };
+            assert!(
+                (got - want).abs() < 1e-8 * dx,
+                "cell {:?}: outflow {got}, want {want}",
+                grid.cell_coords(c)
+            );
+        }
+        let centre = Vec3::splat(2.5 * grid.dx);
+        let [i, j, k] = grid.cell_coords(hole);
+        for n in [
+            [i - 1, j, k],
+            [i + 1, j, k],
+            [i, j - 1, k],
+            [i, j + 1, k],
+            [i, j, k - 1],
+            [i, j, k + 1],
+        ] {
+            let cell = bins.cell(grid.cell_index(n[0], n[1], n[2]));
+            let inwards: f32 = cell
+                .iter()
+                .map(|&p| {
+                    let p = p as usize;
+                    (positions[p] - before[p]).dot((centre - before[p]).normalize())
+                })
+                .sum();
+            assert!(inwards > 0.0, "neighbour {n:?}: {inwards}");
+        }
+    }
+
+    /// A 5×5×5 box of liquid under one layer of air with one cell holding twice its rest count
+    /// (e = 6/8 past the dead band): the displacement's net outflow is κ·e·Δx from that cell and 0 from every other liquid
+    /// cell (to the solver tolerance), the particles of the packed cell move outwards, and with
+    /// κ = 0 nothing moves.
+    #[test]
+    fn displacement_spreads_exactly_the_excess() {
+        let packed = 2 + 5 * (2 + 6 * 2);
+        let (grid, cell_type, mut positions, system, params) =
+            liquid_box(|c, ppc| if c == packed { 2 * ppc } else { ppc });
+        assert_eq!(packed, grid.cell_index(2, 2, 2));
+        assert_eq!(excess(16, 8, true), 0.75);
+        let ppc = 8;
+        let mut bins = CellBins::default();
+        crate::bin::bin_particles(&grid, &positions, &mut bins);
         let mut scratch = VolumeScratch::default();
         let mut solver = SolverWorkspace::default();
         let kappa = 0.5;
@@ -530,16 +702,12 @@ mod tests {
             if t != CellType::Fluid {
                 continue;
             }
-            let [i, j, k] = grid.cell_coords(c);
-            let shift = |axis, f| face_shift(&grid, &cell_type, &scratch.q, axis, f);
-            let outflow = (shift(0, [i + 1, j, k]) - shift(0, [i, j, k]))
-                + (shift(1, [i, j + 1, k]) - shift(1, [i, j, k]))
-                + (shift(2, [i, j, k + 1]) - shift(2, [i, j, k]));
-            let want = if c == packed { kappa * 1.0 * dx } else { 0.0 };
+            let outflow = outflow(&grid, &cell_type, &scratch.q, c);
+            let want = if c == packed { kappa * 0.75 * dx } else { 0.0 };
             assert!(
                 (outflow - want).abs() < 1e-8 * dx,
                 "cell {:?}: outflow {outflow}, want {want}",
-                [i, j, k]
+                grid.cell_coords(c)
             );
         }
         // The packed cell's particles moved away from its centre, on average.

@@ -55,8 +55,11 @@ fn ten_thousand_substeps_in_a_closed_box_stay_finite_and_keep_every_particle() {
         sim.time(),
         drift * 100.0
     );
-    // Measured: −0.000 % with the default correction (−6.86 % without it).
-    assert!(drift.abs() < 0.005, "volume drift {:.2} %", drift * 100.0);
+    // Measured: −4.86 % with the default correction (−6.86 % without it; the one-sided
+    // correction of before read −0.000 %, by inflating the liquid). The count reads less than the
+    // liquid holds once FLIP has disordered it (docs/NUMERICS.md, "Volume correction"); the
+    // liquid's volume by its surface mesh is checked in `surge-io/tests/surface.rs`.
+    assert!(drift.abs() < 0.06, "volume drift {:.2} %", drift * 100.0);
 }
 
 /// Runs the 32-cell sloshing tank for 10 s with volume correction `kappa`; returns the drift at the
@@ -84,12 +87,16 @@ fn sloshing_ten_seconds(kappa: f64) -> (f64, f64) {
 }
 
 #[test]
-fn sloshing_tank_volume_drifts_under_one_percent_over_ten_seconds() {
-    // Measured with the default κ = 0.01: +0.000 % at the end (−7.41 % uncorrected). The worst
-    // moment (~6.7 %) is the first tenths of a second, while the released wave shuffles particles
-    // between cells faster than a 1 %-per-substep correction evens them out.
-    let (drift, _) = sloshing_ten_seconds(surge_core::DEFAULT_VOLUME_CORRECTION);
-    assert!(drift.abs() < 0.01, "volume drift {:.3} %", drift * 100.0);
+fn sloshing_tank_particle_count_over_ten_seconds() {
+    // Measured with the default κ = 0.01: −5.09 % at the end, worst 8.25 % (uncorrected −6.37 %,
+    // worst 8.30 %; the one-sided correction of before: +0.000 % at the end, by inflating the
+    // liquid 11.7 % by its mesh). The count is not the volume: the mesh volume of the same run
+    // stays within 0.33 % (`surge-io/tests/surface.rs`, docs/NUMERICS.md, "Volume correction"),
+    // while disorder leaves some cells over and some under the rest count and `min(1, n/ppc)`
+    // counts the surplus of the first as nothing.
+    let (drift, worst) = sloshing_ten_seconds(surge_core::DEFAULT_VOLUME_CORRECTION);
+    assert!(drift.abs() < 0.06, "volume drift {:.3} %", drift * 100.0);
+    assert!(worst < 0.09, "worst volume drift {:.3} %", worst * 100.0);
 }
 
 /// For the record (`-- --ignored --nocapture`): the drift without the correction and with a stiff
@@ -99,6 +106,7 @@ fn sloshing_tank_volume_drifts_under_one_percent_over_ten_seconds() {
 fn sloshing_tank_volume_drift_report() {
     let (off, _) = sloshing_ten_seconds(0.0);
     let (stiff, _) = sloshing_ten_seconds(0.5);
-    assert!(off < -0.01, "uncorrected drift {off}");
-    assert!(stiff.abs() < 0.01, "κ = 0.5 drift {stiff}");
+    // Measured: −6.37 % uncorrected, −4.41 % at κ = 0.5 (the particle count: see above).
+    assert!(off < -0.05, "uncorrected drift {off}");
+    assert!(stiff.abs() < 0.05, "κ = 0.5 drift {stiff}");
 }

@@ -280,6 +280,11 @@ fn count_volume(scene: &Scene, positions: &[Vec3]) -> f64 {
 /// volume correction `kappa`, sampled every 0.1 s: the worst relative change of the mesh's volume
 /// and of the particle-count volume.
 fn sloshing_volumes(kappa: f64) -> (f64, f64) {
+    sloshing_volumes_over(kappa, 1.0, 0.1)
+}
+
+/// [`sloshing_volumes`] over `seconds`, sampled every `every` seconds.
+fn sloshing_volumes_over(kappa: f64, seconds: f64, every: f64) -> (f64, f64) {
     let mut case = surge_core::reference::Sloshing::new(32, 0.005);
     case.scene.physics.volume_correction = kappa;
     let scene = case.scene.clone();
@@ -288,11 +293,11 @@ fn sloshing_volumes(kappa: f64) -> (f64, f64) {
     let mesh0 = mesh_particles(sim.positions(), domain(&scene), &params(&scene)).volume();
     let count0 = count_volume(&scene, sim.positions());
     let (mut worst_mesh, mut worst_count) = (0.0f64, 0.0f64);
-    let mut next = 0.1;
-    while sim.time() < 1.0 {
+    let mut next = every;
+    while sim.time() < seconds {
         sim.advance_frame().expect("stable");
         if sim.time() + 1e-9 >= next {
-            next += 0.1;
+            next += every;
             let mesh = mesh_particles(sim.positions(), domain(&scene), &params(&scene)).volume();
             let count = count_volume(&scene, sim.positions());
             let (dm, dc) = (mesh / mesh0 - 1.0, count / count0 - 1.0);
@@ -307,7 +312,7 @@ fn sloshing_volumes(kappa: f64) -> (f64, f64) {
         }
     }
     eprintln!(
-        "κ {kappa}: worst over 1 s: mesh {:.3} %, particle count {:.3} %",
+        "κ {kappa}: worst over {seconds} s: mesh {:.3} %, particle count {:.3} %",
         worst_mesh * 100.0,
         worst_count * 100.0
     );
@@ -318,10 +323,10 @@ fn sloshing_volumes(kappa: f64) -> (f64, f64) {
 /// within 0.10 % over the first second) while the particle-count volume, the quantity the
 /// correction drives, reads up to 7.9 % less: FLIP's disorder leaves some cells above the rest
 /// count and some below, and `min(1, n/ppc)` counts the surplus of the first as nothing. The
-/// count's transient (6.7 % in `soak.rs`) is that misreading, not a loss of liquid. With the
-/// default κ = 0.01 the correction answers the misreading by spreading the liquid: its mesh volume
-/// grows by 11.7 % in that second (37 % at κ = 0.1; `sloshing_volume_report`), which also
-/// deepens the tank and shortens its sloshing period (docs/NUMERICS.md, "Volume correction").
+/// count's transient (6.7 % in `soak.rs`) is that misreading, not a loss of liquid. The one-sided
+/// correction of before (only over-dense cells spread) answered the misreading by spreading the
+/// liquid: its mesh volume grew by 11.7 % in that second at κ = 0.01 (37 % at κ = 0.1); the
+/// signed one keeps it (the tests below; docs/NUMERICS.md, "Volume correction").
 #[test]
 fn sloshing_volume_by_the_mesh_holds_while_the_particle_count_dips() {
     let (mesh, count) = sloshing_volumes(0.0);
@@ -333,14 +338,29 @@ fn sloshing_volume_by_the_mesh_holds_while_the_particle_count_dips() {
     );
 }
 
-/// For the record (`cargo test --workspace --release --locked -p surge-io --test surface
-/// sloshing_volume_report -- --ignored --nocapture`): the same run with the default correction and
-/// a stiff one; asserts that the correction makes the mesh volume grow, the defect
-/// docs/NUMERICS.md, "Volume correction", describes.
+/// With the default correction (κ = 0.01) the mesh volume holds over the first second: measured
+/// within 0.27 % (the one-sided correction of before: +11.7 %; `cargo test --release --locked -p
+/// surge-io --test surface sloshing -- --nocapture`).
 #[test]
-#[ignore = "report, run by hand"]
-fn sloshing_volume_report() {
-    let (default, _) = sloshing_volumes(surge_core::DEFAULT_VOLUME_CORRECTION);
-    let (stiff, _) = sloshing_volumes(0.1);
-    assert!(stiff > default && default > 0.01, "{default} {stiff}");
+fn sloshing_volume_by_the_mesh_holds_with_the_default_correction() {
+    let (mesh, _) = sloshing_volumes(surge_core::DEFAULT_VOLUME_CORRECTION);
+    assert!(mesh < 0.006, "mesh volume moved by {:.3} %", mesh * 100.0);
+}
+
+/// With a stiff correction (κ = 0.1) too: measured within 1.25 % over the first second (before:
+/// +37 %).
+#[test]
+fn sloshing_volume_by_the_mesh_holds_with_a_stiff_correction() {
+    let (mesh, _) = sloshing_volumes(0.1);
+    assert!(mesh < 0.02, "mesh volume moved by {:.3} %", mesh * 100.0);
+}
+
+/// Over ten seconds at κ = 0.5, where a correction that also trades cells a particle or two off
+/// rest (no dead band, `surge_cpu::volume::DEAD_BAND`) piles the particles on the cell faces and
+/// walls and the mesh volume shrinks by 20 % (κ = 0.1: 8.9 %); with the dead band measured
+/// within 1.2 % (sampled every second).
+#[test]
+fn sloshing_volume_by_the_mesh_holds_for_ten_seconds_at_kappa_one_half() {
+    let (mesh, _) = sloshing_volumes_over(0.5, 10.0, 1.0);
+    assert!(mesh < 0.02, "mesh volume moved by {:.3} %", mesh * 100.0);
 }
