@@ -341,11 +341,11 @@ fn sloshing_period(amplitude_cells: f64, surface: FreeSurface, kappa: f64) -> (O
 
 /// The ghost-fluid surface (docs/NUMERICS.md, "The free surface boundary") puts the sloshing
 /// period within 2 % of linear theory at 2.4 cells of amplitude (measured +0.44 %; the cell-centre
-/// condition +1.58 %, and +6.4 % at one cell). Without the volume correction: with the default
-/// κ = 0.01 the period of either condition comes out 2.8 % shorter (ghost fluid −2.33 % here),
-/// which is the volume correction's doing, not the boundary's (it inflates the liquid: issue 18
-/// item 3, docs/NUMERICS.md, "Volume correction"). The sweep over 1, 2.4 and 4.8 cells, both
-/// conditions and both κ, is `sloshing_amplitude_sweep`.
+/// condition +1.58 %, and +6.4 % at one cell). Without the volume correction, which here changes
+/// little (default κ = 0.01: ghost fluid +0.34 %); the one-sided correction of before shortened
+/// the period of either condition by some 2.8 % (ghost fluid −2.33 % here), as it inflated the
+/// liquid (issue 18 item 3, docs/NUMERICS.md, "Volume correction"). The sweep over 1, 2.4 and
+/// 4.8 cells, both conditions and both κ, is `sloshing_amplitude_sweep`.
 #[test]
 fn ghost_fluid_sloshing_period_within_two_percent_at_small_amplitude() {
     let (period, theory) = sloshing_period(2.4, FreeSurface::GhostFluid, 0.0);
