@@ -83,8 +83,10 @@ pub const MAX_SHIFT: f32 = 0.5;
 /// tolerance it is given). The correction is a gentle nudge (κ of a cell's excess
 /// per substep, at most [`MAX_SHIFT`] cells): an error of 1 % of the largest cell's nudge changes
 /// nothing that matters, and it halves the solve (peer64 dam break, PCG: 7.2 iterations a substep
-/// against 15.1 at 1e-5). Measured on the 32-cell sloshing tank over 10 s: volume drift −0.10 %
-/// at the end (−0.38 % at 1e-5, −0.01 % at 1e-1), the same worst moment (6.7 %).
+/// against 15.1 at 1e-5, with the one-sided excess of before). With the signed excess, by the
+/// sloshing tank's mesh volume (`surge-io/tests/surface.rs`, sloshing tests): worst 0.27 % over
+/// the first second at κ = 0.01 (0.26 % at 1e-5), 1.25 % at κ = 0.1 (1.39 %), 1.2 % over ten
+/// seconds at κ = 0.5 (0.77 %).
 pub const SOLVE_TOLERANCE: f64 = 1e-2;
 
 /// With obstacles, the particles of a cell move only when every corner node of the cell is at least
