@@ -90,8 +90,9 @@ fn sloshing_ten_seconds(kappa: f64) -> (f64, f64) {
 fn sloshing_tank_particle_count_over_ten_seconds() {
     // Measured with the default κ = 0.01: −5.09 % at the end, worst 8.25 % (uncorrected −6.37 %,
     // worst 8.30 %; the one-sided correction of before: +0.000 % at the end, by inflating the
-    // liquid 11.7 % by its mesh). The count is not the volume: the mesh volume of the same run
-    // stays within 0.33 % (`surge-io/tests/surface.rs`, docs/NUMERICS.md, "Volume correction"),
+    // liquid, +11.7 % by its mesh in the first second). The count is not the volume: the mesh
+    // volume of the same run stays within 0.33 % (`surge-io/tests/surface.rs`,
+    // `sloshing_volumes_over(0.01, 10.0, 1.0)`; docs/NUMERICS.md, "Volume correction"),
     // while disorder leaves some cells over and some under the rest count and `min(1, n/ppc)`
     // counts the surplus of the first as nothing.
     let (drift, worst) = sloshing_ten_seconds(surge_core::DEFAULT_VOLUME_CORRECTION);
