@@ -93,8 +93,8 @@ impl From<FormatArg> for MeshFormat {
 /// The reconstruction options shared by `surge mesh` and `surge run --mesh`.
 #[derive(Args, Clone, Debug)]
 pub struct SurfaceArgs {
-    /// Particle radius of the level set, metres (default 0.9 × cell_size / particles_per_cell^(1/3)).
-    /// The default is calibrated for the default --mesh-smoothing.
+    /// Particle radius of the level set, metres (default 1.35 × cell_size / particles_per_cell^(1/3));
+    /// the kernel radius is 3.25 times it. The default is calibrated for the default --mesh-smoothing.
     #[arg(long = "mesh-radius", visible_alias = "radius", value_name = "METRES")]
     pub radius: Option<f32>,
     /// Samples of the level set per simulation cell along each axis.
@@ -102,7 +102,7 @@ pub struct SurfaceArgs {
           value_parser = clap::value_parser!(u32).range(1..=16))]
     pub resolution: u32,
     /// Passes of the level-set filter along each axis (0: the raw field). Default: a filter of the
-    /// same width in metres at every --mesh-resolution (2 passes of (1, 2, 1)/4 at 2).
+    /// same width in metres at every --mesh-resolution (3 passes of (1, 2, 1)/4 at 2).
     #[arg(long = "mesh-smoothing", visible_alias = "smoothing", value_name = "N",
           value_parser = clap::value_parser!(u32).range(0..=64))]
     pub smoothing: Option<u32>,

@@ -24,30 +24,44 @@ pub struct SurfaceParams {
 }
 
 /// Particle radius as a multiple of the particle spacing Δx / ppc^(1/3), with the default
-/// [`SMOOTHING_PASSES`]. Calibrated so that a weightless seeded cube of 10 cells meshes to its own
-/// volume (−0.04 % at 2 samples per cell) and a still tank's flat top stays at its height: the
-/// weighted mean x̄ lies inside the outermost particle layer, so r must exceed half a spacing, and
-/// the filter moves the zero level inward (the field is flat at −r inside the liquid and rises
-/// with slope 1 outside it), which the larger radius makes up for.
-pub const RADIUS_PER_SPACING: f32 = 0.9;
+/// [`KERNEL_PER_RADIUS`] and [`SMOOTHING_PASSES`]. The weighted mean x̄ lies inside the outermost
+/// particle layer, so r must exceed half a spacing; the filter moves the zero level inward (the
+/// field is flat at −r inside the liquid and rises with slope 1 outside it), and the wide kernel
+/// rounds edges and corners, both of which a larger radius makes up for. Calibrated on a
+/// weightless seeded cube of 10 cells, 8 particles a cell, at 1 cm cells (`surface` tests): it
+/// meshes −1.6 %, +1.6 %, +2.1 % off its volume at 1, 2, 3 samples per cell; the price is a flat
+/// top 1.4 mm (0.27 spacings) above the particles' extent, where the narrow kernel of before
+/// (r = 0.9, R = 2r, two passes) put it 0.45 mm above.
+pub const RADIUS_PER_SPACING: f32 = 1.35;
 
 /// Smallest θ of the ghost-fluid free surface (`surge_cpu::ghost::THETA_MIN`, where the reason
 /// is), shared by both backends.
 pub const GHOST_THETA_MIN: f32 = 0.01;
 
+/// Particle radius of the ghost-fluid surface's level set in particle spacings
+/// (`surge_cpu::ghost`): the mesher's [`RADIUS_PER_SPACING`] of before, kept apart from it so that
+/// calibrating the mesh does not change the simulation.
+pub const GHOST_RADIUS_PER_SPACING: f32 = 0.9;
+
 /// Kernel radius of the ghost-fluid surface's level set in cells (`surge_cpu::ghost::KERNEL_CELLS`).
 pub const GHOST_KERNEL_CELLS: f32 = 1.5;
 
 /// The ghost-fluid level set's radius r and kernel radius R (m) for cells of `dx` m seeded with
-/// `particles_per_cell` particles: r = [`RADIUS_PER_SPACING`] particle spacings,
+/// `particles_per_cell` particles: r = [`GHOST_RADIUS_PER_SPACING`] particle spacings,
 /// R = [`GHOST_KERNEL_CELLS`] cells (`surge_cpu::ghost`).
 pub fn ghost_radii(dx: f32, particles_per_cell: u32) -> (f32, f32) {
     let spacing = dx / (particles_per_cell.max(1) as f32).cbrt();
-    (RADIUS_PER_SPACING * spacing, GHOST_KERNEL_CELLS * dx)
+    (GHOST_RADIUS_PER_SPACING * spacing, GHOST_KERNEL_CELLS * dx)
 }
 
-/// Kernel radius as a multiple of the particle radius (Zhu & Bridson use 2–4).
-pub const KERNEL_PER_RADIUS: f32 = 2.0;
+/// Kernel radius as a multiple of the particle radius (Zhu & Bridson use 2–4): R = 4.4 particle
+/// spacings with [`RADIUS_PER_SPACING`]. A wider kernel averages the jittered particles of a flat
+/// surface over more of them: on a still tank's top (`surface` tests) the largest vertex-normal
+/// angle to the vertical is 3.8° (R = 2r, r = 0.9 spacings: 9.9°; more filter passes with that
+/// kernel made it worse, 12.6° at four, as the cap of [`KEEP_PER_RADIUS`] brings the raw field's
+/// bumps back). The cost is the particles a node gathers, (4.4 / 1.8)³ ≈ 15 times as many: the
+/// dam break's frame meshes in about 1.3 s instead of 0.17 s on two busy cores.
+pub const KERNEL_PER_RADIUS: f32 = 3.25;
 
 /// What the level-set filter may take from a thin feature, as a multiple of the particle radius:
 /// the filtered φ is capped at the raw φ + this · r ([`SurfaceParams::keep`]), so that a droplet or
@@ -57,19 +71,21 @@ pub const KERNEL_PER_RADIUS: f32 = 2.0;
 pub const KEEP_PER_RADIUS: f32 = 0.5;
 
 /// Passes of the separable binomial filter (1, 2, 1)/4 over the level set sampled at 2 nodes per
-/// cell, along x, y and z in turn: a filter of variance Δx²/4 per axis (other resolutions get
-/// the same width from [`smoothing_for`]). The raw Zhu–Bridson field carries the jitter of the seeded particles: on a still
-/// tank's flat top its mesh has faces 71° off the vertical (vertex normals up to 90°). Two passes
-/// bring that to 12° (vertex normals 10°), and with them a radius of 0.9 spacings keeps the flat top
-/// at its height (within 0.4 mm at 1 cm cells) and a seeded cube at its volume (see the `surface`
-/// tests; the table is in docs/NUMERICS.md, "Surface reconstruction").
-pub const SMOOTHING_PASSES: u32 = 2;
+/// cell, along x, y and z in turn: a filter of variance 3Δx²/8 per axis (other resolutions get
+/// the same width from [`smoothing_for`]). The raw Zhu–Bridson field carries the jitter of the
+/// seeded particles: on a still tank's flat top its mesh has faces 71° off the vertical (vertex
+/// normals up to 90°, r = 0.9 spacings, R = 2r). With the kernel of [`KERNEL_PER_RADIUS`] and the
+/// radius of [`RADIUS_PER_SPACING`], three passes bring the vertex normals within 3.8° (two passes
+/// gave 4.4° with R = 4.4 and r = 1.3 spacings, the radius that keeps the cube's volume there), and keep a seeded cube at
+/// its volume (see the `surface` tests; the table is in docs/NUMERICS.md, "Surface
+/// reconstruction").
+pub const SMOOTHING_PASSES: u32 = 3;
 
 /// (passes, neighbour weight w) of the filter at `resolution` samples per cell, with the width in
 /// metres of [`SMOOTHING_PASSES`] binomial passes at 2 samples per cell: a pass of (w, 1 − 2w, w)
 /// has variance 2w nodes², so P passes of w = V/(2P) make V = P_default · res²/8 nodes² (h = Δx /
-/// res), with as few passes as keep w ≤ 1/4: (1, 1/8) at 1, (2, 1/4) at 2, (5, 9/40) at 3, (8, 1/4)
-/// at 4. No passes when [`SMOOTHING_PASSES`] is 0.
+/// res), with as few passes as keep w ≤ 1/4: (1, 3/16) at 1, (3, 1/4) at 2, (7, 27/112) at 3,
+/// (12, 1/4) at 4. No passes when [`SMOOTHING_PASSES`] is 0.
 pub fn smoothing_for(resolution: u32) -> (u32, f32) {
     let variance = SMOOTHING_PASSES as f32 * (resolution * resolution) as f32 / 8.0;
     let passes = (2.0 * variance).ceil() as u32;

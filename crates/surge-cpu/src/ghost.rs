@@ -16,7 +16,7 @@
 //! # The level set
 //! Zhu & Bridson's (2005) averaged-position field, cheap and local: at a cell centre x,
 //! `φ(x) = |x − x̄| − r`, x̄ the mean of the particles within `R` of x weighted by
-//! `(1 − d²/R²)³`, r = [`surge_core::surface::RADIUS_PER_SPACING`] particle spacings and
+//! `(1 − d²/R²)³`, r = [`surge_core::surface::GHOST_RADIUS_PER_SPACING`] particle spacings and
 //! `R` = [`KERNEL_CELLS`] cells, so every particle it needs is binned in the cell's 3×3×3
 //! neighbourhood. With no particle within R, φ = R − r (where a last particle leaving the ball
 //! takes it). The constants were chosen on the seeded lattice (8 particles a cell): a flat

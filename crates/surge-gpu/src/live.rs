@@ -371,7 +371,7 @@ impl LiveRenderer {
             (s.params().nodes, s.params().origin_spacing)
         });
         // Spheres of half the seeding's spacing fill the liquid's volume as the seeding lays the
-        // particles out; under the surface they are drawn smaller, so that the surface (0.9
+        // particles out; under the surface they are drawn smaller, so that the surface (1.35
         // spacings outside their centres, less the smoothing) lies in front of them.
         let radius = self.spacing
             * if mode == LiveMode::Both {

@@ -122,42 +122,108 @@ fn params(scene: &Scene) -> SurfaceParams {
     )
 }
 
-#[test]
-fn dam_break_mesh_volume_matches_the_particles() {
-    let scene = Scene::dam_break();
+/// The mean particle count of the cells whose 27-cell neighbourhood holds particles everywhere
+/// (the liquid's interior, away from its surface), particles per cell.
+fn interior_density(scene: &Scene, positions: &[Vec3]) -> f64 {
+    let g = scene.grid();
+    let mut counts = vec![0u32; g.cell_count()];
+    for x in positions {
+        counts[surge_cpu::bin::cell_of(&g, *x)] += 1;
+    }
+    let [nx, ny, nz] = g.dims;
+    let at = |i: usize, j: usize, k: usize| counts[i + nx * (j + ny * k)];
+    let (mut sum, mut cells) = (0u64, 0u64);
+    for k in 1..nz - 1 {
+        for j in 1..ny - 1 {
+            for i in 1..nx - 1 {
+                let full = (0..27).all(|n| at(i + n % 3 - 1, j + n / 3 % 3 - 1, k + n / 9 - 1) > 0);
+                if full {
+                    sum += u64::from(at(i, j, k));
+                    cells += 1;
+                }
+            }
+        }
+    }
+    sum as f64 / cells.max(1) as f64
+}
+
+/// The dam break (1 cm cells, 8 particles a cell) with volume correction `kappa`, meshed at frames
+/// 0, 3 and 6: per frame the mesh volume, the particles' nominal volume N Δx³ / ppc and the
+/// volume they fill at the density of the liquid's interior, N Δx³ / [`interior_density`] (m³).
+fn dam_break_volumes(kappa: f64) -> Vec<(f64, f64, f64)> {
+    let mut scene = Scene::dam_break();
+    scene.physics.volume_correction = kappa;
     let mut sim = CpuSimulation::new(&scene).expect("scene");
     let n = sim.positions().len();
     assert_eq!(seed_particles(&scene).len(), n);
-    let expected = particle_volume(&scene, n);
-    let mesh = mesh_particles(sim.positions(), domain(&scene), &params(&scene));
-    assert_closed_outward(&mesh, 2, 0.95);
-    let v0 = mesh.volume();
-    let rel0 = (v0 - expected).abs() / expected;
-    eprintln!("frame 0: mesh {v0:.6e} m³, particles {expected:.6e} m³ ({rel0:+.4})");
-    assert!(rel0 < 0.01, "frame 0 mesh volume off by {rel0:.4}");
-    // Bounds: the column from the walls to its free faces (within a sample spacing).
-    let (lo, hi) = mesh.bounds().expect("mesh");
-    let h = params(&scene).spacing;
-    assert!(lo.abs().max_element() < 1e-6, "cap off the walls: {lo}");
-    assert!(
-        (hi - Vec3::new(0.25, 0.3, 0.2)).abs().max_element() < h,
-        "{hi}"
-    );
-
-    for frame in 1..=6 {
-        sim.advance_frame().expect("frame");
+    let nominal = particle_volume(&scene, n);
+    let mut out = Vec::new();
+    for frame in 0..=6 {
+        if frame > 0 {
+            sim.advance_frame().expect("frame");
+        }
         if frame % 3 != 0 {
             continue;
         }
         let mesh = mesh_particles(sim.positions(), domain(&scene), &params(&scene));
         let topo = mesh.topology();
         assert!(topo.is_closed_manifold(), "frame {frame}: {topo:?}");
-        let rel = (mesh.volume() - expected).abs() / expected;
-        eprintln!("frame {frame}: mesh {:.6e} m³ ({rel:+.4})", mesh.volume());
-        // Measured +1.3 % at frame 3 and +3.4 % at frame 6, where the front has spread into a
-        // sheet a few particles thick, which meshes thicker than it is.
-        let allowed = if frame <= 3 { 0.02 } else { 0.05 };
-        assert!(rel < allowed, "frame {frame}: mesh volume off by {rel:.4}");
+        if frame == 0 {
+            assert_closed_outward(&mesh, 2, 0.95);
+            // Bounds: the column from the walls to its free faces (within a sample spacing).
+            let (lo, hi) = mesh.bounds().expect("mesh");
+            let h = params(&scene).spacing;
+            assert!(lo.abs().max_element() < 1e-6, "cap off the walls: {lo}");
+            assert!(
+                (hi - Vec3::new(0.25, 0.3, 0.2)).abs().max_element() < h,
+                "{hi}"
+            );
+        }
+        let density = interior_density(&scene, sim.positions());
+        let filled = n as f64 * scene.domain.cell_size.powi(3) / density;
+        let v = mesh.volume();
+        eprintln!(
+            "κ {kappa}, frame {frame}: mesh {v:.6e} m³, nominal {nominal:.6e} m³ ({:+.4}), \
+             interior {density:.3} particles a cell, filled {filled:.6e} m³ ({:+.4})",
+            v / nominal - 1.0,
+            v / filled - 1.0
+        );
+        out.push((v, nominal, filled));
+    }
+    out
+}
+
+//// Without the volume correction the particles keep their density and the mesh of the dam break
+/// encloses their nominal volume within 2 % at frames 0, 3 and 6 (measured +0.38 %, +0.33 %,
+/// +0.38 %), the front's thin sheet included.
+#[test]
+fn dam_break_mesh_volume_matches_the_particles() {
+    for (frame, (mesh, nominal, _)) in dam_break_volumes(0.0).into_iter().enumerate() {
+        let rel = mesh / nominal - 1.0;
+        assert!(
+            rel.abs() < 0.02,
+            "frame {}: mesh volume off by {rel:+.4}",
+            3 * frame
+        );
+    }
+}
+
+/// With the default volume correction the liquid spreads (the defect of docs/NUMERICS.md, "Volume
+/// correction"): at frame 6 the interior holds 7.73 particles a cell instead of 8, and the mesh
+/// encloses 3.9 % more than the particles' nominal volume, as it should: the liquid fills that
+/// much more. Against the volume the particles fill at their interior density the mesh is within
+/// 2 % at frames 0, 3 and 6 (measured +0.38 %, +0.30 %, +0.33 %; against the nominal volume +0.38 %,
+/// +1.59 %, +3.88 %).
+#[test]
+fn dam_break_mesh_volume_follows_the_liquid_under_volume_correction() {
+    let volumes = dam_break_volumes(surge_core::DEFAULT_VOLUME_CORRECTION);
+    for (frame, (mesh, _, filled)) in volumes.into_iter().enumerate() {
+        let rel = mesh / filled - 1.0;
+        assert!(
+            rel.abs() < 0.02,
+            "frame {}: mesh volume off by {rel:+.4}",
+            3 * frame
+        );
     }
 }
 
@@ -197,9 +263,13 @@ fn params_at(scene: &Scene, resolution: u32) -> SurfaceParams {
 
 /// A cube of 10 × 10 × 10 cells of seeded liquid (8 particles a cell) in the middle of a 20-cell
 /// box, away from every wall, meshes to the volume it holds within 3 % at 1, 2 and 3 samples per
-/// cell: the particle radius and the level-set filter are calibrated together
-/// (`surge_core::surface::RADIUS_PER_SPACING`, `SMOOTHING_PASSES`). Without the filter and with
-/// the radius of before (0.8 spacings) this cube meshed 9 % too large at 2 samples per cell.
+/// cell (measured −1.58 %, +1.55 %, +2.09 %): the particle radius, the kernel radius and the
+/// level-set filter are calibrated together (`surge_core::surface::RADIUS_PER_SPACING`,
+/// `KERNEL_PER_RADIUS`, `SMOOTHING_PASSES`). The wide kernel that flattens a still surface rounds
+/// the cube's edges and corners, which the larger radius makes up for by moving the faces out.
+/// Without the filter and with the radius of before (0.8 spacings, R = 2r) this cube meshed 9 %
+/// too large at 2 samples per cell; with r = 0.9 spacings, R = 2r and two filter passes it meshed
+/// −0.8 %, +0.4 %, +2.9 %.
 #[test]
 fn weightless_cube_meshes_to_its_volume() {
     let scene = box_scene([0.2; 3], [0.05; 3], [0.15; 3]);
@@ -223,9 +293,12 @@ fn weightless_cube_meshes_to_its_volume() {
 
 /// A still tank (20 × 5 × 20 cells of liquid against the floor and walls, seeded with jitter):
 /// its top meshes flat and at its height. Over the vertices of the top away from the walls, the
-/// largest angle between the mesh's normal (∇φ) and the vertical stays below 12° (the raw field
-/// gave 90°; the faces' own normals 71° raw, 13° filtered), and their mean height is within a
-/// tenth of a cell of the water line.
+/// largest angle between the mesh's normal (∇φ) and the vertical stays below 5° (measured 3.80°;
+/// the raw field with r = 0.9 spacings and R = 2r gave 90°, two filter passes on it 9.9°: the
+/// kernel of R = 4.4 spacings averages the jittered top layer over more particles), and their
+/// mean height is within 1.5 mm (0.15 cells) of the water line (measured +1.37 mm: the radius
+/// that keeps the seeded cube's volume, whose edges the wide kernel rounds, puts flat faces a
+/// little outside the particles' extent; it was +0.45 mm with the narrow kernel).
 #[test]
 fn still_tank_top_is_flat_and_level() {
     let scene = box_scene([0.2, 0.1, 0.2], [0.0; 3], [0.2, 0.05, 0.2]);
@@ -249,11 +322,11 @@ fn still_tank_top_is_flat_and_level() {
         "still tank: {count} top vertices, largest normal deviation {worst:.2}°, mean height {height:.5} m"
     );
     assert!(
-        worst < 12.0,
+        worst < 5.0,
         "top normals up to {worst:.2}° off the vertical"
     );
     assert!(
-        (height - 0.05).abs() < 0.001,
+        (height - 0.05).abs() < 0.0015,
         "top at {height} m, water line 0.05 m"
     );
 }
