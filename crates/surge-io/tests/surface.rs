@@ -193,7 +193,7 @@ fn dam_break_volumes(kappa: f64) -> Vec<(f64, f64, f64)> {
     out
 }
 
-//// Without the volume correction the particles keep their density and the mesh of the dam break
+/// Without the volume correction the particles keep their density and the mesh of the dam break
 /// encloses their nominal volume within 2 % at frames 0, 3 and 6 (measured +0.38 %, +0.33 %,
 /// +0.38 %), the front's thin sheet included.
 #[test]
