@@ -1,6 +1,6 @@
-// Surface pass 1, particle bins: a stable counting sort of the particles into bins of at least the kernel radius (count, then scatter, then sort).
+// Surface pass 1, particle bins: a stable counting sort of the particles into bins of at least half the kernel radius (SurfaceParams::bin_size; count, then scatter, then sort).
 //
-// Twin: surge_io::surface::level_set's `Bins` (bins of floor(L / R) per axis, edge L / n, clamped
+// Twin: surge_io::surface::level_set's `Bins` (bins of floor(L / (R/2)) per axis, edge L / n, clamped
 // coordinates). `count` writes each particle's bin and counts them (integer atomics: exact in any
 // order); the host scans the counts into bin_offset (bins + 1 entries, with bin_scan.wgsl);
 // `scatter` drops each particle's slot into its bin at an atomic cursor (scheduling order);

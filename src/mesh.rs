@@ -93,8 +93,9 @@ impl From<FormatArg> for MeshFormat {
 /// The reconstruction options shared by `surge mesh` and `surge run --mesh`.
 #[derive(Args, Clone, Debug)]
 pub struct SurfaceArgs {
-    /// Particle radius of the level set, metres (default 1.35 × cell_size / particles_per_cell^(1/3));
-    /// the kernel radius is 3.25 times it. The default is calibrated for the default --mesh-smoothing.
+    /// Particle radius of the level set, metres (default 1.35 × cell_size /
+    /// particles_per_cell^(1/3)); the kernel radius is 3.25 times it. The default is calibrated
+    /// for the default --mesh-smoothing.
     #[arg(long = "mesh-radius", visible_alias = "radius", value_name = "METRES")]
     pub radius: Option<f32>,
     /// Samples of the level set per simulation cell along each axis.

@@ -60,7 +60,8 @@ pub fn ghost_radii(dx: f32, particles_per_cell: u32) -> (f32, f32) {
 /// angle to the vertical is 3.8° (R = 2r, r = 0.9 spacings: 9.9°; more filter passes with that
 /// kernel made it worse, 12.6° at four, as the cap of [`KEEP_PER_RADIUS`] brings the raw field's
 /// bumps back). The cost is the particles a node gathers, (4.4 / 1.8)³ ≈ 15 times as many: the
-/// dam break's frame meshes in about 1.3 s instead of 0.17 s on two busy cores.
+/// dam break's frame meshed in about 1.3 s instead of 0.17 s on two busy cores, 0.72 s with the
+/// finer bins of [`BINS_PER_KERNEL`].
 pub const KERNEL_PER_RADIUS: f32 = 3.25;
 
 /// What the level-set filter may take from a thin feature, as a multiple of the particle radius:
@@ -76,9 +77,9 @@ pub const KEEP_PER_RADIUS: f32 = 0.5;
 /// seeded particles: on a still tank's flat top its mesh has faces 71° off the vertical (vertex
 /// normals up to 90°, r = 0.9 spacings, R = 2r). With the kernel of [`KERNEL_PER_RADIUS`] and the
 /// radius of [`RADIUS_PER_SPACING`], three passes bring the vertex normals within 3.8° (two passes
-/// gave 4.4° with R = 4.4 and r = 1.3 spacings, the radius that keeps the cube's volume there), and keep a seeded cube at
-/// its volume (see the `surface` tests; the table is in docs/NUMERICS.md, "Surface
-/// reconstruction").
+/// gave 4.4° with R = 4.4 and r = 1.3 spacings, the radius that keeps the cube's volume there),
+/// and keep a seeded cube at its volume (see the `surface` tests; the table is in
+/// docs/NUMERICS.md, "Surface reconstruction").
 pub const SMOOTHING_PASSES: u32 = 3;
 
 /// (passes, neighbour weight w) of the filter at `resolution` samples per cell, with the width in
@@ -95,7 +96,19 @@ pub fn smoothing_for(resolution: u32) -> (u32, f32) {
     (passes, variance / (2.0 * passes as f32))
 }
 
+/// Particle bins per kernel radius: both reconstructions sort the particles into cubic bins of at
+/// least R / this ([`SurfaceParams::bin_size`]), and a node gathers the bins its R-ball touches.
+/// With bins of R that is a box of about (3R)³ around the node, 6.4 times the ball's volume; with
+/// bins of R/2 about (2.5R)³, 3.7 times, so the wide kernel of [`KERNEL_PER_RADIUS`] tests fewer
+/// particles it then rejects.
+pub const BINS_PER_KERNEL: f32 = 2.0;
+
 impl SurfaceParams {
+    /// The least edge of the particle bins, metres (R / [`BINS_PER_KERNEL`]).
+    pub fn bin_size(&self) -> f32 {
+        self.kernel_radius / BINS_PER_KERNEL
+    }
+
     /// The most the filter may raise φ above the raw field, metres ([`KEEP_PER_RADIUS`] · r).
     pub fn keep(&self) -> f32 {
         KEEP_PER_RADIUS * self.radius

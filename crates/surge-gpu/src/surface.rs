@@ -8,9 +8,9 @@
 //! [`surge_core::surface`] ([`LevelSet`], [`Mesh`], [`SurfaceParams`]).
 //!
 //! Passes, each its own compute pass in one command buffer:
-//! 1. `surface_bin.wgsl`: particles into bins of at least the kernel radius R (count with
-//!    integer atomics → exclusive scan (`bin_scan.wgsl`) → scatter → per-bin insertion sort by
-//!    original particle id), the CPU's stable bins whatever the slot order.
+//! 1. `surface_bin.wgsl`: particles into bins of at least R / 2 (`SurfaceParams::bin_size`;
+//!    count with integer atomics → exclusive scan (`bin_scan.wgsl`) → scatter → per-bin insertion
+//!    sort by original particle id), the CPU's stable bins whatever the slot order.
 //! 2. `surface_phi.wgsl`: φ at every node, a gather over the bins the node's R-ball touches.
 //! 3. `surface_mesh.wgsl`: per node its crossed edges (a vertex each) and its cube's triangles,
 //!    two exclusive scans, then every vertex and triangle written at its scanned index.
@@ -40,9 +40,10 @@ const VERTEX_FLOATS: u64 = 6;
 /// `params`, as the shaders' uniform block (particle count 0).
 pub fn surface_uniform(domain: Vec3, params: &SurfaceParams) -> GpuSurfaceParams {
     let (origin, nodes) = LevelSet::grid_for_domain(domain, params.spacing);
-    // As the CPU's `Bins::new`: floor(L / R) bins per axis (at least one), edge L / n.
-    let bins = [domain.x, domain.y, domain.z]
-        .map(|l| ((l / params.kernel_radius).floor().max(1.0)) as usize);
+    // As the CPU's `Bins::new`: floor(L / b) bins per axis (at least one, b the least bin edge
+    // of `SurfaceParams::bin_size`), edge L / n.
+    let bins =
+        [domain.x, domain.y, domain.z].map(|l| ((l / params.bin_size()).floor().max(1.0)) as usize);
     let size = domain / Vec3::new(bins[0] as f32, bins[1] as f32, bins[2] as f32);
     let count = |d: [usize; 3]| (d[0] * d[1] * d[2]) as u32;
     GpuSurfaceParams {

@@ -210,10 +210,10 @@ fn dam_break_mesh_volume_matches_the_particles() {
 
 /// With the default volume correction the liquid spreads (the defect of docs/NUMERICS.md, "Volume
 /// correction"): at frame 6 the interior holds 7.73 particles a cell instead of 8, and the mesh
-/// encloses 3.9 % more than the particles' nominal volume, as it should: the liquid fills that
-/// much more. Against the volume the particles fill at their interior density the mesh is within
-/// 2 % at frames 0, 3 and 6 (measured +0.38 %, +0.30 %, +0.33 %; against the nominal volume +0.38 %,
-/// +1.59 %, +3.88 %).
+/// encloses 3.9 % more than the particles' nominal volume, as it should: the liquid fills 3.5 %
+/// more. Against the volume the particles fill at their interior density the mesh is within
+/// 2 % at frames 0, 3 and 6 (measured +0.38 %, +0.30 %, +0.33 %; against the nominal volume
+/// +0.38 %, +1.59 %, +3.88 %).
 #[test]
 fn dam_break_mesh_volume_follows_the_liquid_under_volume_correction() {
     let volumes = dam_break_volumes(surge_core::DEFAULT_VOLUME_CORRECTION);

@@ -43,8 +43,8 @@ pub(crate) fn box_distance(x: Vec3, domain: Vec3) -> f32 {
     lo.max(hi).max_element()
 }
 
-/// Particles sorted into cubic bins of at least the kernel radius (a stable counting sort), so a
-/// node's neighbours lie in the 3×3×3 bins around its own.
+/// Particles sorted into cubic bins of at least [`SurfaceParams::bin_size`] (a stable counting
+/// sort); a node's neighbours lie in the bins its kernel ball touches.
 struct Bins {
     dims: [usize; 3],
     size: Vec3,
@@ -129,7 +129,7 @@ fn zhu_bridson(x: Vec3, bins: &Bins, params: &SurfaceParams) -> f32 {
 /// Samples the particle level set of `positions` (metres) in the domain `[0, domain]` on the node
 /// grid of [`LevelSet::grid_for_domain`], intersected with the domain box (see the module doc).
 pub fn particle_level_set(positions: &[Vec3], domain: Vec3, params: &SurfaceParams) -> LevelSet {
-    let bins = Bins::new(positions, domain, params.kernel_radius);
+    let bins = Bins::new(positions, domain, params.bin_size());
     let (origin, dims) = LevelSet::grid_for_domain(domain, params.spacing);
     let mut ls = sample_parallel(origin, params.spacing, dims, |x| {
         zhu_bridson(x, &bins, params)
