@@ -28,7 +28,7 @@
 //! cell corners, each from the eight cells around it (the mean of four differences per axis), and
 //! κ at a cell centre is the divergence of its eight corners' normals: a compact stencil, so κ is
 //! needed only at the fluid cells of the surface band (those with an air face-neighbour) and c only
-//! within one cell of them ([`near_band`]).
+//! within one cell of them (`near_band`).
 //! The domain's walls are mirrors (the surface meets them at right angles): the indicator sums
 //! the particles' mirror images across them too, and a corner's difference along an axis counts
 //! only pairs of cells that are both open (inside the domain and not solid), so the normal at a

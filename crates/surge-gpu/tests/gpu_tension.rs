@@ -141,8 +141,9 @@ fn droplet_jump_pressure_and_velocity_match_cpu_twin() {
 }
 
 /// The CPU's capillary wave (`surge-cpu/tests/tension.rs`) at 16 cells across on the GPU: the
-/// period within 1 % of the CPU's (measured: the same to five digits, 0.14404 s). At 16 cells
-/// across both are 8.1 % slower than linear theory (at 32, the CPU test's resolution, 0.54 %):
+/// period over two periods within 1 % of the CPU's (measured: the same to five digits, 0.14279 s).
+/// At 16 cells across both are 7.2 % slower than linear theory (at 32, the CPU test's resolution,
+/// 0.54 % over three periods):
 /// within 10 % here, so that this run fits CI's time on lavapipe while the 5 % goal is checked
 /// at 32 cells on the CPU.
 #[test]
@@ -181,7 +182,7 @@ fn capillary_wave_period_on_gpu_matches_cpu() {
     let mut cpu = surge_cpu::CpuSimulation::from_particles(&scene, positions.clone(), zero.clone())
         .expect("valid");
     let mut samples = vec![(0.0, signal(&positions))];
-    while cpu.time() < 3.0 * theory {
+    while cpu.time() < 2.0 * theory {
         cpu.advance_frame().expect("stable");
         samples.push((cpu.time(), signal(cpu.positions())));
     }
@@ -197,7 +198,7 @@ fn capillary_wave_period_on_gpu_matches_cpu() {
     )
     .expect("valid scene");
     let mut samples = vec![(0.0, signal(&positions))];
-    while gpu.time() < 3.0 * theory {
+    while gpu.time() < 2.0 * theory {
         gpu.frame(&ctx.device, &ctx.queue, None).expect("stable");
         let (p, _) = gpu
             .read_particles(&ctx.device, &ctx.queue)

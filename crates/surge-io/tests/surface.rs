@@ -208,22 +208,23 @@ fn dam_break_mesh_volume_matches_the_particles() {
     }
 }
 
-/// With the default volume correction the liquid spreads (the defect of docs/NUMERICS.md, "Volume
-/// correction"): at frame 6 the interior holds 7.73 particles a cell instead of 8, and the mesh
-/// encloses 3.9 % more than the particles' nominal volume, as it should: the liquid fills 3.5 %
-/// more. Against the volume the particles fill at their interior density the mesh is within
-/// 2 % at frames 0, 3 and 6 (measured +0.38 %, +0.30 %, +0.33 %; against the nominal volume
-/// +0.38 %, +1.59 %, +3.88 %).
+/// With the default volume correction the mesh of the dam break encloses the particles' nominal
+/// volume within 2 % at frames 0, 3 and 6 (measured +0.38 %, +0.35 %, +0.42 %; the interior holds
+/// 7.995 particles a cell at frame 6), and the volume they fill at their interior density as
+/// well (+0.38 %, +0.35 %, +0.36 %). Under the one-sided correction of before the liquid spread
+/// (7.73 particles a cell at frame 6) and the mesh came out 3.9 % over the nominal volume.
 #[test]
 fn dam_break_mesh_volume_follows_the_liquid_under_volume_correction() {
     let volumes = dam_break_volumes(surge_core::DEFAULT_VOLUME_CORRECTION);
-    for (frame, (mesh, _, filled)) in volumes.into_iter().enumerate() {
-        let rel = mesh / filled - 1.0;
-        assert!(
-            rel.abs() < 0.02,
-            "frame {}: mesh volume off by {rel:+.4}",
-            3 * frame
-        );
+    for (frame, (mesh, nominal, filled)) in volumes.into_iter().enumerate() {
+        for (what, reference) in [("nominal", nominal), ("filled", filled)] {
+            let rel = mesh / reference - 1.0;
+            assert!(
+                rel.abs() < 0.02,
+                "frame {}: mesh volume off the {what} volume by {rel:+.4}",
+                3 * frame
+            );
+        }
     }
 }
 
