@@ -178,6 +178,112 @@ pub fn kinetic_energy(v: &[Vec3]) -> f64 {
     v.iter().map(|v| 0.5 * f64::from(v.length_squared())).sum()
 }
 
+/// Water against air, N/m: the surface tension of the capillary cases.
+pub const WATER_SIGMA: f64 = 0.072;
+
+/// The zero-gravity box of the surface tension cases (docs/NUMERICS.md, "Surface tension"):
+/// `cells` cells of `dx` m, all of it one liquid box (the cases seed their own particles), the
+/// ghost-fluid surface, surface tension `sigma` (N/m) and no volume correction, so that nothing
+/// but the flow moves the particles.
+pub fn capillary_box(cells: [usize; 3], dx: f64, sigma: f64) -> Scene {
+    let size = cells.map(|n| n as f64 * dx);
+    let mut s = tank(size, dx, size);
+    s.physics.gravity = [0.0; 3];
+    s.physics.surface_tension = sigma;
+    s.physics.volume_correction = 0.0;
+    s.solver.free_surface = crate::FreeSurface::GhostFluid;
+    s
+}
+
+/// Particles 2×2×2 a cell at the sub-cell centres of the grid of `scene` where `inside` holds.
+pub fn sub_cell_lattice(scene: &Scene, inside: impl Fn(Vec3) -> bool) -> Vec<Vec3> {
+    let [nx, ny, nz] = scene.cells();
+    let dx = scene.domain.cell_size as f32;
+    let mut out = Vec::new();
+    for k in 0..2 * nz {
+        for j in 0..2 * ny {
+            for i in 0..2 * nx {
+                let x = Vec3::new(i as f32 + 0.5, j as f32 + 0.5, k as f32 + 0.5) * (0.5 * dx);
+                if inside(x) {
+                    out.push(x);
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Particles 2 a cell along x and z at the sub-cell centres, in columns from the floor to the
+/// surface height `eta(x)` (m), each column's particles spaced evenly so that its top particle lies
+/// half a spacing below the surface: a smooth surface, where [`sub_cell_lattice`]'s layers would
+/// leave a staircase of half-cell steps whose corners' curvature is far above a gentle wave's.
+pub fn sub_cell_columns(scene: &Scene, eta: impl Fn(f32) -> f32) -> Vec<Vec3> {
+    let [nx, _, nz] = scene.cells();
+    let dx = scene.domain.cell_size as f32;
+    let mut out = Vec::new();
+    for k in 0..2 * nz {
+        for i in 0..2 * nx {
+            let (x, z) = ((i as f32 + 0.5) * 0.5 * dx, (k as f32 + 0.5) * 0.5 * dx);
+            let h = eta(x);
+            let layers = (h / (0.5 * dx)).round().max(1.0) as usize;
+            let spacing = h / layers as f32;
+            for m in 0..layers {
+                out.push(Vec3::new(x, (m as f32 + 0.5) * spacing, z));
+            }
+        }
+    }
+    out
+}
+
+/// docs/NUMERICS.md, "Surface tension": a standing capillary wave in zero gravity, a 1 cm tank
+/// `cells` cells across and two deep, filled 1 cm deep, its surface raised to η = a·cos(kx),
+/// k = π/L, a = 1.5 cells, released from rest; frames at 400 fps.
+#[derive(Clone, Debug)]
+pub struct CapillaryWave {
+    /// The tank (1.5 × the depth high).
+    pub scene: Scene,
+    /// Particles in columns under the surface ([`sub_cell_columns`]).
+    pub positions: Vec<Vec3>,
+    /// Tank length L, m.
+    pub length: f64,
+    /// Still depth h, m.
+    pub depth: f64,
+}
+
+impl CapillaryWave {
+    /// The case at `cells` cells across (a multiple of 2), water's surface tension.
+    pub fn new(cells: usize) -> Self {
+        let (length, depth) = (0.01f64, 0.01f64);
+        let dx = length / cells as f64;
+        let mut scene = capillary_box([cells, cells * 3 / 2, 2], dx, WATER_SIGMA);
+        scene.time.fps = 400.0;
+        let k = std::f64::consts::PI / length;
+        let a = 1.5 * dx;
+        let positions = sub_cell_columns(&scene, |x| (depth + a * (k * f64::from(x)).cos()) as f32);
+        Self {
+            scene,
+            positions,
+            length,
+            depth,
+        }
+    }
+
+    /// Linear theory's first-mode period, T = 2π/ω, ω² = (σk³/ρ)·tanh(kh), s.
+    pub fn linear_period(&self) -> f64 {
+        let k = std::f64::consts::PI / self.length;
+        let p = &self.scene.physics;
+        let omega = (p.surface_tension * k.powi(3) / p.density * (k * self.depth).tanh()).sqrt();
+        2.0 * std::f64::consts::PI / omega
+    }
+
+    /// The centre of mass x of `positions` relative to the tank's middle, m: it oscillates with the
+    /// first mode.
+    pub fn signal(&self, positions: &[Vec3]) -> f64 {
+        positions.iter().map(|x| f64::from(x.x)).sum::<f64>() / positions.len() as f64
+            - self.length / 2.0
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

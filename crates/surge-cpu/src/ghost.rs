@@ -228,6 +228,25 @@ pub fn cell_phi(
     });
 }
 
+/// The six face-neighbours of cell `(i, j, k)`, −x, +x, −y, +y, −z, +z: whether it lies inside the
+/// grid, its cell index (meaningless outside), the axis of the face between and that face's
+/// lattice coordinates.
+pub(crate) fn face_neighbours(
+    grid: &Grid,
+    [i, j, k]: [usize; 3],
+) -> [(bool, usize, usize, [usize; 3]); 6] {
+    let [nx, ny, nz] = grid.dims;
+    let (nxy, c) = (nx * ny, grid.cell_index(i, j, k));
+    [
+        (i > 0, c.wrapping_sub(1), 0, [i, j, k]),
+        (i + 1 < nx, c + 1, 0, [i + 1, j, k]),
+        (j > 0, c.wrapping_sub(nx), 1, [i, j, k]),
+        (j + 1 < ny, c + nx, 1, [i, j + 1, k]),
+        (k > 0, c.wrapping_sub(nxy), 2, [i, j, k]),
+        (k + 1 < nz, c + nxy, 2, [i, j, k + 1]),
+    ]
+}
+
 /// Adds the ghost-fluid diagonal to `system` (built for `cell_type` with the first-order rule,
 /// each open air face adding its weight w to the diagonal): `w·(1/θ − 1)` per fluid–air face.
 /// `open` holds the obstacles' face open fractions (`SolidField::open`), `None` without obstacles
@@ -239,7 +258,7 @@ pub fn add_ghost_diagonal(
     phi: &[f32],
     open: Option<&FaceArrays>,
 ) {
-    let [nx, ny, nz] = grid.dims;
+    let [nx, ny, _] = grid.dims;
     let nxy = nx * ny;
     system
         .diag
@@ -252,17 +271,8 @@ pub fn add_ghost_diagonal(
                     if cell_type[c] != CellType::Fluid || diag[i + nx * j] == 0.0 {
                         continue;
                     }
-                    // Neighbour and the face between, −x, +x, −y, +y, −z, +z.
-                    let sides = [
-                        (i > 0, c.wrapping_sub(1), 0, [i, j, k]),
-                        (i + 1 < nx, c + 1, 0, [i + 1, j, k]),
-                        (j > 0, c.wrapping_sub(nx), 1, [i, j, k]),
-                        (j + 1 < ny, c + nx, 1, [i, j + 1, k]),
-                        (k > 0, c.wrapping_sub(nxy), 2, [i, j, k]),
-                        (k + 1 < nz, c + nxy, 2, [i, j, k + 1]),
-                    ];
                     let mut extra = 0.0f32;
-                    for (inside, n, axis, f) in sides {
+                    for (inside, n, axis, f) in face_neighbours(grid, [i, j, k]) {
                         if !inside || cell_type[n] != CellType::Air {
                             continue;
                         }

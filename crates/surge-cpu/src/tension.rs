@@ -314,22 +314,11 @@ pub fn add_jump(
     open: Option<&FaceArrays>,
     rhs: &mut [f64],
 ) {
-    let [nx, ny, nz] = grid.dims;
-    let nxy = nx * ny;
     rhs.par_iter_mut().enumerate().for_each(|(c, b)| {
         if cell_type[c] != CellType::Fluid {
             return;
         }
-        let [i, j, k] = grid.cell_coords(c);
-        let sides = [
-            (i > 0, c.wrapping_sub(1), 0, [i, j, k]),
-            (i + 1 < nx, c + 1, 0, [i + 1, j, k]),
-            (j > 0, c.wrapping_sub(nx), 1, [i, j, k]),
-            (j + 1 < ny, c + nx, 1, [i, j + 1, k]),
-            (k > 0, c.wrapping_sub(nxy), 2, [i, j, k]),
-            (k + 1 < nz, c + nxy, 2, [i, j, k + 1]),
-        ];
-        for (inside, n, axis, f) in sides {
+        for (inside, n, axis, f) in crate::ghost::face_neighbours(grid, grid.cell_coords(c)) {
             if !inside || cell_type[n] != CellType::Air {
                 continue;
             }

@@ -3,68 +3,15 @@
 //! surface.
 
 use glam::Vec3;
-use surge_core::{FluidBox, FreeSurface, Scene};
+use surge_core::{Scene, reference};
 use surge_cpu::CpuSimulation;
 
 /// Water against air, N/m.
-const SIGMA: f64 = 0.072;
+const SIGMA: f64 = reference::WATER_SIGMA;
 
-/// A zero-gravity box of `cells` cells of `dx` m along each axis (`cells[2]` may be thin), with the
-/// ghost-fluid surface, surface tension [`SIGMA`] and no volume correction (so that nothing but
-/// the flow moves the particles).
+/// The zero-gravity box of the surface tension cases.
 fn capillary_scene(cells: [usize; 3], dx: f64) -> Scene {
-    let mut s = Scene::dam_break();
-    s.domain.size = cells.map(|n| n as f64 * dx);
-    s.domain.cell_size = dx;
-    s.fluid = vec![FluidBox {
-        min: [0.0; 3],
-        max: s.domain.size,
-    }];
-    s.physics.gravity = [0.0; 3];
-    s.physics.surface_tension = SIGMA;
-    s.physics.volume_correction = 0.0;
-    s.solver.free_surface = FreeSurface::GhostFluid;
-    s
-}
-
-/// Particles 2×2×2 a cell at the sub-cell centres of the grid of `scene` where `inside` holds.
-fn lattice(scene: &Scene, inside: impl Fn(Vec3) -> bool) -> Vec<Vec3> {
-    let [nx, ny, nz] = scene.cells();
-    let dx = scene.domain.cell_size as f32;
-    let mut out = Vec::new();
-    for k in 0..2 * nz {
-        for j in 0..2 * ny {
-            for i in 0..2 * nx {
-                let x = Vec3::new(i as f32 + 0.5, j as f32 + 0.5, k as f32 + 0.5) * (0.5 * dx);
-                if inside(x) {
-                    out.push(x);
-                }
-            }
-        }
-    }
-    out
-}
-
-/// Particles 2 a cell along x and z at the sub-cell centres, in columns from the floor to the
-/// surface height `eta(x)` (m), each column's particles spaced evenly so that its top particle
-/// lies half a spacing below the surface: a smooth surface, where the lattice's layers would
-/// give a staircase of half-cell steps whose corners' curvature is far above a gentle wave's.
-fn columns(scene: &Scene, eta: impl Fn(f32) -> f32) -> Vec<Vec3> {
-    let [nx, _, nz] = scene.cells();
-    let dx = scene.domain.cell_size as f32;
-    let mut out = Vec::new();
-    for k in 0..2 * nz {
-        for i in 0..2 * nx {
-            let (x, z) = ((i as f32 + 0.5) * 0.5 * dx, (k as f32 + 0.5) * 0.5 * dx);
-            let h = eta(x);
-            let layers = (h / (0.5 * dx)).round().max(1.0) as usize;
-            let spacing = h / layers as f32;
-            for m in 0..layers {
-                out.push(Vec3::new(x, (m as f32 + 0.5) * spacing, z));
-            }
-        }
-    }
-    out
+    reference::capillary_box(cells, dx, SIGMA)
 }
 
 /// The mean pressure of the fluid cells whose centres lie within `radius` of `centre`, Pa.
@@ -97,7 +44,7 @@ fn droplet_holds_the_laplace_pressure() {
     let scene = capillary_scene([32; 3], dx);
     let centre = Vec3::splat(16.0 * dx as f32);
     let radius = 8.0 * dx as f32;
-    let positions = lattice(&scene, |x| (x - centre).length() < radius);
+    let positions = reference::sub_cell_lattice(&scene, |x| (x - centre).length() < radius);
     // The liquid's volume is what the particles hold, (Δx/2)³ each; the sphere of that volume.
     let volume = positions.len() as f64 * (dx / 2.0).powi(3);
     let r_eff = (3.0 * volume / (4.0 * std::f64::consts::PI)).cbrt();
@@ -143,36 +90,26 @@ fn droplet_holds_the_laplace_pressure() {
     assert!(outermost < 8.5, "the drop spread to {outermost} cells");
 }
 
-/// A standing capillary wave in zero gravity: a 1 cm tank (32 cells across, two deep) filled 1 cm
-/// deep, its surface raised to η = a·cos(kx), k = π/L, a = 1.5 cells, released from rest,
-/// oscillates with linear theory's period 2π/ω, ω² = (σk³/ρ)·tanh(kh) (the deep-water
-/// ω² = σk³/ρ to 0.4 % at this depth), within 5 %: the period from the zero crossings of the
-/// centre of mass's x over three periods (measured +0.54 %, the swing 9.7e-5 m at the start and
-/// 8.3e-5 m in the last period).
+/// A standing capillary wave in zero gravity (`surge_core::reference::CapillaryWave`): a 1 cm tank
+/// (32 cells across, two deep) filled 1 cm deep, its surface raised to η = a·cos(kx), k = π/L,
+/// a = 1.5 cells, released from rest, oscillates with linear theory's period 2π/ω,
+/// ω² = (σk³/ρ)·tanh(kh) (the deep-water ω² = σk³/ρ to 0.4 % at this depth), within 5 %: the
+/// period from the zero crossings of the centre of mass's x over three periods (measured +0.54 %,
+/// the swing 9.7e-5 m at the start and 8.3e-5 m in the last period).
 #[test]
 fn capillary_wave_has_the_linear_period() {
-    let cells = 32;
-    let (length, depth) = (0.01f64, 0.01f64);
-    let dx = length / cells as f64;
-    let mut scene = capillary_scene([cells, 48, 2], dx);
-    scene.time.fps = 400.0;
-    let k = std::f64::consts::PI / length;
-    let a = 1.5 * dx;
-    let positions = columns(&scene, |x| (depth + a * (k * f64::from(x)).cos()) as f32);
-    let omega = (SIGMA * k.powi(3) / scene.physics.density * (k * depth).tanh()).sqrt();
-    let theory = 2.0 * std::f64::consts::PI / omega;
-    let n = positions.len();
+    let case = reference::CapillaryWave::new(32);
+    let theory = case.linear_period();
+    let n = case.positions.len();
     let mut sim =
-        CpuSimulation::from_particles(&scene, positions, vec![Vec3::ZERO; n]).expect("valid");
-    let signal = |sim: &CpuSimulation| {
-        sim.positions().iter().map(|x| f64::from(x.x)).sum::<f64>() / n as f64 - length / 2.0
-    };
-    let mut samples = vec![(0.0, signal(&sim))];
+        CpuSimulation::from_particles(&case.scene, case.positions.clone(), vec![Vec3::ZERO; n])
+            .expect("valid");
+    let mut samples = vec![(0.0, case.signal(sim.positions()))];
     while sim.time() < 3.0 * theory {
         sim.advance_frame().expect("stable");
-        samples.push((sim.time(), signal(&sim)));
+        samples.push((sim.time(), case.signal(sim.positions())));
     }
-    let period = surge_core::reference::period_from_zero_crossings(&samples).expect("crossings");
+    let period = reference::period_from_zero_crossings(&samples).expect("crossings");
     let first = samples[0].1;
     let last_peak = samples
         .iter()
@@ -201,7 +138,7 @@ fn flat_still_water_feels_no_tension() {
     let dx = 0.0025;
     let mut scene = capillary_scene([16, 12, 4], dx);
     scene.physics.gravity = [0.0, -9.81, 0.0];
-    let positions = lattice(&scene, |x| f64::from(x.y) < 0.02);
+    let positions = reference::sub_cell_lattice(&scene, |x| f64::from(x.y) < 0.02);
     let n = positions.len();
     let mut sim =
         CpuSimulation::from_particles(&scene, positions, vec![Vec3::ZERO; n]).expect("valid");

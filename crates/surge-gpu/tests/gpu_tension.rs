@@ -8,47 +8,18 @@
 //! after one substep (relative to the largest).
 
 use glam::Vec3;
-use surge_core::{CellType, FluidBox, FreeSurface, PressureSolver, Scene};
+use surge_core::{CellType, PressureSolver, Scene, reference};
 use surge_gpu::testing::{read, test_context};
 
 /// Water against air, N/m.
-const SIGMA: f64 = 0.072;
+const SIGMA: f64 = reference::WATER_SIGMA;
 
-/// A zero-gravity box of `cells` cells of `dx` m with the ghost-fluid surface, surface tension
-/// [`SIGMA`], no volume correction and MGPCG (the GPU's default solver, named so both backends
-/// solve alike).
+/// The zero-gravity box of the surface tension cases, with MGPCG (the GPU's default solver,
+/// named so that both backends solve alike).
 fn capillary_scene(cells: [usize; 3], dx: f64) -> Scene {
-    let mut s = Scene::dam_break();
-    s.domain.size = cells.map(|n| n as f64 * dx);
-    s.domain.cell_size = dx;
-    s.fluid = vec![FluidBox {
-        min: [0.0; 3],
-        max: s.domain.size,
-    }];
-    s.physics.gravity = [0.0; 3];
-    s.physics.surface_tension = SIGMA;
-    s.physics.volume_correction = 0.0;
-    s.solver.free_surface = FreeSurface::GhostFluid;
+    let mut s = reference::capillary_box(cells, dx, SIGMA);
     s.solver.pressure = PressureSolver::Mgpcg;
     s
-}
-
-/// Particles 2×2×2 a cell at the sub-cell centres where `inside` holds.
-fn lattice(scene: &Scene, inside: impl Fn(Vec3) -> bool) -> Vec<Vec3> {
-    let [nx, ny, nz] = scene.cells();
-    let dx = scene.domain.cell_size as f32;
-    let mut out = Vec::new();
-    for k in 0..2 * nz {
-        for j in 0..2 * ny {
-            for i in 0..2 * nx {
-                let x = Vec3::new(i as f32 + 0.5, j as f32 + 0.5, k as f32 + 0.5) * (0.5 * dx);
-                if inside(x) {
-                    out.push(x);
-                }
-            }
-        }
-    }
-    out
 }
 
 /// A droplet of 6 cells' radius (3 mm) off the centre of a 20-cell box, its particles jittered
@@ -64,7 +35,7 @@ fn droplet_jump_pressure_and_velocity_match_cpu_twin() {
     let scene = capillary_scene([20, 20, 20], dx);
     let centre = Vec3::new(9.7, 10.2, 10.4) * dx as f32;
     let radius = 6.0 * dx as f32;
-    let mut positions = lattice(&scene, |x| (x - centre).length() < radius);
+    let mut positions = reference::sub_cell_lattice(&scene, |x| (x - centre).length() < radius);
     for (n, x) in positions.iter_mut().enumerate() {
         let h = |a: u64| ((n as u64 * 2654435761 + a * 40503) % 1000) as f32 / 1000.0 - 0.5;
         *x += Vec3::new(h(1), h(2), h(3)) * (0.1 * dx as f32);
@@ -149,55 +120,27 @@ fn droplet_jump_pressure_and_velocity_match_cpu_twin() {
 #[test]
 fn capillary_wave_period_on_gpu_matches_cpu() {
     let Some(ctx) = test_context() else { return };
-    let cells = 16;
-    let (length, depth) = (0.01f64, 0.01f64);
-    let dx = length / cells as f64;
-    let mut scene = capillary_scene([cells, 24, 2], dx);
-    scene.time.fps = 400.0;
-    let k = std::f64::consts::PI / length;
-    let a = 1.5 * dx;
-    // Columns of particles ending half a spacing under η (the CPU test's `columns`).
-    let [nx, _, nz] = scene.cells();
-    let mut positions = Vec::new();
-    for kz in 0..2 * nz {
-        for i in 0..2 * nx {
-            let (x, z) = (
-                (i as f32 + 0.5) * 0.5 * dx as f32,
-                (kz as f32 + 0.5) * 0.5 * dx as f32,
-            );
-            let h = (depth + a * (k * f64::from(x)).cos()) as f32;
-            let layers = (h / (0.5 * dx as f32)).round().max(1.0) as usize;
-            for m in 0..layers {
-                positions.push(Vec3::new(x, (m as f32 + 0.5) * h / layers as f32, z));
-            }
-        }
-    }
-    let omega = (SIGMA * k.powi(3) / scene.physics.density * (k * depth).tanh()).sqrt();
-    let theory = 2.0 * std::f64::consts::PI / omega;
+    let mut case = reference::CapillaryWave::new(16);
+    case.scene.solver.pressure = PressureSolver::Mgpcg;
+    let (scene, positions) = (&case.scene, &case.positions);
+    let theory = case.linear_period();
     let n = positions.len();
-    let signal =
-        |p: &[Vec3]| p.iter().map(|x| f64::from(x.x)).sum::<f64>() / n as f64 - length / 2.0;
+    let signal = |p: &[Vec3]| case.signal(p);
     let zero = vec![Vec3::ZERO; n];
 
-    let mut cpu = surge_cpu::CpuSimulation::from_particles(&scene, positions.clone(), zero.clone())
+    let mut cpu = surge_cpu::CpuSimulation::from_particles(scene, positions.clone(), zero.clone())
         .expect("valid");
-    let mut samples = vec![(0.0, signal(&positions))];
+    let mut samples = vec![(0.0, signal(positions))];
     while cpu.time() < 2.0 * theory {
         cpu.advance_frame().expect("stable");
         samples.push((cpu.time(), signal(cpu.positions())));
     }
-    let cpu_period =
-        surge_core::reference::period_from_zero_crossings(&samples).expect("CPU crossings");
+    let cpu_period = reference::period_from_zero_crossings(&samples).expect("CPU crossings");
 
-    let mut gpu = surge_gpu::GpuSimulation::from_particles(
-        &ctx.device,
-        &ctx.queue,
-        &scene,
-        &positions,
-        &zero,
-    )
-    .expect("valid scene");
-    let mut samples = vec![(0.0, signal(&positions))];
+    let mut gpu =
+        surge_gpu::GpuSimulation::from_particles(&ctx.device, &ctx.queue, scene, positions, &zero)
+            .expect("valid scene");
+    let mut samples = vec![(0.0, signal(positions))];
     while gpu.time() < 2.0 * theory {
         gpu.frame(&ctx.device, &ctx.queue, None).expect("stable");
         let (p, _) = gpu
@@ -205,8 +148,7 @@ fn capillary_wave_period_on_gpu_matches_cpu() {
             .expect("readback");
         samples.push((gpu.time(), signal(&p)));
     }
-    let gpu_period =
-        surge_core::reference::period_from_zero_crossings(&samples).expect("GPU crossings");
+    let gpu_period = reference::period_from_zero_crossings(&samples).expect("GPU crossings");
     let rel = |t: f64| (t / theory - 1.0) * 100.0;
     eprintln!(
         "capillary wave, 16 cells: GPU {gpu_period:.5} s ({:+.2} %), CPU {cpu_period:.5} s \
