@@ -39,7 +39,8 @@
 //! [`SMOOTHING_PASSES`] passes average σκ over the band: the particles' layers leave steps in the
 //! surface whose corners' curvature is far above that of the surface they approximate.
 //!
-//! The GPU twin (`shaders/tension.wgsl`) evaluates the same sums in the same order in f32.
+//! The GPU twin (`shaders/tension_curvature.wgsl`, `shaders/tension_faces.wgsl`) evaluates the
+//! same sums in the same order in f32.
 
 use glam::Vec3;
 use rayon::prelude::*;
