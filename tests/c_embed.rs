@@ -93,7 +93,11 @@ fn the_c_example_matches_the_cli_and_refuses_bad_input() {
         "compiling examples/c/embed.c failed (needs gcc and libvulkan-dev):\n{}",
         text(&built.stderr)
     );
+    // cargo test's LD_LIBRARY_PATH lists target/release before the rpath is consulted, and the
+    // copy of the library there is only as fresh as the last build of surge-capi itself: point
+    // the loader at this test's own build (a stale copy once ran the C side on older code).
     let run = Command::new(&exe)
+        .env("LD_LIBRARY_PATH", &lib_dir)
         .arg(&scene)
         .arg(FRAMES.to_string())
         .output()

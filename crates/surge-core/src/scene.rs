@@ -257,6 +257,11 @@ pub struct SolverSettings {
     pub free_surface: FreeSurface,
     /// Particles seeded in every liquid cell (a cube such as 8 or 27 gives a stratified pattern).
     pub particles_per_cell: u32,
+    /// Whether seeding jitters the particles near the liquid's free surface too. `false` (the
+    /// default) puts those within [`crate::seed::surface_band_cells`] cells of it at their
+    /// sub-cell centres, so that a level surface seeds a level level set and still water stays
+    /// still; deeper particles are jittered either way (`crate::seed`).
+    pub jitter_surface: bool,
     /// Seed of the counter-based hash that jitters the particles.
     pub seed: u64,
     /// Most particles alive at once; `None`: [`Scene::max_particles`] picks a bound that emitters
@@ -276,6 +281,7 @@ impl Default for SolverSettings {
             sor_omega: None,
             free_surface: FreeSurface::CellCentre,
             particles_per_cell: 8,
+            jitter_surface: false,
             seed: 1,
             max_particles: None,
         }

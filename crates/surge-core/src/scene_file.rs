@@ -280,6 +280,7 @@ struct RawSolver {
     sor_omega: Option<S<f64>>,
     free_surface: Option<S<RawFreeSurface>>,
     particles_per_cell: Option<S<u32>>,
+    jitter_surface: Option<S<bool>>,
     seed: Option<S<u64>>,
     max_particles: Option<S<u64>>,
 }
@@ -443,6 +444,12 @@ impl RawScene {
                     s.particles_per_cell,
                     sd.particles_per_cell,
                 ),
+                jitter_surface: take_or(
+                    spans,
+                    "solver.jitter_surface",
+                    s.jitter_surface,
+                    sd.jitter_surface,
+                ),
                 seed: take_or(spans, "solver.seed", s.seed, sd.seed),
                 max_particles: s
                     .max_particles
@@ -550,6 +557,19 @@ mod tests {
         let text = format!("{GOOD}[solver]\npressure = \"multigrid\"\n");
         let e = errors(&text);
         assert_eq!(e[0].key, "solver.pressure", "{e:?}");
+    }
+
+    #[test]
+    fn jitter_surface_parses_and_a_bad_value_is_located() {
+        let s = parse_scene(GOOD, Path::new("t.toml"), None).expect("valid");
+        assert!(!s.solver.jitter_surface);
+        let text = format!("{GOOD}[solver]\njitter_surface = true\n");
+        let s = parse_scene(&text, Path::new("t.toml"), None).expect("valid");
+        assert!(s.solver.jitter_surface);
+        let text = format!("{GOOD}[solver]\njitter_surface = \"yes\"\n");
+        let e = errors(&text);
+        assert_eq!(e[0].key, "solver.jitter_surface", "{e:?}");
+        assert_eq!(e[0].line, Some(8), "{e:?}");
     }
 
     #[test]

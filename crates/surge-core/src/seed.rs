@@ -5,11 +5,43 @@
 //! the same bits come out in any order, on any thread count and on the GPU. Seeding works one z-layer
 //! of cells at a time ([`Seeding::layer`]) and concatenates the layers in order; [`seed_particles`]
 //! runs the layers on scoped threads, and the CPU backend runs the same layers on its rayon pool.
+//!
+//! # The surface band
+//! The ghost-fluid free surface and surface tension read the liquid's surface from a level set of
+//! the particles near it. Jittered there, a level surface seeds a level set whose zero wanders by
+//! about a quarter of a cell from column to column, so the hydrostatic pressure differs between
+//! columns and still water starts to move (by centimetres per second at 1 cm cells). So unless
+//! `solver.jitter_surface` asks otherwise, the particles of the cells near the free surface sit
+//! at their sub-cell centres (the stratified pattern unjittered) and only the deeper ones are
+//! jittered, as FLIP codes commonly do. The band ([`surface_band_cells`]) covers every particle
+//! that the level sets of the cells next to the surface gather: they lie within one cell of the
+//! air and read the cells within one of theirs (the ghost-fluid level set,
+//! `surface::GHOST_KERNEL_CELLS`) or, with surface tension, within two
+//! (`surface::TENSION_KERNEL_CELLS`); so two cells, or three with surface tension. It is kept that
+//! thin because a lattice moves as a lattice: the less of the liquid starts unjittered, the less
+//! regular its motion (measured with a band of three cells: in a 4 × 9 × 2-cell column, nearly all
+//! of it in the band, the particle count read 12.5 % below the volume after 2 s of sloshing instead
+//! of 7.6 % jittered; in the dam break, 10.3 % against 9.7 % after 1 s). A cell is in the band when a cell within that many cells of it
+//! in every axis (Chebyshev distance) is open air: inside the domain, its centre outside every
+//! liquid box. The walls and the obstacles do not count as air (the liquid's boundary there is not
+//! free), except that liquid against an obstacle is unjittered too, which only makes it more
+//! regular. A count //! that is not a cube has no sub-cells and stays jittered everywhere.
 
 use glam::Vec3;
 
 use crate::obstacle::PUSH_MARGIN;
 use crate::{Grid, ObstacleSet, Scene};
+
+/// Depth of `scene`'s surface band (module docs), in cells: particles of cells within this many
+/// cells (per axis) of an air cell are not jittered unless `solver.jitter_surface` is set. Two,
+/// or three with surface tension, whose level set gathers a cell further.
+pub fn surface_band_cells(scene: &Scene) -> usize {
+    if scene.physics.surface_tension > 0.0 {
+        3
+    } else {
+        2
+    }
+}
 
 /// SplitMix64 finaliser (Steele, Lea & Flood 2014): a bijective 64-bit mix.
 #[inline]
@@ -50,6 +82,9 @@ pub struct Seeding {
     boxes: Vec<([f64; 3], [f64; 3])>,
     /// The obstacles at time 0, when the scene has any.
     solids: Option<ObstacleSet>,
+    /// Per cell, whether its particles sit at their sub-cell centres (the surface band, module
+    /// docs); empty when every particle is jittered.
+    unjittered: Vec<bool>,
 }
 
 impl Seeding {
@@ -58,15 +93,24 @@ impl Seeding {
         let dx = scene.domain.cell_size;
         let ppc = scene.solver.particles_per_cell;
         let m = (f64::from(ppc).cbrt().round() as u32).max(1);
+        let stratified = m * m * m == ppc;
+        let grid = scene.grid();
+        let boxes: Vec<([f64; 3], [f64; 3])> = scene.fluid.iter().map(|b| (b.min, b.max)).collect();
+        let unjittered = if stratified && !scene.solver.jitter_surface {
+            surface_band(&grid, dx, &boxes, surface_band_cells(scene))
+        } else {
+            Vec::new()
+        };
         Self {
-            grid: scene.grid(),
+            grid,
             dx,
             ppc,
             m,
-            stratified: m * m * m == ppc,
+            stratified,
             seed: scene.solver.seed,
-            boxes: scene.fluid.iter().map(|b| (b.min, b.max)).collect(),
+            boxes,
             solids: (!scene.obstacles.is_empty()).then(|| ObstacleSet::new(&scene.obstacles, dx)),
+            unjittered,
         }
     }
 
@@ -92,8 +136,9 @@ impl Seeding {
 
     /// The particles of cell layer `k`, in cell order (x fastest) and sample order within a cell.
     /// Each cell that overlaps a box gets `particles_per_cell` candidates (one per sub-cell when
-    /// that count is a cube, e.g. 2×2×2 for 8, else uniformly jittered in the cell); a candidate
-    /// is kept when it lies inside any box and clear of the obstacles.
+    /// that count is a cube, e.g. 2×2×2 for 8, else uniformly jittered in the cell; at the sub-cell
+    /// centre in the surface band, module docs); a candidate is kept when it lies inside any box
+    /// and clear of the obstacles.
     pub fn layer(&self, k: usize) -> Vec<Vec3> {
         let [nx, ny, _] = self.grid.dims;
         let (dx, ppc, m) = (self.dx, self.ppc, self.m);
@@ -111,11 +156,16 @@ impl Seeding {
                     continue;
                 }
                 let index = self.grid.cell_index(i, j, k) as u64;
+                let centred = self.unjittered.get(index as usize) == Some(&true);
                 for s in 0..ppc {
                     let p: [f64; 3] = std::array::from_fn(|a| {
                         // Kept 1 % off the sub-cell faces so that f32 rounding of the position
                         // never moves a particle into the neighbouring cell.
-                        let r = 0.01 + 0.98 * f64::from(jitter(self.seed, index, s, a as u32));
+                        let r = if centred {
+                            0.5
+                        } else {
+                            0.01 + 0.98 * f64::from(jitter(self.seed, index, s, a as u32))
+                        };
                         let frac = if self.stratified {
                             let sub = [s % m, (s / m) % m, s / (m * m)][a];
                             (f64::from(sub) + r) / f64::from(m)
@@ -133,6 +183,40 @@ impl Seeding {
         }
         out
     }
+}
+
+/// Per cell of `grid` (edge `dx`), whether it lies in the surface band of the liquid `boxes`
+/// (module docs): within `b` cells, per axis, of a cell inside the domain whose centre lies
+/// outside every box. A separable dilation of the air cells, one axis at a time.
+fn surface_band(grid: &Grid, dx: f64, boxes: &[([f64; 3], [f64; 3])], b: usize) -> Vec<bool> {
+    let [nx, ny, nz] = grid.dims;
+    let mut band: Vec<bool> = (0..grid.cell_count())
+        .map(|c| {
+            let q = grid.cell_coords(c);
+            let x: [f64; 3] = std::array::from_fn(|a| (q[a] as f64 + 0.5) * dx);
+            !boxes
+                .iter()
+                .any(|(lo, hi)| (0..3).all(|a| x[a] >= lo[a] && x[a] < hi[a]))
+        })
+        .collect();
+    let mut line = Vec::new();
+    for (len, stride) in [(nx, 1), (ny, nx), (nz, nx * ny)] {
+        for start in 0..grid.cell_count() {
+            // Each line along `axis` once, from the cell whose coordinate on it is 0.
+            if (start / stride) % len != 0 {
+                continue;
+            }
+            line.clear();
+            line.extend((0..len).map(|n| band[start + n * stride]));
+            for n in 0..len {
+                let near = line[n.saturating_sub(b)..(n + b + 1).min(len)]
+                    .iter()
+                    .any(|&a| a);
+                band[start + n * stride] = near;
+            }
+        }
+    }
+    band
 }
 
 /// Seeds the scene's liquid boxes ([`Seeding::layer`] for every z-layer, concatenated in order):
@@ -188,6 +272,48 @@ mod tests {
             count[grid.cell_index(c[0], c[1], c[2])] += 1;
         }
         assert!(count.iter().all(|&c| c == 0 || c == 8));
+    }
+
+    /// The surface band of the dam break's column (25 × 30 × 20 cells against the walls at
+    /// x = 0, y = 0 and both z walls): cells within two of the column's top or its +x side (three
+    /// with surface tension) sit on the sub-cell lattice, deeper ones are jittered; with
+    /// `jitter_surface` every one is.
+    #[test]
+    fn the_surface_band_is_seeded_on_the_lattice() {
+        for tension in [0.0, 0.07] {
+            let mut scene = Scene::dam_break();
+            scene.physics.surface_tension = tension;
+            band_on_lattice(&mut scene);
+        }
+    }
+
+    fn band_on_lattice(scene: &mut Scene) {
+        let b = surface_band_cells(scene);
+        let grid = scene.grid();
+        let dx = grid.dx;
+        let on_lattice = |x: &Vec3| {
+            [x.x, x.y, x.z]
+                .iter()
+                .all(|&q| ((q / dx * 2.0).fract() - 0.5).abs() < 1e-3)
+        };
+        let sorted = |p: &[Vec3]| {
+            let (mut band, mut deep) = (0, 0);
+            for x in p {
+                let [i, j, _] = [x.x, x.y, x.z].map(|q| (q / dx) as usize);
+                let in_band = i + b >= 25 || j + b >= 30;
+                match (in_band, on_lattice(x)) {
+                    (true, true) => band += 1,
+                    (false, false) => deep += 1,
+                    (b, l) => panic!("particle {x} in band {b}, on the lattice {l}"),
+                }
+            }
+            (band, deep)
+        };
+        let (band, deep) = sorted(&seed_particles(scene));
+        assert_eq!(deep, (25 - b) * (30 - b) * 20 * 8);
+        assert_eq!(band + deep, 25 * 30 * 20 * 8);
+        scene.solver.jitter_surface = true;
+        assert!(seed_particles(scene).iter().all(|x| !on_lattice(x)));
     }
 
     #[test]

@@ -75,9 +75,7 @@ fn hydrostatic_tank_stays_at_rest_for_one_second(
 /// top H (`ghost::tests`), so the pressure is ρg(H + δ − y) with |δ| < 0.1Δx instead of the
 /// cell-centre condition's ρg(H − y) + ρgΔx/2, and the liquid stays at rest.
 ///
-/// Not with the jittered seeding of `tank`: there the level set's zero varies by about 0.25Δx from
-/// column to column, the surface is not level, and the liquid starts moving (measured: 1.4–5.4e-2 m/s
-/// within the first second; the cell-centre condition 4e-7). That limit is in docs/NUMERICS.md.
+/// The scene's own seeding is [`hydrostatic_ghost_fluid_seeded`].
 fn hydrostatic_ghost_fluid(pressure: PressureSolver) {
     let case = Sloshing::new(32, 0.0);
     let mut scene = case.scene.clone();
@@ -120,6 +118,61 @@ fn hydrostatic_ghost_fluid(pressure: PressureSolver) {
     assert!(
         lo > -0.1 * dx && hi < 0.1 * dx,
         "surface offset δ in [{lo}, {hi}] m, want within 0.1Δx"
+    );
+}
+
+/// Case 2 with the ghost-fluid surface on the scene's own seeding (`surge_core::seed`, the tank of
+/// [`hydrostatic_tank_stays_at_rest_for_one_second`], 1 s, PCG), which jitters the particles only
+/// below the surface band: the level set's zero is the same in every column, so the liquid stays at
+/// rest, and the pressure is ρg(H + δ − y) with one δ within 0.1Δx of 0. With
+/// `solver.jitter_surface = true` the zero wanders from column to column and the liquid moves.
+fn hydrostatic_ghost_fluid_seeded(h: f64, jitter_surface: bool) -> (f64, f64, f64) {
+    let dx = 0.005;
+    let mut scene = tank_scene([0.12, 0.12, 0.03], dx, [0.12, h, 0.03]);
+    scene.solver.free_surface = FreeSurface::GhostFluid;
+    scene.solver.jitter_surface = jitter_surface;
+    scene.solver.pressure = PressureSolver::Pcg;
+    scene.time.fps = 30.0;
+    let mut sim = CpuSimulation::new(&scene).expect("valid scene");
+    let mut worst_speed = 0.0f64;
+    for _ in 0..30 {
+        let stats = sim.advance_frame().expect("stable");
+        worst_speed = worst_speed.max(stats.max_speed);
+    }
+    let grid = sim.grid();
+    let rho_g = scene.physics.density * G;
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for c in 0..grid.cell_count() {
+        if sim.field().cell_type[c] != CellType::Fluid {
+            continue;
+        }
+        let y = (grid.cell_coords(c)[1] as f64 + 0.5) * dx;
+        let delta = sim.field().pressure[c] / rho_g - (h - y);
+        lo = lo.min(delta);
+        hi = hi.max(delta);
+    }
+    eprintln!(
+        "seeded ghost-fluid tank H = {h} m, jitter_surface = {jitter_surface}: max speed {worst_speed:.3e} m/s, δ in [{:.4}, {:.4}] Δx",
+        lo / dx,
+        hi / dx
+    );
+    (worst_speed, lo / dx, hi / dx)
+}
+
+#[test]
+fn hydrostatic_rest_ghost_fluid_on_the_scene_seeding() {
+    // The surface on a cell face (12 cells deep) and half-way through a cell.
+    for h in [0.06, 0.0625] {
+        let (speed, lo, hi) = hydrostatic_ghost_fluid_seeded(h, false);
+        assert!(speed < 1e-6, "H = {h}: spurious speed {speed} m/s");
+        assert!(lo > -0.1 && hi < 0.1, "H = {h}: δ in [{lo}, {hi}] Δx");
+        // One surface: every fluid cell implies the same height (to the solver's tolerance).
+        assert!(hi - lo < 1e-3, "H = {h}: δ spread {} Δx", hi - lo);
+    }
+    let (speed, _, _) = hydrostatic_ghost_fluid_seeded(0.06, true);
+    assert!(
+        speed > 1e-3,
+        "a jittered surface should move the liquid: {speed} m/s"
     );
 }
 

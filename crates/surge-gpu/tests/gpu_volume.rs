@@ -36,6 +36,10 @@ fn column(kappa: f64) -> Scene {
     let mut scene = tank([0.16, 0.12, 0.02], 0.01, [0.04, 0.09, 0.02]);
     scene.time.fps = 50.0;
     scene.physics.volume_correction = kappa;
+    // Jittered throughout, as the liquid of a long run is: in this column nearly every particle
+    // is in the surface band that seeding leaves on the lattice (`surge_core::seed`), and a
+    // lattice sloshes as one, so the figures below would be those of an unusually regular liquid.
+    scene.solver.jitter_surface = true;
     scene
 }
 

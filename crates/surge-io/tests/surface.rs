@@ -263,73 +263,90 @@ fn params_at(scene: &Scene, resolution: u32) -> SurfaceParams {
 }
 
 /// A cube of 10 × 10 × 10 cells of seeded liquid (8 particles a cell) in the middle of a 20-cell
-/// box, away from every wall, meshes to the volume it holds within 3 % at 1, 2 and 3 samples per
-/// cell (measured −1.58 %, +1.55 %, +2.09 %): the particle radius, the kernel radius and the
-/// level-set filter are calibrated together (`surge_core::surface::RADIUS_PER_SPACING`,
-/// `KERNEL_PER_RADIUS`, `SMOOTHING_PASSES`). The wide kernel that flattens a still surface rounds
-/// the cube's edges and corners, which the larger radius makes up for by moving the faces out.
-/// Without the filter and with the radius of before (0.8 spacings, R = 2r) this cube meshed 9 %
+/// box, away from every wall, meshes to the volume it holds: the particle radius, the kernel
+/// radius and the level-set filter are calibrated together
+/// (`surge_core::surface::RADIUS_PER_SPACING`, `KERNEL_PER_RADIUS`, `SMOOTHING_PASSES`). The wide
+/// kernel that flattens a still surface rounds the cube's edges and corners, which the larger
+/// radius makes up for by moving the faces out. Seeded as scenes are (the surface band on the
+/// sub-cell lattice, `surge_core::seed`) it meshes −3.41 %, −0.10 %, +0.46 % at 1, 2 and 3
+/// samples per cell, within 4 % at 1 (its coarse samples cut the corners most) and 3 % at the
+/// default 2 and at 3; with the surface jittered too (`solver.jitter_surface`, which is what a
+/// surface looks like once the liquid has moved) −1.58 %, +1.55 %, +2.09 %, within 3 %. Without
+/// the filter and with the radius of before (0.8 spacings, R = 2r) the jittered cube meshed 9 %
 /// too large at 2 samples per cell; with r = 0.9 spacings, R = 2r and two filter passes it meshed
 /// −0.8 %, +0.4 %, +2.9 %.
 #[test]
 fn weightless_cube_meshes_to_its_volume() {
-    let scene = box_scene([0.2; 3], [0.05; 3], [0.15; 3]);
-    let positions = seed_particles(&scene);
-    let expected = particle_volume(&scene, positions.len());
-    assert!((expected - 1e-3).abs() < 1e-12, "{expected}");
-    for resolution in [1, 2, 3] {
-        let mesh = mesh_particles(&positions, domain(&scene), &params_at(&scene, resolution));
-        assert_closed_outward(&mesh, 2, 0.95);
-        let rel = (mesh.volume() - expected) / expected;
-        eprintln!(
-            "cube, resolution {resolution}: mesh {:.6e} m³ ({rel:+.4})",
-            mesh.volume()
-        );
-        assert!(
-            rel.abs() < 0.03,
-            "resolution {resolution}: volume off by {rel:+.4}"
-        );
+    for jitter_surface in [false, true] {
+        let mut scene = box_scene([0.2; 3], [0.05; 3], [0.15; 3]);
+        scene.solver.jitter_surface = jitter_surface;
+        let positions = seed_particles(&scene);
+        let expected = particle_volume(&scene, positions.len());
+        assert!((expected - 1e-3).abs() < 1e-12, "{expected}");
+        for resolution in [1, 2, 3] {
+            let mesh = mesh_particles(&positions, domain(&scene), &params_at(&scene, resolution));
+            assert_closed_outward(&mesh, 2, 0.95);
+            let rel = (mesh.volume() - expected) / expected;
+            eprintln!(
+                "cube, jitter_surface {jitter_surface}, resolution {resolution}: mesh {:.6e} m³ ({rel:+.4})",
+                mesh.volume()
+            );
+            let bound = if resolution == 1 && !jitter_surface {
+                0.04
+            } else {
+                0.03
+            };
+            assert!(
+                rel.abs() < bound,
+                "jitter_surface {jitter_surface}, resolution {resolution}: volume off by {rel:+.4}"
+            );
+        }
     }
 }
 
-/// A still tank (20 × 5 × 20 cells of liquid against the floor and walls, seeded with jitter):
-/// its top meshes flat and at its height. Over the vertices of the top away from the walls, the
-/// largest angle between the mesh's normal (∇φ) and the vertical stays below 5° (measured 3.80°;
-/// the raw field with r = 0.9 spacings and R = 2r gave 90°, two filter passes on it 9.9°: the
-/// kernel of R = 4.4 spacings averages the jittered top layer over more particles), and their
-/// mean height is within 1.5 mm (0.15 cells) of the water line (measured +1.37 mm: the radius
-/// that keeps the seeded cube's volume, whose edges the wide kernel rounds, puts flat faces a
-/// little outside the particles' extent; it was +0.45 mm with the narrow kernel).
+/// A still tank (20 × 5 × 20 cells of liquid against the floor and walls): its top meshes flat and
+/// at its height. Over the vertices of the top away from the walls, the largest angle between the
+/// mesh's normal (∇φ) and the vertical stays below 5°, and their mean height is within 1.5 mm
+/// (0.15 cells) of the water line: the radius that keeps the seeded cube's volume, whose edges the
+/// wide kernel rounds, puts flat faces a little outside the particles' extent (it was +0.45 mm
+/// with the narrow kernel of before). Measured 2.02° and +1.04 mm seeded as scenes are (the top two
+/// cells on the sub-cell lattice, `surge_core::seed`; the jittered cells below still reach the
+/// kernel), 3.80° and +1.37 mm with the top jittered too (`solver.jitter_surface`): there the raw
+/// field with r = 0.9 spacings and R = 2r gave 90°, two filter passes on it 9.9°, and the kernel
+/// of R = 4.4 spacings averages the jittered top layer over more particles.
 #[test]
 fn still_tank_top_is_flat_and_level() {
-    let scene = box_scene([0.2, 0.1, 0.2], [0.0; 3], [0.2, 0.05, 0.2]);
-    let positions = seed_particles(&scene);
-    let mesh = mesh_particles(&positions, domain(&scene), &params_at(&scene, 2));
-    let top = |p: Vec3| {
-        (p.y - 0.05).abs() < 0.005 && p.x > 0.02 && p.x < 0.18 && p.z > 0.02 && p.z < 0.18
-    };
-    let (mut worst, mut sum, mut count) = (0.0f64, 0.0f64, 0usize);
-    for (p, n) in mesh.positions.iter().zip(&mesh.normals) {
-        if top(*p) {
-            let cos = f64::from(n.normalize().y).clamp(-1.0, 1.0);
-            worst = worst.max(cos.acos().to_degrees());
-            sum += f64::from(p.y);
-            count += 1;
+    for jitter_surface in [false, true] {
+        let mut scene = box_scene([0.2, 0.1, 0.2], [0.0; 3], [0.2, 0.05, 0.2]);
+        scene.solver.jitter_surface = jitter_surface;
+        let positions = seed_particles(&scene);
+        let mesh = mesh_particles(&positions, domain(&scene), &params_at(&scene, 2));
+        let top = |p: Vec3| {
+            (p.y - 0.05).abs() < 0.005 && p.x > 0.02 && p.x < 0.18 && p.z > 0.02 && p.z < 0.18
+        };
+        let (mut worst, mut sum, mut count) = (0.0f64, 0.0f64, 0usize);
+        for (p, n) in mesh.positions.iter().zip(&mesh.normals) {
+            if top(*p) {
+                let cos = f64::from(n.normalize().y).clamp(-1.0, 1.0);
+                worst = worst.max(cos.acos().to_degrees());
+                sum += f64::from(p.y);
+                count += 1;
+            }
         }
+        assert!(count > 1000, "{count} top vertices");
+        let height = sum / count as f64;
+        eprintln!(
+            "still tank, jitter_surface {jitter_surface}: {count} top vertices, largest normal deviation {worst:.2}°, mean height {height:.5} m"
+        );
+        assert!(
+            worst < 5.0,
+            "jitter_surface {jitter_surface}: top normals up to {worst:.2}° off the vertical"
+        );
+        assert!(
+            (height - 0.05).abs() < 0.0015,
+            "jitter_surface {jitter_surface}: top at {height} m, water line 0.05 m"
+        );
     }
-    assert!(count > 1000, "{count} top vertices");
-    let height = sum / count as f64;
-    eprintln!(
-        "still tank: {count} top vertices, largest normal deviation {worst:.2}°, mean height {height:.5} m"
-    );
-    assert!(
-        worst < 5.0,
-        "top normals up to {worst:.2}° off the vertical"
-    );
-    assert!(
-        (height - 0.05).abs() < 0.0015,
-        "top at {height} m, water line 0.05 m"
-    );
 }
 
 /// The particle-count volume Σ min(1, n/ppc)·Δx³ of `positions` (what the volume correction
