@@ -4,7 +4,7 @@
 // project}. With obstacles the step runs these entry points in place of classify.wgsl,
 // boundary.wgsl, divergence.wgsl's rhs/max_partial and project.wgsl; scenes without obstacles
 // never run them. open / solid_velocity / node_phi come from solid.wgsl. All entry points share one
-// bind group layout (bindings 0-11).
+// bind group layout (bindings 0-13).
 // - `classify`: SOLID where all six faces are closed, else FLUID with a particle, else AIR.
 // - `fill` (recorded LIQUID_FILL_PASSES times, each after copying cell_type into cell_before): an
 //   AIR cell whose centre is inside a solid (mean φ of its corners < 0) becomes FLUID when an open
@@ -16,7 +16,10 @@
 // - `max_partial`: per workgroup, the max over FLUID cells of the |weighted outflow| bits into
 //   partials (divergence.wgsl's max_final then folds them into scalars).
 // - `project`: u −= (Δt/(ρΔx))(p_hi − p_lo) on open faces next to FLUID; closed faces take u_s;
-//   both known; open faces between non-fluid cells unknown.
+//   both known; open faces between non-fluid cells unknown. With the ghost-fluid surface (twin
+//   SolidField::project_ghost, through surge_cpu::ghost::Interface::difference) the difference
+//   across an open FLUID–AIR face is divided by that face's θ and the AIR side holds surface
+//   tension's p_Γ instead of 0, as in project.wgsl.
 
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> open: array<f32>;
@@ -30,6 +33,14 @@
 @group(0) @binding(9) var<storage, read_write> partials: array<u32>;
 @group(0) @binding(10) var<storage, read> pressure: array<f32>;
 @group(0) @binding(11) var<storage, read_write> valid: array<u32>;
+// Per face, θ of the ghost-fluid surface (ghost_faces.wgsl): the fraction of the way from the FLUID cell to the
+// AIR cell where p = 0; 1 on every other face, and on every face without the ghost-fluid surface, where
+// dividing by it changes no bit.
+@group(0) @binding(12) var<storage, read> face_theta: array<f32>;
+// Per face, surface tension's pressure p_Γ at the liquid surface (tension_faces.wgsl), Pa, which the AIR side of
+// a FLUID–AIR face holds instead of 0; 0 on every other face and without surface tension, where adding it changes
+// no bit.
+@group(0) @binding(13) var<storage, read> face_jump: array<f32>;
 
 var<workgroup> wg_max: array<u32, WG>;
 
@@ -185,9 +196,16 @@ fn project(@builtin(global_invocation_id) gid: vec3<u32>) {
     lo[axis] = fc[axis] - 1u;
     let c_lo = cell_index(params.dims, lo);
     let c_hi = cell_index(params.dims, fc);
-    if cell_type[c_lo] == CELL_FLUID || cell_type[c_hi] == CELL_FLUID {
+    let t_lo = cell_type[c_lo];
+    let t_hi = cell_type[c_hi];
+    if t_lo == CELL_FLUID || t_hi == CELL_FLUID {
         let scale = params.gravity_dt.w / (params.density * params.dx);
-        velocity[f] = velocity[f] - scale * (pressure[c_hi] - pressure[c_lo]);
+        // An open face has no SOLID neighbour (a SOLID cell has all six faces closed), so the
+        // other side is FLUID or AIR, and only an AIR side takes the jump, in project.wgsl's order.
+        let jump_hi = select(0.0, face_jump[f], t_hi == CELL_AIR);
+        let jump_lo = select(0.0, face_jump[f], t_lo == CELL_AIR);
+        let dp = (pressure[c_hi] + jump_hi) - (pressure[c_lo] + jump_lo);
+        velocity[f] = velocity[f] - scale * (dp / face_theta[f]);
         valid[f] = 1u;
     } else {
         valid[f] = 0u;

@@ -4,8 +4,9 @@
 // - `faces`: on a face between fluid cell i and air cell j, p_Γ = J (Pa), the smoothed jump σκ of i
 //   (tension_curvature.wgsl); 0 on every other face. project.wgsl adds it to the air side's pressure.
 // - θ is the ghost-fluid surface's (ghost_faces.wgsl).
-// - `rhs`: each fluid cell's pressure right-hand side gains p_Γ/θ per air face-neighbour (the face's open
-//   fraction is 1: the GPU runs the ghost-fluid surface without obstacles), after divergence.wgsl wrote it.
+// - `rhs`: each fluid cell's pressure right-hand side gains w·p_Γ/θ per air face-neighbour whose face is open
+//   (w > 0, w the face's open fraction: the obstacles', 1 without obstacles, where multiplying by it changes no
+//   bit), after divergence.wgsl or solid_grid.wgsl wrote it.
 
 struct Tension {
     kernel_radius: f32,
@@ -21,6 +22,8 @@ struct Tension {
 @group(0) @binding(4) var<storage, read> theta: array<f32>;
 @group(0) @binding(5) var<storage, read_write> face_jump: array<f32>;
 @group(0) @binding(6) var<storage, read_write> rhs: array<f32>;
+// Per face, the open fraction (solid.wgsl with obstacles, else all 1): a face a solid closes carries no jump.
+@group(0) @binding(7) var<storage, read> face_open: array<f32>;
 
 @compute @workgroup_size(WG)
 fn faces(@builtin(global_invocation_id) gid: vec3<u32>) {
@@ -76,7 +79,10 @@ fn rhs_main(@builtin(global_invocation_id) gid: vec3<u32>) {
             let side = 2u * a + (1u - s);
             if n[side] != NO_CELL && cell_type[n[side]] == CELL_AIR {
                 let f = side_face(q, side);
-                b += face_jump[f] / theta[f];
+                let w = face_open[f];
+                if w > 0.0 {
+                    b += (w * face_jump[f]) / theta[f];
+                }
             }
         }
     }

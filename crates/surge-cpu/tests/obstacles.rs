@@ -232,8 +232,8 @@ fn obstacle_runs_do_not_depend_on_thread_count() {
     assert!(one == run(2), "1 vs 2 threads differ");
 }
 
-/// The ghost-fluid surface with obstacles (the CPU runs it with face weights `w/θ` and the
-/// projection divided by θ; the GPU refuses the combination): a dam break around a sphere, whose
+/// The ghost-fluid surface with obstacles (face weights `w/θ` and the projection divided by θ;
+/// the GPU's twin is `gpu_obstacle_runs.rs`'s `ghost_fluid_and_tension_with_a_sphere_match_cpu_twin`): a dam break around a sphere, whose
 /// cut faces have fractional weights. Every substep's divergence after projection stays within the
 /// solver tolerance of the divergence before it (plus f32 round-off), which holds only if the
 /// θ-scaled projection matches the weighted ghost-fluid matrix, and no particle enters the sphere.

@@ -493,7 +493,8 @@ pub fn required_features() -> wgpu::Features {
 /// Surge's own needs, which [`crate::GpuSimulation::new`] and [`crate::Pipelines::new`] check
 /// (refusing a device short of them with [`GpuError::Limit`], never a wgpu validation error):
 /// storage and uniform buffers per compute shader and bindings per bind group of its widest
-/// layout (12 storage buffers, 13 bindings, `emit.wgsl`; the step alone 9 and 11), one bind group,
+/// layout (13 storage buffers, 14 bindings, the obstacles' `solid_grid.wgsl`; the emitters'
+/// `emit.wgsl` 12 and 13; the step alone 9 and 11), one bind group,
 /// workgroups of 256×1×1 threads and 5 KiB of workgroup memory (the multigrid's coarsest level),
 /// up to 65535 workgroups along x, a uniform block of at most 96 bytes. No immediates (push
 /// constants), no dynamic offsets, no optional feature ([`required_features`]).
@@ -657,8 +658,10 @@ mod tests {
     #[test]
     fn the_documented_figures_hold() {
         let all = Needs::all();
-        assert_eq!((all.storage.value, all.storage.shader), (12, "emit"));
-        assert_eq!((all.bindings.value, all.bindings.shader), (13, "emit"));
+        assert_eq!((all.storage.value, all.storage.shader), (13, "solid_grid"));
+        assert_eq!((all.bindings.value, all.bindings.shader), (14, "solid_grid"));
+        let emit = Needs::set(PassSet::Emitters);
+        assert_eq!((emit.storage.value, emit.bindings.value), (12, 13), "{emit:?}");
         let step = Needs::set(PassSet::Step);
         assert_eq!(step.storage.value, 9, "{step:?}");
         assert_eq!(step.bindings.value, 11, "{step:?}");

@@ -45,9 +45,10 @@ pub fn device_estimate(
     } else {
         0
     };
-    // The projection's face θ (all 1 with the cell-centre surface); with the ghost-fluid surface
-    // (no obstacles) its level set and sums per cell and its face weights and θ, whose all-open
-    // input stands in for the pressure solve's and the θ for the projection's.
+    // The projections' face θ (all 1 with the cell-centre surface, shared by the obstacles' grid
+    // passes); with the ghost-fluid surface its level set and sums per cell and its face weights
+    // and θ, whose input (all-open without obstacles, counted above; the obstacles' open
+    // fractions with them) stands in for the pressure solve's and the θ for the projections'.
     let ghost = scene.solver.free_surface == surge_core::FreeSurface::GhostFluid;
     let theta = if ghost { cells * 20 + faces * 4 } else { 0 } + faces * 4;
     // Surface tension: the indicator and two jump buffers per cell, p_Γ per face (its all-zero

@@ -87,7 +87,9 @@
 //!   fractions, solid velocities; once at creation for static obstacles) and constrains the
 //!   particles, and runs the face-weighted classify, boundary, divergence, pressure and project.
 //!   Without obstacles none of it is recorded and every solver binds all-open weights, which
-//!   leaves its results bit-identical.
+//!   leaves its results bit-identical. With the ghost-fluid surface the weights are the open
+//!   fractions over θ and the obstacles' projection divides by θ and adds surface tension's jump,
+//!   as the plain projection does.
 //!
 //! # Particle order
 //! With one particle chunk the `reorder` pass moves the particles into cell order every substep
@@ -524,10 +526,13 @@ impl GpuSimulation {
         let params_buffer = params_buffer(device);
         let pressure = pipelines.pressure_pass();
         let pb = &params_buffer;
-        let obstacles = obstacles::Obstacles::new(
-            device, queue, &pipelines, scene, pb, &particles, &field, &scratch,
-        )?;
-        let ghost = if scene.solver.free_surface == surge_core::FreeSurface::GhostFluid {
+        // The obstacles first: the ghost-fluid surface's face weights start from their open
+        // fractions. Their grid passes are bound below, once the projection's θ and jump exist.
+        let mut obstacles =
+            obstacles::Obstacles::new(device, queue, &pipelines, scene, pb, &particles, &scratch)?;
+        let ghost_on = scene.solver.free_surface == surge_core::FreeSurface::GhostFluid;
+        let tension_on = ghost_on && ph.surface_tension > 0.0;
+        let ghost = if ghost_on {
             Some(crate::passes::ghost::GhostRun::new(
                 device,
                 pipelines.ghost()?,
@@ -539,13 +544,14 @@ impl GpuSimulation {
                 &particles,
                 &field,
                 &scratch,
+                obstacles.as_ref().map(|o| &o.buffers.open),
                 (sizes.cells as u32, sizes.faces as u32),
             ))
         } else {
             None
         };
         let tension = match &ghost {
-            Some(g) if ph.surface_tension > 0.0 => Some(crate::passes::tension::TensionRun::new(
+            Some(g) if tension_on => Some(crate::passes::tension::TensionRun::new(
                 device,
                 pipelines.tension()?,
                 pb,
@@ -553,11 +559,33 @@ impl GpuSimulation {
                 &particles,
                 &field,
                 &scratch,
-                &g.bindings.theta,
+                (&g.bindings.theta, &g.open),
                 (sizes.cells as u32, sizes.faces as u32),
             )),
             _ => None,
         };
+        // Both projections' (the plain one's and the obstacles' grid passes') face θ and jump:
+        // the ghost-fluid surface's θ and surface tension's p_Γ, or all 1 and all 0 without them,
+        // with which they change no bit.
+        let face_count = sizes.faces as usize;
+        let unit_theta =
+            (!ghost_on).then(|| crate::passes::project::unit_theta(device, face_count));
+        let zero_jump = tension
+            .is_none()
+            .then(|| crate::passes::project::zero_jump(device, face_count));
+        let face_theta = match (&ghost, &unit_theta) {
+            (Some(g), _) => &g.bindings.theta,
+            (None, Some(t)) => t,
+            (None, None) => unreachable!("the ghost-fluid surface without its pass"),
+        };
+        let face_jump = match (&tension, &zero_jump) {
+            (Some(t), _) => &t.face_jump,
+            (None, Some(z)) => z,
+            (None, None) => unreachable!("no surface tension and no all-zero jump"),
+        };
+        if let Some(o) = obstacles.as_mut() {
+            o.bind_grid(device, pb, &field, &scratch, face_theta, face_jump);
+        }
         let bind = BindGroups {
             advect: pipelines
                 .advect
@@ -571,28 +599,24 @@ impl GpuSimulation {
                 .bind(device, pb, &field.weight, &field.velocity),
             boundary: pipelines.boundary.bind(device, pb, &field),
             divergence: pipelines.divergence.bind(device, pb, &field, &scratch),
+            // The ghost-fluid weights (open/θ, the obstacles' open fractions over θ where there
+            // are obstacles) win over the bare open fractions, and MGPCG's fine matrix gets the
+            // ghost-fluid diagonal in either case.
             pressure: match (&obstacles, &ghost) {
-                (Some(o), _) => {
-                    pressure.bind_weighted(device, pb, &field, &scratch, &o.buffers.open)
-                }
-                (None, Some(g)) => {
+                (_, Some(g)) => {
                     let mut b =
                         pressure.bind_weighted(device, pb, &field, &scratch, &g.bindings.weight);
                     b.set_fine_hook(g.fine_hook());
                     b
                 }
+                (Some(o), None) => {
+                    pressure.bind_weighted(device, pb, &field, &scratch, &o.buffers.open)
+                }
                 (None, None) => pressure.bind(device, pb, &field, &scratch),
             },
-            project: match &ghost {
-                Some(g) => pipelines.project.bind_ghost(
-                    device,
-                    pb,
-                    &field,
-                    &g.bindings.theta,
-                    tension.as_ref().map(|t| &t.face_jump),
-                ),
-                None => pipelines.project.bind(device, pb, &field),
-            },
+            project: pipelines
+                .project
+                .bind_ghost(device, pb, &field, face_theta, Some(face_jump)),
             extrapolate: pipelines.extrapolate.bind(device, pb, &field, &scratch),
             g2p: pipelines.g2p.bind(device, pb, &particles, &field, &scratch),
             max_speed: pipelines.max_speed.bind(device, pb, &particles, &scratch),
@@ -945,7 +969,7 @@ impl GpuSimulation {
             GpuPass::Classify => match obstacles {
                 Some(o) => o.grid_pass.record_classify(
                     encoder,
-                    &o.grid_bind,
+                    o.grid_bind(),
                     &o.buffers,
                     &self.field,
                     cells,
@@ -966,11 +990,11 @@ impl GpuSimulation {
                 }
             }
             GpuPass::Boundary => match obstacles {
-                Some(o) => o.grid_pass.record_boundary(encoder, &o.grid_bind, faces),
+                Some(o) => o.grid_pass.record_boundary(encoder, o.grid_bind(), faces),
                 None => p.boundary.record(encoder, &b.boundary, faces),
             },
             GpuPass::Divergence => match obstacles {
-                Some(o) => o.grid_pass.record_rhs(encoder, &o.grid_bind, cells),
+                Some(o) => o.grid_pass.record_rhs(encoder, o.grid_bind(), cells),
                 None => p.divergence.record(encoder, &b.divergence, cells),
             },
             GpuPass::Pressure => {
@@ -987,8 +1011,9 @@ impl GpuSimulation {
             }
             GpuPass::Project => match obstacles {
                 Some(o) => {
-                    o.grid_pass.record_project(encoder, &o.grid_bind, faces);
-                    o.grid_pass.record_max_partial(encoder, &o.grid_bind, cells);
+                    o.grid_pass.record_project(encoder, o.grid_bind(), faces);
+                    o.grid_pass
+                        .record_max_partial(encoder, o.grid_bind(), cells);
                     p.divergence.record_max_final(encoder, &b.divergence);
                 }
                 None => {

@@ -1,7 +1,8 @@
 //! The device memory estimate (`surge_gpu::memory::device_estimate`, what `surge run` checks
 //! against the device's limits and `--max-memory` before allocating) against the bytes the
 //! simulation and its frame ring really create (`surge_gpu::alloc::created_bytes`), for scenes
-//! that exercise every optional part: APIC, viscosity, static and moving obstacles, emitters.
+//! that exercise every optional part: APIC, viscosity, static and moving obstacles, the ghost-fluid
+//! surface and surface tension with an obstacle, emitters.
 //! One test function, so that no other test creates buffers while the counter is read.
 
 use std::path::Path;
@@ -22,7 +23,7 @@ min = [0.0, 0.0, 0.0]
 max = [0.1, 0.1, 0.08]
 ";
 
-const EXTRAS: [(&str, &str); 5] = [
+const EXTRAS: [(&str, &str); 6] = [
     ("flip", ""),
     (
         "apic, viscous",
@@ -36,6 +37,11 @@ const EXTRAS: [(&str, &str); 5] = [
         "moving obstacle",
         "[[obstacle]]\nshape = \"sphere\"\nradius = 0.02\ncenter = [0.2, 0.04, 0.04]\n\
          [[obstacle.keyframe]]\ntime = 0.0\n[[obstacle.keyframe]]\ntime = 1.0\nposition = [0.25, 0.04, 0.04]\n",
+    ),
+    (
+        "ghost fluid and surface tension with an obstacle",
+        "[[obstacle]]\nshape = \"box\"\ncenter = [0.2, 0.04, 0.04]\nsize = [0.04, 0.08, 0.04]\n\
+         [solver]\nfree_surface = \"ghost_fluid\"\n[physics]\nsurface_tension = 0.07\n",
     ),
     (
         "emitter and sink",

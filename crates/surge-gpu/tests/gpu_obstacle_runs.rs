@@ -1,15 +1,16 @@
 //! Whole runs with obstacles on the GPU backend, the CPU tests' scenes on small grids:
 //! a fast dam break against a one-cell wall and a fast paddle leave no particle inside a solid or
 //! beyond it (checked at every frame with surge-core's exact distance, independently of the
-//! GPU's own count), a pool around a sphere stays at rest, and a short run with a rotated box and
-//! a moving sphere agrees with the CPU backend.
+//! GPU's own count), a pool around a sphere stays at rest, a short run with a rotated box and
+//! a moving sphere agrees with the CPU backend, and so do a few substeps of the ghost-fluid surface
+//! and surface tension around a sphere that cuts the liquid surface.
 
 use glam::Vec3;
 use surge_core::reference::tank;
 use surge_core::{Keyframe, Obstacle, ObstacleSet, ObstacleShape, PressureSolver, Scene};
 use surge_cpu::CpuSimulation;
 use surge_gpu::GpuSimulation;
-use surge_gpu::testing::{test_context, test_context_with_buffer_limits};
+use surge_gpu::testing::{read, test_context, test_context_with_buffer_limits};
 
 /// Particles inside an obstacle (φ < 0 at time `t`) or outside the domain.
 fn violations(scene: &Scene, positions: &[Vec3], t: f64) -> usize {
@@ -290,5 +291,227 @@ fn chunked_obstacle_run_matches_one_chunk() {
             "frame {frame}: positions {dx} m, velocities {dv} m/s"
         );
         assert_eq!(violations(&scene, &xb, split.time()), 0, "frame {frame}");
+    }
+}
+
+/// How the GPU's substep differs from the CPU's: the largest pressure difference (Pa), the
+/// largest difference of the projected face velocities next to a fluid cell (m/s), both sides'
+/// largest values, the GPU's divergence after the projection and its bound (1/s), and the scales
+/// the solver tolerance allows them.
+#[derive(Debug, Default)]
+struct TwinGap {
+    p_err: f64,
+    p_max: f64,
+    u_err: f64,
+    u_max: f64,
+    divergence: f64,
+    bound: f64,
+    /// tol·‖b‖∞, the residual both solves may leave, Pa.
+    residual: f64,
+    /// The velocity that residual's pressure moves a face by in one substep, (Δt/(ρΔx))·tol·‖b‖∞.
+    u_residual: f64,
+}
+
+/// The ghost-fluid surface (and with `sigma` > 0 surface tension) with a sphere straddling the
+/// liquid surface, on both backends from the same particles: `substeps` substeps of 5 ms, after
+/// each of which the GPU's pressure and projected velocities are compared with the CPU's and its
+/// divergence after projection is checked against the solver tolerance. Returns the worst gaps.
+fn ghost_twin_with_sphere(
+    ctx: &surge_gpu::GpuContext,
+    pipelines: &mut Option<std::sync::Arc<surge_gpu::Pipelines>>,
+    solver: PressureSolver,
+    sigma: f64,
+    substeps: usize,
+) -> TwinGap {
+    use surge_core::CellType;
+    let (device, queue) = (&ctx.device, &ctx.queue);
+    let dx = 0.01;
+    // 16×16×8 cells; the liquid fills the lower left, its surface tilted and rippled so that the
+    // faces' θ spread over (0, 1], and the sphere cuts the surface, so fluid–air faces have
+    // fractional open fractions.
+    let mut scene = tank([0.16, 0.16, 0.08], dx, [0.12, 0.13, 0.08]);
+    scene.solver.free_surface = surge_core::FreeSurface::GhostFluid;
+    scene.solver.pressure = solver;
+    scene.physics.volume_correction = 0.0;
+    scene.physics.surface_tension = sigma;
+    if sigma > 0.0 {
+        // Without gravity the pressure is the jump's and the inflow's alone, so that an error in
+        // the jump is not lost beside the hydrostatic pressure.
+        scene.physics.gravity = [0.0; 3];
+    }
+    scene.obstacles = vec![Obstacle {
+        shape: ObstacleShape::Sphere { radius: 0.033 },
+        center: [0.071, 0.097, 0.043],
+        rotation: [0.0; 3],
+        keyframes: vec![],
+    }];
+    let positions: Vec<Vec3> = surge_cpu::seed::seed_particles(&scene)
+        .into_iter()
+        .filter(|x| {
+            let top = 0.085 + 0.25 * (0.12 - x.x) * 0.3 + 0.006 * (x.z * 97.0).sin();
+            x.y < top
+        })
+        .collect();
+    // A flow towards the sphere and up, so that the solve has a divergence to remove; with
+    // surface tension the liquid starts at rest, so that the pressure is the jump's alone (a few
+    // Pa, which an inflow's hundreds would hide).
+    let velocities: Vec<Vec3> = positions
+        .iter()
+        .map(|x| match sigma > 0.0 {
+            true => Vec3::ZERO,
+            false => Vec3::new(0.3, 0.2 * (x.x * 40.0).sin(), 0.1 * (x.y * 60.0).cos()),
+        })
+        .collect();
+    let mut cpu = CpuSimulation::from_particles(&scene, positions.clone(), velocities.clone())
+        .expect("valid");
+    let mut gpu = match pipelines {
+        Some(p) => GpuSimulation::from_particles_with_pipelines(
+            device,
+            queue,
+            &scene,
+            &positions,
+            &velocities,
+            p,
+        ),
+        None => GpuSimulation::from_particles(device, queue, &scene, &positions, &velocities),
+    }
+    .expect("the GPU runs the ghost-fluid surface with obstacles");
+    *pipelines = Some(gpu.pipelines().clone());
+    let grid = scene.grid();
+    let cells = grid.cell_count();
+    let counts = [0, 1, 2].map(|a| grid.face_count(a));
+    let faces: usize = counts.iter().sum();
+    let mut gap = TwinGap::default();
+    for step in 0..substeps {
+        let dt = 0.005;
+        let cs = cpu.step(dt).expect("CPU stable");
+        let gs = gpu.step_by(device, queue, dt).expect("GPU stable");
+        assert_eq!(gs.particles_in_solid, 0, "{solver:?} σ {sigma} step {step}");
+        let f = gpu.field();
+        let p_gpu: Vec<f32> = read(device, queue, &f.pressure, cells).expect("p");
+        let u_gpu: Vec<f32> = read(device, queue, &f.velocity, faces).expect("u");
+        let cf = cpu.field();
+        let types = &cf.cell_type;
+        for (c, (a, b)) in cf.pressure.iter().zip(&p_gpu).enumerate() {
+            if types[c] == CellType::Fluid {
+                gap.p_err = gap.p_err.max((a - f64::from(*b)).abs());
+                gap.p_max = gap.p_max.max(a.abs());
+            }
+        }
+        // The faces the projection wrote: those next to a fluid cell (either side).
+        let mut base = 0;
+        for axis in 0..3 {
+            let fd = grid.face_dims(axis);
+            for k in 0..fd[2] {
+                for j in 0..fd[1] {
+                    for i in 0..fd[0] {
+                        let n = [i, j, k][axis];
+                        if n == 0 || n == grid.dims[axis] {
+                            continue;
+                        }
+                        let mut lo = [i, j, k];
+                        lo[axis] -= 1;
+                        let a = grid.cell_index(lo[0], lo[1], lo[2]);
+                        let b = grid.cell_index(i, j, k);
+                        if types[a] != CellType::Fluid && types[b] != CellType::Fluid {
+                            continue;
+                        }
+                        let l = grid.face_index(axis, i, j, k);
+                        let u_cpu = cf.velocity[axis][l];
+                        gap.u_err = gap.u_err.max(f64::from((u_cpu - u_gpu[base + l]).abs()));
+                        gap.u_max = gap.u_max.max(f64::from(u_cpu.abs()));
+                    }
+                }
+            }
+            base += counts[axis];
+        }
+        // The divergence after projection. The projection leaves each fluid cell the outflow
+        // (Δt/(ρΔx))·r of the solve's residual r = b − Ap, so with ‖r‖∞ ≤ tol·‖b‖∞ it is at
+        // most tol·‖b‖∞·Δt/(ρΔx²), plus f32 round-off of the face velocities over a cell (the
+        // CPU test's allowance). ‖b‖∞ is the GPU's right-hand side: the divergence's share alone
+        // gives the divergence before the projection, and surface tension's jumps add to it.
+        let b: Vec<f32> = read(device, queue, &gpu.scratch().rhs, cells).expect("rhs");
+        let b_max = b.iter().fold(0.0f64, |m, x| m.max(f64::from(x.abs())));
+        let density = scene.physics.density;
+        let scale = dt / (density * dx * dx);
+        assert!(
+            b_max * scale >= 0.99 * cs.divergence_before,
+            "{solver:?} σ {sigma} step {step}: ‖b‖ {b_max} below the divergence before ({})",
+            cs.divergence_before
+        );
+        let roundoff = 8.0 * f64::from(f32::EPSILON) * gap.u_max.max(1.0) / dx;
+        let bound = scene.solver.tolerance * b_max * scale + roundoff;
+        assert!(
+            cs.max_divergence <= bound,
+            "CPU {solver:?} σ {sigma} step {step}: divergence {} > {bound}",
+            cs.max_divergence
+        );
+        assert!(
+            gs.max_divergence <= bound,
+            "GPU {solver:?} σ {sigma} step {step}: divergence {} > {bound} (CPU {}, before {})",
+            gs.max_divergence,
+            cs.max_divergence,
+            cs.divergence_before
+        );
+        gap.bound = gap.bound.max(bound);
+        gap.residual = gap.residual.max(scene.solver.tolerance * b_max);
+        gap.u_residual = gap
+            .u_residual
+            .max(scene.solver.tolerance * b_max * dt / (density * dx));
+        gap.divergence = gap.divergence.max(gs.max_divergence);
+    }
+    // No particle entered the sphere.
+    let (x, _) = gpu.read_particles(device, queue).expect("readback");
+    assert_eq!(violations(&scene, &x, gpu.time()), 0);
+    gap
+}
+
+/// The ghost-fluid surface and surface tension with an obstacle on the GPU, as the CPU's twin
+/// (`SolidField::project_ghost`, `ghost::add_ghost_diagonal` and `tension::add_jump` with the open
+/// fractions): a sphere cutting a rippled liquid surface on a 16×16×8 grid, three substeps with
+/// MGPCG, PCG, and MGPCG with surface tension in zero gravity from rest.
+///
+/// Tolerances, and why: both backends stop their solves at ‖r‖∞ ≤ tol·‖b‖∞ (the GPU in f32, the
+/// CPU in f64), so their pressures may differ by what such a residual moves p by, a few times
+/// tol·‖b‖∞ on this small grid (measured 0.5 to 2.3 times; asserted within 10 times), and the
+/// projected velocities next to the liquid by (Δt/(ρΔx)) times that (measured 0.9 to 2.4 times;
+/// within 10 times). With surface tension ‖b‖∞ is dominated by the jump over small θ (w·p_Γ/θ),
+/// so these bounds are looser than max|p| suggests; an error in the jump's weights or θ moves p
+/// by the jump itself, some 25 times the pressure bound. The divergence after the projection is
+/// at most tol·‖b‖∞·Δt/(ρΔx²) plus round-off on both backends, which fails as soon as the
+/// projection's θ, jump or weights do not match the solved system's.
+#[test]
+fn ghost_fluid_and_tension_with_a_sphere_match_cpu_twin() {
+    let Some(ctx) = test_context() else { return };
+    let mut pipelines = None;
+    for (solver, sigma) in [
+        (PressureSolver::Mgpcg, 0.0),
+        (PressureSolver::Pcg, 0.0),
+        (PressureSolver::Mgpcg, surge_core::reference::WATER_SIGMA),
+    ] {
+        let started = std::time::Instant::now();
+        let g = ghost_twin_with_sphere(&ctx, &mut pipelines, solver, sigma, 3);
+        eprintln!(
+            "ghost twin with a sphere, {solver:?}, σ {sigma}: max|p| {:.4} Pa, GPU−CPU {:.2e} Pa \
+             ({:.1e} of max, {:.2} tol·‖b‖); max|u| {:.4} m/s, GPU−CPU {:.2e} m/s ({:.1e} of max, \
+             {:.2} of its scale); GPU divergence {:.2e} 1/s (bound {:.2e}); {:.1} s",
+            g.p_max,
+            g.p_err,
+            g.p_err / g.p_max,
+            g.p_err / g.residual,
+            g.u_max,
+            g.u_err,
+            g.u_err / g.u_max,
+            g.u_err / g.u_residual,
+            g.divergence,
+            g.bound,
+            started.elapsed().as_secs_f64()
+        );
+        assert!(g.p_max > 0.0 && g.u_max > 0.0, "{g:?}");
+        assert!(g.p_err <= 10.0 * g.residual, "{solver:?} σ {sigma}: {g:?}");
+        assert!(
+            g.u_err <= 10.0 * g.u_residual,
+            "{solver:?} σ {sigma}: {g:?}"
+        );
     }
 }

@@ -427,7 +427,11 @@ fn weighted_grid_passes_match_cpu_twin() {
         &surge_gpu::gpu_params(&scene, &grid, before.len() as u32, DT as f32),
     );
     let pass = SolidGridPass::new(device);
-    let bind = pass.bind(device, &params, &g.solid, &field, &g.scratch);
+    // The cell-centre surface: θ 1 and no jump on every face.
+    let faces_all: usize = (0..3).map(|a| grid.face_count(a)).sum();
+    let theta = surge_gpu::passes::project::unit_theta(device, faces_all);
+    let jump = surge_gpu::passes::project::zero_jump(device, faces_all);
+    let bind = pass.bind(device, &params, &g.solid, &field, &g.scratch, &theta, &jump);
     let divergence = DivergencePass::new(device);
     let div_bind = divergence.bind(device, &params, &field, &g.scratch);
 

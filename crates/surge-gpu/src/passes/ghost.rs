@@ -6,7 +6,10 @@
 //! face's θ (1 except between a fluid and an air cell) and its pressure weight `open/θ`. The
 //! pressure pass is bound to those weights ([`super::pressure::PressurePass::bind_weighted`]),
 //! so every solver and every residual check solves the ghost-fluid system without a change of
-//! its own, and the projection to θ ([`super::project::ProjectPass::bind_ghost`]). MGPCG's
+//! its own, and the projection to θ ([`super::project::ProjectPass::bind_ghost`], or with
+//! obstacles the grid passes' projection, [`super::solid::SolidGridPass::bind`]). With obstacles
+//! `open` is their face open fractions (twin: `surge_cpu::ghost::add_ghost_diagonal` with
+//! `SolidField::open`), so a fluid–air face that a solid half closes weighs `open/θ`. MGPCG's
 //! multigrid hierarchy is built from the cell types; a fourth kernel, `mg_diag`, run by the solve's
 //! setup right after the fine matrix ([`GhostPass::fine_hook`]), adds the ghost-fluid diagonal to
 //! it (in units of 1/1024), so the V-cycle and its Galerkin coarse levels see the ghost-fluid
@@ -212,20 +215,25 @@ impl GhostPass {
 }
 
 /// A simulation's ghost-fluid surface: the shared pipelines, its buffers and bind groups, and
-/// the all-open face weights it starts from (there are no obstacles: the GPU refuses ghost fluid
-/// with obstacles, `crate::support`).
+/// the face open fractions its weights start from (the obstacles' where the scene has any, else
+/// all 1).
 #[derive(Debug)]
 pub(crate) struct GhostRun {
     pass: std::sync::Arc<GhostPass>,
     /// The buffers the pressure and projection passes bind.
     pub bindings: GhostBindings,
+    /// `array<f32>` per face: the open fractions the weights start from, which surface tension's
+    /// right-hand side also weighs its jumps with (the obstacles' buffer, or an all-one one).
+    pub open: wgpu::Buffer,
     cells: u32,
     faces: u32,
 }
 
 impl GhostRun {
     /// Creates and binds the pass for a grid of `cells` cells and `faces` faces seeded with
-    /// `particles_per_cell` particles of cell size `dx` m.
+    /// `particles_per_cell` particles of cell size `dx` m. `open` holds the obstacles' face open
+    /// fractions (`SolidBuffers::open`, which the solid pass keeps current every substep), `None`
+    /// without obstacles (every face open: an all-one buffer is made).
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         device: &wgpu::Device,
@@ -235,16 +243,20 @@ impl GhostRun {
         particles: &ParticleBuffers,
         field: &FieldBuffers,
         scratch: &ScratchBuffers,
+        open: Option<&wgpu::Buffer>,
         (cells, faces): (u32, u32),
     ) -> Self {
-        let open = crate::alloc::buffer_init(
-            device,
-            &wgpu::util::BufferInitDescriptor {
-                label: Some("surge.face_open_all"),
-                contents: bytemuck::cast_slice(&vec![1.0f32; faces as usize]),
-                usage: wgpu::BufferUsages::STORAGE,
-            },
-        );
+        let open = match open {
+            Some(o) => o.clone(),
+            None => crate::alloc::buffer_init(
+                device,
+                &wgpu::util::BufferInitDescriptor {
+                    label: Some("surge.face_open_all"),
+                    contents: bytemuck::cast_slice(&vec![1.0f32; faces as usize]),
+                    usage: wgpu::BufferUsages::STORAGE,
+                },
+            ),
+        };
         let bindings = pass.bind(
             device,
             params,
@@ -258,6 +270,7 @@ impl GhostRun {
         Self {
             pass,
             bindings,
+            open,
             cells,
             faces,
         }

@@ -17,6 +17,32 @@ pub(crate) const BINDINGS: [Binding; 7] = [
     Binding::ReadOnly,
 ];
 
+/// An all-one face θ for `faces` faces (f32 per face): the cell-centre free surface's, with which
+/// the projections' division by θ changes no bit.
+pub fn unit_theta(device: &wgpu::Device, faces: usize) -> wgpu::Buffer {
+    crate::alloc::buffer_init(
+        device,
+        &wgpu::util::BufferInitDescriptor {
+            label: Some("surge.face_theta_one"),
+            contents: bytemuck::cast_slice(&vec![1.0f32; faces]),
+            usage: wgpu::BufferUsages::STORAGE,
+        },
+    )
+}
+
+/// An all-zero face jump for `faces` faces (f32 per face, Pa): no surface tension, with which the
+/// projections' addition of the jump changes no bit.
+pub fn zero_jump(device: &wgpu::Device, faces: usize) -> wgpu::Buffer {
+    crate::alloc::buffer_init(
+        device,
+        &wgpu::util::BufferInitDescriptor {
+            label: Some("surge.face_jump_zero"),
+            contents: bytemuck::cast_slice(&vec![0.0f32; faces]),
+            usage: wgpu::BufferUsages::STORAGE,
+        },
+    )
+}
+
 /// Pipelines of the projection update.
 #[derive(Debug)]
 pub struct ProjectPass {
@@ -40,15 +66,7 @@ impl ProjectPass {
         params: &wgpu::Buffer,
         field: &FieldBuffers,
     ) -> wgpu::BindGroup {
-        let faces = (field.velocity.size() / 4) as usize;
-        let ones = crate::alloc::buffer_init(
-            device,
-            &wgpu::util::BufferInitDescriptor {
-                label: Some("surge.face_theta_one"),
-                contents: bytemuck::cast_slice(&vec![1.0f32; faces]),
-                usage: wgpu::BufferUsages::STORAGE,
-            },
-        );
+        let ones = unit_theta(device, (field.velocity.size() / 4) as usize);
         self.bind_ghost(device, params, field, &ones, None)
     }
 
@@ -69,14 +87,7 @@ impl ProjectPass {
         let jump = match jump {
             Some(j) => j,
             None => {
-                zeros = crate::alloc::buffer_init(
-                    device,
-                    &wgpu::util::BufferInitDescriptor {
-                        label: Some("surge.face_jump_zero"),
-                        contents: bytemuck::cast_slice(&vec![0.0f32; (theta.size() / 4) as usize]),
-                        usage: wgpu::BufferUsages::STORAGE,
-                    },
-                );
+                zeros = zero_jump(device, (theta.size() / 4) as usize);
                 &zeros
             }
         };

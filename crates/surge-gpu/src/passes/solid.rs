@@ -247,8 +247,9 @@ impl SolidPass {
 
 /// The one bind group layout of `solid_grid.wgsl`, in `@binding` order: params, open fractions,
 /// solid velocities, node φ, bin counts, cell types, cell types before a fill pass, face
-/// velocities, rhs, reduction partials, pressure, known-face flags.
-pub(crate) const GRID_BINDINGS: [Binding; 12] = [
+/// velocities, rhs, reduction partials, pressure, known-face flags, the projection's face θ and
+/// surface tension's face jump.
+pub(crate) const GRID_BINDINGS: [Binding; 14] = [
     Binding::Uniform,
     Binding::ReadOnly,
     Binding::ReadOnly,
@@ -261,6 +262,8 @@ pub(crate) const GRID_BINDINGS: [Binding; 12] = [
     Binding::ReadWrite,
     Binding::ReadOnly,
     Binding::ReadWrite,
+    Binding::ReadOnly,
+    Binding::ReadOnly,
 ];
 
 /// Pipelines of the grid passes with face weights (`shaders/solid_grid.wgsl`): what a scene with
@@ -291,7 +294,13 @@ impl SolidGridPass {
         }
     }
 
-    /// The one bind group of every entry point.
+    /// The one bind group of every entry point. The projection divides the pressure difference
+    /// across an open face between a fluid and an air cell by that face's `theta` (f32 per face, u
+    /// then v then w: [`super::ghost::GhostBindings::theta`] with the ghost-fluid surface, else
+    /// all 1) and adds `jump` (f32 per face, Pa: surface tension's `face_jump`, else all 0) to
+    /// the air side's pressure; with all-one θ and all-zero jumps it is bit for bit the
+    /// projection without either, as [`super::project::ProjectPass::bind`]'s.
+    #[allow(clippy::too_many_arguments)]
     pub fn bind(
         &self,
         device: &wgpu::Device,
@@ -299,6 +308,8 @@ impl SolidGridPass {
         solid: &SolidBuffers,
         field: &FieldBuffers,
         scratch: &ScratchBuffers,
+        theta: &wgpu::Buffer,
+        jump: &wgpu::Buffer,
     ) -> wgpu::BindGroup {
         self.classify.bind(
             device,
@@ -315,6 +326,8 @@ impl SolidGridPass {
                 &scratch.reduce_partials,
                 &field.pressure,
                 &field.valid,
+                theta,
+                jump,
             ],
         )
     }

@@ -6,8 +6,10 @@
 //! surface band, [`surge_core::surface::TENSION_SMOOTHING_PASSES`] `smooth_jump` dispatches average it
 //! over the band (ping-pong between two buffers), `faces` gives each
 //! fluid–air face the liquid's pressure p_Γ at the surface, and `rhs` adds its share to the
-//! pressure right-hand side. The projection reads p_Γ per face
-//! ([`super::project::ProjectPass::bind_ghost`]).
+//! pressure right-hand side, weighted by the face open fractions as the ghost-fluid weights are
+//! (the obstacles', all 1 without obstacles; twin `surge_cpu::tension::add_jump`). The projection
+//! reads p_Γ per face ([`super::project::ProjectPass::bind_ghost`], with obstacles
+//! [`super::solid::SolidGridPass::bind`]).
 
 use crate::buffers::{FieldBuffers, ParticleBuffers, ScratchBuffers};
 use crate::kernel::{Binding, ChunkBindGroup, ComputeKernel};
@@ -28,7 +30,7 @@ pub(crate) const CURVATURE_BINDINGS: [Binding; 10] = [
 ];
 
 /// Bind group 0 of `tension_faces.wgsl`, in `@binding` order.
-pub(crate) const FACE_BINDINGS: [Binding; 7] = [
+pub(crate) const FACE_BINDINGS: [Binding; 8] = [
     Binding::Uniform,
     Binding::Uniform,
     Binding::ReadOnly,
@@ -36,6 +38,7 @@ pub(crate) const FACE_BINDINGS: [Binding; 7] = [
     Binding::ReadOnly,
     Binding::ReadWrite,
     Binding::ReadWrite,
+    Binding::ReadOnly,
 ];
 
 /// Pipelines of surface tension.
@@ -113,7 +116,9 @@ impl TensionRun {
     /// Creates and binds the pass for a grid of `cells` cells and `faces` faces of cell size `dx`
     /// m with surface tension `sigma` (N/m): the chunks' positions and the bins
     /// (`scratch.cell_offset`, `particles.sorted`) as the bin pass leaves them, the ghost-fluid
-    /// surface's per-face `theta`, and `scratch.rhs`, which the pass adds to.
+    /// surface's per-face `theta` and the face open fractions `open` its weights start from
+    /// ([`super::ghost::GhostRun::open`]: the obstacles', else all 1), and `scratch.rhs`, which
+    /// the pass adds to.
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         device: &wgpu::Device,
@@ -123,7 +128,7 @@ impl TensionRun {
         particles: &ParticleBuffers,
         field: &FieldBuffers,
         scratch: &ScratchBuffers,
-        theta: &wgpu::Buffer,
+        (theta, open): (&wgpu::Buffer, &wgpu::Buffer),
         (cells, faces): (u32, u32),
     ) -> Self {
         let storage = |name: &str, words: u32| {
@@ -200,6 +205,7 @@ impl TensionRun {
                 theta,
                 &face_jump,
                 &scratch.rhs,
+                open,
             ],
         );
         Self {

@@ -29,7 +29,10 @@ pub(crate) struct Obstacles {
     pub(crate) pass: Arc<SolidPass>,
     pub(crate) grid_pass: Arc<SolidGridPass>,
     pub(crate) groups: Vec<ChunkBindGroup>,
-    pub(crate) grid_bind: wgpu::BindGroup,
+    /// The grid passes' bind group, made by [`Self::bind_grid`] once the projection's face θ and
+    /// jump exist (they may depend on the ghost-fluid surface, which is created after the
+    /// obstacles because its face weights start from their open fractions).
+    grid_bind: Option<wgpu::BindGroup>,
     /// Every substep's records of the current frame (moving obstacles only), then their infos.
     frame_records: Option<wgpu::Buffer>,
     /// Whether any obstacle moves: static ones have their grid fields computed once, here.
@@ -39,6 +42,7 @@ pub(crate) struct Obstacles {
 impl Obstacles {
     /// The obstacles of `scene` (`None` without any), with the records of time 0 written, on the
     /// device's shared solid pipelines from `pipelines` (compiled at the first scene with obstacles).
+    /// The grid passes are bound later, by [`Self::bind_grid`].
     #[allow(clippy::too_many_arguments)]
     pub(crate) fn new(
         device: &wgpu::Device,
@@ -47,7 +51,6 @@ impl Obstacles {
         scene: &Scene,
         params: &wgpu::Buffer,
         particles: &ParticleBuffers,
-        field: &FieldBuffers,
         scratch: &ScratchBuffers,
     ) -> Result<Option<Self>, GpuError> {
         if scene.obstacles.is_empty() {
@@ -65,7 +68,6 @@ impl Obstacles {
         buffers.write(queue, &records);
         let (pass, grid_pass) = pipelines.obstacles()?;
         let groups = pass.bind(device, params, &buffers, particles, &scratch.status);
-        let grid_bind = grid_pass.bind(device, params, &buffers, field, scratch);
         let moving = set.any_moving();
         if !moving {
             // The solid never changes: its node φ, open fractions (and zero solid velocities)
@@ -90,10 +92,38 @@ impl Obstacles {
             pass,
             grid_pass,
             groups,
-            grid_bind,
+            grid_bind: None,
             frame_records,
             moving,
         }))
+    }
+
+    /// Binds the grid passes: their projection divides the pressure difference across a
+    /// fluid–air face by `theta` and adds `jump` on the air side ([`SolidGridPass::bind`]: the
+    /// ghost-fluid surface's θ and surface tension's jump, or all 1 and all 0 without them).
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn bind_grid(
+        &mut self,
+        device: &wgpu::Device,
+        params: &wgpu::Buffer,
+        field: &FieldBuffers,
+        scratch: &ScratchBuffers,
+        theta: &wgpu::Buffer,
+        jump: &wgpu::Buffer,
+    ) {
+        self.grid_bind =
+            Some(
+                self.grid_pass
+                    .bind(device, params, &self.buffers, field, scratch, theta, jump),
+            );
+    }
+
+    /// The grid passes' bind group ([`Self::bind_grid`], which the simulation's creation calls
+    /// before anything is recorded).
+    pub(crate) fn grid_bind(&self) -> &wgpu::BindGroup {
+        self.grid_bind
+            .as_ref()
+            .expect("the grid passes are bound when the simulation is created")
     }
 
     /// [`ObstacleSet::move_to`] on this copy of the obstacles: obstacle `index` moves from its
