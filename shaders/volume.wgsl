@@ -51,7 +51,10 @@ fn rhs_main(@builtin(global_invocation_id) gid: vec3<u32>) {
         return;
     }
     var b = 0.0;
-    if cell_type[c] == CELL_FLUID {
+    // A cell not clear of the solids has no say (twin volume_rhs): the solid and the push-out margin
+    // take part of it, so its count does not measure the liquid's density.
+    let near_solid = volume.has_solids == 1u && !clear_of_solids(cell_coords(params.dims, c));
+    if cell_type[c] == CELL_FLUID && !near_solid {
         let ppc = max(volume.particles_per_cell, 1u);
         let n = cell_count[c];
         // Beyond the dead band, counted from its edge (integers, so exactly the CPU's).

@@ -653,6 +653,7 @@ impl CpuSimulation {
                         max_iterations: s.max_iterations,
                         sor_omega: s.sor_omega,
                     },
+                    self.solids.as_ref().map(|o| &o.node_phi[..]),
                     (&mut sc.volume, &mut sc.volume_solver),
                 )
             },

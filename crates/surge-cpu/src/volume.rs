@@ -30,7 +30,8 @@
 //! - with obstacles, particles of a cell with a corner node closer than [`SOLID_CLEARANCE`] cells
 //!   to a solid (node φ_s, at the substep's end) stay where they are: a particle moves at most
 //!   √3·[`MAX_SHIFT`] cells from its cell, which then cannot reach a solid (φ_s is a distance, or
-//!   close to one), so the correction never undoes the obstacles' push-out.
+//!   close to one), so the correction never undoes the obstacles' push-out; and such a cell's
+//!   count is left out of the right-hand side ([`volume_rhs`]), as the solid takes part of it.
 //!
 //! Why signed, and why the dead band (issue 18 item 3; docs/NUMERICS.md, "Volume correction").
 //! Measured by the enclosed volume of the surface mesh (`surge-io/tests/surface.rs`, the 32-cell
@@ -148,12 +149,18 @@ pub struct VolumeScratch {
 }
 
 /// Fills `rhs` with `b_c = κ·e_c·Δx²` for fluid cells (0 elsewhere); returns whether any is ≠ 0.
+/// With obstacles (`node_phi`, the solids' node distances), a cell that is not clear of them
+/// ([`SOLID_CLEARANCE`]) has no say either: its particles stay (module docs), and its count is no
+/// measure of the liquid's density, as the solid and the push-out margin take part of the cell
+/// (a submerged sphere's cut cells read as permanent deficits, and the correction then nudged the
+/// whole liquid, its surface included, every substep: a still pool around it moved at 2e-3 m/s
+/// under the ghost-fluid surface).
 pub fn volume_rhs(
     grid: &Grid,
     bins: &CellBins,
     cell_type: &[CellType],
-    kappa: f64,
-    particles_per_cell: u32,
+    (kappa, particles_per_cell): (f64, u32),
+    node_phi: Option<&[f32]>,
     rhs: &mut Vec<f64>,
 ) -> bool {
     let dx = f64::from(grid.dx);
@@ -163,8 +170,11 @@ pub fn volume_rhs(
     rhs.par_iter_mut()
         .enumerate()
         .map(|(c, b)| {
-            if cell_type[c] == CellType::Fluid {
-                let interior = is_interior(grid, cell_type, grid.cell_coords(c));
+            let ijk = grid.cell_coords(c);
+            if cell_type[c] == CellType::Fluid
+                && node_phi.is_none_or(|phi| clear_of_solids(grid, phi, ijk))
+            {
+                let interior = is_interior(grid, cell_type, ijk);
                 *b = scale * excess(bins.count(c), particles_per_cell, interior);
             }
             *b != 0.0
@@ -418,6 +428,7 @@ pub fn correct_volume(
         kappa_ppc,
         system,
         params,
+        node_phi,
         (scratch, solver),
     );
     apply_correction(grid, bins, cell_type, report, node_phi, scratch, positions);
@@ -425,7 +436,7 @@ pub fn correct_volume(
 }
 
 /// The pass's solve: the right-hand side and q (in `work.0`), from the binning's counts, the cell
-/// types and the substep's system only. It reads neither the velocities nor the pressure, so the
+/// types, the solids' node distances (`node_phi`, with obstacles) and the substep's system only. It reads neither the velocities nor the pressure, so the
 /// simulation runs it beside the pressure solve. Returns `None` when nothing is to be corrected
 /// (κ = 0 or no cell with an excess ≠ 0).
 pub fn solve_correction(
@@ -435,6 +446,7 @@ pub fn solve_correction(
     [kappa, particles_per_cell]: [f64; 2],
     system: &PoissonSystem,
     params: &SolveParams,
+    node_phi: Option<&[f32]>,
     work: (&mut VolumeScratch, &mut SolverWorkspace),
 ) -> Option<SolveReport> {
     if kappa <= 0.0 {
@@ -442,7 +454,14 @@ pub fn solve_correction(
     }
     let (scratch, solver) = work;
     let ppc = particles_per_cell as u32;
-    if !volume_rhs(grid, bins, cell_type, kappa, ppc, &mut scratch.rhs) {
+    if !volume_rhs(
+        grid,
+        bins,
+        cell_type,
+        (kappa, ppc),
+        node_phi,
+        &mut scratch.rhs,
+    ) {
         return None;
     }
     scratch.q.clear();

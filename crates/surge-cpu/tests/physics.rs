@@ -20,6 +20,7 @@ fn hydrostatic_tank_stays_at_rest_for_one_second(
 ) {
     let (dx, h) = (0.005, 0.06);
     let mut scene = tank_scene([0.12, 0.12, 0.03], dx, [0.12, h, 0.03]);
+    scene.solver.free_surface = FreeSurface::CellCentre;
     scene.solver.transfer = transfer;
     scene.solver.kernel = kernel;
     scene.solver.pressure = pressure;
@@ -69,6 +70,35 @@ fn hydrostatic_tank_stays_at_rest_for_one_second(
     );
 }
 
+/// Runs `sim` (of `scene`, liquid `h` m deep) for `frames` frames and returns its largest
+/// particle speed, m/s, and the range of δ = p/(ρg) − (H − y) over its fluid cells, m: the height
+/// above H of the surface each cell's pressure implies.
+fn rest_and_surface(
+    sim: &mut CpuSimulation,
+    scene: &surge_core::Scene,
+    frames: u32,
+    h: f64,
+) -> (f64, f64, f64) {
+    let mut worst_speed = 0.0f64;
+    for _ in 0..frames {
+        let stats = sim.advance_frame().expect("stable");
+        worst_speed = worst_speed.max(stats.max_speed);
+    }
+    let grid = sim.grid();
+    let (dx, rho_g) = (scene.domain.cell_size, scene.physics.density * G);
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for c in 0..grid.cell_count() {
+        if sim.field().cell_type[c] != CellType::Fluid {
+            continue;
+        }
+        let y = (grid.cell_coords(c)[1] as f64 + 0.5) * dx;
+        let delta = sim.field().pressure[c] / rho_g - (h - y);
+        lo = lo.min(delta);
+        hi = hi.max(delta);
+    }
+    (worst_speed, lo, hi)
+}
+
 /// Case 2 with the ghost-fluid surface (docs/NUMERICS.md, "The free surface boundary"), on the
 /// sloshing tank at zero amplitude (32 cells across, 16 deep, particles on the 8-a-cell lattice):
 /// p = 0 now sits at the level set's zero, which for the lattice lies 0.014Δx above the liquid's
@@ -86,25 +116,7 @@ fn hydrostatic_ghost_fluid(pressure: PressureSolver) {
     let velocities = vec![Vec3::ZERO; case.positions.len()];
     let mut sim =
         CpuSimulation::from_particles(&scene, case.positions.clone(), velocities).expect("valid");
-    let mut worst_speed = 0.0f64;
-    for _ in 0..15 {
-        let stats = sim.advance_frame().expect("stable");
-        worst_speed = worst_speed.max(stats.max_speed);
-    }
-    let grid = sim.grid();
-    let rho_g = scene.physics.density * G;
-    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for c in 0..grid.cell_count() {
-        if sim.field().cell_type[c] != CellType::Fluid {
-            continue;
-        }
-        let [_, j, _] = grid.cell_coords(c);
-        let y = (j as f64 + 0.5) * dx;
-        // δ = p/(ρg) − (H − y), the surface's height above H that this cell's pressure implies.
-        let delta = sim.field().pressure[c] / rho_g - (h - y);
-        lo = lo.min(delta);
-        hi = hi.max(delta);
-    }
+    let (worst_speed, lo, hi) = rest_and_surface(&mut sim, &scene, 15, h);
     eprintln!(
         "hydrostatic ghost fluid {pressure:?}: max speed {worst_speed:.3e} m/s, δ in [{:.4}, {:.4}] Δx",
         lo / dx,
@@ -134,29 +146,12 @@ fn hydrostatic_ghost_fluid_seeded(h: f64, jitter_surface: bool) -> (f64, f64, f6
     scene.solver.pressure = PressureSolver::Pcg;
     scene.time.fps = 30.0;
     let mut sim = CpuSimulation::new(&scene).expect("valid scene");
-    let mut worst_speed = 0.0f64;
-    for _ in 0..30 {
-        let stats = sim.advance_frame().expect("stable");
-        worst_speed = worst_speed.max(stats.max_speed);
-    }
-    let grid = sim.grid();
-    let rho_g = scene.physics.density * G;
-    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for c in 0..grid.cell_count() {
-        if sim.field().cell_type[c] != CellType::Fluid {
-            continue;
-        }
-        let y = (grid.cell_coords(c)[1] as f64 + 0.5) * dx;
-        let delta = sim.field().pressure[c] / rho_g - (h - y);
-        lo = lo.min(delta);
-        hi = hi.max(delta);
-    }
+    let (worst_speed, lo, hi) = rest_and_surface(&mut sim, &scene, 30, h);
+    let (lo, hi) = (lo / dx, hi / dx);
     eprintln!(
-        "seeded ghost-fluid tank H = {h} m, jitter_surface = {jitter_surface}: max speed {worst_speed:.3e} m/s, δ in [{:.4}, {:.4}] Δx",
-        lo / dx,
-        hi / dx
+        "seeded ghost-fluid tank H = {h} m, jitter_surface = {jitter_surface}: max speed {worst_speed:.3e} m/s, δ in [{lo:.4}, {hi:.4}] Δx"
     );
-    (worst_speed, lo / dx, hi / dx)
+    (worst_speed, lo, hi)
 }
 
 #[test]
