@@ -7,6 +7,12 @@
 // with an air face-neighbour, air cells with a fluid one) is searched; other cells get −r (fluid, solid) or R − r
 // (air), as does a band cell with no particle within R.
 //
+// With obstacles (ghost.has_solids = 1) a band cell whose eight node distances average below R + Δx also counts
+// each gathered particle's image across the solids (surge_cpu::ghost::cell_phi_with_solids, where the image and
+// why): p − 2φ_s(p)·(n − (n·ĝ)ĝ) for a particle with φ_s(p) < R whose image lies inside a solid, φ_s and its
+// gradient trilinear in `node_phi`, its offset the wall-mirrored particle's offset minus the wall-mirrored shift,
+// summed right after the particle itself.
+//
 // Particle chunks: `accumulate` runs once per chunk, in chunk order, adding the chunk's own particles to the
 // running sums (Σw·(x_p − x), Σw) in `acc` (offsets from the cell centre x, as on the CPU: they round finer) (the first chunk starts from 0); `finish` then turns the sums into φ.
 
@@ -14,7 +20,8 @@ struct Ghost {
     radius: f32,        // r, m
     kernel_radius: f32, // R, m
     theta_min: f32,     // surge_cpu::ghost::THETA_MIN
-    pad: f32,
+    has_solids: u32,    // 1: `node_phi` holds the obstacles' node distances
+    down: vec4<f32>,    // gravity's unit direction (0 without gravity), w unused
 }
 
 @group(0) @binding(0) var<uniform> params: Params;
@@ -26,6 +33,70 @@ struct Ghost {
 @group(0) @binding(6) var<storage, read_write> acc: array<vec4<f32>>; // (Σw·(x_p − x), Σw) per cell
 @group(0) @binding(7) var<uniform> chunk: Chunk;
 @group(0) @binding(8) var<storage, read_write> phi: array<f32>;
+@group(0) @binding(9) var<storage, read> node_phi: array<f32>;       // (nx+1)(ny+1)(nz+1), m
+
+fn node(i: u32, j: u32, k: u32) -> f32 {
+    let mx = params.dims.x + 1u;
+    let my = params.dims.y + 1u;
+    return node_phi[i + mx * (j + my * k)];
+}
+
+// Base node and fraction along one axis of n cells (surge_cpu::ghost::solid_distance).
+fn node_axis(v: f32, inv_dx: f32, n: u32) -> vec2<f32> {
+    let f = v * inv_dx;
+    let b = min(u32(max(floor(f), 0.0)), n - 1u);
+    return vec2<f32>(f32(b), clamp(f - f32(b), 0.0, 1.0));
+}
+
+// The obstacles' signed distance at x (w) and its gradient (xyz), trilinear in node_phi; twin of
+// surge_cpu::ghost::solid_distance, the same expressions in the same order.
+fn solid_distance(x: vec3<f32>) -> vec4<f32> {
+    let inv_dx = 1.0 / params.dx;
+    let ax = node_axis(x.x, inv_dx, params.dims.x);
+    let ay = node_axis(x.y, inv_dx, params.dims.y);
+    let az = node_axis(x.z, inv_dx, params.dims.z);
+    let i = u32(ax.x);
+    let j = u32(ay.x);
+    let k = u32(az.x);
+    let tx = ax.y;
+    let ty = ay.y;
+    let tz = az.y;
+    let sx = 1.0 - tx;
+    let sy = 1.0 - ty;
+    let sz = 1.0 - tz;
+    let n000 = node(i, j, k);
+    let n100 = node(i + 1u, j, k);
+    let n010 = node(i, j + 1u, k);
+    let n110 = node(i + 1u, j + 1u, k);
+    let n001 = node(i, j, k + 1u);
+    let n101 = node(i + 1u, j, k + 1u);
+    let n011 = node(i, j + 1u, k + 1u);
+    let n111 = node(i + 1u, j + 1u, k + 1u);
+    let e00 = sx * n000 + tx * n100;
+    let e10 = sx * n010 + tx * n110;
+    let e01 = sx * n001 + tx * n101;
+    let e11 = sx * n011 + tx * n111;
+    let d00 = n100 - n000;
+    let d10 = n110 - n010;
+    let d01 = n101 - n001;
+    let d11 = n111 - n011;
+    let f0 = sy * e00 + ty * e10;
+    let f1 = sy * e01 + ty * e11;
+    let value = sz * f0 + tz * f1;
+    let gx = sz * (sy * d00 + ty * d10) + tz * (sy * d01 + ty * d11);
+    let gy = sz * (e10 - e00) + tz * (e11 - e01);
+    let gz = f1 - f0;
+    return vec4<f32>(vec3<f32>(gx, gy, gz) * inv_dx, value);
+}
+
+// Whether a solid lies within reach of cell q's kernel: the mean of its eight node distances below R + Δx.
+fn reaches_solid(q: vec3<u32>) -> bool {
+    var sum = 0.0;
+    for (var n = 0u; n < 8u; n++) {
+        sum += node(q.x + (n & 1u), q.y + ((n >> 1u) & 1u), q.z + (n >> 2u));
+    }
+    return sum * 0.125 < ghost.kernel_radius + params.dx;
+}
 
 // Whether cell c (coordinates q) lies in the surface band.
 fn in_band(c: u32, q: vec3<u32>) -> bool {
@@ -65,6 +136,8 @@ fn accumulate(@builtin(global_invocation_id) gid: vec3<u32>) {
     let inv_r2 = 1.0 / (ghost.kernel_radius * ghost.kernel_radius);
     let first = chunk.first;
     let end_p = chunk.first + chunk.count;
+    let solids = ghost.has_solids == 1u && reaches_solid(q);
+    let down = ghost.down.xyz;
     var sum = vec4<f32>(0.0);
     if chunk.index > 0u {
         sum = acc[c];
@@ -93,7 +166,8 @@ fn accumulate(@builtin(global_invocation_id) gid: vec3<u32>) {
                     if global >= end_p {
                         break;
                     }
-                    var xp = positions[global - first].xyz;
+                    let raw = positions[global - first].xyz;
+                    var xp = raw;
                     for (var a = 0u; a < 3u; a++) {
                         if mirror[a] == -1 {
                             xp[a] = -xp[a];
@@ -107,6 +181,33 @@ fn accumulate(@builtin(global_invocation_id) gid: vec3<u32>) {
                         let s1 = 1.0 - r2;
                         let w = s1 * s1 * s1;
                         sum += vec4<f32>(w * e, w);
+                    }
+                    if !solids {
+                        continue;
+                    }
+                    let sd = solid_distance(raw);
+                    let g = sd.xyz;
+                    let len = sqrt(g.x * g.x + g.y * g.y + g.z * g.z);
+                    if !(sd.w < ghost.kernel_radius && len > 0.0) {
+                        continue;
+                    }
+                    let n = g / len;
+                    let nd = n.x * down.x + n.y * down.y + n.z * down.z;
+                    var step = (n - nd * down) * (2.0 * sd.w);
+                    if !(solid_distance(raw - step).w < 0.0) {
+                        continue;
+                    }
+                    for (var a = 0u; a < 3u; a++) {
+                        if mirror[a] != 0 {
+                            step[a] = -step[a];
+                        }
+                    }
+                    let e2 = e - step;
+                    let q2 = (e2.x * e2.x + e2.y * e2.y + e2.z * e2.z) * inv_r2;
+                    if q2 < 1.0 {
+                        let s2 = 1.0 - q2;
+                        let w2 = s2 * s2 * s2;
+                        sum += vec4<f32>(w2 * e2, w2);
                     }
                 }
             }

@@ -23,6 +23,21 @@
 //! surface at a cell face is placed 0.01Δx above its height, one half-way through a cell 0.07Δx
 //! above it, where the cell-centre condition puts it 0.5Δx and 1Δx above.
 //!
+//! # Obstacles
+//! Beside a solid the particles the kernel would gather are missing, inside it, so without a
+//! correction x̄ moves away from the solid: a still pool around a sphere piercing its surface had
+//! cut cells at the waterline whose centres the level set called air (φ = +0.13Δx, θ at
+//! [`THETA_MIN`], p ≈ 0 inside the liquid) and moved at 0.27 m/s after one frame. So the solids
+//! mirror the particles as the walls do ([`cell_phi_with_solids`]): in a band cell whose kernel
+//! can reach a solid, each gathered particle within R of one also counts its image across the
+//! vertical plane through its nearest point of the solid's surface (vertical: holding gravity's
+//! direction, so that images keep their heights and a level surface stays level). That pool then
+//! moves at 1.9e-2 m/s after one frame and 4.0e-2 m/s at most over a second: the images of the
+//! seeding lattice across a curved surface are no lattice, so the surface beside the sphere is
+//! placed up to 0.1Δx off the level elsewhere, and only an exact level stays at rest (the
+//! cell-centre condition: 6.5e-7 m/s). Cells out of the solids' reach compute exactly what they
+//! compute without obstacles.
+//!
 //! Only the surface band needs φ: fluid cells with an air face-neighbour and air cells with a
 //! fluid face-neighbour. Other cells get φ = −r (fluid, solid) or R − r (air) without a search, so
 //! a deep tank costs one pass over the band. The GPU twin (`shaders/ghost_phi.wgsl`) evaluates
@@ -153,7 +168,8 @@ pub fn in_band(grid: &Grid, cell_type: &[CellType], c: usize) -> bool {
 }
 
 /// The level set at every cell centre (module docs), m, into `phi` (resized to the cell count).
-/// `positions` are the particles' world positions, `bins` their binning by cell.
+/// `positions` are the particles' world positions, `bins` their binning by cell. Without
+/// obstacles; [`cell_phi_with_solids`] mirrors the particles across them too.
 pub fn cell_phi(
     grid: &Grid,
     cell_type: &[CellType],
@@ -162,9 +178,76 @@ pub fn cell_phi(
     particles_per_cell: u32,
     phi: &mut Vec<f32>,
 ) {
+    cell_phi_with_solids(
+        grid,
+        cell_type,
+        positions,
+        bins,
+        particles_per_cell,
+        None,
+        glam::Vec3::ZERO,
+        phi,
+    );
+}
+
+/// The obstacles' signed distance φ_s (m, negative inside) and its gradient at world position `x`,
+/// trilinear in the node values `node_phi` (`SolidField::node_phi`, (nx+1)(ny+1)(nz+1) nodes,
+/// x fastest; `x` is clamped to the grid). The gradient is that of the trilinear interpolant in
+/// the node cell holding `x` (dimensionless and not normalised: shorter than 1 where the surface
+/// curves within the cell).
+pub fn solid_distance(grid: &Grid, node_phi: &[f32], x: glam::Vec3) -> (f32, glam::Vec3) {
+    let [nx, ny, nz] = grid.dims;
+    let (mx, my) = (nx + 1, ny + 1);
+    let inv_dx = 1.0 / grid.dx;
+    // Base node and fraction per axis; the base stays one node short of the last, so that the
+    // cell's eight nodes exist, and the fraction is clamped to the cell.
+    let axis = |v: f32, n: usize| -> (usize, f32) {
+        let f = v * inv_dx;
+        let b = (f.floor().max(0.0) as usize).min(n - 1);
+        (b, (f - b as f32).clamp(0.0, 1.0))
+    };
+    let (i, tx) = axis(x.x, nx);
+    let (j, ty) = axis(x.y, ny);
+    let (k, tz) = axis(x.z, nz);
+    let n = |a: usize, b: usize, c: usize| node_phi[(i + a) + mx * ((j + b) + my * (k + c))];
+    let (sx, sy, sz) = (1.0 - tx, 1.0 - ty, 1.0 - tz);
+    // The four edges along x, their values at tx and their differences along x.
+    let e00 = sx * n(0, 0, 0) + tx * n(1, 0, 0);
+    let e10 = sx * n(0, 1, 0) + tx * n(1, 1, 0);
+    let e01 = sx * n(0, 0, 1) + tx * n(1, 0, 1);
+    let e11 = sx * n(0, 1, 1) + tx * n(1, 1, 1);
+    let d00 = n(1, 0, 0) - n(0, 0, 0);
+    let d10 = n(1, 1, 0) - n(0, 1, 0);
+    let d01 = n(1, 0, 1) - n(0, 0, 1);
+    let d11 = n(1, 1, 1) - n(0, 1, 1);
+    let f0 = sy * e00 + ty * e10;
+    let f1 = sy * e01 + ty * e11;
+    let value = sz * f0 + tz * f1;
+    let gx = sz * (sy * d00 + ty * d10) + tz * (sy * d01 + ty * d11);
+    let gy = sz * (e10 - e00) + tz * (e11 - e01);
+    let gz = f1 - f0;
+    (value, glam::Vec3::new(gx, gy, gz) * inv_dx)
+}
+
+/// [`cell_phi`] with obstacles (`node_phi`: `SolidField::node_phi`, `None` without any, which is
+/// [`cell_phi`] bit for bit): as the domain walls reflect the particles, so do the solids, so that
+/// a solid does not push x̄ away from itself (module docs, "Obstacles"). `down` is gravity's unit
+/// direction (zero without gravity); the images keep their heights along it.
+#[allow(clippy::too_many_arguments)]
+pub fn cell_phi_with_solids(
+    grid: &Grid,
+    cell_type: &[CellType],
+    positions: &[glam::Vec3],
+    bins: &CellBins,
+    particles_per_cell: u32,
+    node_phi: Option<&[f32]>,
+    down: glam::Vec3,
+    phi: &mut Vec<f32>,
+) {
     let (r, big_r) = radii(grid.dx, particles_per_cell);
     let inv_r2 = 1.0 / (big_r * big_r);
     let [nx, ny, nz] = grid.dims;
+    let (mx, my) = (nx + 1, ny + 1);
     phi.resize(grid.cell_count(), 0.0);
     phi.par_iter_mut().enumerate().for_each(|(c, out)| {
         if !in_band(grid, cell_type, c) {
@@ -178,6 +261,18 @@ pub fn cell_phi(
         let [i, j, k] = grid.cell_coords(c);
         let x = glam::Vec3::new(i as f32 + 0.5, j as f32 + 0.5, k as f32 + 0.5) * grid.dx;
         let extent = grid.extent();
+        // Whether a solid lies within reach of this cell's kernel: only then are the particles'
+        // mirror images across it searched for. A particle's image lies within R of x only if
+        // the solid's surface does, so the test is φ_s(x) < R, on the mean of the cell's eight
+        // node values, with a cell's margin for the interpolation's error on a curved surface.
+        let solids = node_phi.filter(|np| {
+            let mut sum = 0.0;
+            for n in 0..8 {
+                let (a, b, d) = (i + (n & 1), j + ((n >> 1) & 1), k + (n >> 2));
+                sum += np[a + mx * (b + my * d)];
+            }
+            sum * 0.125 < big_r + grid.dx
+        });
         let (mut sw, mut sx) = (0.0f32, glam::Vec3::ZERO);
         // Neighbour offsets −1, 0, 1 per axis; one beyond a domain wall reads the mirror image of
         // the cell inside it (particles reflected across the wall), so that the wall does not
@@ -212,6 +307,49 @@ pub fn cell_phi(
                             let w = s * s * s;
                             sw += w;
                             sx += w * d;
+                        }
+                        let Some(np) = solids else { continue };
+                        // The particle's image across the solid: reflected across the vertical
+                        // plane (the one holding gravity's direction `down`) through the nearest
+                        // point of the solid's surface, p − 2φ_s(p)·(n − (n·ĝ)ĝ), n the unit
+                        // gradient of φ_s (the trilinear gradient is shorter than 1 where the
+                        // surface curves). A reflection across a vertical plane keeps every
+                        // point's height, so a level surface's image is level at the same height:
+                        // across the solid's own tangent plane instead, a surface meeting a
+                        // sloping solid (a sphere below its equator) would be mirrored into a
+                        // slope and bend the level set (a still pool around a piercing sphere
+                        // then moved at 0.11 m/s, 0.04 this way). Without gravity ĝ = 0 and it
+                        // is the tangent plane's reflection. Only particles within R of a solid
+                        // have an image within R of x, and only images inside a solid count
+                        // (where the solid's surface is level, n − (n·ĝ)ĝ vanishes and the image
+                        // would be the particle itself). Its offset from x is the wall-mirrored
+                        // particle's offset d minus the wall-mirrored shift, the same image as
+                        // mirroring the solid's image across the walls, with the offsets' finer
+                        // rounding.
+                        let xp = positions[p as usize];
+                        let (phi_s, g) = solid_distance(grid, np, xp);
+                        let len = g.length();
+                        if !(phi_s < big_r && len > 0.0) {
+                            continue;
+                        }
+                        let n = g / len;
+                        let mut step = (n - n.dot(down) * down) * (2.0 * phi_s);
+                        let inside = solid_distance(grid, np, xp - step).0 < 0.0;
+                        if !inside {
+                            continue;
+                        }
+                        for a in 0..3 {
+                            if mirror[a] != 0 {
+                                step[a] = -step[a];
+                            }
+                        }
+                        let e = d - step;
+                        let q = (e.x * e.x + e.y * e.y + e.z * e.z) * inv_r2;
+                        if q < 1.0 {
+                            let s = 1.0 - q;
+                            let w = s * s * s;
+                            sw += w;
+                            sx += w * e;
                         }
                     }
                 }

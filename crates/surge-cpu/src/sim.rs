@@ -291,12 +291,16 @@ impl CpuSimulation {
     /// `scratch.ghost_system` (a copy of the first-order `scratch.system`, built first).
     fn ghost_system(&mut self) {
         let sc = &mut self.scratch;
-        crate::ghost::cell_phi(
+        crate::ghost::cell_phi_with_solids(
             &self.grid,
             &self.field.cell_type,
             &self.particles.positions,
             &sc.bins,
             self.scene.solver.particles_per_cell,
+            self.solids.as_ref().map(|s| &s.node_phi[..]),
+            glam::DVec3::from(self.scene.physics.gravity)
+                .normalize_or_zero()
+                .as_vec3(),
             &mut sc.ghost_phi,
         );
         sc.ghost_system.clone_from(&sc.system);

@@ -439,6 +439,7 @@ pub fn correct_volume(
 /// types, the solids' node distances (`node_phi`, with obstacles) and the substep's system only. It reads neither the velocities nor the pressure, so the
 /// simulation runs it beside the pressure solve. Returns `None` when nothing is to be corrected
 /// (κ = 0 or no cell with an excess ≠ 0).
+#[allow(clippy::too_many_arguments)]
 pub fn solve_correction(
     grid: &Grid,
     bins: &CellBins,

@@ -153,9 +153,28 @@ fn fast_paddle_never_holds_a_particle_and_pushes_the_liquid() {
 /// which drains the pool into the sphere.
 #[test]
 fn pool_around_a_sphere_stays_at_rest() {
+    let worst = pool_around_a_sphere(surge_core::FreeSurface::CellCentre);
+    eprintln!("sphere in a still pool: max speed {worst:.3e} m/s");
+    assert!(worst < 1e-5, "spurious speed {worst} m/s");
+}
+
+/// [`pool_around_a_sphere_stays_at_rest`] under the ghost-fluid surface: the sphere's top lies
+/// 0.032 m below the surface, beyond the reach of the level set's kernel, so its mirror images
+/// (`surge_cpu::ghost::cell_phi_with_solids`) are never searched for and the pool stays at rest
+/// as without the sphere (measured 8e-7 m/s).
+#[test]
+fn ghost_fluid_pool_around_a_sphere_stays_at_rest() {
+    let worst = pool_around_a_sphere(surge_core::FreeSurface::GhostFluid);
+    eprintln!("sphere in a still pool, ghost fluid: max speed {worst:.3e} m/s");
+    assert!(worst < 1e-5, "spurious speed {worst} m/s");
+}
+
+/// Ten frames of a still pool around a submerged sphere; the largest particle speed, m/s.
+fn pool_around_a_sphere(free_surface: surge_core::FreeSurface) -> f64 {
     let dx = 0.01;
     let mut scene = tank([0.16, 0.16, 0.16], dx, [0.16, 0.13, 0.16]);
     scene.time.fps = 30.0;
+    scene.solver.free_surface = free_surface;
     scene.obstacles = vec![Obstacle {
         shape: ObstacleShape::Sphere { radius: 0.037 },
         center: [0.083, 0.061, 0.078],
@@ -175,8 +194,48 @@ fn pool_around_a_sphere_stays_at_rest() {
         assert_eq!(s.particles_in_solid, 0);
     }
     assert_eq!(violations(&scene, sim.positions(), sim.time()), 0);
-    eprintln!("sphere in a still pool: max speed {worst:.3e} m/s");
-    assert!(worst < 1e-5, "spurious speed {worst} m/s");
+    worst
+}
+
+/// A still pool 6 cells deep around a sphere of radius 2 cells whose centre lies a cell below the
+/// surface, under the ghost-fluid surface, for one second. Beside the sphere the level set's
+/// kernel finds no particles inside it; before the solids mirrored the particles
+/// (`surge_cpu::ghost::cell_phi_with_solids`), x̄ moved away from the sphere, eight cut cells at
+/// the waterline had φ > 0 at their centres (θ = THETA_MIN, p ≈ 0 inside the liquid) and the pool
+/// moved at 0.27 m/s after one frame, 0.62 m/s within the second. With the images the surface
+/// beside the sphere is placed within 0.1Δx of the level elsewhere, not exactly there (the images
+/// of the seeding lattice across a curved surface are no lattice), so the pool still moves, at
+/// 1.9e-2 m/s after one frame and 4.0e-2 m/s at most, decaying to 3e-3 m/s by the end of the
+/// second: the bound pins that, far from rest (the cell-centre surface: 6.5e-7 m/s).
+#[test]
+fn ghost_fluid_pool_around_a_piercing_sphere_stays_near_rest() {
+    let mut scene = tank([0.24, 0.12, 0.08], 0.01, [0.24, 0.06, 0.08]);
+    scene.solver.free_surface = surge_core::FreeSurface::GhostFluid;
+    scene.time.fps = 30.0;
+    scene.obstacles = vec![Obstacle {
+        shape: ObstacleShape::Sphere { radius: 0.02 },
+        center: [0.08, 0.05, 0.04],
+        rotation: [0.0; 3],
+        keyframes: vec![],
+    }];
+    let mut sim = CpuSimulation::new(&scene).expect("valid");
+    let (mut worst, mut first, mut last) = (0.0f64, 0.0f64, 0.0f64);
+    for f in 0..30 {
+        let s = sim.advance_frame().expect("stable");
+        assert_eq!(s.particles_in_solid, 0);
+        worst = worst.max(s.max_speed);
+        if f == 0 {
+            first = s.max_speed;
+        }
+        last = s.max_speed;
+    }
+    assert_eq!(violations(&scene, sim.positions(), sim.time()), 0);
+    eprintln!(
+        "piercing sphere in a still pool, ghost fluid: max speed {first:.3e} m/s after one \
+         frame, {worst:.3e} m/s over one second, {last:.3e} m/s at its end"
+    );
+    assert!(worst < 6e-2, "spurious speed {worst} m/s");
+    assert!(last < 1e-2, "spurious speed {last} m/s at the end");
 }
 
 /// Determinism with obstacles, and the multigrid solver on the weighted system: a dam break into a

@@ -545,6 +545,14 @@ impl GpuSimulation {
                 &field,
                 &scratch,
                 obstacles.as_ref().map(|o| &o.buffers.open),
+                (
+                    obstacles.as_ref().map(|o| &o.buffers.node_phi),
+                    // As the CPU's `CpuSimulation::ghost_system`: normalised in f64.
+                    glam::DVec3::from(ph.gravity)
+                        .normalize_or_zero()
+                        .as_vec3()
+                        .to_array(),
+                ),
                 (sizes.cells as u32, sizes.faces as u32),
             ))
         } else {

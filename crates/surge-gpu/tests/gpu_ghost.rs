@@ -159,6 +159,7 @@ fn run_ghost(ctx: &GpuContext, pass: &GhostPass, st: &State, chunk: u64) -> Gpu 
         &field,
         &scratch,
         &open,
+        (None, [0.0, -1.0, 0.0]),
         (grid.cell_count() as u64, faces as u64),
     );
     // Stale values everywhere the pass writes: it must need nothing cleared.

@@ -3,7 +3,8 @@
 //! beyond it (checked at every frame with surge-core's exact distance, independently of the
 //! GPU's own count), a pool around a sphere stays at rest, a short run with a rotated box and
 //! a moving sphere agrees with the CPU backend, and so do a few substeps of the ghost-fluid surface
-//! and surface tension around a sphere that cuts the liquid surface.
+//! and surface tension around a sphere that cuts the liquid surface, and a ghost-fluid still pool
+//! around a sphere that pierces its surface moves as slowly as the CPU's.
 
 use glam::Vec3;
 use surge_core::reference::tank;
@@ -152,6 +153,59 @@ fn pool_around_a_sphere_stays_at_rest_on_the_gpu() {
     assert_eq!(violations(&scene, &x, sim.time()), 0);
     eprintln!("GPU sphere in a still pool: max speed {worst:.3e} m/s");
     assert!(worst < 1e-5, "spurious speed {worst} m/s");
+}
+
+/// A still pool around a sphere that pierces its surface, under the ghost-fluid surface: the
+/// CPU test's scene (`obstacles.rs`, `ghost_fluid_pool_around_a_piercing_sphere_stays_near_rest`)
+/// for six frames. The level set mirrors the particles across the sphere as on the CPU
+/// (`ghost_phi.wgsl`), so the pool moves as slowly as the CPU's (1.9e-2 m/s after one frame;
+/// without the images 0.27 m/s): the first frame's speed within 10 % of the CPU's, the worst
+/// below the CPU test's bound.
+#[test]
+fn ghost_fluid_pool_around_a_piercing_sphere_on_the_gpu_follows_the_cpu() {
+    let Some(ctx) = test_context() else { return };
+    let (device, queue) = (&ctx.device, &ctx.queue);
+    let mut scene = tank([0.24, 0.12, 0.08], 0.01, [0.24, 0.06, 0.08]);
+    scene.solver.free_surface = surge_core::FreeSurface::GhostFluid;
+    scene.time.fps = 30.0;
+    scene.obstacles = vec![Obstacle {
+        shape: ObstacleShape::Sphere { radius: 0.02 },
+        center: [0.08, 0.05, 0.04],
+        rotation: [0.0; 3],
+        keyframes: vec![],
+    }];
+    let started = std::time::Instant::now();
+    let mut gpu = GpuSimulation::new(device, queue, &scene).expect("valid");
+    let mut cpu = CpuSimulation::new(&scene).expect("valid");
+    let (mut gpu_speeds, mut cpu_speeds) = (Vec::new(), Vec::new());
+    for _ in 0..6 {
+        let g = gpu.frame(device, queue, None).expect("GPU stable");
+        assert_eq!(g.particles_in_solid, 0);
+        gpu_speeds.push(g.max_speed);
+        cpu_speeds.push(cpu.advance_frame().expect("CPU stable").max_speed);
+    }
+    let (x, _) = gpu.read_particles(device, queue).expect("readback");
+    assert_eq!(violations(&scene, &x, gpu.time()), 0);
+    let worst = gpu_speeds.iter().copied().fold(0.0, f64::max);
+    let list = |v: &[f64]| {
+        v.iter()
+            .map(|s| format!("{s:.3e}"))
+            .collect::<Vec<_>>()
+            .join(" ")
+    };
+    eprintln!(
+        "GPU piercing sphere in a still pool, ghost fluid: max speed per frame {} m/s (CPU {}); \
+         {:.1} s",
+        list(&gpu_speeds),
+        list(&cpu_speeds),
+        started.elapsed().as_secs_f64()
+    );
+    let gap = (gpu_speeds[0] - cpu_speeds[0]).abs();
+    assert!(
+        gap <= 0.1 * cpu_speeds[0],
+        "first frame: GPU {gpu_speeds:?} CPU {cpu_speeds:?}"
+    );
+    assert!(worst < 6e-2, "spurious speed {worst} m/s");
 }
 
 /// A dam break into a rotated box and a moving sphere, PCG and MGPCG: the GPU follows the CPU

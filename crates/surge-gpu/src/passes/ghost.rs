@@ -20,7 +20,7 @@ use crate::kernel::{Binding, ChunkBindGroup, ComputeKernel};
 use crate::timestamps::Encoder;
 
 /// Bind group 0 of `ghost_phi.wgsl` (`accumulate`, `finish`), in `@binding` order.
-pub(crate) const PHI_BINDINGS: [Binding; 9] = [
+pub(crate) const PHI_BINDINGS: [Binding; 10] = [
     Binding::Uniform,
     Binding::Uniform,
     Binding::ReadOnly,
@@ -30,6 +30,7 @@ pub(crate) const PHI_BINDINGS: [Binding; 9] = [
     Binding::ReadWrite,
     Binding::Uniform,
     Binding::ReadWrite,
+    Binding::ReadOnly,
 ];
 
 /// Bind group 0 of `ghost_faces.wgsl`, in `@binding` order.
@@ -92,8 +93,11 @@ impl GhostPass {
     /// Creates the pass's buffers (`cells` cells, `faces` faces) and binds: params, the level
     /// set's radii `radius` r and `kernel_radius` R (m, `surge_cpu::ghost::radii`),
     /// `field.cell_type`, per chunk its `positions` and `info`, the bins `scratch.cell_offset` and
-    /// `particles.sorted` (as the bin pass leaves them), and `open`, the face open fractions the
-    /// weights start from (all 1 without obstacles).
+    /// `particles.sorted` (as the bin pass leaves them), `open`, the face open fractions the
+    /// weights start from (all 1 without obstacles), and the obstacles' node distances
+    /// `node_phi` (`SolidBuffers::node_phi`, `None` without obstacles) with gravity's unit
+    /// direction `down` (zero without gravity), across which the level set mirrors the particles
+    /// beside a solid (`surge_cpu::ghost::cell_phi_with_solids`).
     #[allow(clippy::too_many_arguments)]
     pub fn bind(
         &self,
@@ -104,6 +108,7 @@ impl GhostPass {
         field: &FieldBuffers,
         scratch: &ScratchBuffers,
         open: &wgpu::Buffer,
+        (node_phi, down): (Option<&wgpu::Buffer>, [f32; 3]),
         (cells, faces): (u64, u64),
     ) -> GhostBindings {
         let storage = |name: &str, bytes: u64| {
@@ -123,12 +128,20 @@ impl GhostPass {
         let acc = storage("surge.ghost_acc", cells * 16);
         let weight = storage("surge.ghost_weight", faces * 4);
         let theta = storage("surge.ghost_theta", faces * 4);
-        let values = [
-            radius,
-            kernel_radius,
-            surge_core::surface::GHOST_THETA_MIN,
-            0.0,
+        // (r, R, θ_min, has_solids) and (down, 0); `ghost_faces.wgsl` reads the first four only.
+        let values: [u32; 8] = [
+            radius.to_bits(),
+            kernel_radius.to_bits(),
+            surge_core::surface::GHOST_THETA_MIN.to_bits(),
+            u32::from(node_phi.is_some()),
+            down[0].to_bits(),
+            down[1].to_bits(),
+            down[2].to_bits(),
+            0,
         ];
+        // Without obstacles `node_phi` is never read: any buffer that no other binding of the
+        // group writes fills the slot.
+        let node_phi = node_phi.unwrap_or(&field.weight);
         let uniform = crate::alloc::buffer_init(
             device,
             &wgpu::util::BufferInitDescriptor {
@@ -148,6 +161,7 @@ impl GhostPass {
                 &acc,
                 &chunk.info,
                 &phi,
+                node_phi,
             ]
         });
         let face_group = self.faces.bind(
@@ -195,7 +209,8 @@ impl GhostPass {
 }
 
 impl GhostBindings {
-    /// The uniform block (r, R, θ_min, 0) the kernels read.
+    /// The uniform block the kernels read: (r, R, θ_min, has_solids) and (ĝ, 0), ĝ gravity's unit
+    /// direction.
     pub fn uniform(&self) -> &wgpu::Buffer {
         &self.uniform
     }
@@ -233,7 +248,9 @@ impl GhostRun {
     /// Creates and binds the pass for a grid of `cells` cells and `faces` faces seeded with
     /// `particles_per_cell` particles of cell size `dx` m. `open` holds the obstacles' face open
     /// fractions (`SolidBuffers::open`, which the solid pass keeps current every substep), `None`
-    /// without obstacles (every face open: an all-one buffer is made).
+    /// without obstacles (every face open: an all-one buffer is made); `solids` their node
+    /// distances (`SolidBuffers::node_phi`, also kept current by the solid pass; `None` without
+    /// obstacles) and gravity's unit direction (see [`GhostPass::bind`]).
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         device: &wgpu::Device,
@@ -244,6 +261,7 @@ impl GhostRun {
         field: &FieldBuffers,
         scratch: &ScratchBuffers,
         open: Option<&wgpu::Buffer>,
+        solids: (Option<&wgpu::Buffer>, [f32; 3]),
         (cells, faces): (u32, u32),
     ) -> Self {
         let open = match open {
@@ -265,6 +283,7 @@ impl GhostRun {
             field,
             scratch,
             &open,
+            solids,
             (u64::from(cells), u64::from(faces)),
         );
         Self {
