@@ -504,10 +504,13 @@ fn storage_binding_limit_is_checked_before_allocation() {
     GpuSimulation::new(&ctx.device, &ctx.queue, &scene).expect("a normal scene is accepted");
 }
 
-/// docs/NUMERICS.md, "Validation cases", case 3 on the GPU, the CPU test's case
-/// (`surge-cpu/tests/physics.rs`): 0.1 m tank, 0.05 m deep, surface η = a cos(kx) with a = 5 mm on
-/// 96 cells across, released from rest; the period of the centre of mass x must be within 3 % of
-/// linear theory, T = 0.37372 s.
+/// docs/NUMERICS.md, "Validation cases", case 3 on the GPU with the ghost-fluid surface: the CPU
+/// test's tank (`surge-cpu/tests/physics.rs`: 0.1 m, 0.05 m deep, surface η = a cos(kx) with
+/// a = 5 mm, released from rest) on 48 cells across, so 2.4 cells of amplitude; the period of the
+/// centre of mass x must be within issue 18's 2 % of linear theory, T = 0.37372 s (measured
+/// +1.05 %, 43 s on lavapipe). The cell-centre condition is +4.28 % off on this grid; it ran here
+/// on 96 cells (+1.85 % at 4.8 cells), which took 107 s of CI, and the CPU tests check it at three
+/// amplitudes.
 ///
 /// The solver is pinned to MGPCG (what `auto` picks on the GPU): its solves stop at their f32
 /// floor, 8 iterations a substep on this nearly still tank, 0.22 of PCG's wall time a frame
@@ -516,8 +519,9 @@ fn storage_binding_limit_is_checked_before_allocation() {
 fn sloshing_first_mode_period_matches_linear_theory() {
     let Some(ctx) = test_context() else { return };
     let t0 = Instant::now();
-    let mut case = Sloshing::new(96, 0.005);
+    let mut case = Sloshing::new(48, 0.005);
     case.scene.solver.pressure = PressureSolver::Mgpcg;
+    case.scene.solver.free_surface = surge_core::FreeSurface::GhostFluid;
     let velocities = vec![Vec3::ZERO; case.positions.len()];
     let mut sim = GpuSimulation::from_particles(
         &ctx.device,
