@@ -120,6 +120,18 @@ fn centre(q: vec3<u32>) -> vec3<f32> {
     return (vec3<f32>(q) + vec3<f32>(0.5)) * params.dx;
 }
 
+// One particle (or its image across a solid) at offset e from the cell centre into the running sums (Σw·e, Σw):
+// weight (1 − |e|²/R²)³ within R, nothing beyond (twin: the `add` closure of surge_cpu::ghost::cell_phi_with_solids,
+// the same operations in the same order).
+fn add_term(sum: ptr<function, vec4<f32>>, e: vec3<f32>, inv_r2: f32) {
+    let r2 = (e.x * e.x + e.y * e.y + e.z * e.z) * inv_r2;
+    if r2 < 1.0 {
+        let s1 = 1.0 - r2;
+        let w = s1 * s1 * s1;
+        *sum += vec4<f32>(w * e, w);
+    }
+}
+
 @compute @workgroup_size(WG)
 fn accumulate(@builtin(global_invocation_id) gid: vec3<u32>) {
     let c = thread_index(gid);
@@ -176,12 +188,7 @@ fn accumulate(@builtin(global_invocation_id) gid: vec3<u32>) {
                         }
                     }
                     let e = xp - x;
-                    let r2 = (e.x * e.x + e.y * e.y + e.z * e.z) * inv_r2;
-                    if r2 < 1.0 {
-                        let s1 = 1.0 - r2;
-                        let w = s1 * s1 * s1;
-                        sum += vec4<f32>(w * e, w);
-                    }
+                    add_term(&sum, e, inv_r2);
                     if !solids {
                         continue;
                     }
@@ -202,13 +209,7 @@ fn accumulate(@builtin(global_invocation_id) gid: vec3<u32>) {
                             step[a] = -step[a];
                         }
                     }
-                    let e2 = e - step;
-                    let q2 = (e2.x * e2.x + e2.y * e2.y + e2.z * e2.z) * inv_r2;
-                    if q2 < 1.0 {
-                        let s2 = 1.0 - q2;
-                        let w2 = s2 * s2 * s2;
-                        sum += vec4<f32>(w2 * e2, w2);
-                    }
+                    add_term(&sum, e - step, inv_r2);
                 }
             }
         }

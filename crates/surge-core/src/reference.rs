@@ -22,6 +22,23 @@ pub fn tank(size: [f64; 3], dx: f64, fluid_max: [f64; 3]) -> Scene {
     s
 }
 
+/// A still pool pierced by an obstacle: 24 × 12 × 8 cells of 1 cm, the liquid 6 cells deep, around
+/// a sphere of radius 2 cm whose centre lies a cell below the surface, under the ghost-fluid
+/// surface, 30 fps. The case of the level set beside a solid that breaks the surface
+/// (docs/NUMERICS.md, "The free surface boundary"), on both backends.
+pub fn piercing_sphere_pool() -> Scene {
+    let mut scene = tank([0.24, 0.12, 0.08], 0.01, [0.24, 0.06, 0.08]);
+    scene.solver.free_surface = crate::FreeSurface::GhostFluid;
+    scene.time.fps = 30.0;
+    scene.obstacles = vec![crate::Obstacle {
+        shape: crate::ObstacleShape::Sphere { radius: 0.02 },
+        center: [0.08, 0.05, 0.04],
+        rotation: [0.0; 3],
+        keyframes: vec![],
+    }];
+    scene
+}
+
 /// docs/NUMERICS.md, "Validation cases", case 3: a standing wave in a tank of length `length`,
 /// still depth `depth`, surface η = a cos(kx), k = π/L, released from rest.
 #[derive(Clone, Debug)]

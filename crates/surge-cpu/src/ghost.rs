@@ -274,6 +274,17 @@ pub fn cell_phi_with_solids(
             sum * 0.125 < big_r + grid.dx
         });
         let (mut sw, mut sx) = (0.0f32, glam::Vec3::ZERO);
+        // One particle (or image) at offset d from x into the weighted sums: weight (1 − d²/R²)³
+        // within R (shaders/ghost_phi.wgsl's `add_term`, the same operations in the same order).
+        let mut add = |d: glam::Vec3| {
+            let q = (d.x * d.x + d.y * d.y + d.z * d.z) * inv_r2;
+            if q < 1.0 {
+                let s = 1.0 - q;
+                let w = s * s * s;
+                sw += w;
+                sx += w * d;
+            }
+        };
         // Neighbour offsets −1, 0, 1 per axis; one beyond a domain wall reads the mirror image of
         // the cell inside it (particles reflected across the wall), so that the wall does not
         // pull x̄ inwards and a level surface stays level up to the wall.
@@ -301,13 +312,7 @@ pub fn cell_phi_with_solids(
                             }
                         }
                         let d = xp - x;
-                        let q = (d.x * d.x + d.y * d.y + d.z * d.z) * inv_r2;
-                        if q < 1.0 {
-                            let s = 1.0 - q;
-                            let w = s * s * s;
-                            sw += w;
-                            sx += w * d;
-                        }
+                        add(d);
                         let Some(np) = solids else { continue };
                         // The particle's image across the solid: reflected across the vertical
                         // plane (the one holding gravity's direction `down`) through the nearest
@@ -343,14 +348,7 @@ pub fn cell_phi_with_solids(
                                 step[a] = -step[a];
                             }
                         }
-                        let e = d - step;
-                        let q = (e.x * e.x + e.y * e.y + e.z * e.z) * inv_r2;
-                        if q < 1.0 {
-                            let s = 1.0 - q;
-                            let w = s * s * s;
-                            sw += w;
-                            sx += w * e;
-                        }
+                        add(d - step);
                     }
                 }
             }

@@ -209,15 +209,7 @@ fn pool_around_a_sphere(free_surface: surge_core::FreeSurface) -> f64 {
 /// second: the bound pins that, far from rest (the cell-centre surface: 6.5e-7 m/s).
 #[test]
 fn ghost_fluid_pool_around_a_piercing_sphere_stays_near_rest() {
-    let mut scene = tank([0.24, 0.12, 0.08], 0.01, [0.24, 0.06, 0.08]);
-    scene.solver.free_surface = surge_core::FreeSurface::GhostFluid;
-    scene.time.fps = 30.0;
-    scene.obstacles = vec![Obstacle {
-        shape: ObstacleShape::Sphere { radius: 0.02 },
-        center: [0.08, 0.05, 0.04],
-        rotation: [0.0; 3],
-        keyframes: vec![],
-    }];
+    let scene = surge_core::reference::piercing_sphere_pool();
     let mut sim = CpuSimulation::new(&scene).expect("valid");
     let (mut worst, mut first, mut last) = (0.0f64, 0.0f64, 0.0f64);
     for f in 0..30 {

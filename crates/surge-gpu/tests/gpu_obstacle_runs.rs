@@ -165,15 +165,7 @@ fn pool_around_a_sphere_stays_at_rest_on_the_gpu() {
 fn ghost_fluid_pool_around_a_piercing_sphere_on_the_gpu_follows_the_cpu() {
     let Some(ctx) = test_context() else { return };
     let (device, queue) = (&ctx.device, &ctx.queue);
-    let mut scene = tank([0.24, 0.12, 0.08], 0.01, [0.24, 0.06, 0.08]);
-    scene.solver.free_surface = surge_core::FreeSurface::GhostFluid;
-    scene.time.fps = 30.0;
-    scene.obstacles = vec![Obstacle {
-        shape: ObstacleShape::Sphere { radius: 0.02 },
-        center: [0.08, 0.05, 0.04],
-        rotation: [0.0; 3],
-        keyframes: vec![],
-    }];
+    let scene = surge_core::reference::piercing_sphere_pool();
     let started = std::time::Instant::now();
     let mut gpu = GpuSimulation::new(device, queue, &scene).expect("valid");
     let mut cpu = CpuSimulation::new(&scene).expect("valid");
