@@ -28,3 +28,22 @@ pub(crate) fn buffer_init(
     CREATED.fetch_add(size, Ordering::Relaxed);
     device.create_buffer_init(desc)
 }
+
+/// A read-only storage buffer of `count` f32, every one `value`, counted: the constant per-face
+/// fields that stand in for an absent pass (all-open face fractions, θ = 1, no jump), with which
+/// the kernels that read them change no bit.
+pub(crate) fn constant_f32(
+    device: &wgpu::Device,
+    label: &str,
+    value: f32,
+    count: usize,
+) -> wgpu::Buffer {
+    buffer_init(
+        device,
+        &wgpu::util::BufferInitDescriptor {
+            label: Some(label),
+            contents: bytemuck::cast_slice(&vec![value; count]),
+            usage: wgpu::BufferUsages::STORAGE,
+        },
+    )
+}

@@ -266,14 +266,7 @@ impl GhostRun {
     ) -> Self {
         let open = match open {
             Some(o) => o.clone(),
-            None => crate::alloc::buffer_init(
-                device,
-                &wgpu::util::BufferInitDescriptor {
-                    label: Some("surge.face_open_all"),
-                    contents: bytemuck::cast_slice(&vec![1.0f32; faces as usize]),
-                    usage: wgpu::BufferUsages::STORAGE,
-                },
-            ),
+            None => crate::alloc::constant_f32(device, "surge.face_open_all", 1.0, faces as usize),
         };
         let bindings = pass.bind(
             device,

@@ -746,14 +746,7 @@ impl PressurePass {
     ) -> PressureBindings {
         // Every face open: the weighted stencil is then the unweighted one, bit for bit.
         let faces = (field.velocity.size() / 4) as usize;
-        let ones = crate::alloc::buffer_init(
-            device,
-            &wgpu::util::BufferInitDescriptor {
-                label: Some("surge.face_open_all"),
-                contents: bytemuck::cast_slice(&vec![1.0f32; faces]),
-                usage: wgpu::BufferUsages::STORAGE,
-            },
-        );
+        let ones = crate::alloc::constant_f32(device, "surge.face_open_all", 1.0, faces);
         self.bind_weighted(device, params, field, scratch, &ones)
     }
 

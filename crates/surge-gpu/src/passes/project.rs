@@ -20,27 +20,13 @@ pub(crate) const BINDINGS: [Binding; 7] = [
 /// An all-one face θ for `faces` faces (f32 per face): the cell-centre free surface's, with which
 /// the projections' division by θ changes no bit.
 pub fn unit_theta(device: &wgpu::Device, faces: usize) -> wgpu::Buffer {
-    crate::alloc::buffer_init(
-        device,
-        &wgpu::util::BufferInitDescriptor {
-            label: Some("surge.face_theta_one"),
-            contents: bytemuck::cast_slice(&vec![1.0f32; faces]),
-            usage: wgpu::BufferUsages::STORAGE,
-        },
-    )
+    crate::alloc::constant_f32(device, "surge.face_theta_one", 1.0, faces)
 }
 
 /// An all-zero face jump for `faces` faces (f32 per face, Pa): no surface tension, with which the
 /// projections' addition of the jump changes no bit.
 pub fn zero_jump(device: &wgpu::Device, faces: usize) -> wgpu::Buffer {
-    crate::alloc::buffer_init(
-        device,
-        &wgpu::util::BufferInitDescriptor {
-            label: Some("surge.face_jump_zero"),
-            contents: bytemuck::cast_slice(&vec![0.0f32; faces]),
-            usage: wgpu::BufferUsages::STORAGE,
-        },
-    )
+    crate::alloc::constant_f32(device, "surge.face_jump_zero", 0.0, faces)
 }
 
 /// Pipelines of the projection update.
