@@ -13,8 +13,14 @@
 // gradient trilinear in `node_phi`, its offset the wall-mirrored particle's offset minus the wall-mirrored shift,
 // summed right after the particle itself.
 //
+// A band cell within a solid's reach then takes φ of the first band cell of its own type out of every solid's reach
+// along the face axis closest to the direction away from the solid (surge_cpu::ghost::extend_beside_solids): in
+// `finish`, from that cell's sums.
+//
 // Particle chunks: `accumulate` runs once per chunk, in chunk order, adding the chunk's own particles to the
 // running sums (Σw·(x_p − x), Σw) in `acc` (offsets from the cell centre x, as on the CPU: they round finer) (the first chunk starts from 0); `finish` then turns the sums into φ.
+
+const GHOST_EXTEND_STEPS: u32 = 6u; // surge_core::surface::GHOST_EXTEND_STEPS
 
 struct Ghost {
     radius: f32,        // r, m
@@ -217,6 +223,62 @@ fn accumulate(@builtin(global_invocation_id) gid: vec3<u32>) {
     acc[c] = sum;
 }
 
+// φ of band cell c from its sums: |x̄ − x| − r, or R − r with no particle within R.
+fn phi_of(c: u32) -> f32 {
+    let s = acc[c];
+    if s.w > 0.0 {
+        return length(s.xyz / s.w) - ghost.radius;
+    }
+    return ghost.kernel_radius - ghost.radius;
+}
+
+// The band cell out of every solid's reach whose level set band cell c (coordinates q, within reach) takes, or
+// NO_CELL: twin of the `source` closure of surge_cpu::ghost::extend_beside_solids, the first such cell of c's type
+// within GHOST_EXTEND_STEPS cells along the face axes in the order of the level normal's |component|, each towards
+// its component's sign, every cell on the way of c's type and in the band.
+fn extend_source(c: u32, q: vec3<u32>) -> u32 {
+    let n = solid_distance(centre(q)).xyz;
+    let down = ghost.down.xyz;
+    let level = n - dot(n, down) * down;
+    // A stable sort of the three axes by |component|, largest first.
+    var axes = vec3<u32>(0u, 1u, 2u);
+    if abs(level[axes.y]) > abs(level[axes.x]) {
+        axes = axes.yxz;
+    }
+    if abs(level[axes.z]) > abs(level[axes.y]) {
+        axes = axes.xzy;
+        if abs(level[axes.y]) > abs(level[axes.x]) {
+            axes = axes.yxz;
+        }
+    }
+    let d = vec3<i32>(params.dims.xyz);
+    let t = cell_type[c];
+    for (var a = 0u; a < 3u; a++) {
+        let axis = axes[a];
+        if level[axis] == 0.0 {
+            break;
+        }
+        var step = vec3<i32>(0);
+        step[axis] = select(-1, 1, level[axis] > 0.0);
+        var m = vec3<i32>(q);
+        for (var s = 0u; s < GHOST_EXTEND_STEPS; s++) {
+            m += step;
+            if m[axis] < 0 || m[axis] >= d[axis] {
+                break;
+            }
+            let mq = vec3<u32>(m);
+            let mc = cell_index(params.dims, mq);
+            if cell_type[mc] != t || !in_band(mc, mq) {
+                break;
+            }
+            if !reaches_solid(mq) {
+                return mc;
+            }
+        }
+    }
+    return NO_CELL;
+}
+
 @compute @workgroup_size(WG)
 fn finish(@builtin(global_invocation_id) gid: vec3<u32>) {
     let c = thread_index(gid);
@@ -224,15 +286,18 @@ fn finish(@builtin(global_invocation_id) gid: vec3<u32>) {
         return;
     }
     let q = cell_coords(params.dims, c);
-    let far = ghost.kernel_radius - ghost.radius;
     if !in_band(c, q) {
-        phi[c] = select(-ghost.radius, far, cell_type[c] == CELL_AIR);
+        phi[c] = select(-ghost.radius, ghost.kernel_radius - ghost.radius, cell_type[c] == CELL_AIR);
         return;
     }
-    let s = acc[c];
-    if s.w > 0.0 {
-        phi[c] = length(s.xyz / s.w) - ghost.radius;
-    } else {
-        phi[c] = far;
+    // Within a solid's reach, the level set of the band cell it extends from, when there is one (computed from
+    // that cell's sums, so bit for bit that cell's φ).
+    var source = c;
+    if ghost.has_solids == 1u && reaches_solid(q) {
+        let m = extend_source(c, q);
+        if m != NO_CELL {
+            source = m;
+        }
     }
+    phi[c] = phi_of(source);
 }

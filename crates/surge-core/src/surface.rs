@@ -46,6 +46,14 @@ pub const GHOST_RADIUS_PER_SPACING: f32 = 0.9;
 /// Kernel radius of the ghost-fluid surface's level set in cells (`surge_cpu::ghost::KERNEL_CELLS`).
 pub const GHOST_KERNEL_CELLS: f32 = 1.5;
 
+/// Most cells the ghost-fluid level set is carried across beside an obstacle
+/// (`surge_cpu::ghost::extend_beside_solids`): a cell within reach of a solid takes the level set
+/// of the first cell out of its reach within this many cells along the axis pointing away from
+/// the solid. Reach is R + Δx = 2.5 cells from the solid's surface, and a step along the axis
+/// closest to the solid's level normal gains at least 1/√3 of a cell of distance, so 5 steps
+/// leave the reach from any cell outside the solid; one more covers a surface that curves.
+pub const GHOST_EXTEND_STEPS: u32 = 6;
+
 /// The ghost-fluid level set's radius r and kernel radius R (m) for cells of `dx` m seeded with
 /// `particles_per_cell` particles: r = [`GHOST_RADIUS_PER_SPACING`] particle spacings,
 /// R = [`GHOST_KERNEL_CELLS`] cells (`surge_cpu::ghost`).

@@ -27,16 +27,28 @@
 //! Beside a solid the particles the kernel would gather are missing, inside it, so without a
 //! correction x̄ moves away from the solid: a still pool around a sphere piercing its surface had
 //! cut cells at the waterline whose centres the level set called air (φ = +0.13Δx, θ at
-//! [`THETA_MIN`], p ≈ 0 inside the liquid) and moved at 0.27 m/s after one frame. So the solids
-//! mirror the particles as the walls do ([`cell_phi_with_solids`]): in a band cell whose kernel
-//! can reach a solid, each gathered particle within R of one also counts its image across the
-//! vertical plane through its nearest point of the solid's surface (vertical: holding gravity's
-//! direction, so that images keep their heights and a level surface stays level). That pool then
-//! moves at 1.9e-2 m/s after one frame and 4.0e-2 m/s at most over a second: the images of the
-//! seeding lattice across a curved surface are no lattice, so the surface beside the sphere is
-//! placed up to 0.1Δx off the level elsewhere, and only an exact level stays at rest (the
-//! cell-centre condition: 6.5e-7 m/s). Cells out of the solids' reach compute exactly what they
-//! compute without obstacles.
+//! [`THETA_MIN`], p ≈ 0 inside the liquid) and moved at 0.27 m/s after one frame. Two measures
+//! correct that, in this order:
+//!
+//! 1. The solids mirror the particles as the walls do ([`cell_phi_with_solids`]): in a band cell
+//!    whose kernel can reach a solid ([`reaches_solid`]), each gathered particle within R of one
+//!    also counts its image across the vertical plane through its nearest point of the solid's
+//!    surface (vertical: holding gravity's direction, so that images keep their heights and a
+//!    level surface stays level). Alone, that left the pool moving at 1.9e-2 m/s after one frame
+//!    and 4.0e-2 m/s at most over a second: the images of the seeding lattice across a curved
+//!    surface are no lattice, so the surface beside the sphere was placed up to 0.1Δx off the
+//!    level elsewhere.
+//! 2. A band cell within a solid's reach then takes φ, bit for bit, from the nearest band cell of
+//!    its own type out of every solid's reach along the face axis that points away from the solid
+//!    most nearly level (`extend_beside_solids`): a level surface is placed beside the solid
+//!    exactly where it is placed away from it, as if it met the solid at a right angle. That pool
+//!    stays at rest (7.6e-7 m/s at most over a second; the cell-centre condition: 6.5e-7 m/s).
+//!    Where no such cell lies within [`surge_core::surface::GHOST_EXTEND_STEPS`] cells (a gap
+//!    between solids or between a solid and a wall, a surface that crosses a cell layer on the
+//!    way, a solid whose surface is level there, such as the top of a box just under the surface),
+//!    the cell keeps its mirrored level set.
+//!
+//! Cells out of the solids' reach compute exactly what they compute without obstacles.
 //!
 //! Only the surface band needs φ: fluid cells with an air face-neighbour and air cells with a
 //! fluid face-neighbour. Other cells get φ = −r (fluid, solid) or R − r (air) without a search, so
@@ -247,7 +259,6 @@ pub fn cell_phi_with_solids(
     let (r, big_r) = radii(grid.dx, particles_per_cell);
     let inv_r2 = 1.0 / (big_r * big_r);
     let [nx, ny, nz] = grid.dims;
-    let (mx, my) = (nx + 1, ny + 1);
     phi.resize(grid.cell_count(), 0.0);
     phi.par_iter_mut().enumerate().for_each(|(c, out)| {
         if !in_band(grid, cell_type, c) {
@@ -265,14 +276,7 @@ pub fn cell_phi_with_solids(
         // mirror images across it searched for. A particle's image lies within R of x only if
         // the solid's surface does, so the test is φ_s(x) < R, on the mean of the cell's eight
         // node values, with a cell's margin for the interpolation's error on a curved surface.
-        let solids = node_phi.filter(|np| {
-            let mut sum = 0.0;
-            for n in 0..8 {
-                let (a, b, d) = (i + (n & 1), j + ((n >> 1) & 1), k + (n >> 2));
-                sum += np[a + mx * (b + my * d)];
-            }
-            sum * 0.125 < big_r + grid.dx
-        });
+        let solids = node_phi.filter(|np| reaches_solid(grid, np, [i, j, k], big_r));
         let (mut sw, mut sx) = (0.0f32, glam::Vec3::ZERO);
         // One particle (or image) at offset d from x into the weighted sums: weight (1 − d²/R²)³
         // within R (shaders/ghost_phi.wgsl's `add_term`, the same operations in the same order).
@@ -362,6 +366,89 @@ pub fn cell_phi_with_solids(
             big_r - r
         };
     });
+    if let Some(np) = node_phi {
+        extend_beside_solids(grid, cell_type, np, down, big_r, phi);
+    }
+}
+
+/// Whether a solid lies within reach of the level set's kernel (radius `big_r`, m) at the centre
+/// of cell `[i, j, k]`: the mean of the cell's eight node distances (`node_phi`) below R + Δx, a
+/// cell's margin for the trilinear interpolation's error on a curved surface. A particle's image
+/// across a solid lies within R of the centre only if the solid's surface does.
+pub fn reaches_solid(grid: &Grid, node_phi: &[f32], [i, j, k]: [usize; 3], big_r: f32) -> bool {
+    let [nx, ny, _] = grid.dims;
+    let (mx, my) = (nx + 1, ny + 1);
+    let mut sum = 0.0;
+    for n in 0..8 {
+        let (a, b, d) = (i + (n & 1), j + ((n >> 1) & 1), k + (n >> 2));
+        sum += node_phi[a + mx * (b + my * d)];
+    }
+    sum * 0.125 < big_r + grid.dx
+}
+
+/// Carries the level set into the band cells within reach of a solid (module docs, "Obstacles"):
+/// such a cell takes, bit for bit, φ of the first band cell of its own type out of every solid's
+/// reach along the face axis closest to the direction away from the solid, the level part
+/// `n − (n·ĝ)ĝ` of the solid's normal n at its centre (ĝ = `down`; without gravity the normal
+/// itself), within [`surge_core::surface::GHOST_EXTEND_STEPS`] cells. Along that axis a level
+/// surface keeps its height, so a still surface beside a solid is placed exactly where it is
+/// placed away from it; the level set is extended as if the surface met the solid at a right
+/// angle. A cell finds no such cell (the path leaves the grid, meets a solid, a cell out of the
+/// band or of the other type first, or the solid's surface is level there) keeps the mirrored
+/// level set `cell_phi_with_solids` gave it. Reads only cells out of reach and writes only cells
+/// within it, so the order does not matter (the GPU twin does it in place).
+fn extend_beside_solids(
+    grid: &Grid,
+    cell_type: &[CellType],
+    node_phi: &[f32],
+    down: glam::Vec3,
+    big_r: f32,
+    phi: &mut [f32],
+) {
+    let dims = grid.dims.map(|n| n as i64);
+    let source = |c: usize| -> Option<usize> {
+        let q = grid.cell_coords(c);
+        if !in_band(grid, cell_type, c) || !reaches_solid(grid, node_phi, q, big_r) {
+            return None;
+        }
+        let x = glam::Vec3::new(q[0] as f32 + 0.5, q[1] as f32 + 0.5, q[2] as f32 + 0.5) * grid.dx;
+        let n = solid_distance(grid, node_phi, x).1;
+        let level = (n - n.dot(down) * down).to_array();
+        // The face axes in the order of the level normal's |component| (the first of equals
+        // first), each towards its component's sign; an axis the normal does not lean along is
+        // not tried (with gravity along an axis, that one).
+        let mut axes = [0usize, 1, 2];
+        axes.sort_by(|&a, &b| level[b].abs().total_cmp(&level[a].abs()));
+        'axes: for axis in axes {
+            if level[axis] == 0.0 {
+                break;
+            }
+            let step = if level[axis] > 0.0 { 1 } else { -1 };
+            let mut m = q.map(|v| v as i64);
+            for _ in 0..surge_core::surface::GHOST_EXTEND_STEPS {
+                m[axis] += step;
+                if m[axis] < 0 || m[axis] >= dims[axis] {
+                    continue 'axes;
+                }
+                let mq = m.map(|v| v as usize);
+                let mc = grid.cell_index(mq[0], mq[1], mq[2]);
+                if cell_type[mc] != cell_type[c] || !in_band(grid, cell_type, mc) {
+                    continue 'axes;
+                }
+                if !reaches_solid(grid, node_phi, mq, big_r) {
+                    return Some(mc);
+                }
+            }
+        }
+        None
+    };
+    let sources: Vec<(usize, usize)> = (0..grid.cell_count())
+        .into_par_iter()
+        .filter_map(|c| source(c).map(|m| (c, m)))
+        .collect();
+    for (c, m) in sources {
+        phi[c] = phi[m];
+    }
 }
 
 /// The six face-neighbours of cell `(i, j, k)`, −x, +x, −y, +y, −z, +z: whether it lies inside the

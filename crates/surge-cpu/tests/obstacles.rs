@@ -198,17 +198,17 @@ fn pool_around_a_sphere(free_surface: surge_core::FreeSurface) -> f64 {
 }
 
 /// A still pool 6 cells deep around a sphere of radius 2 cells whose centre lies a cell below the
-/// surface, under the ghost-fluid surface, for one second. Beside the sphere the level set's
-/// kernel finds no particles inside it; before the solids mirrored the particles
-/// (`surge_cpu::ghost::cell_phi_with_solids`), x̄ moved away from the sphere, eight cut cells at
-/// the waterline had φ > 0 at their centres (θ = THETA_MIN, p ≈ 0 inside the liquid) and the pool
-/// moved at 0.27 m/s after one frame, 0.62 m/s within the second. With the images the surface
-/// beside the sphere is placed within 0.1Δx of the level elsewhere, not exactly there (the images
-/// of the seeding lattice across a curved surface are no lattice), so the pool still moves, at
-/// 1.9e-2 m/s after one frame and 4.0e-2 m/s at most, decaying to 3e-3 m/s by the end of the
-/// second: the bound pins that, far from rest (the cell-centre surface: 6.5e-7 m/s).
+/// surface, under the ghost-fluid surface, for one second: it stays at rest below 1e-6 m/s
+/// (measured 7.6e-7; the cell-centre surface 6.5e-7). Beside the sphere the level set's kernel
+/// finds no particles inside it. Without a correction x̄ moved away from the sphere, eight cut
+/// cells at the waterline had φ > 0 at their centres (θ = THETA_MIN, p ≈ 0 inside the liquid) and
+/// the pool moved at 0.27 m/s after one frame, 0.62 m/s within the second; with the particles'
+/// mirror images across the sphere alone, at 1.9e-2 m/s after one frame and 4.0e-2 m/s at most
+/// (the images of the seeding lattice across a curved surface are no lattice). The level set
+/// carried in from the cells out of the sphere's reach (`surge_cpu::ghost`, "Obstacles") places
+/// the surface beside the sphere exactly where it lies elsewhere.
 #[test]
-fn ghost_fluid_pool_around_a_piercing_sphere_stays_near_rest() {
+fn ghost_fluid_pool_around_a_piercing_sphere_stays_at_rest() {
     let scene = surge_core::reference::piercing_sphere_pool();
     let mut sim = CpuSimulation::new(&scene).expect("valid");
     let (mut worst, mut first, mut last) = (0.0f64, 0.0f64, 0.0f64);
@@ -226,8 +226,10 @@ fn ghost_fluid_pool_around_a_piercing_sphere_stays_near_rest() {
         "piercing sphere in a still pool, ghost fluid: max speed {first:.3e} m/s after one \
          frame, {worst:.3e} m/s over one second, {last:.3e} m/s at its end"
     );
-    assert!(worst < 6e-2, "spurious speed {worst} m/s");
-    assert!(last < 1e-2, "spurious speed {last} m/s at the end");
+    assert!(
+        worst < 1e-6,
+        "spurious speed {worst} m/s (last frame {last})"
+    );
 }
 
 /// Determinism with obstacles, and the multigrid solver on the weighted system: a dam break into a

@@ -156,48 +156,36 @@ fn pool_around_a_sphere_stays_at_rest_on_the_gpu() {
 }
 
 /// A still pool around a sphere that pierces its surface, under the ghost-fluid surface: the
-/// CPU test's scene (`obstacles.rs`, `ghost_fluid_pool_around_a_piercing_sphere_stays_near_rest`)
-/// for six frames. The level set mirrors the particles across the sphere as on the CPU
-/// (`ghost_phi.wgsl`), so the pool moves as slowly as the CPU's (1.9e-2 m/s after one frame;
-/// without the images 0.27 m/s): the first frame's speed within 10 % of the CPU's, the worst
-/// below the CPU test's bound.
+/// CPU test's scene (`obstacles.rs`, `ghost_fluid_pool_around_a_piercing_sphere_stays_at_rest`)
+/// for six frames. The level set mirrors the particles across the sphere and carries φ in from
+/// the cells out of its reach as on the CPU (`ghost_phi.wgsl`), so the pool stays at rest within
+/// the GPU's hydrostatic bound (1e-5 m/s; measured 4.8e-7 at most, the CPU 6.3e-7 over these frames). Without the carried
+/// level set the GPU moved at 1.9e-2 m/s after one frame, as the CPU did.
 #[test]
-fn ghost_fluid_pool_around_a_piercing_sphere_on_the_gpu_follows_the_cpu() {
+fn ghost_fluid_pool_around_a_piercing_sphere_stays_at_rest_on_the_gpu() {
     let Some(ctx) = test_context() else { return };
     let (device, queue) = (&ctx.device, &ctx.queue);
     let scene = surge_core::reference::piercing_sphere_pool();
-    let started = std::time::Instant::now();
     let mut gpu = GpuSimulation::new(device, queue, &scene).expect("valid");
-    let mut cpu = CpuSimulation::new(&scene).expect("valid");
-    let (mut gpu_speeds, mut cpu_speeds) = (Vec::new(), Vec::new());
+    let mut speeds = Vec::new();
     for _ in 0..6 {
         let g = gpu.frame(device, queue, None).expect("GPU stable");
         assert_eq!(g.particles_in_solid, 0);
-        gpu_speeds.push(g.max_speed);
-        cpu_speeds.push(cpu.advance_frame().expect("CPU stable").max_speed);
+        // A real solve ran (later frames may start from a pressure that already holds).
+        assert!(g.frame > 1 || g.pressure_iterations > 0, "{g:?}");
+        speeds.push(format!("{:.3e}", g.max_speed));
+        assert!(
+            g.max_speed < 1e-5,
+            "frame {}: spurious speed {speeds:?} m/s",
+            g.frame
+        );
     }
     let (x, _) = gpu.read_particles(device, queue).expect("readback");
     assert_eq!(violations(&scene, &x, gpu.time()), 0);
-    let worst = gpu_speeds.iter().copied().fold(0.0, f64::max);
-    let list = |v: &[f64]| {
-        v.iter()
-            .map(|s| format!("{s:.3e}"))
-            .collect::<Vec<_>>()
-            .join(" ")
-    };
     eprintln!(
-        "GPU piercing sphere in a still pool, ghost fluid: max speed per frame {} m/s (CPU {}); \
-         {:.1} s",
-        list(&gpu_speeds),
-        list(&cpu_speeds),
-        started.elapsed().as_secs_f64()
+        "GPU piercing sphere in a still pool, ghost fluid: max speed per frame {} m/s",
+        speeds.join(" ")
     );
-    let gap = (gpu_speeds[0] - cpu_speeds[0]).abs();
-    assert!(
-        gap <= 0.1 * cpu_speeds[0],
-        "first frame: GPU {gpu_speeds:?} CPU {cpu_speeds:?}"
-    );
-    assert!(worst < 6e-2, "spurious speed {worst} m/s");
 }
 
 /// A dam break into a rotated box and a moving sphere, PCG and MGPCG: the GPU follows the CPU
@@ -519,7 +507,7 @@ fn ghost_twin_with_sphere(
 ///
 /// Tolerances, and why: both backends stop their solves at ‖r‖∞ ≤ tol·‖b‖∞ (the GPU in f32, the
 /// CPU in f64), so their pressures may differ by what such a residual moves p by, a few times
-/// tol·‖b‖∞ on this small grid (measured 0.5 to 2.3 times; asserted within 10 times), and the
+/// tol·‖b‖∞ on this small grid (measured 0.5 to 7.0 times; asserted within 10 times), and the
 /// projected velocities next to the liquid by (Δt/(ρΔx)) times that (measured 0.9 to 2.4 times;
 /// within 10 times). With surface tension ‖b‖∞ is dominated by the jump over small θ (w·p_Γ/θ),
 /// so these bounds are looser than max|p| suggests; an error in the jump's weights or θ moves p

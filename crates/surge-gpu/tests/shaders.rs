@@ -415,3 +415,17 @@ fn solver_words_match_the_host() {
     assert!(checked >= 40, "only {checked} words checked");
     eprintln!("{checked} solver words match the host's");
 }
+
+/// The ghost-fluid level set's step limit beside obstacles is the host's: `ghost_phi.wgsl`'s
+/// `GHOST_EXTEND_STEPS` equals `surge_core::surface::GHOST_EXTEND_STEPS`, which the CPU twin uses.
+#[test]
+fn ghost_extension_steps_match_the_host() {
+    let file = "ghost_phi.wgsl";
+    let body = std::fs::read_to_string(shader_dir().join(file)).expect("readable shader");
+    let module = validate(file, &pass_source(file, &body)).expect("valid shader");
+    let steps = u32_constants(&module)
+        .into_iter()
+        .find(|(name, _)| name == "GHOST_EXTEND_STEPS")
+        .map(|(_, v)| v);
+    assert_eq!(steps, Some(surge_core::surface::GHOST_EXTEND_STEPS));
+}
