@@ -9,13 +9,12 @@
 //
 // With obstacles (ghost.has_solids = 1) a band cell whose eight node distances average below R + Δx also counts
 // each gathered particle's image across the solids (surge_cpu::ghost::cell_phi_with_solids, where the image and
-// why): p − 2φ_s(p)·(n − (n·ĝ)ĝ) for a particle with φ_s(p) < R whose image lies inside a solid, φ_s and its
+// why): p − mirror_step(n, ĝ, φ_s(p)) for a particle with φ_s(p) < R whose image lies inside a solid, φ_s and its
 // gradient trilinear in `node_phi`, its offset the wall-mirrored particle's offset minus the wall-mirrored shift,
 // summed right after the particle itself.
 //
-// A band cell within a solid's reach then takes φ of the first band cell of its own type out of every solid's reach
-// along the face axis closest to the direction away from the solid (surge_cpu::ghost::extend_beside_solids): in
-// `finish`, from that cell's sums.
+// A band cell within a solid's reach then takes φ of the nearest band cell of its own type out of every solid's reach
+// along a level face direction (surge_cpu::ghost::extend_beside_solids): in `finish`, from that cell's sums.
 //
 // Particle chunks: `accumulate` runs once per chunk, in chunk order, adding the chunk's own particles to the
 // running sums (Σw·(x_p − x), Σw) in `acc` (offsets from the cell centre x, as on the CPU: they round finer) (the first chunk starts from 0); `finish` then turns the sums into φ.
@@ -27,7 +26,7 @@ struct Ghost {
     kernel_radius: f32, // R, m
     theta_min: f32,     // surge_cpu::ghost::THETA_MIN
     has_solids: u32,    // 1: `node_phi` holds the obstacles' node distances
-    down: vec4<f32>,    // gravity's unit direction (0 without gravity), w unused
+    down: vec4<f32>,    // gravity's unit direction (0 without gravity); w: surge_core::surface::GHOST_LEVEL_PART
 }
 
 @group(0) @binding(0) var<uniform> params: Params;
@@ -126,6 +125,21 @@ fn centre(q: vec3<u32>) -> vec3<f32> {
     return (vec3<f32>(q) + vec3<f32>(0.5)) * params.dx;
 }
 
+// The shift p − p' from a particle at distance phi_s outside a solid (unit normal n there) to its image across the
+// plane through its nearest solid point with normal m = n − s(n·ĝ)ĝ, s = min(1, |n − (n·ĝ)ĝ| / level part): the
+// vertical plane where the solid is steep, its tangent plane where it is level. Twin of
+// surge_cpu::ghost::mirror_step, the same operations in the same order.
+fn mirror_step(n: vec3<f32>, down: vec3<f32>, phi_s: f32) -> vec3<f32> {
+    let nd = n.x * down.x + n.y * down.y + n.z * down.z;
+    let level = n - nd * down;
+    let part = sqrt(level.x * level.x + level.y * level.y + level.z * level.z);
+    let s = min(part / ghost.down.w, 1.0);
+    let m = n - (s * nd) * down;
+    let mm = m.x * m.x + m.y * m.y + m.z * m.z;
+    let nm = n.x * m.x + n.y * m.y + n.z * m.z;
+    return m * (2.0 * phi_s * nm / mm);
+}
+
 // One particle (or its image across a solid) at offset e from the cell centre into the running sums (Σw·e, Σw):
 // weight (1 − |e|²/R²)³ within R, nothing beyond (twin: the `add` closure of surge_cpu::ghost::cell_phi_with_solids,
 // the same operations in the same order).
@@ -204,9 +218,7 @@ fn accumulate(@builtin(global_invocation_id) gid: vec3<u32>) {
                     if !(sd.w < ghost.kernel_radius && len > 0.0) {
                         continue;
                     }
-                    let n = g / len;
-                    let nd = n.x * down.x + n.y * down.y + n.z * down.z;
-                    var step = (n - nd * down) * (2.0 * sd.w);
+                    var step = mirror_step(g / len, down, sd.w);
                     if !(solid_distance(raw - step).w < 0.0) {
                         continue;
                     }
@@ -232,37 +244,41 @@ fn phi_of(c: u32) -> f32 {
     return ghost.kernel_radius - ghost.radius;
 }
 
+// The axis gravity leans along most (the first of equals), 3 without gravity (surge_core::obstacle::fill_up).
+fn vertical_axis(down: vec3<f32>) -> u32 {
+    var axis = 0u;
+    for (var a = 1u; a < 3u; a++) {
+        if abs(down[a]) > abs(down[axis]) {
+            axis = a;
+        }
+    }
+    return select(axis, 3u, down[axis] == 0.0);
+}
+
 // The band cell out of every solid's reach whose level set band cell c (coordinates q, within reach) takes, or
-// NO_CELL: twin of the `source` closure of surge_cpu::ghost::extend_beside_solids, the first such cell of c's type
-// within GHOST_EXTEND_STEPS cells along the face axes in the order of the level normal's |component|, each towards
-// its component's sign, every cell on the way of c's type and in the band.
+// NO_CELL: twin of the `source` closure of surge_cpu::ghost::extend_beside_solids. The nearest band cell of c's
+// type out of reach within GHOST_EXTEND_STEPS cells along ±x, ±y, ±z but the vertical axis, every cell on the way of
+// c's type and in the band; at equal distance the direction with the larger e·(n − (n·ĝ)ĝ), then the first.
 fn extend_source(c: u32, q: vec3<u32>) -> u32 {
     let n = solid_distance(centre(q)).xyz;
     let down = ghost.down.xyz;
     let level = n - dot(n, down) * down;
-    // A stable sort of the three axes by |component|, largest first.
-    var axes = vec3<u32>(0u, 1u, 2u);
-    if abs(level[axes.y]) > abs(level[axes.x]) {
-        axes = axes.yxz;
-    }
-    if abs(level[axes.z]) > abs(level[axes.y]) {
-        axes = axes.xzy;
-        if abs(level[axes.y]) > abs(level[axes.x]) {
-            axes = axes.yxz;
-        }
-    }
+    let vertical = vertical_axis(down);
     let d = vec3<i32>(params.dims.xyz);
     let t = cell_type[c];
-    for (var a = 0u; a < 3u; a++) {
-        let axis = axes[a];
-        if level[axis] == 0.0 {
-            break;
+    var best = NO_CELL;
+    var best_steps = GHOST_EXTEND_STEPS + 1u;
+    var best_score = 0.0;
+    for (var dir = 0u; dir < 6u; dir++) {
+        let axis = dir / 2u;
+        if axis == vertical {
+            continue;
         }
-        var step = vec3<i32>(0);
-        step[axis] = select(-1, 1, level[axis] > 0.0);
+        let sign = select(-1, 1, dir % 2u == 0u);
+        let score = f32(sign) * level[axis];
         var m = vec3<i32>(q);
-        for (var s = 0u; s < GHOST_EXTEND_STEPS; s++) {
-            m += step;
+        for (var steps = 1u; steps <= GHOST_EXTEND_STEPS; steps++) {
+            m[axis] += sign;
             if m[axis] < 0 || m[axis] >= d[axis] {
                 break;
             }
@@ -272,11 +288,16 @@ fn extend_source(c: u32, q: vec3<u32>) -> u32 {
                 break;
             }
             if !reaches_solid(mq) {
-                return mc;
+                if steps < best_steps || (steps == best_steps && score > best_score) {
+                    best = mc;
+                    best_steps = steps;
+                    best_score = score;
+                }
+                break;
             }
         }
     }
-    return NO_CELL;
+    return best;
 }
 
 @compute @workgroup_size(WG)

@@ -8,8 +8,9 @@
 // - `classify`: SOLID where all six faces are closed, else FLUID with a particle, else AIR.
 // - `fill` (recorded LIQUID_FILL_PASSES times, each after copying cell_type into cell_before): an
 //   AIR cell whose centre is inside a solid (mean φ of its corners < 0) becomes FLUID when an open
-//   face joins it to a FLUID cell of cell_before. Once a pass changes nothing the rest change
-//   nothing either, so running every pass gives the CPU's early-exit result.
+//   face joins it to a FLUID cell of cell_before and none joins it to an AIR cell whose centre lies
+//   outside the solids, except the face above it (against gravity; `fill_up`). Once a pass changes
+//   nothing the rest change nothing either, so running every pass gives the CPU's early-exit result.
 // - `boundary`: closed faces (w = 0, the walls included) take the solid's normal velocity.
 // - `rhs`: b = −(ρΔx/Δt)·Σ_f ±(w u + (1 − w) u_s) per FLUID cell (0 elsewhere). f32 here, f64 in
 //   the twin.
@@ -91,6 +92,22 @@ fn centre_phi(c: vec3<u32>) -> f32 {
     return sum * 0.125;
 }
 
+// The side above a cell, against gravity (surge_core::obstacle::fill_up): the axis gravity leans along most (the
+// first of equals) in x, 1 when that side is the + side, 0 the − side; x = 3 without gravity.
+fn fill_up() -> vec2<u32> {
+    let g = params.gravity_dt.xyz;
+    var axis = 0u;
+    for (var a = 1u; a < 3u; a++) {
+        if abs(g[a]) > abs(g[axis]) {
+            axis = a;
+        }
+    }
+    if g[axis] == 0.0 {
+        return vec2<u32>(3u, 0u);
+    }
+    return vec2<u32>(axis, select(0u, 1u, g[axis] < 0.0));
+}
+
 @compute @workgroup_size(WG)
 fn fill(@builtin(global_invocation_id) gid: vec3<u32>) {
     let c = thread_index(gid);
@@ -102,14 +119,38 @@ fn fill(@builtin(global_invocation_id) gid: vec3<u32>) {
         return;
     }
     let stride = vec3<u32>(1u, params.dims.x, params.dims.x * params.dims.y);
+    let up = fill_up();
+    var wet = false;
+    var dry = false;
     for (var a = 0u; a < 3u; a++) {
-        let below = q[a] > 0u && open[face_at(a, q)] > 0.0 && cell_before[c - stride[a]] == CELL_FLUID;
-        let above = q[a] + 1u < params.dims[a] && open[face_at(a, hi(q, a))] > 0.0
-            && cell_before[c + stride[a]] == CELL_FLUID;
-        if below || above {
-            cell_type[c] = CELL_FLUID;
-            return;
+        for (var plus = 0u; plus < 2u; plus++) {
+            var n = q;
+            var face = 0u;
+            if plus == 1u {
+                if q[a] + 1u >= params.dims[a] {
+                    continue;
+                }
+                n[a] += 1u;
+                face = face_at(a, n);
+            } else {
+                if q[a] == 0u {
+                    continue;
+                }
+                n[a] -= 1u;
+                face = face_at(a, q);
+            }
+            if open[face] <= 0.0 {
+                continue;
+            }
+            let t = cell_before[cell_index(params.dims, n)];
+            wet = wet || t == CELL_FLUID;
+            // Air out of the solids beside or below (not above) dries the cell.
+            let above = a == up.x && plus == up.y;
+            dry = dry || (!above && t == CELL_AIR && centre_phi(n) >= 0.0);
         }
+    }
+    if wet && !dry {
+        cell_type[c] = CELL_FLUID;
     }
 }
 

@@ -36,6 +36,19 @@ pub const PUSH_MARGIN: f32 = 0.01;
 /// Most passes of the classification that fills empty cut cells next to the liquid.
 pub const LIQUID_FILL_PASSES: usize = 4;
 
+/// The side of a cell that lies above it for the liquid fill of the obstacles' classification:
+/// the axis `gravity` (m/s², in f32 as the GPU holds it) leans along most (the first of equals)
+/// and whether the side against gravity is that axis's + side; `None` without gravity.
+pub fn fill_up(gravity: [f32; 3]) -> Option<(usize, bool)> {
+    let mut axis = 0;
+    for a in 1..3 {
+        if gravity[a].abs() > gravity[axis].abs() {
+            axis = a;
+        }
+    }
+    (gravity[axis] != 0.0).then_some((axis, gravity[axis] < 0.0))
+}
+
 /// The axis of a cylinder.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum Axis {

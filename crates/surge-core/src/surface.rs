@@ -46,6 +46,13 @@ pub const GHOST_RADIUS_PER_SPACING: f32 = 0.9;
 /// Kernel radius of the ghost-fluid surface's level set in cells (`surge_cpu::ghost::KERNEL_CELLS`).
 pub const GHOST_KERNEL_CELLS: f32 = 1.5;
 
+/// Level part |n − (n·ĝ)ĝ| of a solid's unit normal n (ĝ gravity's direction) at and above which
+/// the ghost-fluid level set mirrors particles across the vertical plane through their nearest
+/// solid point (`surge_cpu::ghost::cell_phi_with_solids`); below it the mirror plane tilts
+/// towards the solid's tangent plane in proportion, reaching it where the solid is level. 0.5:
+/// solids steeper than 30° from level get the vertical plane.
+pub const GHOST_LEVEL_PART: f32 = 0.5;
+
 /// Most cells the ghost-fluid level set is carried across beside an obstacle
 /// (`surge_cpu::ghost::extend_beside_solids`): a cell within reach of a solid takes the level set
 /// of the first cell out of its reach within this many cells along the axis pointing away from

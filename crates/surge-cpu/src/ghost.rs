@@ -39,14 +39,25 @@
 //!    surface are no lattice, so the surface beside the sphere was placed up to 0.1Δx off the
 //!    level elsewhere.
 //! 2. A band cell within a solid's reach then takes φ, bit for bit, from the nearest band cell of
-//!    its own type out of every solid's reach along the face axis that points away from the solid
-//!    most nearly level (`extend_beside_solids`): a level surface is placed beside the solid
-//!    exactly where it is placed away from it, as if it met the solid at a right angle. That pool
-//!    stays at rest (7.6e-7 m/s at most over a second; the cell-centre condition: 6.5e-7 m/s).
-//!    Where no such cell lies within [`surge_core::surface::GHOST_EXTEND_STEPS`] cells (a gap
-//!    between solids or between a solid and a wall, a surface that crosses a cell layer on the
-//!    way, a solid whose surface is level there, such as the top of a box just under the surface),
-//!    the cell keeps its mirrored level set.
+//!    its own type out of every solid's reach along a level face direction
+//!    (`extend_beside_solids`): a level surface is placed beside the solid exactly where it is
+//!    placed away from it, as if it met the solid at a right angle. That pool stays at rest
+//!    (7.6e-7 m/s at most over a second; the cell-centre condition: 6.5e-7 m/s), and so do
+//!    pools around an axis-aligned, a turned and a tilted box, a vertical cylinder, a sphere
+//!    beside a wall, and over a box's top one or half a cell under the surface (5.7e-7 to
+//!    8.3e-7 m/s). Where no such cell lies within [`surge_core::surface::GHOST_EXTEND_STEPS`]
+//!    cells (a gap between solids or between a solid and a wall on every side, a surface that
+//!    crosses a cell layer on the way), the cell keeps its mirrored level set.
+//!
+//! Near-level solids (a box's top under the surface) move no particle into the solid by a
+//! vertical plane, so there the mirror plane tilts towards the solid's tangent plane
+//! ([`mirror_step`]), which mirrors the liquid above onto the liquid missing below.
+//!
+//! The liquid fill of the obstacles' classification (`SolidField::classify`) used to fill the cut
+//! cells of a solid piercing the surface above the waterline too, one pass at a time: those
+//! empty FLUID cells had no particle within R, φ = R − r > 0, so p ≈ 0 inside a liquid whose
+//! surface lay below them (a still pool around a cylinder moved at 8e-2 m/s). A cut cell beside or
+//! above open air is no longer filled.
 //!
 //! Cells out of the solids' reach compute exactly what they compute without obstacles.
 //!
@@ -322,7 +333,8 @@ pub fn cell_phi_with_solids(
                         // plane (the one holding gravity's direction `down`) through the nearest
                         // point of the solid's surface, p − 2φ_s(p)·(n − (n·ĝ)ĝ), n the unit
                         // gradient of φ_s (the trilinear gradient is shorter than 1 where the
-                        // surface curves). A reflection across a vertical plane keeps every
+                        // surface curves); where the solid is near level, a plane tilted towards
+                        // its tangent plane ([`mirror_step`]). A reflection across a vertical plane keeps every
                         // point's height, so a level surface's image is level at the same height:
                         // across the solid's own tangent plane instead, a surface meeting a
                         // sloping solid (a sphere below its equator) would be mirrored into a
@@ -342,7 +354,7 @@ pub fn cell_phi_with_solids(
                             continue;
                         }
                         let n = g / len;
-                        let mut step = (n - n.dot(down) * down) * (2.0 * phi_s);
+                        let mut step = mirror_step(n, down, phi_s);
                         let inside = solid_distance(grid, np, xp - step).0 < 0.0;
                         if !inside {
                             continue;
@@ -371,6 +383,30 @@ pub fn cell_phi_with_solids(
     }
 }
 
+/// The shift `p − p'` from a particle p at distance `phi_s` (m) outside a solid to its image p'
+/// across the plane through its nearest solid point whose unit normal is `m/|m|`,
+/// `m = n − s(n·ĝ)ĝ`: n the solid's unit normal at p, ĝ = `down`, and
+/// `s = min(1, |n − (n·ĝ)ĝ| / GHOST_LEVEL_PART)` ([`surge_core::surface::GHOST_LEVEL_PART`]).
+/// Where the solid is steep (s = 1) that is the vertical plane, which keeps every point's height,
+/// so that a level surface's image is level at the same height: across the solid's tangent plane
+/// instead, a surface meeting a sloping solid (a sphere below its equator) would be mirrored into
+/// a slope and bend the level set (a still pool around a piercing sphere moved at 0.11 m/s, 0.04
+/// this way). Where the solid is level (s = 0: a box's top under the surface) the vertical plane
+/// would move no particle into the solid, and the tangent plane mirrors the liquid above it onto
+/// the liquid missing below: the seeding lattice onto itself when the top lies on a multiple of
+/// half a cell. Without gravity it is the tangent plane. The shift is `2φ_s(n·m)/|m|²·m`.
+#[inline]
+pub fn mirror_step(n: glam::Vec3, down: glam::Vec3, phi_s: f32) -> glam::Vec3 {
+    let nd = n.x * down.x + n.y * down.y + n.z * down.z;
+    let level = n - nd * down;
+    let part = (level.x * level.x + level.y * level.y + level.z * level.z).sqrt();
+    let s = (part / surge_core::surface::GHOST_LEVEL_PART).min(1.0);
+    let m = n - (s * nd) * down;
+    let mm = m.x * m.x + m.y * m.y + m.z * m.z;
+    let nm = n.x * m.x + n.y * m.y + n.z * m.z;
+    m * (2.0 * phi_s * nm / mm)
+}
+
 /// Whether a solid lies within reach of the level set's kernel (radius `big_r`, m) at the centre
 /// of cell `[i, j, k]`: the mean of the cell's eight node distances (`node_phi`) below R + Δx, a
 /// cell's margin for the trilinear interpolation's error on a curved surface. A particle's image
@@ -387,16 +423,17 @@ pub fn reaches_solid(grid: &Grid, node_phi: &[f32], [i, j, k]: [usize; 3], big_r
 }
 
 /// Carries the level set into the band cells within reach of a solid (module docs, "Obstacles"):
-/// such a cell takes, bit for bit, φ of the first band cell of its own type out of every solid's
-/// reach along the face axis closest to the direction away from the solid, the level part
-/// `n − (n·ĝ)ĝ` of the solid's normal n at its centre (ĝ = `down`; without gravity the normal
-/// itself), within [`surge_core::surface::GHOST_EXTEND_STEPS`] cells. Along that axis a level
-/// surface keeps its height, so a still surface beside a solid is placed exactly where it is
-/// placed away from it; the level set is extended as if the surface met the solid at a right
-/// angle. A cell finds no such cell (the path leaves the grid, meets a solid, a cell out of the
-/// band or of the other type first, or the solid's surface is level there) keeps the mirrored
-/// level set `cell_phi_with_solids` gave it. Reads only cells out of reach and writes only cells
-/// within it, so the order does not matter (the GPU twin does it in place).
+/// such a cell takes, bit for bit, φ of the nearest band cell of its own type out of every
+/// solid's reach along the level face directions (±x, ±y, ±z but along the axis gravity leans
+/// along most; all six without gravity), within [`surge_core::surface::GHOST_EXTEND_STEPS`]
+/// cells, every cell on the way of that type and in the band; at equal distance the direction
+/// further from the solid's normal's level part `n − (n·ĝ)ĝ` (ĝ = `down`). Along a level
+/// direction a level surface keeps its height, so a still surface beside a solid is placed
+/// exactly where it is placed away from it, as if it met the solid at a right angle. A cell that
+/// finds no such cell (every path leaves the grid, meets a solid, or meets a cell out of the band
+/// or of the other type first) keeps the mirrored level set [`cell_phi_with_solids`] gave it.
+/// Reads only cells out of reach and writes only cells within it, so the order does not matter
+/// (the GPU twin does it in place).
 fn extend_beside_solids(
     grid: &Grid,
     cell_type: &[CellType],
@@ -413,34 +450,42 @@ fn extend_beside_solids(
         }
         let x = glam::Vec3::new(q[0] as f32 + 0.5, q[1] as f32 + 0.5, q[2] as f32 + 0.5) * grid.dx;
         let n = solid_distance(grid, node_phi, x).1;
-        let level = (n - n.dot(down) * down).to_array();
-        // The face axes in the order of the level normal's |component| (the first of equals
-        // first), each towards its component's sign; an axis the normal does not lean along is
-        // not tried (with gravity along an axis, that one).
-        let mut axes = [0usize, 1, 2];
-        axes.sort_by(|&a, &b| level[b].abs().total_cmp(&level[a].abs()));
-        'axes: for axis in axes {
-            if level[axis] == 0.0 {
-                break;
+        let level = n - n.dot(down) * down;
+        // The level face directions: ±x, ±y, ±z but along the axis gravity leans along most
+        // (all six without gravity). The source is the nearest band cell along them, at equal
+        // distance the one along the larger e·level (away from the solid), then the first
+        // direction. A path towards the solid usually meets it, but may pass a corner.
+        let vertical = surge_core::obstacle::fill_up(down.to_array()).map(|(a, _)| a);
+        let mut best: Option<(u32, f32, usize)> = None;
+        'dirs: for d in 0..6 {
+            let (axis, step) = (d / 2, if d % 2 == 0 { 1i64 } else { -1 });
+            let score = step as f32 * level[axis];
+            if Some(axis) == vertical {
+                continue;
             }
-            let step = if level[axis] > 0.0 { 1 } else { -1 };
             let mut m = q.map(|v| v as i64);
-            for _ in 0..surge_core::surface::GHOST_EXTEND_STEPS {
+            for steps in 1..=surge_core::surface::GHOST_EXTEND_STEPS {
                 m[axis] += step;
                 if m[axis] < 0 || m[axis] >= dims[axis] {
-                    continue 'axes;
+                    continue 'dirs;
                 }
                 let mq = m.map(|v| v as usize);
                 let mc = grid.cell_index(mq[0], mq[1], mq[2]);
                 if cell_type[mc] != cell_type[c] || !in_band(grid, cell_type, mc) {
-                    continue 'axes;
+                    continue 'dirs;
                 }
                 if !reaches_solid(grid, node_phi, mq, big_r) {
-                    return Some(mc);
+                    let better = best.is_none_or(|(bs, bscore, _)| {
+                        steps < bs || (steps == bs && score > bscore)
+                    });
+                    if better {
+                        best = Some((steps, score, mc));
+                    }
+                    continue 'dirs;
                 }
             }
         }
-        None
+        best.map(|(_, _, m)| m)
     };
     let sources: Vec<(usize, usize)> = (0..grid.cell_count())
         .into_par_iter()

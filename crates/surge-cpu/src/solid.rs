@@ -61,6 +61,10 @@ pub struct SolidField {
     pub solid_velocity: FaceArrays,
     /// Time of the substep end the fields were computed for (`None`: never).
     computed_at: Option<(f64, f64)>,
+    /// The side of a cell that lies above it, against gravity (axis, whether the + side;
+    /// [`surge_core::obstacle::fill_up`]), or `None` without gravity: the liquid fill of
+    /// [`SolidField::classify`] does not count air there as drying a cut cell.
+    pub fill_up: Option<(usize, bool)>,
     /// Positions before advection (scratch of [`SolidField::constrain_particles`]).
     pub previous: Vec<Vec3>,
 }
@@ -79,6 +83,7 @@ impl SolidField {
             open: [0, 1, 2].map(|a| vec![0.0; grid.face_count(a)]),
             solid_velocity: [0, 1, 2].map(|a| vec![0.0; grid.face_count(a)]),
             computed_at: None,
+            fill_up: surge_core::obstacle::fill_up(scene.physics.gravity.map(|g| g as f32)),
             previous: Vec::new(),
         })
     }
@@ -170,9 +175,14 @@ impl SolidField {
 
     /// Pass 4 with obstacles: SOLID where every face is closed, else FLUID with a particle, else
     /// AIR; then an empty cell whose centre lies inside a solid becomes FLUID when an open face
-    /// joins it to FLUID (repeated while that changes anything, at most [`LIQUID_FILL_PASSES`]
-    /// times). Particles never enter the solid part of a cut cell, so such a cell can be empty
-    /// though liquid surrounds it; as AIR it would put a free surface (p = 0) inside the liquid.
+    /// joins it to FLUID and none joins it to AIR whose centre lies outside the solids, except
+    /// the face above it ([`SolidField::fill_up`]) (repeated while that changes anything, at
+    /// most [`LIQUID_FILL_PASSES`] times). Particles never enter the solid part of a cut cell,
+    /// so such a cell can be empty though liquid surrounds it; as AIR it would put a free surface
+    /// (p = 0) inside the liquid. A cut cell beside or above open air is above the liquid's
+    /// surface, though: filled, the cut cells of a solid that pierces the surface climbed the
+    /// solid one pass at a time, liquid above the waterline that the ghost-fluid surface gives
+    /// p ≈ 0 (a still pool around a cylinder then moved at 8e-2 m/s).
     pub fn classify(&self, grid: &Grid, bins: &CellBins, cell_type: &mut [CellType]) {
         cell_type.par_iter_mut().enumerate().for_each(|(c, t)| {
             *t = if self.enclosed(grid, grid.cell_coords(c)) {
@@ -206,17 +216,38 @@ impl SolidField {
                     if centre_phi(ijk) >= 0.0 {
                         return false;
                     }
-                    let wet = (0..3).any(|a| {
-                        let mut hi = ijk;
-                        hi[a] += 1;
-                        let below = ijk[a] > 0
-                            && self.open[a][grid.face_index(a, ijk[0], ijk[1], ijk[2])] > 0.0
-                            && before[c - [1, nx, nx * ny][a]] == CellType::Fluid;
-                        let above = hi[a] < grid.dims[a]
-                            && self.open[a][grid.face_index(a, hi[0], hi[1], hi[2])] > 0.0
-                            && before[c + [1, nx, nx * ny][a]] == CellType::Fluid;
-                        below || above
+                    // The neighbour across the open face on side `plus` of axis `a`, if any.
+                    let across = |a: usize, plus: bool| -> Option<(usize, [usize; 3])> {
+                        let mut q = ijk;
+                        let face = if plus {
+                            q[a] += 1;
+                            if q[a] == grid.dims[a] {
+                                return None;
+                            }
+                            q
+                        } else {
+                            if q[a] == 0 {
+                                return None;
+                            }
+                            q[a] -= 1;
+                            ijk
+                        };
+                        let open = self.open[a][grid.face_index(a, face[0], face[1], face[2])];
+                        (open > 0.0).then(|| (grid.cell_index(q[0], q[1], q[2]), q))
+                    };
+                    let sides = || (0..3).flat_map(|a| [(a, false), (a, true)]);
+                    let wet = sides().any(|(a, plus)| {
+                        across(a, plus).is_some_and(|(n, _)| before[n] == CellType::Fluid)
                     });
+                    // Dry: an open face joins it to air out of the solids beside or below it
+                    // (not above: that is a cut cell just under the liquid's surface).
+                    let dry = sides().any(|side| {
+                        Some(side) != self.fill_up
+                            && across(side.0, side.1).is_some_and(|(n, q)| {
+                                before[n] == CellType::Air && centre_phi(q) >= 0.0
+                            })
+                    });
+                    let wet = wet && !dry;
                     if wet {
                         *t = CellType::Fluid;
                     }

@@ -232,6 +232,91 @@ fn ghost_fluid_pool_around_a_piercing_sphere_stays_at_rest() {
     );
 }
 
+/// Still pools around obstacles of every kind that pierce the surface or lie just under it, under
+/// the ghost-fluid surface, one second each: every one stays at rest below 1e-6 m/s (measured
+/// 5.7e-7 to 8.3e-7; with the cell-centre surface 5.6e-7 to 9.9e-7). Each case failed a measure
+/// of the level set beside solids (`surge_cpu::ghost`, "Obstacles") before it was there:
+/// - a box and a vertical cylinder piercing the surface 2 cells from the side walls, where no
+///   cell out of the solid's reach lies along the axis away from it (1.2e-2 and 8.0e-2 m/s when
+///   only that axis was searched; the cylinder's cut cells were also filled above the waterline);
+/// - a box turned about the vertical, a tilted one and a sphere beside a wall, whose cut cells
+///   the liquid fill of the classification filled above the waterline (7.5e-2, 2.1e-1, 7.8e-2
+///   m/s);
+/// - a box's level top one and half a cell under the surface (2.4e-2 and 8.5e-2 m/s).
+///
+/// Not at rest: a box top a cell under the surface and 18 cells long (1.9e-2 m/s), whose edge rows
+/// lie further than `GHOST_EXTEND_STEPS` cells from any cell out of its reach.
+#[test]
+fn ghost_fluid_pools_around_obstacles_stay_at_rest() {
+    let block = |center: [f64; 3], size: [f64; 3], rotation: [f64; 3]| Obstacle {
+        rotation,
+        ..boxed(center, size)
+    };
+    let cases = [
+        (
+            "box",
+            block([0.08, 0.05, 0.04], [0.04, 0.06, 0.04], [0.0; 3]),
+        ),
+        (
+            "box turned 30° about the vertical",
+            block([0.08, 0.05, 0.04], [0.04, 0.06, 0.04], [0.0, 30.0, 0.0]),
+        ),
+        (
+            "tilted box",
+            block([0.08, 0.05, 0.04], [0.04, 0.06, 0.04], [20.0, 0.0, 10.0]),
+        ),
+        (
+            "box top a cell under",
+            block([0.08, 0.025, 0.04], [0.06, 0.05, 0.04], [0.0; 3]),
+        ),
+        (
+            "box top half a cell under",
+            block([0.08, 0.0275, 0.04], [0.06, 0.055, 0.04], [0.0; 3]),
+        ),
+        (
+            "vertical cylinder",
+            Obstacle {
+                shape: ObstacleShape::Cylinder {
+                    radius: 0.02,
+                    height: 0.1,
+                    axis: surge_core::Axis::Y,
+                },
+                center: [0.1, 0.05, 0.04],
+                rotation: [0.0; 3],
+                keyframes: vec![],
+            },
+        ),
+        (
+            "sphere beside a wall",
+            Obstacle {
+                shape: ObstacleShape::Sphere { radius: 0.025 },
+                center: [0.1, 0.055, 0.033],
+                rotation: [0.0; 3],
+                keyframes: vec![],
+            },
+        ),
+    ];
+    let mut failures = Vec::new();
+    for (name, obstacle) in cases {
+        // The piercing-sphere pool's tank: 24×12×8 cells of 1 cm, 6 cells deep.
+        let mut scene = surge_core::reference::piercing_sphere_pool();
+        scene.obstacles = vec![obstacle];
+        let mut sim = CpuSimulation::new(&scene).expect("valid");
+        let mut worst = 0.0f64;
+        for _ in 0..30 {
+            let s = sim.advance_frame().expect("stable");
+            assert_eq!(s.particles_in_solid, 0, "{name}");
+            worst = worst.max(s.max_speed);
+        }
+        assert_eq!(violations(&scene, sim.positions(), sim.time()), 0, "{name}");
+        eprintln!("{name}, ghost fluid: max speed {worst:.3e} m/s over one second");
+        if worst >= 1e-6 {
+            failures.push(format!("{name}: {worst:.3e} m/s"));
+        }
+    }
+    assert!(failures.is_empty(), "not at rest: {failures:?}");
+}
+
 /// Determinism with obstacles, and the multigrid solver on the weighted system: a dam break into a
 /// rotated box and a moving sphere gives bit-identical particles on one and two rayon threads,
 /// keeps every particle out of the solids, and MGPCG reaches the tolerance on the weighted system

@@ -344,6 +344,9 @@ struct TwinGap {
     residual: f64,
     /// The velocity that residual's pressure moves a face by in one substep, (Δt/(ρΔx))·tol·‖b‖∞.
     u_residual: f64,
+    /// The largest velocity difference times its face's θ (the projection divides a fluid–air
+    /// face's pressure difference by θ, and with it the pressures' difference), m/s.
+    u_err_theta: f64,
 }
 
 /// The ghost-fluid surface (and with `sigma` > 0 surface tension) with a sphere straddling the
@@ -424,6 +427,16 @@ fn ghost_twin_with_sphere(
         let f = gpu.field();
         let p_gpu: Vec<f32> = read(device, queue, &f.pressure, cells).expect("p");
         let u_gpu: Vec<f32> = read(device, queue, &f.velocity, faces).expect("u");
+        let theta: Vec<f32> = read(
+            device,
+            queue,
+            gpu.ghost_theta().expect("ghost fluid"),
+            faces,
+        )
+        .expect("θ");
+        // The velocity a pressure residual moves a face by in one substep: (Δt/(ρΔx))·tol·‖b‖∞
+        // (set below), over θ across a fluid–air face, where the projection divides by θ.
+        let mut u_ratio = 0.0f64;
         let cf = cpu.field();
         let types = &cf.cell_type;
         for (c, (a, b)) in cf.pressure.iter().zip(&p_gpu).enumerate() {
@@ -452,7 +465,9 @@ fn ghost_twin_with_sphere(
                         }
                         let l = grid.face_index(axis, i, j, k);
                         let u_cpu = cf.velocity[axis][l];
-                        gap.u_err = gap.u_err.max(f64::from((u_cpu - u_gpu[base + l]).abs()));
+                        let err = f64::from((u_cpu - u_gpu[base + l]).abs());
+                        gap.u_err = gap.u_err.max(err);
+                        u_ratio = u_ratio.max(err * f64::from(theta[base + l]));
                         gap.u_max = gap.u_max.max(f64::from(u_cpu.abs()));
                     }
                 }
@@ -489,9 +504,9 @@ fn ghost_twin_with_sphere(
         );
         gap.bound = gap.bound.max(bound);
         gap.residual = gap.residual.max(scene.solver.tolerance * b_max);
-        gap.u_residual = gap
-            .u_residual
-            .max(scene.solver.tolerance * b_max * dt / (density * dx));
+        let u_residual = scene.solver.tolerance * b_max * dt / (density * dx);
+        gap.u_residual = gap.u_residual.max(u_residual);
+        gap.u_err_theta = gap.u_err_theta.max(u_ratio);
         gap.divergence = gap.divergence.max(gs.max_divergence);
     }
     // No particle entered the sphere.
@@ -507,9 +522,11 @@ fn ghost_twin_with_sphere(
 ///
 /// Tolerances, and why: both backends stop their solves at ‖r‖∞ ≤ tol·‖b‖∞ (the GPU in f32, the
 /// CPU in f64), so their pressures may differ by what such a residual moves p by, a few times
-/// tol·‖b‖∞ on this small grid (measured 0.5 to 7.0 times; asserted within 10 times), and the
-/// projected velocities next to the liquid by (Δt/(ρΔx)) times that (measured 0.9 to 2.4 times;
-/// within 10 times). With surface tension ‖b‖∞ is dominated by the jump over small θ (w·p_Γ/θ),
+/// tol·‖b‖∞ on this small grid (measured 0.5 to 8.4 times, MGPCG the most; asserted within 10 times), and the
+/// projected velocities next to the liquid by (Δt/(ρΔx)) times that over the face's θ, since the
+/// projection divides a fluid–air face's pressure difference by θ (measured 0.55 to 8.0 times;
+/// within 10 times; a cut cell inside the sphere just above a filled one has θ at its floor, and
+/// its face moves at 8 m/s). With surface tension ‖b‖∞ is dominated by the jump over small θ (w·p_Γ/θ),
 /// so these bounds are looser than max|p| suggests; an error in the jump's weights or θ moves p
 /// by the jump itself, some 25 times the pressure bound. The divergence after the projection is
 /// at most tol·‖b‖∞·Δt/(ρΔx²) plus round-off on both backends, which fails as soon as the
@@ -528,7 +545,7 @@ fn ghost_fluid_and_tension_with_a_sphere_match_cpu_twin() {
         eprintln!(
             "ghost twin with a sphere, {solver:?}, σ {sigma}: max|p| {:.4} Pa, GPU−CPU {:.2e} Pa \
              ({:.1e} of max, {:.2} tol·‖b‖); max|u| {:.4} m/s, GPU−CPU {:.2e} m/s ({:.1e} of max, \
-             {:.2} of its scale); GPU divergence {:.2e} 1/s (bound {:.2e}); {:.1} s",
+             {:.2} of its scale, times θ); GPU divergence {:.2e} 1/s (bound {:.2e}); {:.1} s",
             g.p_max,
             g.p_err,
             g.p_err / g.p_max,
@@ -536,7 +553,7 @@ fn ghost_fluid_and_tension_with_a_sphere_match_cpu_twin() {
             g.u_max,
             g.u_err,
             g.u_err / g.u_max,
-            g.u_err / g.u_residual,
+            g.u_err_theta / g.u_residual,
             g.divergence,
             g.bound,
             started.elapsed().as_secs_f64()
@@ -544,7 +561,7 @@ fn ghost_fluid_and_tension_with_a_sphere_match_cpu_twin() {
         assert!(g.p_max > 0.0 && g.u_max > 0.0, "{g:?}");
         assert!(g.p_err <= 10.0 * g.residual, "{solver:?} σ {sigma}: {g:?}");
         assert!(
-            g.u_err <= 10.0 * g.u_residual,
+            g.u_err_theta <= 10.0 * g.u_residual,
             "{solver:?} σ {sigma}: {g:?}"
         );
     }

@@ -128,7 +128,8 @@ impl GhostPass {
         let acc = storage("surge.ghost_acc", cells * 16);
         let weight = storage("surge.ghost_weight", faces * 4);
         let theta = storage("surge.ghost_theta", faces * 4);
-        // (r, R, θ_min, has_solids) and (down, 0); `ghost_faces.wgsl` reads the first four only.
+        // (r, R, θ_min, has_solids) and (down, the mirror's level part); `ghost_faces.wgsl` reads
+        // the first four only.
         let values: [u32; 8] = [
             radius.to_bits(),
             kernel_radius.to_bits(),
@@ -137,7 +138,7 @@ impl GhostPass {
             down[0].to_bits(),
             down[1].to_bits(),
             down[2].to_bits(),
-            0,
+            surge_core::surface::GHOST_LEVEL_PART.to_bits(),
         ];
         // Without obstacles `node_phi` is never read: any buffer that no other binding of the
         // group writes fills the slot.
