@@ -188,6 +188,60 @@ fn ghost_fluid_pool_around_a_piercing_sphere_stays_at_rest_on_the_gpu() {
     );
 }
 
+/// Two of the CPU's still pools around obstacles (`obstacles.rs`,
+/// `ghost_fluid_pools_around_obstacles_stay_at_rest`) on the GPU, six frames each: a tilted box,
+/// whose waterline cells find their level set only along a direction towards the solid, and a
+/// vertical cylinder 2 cells from the side walls, whose cut cells the liquid fill used to fill
+/// above the waterline (`solid_grid.wgsl`'s `fill`). Both stay at rest within the GPU's
+/// hydrostatic bound of 1e-5 m/s (measured on lavapipe 2.5e-6 and 4.8e-7; the CPU's f64 solve
+/// 7.9e-7 and 8.3e-7).
+#[test]
+fn ghost_fluid_pools_around_a_tilted_box_and_a_cylinder_stay_at_rest_on_the_gpu() {
+    let Some(ctx) = test_context() else { return };
+    let (device, queue) = (&ctx.device, &ctx.queue);
+    let cases = [
+        (
+            "tilted box",
+            Obstacle {
+                shape: ObstacleShape::Box {
+                    size: [0.04, 0.06, 0.04],
+                },
+                center: [0.08, 0.05, 0.04],
+                rotation: [20.0, 0.0, 10.0],
+                keyframes: vec![],
+            },
+        ),
+        (
+            "vertical cylinder",
+            Obstacle {
+                shape: ObstacleShape::Cylinder {
+                    radius: 0.02,
+                    height: 0.1,
+                    axis: surge_core::Axis::Y,
+                },
+                center: [0.1, 0.05, 0.04],
+                rotation: [0.0; 3],
+                keyframes: vec![],
+            },
+        ),
+    ];
+    for (name, obstacle) in cases {
+        let mut scene = surge_core::reference::piercing_sphere_pool();
+        scene.obstacles = vec![obstacle];
+        let mut gpu = GpuSimulation::new(device, queue, &scene).expect("valid");
+        let mut worst = 0.0f64;
+        for _ in 0..6 {
+            let g = gpu.frame(device, queue, None).expect("GPU stable");
+            assert_eq!(g.particles_in_solid, 0, "{name}");
+            worst = worst.max(g.max_speed);
+        }
+        let (x, _) = gpu.read_particles(device, queue).expect("readback");
+        assert_eq!(violations(&scene, &x, gpu.time()), 0, "{name}");
+        eprintln!("GPU {name} in a still pool, ghost fluid: max speed {worst:.3e} m/s");
+        assert!(worst < 1e-5, "{name}: spurious speed {worst} m/s");
+    }
+}
+
 /// A dam break into a rotated box and a moving sphere, PCG and MGPCG: the GPU follows the CPU
 /// backend (same substep plan, centre of mass within 1 % of the domain length, as the obstacle-free
 /// dam-break comparison), keeps every particle out of the solids and reaches the tolerance; two GPU
