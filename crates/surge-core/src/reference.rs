@@ -39,6 +39,65 @@ pub fn piercing_sphere_pool() -> Scene {
     scene
 }
 
+/// The obstacles of the still pools [`piercing_sphere_pool`]'s tank holds besides its sphere, by
+/// name (each replaces the sphere): boxes piercing the surface (axis-aligned, turned 30° about the
+/// vertical, tilted), a box's level top one and half a cell under the surface, a vertical
+/// cylinder 2 cells from the side walls and a sphere beside a wall. Each failed a measure of the
+/// ghost-fluid level set beside solids before it was taken (docs/NUMERICS.md, "The free surface
+/// boundary").
+pub fn still_pool_obstacles() -> Vec<(&'static str, crate::Obstacle)> {
+    let solid = |shape, center, rotation| crate::Obstacle {
+        shape,
+        center,
+        rotation,
+        keyframes: vec![],
+    };
+    let block =
+        |center, size, rotation| solid(crate::ObstacleShape::Box { size }, center, rotation);
+    vec![
+        (
+            "box",
+            block([0.08, 0.05, 0.04], [0.04, 0.06, 0.04], [0.0; 3]),
+        ),
+        (
+            "box turned 30° about the vertical",
+            block([0.08, 0.05, 0.04], [0.04, 0.06, 0.04], [0.0, 30.0, 0.0]),
+        ),
+        (
+            "tilted box",
+            block([0.08, 0.05, 0.04], [0.04, 0.06, 0.04], [20.0, 0.0, 10.0]),
+        ),
+        (
+            "box top a cell under",
+            block([0.08, 0.025, 0.04], [0.06, 0.05, 0.04], [0.0; 3]),
+        ),
+        (
+            "box top half a cell under",
+            block([0.08, 0.0275, 0.04], [0.06, 0.055, 0.04], [0.0; 3]),
+        ),
+        (
+            "vertical cylinder",
+            solid(
+                crate::ObstacleShape::Cylinder {
+                    radius: 0.02,
+                    height: 0.1,
+                    axis: crate::Axis::Y,
+                },
+                [0.1, 0.05, 0.04],
+                [0.0; 3],
+            ),
+        ),
+        (
+            "sphere beside a wall",
+            solid(
+                crate::ObstacleShape::Sphere { radius: 0.025 },
+                [0.1, 0.055, 0.033],
+                [0.0; 3],
+            ),
+        ),
+    ]
+}
+
 /// docs/NUMERICS.md, "Validation cases", case 3: a standing wave in a tank of length `length`,
 /// still depth `depth`, surface η = a cos(kx), k = π/L, released from rest.
 #[derive(Clone, Debug)]

@@ -248,54 +248,7 @@ fn ghost_fluid_pool_around_a_piercing_sphere_stays_at_rest() {
 /// lie further than `GHOST_EXTEND_STEPS` cells from any cell out of its reach.
 #[test]
 fn ghost_fluid_pools_around_obstacles_stay_at_rest() {
-    let block = |center: [f64; 3], size: [f64; 3], rotation: [f64; 3]| Obstacle {
-        rotation,
-        ..boxed(center, size)
-    };
-    let cases = [
-        (
-            "box",
-            block([0.08, 0.05, 0.04], [0.04, 0.06, 0.04], [0.0; 3]),
-        ),
-        (
-            "box turned 30° about the vertical",
-            block([0.08, 0.05, 0.04], [0.04, 0.06, 0.04], [0.0, 30.0, 0.0]),
-        ),
-        (
-            "tilted box",
-            block([0.08, 0.05, 0.04], [0.04, 0.06, 0.04], [20.0, 0.0, 10.0]),
-        ),
-        (
-            "box top a cell under",
-            block([0.08, 0.025, 0.04], [0.06, 0.05, 0.04], [0.0; 3]),
-        ),
-        (
-            "box top half a cell under",
-            block([0.08, 0.0275, 0.04], [0.06, 0.055, 0.04], [0.0; 3]),
-        ),
-        (
-            "vertical cylinder",
-            Obstacle {
-                shape: ObstacleShape::Cylinder {
-                    radius: 0.02,
-                    height: 0.1,
-                    axis: surge_core::Axis::Y,
-                },
-                center: [0.1, 0.05, 0.04],
-                rotation: [0.0; 3],
-                keyframes: vec![],
-            },
-        ),
-        (
-            "sphere beside a wall",
-            Obstacle {
-                shape: ObstacleShape::Sphere { radius: 0.025 },
-                center: [0.1, 0.055, 0.033],
-                rotation: [0.0; 3],
-                keyframes: vec![],
-            },
-        ),
-    ];
+    let cases = surge_core::reference::still_pool_obstacles();
     let mut failures = Vec::new();
     for (name, obstacle) in cases {
         // The piercing-sphere pool's tank: 24×12×8 cells of 1 cm, 6 cells deep.

@@ -199,32 +199,11 @@ fn ghost_fluid_pool_around_a_piercing_sphere_stays_at_rest_on_the_gpu() {
 fn ghost_fluid_pools_around_a_tilted_box_and_a_cylinder_stay_at_rest_on_the_gpu() {
     let Some(ctx) = test_context() else { return };
     let (device, queue) = (&ctx.device, &ctx.queue);
-    let cases = [
-        (
-            "tilted box",
-            Obstacle {
-                shape: ObstacleShape::Box {
-                    size: [0.04, 0.06, 0.04],
-                },
-                center: [0.08, 0.05, 0.04],
-                rotation: [20.0, 0.0, 10.0],
-                keyframes: vec![],
-            },
-        ),
-        (
-            "vertical cylinder",
-            Obstacle {
-                shape: ObstacleShape::Cylinder {
-                    radius: 0.02,
-                    height: 0.1,
-                    axis: surge_core::Axis::Y,
-                },
-                center: [0.1, 0.05, 0.04],
-                rotation: [0.0; 3],
-                keyframes: vec![],
-            },
-        ),
-    ];
+    let cases = surge_core::reference::still_pool_obstacles()
+        .into_iter()
+        .filter(|(name, _)| ["tilted box", "vertical cylinder"].contains(name))
+        .collect::<Vec<_>>();
+    assert_eq!(cases.len(), 2, "both cases are in the reference list");
     for (name, obstacle) in cases {
         let mut scene = surge_core::reference::piercing_sphere_pool();
         scene.obstacles = vec![obstacle];
