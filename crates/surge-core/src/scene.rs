@@ -217,11 +217,12 @@ impl PressureSolver {
 pub enum FreeSurface {
     /// p = 0 at the centre of the first air cell (first order: the surface's position is known
     /// only to the cell, so a wave's restoring force changes only as particles cross cells).
-    #[default]
     CellCentre,
     /// p = 0 at the liquid surface between a fluid and an air cell centre, at the fraction
     /// θ = φ_fluid/(φ_fluid − φ_air) of a particle level set sampled at the cell centres (the
-    /// ghost-fluid method of Gibou et al. 2002 and Enright et al. 2003, second order).
+    /// ghost-fluid method of Gibou et al. 2002 and Enright et al. 2003, second order). The
+    /// default.
+    #[default]
     GhostFluid,
 }
 
@@ -279,7 +280,7 @@ impl Default for SolverSettings {
             tolerance: 1e-5,
             max_iterations: 1000,
             sor_omega: None,
-            free_surface: FreeSurface::CellCentre,
+            free_surface: FreeSurface::GhostFluid,
             particles_per_cell: 8,
             jitter_surface: false,
             seed: 1,
@@ -459,8 +460,9 @@ impl Scene {
                 p.push(Problem::new(
                     "physics.surface_tension",
                     format!(
-                        "{} N/m needs the surface placed between the cells: set solver.free_surface = \"ghost_fluid\"",
-                        ph.surface_tension
+                        "{} N/m needs the surface placed between the cells, which solver.free_surface = \"{}\" does not do: set solver.free_surface = \"ghost_fluid\" (the default) or remove the key",
+                        ph.surface_tension,
+                        self.solver.free_surface.name()
                     ),
                 ));
             }

@@ -505,6 +505,10 @@ mod tests {
         assert_eq!(s.cells(), [8, 4, 2]);
         assert_eq!(s.solver, SolverSettings::default());
         assert_eq!(s.time, TimeSettings::default());
+        // Issue 18: without a `solver.free_surface` key the surface is the ghost fluid's, the
+        // same as the derived `FreeSurface::default()`.
+        assert_eq!(s.solver.free_surface, FreeSurface::GhostFluid);
+        assert_eq!(FreeSurface::default(), FreeSurface::GhostFluid);
     }
 
     #[test]
@@ -654,13 +658,27 @@ mod tests {
             assert_eq!(e[0].key, "physics.surface_tension", "{bad}: {e:?}");
             assert_eq!(e[0].line, Some(8), "{bad}: {e:?}");
         }
-        // Without the ghost-fluid surface the error says which key to set.
+        // Without a `solver.free_surface` key the surface is the default ghost fluid's, which
+        // carries the tension.
         let text = format!("{GOOD}[physics]\nsurface_tension = 0.072\n");
+        let s = parse_scene(&text, Path::new("t.toml"), None).expect("valid");
+        assert_eq!(s.physics.surface_tension, 0.072);
+        assert_eq!(s.solver.free_surface, FreeSurface::GhostFluid);
+        // With the cell-centre surface asked for explicitly the error names the key, the value
+        // and the one to set.
+        let text = format!(
+            "{GOOD}[physics]\nsurface_tension = 0.072\n[solver]\nfree_surface = \"cell_centre\"\n"
+        );
         let e = errors(&text);
+        assert_eq!(e.len(), 1, "{e:?}");
         assert_eq!(e[0].key, "physics.surface_tension", "{e:?}");
         assert_eq!(e[0].line, Some(8), "{e:?}");
         assert!(
-            e[0].message.contains("free_surface = \"ghost_fluid\""),
+            e[0].message
+                .contains("solver.free_surface = \"cell_centre\"")
+                && e[0]
+                    .message
+                    .contains("set solver.free_surface = \"ghost_fluid\""),
             "{e:?}"
         );
     }
