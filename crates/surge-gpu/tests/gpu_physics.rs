@@ -60,6 +60,9 @@ fn hydrostatic_rest(solver: PressureSolver) {
     scene.solver.transfer = Transfer::Flip;
     scene.solver.kernel = Kernel::Linear;
     scene.solver.pressure = solver;
+    // The subject is the cell-centre condition's profile ρg(H − y) + ρgΔx/2; the ghost fluid's
+    // still water is `gpu_ghost.rs`' `ghost_fluid_still_water_stays_at_rest_on_gpu`.
+    scene.solver.free_surface = surge_core::FreeSurface::CellCentre;
     // The GPU records `max_iterations` solver iterations into every substep (no round trip to
     // decide when to stop) and idles through the rest once converged; the empty dispatches still
     // cost recording and launch time, so a cap of 100 (well above what a warm-started rest state

@@ -1,6 +1,7 @@
 //! GPU pressure solves on nearly-still liquid: the sloshing tank of docs/NUMERICS.md, "Validation
 //! cases", case 3 just after its release and a tank at hydrostatic rest, where max|p| ≫ ‖b‖∞ and
-//! the f32 floor of the relative residual is largest.
+//! the f32 floor of the relative residual is largest. The cell-centre condition's system
+//! throughout (`cell_centre_without_volume_correction`).
 //!
 //! Run: `cargo test --release -p surge-gpu --test gpu_still -- --nocapture` (on lavapipe when no
 //! GPU is present); the report behind the numbers in `passes/pressure.rs` is
@@ -29,15 +30,18 @@ fn cases() -> Vec<(&'static str, Scene, Option<Vec<Vec3>>)> {
 }
 
 /// The scene as these tests solve it: without the volume correction, whose second solve of the
-/// pressure system would leave its own right-hand side in the scratch buffers these tests read.
-fn without_volume_correction(scene: &Scene) -> Scene {
+/// pressure system would leave its own right-hand side in the scratch buffers these tests read,
+/// and with the cell-centre surface, the system [`gpu_system`] rebuilds from the cell types alone
+/// (the ghost fluid's 1/θ diagonal lives in the GPU's face weights, which it does not read).
+fn cell_centre_without_volume_correction(scene: &Scene) -> Scene {
     let mut scene = scene.clone();
     scene.physics.volume_correction = 0.0;
+    scene.solver.free_surface = surge_core::FreeSurface::CellCentre;
     scene
 }
 
 fn gpu_sim(ctx: &surge_gpu::GpuContext, scene: &Scene, p: &Option<Vec<Vec3>>) -> GpuSimulation {
-    let scene = &without_volume_correction(scene);
+    let scene = &cell_centre_without_volume_correction(scene);
     match p {
         Some(p) => {
             let v = vec![Vec3::ZERO; p.len()];
@@ -49,7 +53,7 @@ fn gpu_sim(ctx: &surge_gpu::GpuContext, scene: &Scene, p: &Option<Vec<Vec3>>) ->
 }
 
 fn cpu_sim(scene: &Scene, p: &Option<Vec<Vec3>>) -> CpuSimulation {
-    let scene = &without_volume_correction(scene);
+    let scene = &cell_centre_without_volume_correction(scene);
     match p {
         Some(p) => CpuSimulation::from_particles(scene, p.clone(), vec![Vec3::ZERO; p.len()]),
         None => CpuSimulation::new(scene),
