@@ -7,7 +7,7 @@
 
 use surge_core::emitter::{Emitter, Region};
 use surge_core::{FluidBox, Obstacle, ObstacleShape, Scene};
-use surge_gpu::limits::{PassSet, widest_layout, widest_layout_created};
+use surge_gpu::limits::{LayoutCounts, PassSet, widest_layout, widest_layout_created};
 use surge_gpu::testing::test_context;
 use surge_gpu::{GpuError, GpuSimulation, Pipelines, required_features, required_limits};
 
@@ -23,9 +23,12 @@ fn tiny() -> Scene {
     s
 }
 
-/// [`tiny`] with every optional pass: viscosity, the volume correction, an emitter and an obstacle.
+/// [`tiny`] with every optional pass: viscosity, the volume correction, an emitter, an obstacle and
+/// surface tension (on the default ghost-fluid surface).
 fn everything() -> Scene {
     let mut s = tiny();
+    assert_eq!(s.solver.free_surface, surge_core::FreeSurface::GhostFluid);
+    s.physics.surface_tension = 0.07;
     s.physics.viscosity = 1e-3;
     s.physics.volume_correction = 0.5;
     s.emitter.push(Emitter {
@@ -111,6 +114,28 @@ fn a_device_short_of_storage_buffers_is_refused_naming_the_limit() {
     let scene = tiny();
     let step = surge_gpu::required_limits_for_scene(&adapter, &scene).expect("holds it");
     let need = step.max_storage_buffers_per_shader_stage;
+    // The default scene (the ghost-fluid surface and the volume correction on) needs the step's 9
+    // storage buffers and 11 bindings (the ghost fluid's `ghost_phi.wgsl` binds 7 and 10) and
+    // `ghost_phi.wgsl`'s 3 uniform buffers (the step's widest binds 2).
+    let default_sets = |s: PassSet| s.used_by(&scene);
+    assert!(default_sets(PassSet::GhostFluid) && default_sets(PassSet::VolumeCorrection));
+    let counts = |storage_buffers, uniform_buffers, bindings| LayoutCounts {
+        storage_buffers,
+        uniform_buffers,
+        bindings,
+    };
+    assert_eq!(
+        widest_layout(|s| s == PassSet::Step),
+        counts(9, 2, 11),
+        "the step"
+    );
+    assert_eq!(
+        widest_layout(|s| s == PassSet::GhostFluid),
+        counts(7, 3, 10),
+        "the ghost fluid"
+    );
+    assert_eq!(widest_layout(default_sets), counts(9, 3, 11), "the default");
+    assert_eq!(need, 9);
     assert!(
         need > wgpu::Limits::downlevel_defaults().max_storage_buffers_per_shader_stage,
         "the step needs more than wgpu's baseline, so the figure is Surge's own: {need}"
@@ -179,11 +204,19 @@ fn no_layout_is_wider_than_the_limits_say() {
     let limits = surge_gpu::required_limits_for_scene(&adapter, &scene).expect("holds it");
     let (device, queue) = app_device(&adapter, limits);
     let mut sim = GpuSimulation::new(&device, &queue, &scene).expect("accepted");
-    let compiled = sim.pipelines().compiled();
+    // The step and the six optional sets of a simulation (the surface reconstruction is not part
+    // of one).
     assert_eq!(
-        compiled.len(),
-        5,
-        "the step and four optional sets: {compiled:?}"
+        sim.pipelines().compiled(),
+        [
+            PassSet::Step,
+            PassSet::Viscosity,
+            PassSet::VolumeCorrection,
+            PassSet::Emitters,
+            PassSet::Obstacles,
+            PassSet::GhostFluid,
+            PassSet::SurfaceTension
+        ]
     );
     sim.pipelines()
         .prepare(PassSet::Surface)

@@ -43,8 +43,14 @@ fn shared_pipelines_give_the_same_frames_and_compile_nothing() {
     let Some(ctx) = test_context() else { return };
     let (device, queue) = (&ctx.device, &ctx.queue);
     let scenes = [tiny(PressureSolver::Mgpcg), tiny(PressureSolver::Pcg)];
-    // The volume correction is an optional pass: compiled by the first scene that needs it.
+    // The volume correction and the (default) ghost-fluid surface are optional passes: compiled
+    // by the first scene that needs them.
     assert!(scenes.iter().all(|s| s.physics.volume_correction > 0.0));
+    assert!(
+        scenes
+            .iter()
+            .all(|s| s.solver.free_surface == surge_core::FreeSurface::GhostFluid)
+    );
     let frames = 2;
     let run = |sims: &mut [GpuSimulation]| -> Vec<Vec<u32>> {
         // Interleaved, so that a setting one simulation wrote into shared state would reach the
@@ -82,11 +88,15 @@ fn shared_pipelines_give_the_same_frames_and_compile_nothing() {
     assert_eq!(
         pipelines_created() - before,
         3 * per_set,
-        "one set compiled, its volume correction by the first scene that needs it"
+        "one set compiled, its volume correction and ghost fluid by the first scene that needs them"
     );
     assert_eq!(
         pipelines.compiled(),
-        [PassSet::Step, PassSet::VolumeCorrection]
+        [
+            PassSet::Step,
+            PassSet::VolumeCorrection,
+            PassSet::GhostFluid
+        ]
     );
     let compiled = pipelines_created();
     let second = GpuSimulation::with_pipelines(device, queue, &scenes[1], &pipelines);
