@@ -142,12 +142,22 @@ fn pool_around_a_sphere_stays_at_rest_on_the_gpu() {
         "seeding skips the sphere"
     );
     let mut worst = 0.0f64;
-    for _ in 0..6 {
+    for frame in 1..=6 {
         let s = sim.frame(device, queue, None).expect("stable");
+        eprintln!(
+            "frame {frame}: {} substeps, {} pressure iterations, residual {:.2e}, max speed {:.2e} m/s",
+            s.substeps, s.pressure_iterations, s.pressure_residual, s.max_speed
+        );
         worst = worst.max(s.max_speed);
         assert_eq!(s.particles_in_solid, 0);
-        // A real solve ran (a grid closed everywhere would be at rest trivially).
-        assert!(s.pressure_iterations > 0, "{s:?}");
+        assert_eq!(s.pressure_unconverged, 0, "frame {frame}: {s:?}");
+        // A real solve ran (a grid closed everywhere would be at rest trivially): the first
+        // frame's, from p = 0. Later frames start from the last substep's pressure, which at rest
+        // may already meet the tolerance (measured on the ghost-fluid surface: 48 iterations in
+        // frame 1, none in frame 3's four substeps).
+        if frame == 1 {
+            assert!(s.pressure_iterations > 0, "{s:?}");
+        }
     }
     let (x, _) = sim.read_particles(device, queue).expect("readback");
     assert_eq!(violations(&scene, &x, sim.time()), 0);
