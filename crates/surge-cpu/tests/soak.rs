@@ -55,17 +55,26 @@ fn ten_thousand_substeps_in_a_closed_box_stay_finite_and_keep_every_particle() {
         sim.time(),
         drift * 100.0
     );
-    // Measured: −4.86 % with the default correction (−6.86 % without it; the one-sided
+    // Measured on the default ghost-fluid surface: −5.99 % with the default correction, by the
+    // surface mesh +0.18 % (the cell-centre surface: −4.34 %, by the mesh −2.34 %; the one-sided
     // correction of before read −0.000 %, by inflating the liquid). The count reads less than the
-    // liquid holds once FLIP has disordered it (docs/NUMERICS.md, "Volume correction"); the
-    // liquid's volume by its surface mesh is checked in `surge-io/tests/surface.rs`.
+    // liquid holds once FLIP has disordered it (docs/NUMERICS.md, "Volume correction"). Without
+    // the correction the ghost-fluid liquid really shrinks here, by the mesh 8.67 % and still
+    // going at the end (the cell-centre one 2.25 %, settled): `surge-io/tests/surface.rs`,
+    // `soak_volume_report_by_surface`.
     assert!(drift.abs() < 0.06, "volume drift {:.2} %", drift * 100.0);
 }
 
-/// Runs the 32-cell sloshing tank for 10 s with volume correction `kappa`; returns the drift at the
-/// end and the worst during the run (fractions).
+/// Runs the 32-cell sloshing tank for 10 s under the cell-centre surface with volume correction
+/// `kappa`; returns the drift at the end and the worst during the run (fractions). The cell-centre
+/// surface because the figures below are its own: under the default ghost-fluid surface the count
+/// reads −6.31 % at the end at κ = 0.01 (worst 6.95 %; uncorrected −8.41 %, worst 9.31 %), and
+/// there the liquid really shrinks, by the mesh 1.55 % over the ten seconds uncorrected (the
+/// cell-centre surface 0.09 %), 0.48 % at κ = 0.01 (`surge-io/tests/surface.rs`,
+/// `sloshing_volume_report_by_surface`).
 fn sloshing_ten_seconds(kappa: f64) -> (f64, f64) {
     let mut case = Sloshing::new(32, 0.005);
+    case.scene.solver.free_surface = surge_core::FreeSurface::CellCentre;
     case.scene.physics.volume_correction = kappa;
     let velocities = vec![Vec3::ZERO; case.positions.len()];
     let mut sim = CpuSimulation::from_particles(&case.scene, case.positions.clone(), velocities)

@@ -4,7 +4,7 @@
 use std::f64::consts::PI;
 
 use glam::Vec3;
-use surge_core::Scene;
+use surge_core::{FreeSurface, Scene};
 use surge_cpu::CpuSimulation;
 use surge_cpu::seed::seed_particles;
 use surge_io::surface::{LevelSet, Mesh, SurfaceParams, march, mesh_particles};
@@ -371,12 +371,13 @@ fn count_volume(scene: &Scene, positions: &[Vec3]) -> f64 {
 /// volume correction `kappa`, sampled every 0.1 s: the worst relative change of the mesh's volume
 /// and of the particle-count volume.
 fn sloshing_volumes(kappa: f64) -> (f64, f64) {
-    sloshing_volumes_over(kappa, 1.0, 0.1)
+    sloshing_volumes_over(FreeSurface::default(), kappa, 1.0, 0.1)
 }
 
-/// [`sloshing_volumes`] over `seconds`, sampled every `every` seconds.
-fn sloshing_volumes_over(kappa: f64, seconds: f64, every: f64) -> (f64, f64) {
+/// [`sloshing_volumes`] under `surface` over `seconds`, sampled every `every` seconds.
+fn sloshing_volumes_over(surface: FreeSurface, kappa: f64, seconds: f64, every: f64) -> (f64, f64) {
     let mut case = surge_core::reference::Sloshing::new(32, 0.005);
+    case.scene.solver.free_surface = surface;
     case.scene.physics.volume_correction = kappa;
     let scene = case.scene.clone();
     let v = vec![Vec3::ZERO; case.positions.len()];
@@ -395,7 +396,8 @@ fn sloshing_volumes_over(kappa: f64, seconds: f64, every: f64) -> (f64, f64) {
             worst_mesh = worst_mesh.max(dm.abs());
             worst_count = worst_count.max(dc.abs());
             eprintln!(
-                "κ {kappa}, t = {:.2} s: mesh {:+.3} %, particle count {:+.3} %",
+                "{} κ {kappa}, t = {:.2} s: mesh {:+.3} %, particle count {:+.3} %",
+                surface.name(),
                 sim.time(),
                 dm * 100.0,
                 dc * 100.0
@@ -403,16 +405,18 @@ fn sloshing_volumes_over(kappa: f64, seconds: f64, every: f64) -> (f64, f64) {
         }
     }
     eprintln!(
-        "κ {kappa}: worst over {seconds} s: mesh {:.3} %, particle count {:.3} %",
+        "{} κ {kappa}: worst over {seconds} s: mesh {:.3} %, particle count {:.3} %",
+        surface.name(),
         worst_mesh * 100.0,
         worst_count * 100.0
     );
     (worst_mesh, worst_count)
 }
 
-/// Without the volume correction the sloshing liquid keeps its volume by the mesh (measured:
-/// within 0.10 % over the first second) while the particle-count volume, the quantity the
-/// correction drives, reads up to 7.9 % less: FLIP's disorder leaves some cells above the rest
+/// Without the volume correction the sloshing liquid keeps its volume by the mesh (measured on the
+/// default ghost-fluid surface: within 0.07 % over the first second; the cell-centre surface
+/// 0.10 %) while the particle-count volume, the quantity the correction drives, reads up to 8.1 %
+/// less (7.9 %): FLIP's disorder leaves some cells above the rest
 /// count and some below, and `min(1, n/ppc)` counts the surplus of the first as nothing. The
 /// count's transient (6.7 % in `soak.rs`) is that misreading, not a loss of liquid. The one-sided
 /// correction of before (only over-dense cells spread) answered the misreading by spreading the
@@ -430,7 +434,7 @@ fn sloshing_volume_by_the_mesh_holds_while_the_particle_count_dips() {
 }
 
 /// With the default correction (κ = 0.01) the mesh volume holds over the first second: measured
-/// within 0.27 % (the one-sided correction of before: +11.7 %; `cargo test --release --locked -p
+/// within 0.07 % (the cell-centre surface 0.27 %; the one-sided correction of before: +11.7 %; `cargo test --release --locked -p
 /// surge-io --test surface sloshing -- --nocapture`).
 #[test]
 fn sloshing_volume_by_the_mesh_holds_with_the_default_correction() {
@@ -438,8 +442,8 @@ fn sloshing_volume_by_the_mesh_holds_with_the_default_correction() {
     assert!(mesh < 0.006, "mesh volume moved by {:.3} %", mesh * 100.0);
 }
 
-/// With a stiff correction (κ = 0.1) too: measured within 1.25 % over the first second (before:
-/// +37 %).
+/// With a stiff correction (κ = 0.1) too: measured within 1.26 % over the first second (the
+/// cell-centre surface 1.25 %; before: +37 %).
 #[test]
 fn sloshing_volume_by_the_mesh_holds_with_a_stiff_correction() {
     let (mesh, _) = sloshing_volumes(0.1);
@@ -449,9 +453,98 @@ fn sloshing_volume_by_the_mesh_holds_with_a_stiff_correction() {
 /// Over ten seconds at κ = 0.5, where a correction that also trades cells a particle or two off
 /// rest (no dead band, `surge_cpu::volume::DEAD_BAND`) piles the particles on the cell faces and
 /// walls and the mesh volume shrinks by 20 % (κ = 0.1: 8.9 %); with the dead band measured
-/// within 1.2 % (sampled every second).
+/// within 1.49 % (sampled every second). The dead band is the subject, so the cell-centre surface:
+/// under the ghost fluid's the liquid itself loses volume over ten seconds, by the mesh 1.55 %
+/// uncorrected and 4.98 % at κ = 0.5 (`sloshing_volume_report_by_surface`).
 #[test]
 fn sloshing_volume_by_the_mesh_holds_for_ten_seconds_at_kappa_one_half() {
-    let (mesh, _) = sloshing_volumes_over(0.5, 10.0, 1.0);
+    let (mesh, _) = sloshing_volumes_over(FreeSurface::CellCentre, 0.5, 10.0, 1.0);
     assert!(mesh < 0.02, "mesh volume moved by {:.3} %", mesh * 100.0);
+}
+
+/// The default surface (ghost fluid) and correction (κ = 0.01) over ten seconds: the mesh volume
+/// holds within 0.6 % (measured 0.48 %, sampled every second; the cell-centre surface 0.32 %),
+/// the correction making up the ghost-fluid surface's own loss (1.55 % uncorrected,
+/// `sloshing_volume_report_by_surface`).
+#[test]
+fn sloshing_volume_by_the_mesh_holds_for_ten_seconds_by_default() {
+    let (mesh, _) = sloshing_volumes_over(
+        FreeSurface::default(),
+        surge_core::DEFAULT_VOLUME_CORRECTION,
+        10.0,
+        1.0,
+    );
+    assert!(mesh < 0.006, "mesh volume moved by {:.3} %", mesh * 100.0);
+}
+
+/// For the record (`-- --ignored --nocapture`, 1 min): the sloshing tank over ten seconds under
+/// both surfaces at κ = 0, 0.01 and 0.5, sampled every second. Measured, the worst change of the
+/// mesh volume (of the particle count): cell centre 0.09 % (6.49 %), 0.32 % (6.42 %), 1.49 %
+/// (5.25 %); ghost fluid 1.55 % (9.31 %), 0.48 % (6.95 %), 4.98 % (5.79 %). The ghost-fluid liquid
+/// shrinks steadily without the correction (−0.04 %, −0.24 %, −0.58 % at 1, 2, 3 s; −1.55 % at
+/// 10 s), which the cell-centre one does not: a loss of the surface condition itself, not of the
+/// correction, though a stiff correction does not make it up (4.98 % against 1.49 % at κ = 0.5).
+#[test]
+#[ignore = "report, run by hand (1 min)"]
+fn sloshing_volume_report_by_surface() {
+    for (surface, bounds) in [
+        (FreeSurface::CellCentre, [0.005, 0.006, 0.02]),
+        (FreeSurface::GhostFluid, [0.02, 0.006, 0.06]),
+    ] {
+        for (kappa, bound) in [0.0, 0.01, 0.5].into_iter().zip(bounds) {
+            let (mesh, count) = sloshing_volumes_over(surface, kappa, 10.0, 1.0);
+            eprintln!(
+                "== {} κ {kappa}: worst over 10 s: mesh {:.3} %, particle count {:.3} %",
+                surface.name(),
+                mesh * 100.0,
+                count * 100.0
+            );
+            assert!(mesh < bound, "{} κ {kappa}: {mesh}", surface.name());
+        }
+    }
+}
+
+/// For the record (`-- --ignored --nocapture`, 15 s): the soak of `surge-cpu/tests/soak.rs` (8 × 8
+/// × 8 cells of 1 cm, a 3 × 6 × 8-cell column collapsing and sloshing at 400 fps for 10,000
+/// substeps) under both surfaces, uncorrected and at the default κ = 0.01, meshed every 2000
+/// substeps. Measured at the end, the mesh volume (the particle count): cell centre −2.25 %
+/// (−9.29 %) and −2.34 % (−4.34 %), both settled by 2000 substeps; ghost fluid −8.67 % (−18.2 %),
+/// still shrinking at the end (−5.33 %, −6.11 %, −7.58 %, −8.01 % at 2000 … 8000), and +0.18 %
+/// (−5.99 %): the default correction makes up the ghost-fluid surface's own loss.
+#[test]
+#[ignore = "report, run by hand (15 s)"]
+fn soak_volume_report_by_surface() {
+    for (surface, kappa, bound) in [
+        (FreeSurface::CellCentre, 0.0, 0.03),
+        (FreeSurface::CellCentre, 0.01, 0.03),
+        (FreeSurface::GhostFluid, 0.0, 0.1),
+        (FreeSurface::GhostFluid, 0.01, 0.01),
+    ] {
+        let mut scene = surge_core::reference::tank([0.08, 0.08, 0.08], 0.01, [0.03, 0.06, 0.08]);
+        scene.time.fps = 400.0;
+        scene.solver.free_surface = surface;
+        scene.physics.volume_correction = kappa;
+        let mut sim = CpuSimulation::new(&scene).expect("valid scene");
+        let mesh0 = mesh_particles(sim.positions(), domain(&scene), &params(&scene)).volume();
+        let count0 = count_volume(&scene, sim.positions());
+        let mut next = 2000;
+        let mut mesh = mesh0;
+        while sim.substeps() < 10_000 {
+            sim.advance_frame().expect("stable");
+            if sim.substeps() >= next {
+                next += 2000;
+                mesh = mesh_particles(sim.positions(), domain(&scene), &params(&scene)).volume();
+                let count = count_volume(&scene, sim.positions());
+                eprintln!(
+                    "soak {} κ {kappa}, {} substeps: mesh {:+.3} %, particle count {:+.3} %",
+                    surface.name(),
+                    sim.substeps(),
+                    (mesh / mesh0 - 1.0) * 100.0,
+                    (count / count0 - 1.0) * 100.0
+                );
+            }
+        }
+        let drift = mesh / mesh0 - 1.0;
+        assert!(drift.abs() < bound, "{} κ {kappa}: {drift}", surface.name());
+    }
 }
