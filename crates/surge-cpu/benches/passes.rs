@@ -135,8 +135,9 @@ fn passes(c: &mut Criterion) {
             BatchSize::LargeInput,
         );
     });
-    // The ghost-fluid surface (`solver.free_surface = "ghost_fluid"`): its per-substep level set
-    // and diagonal, and the solve of the system with that diagonal.
+    // The ghost-fluid surface (`solver.free_surface = "ghost_fluid"`, the default; `pressure`
+    // above solves the cell-centre system): its per-substep level set and diagonal, and the solve
+    // of the system with that diagonal.
     let ppc = solver.particles_per_cell;
     let mut phi = Vec::new();
     group.bench_function("ghost_level_set", |b| {
