@@ -23,7 +23,12 @@ fn every_example_scene_checks() {
         .iter()
         .map(|p| p.file_name().expect("name").to_string_lossy().into_owned())
         .collect();
-    for expected in ["sphere_splash.toml", "rotating_paddle.toml", "faucet.toml"] {
+    for expected in [
+        "sphere_splash.toml",
+        "rotating_paddle.toml",
+        "faucet.toml",
+        "tap.toml",
+    ] {
         assert!(names.iter().any(|n| n == expected), "{names:?}");
     }
     for scene in &scenes {
@@ -197,6 +202,51 @@ fn rotating_paddle_example_runs_on_both_backends() {
     for backend in backends {
         let rows = run_two_frames(&dir, &half, backend, &format!("half-{backend}"));
         check(&rows, backend);
+        counts.push(
+            rows.iter()
+                .map(|r| r["particles"].as_u64())
+                .collect::<Vec<_>>(),
+        );
+    }
+    assert!(counts.windows(2).all(|w| w[0] == w[1]), "{counts:?}");
+}
+
+/// The tap under surface tension: at half resolution (1 mm cells) on both backends the capillary
+/// limit √(ρΔx³/(2πσ)) = 1.5 ms, not the flow, sets the substeps (12 a 1/60 s frame), the tap adds
+/// particles every frame, and both backends emit the same counts.
+#[test]
+fn tap_example_runs_on_both_backends_at_the_capillary_step() {
+    let dir = TestDir::new("example-test", "tap");
+    let scene = "examples/scenes/tap.toml";
+    let text =
+        fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join(scene)).expect("scene");
+    let coarse = text.replace("\ncell_size = 0.0005\n", "\ncell_size = 0.001\n");
+    assert_ne!(coarse, text, "{scene}: no `cell_size = 0.0005` line");
+    let half = write_scene(dir.path(), "half.toml", &coarse);
+    let half = half.to_str().expect("utf-8 path");
+    let capillary = (1000.0f64 * 1e-9 / (2.0 * std::f64::consts::PI * 0.072)).sqrt();
+    let substeps = ((1.0 / 60.0) / capillary).ceil() as u64;
+    assert_eq!(substeps, 12);
+    let backends = ["cpu", "gpu"]
+        .into_iter()
+        .filter(|b| !gpu_skipped() || *b == "cpu");
+    let mut counts = Vec::new();
+    for backend in backends {
+        let rows = run_two_frames(&dir, half, backend, &format!("half-{backend}"));
+        for pair in rows.windows(2) {
+            assert!(
+                pair[1]["particles"].as_u64() > pair[0]["particles"].as_u64(),
+                "{backend}: the tap adds particles: {} then {}",
+                pair[0],
+                pair[1]
+            );
+        }
+        for row in &rows[1..] {
+            assert!(
+                row["substeps"].as_u64().expect("substeps") >= substeps,
+                "{backend}: {row}"
+            );
+        }
         counts.push(
             rows.iter()
                 .map(|r| r["particles"].as_u64())
