@@ -920,6 +920,13 @@ impl CpuSimulation {
         &self.particles
     }
 
+    /// The ghost-fluid surface's level set at the cell centres as of the last substep (m,
+    /// negative in the liquid; `crate::ghost`), `None` under the cell-centre surface.
+    pub fn ghost_phi(&self) -> Option<&[f32]> {
+        (self.scene.solver.free_surface == FreeSurface::GhostFluid)
+            .then_some(&self.scratch.ghost_phi[..])
+    }
+
     /// The field variables (face velocities, cell types, pressure in Pa).
     pub fn field(&self) -> &FieldBuffers {
         &self.field

@@ -1542,6 +1542,13 @@ impl GpuSimulation {
         &self.scratch
     }
 
+    /// The ghost-fluid surface's level set at the cell centres (m) as of the last substep, `None`
+    /// without the ghost-fluid surface (for tests).
+    #[cfg(feature = "testing")]
+    pub fn ghost_phi(&self) -> Option<&wgpu::Buffer> {
+        self.ghost.as_ref().map(|g| &g.bindings.phi)
+    }
+
     /// The ghost-fluid surface's θ per face (u, then v, then w; 1 except between a fluid and an
     /// air cell) as of the last substep, `None` without the ghost-fluid surface (for tests).
     #[cfg(feature = "testing")]

@@ -387,6 +387,10 @@ struct TwinGap {
     residual: f64,
     /// The velocity that residual's pressure moves a face by in one substep, (Δt/(ρΔx))·tol·‖b‖∞.
     u_residual: f64,
+    /// The largest level-set difference over the surface band cells, in cells, and how many band
+    /// cells were compared (summed over the substeps).
+    phi_err: f64,
+    band_cells: usize,
     /// The largest velocity difference times its face's θ (the projection divides a fluid–air
     /// face's pressure difference by θ, and with it the pressures' difference), m/s.
     u_err_theta: f64,
@@ -477,6 +481,17 @@ fn ghost_twin_with_sphere(
             faces,
         )
         .expect("θ");
+        // The level set beside the sphere (mirrored particles, φ carried in from out of its
+        // reach): in the surface band, where it is computed, the GPU's equals the CPU's.
+        let phi_gpu: Vec<f32> =
+            read(device, queue, gpu.ghost_phi().expect("ghost fluid"), cells).expect("φ");
+        let phi_cpu = cpu.ghost_phi().expect("ghost fluid");
+        for (c, (a, b)) in phi_cpu.iter().zip(&phi_gpu).enumerate() {
+            if surge_cpu::ghost::in_band(&grid, &cpu.field().cell_type, c) {
+                gap.phi_err = gap.phi_err.max(f64::from((a - b).abs()) / dx);
+                gap.band_cells += 1;
+            }
+        }
         // The velocity a pressure residual moves a face by in one substep: (Δt/(ρΔx))·tol·‖b‖∞
         // (set below), over θ across a fluid–air face, where the projection divides by θ.
         let mut u_ratio = 0.0f64;
@@ -573,7 +588,8 @@ fn ghost_twin_with_sphere(
 /// so these bounds are looser than max|p| suggests; an error in the jump's weights or θ moves p
 /// by the jump itself, some 25 times the pressure bound. The divergence after the projection is
 /// at most tol·‖b‖∞·Δt/(ρΔx²) plus round-off on both backends, which fails as soon as the
-/// projection's θ, jump or weights do not match the solved system's.
+/// projection's θ, jump or weights do not match the solved system's. The level set in the
+/// surface band, mirrored across the sphere and carried in beside it, agrees within 1e-4Δx.
 #[test]
 fn ghost_fluid_and_tension_with_a_sphere_match_cpu_twin() {
     let Some(ctx) = test_context() else { return };
@@ -588,7 +604,8 @@ fn ghost_fluid_and_tension_with_a_sphere_match_cpu_twin() {
         eprintln!(
             "ghost twin with a sphere, {solver:?}, σ {sigma}: max|p| {:.4} Pa, GPU−CPU {:.2e} Pa \
              ({:.1e} of max, {:.2} tol·‖b‖); max|u| {:.4} m/s, GPU−CPU {:.2e} m/s ({:.1e} of max, \
-             {:.2} of its scale, times θ); GPU divergence {:.2e} 1/s (bound {:.2e}); {:.1} s",
+             {:.2} of its scale, times θ); GPU divergence {:.2e} 1/s (bound {:.2e}); level set \
+             GPU−CPU {:.1e}Δx over {} band cells; {:.1} s",
             g.p_max,
             g.p_err,
             g.p_err / g.p_max,
@@ -599,9 +616,18 @@ fn ghost_fluid_and_tension_with_a_sphere_match_cpu_twin() {
             g.u_err_theta / g.u_residual,
             g.divergence,
             g.bound,
+            g.phi_err,
+            g.band_cells,
             started.elapsed().as_secs_f64()
         );
         assert!(g.p_max > 0.0 && g.u_max > 0.0, "{g:?}");
+        // The same sums in the same order in f32, but the GPU's division and square root may
+        // round differently: a few ulp of φ. A different image or extension source moves φ by
+        // 0.01Δx and more.
+        assert!(
+            g.band_cells > 0 && g.phi_err <= 1e-4,
+            "{solver:?} σ {sigma}: {g:?}"
+        );
         assert!(g.p_err <= 10.0 * g.residual, "{solver:?} σ {sigma}: {g:?}");
         assert!(
             g.u_err_theta <= 10.0 * g.u_residual,
