@@ -19,7 +19,7 @@
 // Particle chunks: `accumulate` runs once per chunk, in chunk order, adding the chunk's own particles to the
 // running sums (Σw·(x_p − x), Σw) in `acc` (offsets from the cell centre x, as on the CPU: they round finer) (the first chunk starts from 0); `finish` then turns the sums into φ.
 
-const GHOST_EXTEND_STEPS: u32 = 6u; // surge_core::surface::GHOST_EXTEND_STEPS
+const GHOST_EXTEND_STEPS: u32 = 12u; // surge_core::surface::GHOST_EXTEND_STEPS
 
 struct Ghost {
     radius: f32,        // r, m

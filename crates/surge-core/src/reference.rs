@@ -41,7 +41,8 @@ pub fn piercing_sphere_pool() -> Scene {
 
 /// The obstacles of the still pools [`piercing_sphere_pool`]'s tank holds besides its sphere, by
 /// name (each replaces the sphere): boxes piercing the surface (axis-aligned, turned 30° about the
-/// vertical, tilted), a box's level top one and half a cell under the surface, a vertical
+/// vertical, tilted), a box's level top one and half a cell under the surface (and one 18 cells
+/// long), a vertical
 /// cylinder 2 cells from the side walls and a sphere beside a wall. Each failed a measure of the
 /// ghost-fluid level set beside solids before it was taken (docs/NUMERICS.md, "The free surface
 /// boundary").
@@ -70,6 +71,10 @@ pub fn still_pool_obstacles() -> Vec<(&'static str, crate::Obstacle)> {
         (
             "box top a cell under",
             block([0.08, 0.025, 0.04], [0.06, 0.05, 0.04], [0.0; 3]),
+        ),
+        (
+            "box top a cell under, 18 cells long",
+            block([0.12, 0.025, 0.04], [0.18, 0.05, 0.04], [0.0; 3]),
         ),
         (
             "box top half a cell under",

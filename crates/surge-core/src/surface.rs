@@ -55,11 +55,13 @@ pub const GHOST_LEVEL_PART: f32 = 0.5;
 
 /// Most cells the ghost-fluid level set is carried across beside an obstacle
 /// (`surge_cpu::ghost::extend_beside_solids`): a cell within reach of a solid takes the level set
-/// of the first cell out of its reach within this many cells along the axis pointing away from
-/// the solid. Reach is R + Δx = 2.5 cells from the solid's surface, and a step along the axis
-/// closest to the solid's level normal gains at least 1/√3 of a cell of distance, so 5 steps
-/// leave the reach from any cell outside the solid; one more covers a surface that curves.
-pub const GHOST_EXTEND_STEPS: u32 = 6;
+/// of the nearest cell out of its reach within this many cells along a level face direction.
+/// Reach is R + Δx = 2.5 cells from the solid's surface, so beside a solid's side a few steps
+/// leave it; over a level top just under the surface (a shelf) the cells must walk to the top's
+/// end, so a shelf up to 2·(12 − 2.5) = 19 cells across has its level set carried in everywhere
+/// (measured: 6 steps left a shelf 18 cells long moving at 1.9e-2 m/s, 12 leave it at rest). A
+/// walk reads 14 values a step, and only cells within a solid's reach walk.
+pub const GHOST_EXTEND_STEPS: u32 = 12;
 
 /// The ghost-fluid level set's radius r and kernel radius R (m) for cells of `dx` m seeded with
 /// `particles_per_cell` particles: r = [`GHOST_RADIUS_PER_SPACING`] particle spacings,

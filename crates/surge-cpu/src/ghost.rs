@@ -44,8 +44,8 @@
 //!    placed away from it, as if it met the solid at a right angle. That pool stays at rest
 //!    (7.6e-7 m/s at most over a second; the cell-centre condition: 6.5e-7 m/s), and so do
 //!    pools around an axis-aligned, a turned and a tilted box, a vertical cylinder, a sphere
-//!    beside a wall, and over a box's top one or half a cell under the surface (5.7e-7 to
-//!    8.3e-7 m/s). Where no such cell lies within [`surge_core::surface::GHOST_EXTEND_STEPS`]
+//!    beside a wall, and over a box's top one or half a cell under the surface, 6 or 18 cells
+//!    long (5.7e-7 to 8.3e-7 m/s). Where no such cell lies within [`surge_core::surface::GHOST_EXTEND_STEPS`]
 //!    cells (a gap between solids or between a solid and a wall on every side, a surface that
 //!    crosses a cell layer on the way), the cell keeps its mirrored level set.
 //!

@@ -242,10 +242,9 @@ fn ghost_fluid_pool_around_a_piercing_sphere_stays_at_rest() {
 /// - a box turned about the vertical, a tilted one and a sphere beside a wall, whose cut cells
 ///   the liquid fill of the classification filled above the waterline (7.5e-2, 2.1e-1, 7.8e-2
 ///   m/s);
-/// - a box's level top one and half a cell under the surface (2.4e-2 and 8.5e-2 m/s).
-///
-/// Not at rest: a box top a cell under the surface and 18 cells long (1.9e-2 m/s), whose edge rows
-/// lie further than `GHOST_EXTEND_STEPS` cells from any cell out of its reach.
+/// - a box's level top one and half a cell under the surface (2.4e-2 and 8.5e-2 m/s), and one 18
+///   cells long, whose edge rows lie 12 cells from any cell out of its reach (1.9e-2 m/s while
+///   `GHOST_EXTEND_STEPS` was 6).
 #[test]
 fn ghost_fluid_pools_around_obstacles_stay_at_rest() {
     let cases = surge_core::reference::still_pool_obstacles();
