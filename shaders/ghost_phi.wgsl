@@ -244,17 +244,6 @@ fn phi_of(c: u32) -> f32 {
     return ghost.kernel_radius - ghost.radius;
 }
 
-// The axis gravity leans along most (the first of equals), 3 without gravity (surge_core::obstacle::fill_up).
-fn vertical_axis(down: vec3<f32>) -> u32 {
-    var axis = 0u;
-    for (var a = 1u; a < 3u; a++) {
-        if abs(down[a]) > abs(down[axis]) {
-            axis = a;
-        }
-    }
-    return select(axis, 3u, down[axis] == 0.0);
-}
-
 // The band cell out of every solid's reach whose level set band cell c (coordinates q, within reach) takes, or
 // NO_CELL: twin of the `source` closure of surge_cpu::ghost::extend_beside_solids. The nearest band cell of c's
 // type out of reach within GHOST_EXTEND_STEPS cells along ±x, ±y, ±z but the vertical axis, every cell on the way of
@@ -263,7 +252,7 @@ fn extend_source(c: u32, q: vec3<u32>) -> u32 {
     let n = solid_distance(centre(q)).xyz;
     let down = ghost.down.xyz;
     let level = n - dot(n, down) * down;
-    let vertical = vertical_axis(down);
+    let vertical = gravity_axis(down);
     let d = vec3<i32>(params.dims.xyz);
     let t = cell_type[c];
     var best = NO_CELL;

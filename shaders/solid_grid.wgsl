@@ -96,13 +96,8 @@ fn centre_phi(c: vec3<u32>) -> f32 {
 // first of equals) in x, 1 when that side is the + side, 0 the − side; x = 3 without gravity.
 fn fill_up() -> vec2<u32> {
     let g = params.gravity_dt.xyz;
-    var axis = 0u;
-    for (var a = 1u; a < 3u; a++) {
-        if abs(g[a]) > abs(g[axis]) {
-            axis = a;
-        }
-    }
-    if g[axis] == 0.0 {
+    let axis = gravity_axis(g);
+    if axis == 3u {
         return vec2<u32>(3u, 0u);
     }
     return vec2<u32>(axis, select(0u, 1u, g[axis] < 0.0));

@@ -54,6 +54,18 @@ fn cell_coords(dims: vec4<u32>, index: u32) -> vec3<u32> {
 // No cell: a neighbour beyond the grid in a `cell_neighbours` list.
 const NO_CELL: u32 = 0xffffffffu;
 
+// The axis a gravity vector g leans along most (the first of equals), 3 when g is zero: the vertical of the
+// obstacles' liquid fill and of the ghost-fluid level set's level directions (surge_core::obstacle::fill_up).
+fn gravity_axis(g: vec3<f32>) -> u32 {
+    var axis = 0u;
+    for (var a = 1u; a < 3u; a++) {
+        if abs(g[a]) > abs(g[axis]) {
+            axis = a;
+        }
+    }
+    return select(axis, 3u, g[axis] == 0.0);
+}
+
 // The six face neighbours (+x, −x, +y, −y, +z, −z) of cell c at coordinates q, NO_CELL beyond
 // the grid.
 fn cell_neighbours(d: vec4<u32>, c: u32, q: vec3<u32>) -> array<u32, 6> {

@@ -411,15 +411,8 @@ pub fn mirror_step(n: glam::Vec3, down: glam::Vec3, phi_s: f32) -> glam::Vec3 {
 /// of cell `[i, j, k]`: the mean of the cell's eight node distances (`node_phi`) below R + Δx, a
 /// cell's margin for the trilinear interpolation's error on a curved surface. A particle's image
 /// across a solid lies within R of the centre only if the solid's surface does.
-pub fn reaches_solid(grid: &Grid, node_phi: &[f32], [i, j, k]: [usize; 3], big_r: f32) -> bool {
-    let [nx, ny, _] = grid.dims;
-    let (mx, my) = (nx + 1, ny + 1);
-    let mut sum = 0.0;
-    for n in 0..8 {
-        let (a, b, d) = (i + (n & 1), j + ((n >> 1) & 1), k + (n >> 2));
-        sum += node_phi[a + mx * (b + my * d)];
-    }
-    sum * 0.125 < big_r + grid.dx
+pub fn reaches_solid(grid: &Grid, node_phi: &[f32], ijk: [usize; 3], big_r: f32) -> bool {
+    crate::solid::cell_centre_phi(grid, node_phi, ijk) < big_r + grid.dx
 }
 
 /// Carries the level set into the band cells within reach of a solid (module docs, "Obstacles"):

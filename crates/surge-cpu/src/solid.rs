@@ -43,6 +43,21 @@ use crate::pressure::PoissonSystem;
 
 pub use surge_core::obstacle::{LIQUID_FILL_PASSES, MIN_OPEN, PUSH_MARGIN};
 
+/// The mean of the solids' node distances `node_phi` (m) at the eight corners of cell `[i, j, k]`,
+/// summed in corner order (x fastest): the cell centre's distance as the liquid fill and the
+/// ghost-fluid level set's reach test read it (the GPU's `centre_phi` in `solid_grid.wgsl` and
+/// `reaches_solid` in `ghost_phi.wgsl` sum in the same order).
+pub fn cell_centre_phi(grid: &Grid, node_phi: &[f32], [i, j, k]: [usize; 3]) -> f32 {
+    let [nx, ny, _] = grid.dims;
+    let (mx, my) = (nx + 1, ny + 1);
+    let mut sum = 0.0;
+    for n in 0..8 {
+        let (a, b, d) = (i + (n & 1), j + ((n >> 1) & 1), k + (n >> 2));
+        sum += node_phi[a + mx * (b + my * d)];
+    }
+    sum * 0.125
+}
+
 /// Push-out iterations against the union of obstacles.
 const PUSH_ITERATIONS: usize = 8;
 /// Bisection steps refining where a particle's path meets a solid.
@@ -193,16 +208,7 @@ impl SolidField {
                 CellType::Air
             };
         });
-        let [nx, ny, _] = grid.dims;
-        let (mx, my) = (nx + 1, ny + 1);
-        let centre_phi = |[i, j, k]: [usize; 3]| {
-            let mut sum = 0.0;
-            for c in 0..8 {
-                let (a, b, d) = (i + (c & 1), j + ((c >> 1) & 1), k + (c >> 2));
-                sum += self.node_phi[a + mx * (b + my * d)];
-            }
-            sum * 0.125
-        };
+        let centre_phi = |ijk| cell_centre_phi(grid, &self.node_phi, ijk);
         for _ in 0..LIQUID_FILL_PASSES {
             let before: Vec<CellType> = cell_type.to_vec();
             let changed = cell_type
